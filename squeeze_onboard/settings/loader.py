@@ -1,0 +1,249 @@
+"""A small, strict dataclass builder for YAML configuration.
+
+Every configuration section is a ``@dataclass(frozen=True, slots=True)`` whose fields carry their
+default (the paper's value where the paper gives one), unit and range in ``field_spec(...)``. The
+builder rejects unknown keys, wrong types and out-of-range values with the dotted key path and the
+expected value in the message (``ConfigError``, a ``ValueError``).
+
+Degrees exist only at this edge: a field declared ``field_spec(..., degrees=True)`` must be named
+``*_rad`` (or ``*_rad_s``) and is written in YAML as ``*_deg`` (or ``*_deg_s``); the builder converts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+import yaml
+
+from squeeze_onboard.errors import ConfigError
+
+T = TypeVar("T")
+
+_RAD_SUFFIXES = (("_rad_s", "_deg_s"), ("_rad", "_deg"))
+
+
+def field_spec(
+    default: Any = dataclasses.MISSING,
+    *,
+    unit: str = "",
+    doc: str = "",
+    min: float | None = None,  # noqa: A002 - reads naturally at the call site
+    max: float | None = None,  # noqa: A002
+    min_exclusive: bool = False,
+    degrees: bool = False,
+    live: bool = False,
+    default_factory: Any = dataclasses.MISSING,
+) -> Any:
+    """Declare a config field: default, unit, one-line rationale/doc, range, degree edge, live-reloadable."""
+    metadata = {
+        "unit": unit,
+        "doc": doc,
+        "min": min,
+        "max": max,
+        "min_exclusive": min_exclusive,
+        "degrees": degrees,
+        "live": live,
+    }
+    if default_factory is not dataclasses.MISSING:
+        return dataclasses.field(default_factory=default_factory, metadata=metadata)
+    if isinstance(default, list | dict):
+        raise TypeError("use a tuple or default_factory for mutable defaults")
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def yaml_key(field: dataclasses.Field[Any]) -> str:
+    """The key a field is written under in YAML (``*_deg`` for degree-edge fields)."""
+    if field.metadata.get("degrees"):
+        for rad, deg in _RAD_SUFFIXES:
+            if field.name.endswith(rad):
+                return field.name[: -len(rad)] + deg
+        raise TypeError(f"degree field {field.name!r} must end in _rad or _rad_s")
+    return field.name
+
+
+def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
+    """Read a YAML file whose top level is a mapping; errors name the file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read config file: {exc.strerror or exc}") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{p}: not valid YAML: {exc}") from exc
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: top level must be a mapping, got {type(data).__name__}")
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``a.b.c=value`` (value in YAML syntax) into (["a", "b", "c"], value)."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r}: expected key.path=value")
+    key, raw = text.split("=", 1)
+    parts = [p for p in key.strip().split(".") if p]
+    if not parts:
+        raise ConfigError(f"override {text!r}: empty key path")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"override {text!r}: value is not valid YAML: {exc}") from exc
+    return parts, value
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Return a deep copy of ``data`` with each ``key.path=value`` override applied."""
+    result: dict[str, Any] = _deep_copy(data)
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = result
+        for i, part in enumerate(parts[:-1]):
+            child = node.get(part)
+            if child is None:
+                child = {}
+                node[part] = child
+            if not isinstance(child, dict):
+                raise ConfigError(f"override {text!r}: {'.'.join(parts[: i + 1])} is not a section")
+            node = child
+        node[parts[-1]] = value
+    return result
+
+
+def _deep_copy(data: Any) -> Any:
+    if isinstance(data, Mapping):
+        return {k: _deep_copy(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_deep_copy(v) for v in data]
+    return data
+
+
+def build_dataclass(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from a mapping, validating every key (see module doc)."""
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path or '<root>'}: expected a mapping (section), got {_describe(data)}")
+    hints = get_type_hints(cls)
+    fields = {yaml_key(f): f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        expected = ", ".join(sorted(fields))
+        raise ConfigError(f"{_join(path, str(unknown[0]))}: unknown key (expected one of: {expected})")
+    kwargs: dict[str, Any] = {}
+    for key, field in fields.items():
+        key_path = _join(path, key)
+        if key not in data:
+            if field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
+                raise ConfigError(f"{key_path}: required key is missing")
+            continue
+        value = _convert(hints[field.name], data[key], key_path)
+        value = _check_range(field, value, key_path)
+        if field.metadata.get("degrees"):
+            value = _to_radians(value)
+        kwargs[field.name] = value
+    try:
+        obj = cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{path or '<root>'}: {exc}") from exc
+    return obj
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _describe(value: Any) -> str:
+    return f"{type(value).__name__} {value!r}"
+
+
+def _to_radians(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return tuple(math.radians(v) for v in value)
+    return math.radians(value)
+
+
+def _check_range(field: dataclasses.Field[Any], value: Any, key_path: str) -> Any:
+    lo = field.metadata.get("min")
+    hi = field.metadata.get("max")
+    unit = field.metadata.get("unit") or ""
+    unit_txt = f" {unit}" if unit else ""
+    values = value if isinstance(value, tuple) else (value,)
+    for v in values:
+        if not isinstance(v, int | float) or isinstance(v, bool):
+            continue
+        if not math.isfinite(v):
+            raise ConfigError(f"{key_path}: must be a finite number, got {v!r}")
+        if lo is not None:
+            if field.metadata.get("min_exclusive") and not v > lo:
+                raise ConfigError(f"{key_path}: must be > {lo}{unit_txt}, got {v!r}")
+            if v < lo:
+                raise ConfigError(f"{key_path}: must be >= {lo}{unit_txt}, got {v!r}")
+        if hi is not None and v > hi:
+            raise ConfigError(f"{key_path}: must be <= {hi}{unit_txt}, got {v!r}")
+    return value
+
+
+def _convert(tp: Any, value: Any, key_path: str) -> Any:
+    origin = get_origin(tp)
+    if origin is typing.Union or origin is types.UnionType:
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(arg, value, key_path)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(errors[0] if len(errors) == 1 else f"{key_path}: no accepted form matched {value!r}")
+    if origin is Literal:
+        choices = get_args(tp)
+        if value not in choices:
+            raise ConfigError(f"{key_path}: must be one of {', '.join(map(repr, choices))}, got {value!r}")
+        return value
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key_path}: expected a list, got {_describe(value)}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{key_path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{key_path}: expected a list of {len(args)} values, got {len(value)}")
+        return tuple(_convert(a, v, f"{key_path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        return build_dataclass(tp, value, key_path)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key_path}: expected true or false, got {_describe(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key_path}: expected an integer, got {_describe(value)}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key_path}: expected a number, got {_describe(value)}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key_path}: expected a string, got {_describe(value)}")
+        return value
+    raise TypeError(f"{key_path}: unsupported config field type {tp!r}")
+
+
+def live_field_names(cls: type[Any]) -> set[str]:
+    """Names of the fields of ``cls`` marked ``live=True`` (reloadable without restart)."""
+    return {f.name for f in dataclasses.fields(cls) if f.metadata.get("live")}

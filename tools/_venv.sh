@@ -10,8 +10,12 @@ fi
 STAMP="$VENV/.squeeze-install-stamp"
 WANT="$(sha256sum "$REPO_ROOT/pyproject.toml" | cut -d' ' -f1)"
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
-    "$VENV/bin/python" -m pip install --quiet --upgrade pip >&2
-    "$VENV/bin/python" -m pip install --quiet -e "$REPO_ROOT[test]" >&2
+    echo "setting up $VENV (log: $VENV/install.log) ..." >&2
+    if ! "$VENV/bin/python" -m pip install -e "$REPO_ROOT[test]" >"$VENV/install.log" 2>&1; then
+        tail -n 40 "$VENV/install.log" >&2
+        echo "error: installing the project into $VENV failed (full log: $VENV/install.log)" >&2
+        exit 1
+    fi
     echo "$WANT" > "$STAMP"
 fi
 export PATH="$VENV/bin:$PATH"

@@ -1,5 +1,23 @@
-"""Pure vehicle model of SQUEEZE: parameters, mass properties J(beta1, beta2), control allocation."""
+"""Pure vehicle model of SQUEEZE: parameters, mass properties J(beta1, beta2), control allocation.
 
+Public API (numpy + stdlib only):
+
+* ``VehicleParams``: the airframe (lumped-mass model of paper section III-B, actuator limits).
+* ``mass_properties(params, beta1_rad, beta2_rad) -> MassProperties``: CG (eq. cg), J about the CG
+  (eq. moi, Table moi_calc), rotor positions.
+* ``allocation_matrix(params, beta1_rad, beta2_rad)``: the 4x4 CAM of eq. (cam), rows (f, tau1, tau2, tau3).
+* ``allocate(cam, thrust_n, torque_nm, limits: MotorLimits) -> (4,)`` motor thrusts [N]; priorities and the
+  singular fallback are described in ``model/allocation.py`` and docs/MODEL.md.
+* ``rotations``: hat/vee, quaternion (w, x, y, z) helpers.
+"""
+
+from squeeze_onboard.model.allocation import (
+    AllocationResult,
+    MotorLimits,
+    allocate,
+    allocate_detailed,
+    generalized_inverse,
+)
 from squeeze_onboard.model.geometry import (
     MassProperties,
     allocation_matrix,
@@ -13,12 +31,17 @@ from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
 
 __all__ = [
     "GRAVITY_M_S2",
+    "AllocationResult",
     "MassProperties",
+    "MotorLimits",
     "VehicleParams",
+    "allocate",
+    "allocate_detailed",
     "allocation_matrix",
     "allocation_matrix_from_positions",
     "arm_polar_from_cg",
     "cam_determinant_closed_form",
+    "generalized_inverse",
     "mass_properties",
     "rotor_positions_q",
 ]

@@ -20,6 +20,7 @@ their negatives, with every arm's term included.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,7 +31,8 @@ from squeeze_onboard.model.params import VehicleParams
 FloatArray = NDArray[np.float64]
 
 # (-1)^i of eq. (torque): motors 1 and 3 give -c_tau per newton, motors 2 and 4 give +c_tau.
-ROTOR_YAW_SIGNS = np.array([-1.0, 1.0, -1.0, 1.0])
+ROTOR_YAW_SIGNS_T = (-1.0, 1.0, -1.0, 1.0)
+ROTOR_YAW_SIGNS = np.array(ROTOR_YAW_SIGNS_T)
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,38 +48,61 @@ class MassProperties:
     rotor_positions_cg_m: FloatArray  # (4, 3) motor positions relative to the CG (FRD), as PX4's CA_ROTOR*_P*
 
 
-def rotor_positions_q(params: VehicleParams, beta1_rad: float, beta2_rad: float) -> FloatArray:
-    """Motor positions p_1..p_4 in the q frame, shape (4, 3) [m] (Fig. 4)."""
-    l, h = params.arm_length_m, params.arm_height_m
-    return np.array(
-        [
-            [l, 0.0, 0.0],
-            [-l * np.cos(beta1_rad), -l * np.sin(beta1_rad), h],
-            [-l, 0.0, 0.0],
-            [-l * np.cos(beta2_rad), l * np.sin(beta2_rad), h],
-        ]
+def _rotor_positions(l: float, h: float, beta1_rad: float, beta2_rad: float) -> tuple[tuple[float, ...], ...]:
+    return (
+        (l, 0.0, 0.0),
+        (-l * math.cos(beta1_rad), -l * math.sin(beta1_rad), h),
+        (-l, 0.0, 0.0),
+        (-l * math.cos(beta2_rad), l * math.sin(beta2_rad), h),
     )
 
 
-def _point_inertia(mass_kg: float, r_m: FloatArray) -> FloatArray:
-    """m (|r|^2 I - r r^T): a point mass's inertia tensor about the origin of r."""
-    return mass_kg * (float(r_m @ r_m) * np.eye(3) - np.outer(r_m, r_m))
+def rotor_positions_q(params: VehicleParams, beta1_rad: float, beta2_rad: float) -> FloatArray:
+    """Motor positions p_1..p_4 in the q frame, shape (4, 3) [m] (Fig. 4)."""
+    return np.array(_rotor_positions(params.arm_length_m, params.arm_height_m, beta1_rad, beta2_rad))
 
 
 def mass_properties(params: VehicleParams, beta1_rad: float, beta2_rad: float) -> MassProperties:
     """CG (eq. cg), inertia about the CG (eq. moi) and rotor positions for fold angles beta1, beta2 [rad]."""
-    positions = rotor_positions_q(params, beta1_rad, beta2_rad)
-    total = params.total_mass_kg
-    # eq. (cg): cg = C * sum p_i with C = m / (M + 4 m); the sphere sits at the origin.
-    cg = params.arm_mass_kg * positions.sum(axis=0) / total
-    radius = params.center_diameter_m / 2.0
-    inertia = 0.4 * params.center_mass_kg * radius**2 * np.eye(3)
-    inertia += _point_inertia(params.center_mass_kg, -cg)
-    rel = positions - cg
-    for r in rel:
-        inertia += _point_inertia(params.arm_mass_kg, r)
-    inertia = 0.5 * (inertia + inertia.T)
-    for arr in (cg, inertia, positions, rel):
+    # Scalar arithmetic on purpose: this runs every control step and numpy's per-call cost on 3-vectors
+    # would dominate (tools/bench_step.py).
+    l, h = params.arm_length_m, params.arm_height_m
+    M, m = params.center_mass_kg, params.arm_mass_kg
+    total = M + 4.0 * m
+    pos = _rotor_positions(l, h, beta1_rad, beta2_rad)
+    # eq. (cg): cg = C * sum p_i with C = m / (M + 4 m), i.e. (-C l (cos b1 + cos b2), -C l (sin b1 - sin b2),
+    # 2 C h); the sphere sits at the origin.
+    C = m / total
+    (x1, y1, z1), (x2, y2, z2), (x3, y3, z3), (x4, y4, z4) = pos
+    cx, cy, cz = C * (x1 + x2 + x3 + x4), C * (y1 + y2 + y3 + y4), C * (z1 + z2 + z3 + z4)
+    rel = (
+        (x1 - cx, y1 - cy, z1 - cz),
+        (x2 - cx, y2 - cy, z2 - cz),
+        (x3 - cx, y3 - cy, z3 - cz),
+        (x4 - cx, y4 - cy, z4 - cz),
+    )
+    sxx = syy = szz = sxy = sxz = syz = 0.0
+    for rx, ry, rz in rel:
+        sxx += rx * rx
+        syy += ry * ry
+        szz += rz * rz
+        sxy += rx * ry
+        sxz += rx * rz
+        syz += ry * rz
+    # Sphere about its centre (2/5 M R^2, R = D/2), parallel axis to the CG (its offset is -cg), then the
+    # four point masses: J = sum m (|r|^2 I - r r^T).
+    sphere = 0.4 * M * (0.5 * params.center_diameter_m) ** 2
+    jxx = sphere + M * (cy * cy + cz * cz) + m * (syy + szz)
+    jyy = sphere + M * (cx * cx + cz * cz) + m * (sxx + szz)
+    jzz = sphere + M * (cx * cx + cy * cy) + m * (sxx + syy)
+    jxy = -M * cx * cy - m * sxy
+    jxz = -M * cx * cz - m * sxz
+    jyz = -M * cy * cz - m * syz
+    cg = np.array((cx, cy, cz))
+    inertia = np.array(((jxx, jxy, jxz), (jxy, jyy, jyz), (jxz, jyz, jzz)))
+    positions = np.array(pos)
+    rel_arr = np.array(rel)
+    for arr in (cg, inertia, positions, rel_arr):
         arr.setflags(write=False)
     return MassProperties(
         beta1_rad=float(beta1_rad),
@@ -86,7 +111,7 @@ def mass_properties(params: VehicleParams, beta1_rad: float, beta2_rad: float) -
         cg_m=cg,
         inertia_kg_m2=inertia,
         rotor_positions_q_m=positions,
-        rotor_positions_cg_m=rel,
+        rotor_positions_cg_m=rel_arr,
     )
 
 
@@ -103,21 +128,28 @@ def arm_polar_from_cg(rotor_positions_cg_m: FloatArray) -> tuple[FloatArray, Flo
 
 
 def allocation_matrix(params: VehicleParams, beta1_rad: float, beta2_rad: float) -> FloatArray:
-    """The 4x4 CAM of eq. (cam): rows (f, tau1, tau2, tau3), columns motors 1..4, arms measured from the CG."""
+    """The 4x4 CAM of eq. (cam): rows (f, tau1, tau2, tau3), columns motors 1..4, arms from the CG."""
     props = mass_properties(params, beta1_rad, beta2_rad)
     return allocation_matrix_from_positions(props.rotor_positions_cg_m, params.yaw_moment_coeff_m)
 
 
-def allocation_matrix_from_positions(rotor_positions_cg_m: FloatArray, yaw_moment_coeff_m: float) -> FloatArray:
-    """CAM of eq. (cam) from rotor positions relative to the CG (FRD) [m] and c_tau [m]."""
-    r, gamma = arm_polar_from_cg(rotor_positions_cg_m)
-    cam = np.vstack(
-        [
-            np.ones(4),
-            r * np.sin(gamma),
-            -r * np.cos(gamma),
-            ROTOR_YAW_SIGNS * yaw_moment_coeff_m,
-        ]
+def allocation_matrix_from_positions(
+    rotor_positions_cg_m: FloatArray, yaw_moment_coeff_m: float
+) -> FloatArray:
+    """CAM of eq. (cam) from rotor positions relative to the CG (FRD) [m] and c_tau [m].
+
+    With gamma_i = atan2(-y_i, -x_i) (``arm_polar_from_cg``) the paper's entries r sin(gamma) and
+    -r cos(gamma) are exactly -y_i and x_i, the moments of a unit thrust along -b3; no trigonometry needed.
+    """
+    xs, ys = rotor_positions_cg_m[:, 0].tolist(), rotor_positions_cg_m[:, 1].tolist()
+    c = yaw_moment_coeff_m
+    cam = np.array(
+        (
+            (1.0, 1.0, 1.0, 1.0),
+            (-ys[0], -ys[1], -ys[2], -ys[3]),
+            tuple(xs),
+            tuple(sign * c for sign in ROTOR_YAW_SIGNS_T),
+        )
     )
     cam.setflags(write=False)
     return cam

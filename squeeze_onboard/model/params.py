@@ -31,7 +31,7 @@ class VehicleParams:
     spring_stiffness_nm_rad: float = field_spec(0.21, unit="N m/rad", min=0.0, min_exclusive=True,
                                                 doc="torsional spring at each folding hinge (paper II)")
     spring_rest_rad: float = field_spec(math.pi / 2, unit="rad", degrees=True, min=0.0, max=180.0,
-                                        doc="beta at which the spring is relaxed: the unfolded arm (paper II)")
+                                        doc="beta where the spring is relaxed: the unfolded arm (paper II)")
     full_width_m: float = field_spec(0.41, unit="m", min=0.0, min_exclusive=True,
                                      doc="guard tip to opposite guard tip, unfolded (paper II)")
     folded_width_m: float = field_spec(0.28, unit="m", min=0.0, min_exclusive=True,
@@ -39,12 +39,12 @@ class VehicleParams:
     guard_radius_m: float = field_spec(0.08, unit="m", min=0.0, min_exclusive=True,
                                        doc="propeller guard radius: full width 0.41 m = 2 (l + r_guard)")
     yaw_moment_coeff_m: float = field_spec(0.016, unit="m", min=0.0, min_exclusive=True,
-                                           doc="c_tau, rotor drag torque per newton of thrust; 0.01-0.02 m is "
-                                               "typical of 5-inch propellers")
+                                           doc="c_tau, rotor drag torque per newton of thrust; "
+                                               "0.01-0.02 m is typical of 5-inch propellers")
     motor_thrust_min_n: float = field_spec(0.15, unit="N", min=0.0,
                                            doc="idle thrust per motor: armed ESCs never stop the props")
     motor_thrust_max_n: float = field_spec(6.0, unit="N", min=0.0, min_exclusive=True,
-                                           doc="per motor; 4 x 6 N = 24 N is a thrust-to-weight of 2.2 at 1.09 kg")
+                                           doc="per motor; 4 x 6 N = 24 N: thrust-to-weight 2.2 at 1.09 kg")
     motor_time_constant_s: float = field_spec(0.03, unit="s", min=0.0,
                                               doc="first-order motor lag of a small brushless motor")
 

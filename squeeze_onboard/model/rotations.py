@@ -113,3 +113,25 @@ def yaw_of_rotation(R: FloatArray) -> float:
 def wrap_pi(angle_rad: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def exp_so3(phi: FloatArray) -> FloatArray:
+    """exp(hat(phi)): the rotation by |phi| about phi/|phi| (Rodrigues; series near zero)."""
+    theta2 = float(phi @ phi)
+    K = hat(phi)
+    if theta2 < 1e-12:  # sin(t)/t = 1 - t^2/6, (1 - cos t)/t^2 = 1/2 - t^2/24 to double precision here
+        a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+    else:
+        theta = math.sqrt(theta2)
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def orthonormalize(R: FloatArray) -> FloatArray:
+    """The rotation nearest to R (polar decomposition by SVD), for removing integration drift."""
+    u, _, vt = np.linalg.svd(R)
+    out: FloatArray = u @ vt
+    if np.linalg.det(out) < 0.0:
+        u[:, -1] = -u[:, -1]
+        out = u @ vt
+    return out

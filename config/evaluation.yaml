@@ -1,0 +1,123 @@
+# Evaluation suite settings (squeeze_onboard/evaluation/params.py: EvaluationParams).
+# Every key is optional; the defaults in params.py are the paper's figures or carry a rationale.
+# Overrides are passed verbatim as `--set key=value` to the app (side: app) or the simulator (side: sim).
+schema_version: 1
+
+metrics:
+  contact_force_threshold_n: 0.05
+  merge_gap_s: 0.05
+  pre_window_s: 0.5
+  recovery_window_s: 1.5
+  goal_radius_m: 0.25
+  clearance_margin_m: 0.21
+
+paper:                      # section V, printed beside our numbers
+  gap_width_m: 0.30
+  vehicle_width_m: 0.41
+  folded_width_m: 0.28
+  gap_height_loss_m: 0.30
+  gap_interaction_time_s: 0.8
+  passageway_width_m: 0.29
+  passageway_length_m: 1.0
+  passageway_height_loss_m: 0.15
+  passageway_interaction_time_s: 1.0
+
+flights:
+  gap_world: gap
+  passageway_world: passageway
+  paper_mode: attitude      # the paper's controller on the autopilot, admittance on the companion
+  modes: [px4, attitude, squeeze-firmware]
+  standard_controller: ["control.adaptive=false"]
+  admittance_off: ["mission.admittance=off"]
+  geometry_updates_off: ["geometry_updates.enabled=false"]
+  improvement: []           # the app's own improvement, as app overrides (hook; see docs/EVALUATION.md)
+  improvement_name: ""
+  timeout_s: 180.0
+  series_points: 400
+  seeds_quick: 1
+  seeds_full: 5
+
+envelope:
+  world: passageway
+  seed: 20201
+  nominal_flights_full: 200
+  nominal_flights_quick: 0
+  sweep_flights_full: 10
+  sweep_flights_quick: 0
+  goal_success_rate: 0.99
+  boundary_rate: 0.5
+  heatmap: [lateral_offset, yaw]
+  heatmap_points: 5
+  heatmap_flights: 4
+  # Values are in the unit of the key each template sets.
+  dimensions:
+    - name: lateral_offset
+      app: ["mission.approach_offset_east_m={value}"]
+      sim: ["world.start_enu_m=[{value}, 0.0, 0.8]"]
+      unit: m
+      nominal_low: -0.05
+      nominal_high: 0.05
+      sweep: [0.0, 0.05, 0.10, 0.15, 0.20]
+    - name: yaw
+      app: ["mission.approach_yaw_deg={value}"]
+      unit: deg
+      nominal_low: -10.0
+      nominal_high: 10.0
+      sweep: [0.0, 10.0, 20.0, 30.0, 45.0]
+    - name: speed
+      app: ["mission.approach_speed_m_s={value}"]
+      unit: m/s
+      nominal_low: 0.3
+      nominal_high: 1.0
+      sweep: [0.3, 0.6, 1.0, 1.5, 2.0]
+    - name: width
+      sim: ["world.passageway.width_m={value}"]
+      unit: m
+      nominal_low: 0.29
+      nominal_high: 0.29
+      sweep: [0.36, 0.32, 0.30, 0.29, 0.285, 0.28]
+      decreasing: true
+    - name: friction
+      sim: ["physics.contact_friction={value}"]
+      unit: ""
+      nominal_low: 0.3
+      nominal_high: 0.3
+      sweep: [0.0, 0.3, 0.6, 1.0, 1.5]
+    - name: mocap_noise
+      sim: ["sensors.natnet.position_noise_std_m={value}"]
+      unit: m
+      nominal_low: 0.0003
+      nominal_high: 0.0003
+      sweep: [0.0003, 0.002, 0.005, 0.01, 0.02]
+    - name: mocap_latency
+      sim: ["sensors.natnet.latency_s={value}"]
+      unit: s
+      nominal_low: 0.004
+      nominal_high: 0.004
+      sweep: [0.004, 0.02, 0.05, 0.1, 0.2]
+
+calibration:
+  friction_key: physics.contact_friction
+  friction: [0.1, 0.3, 0.6]
+  stiffness_key: physics.contact_stiffness_n_m
+  stiffness_n_m: [1000.0, 3000.0]
+  wall_loss_key: physics.wall_thrust_loss
+  wall_thrust_loss: [0.0, 0.15, 0.3]
+  quick_points: 0
+
+paper_sim:
+  module_path: tools/paper_sim.py
+  controllers: [adaptive, standard]
+  duration_s: 20.0
+  settle_s: 10.0
+  metric: position_error_rms_after_settle_m
+
+tolerances:                 # the CI test (tests/evaluation/test_quick_suite.py) holds the quick suite to these
+  gap_must_succeed: true
+  passageway_must_succeed: true
+  rigid_gap_must_fail: true
+  gap_height_loss_max_m: 0.45
+  passageway_height_loss_max_m: 0.25
+  interaction_time_max_s: 3.0
+  final_position_error_max_m: 0.25
+  adaptive_advantage_min: 1.0

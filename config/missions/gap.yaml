@@ -1,0 +1,18 @@
+# The paper's flight through a gap (section V-B): two beams 0.30 m apart at y = 0.5 m, start (0, 0, 0.8),
+# target (0, 1.5, 0.8); arena coordinates ENU (x east, y north, z up), as in config/worlds/gap.yaml.
+schema_version: 1
+name: gap
+world: gap
+start_enu_m: [0.0, 0.0, 0.8]
+takeoff_method: offboard
+takeoff_speed_m_s: 0.4
+admittance: contact        # engage the yaw admittance when the arms fold (contact with the beams)
+contact_fold_deg: 8.0
+contact_hold_s: 1.5
+segments:
+  - to_enu_m: [0.0, 1.5, 0.8]
+    speed_m_s: 0.5
+    admittance: true
+hover_s: 2.0
+goal_tolerance_m: 0.15
+land: true

@@ -1,0 +1,14 @@
+# No obstacles: the same legs as the passageway flight, for tuning and for the failsafe tests.
+schema_version: 1
+name: open
+world: open
+start_enu_m: [0.0, 0.0, 0.8]
+takeoff_method: offboard
+takeoff_speed_m_s: 0.4
+admittance: off
+segments:
+  - to_enu_m: [0.0, 1.5, 0.8]
+    speed_m_s: 0.5
+hover_s: 1.0
+goal_tolerance_m: 0.15
+land: true

@@ -1,0 +1,18 @@
+# The paper's flight through a passageway (section V-C): two 1 m walls 0.29 m apart starting 0.8 m north
+# of the origin, start (0, 0, 0.8), target (0, 3.0, 0.8); ENU arena coordinates.
+schema_version: 1
+name: passageway
+world: passageway
+start_enu_m: [0.0, 0.0, 0.8]
+takeoff_method: offboard
+takeoff_speed_m_s: 0.4
+admittance: always         # the paper runs the admittance for the whole flight
+contact_fold_deg: 8.0
+contact_hold_s: 1.5
+segments:
+  - to_enu_m: [0.0, 3.0, 0.8]
+    speed_m_s: 0.5
+    admittance: true
+hover_s: 2.0
+goal_tolerance_m: 0.15
+land: true

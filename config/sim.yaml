@@ -1,0 +1,70 @@
+# Simulator configuration (squeeze-sim). SI units; *_deg keys are degrees (converted at load).
+# The airframe comes from the vehicle section of config/squeeze.yaml (or --vehicle FILE).
+schema_version: 1
+
+# Physics of the simulator (squeeze_onboard/sim/params.py: PhysicsParams; docs/SIMULATOR.md).
+physics:
+  step_rate_hz: 1000.0   # [Hz] fixed physics rate; 1 kHz resolves the stiffest mode (guard contact, ~290 rad/s) with omega*dt ~0.3
+  gravity_m_s2: 9.81   # [m/s^2] the paper's g; 0 only for free-floating tests
+  hinge_damping_nm_s_rad: 0.003   # [N m s/rad] hinge friction as viscous damping: damping ratio ~0.1 with the 0.21 N m/rad spring and m l^2
+  hinge_stops: true   # hard stops at the unfolded (90 deg) and folded angles; false only to test the bare spring
+  stop_stiffness_nm_rad: 20.0   # [N m/rad] penalty stiffness of a hard stop: ~100x the spring, ~0.3 deg overshoot per 0.1 N m, omega*dt ~0.12 at 1 kHz
+  stop_damping_nm_s_rad: 0.1   # [N m s/rad] stop damping: damping ratio ~0.3, arms do not rattle
+  rotor_torque_on_arm: false   # apply rotor drag torque to its folding arm instead of the centre body; true folds arm 4 by c_tau f/k ~ 0.2 rad in hover, which the real vehicle does not show
+  contact_stiffness_n_m: 3000.0   # [N/m] PLA guard ring against a beam or wall: 1 N squeezes 0.3 mm
+  contact_damping_n_s_m: 5.0   # [N s/m] damping ratio ~0.25 at the arm tip's effective mass
+  contact_friction: 0.3   # Coulomb coefficient, PLA on wood or acrylic
+  friction_velocity_m_s: 0.01   # [m/s] regularisation speed of Coulomb friction: full friction above ~1 cm/s slip
+  gear_half_span_m: 0.05   # [m] landing feet at (+-a, +-a) in the q frame: under the centre body
+  gear_depth_m: 0.06   # [m] feet below the hinge plane (FRD +z): the guards clear the floor
+  ground_stiffness_n_m: 20000.0   # [N/m] per foot: 0.13 mm static sink, omega*dt ~0.27 at 1 kHz
+  ground_damping_n_s_m: 120.0   # [N s/m] per foot: damping ratio ~0.8 so the vehicle lands without bouncing
+  ground_friction: 0.6   # rubber feet on a studio floor
+  drag_coeff_n_s2_m2: 0.03   # [N s^2/m^2] quadratic drag 1/2 rho C_d A with C_d A ~0.05 m^2
+  angular_drag_nm_s_rad: 0.0002   # [N m s/rad] rotational air damping: small, a spin decays over J_zz / c ~ 30 s
+  rotor_radius_m: 0.0635   # [m] 5-inch propeller; must fit inside the guard
+  wall_thrust_loss: 0.0   # fraction of a rotor's thrust lost at the wall (linear over one rotor radius from the disc edge); the paper only suspects the effect, so it is off by default
+  crash_impact_speed_m_s: 2.5   # [m/s] vertical speed at ground contact that breaks the airframe
+  crash_tilt_deg: 60.0   # [deg] tilt while touching the ground counted as tipped over
+  record_every_n_steps: 10   # [steps] ground-truth CSV row every N physics steps: 100 Hz at 1 kHz
+
+# --- autopilot and sensors sections below ---
+
+sensors:  # emulators/params.py: the simulator's NatNet server and arm-IMU pty (docs/NATNET.md, docs/arm_imu_protocol.md)
+  natnet:  # What the emulated Motive streams, and how it fails.
+    rate_hz: 120.0   # [Hz] the paper's mocap rate (section V: 120 Hz)
+    command_port: 1510   # Motive's default; 0 = any free port
+    data_port: 1511   # Motive's default; 0 = any free port (multicast needs a fixed port)
+    local_address: "127.0.0.1"   # interface the server binds and multicasts on
+    multicast: false   # true: frames to the multicast group; false: unicast to each client that sent NAT_CONNECT
+    multicast_address: "239.255.42.99"   # Motive's default group
+    client_timeout_s: 5.0   # [s] a unicast client that sent nothing for this long is dropped; the natnet client sends keep-alives many times a second
+    rigid_body_name: "squeeze"   # the name of the rigid body asset in Motive
+    rigid_body_id: 1   # the streaming id of the rigid body
+    rigid_body_origin: "cg"   # cg: stream the true CG; unfolded_cg: stream a point fixed to the centre piece at the unfolded CG, as a real marker set does (the CG moves when arms fold)
+    motive_clock_hz: 10000000.0   # [Hz] tick rate of the high-resolution stamps; Windows' QueryPerformanceCounter runs at 10 MHz
+    position_noise_std_m: 0.0003   # [m] per axis; OptiTrack quotes sub-millimetre rigid-body precision
+    attitude_noise_std_rad: 0.001   # [rad] per axis, small-angle; about 0.06 deg
+    latency_s: 0.004   # [s] mid-exposure to transmit; Motive typically reports 3 to 6 ms
+    latency_jitter_s: 0.0005   # [s] uniform 0..jitter added to each frame's latency
+    dropout_probability: 0.0   # probability a frame is never sent (UDP loss)
+    outage_windows_s: []   # [s] [start, end) sim-time windows with no frames at all (Motive stopped)
+    untracked_windows_s: []   # [s] [start, end) windows where frames arrive with tracking_valid false (occlusion)
+    seed: 1   # noise and dropout generator seed
+  arm_imu:  # The two arm IMUs and their hub, as they appear on one serial line (docs/arm_imu_protocol.md).
+    rate_hz: 200.0   # [Hz] per IMU; fast enough to integrate fold rates of a few rad/s
+    link_path: ""   # if set, a symlink to the pty kept pointing at the current device (like /dev/serial/by-id); empty = none
+    gyro_noise_std_rad_s: 0.003   # [rad/s] white noise per sample and axis; MEMS gyro at 200 Hz
+    accel_noise_std_m_s2: 0.02   # [m/s^2] white noise per sample and axis
+    gyro_bias_std_rad_s: 0.005   # [rad/s] turn-on bias drawn once per IMU and axis
+    accel_bias_std_m_s2: 0.05   # [m/s^2] turn-on bias drawn once per IMU and axis
+    gyro_bias_walk_rad_s_sqrt_s: 0.0002   # [rad/s/sqrt(s)] bias random walk (drift)
+    accel_bias_walk_m_s2_sqrt_s: 0.001   # [m/s^2/sqrt(s)] bias random walk (drift)
+    gyro_range_rad_s: 34.9   # [rad/s] 2000 deg/s full scale: readings clip and flag saturation
+    accel_range_m_s2: 156.9   # [m/s^2] 16 g full scale
+    latency_s: 0.001   # [s] sampling to the first byte on the line (hub processing)
+    dropout_probability: 0.0   # probability one frame is lost on the line
+    outage_windows_s: []   # [s] [start, end) sim-time windows where the hub sends nothing
+    board_clock_offset_s: 12.5   # [s] hub clock at sim time 0: not zero, so nobody mistakes it for the sim clock
+    board_clock_drift_ppm: 20.0   # [ppm] hub crystal error; a cheap crystal is 10 to 50 ppm
+    seed: 2   # noise, bias and dropout generator seed

@@ -1,0 +1,188 @@
+# SQUEEZE onboard configuration (schema 1). Units are in the key names; *_deg keys are degrees.
+# Sections above the marker: the pure core (model/params.py, control/params.py, estimation/params.py).
+schema_version: 1
+
+vehicle:  # lumped-mass model of the paper, section III-B; actuator limits
+  center_mass_kg: 0.71  # [kg] M, the centre piece modelled as a dense sphere (paper III-B)
+  arm_mass_kg: 0.095  # [kg] m, one motor + propeller + arm lumped at the arm tip (paper III-B)
+  center_diameter_m: 0.1  # [m] D, diameter of the centre sphere
+  arm_length_m: 0.125  # [m] l, hinge centre to motor axis (paper III-B)
+  arm_height_m: -0.03  # [m] h, q3 offset of motors 2 and 4 from motors 1 and 3 (paper III-B)
+  spring_stiffness_nm_rad: 0.21  # [N m/rad] torsional spring at each folding hinge (paper II)
+  spring_rest_deg: 90.0  # [deg] beta where the spring is relaxed: the unfolded arm (paper II)
+  full_width_m: 0.41  # [m] guard tip to opposite guard tip, unfolded (paper II)
+  folded_width_m: 0.28  # [m] width with arms 2 and 4 at their folded stop (paper II)
+  guard_radius_m: 0.08  # [m] propeller guard radius: full width 0.41 m = 2 (l + r_guard)
+  # [m] c_tau, rotor drag torque per newton of thrust; 0.01-0.02 m is typical of 5-inch propellers
+  yaw_moment_coeff_m: 0.016
+  motor_thrust_min_n: 0.15  # [N] idle thrust per motor: armed ESCs never stop the props
+  motor_thrust_max_n: 6.0  # [N] per motor; 4 x 6 N = 24 N: thrust-to-weight 2.2 at 1.09 kg
+  motor_time_constant_s: 0.03  # [s] first-order motor lag of a small brushless motor
+
+control:  # control/params.py
+  # px4: position set-points to stock PX4; attitude: R_d + thrust; squeeze-firmware: torque + thrust to a firmware running eq. (control_tau)
+  mode: px4
+  # J(beta) and the CAM follow the fold angles (False: the paper's standard controller with the unfolded J)
+  adaptive: true
+  # Gains of eq. (admittance), M psi_d'' + D psi_d' + K psi_d = K psi (see control/admittance.py).
+  admittance:
+    m_psi_s2: 0.01  # [s^2] M_psi, virtual inertia of the yaw set-point (paper V-A)
+    d_psi_s: 0.2  # [s] D_psi, virtual damping (paper V-A); 2 sqrt(M K) is critical
+    k_psi: 1.0  # [1] K_psi, virtual stiffness (paper V-A)
+  # Gains of eq. (control_tau), per body axis (FRD x, y, z), as angular accelerations per unit error.
+  attitude:
+    # [1/s^2] k_R: roll/pitch natural frequency ~12 rad/s, well inside motor lag 1/0.03 s; yaw ~4.5 rad/s because c_tau makes yaw torque scarce
+    k_r_1_s2: [150.0, 150.0, 20.0]
+    k_omega_1_s: [20.0, 20.0, 8.0]  # [1/s] k_Omega: damping ratio ~0.8 on roll/pitch, ~0.9 on yaw
+    k_omega_d: 0.0  # [1] k_Omega_d on d(e_Omega)/dt; the paper drops it in flight (noisy)
+  position:  # P-PID position loop (position P to a velocity set-point, velocity PID to an acceleration).
+    position_p_xy_1_s: 1.0  # [1/s] PX4's MPC_XY_P is 0.95; 1 s time constant to the set-point
+    position_p_z_1_s: 1.0  # [1/s] as PX4's MPC_Z_P
+    velocity_p_xy_1_s: 2.0  # [1/s] PX4's MPC_XY_VEL_P_ACC is 1.8
+    velocity_i_xy_1_s2: 0.5  # [1/s^2] PX4's MPC_XY_VEL_I_ACC is 0.4
+    velocity_d_xy: 0.1  # [1] on the measured acceleration; small: velocity is noisy
+    velocity_p_z_1_s: 4.0  # [1/s] PX4's MPC_Z_VEL_P_ACC
+    velocity_i_z_1_s2: 2.0  # [1/s^2] PX4's MPC_Z_VEL_I_ACC: learns the hover thrust
+    velocity_d_z: 0.0  # [1] PX4's MPC_Z_VEL_D_ACC
+    max_speed_xy_m_s: 2.0  # [m/s] indoor arena: 2 m/s crosses a 5 m room in a few seconds
+    max_speed_z_m_s: 1.0  # [m/s] gentle vertical speed near the floor and the ceiling
+    # [m/s^2] anti-windup bound; 3 m/s^2 = 17 deg of tilt, room for a folded CG shift
+    integrator_limit_xy_m_s2: 3.0
+    integrator_limit_z_m_s2: 4.0  # [m/s^2] anti-windup bound: +-40 % of the hover thrust
+    max_tilt_deg: 35.0  # [deg] tilt of the desired thrust from vertical; PX4's MPC_TILTMAX_AIR=45
+    # [1] lowest total thrust as a fraction of m_t g: keeps the props loaded so the attitude loop keeps authority
+    min_thrust_fraction: 0.1
+
+estimation:  # estimation/params.py
+  attitude:  # Quaternion complementary filter (gyro integration corrected by gravity and the mocap heading).
+    accel_gain_1_s: 1.0  # [1/s] tilt correction bandwidth: trusts the gyro above ~0.16 Hz
+    yaw_gain_1_s: 2.0  # [1/s] heading correction from mocap; mocap yaw is precise, so faster
+    bias_gain_1_s2: 0.05  # [1/s^2] gyro bias integral gain; learns a bias in ~20 s without chasing manoeuvres
+    max_bias_rad_s: 0.1  # [rad/s] MEMS gyro bias stays below ~5 deg/s; bounds the estimate
+    # [1] ignore the accelerometer when | |a| - g | > this g: it is then not a gravity reference
+    accel_gate_fraction: 0.15
+  mocap:  # Constant-velocity Kalman filter on mocap positions (per axis, shared covariance).
+    # [m/s^2/sqrt(Hz)] white-acceleration spectral density: an agile indoor quadrotor; sets the velocity bandwidth
+    accel_noise_m_s2: 4.0
+    position_noise_m: 0.001  # [m] OptiTrack rigid-body jitter is ~0.1-1 mm
+    gate_sigma: 6.0  # [1] reject a frame whose innovation exceeds this many sigmas
+    # [frames] after this many consecutive rejections (0.1 s at 120 Hz) trust the mocap and reset: the vehicle really is elsewhere
+    max_rejections: 12
+    max_gap_s: 0.5  # [s] a longer gap re-initialises instead of coasting a stale velocity
+    initial_velocity_std_m_s: 1.0  # [m/s] prior on velocity at (re)initialisation
+  arm_angles:  # Fold-angle estimator from the two arm IMUs and the body rate.
+    # [deg/s] filtered relative rate below which an arm may rest on its stop; above the worst gyro bias (max_bias), far below a fold
+    rest_rate_deg_s: 8.0
+    # [s] low-pass of the reported beta rate and of rest detection: removes gyro noise, keeps 8 Hz
+    rate_filter_time_constant_s: 0.02
+    # [deg] estimated beta within this of 90 deg may be at the stop: covers a few seconds of gyro drift
+    rest_window_deg: 10.0
+    rest_time_s: 0.3  # [s] quiet this long before treating the arm as resting on its stop
+    rest_pull_time_constant_s: 0.5  # [s] how fast a resting arm is pulled to 90 deg
+    bias_time_constant_s: 2.0  # [s] low-pass of the relative-rate bias while resting
+    max_bias_rad_s: 0.1  # [rad/s] bound on the learnt relative-rate bias (two MEMS gyros)
+    imu_timeout_s: 0.05  # [s] an arm IMU (~200 Hz) older than this marks its beta invalid
+    # [s] body rates (50-250 Hz) older than this: the relative rate is unknown, integration pauses
+    body_rate_timeout_s: 0.1
+    max_step_s: 0.05  # [s] a longer gap between IMU samples is not integrated across
+
+# --- app sections below (runtime/params.py, drivers/params.py) ---
+
+# runtime/params.py (the onboard app)
+link:  # The one MAVLink link to the autopilot, shared by MAVSDK (supervision) and pymavlink (streams).
+  url: "udpin://0.0.0.0:14540"  # serial:///dev/ttyS1:921600, udpin://HOST:PORT (listen) or udpout://HOST:PORT
+  system_id: 1  # our MAVLink system id: the vehicle's (PX4 default 1)
+  app_component_id: 196  # pymavlink streams go out under this component id
+  mavsdk_component_id: 195  # MAVSDK's component id (MAV_COMP_ID_ONBOARD_COMPUTER)
+  target_system_id: 1  # the autopilot's system id
+  target_component_id: 1  # the autopilot is component 1 (PX4_FACTS)
+  gcs_forward_url: ""  # udpout://HOST:PORT to mirror the link to a ground station; empty = off
+  heartbeat_timeout_s: 3  # [s] link counted lost without an autopilot heartbeat; MAVSDK uses 3 s too
+  heartbeat_period_s: 1  # [s] our own heartbeat as the onboard app (PX4 sends 1 Hz)
+  reconnect_period_s: 1  # [s] retry period for a serial port that failed or vanished
+  answer_timesync: true  # answer PX4's TIMESYNC requests (tc1 = our time in ns)
+  vision_message: "odometry"  # ODOMETRY (estimator VISION) or VISION_POSITION_ESTIMATE
+  vision_position_std_m: 0.01  # [m] reported mocap position noise; OptiTrack is ~mm
+  vision_attitude_std_deg: 1  # [deg] reported mocap attitude noise
+  command_timeout_s: 3  # [s] wait for a COMMAND_ACK / PARAM_VALUE echo (MAVSDK uses 2-3 s)
+
+offboard:  # The control step's schedule and the thrust model of control.mode attitude.
+  rate_hz: 120  # [Hz] control step rate: the paper's mocap rate (120 Hz); up to 500 Hz
+  trigger: "mocap"  # mocap: one step per mocap frame (timer as backstop at 1.5 periods); timer: fixed rate
+  thr_mdl_fac: 0.3  # PX4's THR_MDL_FAC, as set on the autopilot (mockpx4/thrust_model.py)
+  motor_curve_factor: 0.3  # the motors' real thrust curve; equal to THR_MDL_FAC when tuned
+
+preflight:  # What must be true before the app arms the vehicle.
+  autopilot_timeout_s: 30  # [s] wait for the autopilot's heartbeat
+  sensors_timeout_s: 15  # [s] wait for live mocap, both arm IMUs and a valid estimate
+  param_policy: "set"  # check: refuse on mismatch; set: write the expected values; ignore: skip
+  ev_ctrl: 15  # EKF2_EV_CTRL: hpos+vpos+vel+yaw from vision
+  hgt_ref: 3  # EKF2_HGT_REF: 3 = vision height (needs a reboot)
+  offboard_loss_timeout_s: 0.5  # [s] COM_OF_LOSS_T: short indoors, so PX4 acts fast
+  offboard_loss_action: 4  # COM_OBL_RC_ACT: 4 = Land (no RC indoors)
+  rc_in_mode: 4  # COM_RC_IN_MODE: 4 = no RC checks
+  estimate_max_error_m: 0.1  # [m] PX4's local position must agree with mocap this well
+  require_estimate: true  # wait for PX4's LOCAL_POSITION_NED to agree with mocap
+
+failsafe:  # Input age limits and what the app does when one is exceeded.
+  mocap_timeout_s: 0.1  # [s] 12 frames at 120 Hz: no setpoint from older mocap
+  arm_imu_timeout_s: 0.1  # [s] older arm angles fall back to the nominal geometry
+  # after mocap loss, ask PX4 for hold or land; PX4's offboard-loss action covers the rest
+  mocap_loss_action: "land"
+  mocap_loss_grace_s: 0.3  # [s] mocap must be gone this long before the action is sent
+  loop_overrun_warn_s: 0.02  # [s] warn when a control step starts this late
+
+geometry_updates:  # Geometry and inertia pushed to the autopilot (control.mode px4 and squeeze-firmware).
+  enabled: true  # push CA_ROTOR*_PX/PY and MC_*RATE_K in px4 mode
+  min_period_s: 0.2  # [s] rate limit: one parameter batch per period (PARAM_SET is slow)
+  position_deadband_m: 0.002  # [m] rotor moves below this are not pushed (2 mm ~ 1 deg fold)
+  gain_deadband: 0.01  # MC_*RATE_K changes below this ratio are not pushed
+  sqzgeom_rate_hz: 120  # [Hz] SQZGEOM stream rate in squeeze-firmware mode: the mocap rate
+  rate_gain_min: 0.01  # PX4's MC_*RATE_K lower limit
+  rate_gain_max: 5  # PX4's MC_*RATE_K upper limit
+  nominal_rate_k: [1, 1, 1]  # MC_ROLL/PITCH/YAWRATE_K tuned for the unfolded vehicle
+
+mission:  # Which mission ``run`` flies: a file (relative paths from the config file's folder) or inline.
+  file: "missions/passageway.yaml"  # mission YAML; empty to use 'inline'
+  inline: null  # a mission written in place (used when file is empty)
+  autostart: true  # fly the mission once preflight passes; false: supervise only
+
+logging:  # Flight log (CSV) and console logging.
+  level: "INFO"  # python logging level
+  directory: "logs"  # flight logs go here (relative to the working directory)
+  flight_log: true  # write one CSV row per control step
+  flush_rows: 240  # rows per hand-over to the writer thread (2 s at 120 Hz)
+
+mocap:  # drivers/params.py: OptiTrack Motive over NatNet (docs/NATNET.md)
+  backend: "natnet"   # natnet: a Motive server (or the simulator's); mock: in-process poses (tests)
+  server_address: "127.0.0.1"   # Motive's IP (the simulator runs on loopback)
+  local_address: "127.0.0.1"   # this computer's IP on the mocap network (multicast joins on it)
+  multicast: false   # must match Motive's Transmission Type; unicast survives Wi-Fi better
+  multicast_address: "239.255.42.99"   # Motive's default group
+  command_port: 1510   # Motive's default
+  data_port: 1511   # Motive's default (used in multicast)
+  rigid_body_name: "squeeze"   # the asset's name in Motive; resolved to its id from the model definitions; empty = use rigid_body_id
+  rigid_body_id: -1   # streaming id; -1 = resolve from rigid_body_name
+  stale_timeout_s: 0.1   # [s] 12 frames at 120 Hz; EKF2 resets vision fusion after 0.2 s
+  expected_rate_min_hz: 100.0   # [Hz] 120 Hz nominal (paper V)
+  expected_rate_max_hz: 140.0   # [Hz] 120 Hz nominal (paper V)
+  rate_window_s: 1.0   # [s] rate measured over this
+  connect_timeout_s: 2.0   # [s] one NAT_CONNECT attempt; retried until stop
+  reconnect_backoff_s: 1.0   # [s] pause between connect attempts
+  modeldef_retry_s: 0.5   # [s] re-request model definitions until the body is found
+  poll_interval_s: 0.05   # [s] longest wait for a datagram: bounds stop() and keep-alives
+  motive_clock_hz: 10000000.0   # [Hz] tick rate of Motive's hi-res stamps (10 MHz QueryPerformanceCounter); natnet 0.3.0 does not expose the server's value
+  mock_rate_hz: 120.0   # [Hz] mock backend only: frame rate
+
+arm_imu:  # drivers/params.py: the arm-IMU hub on one serial line (docs/arm_imu_protocol.md)
+  backend: "serial"   # serial: the hub (or the simulator's pty); mock: samples generated in-process (tests)
+  port: "/dev/ttyACM0"   # serial device; prefer a /dev/serial/by-id/ path, or the path the simulator prints
+  baud: 460800   # 2 x 200 Hz x 38-byte frames use 33 % of 460800 baud (8N1)
+  read_timeout_s: 0.02   # [s] longest blocking read: bounds stop() latency
+  stale_timeout_s: 0.05   # [s] 10 samples at 200 Hz: an arm older than this is not valid
+  expected_rate_hz: 200.0   # [Hz] per IMU
+  rate_tolerance: 0.2   # measured rate within expected_rate_hz x (1 +- this)
+  rate_window_s: 1.0   # [s] rate measured over this
+  reconnect_backoff_initial_s: 0.05   # [s] first retry after the port vanished
+  reconnect_backoff_max_s: 1.0   # [s] the retry interval doubles up to this
+  max_line_load: 0.8   # reject a baud rate the stream would fill beyond this

@@ -1,0 +1,136 @@
+"""``squeeze-onboard``: the onboard service and its tools.
+
+    squeeze-onboard run --config config/squeeze.yaml      # the service (systemd runs this)
+    squeeze-onboard demo [--world passageway] [--mode px4] [--json]
+    squeeze-onboard check-config config/squeeze.yaml
+    squeeze-onboard plot logs/flight-....csv [--world passageway] [--out DIR]
+
+Every command takes ``--set key.path=value`` overrides (repeatable), applied on top of the config file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import os
+import sys
+from pathlib import Path
+
+from squeeze_onboard.errors import ConfigError
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG = REPO_ROOT / "config" / "squeeze.yaml"
+
+log = logging.getLogger("squeeze_onboard.cli")
+
+
+def setup_logging(level: str) -> None:
+    # Under systemd journald stamps every line; on a terminal we add the time ourselves.
+    fmt = "%(levelname)s %(name)s: %(message)s" if os.environ.get("JOURNAL_STREAM") else \
+        "%(asctime)s %(levelname)s %(name)s: %(message)s"
+    logging.basicConfig(level=level, format=fmt, stream=sys.stderr, force=True)
+    logging.getLogger("squeeze_onboard").setLevel(level)
+
+
+def _add_set(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key (YAML value), e.g. --set control.mode=attitude")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="squeeze-onboard", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run the onboard app (the service)")
+    run.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    run.add_argument("--log-dir", type=Path, default=None, help="flight log folder (default: logging.directory)")
+    _add_set(run)
+    demo = sub.add_parser("demo", help="fly the mission in the simulator (two processes, UDP and a pty)")
+    demo.add_argument("--world", choices=("gap", "passageway", "open"), default="passageway")
+    demo.add_argument("--mode", choices=("px4", "attitude", "squeeze-firmware"), default=None)
+    demo.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    demo.add_argument("--out", type=Path, default=Path("demo-output"), help="logs and plots go here")
+    demo.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
+    demo.add_argument("--no-plots", action="store_true")
+    demo.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _add_set(demo)
+    check = sub.add_parser("check-config", help="validate a config file (and its mission)")
+    check.add_argument("file", type=Path)
+    _add_set(check)
+    plot = sub.add_parser("plot", help="the paper's figures from a flight log (PNG)")
+    plot.add_argument("log", type=Path)
+    plot.add_argument("--world", default=None, help="world to draw (default: from the log's mission)")
+    plot.add_argument("--truth", type=Path, default=None, help="the simulator's ground-truth CSV")
+    plot.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: beside the log)")
+    _add_set(plot)
+    return parser
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from squeeze_onboard.drivers.factory import make_arm_imu_source, make_mocap_source
+    from squeeze_onboard.runtime.app import OnboardApp
+    from squeeze_onboard.runtime.config import load_app_config
+    from squeeze_onboard.runtime.link import MavlinkLink
+
+    config = load_app_config(args.config, args.overrides)
+    setup_logging(config.logging.level)
+    app = OnboardApp(config, config_path=args.config, mocap=make_mocap_source(config.mocap),
+                     arm_imu=make_arm_imu_source(config.arm_imu),
+                     link_factory=lambda bridge: MavlinkLink(config.link, bridge), log_dir=args.log_dir)
+    app.set_overrides(tuple(args.overrides))
+    return asyncio.run(app.run())
+
+
+def cmd_check_config(args: argparse.Namespace) -> int:
+    from squeeze_onboard.runtime.config import load_app_config
+    from squeeze_onboard.runtime.mission import load_mission
+
+    config = load_app_config(args.file, args.overrides)
+    mission = load_mission(config.mission, args.file.parent)
+    print(f"{args.file}: OK (control.mode {config.control.mode}, link {config.link.url}, "
+          f"mission {mission.name} with {len(mission.segments)} legs)")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from squeeze_onboard.runtime.demo import run_demo
+
+    setup_logging("INFO")
+    summary = run_demo(world=args.world, mode=args.mode, config_path=args.config, out_dir=args.out,
+                       overrides=list(args.overrides), timeout_s=args.timeout, plots=not args.no_plots)
+    if args.json:
+        print(json.dumps(summary, indent=2, sort_keys=True))
+    else:
+        from squeeze_onboard.runtime.demo import format_summary
+
+        print(format_summary(summary))
+    return 0 if summary.get("success") else 1
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from squeeze_onboard.runtime.plots import plot_flight
+
+    out = args.out if args.out is not None else args.log.parent
+    for path in plot_flight(args.log, out, world=args.world, truth_csv=args.truth):
+        print(path)
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "check-config": cmd_check_config, "demo": cmd_demo, "plot": cmd_plot}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except ConfigError as exc:
+        print(f"squeeze-onboard {args.command}: invalid configuration: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,262 @@
+"""OptiTrack Motive over NatNet: the ``natnet`` client library driven from one named thread.
+
+``NatNetMocapSource`` owns a ``natnet.NatNetClient`` and calls its ``update_sync`` from the thread
+"natnet-mocap" whenever one of the client's sockets is readable (or every ``poll_interval_s``, which
+also paces the unicast keep-alives the library sends). It does not use the library's ``run_async``:
+those threads die on the first malformed datagram, whereas here a parse error is counted, logged
+and the next datagram is read.
+
+On connect it requests the model definitions and, if configured by name, resolves the rigid body's
+streaming id from them (re-requesting until found). Each data frame with that body becomes one
+``topics.MocapPose``: position and attitude converted once to NED / FRD (frames/optitrack.py), the
+receive time from the injected clock, Motive's own latency (transmit minus mid-exposure stamps over
+``motive_clock_hz``) and its tracking-valid flag. An untracked body is published with
+``tracking_valid`` false and NaN pose so nobody can fly on it. Frames whose number does not increase
+(duplicates, reordering) are dropped. If a stray datagram changes the protocol version the library
+parses with, the client reconnects.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import socket
+import threading
+import time
+from typing import Any
+
+import numpy as np
+from natnet import NatNetClient
+
+from squeeze_onboard.drivers.base import ChannelMonitor, Clock, PoseCallback, SourceHealth
+from squeeze_onboard.drivers.params import MocapParams
+from squeeze_onboard.frames.optitrack import motive_position_to_ned, motive_quat_xyzw_to_ned_wxyz
+from squeeze_onboard.topics import MocapPose
+
+log = logging.getLogger(__name__)
+
+_JOIN_TIMEOUT_S = 5.0
+_LOG_EVERY_N_ERRORS = 100  # after the first few, log one parse error in this many
+_FIRST_ERRORS_LOGGED = 3
+_REORDER_WINDOW_FRAMES = 1000  # a step back larger than this (8 s at 120 Hz) is a restart, not a reorder
+_NAN3 = (math.nan, math.nan, math.nan)
+_NAN4 = (math.nan, math.nan, math.nan, math.nan)
+
+
+class NatNetMocapSource:
+    """``MocapSource`` over NatNet (see module doc)."""
+
+    def __init__(self, params: MocapParams, *, clock: Clock = time.monotonic) -> None:
+        self._p = params
+        self._clock = clock
+        self._monitor = ChannelMonitor(
+            1, stale_timeout_s=params.stale_timeout_s, rate_window_s=params.rate_window_s,
+            rate_min_hz=params.expected_rate_min_hz, rate_max_hz=params.expected_rate_max_hz,
+        )
+        self._lock = threading.Lock()
+        self._counts: dict[str, int] = dict.fromkeys(
+            ("connects", "connect_failures", "frames_received", "parse_errors", "body_missing",
+             "untracked", "invalid_pose", "out_of_order", "protocol_changes", "callback_errors",
+             "modeldef_requests", "stale_events", "frame_number_resets"), 0)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._on_pose: PoseCallback | None = None
+        self._connected = False
+        self._body_id: int | None = params.rigid_body_id if params.rigid_body_id >= 0 else None
+        self._last_frame_number: int | None = None
+        self._stale_reported = False
+
+    # -- lifecycle --------------------------------------------------------------------------------
+    def start(self, on_pose: PoseCallback) -> None:
+        if self._thread is not None:
+            raise RuntimeError("NatNetMocapSource already started")
+        self._on_pose = on_pose
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="natnet-mocap", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(_JOIN_TIMEOUT_S)
+            if self._thread.is_alive():
+                log.error("natnet-mocap thread did not stop within %.1f s", _JOIN_TIMEOUT_S)
+            self._thread = None
+        self._on_pose = None
+
+    @property
+    def rigid_body_id(self) -> int | None:
+        """The streaming id in use (None until resolved from the model definitions)."""
+        return self._body_id
+
+    def health(self, now_s: float | None = None) -> SourceHealth:
+        now = self._clock() if now_s is None else now_s
+        ages, rates, stale, rate_ok, samples = self._monitor.snapshot(now)
+        with self._lock:
+            counts = tuple(sorted(self._counts.items()))
+        return SourceHealth(
+            timestamp_s=now, connected=self._connected, channels_age_s=ages, channels_rate_hz=rates,
+            channels_stale=stale, rate_ok=rate_ok, samples_published=samples, counters=counts,
+        )
+
+    def _count(self, name: str, n: int = 1) -> int:
+        with self._lock:
+            self._counts[name] += n
+            return self._counts[name]
+
+    # -- the client thread ------------------------------------------------------------------------
+    def _make_client(self) -> NatNetClient:
+        p = self._p
+        client = NatNetClient(
+            server_ip_address=p.server_address, local_ip_address=p.local_address,
+            multicast_address=p.multicast_address, command_port=p.command_port,
+            data_port=p.data_port, use_multicast=p.multicast,
+        )
+        client.on_data_frame_received_event.handlers.append(self._on_frame)
+        client.on_data_description_received_event.handlers.append(self._on_descriptions)
+        return client
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            client = self._make_client()
+            try:
+                client.connect(timeout=self._p.connect_timeout_s)
+            except Exception as exc:  # TimeoutError, socket errors, natnet's own errors
+                self._count("connect_failures")
+                log.warning("NatNet server %s:%d did not answer (%s); retrying",
+                            self._p.server_address, self._p.command_port, type(exc).__name__)
+                client.shutdown()
+                self._stop.wait(self._p.reconnect_backoff_s)
+                continue
+            self._count("connects")
+            self._connected = True
+            # a restarted Motive may renumber frames and bodies: learn both again
+            self._last_frame_number = None
+            if self._p.rigid_body_id < 0:
+                self._body_id = None
+            version = client.protocol_version
+            log.info("NatNet connected: %s, NatNet %s", client.server_info, version)
+            try:
+                self._serve(client, version)
+            finally:
+                self._connected = False
+                client.shutdown()
+
+    def _serve(self, client: NatNetClient, version: Any) -> None:
+        sockets = _client_sockets(client)
+        last_request = -math.inf
+        while not self._stop.is_set():
+            now = self._clock()
+            if self._body_id is None and now - last_request >= self._p.modeldef_retry_s:
+                last_request = now
+                self._count("modeldef_requests")
+                try:
+                    client.request_modeldef()
+                except OSError as exc:
+                    log.warning("NatNet model definition request failed: %s", exc)
+            if sockets:
+                try:
+                    select.select(sockets, [], [], self._p.poll_interval_s)
+                except (OSError, ValueError):
+                    return  # a socket closed under us: reconnect
+            else:
+                self._stop.wait(self._p.poll_interval_s)
+            try:
+                client.update_sync()
+            except Exception as exc:  # a malformed datagram: the library raises whatever it hit
+                n = self._count("parse_errors")
+                if n <= _FIRST_ERRORS_LOGGED or n % _LOG_EVERY_N_ERRORS == 0:
+                    log.warning("NatNet datagram rejected (%s: %s); %d so far", type(exc).__name__, exc, n)
+            if client.protocol_version is None or client.protocol_version != version:
+                self._count("protocol_changes")
+                log.warning("NatNet protocol version changed to %s by a stray packet; reconnecting",
+                            client.protocol_version)
+                return
+            self._check_stale()
+
+    def _check_stale(self) -> None:
+        stale = self._monitor.snapshot(self._clock())[2][0]
+        if stale and self._monitor.samples and not self._stale_reported:
+            self._count("stale_events")
+            log.warning("NatNet stream stale: no pose for more than %.3f s", self._p.stale_timeout_s)
+        self._stale_reported = stale
+
+    # -- library callbacks (run in this thread, inside update_sync) --------------------------------
+    def _on_descriptions(self, descriptions: Any) -> None:
+        if self._body_id is not None:
+            return
+        for body in getattr(descriptions, "rigid_bodies", ()):
+            if body.name == self._p.rigid_body_name:
+                self._body_id = int(body.id_num)
+                log.info("NatNet rigid body %r has id %d", body.name, self._body_id)
+                return
+        names = [b.name for b in getattr(descriptions, "rigid_bodies", ())]
+        log.warning("NatNet: no rigid body named %r among %s", self._p.rigid_body_name, names)
+
+    def _on_frame(self, frame: Any) -> None:
+        now = self._clock()
+        self._count("frames_received")
+        if self._body_id is None:
+            return
+        body = next((b for b in frame.rigid_bodies if b.id_num == self._body_id), None)
+        if body is None:
+            self._count("body_missing")
+            return
+        frame_number = int(frame.prefix.frame_number)
+        last = self._last_frame_number
+        if last is not None and frame_number <= last:
+            if last - frame_number <= _REORDER_WINDOW_FRAMES:
+                self._count("out_of_order")
+                return
+            self._count("frame_number_resets")  # Motive restarted or its timeline was rewound
+        self._last_frame_number = frame_number
+        pose = self._to_pose(now, frame_number, body, frame.suffix)
+        self._monitor.record(0, now)
+        callback = self._on_pose
+        if callback is None:
+            return
+        try:
+            callback(pose)
+        except Exception:  # a consumer bug must not kill the reader
+            self._count("callback_errors")
+            log.exception("mocap pose callback raised")
+
+    def _to_pose(self, now: float, frame_number: int, body: Any, suffix: Any) -> MocapPose:
+        latency = math.nan
+        exposure = getattr(suffix, "stamp_camera_mid_exposure", None)
+        transmit = getattr(suffix, "stamp_transmit", None)
+        if exposure is not None and transmit is not None and transmit >= exposure:
+            latency = (transmit - exposure) / self._p.motive_clock_hz
+        valid = body.tracking_valid is not False  # None: a protocol before 2.6 has no flag
+        position: tuple[float, float, float] = _NAN3
+        quat: tuple[float, float, float, float] = _NAN4
+        if not valid:
+            self._count("untracked")
+        else:
+            try:
+                pos = motive_position_to_ned(np.asarray(body.pos, dtype=float))
+                q = motive_quat_xyzw_to_ned_wxyz(np.asarray(body.rot, dtype=float))
+                if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q))):
+                    raise ValueError("non-finite pose")
+                position = (float(pos[0]), float(pos[1]), float(pos[2]))
+                quat = (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+            except ValueError:
+                self._count("invalid_pose")
+                valid = False
+        return MocapPose(
+            timestamp_s=now, frame_number=frame_number, capture_latency_s=latency,
+            position_ned_m=position, quat_ned_frd_wxyz=quat, tracking_valid=valid,
+            rigid_body_id=int(body.id_num),
+        )
+
+
+def _client_sockets(client: NatNetClient) -> list[socket.socket]:
+    """The client's sockets, to wait on them instead of spinning (natnet 0.3.0 keeps them private;
+    without them we fall back to polling every ``poll_interval_s``)."""
+    found = []
+    for name in ("_NatNetClient__data_socket", "_NatNetClient__command_socket"):
+        sock = getattr(client, name, None)
+        if isinstance(sock, socket.socket):
+            found.append(sock)
+    return found

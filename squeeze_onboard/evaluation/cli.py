@@ -1,0 +1,245 @@
+"""Command line of the evaluation suite; ``tools/evaluate.py`` and ``squeeze-onboard evaluate``
+call ``cli_main``.
+
+Exit codes: 0 done (and, with ``--check``, no headline regressed); 1 a headline regressed (``--check``)
+or jobs failed; 2 bad arguments or configuration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from squeeze_onboard.errors import SqueezeError
+from squeeze_onboard.evaluation.executor import BACKENDS, default_workers, run_jobs
+from squeeze_onboard.evaluation.params import EvaluationParams, load_evaluation_params, repo_root
+from squeeze_onboard.evaluation.report import render_markdown, write_figures
+from squeeze_onboard.evaluation.runners import JobExecutor
+from squeeze_onboard.evaluation.store import ResultStore
+from squeeze_onboard.evaluation.suite import (
+    EXPERIMENTS,
+    SuiteMode,
+    Trial,
+    build_suite,
+    check_headlines,
+    headlines,
+    summarise,
+)
+
+# Each flight job runs two busy processes (simulator + app): one flight per two cores keeps both real-time.
+PROCESSES_PER_FLIGHT = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="evaluate", description="Run the SQUEEZE evaluation suite (resumable).")
+    p.add_argument(
+        "--mode", choices=("quick", "full"), default="quick", help="quick: CI subset; full: everything"
+    )
+    p.add_argument(
+        "--only",
+        action="append",
+        choices=EXPERIMENTS,
+        metavar="EXPERIMENT",
+        help=f"run only these experiments (repeatable): {', '.join(EXPERIMENTS)}",
+    )
+    p.add_argument(
+        "--results",
+        type=Path,
+        default=None,
+        help="results directory (default: eval-results/MODE); reruns skip finished jobs",
+    )
+    p.add_argument(
+        "--config", type=Path, default=None, help="evaluation config (default: config/evaluation.yaml)"
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override an evaluation config key (repeatable)",
+    )
+    p.add_argument("--backend", choices=BACKENDS, default=None, help="execution engine (default: process)")
+    p.add_argument("--workers", type=int, default=None, help="parallel jobs on the local pool")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="Dask distributed scheduler address (implies --backend dask)",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.add_argument("--write-docs", action="store_true", help="write docs/RESULTS.md and docs/figures/*.png")
+    p.add_argument("--docs-dir", type=Path, default=None, help="where RESULTS.md goes (default: docs/)")
+    p.add_argument(
+        "--check", action="store_true", help="exit 1 if a headline regressed beyond the tolerances"
+    )
+    p.add_argument("--report-only", action="store_true", help="do not run anything; summarise stored records")
+    p.add_argument(
+        "--list", action="store_true", help="list the jobs (key, experiment, variant, spec) and exit"
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _default_workers(trials: Sequence[Trial]) -> int:
+    cores = default_workers()
+    if any(t.job.kind == "flight" for t in trials):
+        return max(1, cores // PROCESSES_PER_FLIGHT)
+    return cores
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, float) and (math.isnan(x) or math.isinf(x)):
+        return None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+def run_suite(
+    params: EvaluationParams,
+    mode: SuiteMode,
+    results: Path,
+    *,
+    only: Sequence[str] | None = None,
+    backend: str = "process",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    run: bool = True,
+    write_docs: bool = False,
+    docs_dir: Path | None = None,
+) -> dict[str, Any]:
+    """Run (or just summarise) the suite; the returned mapping is what ``--json`` prints."""
+    trials = build_suite(params, mode, only)
+    store = ResultStore(results)
+    jobs = [t.job for t in trials]
+    run_info: dict[str, Any] = {}
+    if run:
+        summary = run_jobs(
+            jobs,
+            store,
+            JobExecutor(params),
+            backend=backend,  # type: ignore[arg-type]
+            workers=workers or _default_workers(trials),
+            scheduler=scheduler,
+            progress=progress,
+            desc=f"evaluate {mode}",
+        )
+        run_info = {
+            "total": summary.total,
+            "skipped": summary.skipped,
+            "ran": summary.ran,
+            "errors": summary.errors,
+            "wall_time_s": round(summary.wall_time_s, 2),
+        }
+    records = store.lookup(jobs)
+    summaries = summarise(trials, records)
+    heads = headlines(params, summaries)
+    regressions = check_headlines(params, heads)
+    errors = {r.key: r.error.splitlines()[0] if r.error else "" for r in records.values() if r.status != "ok"}
+    out: dict[str, Any] = {
+        "mode": mode,
+        "results": str(results),
+        "jobs": len({j.key for j in jobs}),
+        "records": len(records),
+        "run": run_info,
+        "headlines": heads,
+        "regressions": regressions,
+        "job_errors": errors,
+        "variants": [
+            {
+                "experiment": s.experiment,
+                "variant": s.variant,
+                "point": dict(s.point),
+                "records": s.records,
+                "errors": s.errors,
+                "successes": s.success.successes,
+                "trials": s.success.trials,
+                "success_rate": s.success.rate,
+                "success_ci95": [s.success.low, s.success.high],
+                "means": s.means,
+            }
+            for s in summaries
+        ],
+    }
+    if write_docs:
+        docs = docs_dir or (repo_root() / "docs")
+        figures = write_figures(params, trials, records, summaries, docs / "figures")
+        generated = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+        text = render_markdown(
+            params, trials, records, summaries, mode=mode, figures=figures, generated=generated
+        )
+        (docs / "RESULTS.md").write_text(text, encoding="utf-8")
+        out["docs"] = [str(docs / "RESULTS.md"), *figures]
+    return dict(_jsonable(out))
+
+
+def _print_human(out: dict[str, Any]) -> None:
+    run = out.get("run") or {}
+    if run:
+        print(
+            f"jobs: {run['total']} ({run['skipped']} already done, {run['ran']} run, {run['errors']} errors) "
+            f"in {run['wall_time_s']:.1f} s"
+        )
+    for v in out["variants"]:
+        rate = v["success_rate"]
+        rate_txt = "n/a" if rate is None else f"{100 * rate:.0f} %"
+        loss = v["means"].get("height_loss_m")
+        loss_txt = "" if loss is None else f"  height loss {loss:.3f} m"
+        pt = ", ".join(f"{k}={val:g}" for k, val in v["point"].items())
+        print(
+            f"{v['experiment']:>18} {v['variant']:<22} {pt:<34} success {v['successes']}/{v['trials']} "
+            f"({rate_txt}){loss_txt}{'  errors ' + str(v['errors']) if v['errors'] else ''}"
+        )
+    for name, value in out["headlines"].items():
+        print(f"headline {name} = {value if value is None else round(value, 4)}")
+    for text in out["regressions"]:
+        print(f"REGRESSION: {text}")
+    for key, err in out["job_errors"].items():
+        print(f"job error {key}: {err}")
+
+
+def cli_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        params = load_evaluation_params(args.config, tuple(args.overrides))
+        backend = args.backend or ("dask" if args.scheduler else "process")
+        results = args.results or (repo_root() / "eval-results" / args.mode)
+        if args.list:
+            for t in build_suite(params, args.mode, args.only):
+                print(f"{t.job.key} {t.experiment}/{t.variant} {t.job.describe()}")
+            return 0
+        out = run_suite(
+            params,
+            args.mode,
+            results,
+            only=args.only,
+            backend=backend,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.no_progress and not args.json,
+            run=not args.report_only,
+            write_docs=args.write_docs,
+            docs_dir=args.docs_dir,
+        )
+    except SqueezeError as exc:
+        print(f"evaluate: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(out, indent=1, sort_keys=True))
+    else:
+        _print_human(out)
+    if args.check and out["regressions"]:
+        return 1
+    return 1 if out["job_errors"] and args.check else 0

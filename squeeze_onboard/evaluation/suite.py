@@ -1,0 +1,486 @@
+"""The evaluation suite: which jobs answer which question, and how their records are summarised.
+
+``build_suite(params, mode)`` lists ``Trial``s (experiment, variant, job, sweep point); several trials may
+share one job (the nominal gap flight is both a paper flight and the SQUEEZE side of the rigid
+comparison), and the executor runs each distinct job once. ``summarise`` groups records back by
+experiment and variant; ``headlines`` extracts the numbers the CI holds to ``tolerances`` and
+``check_headlines`` says which regressed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from squeeze_onboard.errors import SqueezeError
+from squeeze_onboard.evaluation.jobs import FlightJob, FlightRecord, OptionValue
+from squeeze_onboard.evaluation.params import Dimension, EvaluationParams
+from squeeze_onboard.evaluation.stats import Proportion, success_boundary, wilson_interval
+
+SuiteMode = Literal["quick", "full"]
+EXPERIMENTS: tuple[str, ...] = (
+    "paper_flights",
+    "rigid",
+    "controller_sim",
+    "controller_flight",
+    "admittance",
+    "modes",
+    "geometry_updates",
+    "improvement",
+    "envelope_nominal",
+    "envelope_sweep",
+    "envelope_heatmap",
+    "calibration",
+)
+QUICK_EXPERIMENTS: tuple[str, ...] = (
+    "paper_flights",
+    "rigid",
+    "controller_sim",
+    "admittance",
+    "envelope_nominal",
+)
+
+
+class SuiteError(SqueezeError, ValueError):
+    """A suite selection is invalid (unknown experiment, missing dimension)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Trial:
+    """One job seen from one experiment: which variant it belongs to and where in a sweep it sits."""
+
+    experiment: str
+    variant: str
+    job: FlightJob
+    point: tuple[tuple[str, float], ...] = ()
+
+
+def _flight(
+    params: EvaluationParams,
+    world: str,
+    seed: int,
+    *,
+    mode: str | None = None,
+    rigid: bool = False,
+    app: Sequence[str] = (),
+    sim: Sequence[str] = (),
+) -> FlightJob:
+    return FlightJob(
+        kind="flight",
+        world=world,
+        mode=params.flights.paper_mode if mode is None else mode,
+        seed=seed,
+        rigid=rigid,
+        app_overrides=tuple(app),
+        sim_overrides=tuple(sim),
+    )
+
+
+def _split(dim: Dimension, value: float, app: list[str], sim: list[str]) -> None:
+    a, s = dim.overrides(value)
+    app += a
+    sim += s
+
+
+def build_suite(params: EvaluationParams, mode: SuiteMode, only: Iterable[str] | None = None) -> list[Trial]:
+    """Every trial of the suite in ``mode``; ``only`` restricts it to the named experiments."""
+    selected = tuple(only) if only else (QUICK_EXPERIMENTS if mode == "quick" else EXPERIMENTS)
+    unknown = [e for e in selected if e not in EXPERIMENTS]
+    if unknown:
+        raise SuiteError(f"unknown experiment {unknown[0]!r} (expected one of: {', '.join(EXPERIMENTS)})")
+    f = params.flights
+    seeds = range(f.seeds_quick if mode == "quick" else f.seeds_full)
+    worlds = {"gap": f.gap_world, "passageway": f.passageway_world}
+    trials: list[Trial] = []
+    add = trials.append
+    for exp in selected:
+        if exp == "paper_flights":
+            for name, world in worlds.items():
+                for s in seeds:
+                    add(Trial(exp, name, _flight(params, world, s)))
+        elif exp == "rigid":
+            for s in seeds:
+                add(Trial(exp, "squeeze", _flight(params, f.gap_world, s)))
+                add(Trial(exp, "rigid", _flight(params, f.gap_world, s, rigid=True)))
+        elif exp == "controller_sim":
+            for ctrl in params.paper_sim.controllers:
+                opts: dict[str, OptionValue] = {
+                    "controller": ctrl,
+                    "duration_s": params.paper_sim.duration_s,
+                    "settle_s": params.paper_sim.settle_s,
+                }
+                add(Trial(exp, ctrl, FlightJob.make("paper_sim", options=opts)))
+        elif exp == "controller_flight":
+            for s in seeds:
+                add(Trial(exp, "adaptive", _flight(params, f.passageway_world, s)))
+                add(Trial(exp, "standard", _flight(params, f.passageway_world, s, app=f.standard_controller)))
+        elif exp == "admittance":
+            world_names = ("passageway",) if mode == "quick" else ("gap", "passageway")
+            for name in world_names:
+                for s in seeds:
+                    add(Trial(exp, f"{name}/on", _flight(params, worlds[name], s)))
+                    add(Trial(exp, f"{name}/off", _flight(params, worlds[name], s, app=f.admittance_off)))
+        elif exp == "modes":
+            for m in f.modes:
+                for name, world in worlds.items():
+                    for s in seeds:
+                        add(Trial(exp, f"{name}/{m}", _flight(params, world, s, mode=m)))
+        elif exp == "geometry_updates":
+            for s in seeds:
+                add(Trial(exp, "on", _flight(params, f.passageway_world, s, mode="px4")))
+                add(
+                    Trial(
+                        exp,
+                        "off",
+                        _flight(params, f.passageway_world, s, mode="px4", app=f.geometry_updates_off),
+                    )
+                )
+        elif exp == "improvement":
+            if not f.improvement:
+                continue  # the hook: flights.improvement lists the app overrides once the app has one
+            for name, world in worlds.items():
+                for s in seeds:
+                    add(Trial(exp, f"{name}/paper", _flight(params, world, s)))
+                    add(Trial(exp, f"{name}/improved", _flight(params, world, s, app=f.improvement)))
+        elif exp == "envelope_nominal":
+            trials += _nominal_trials(params, mode)
+        elif exp == "envelope_sweep":
+            trials += _sweep_trials(params, mode)
+        elif exp == "envelope_heatmap" and mode == "full":
+            trials += _heatmap_trials(params)
+        elif exp == "calibration":
+            trials += _calibration_trials(params, mode)
+    return trials
+
+
+def nominal_draws(params: EvaluationParams, n: int) -> list[dict[str, float]]:
+    """The fixed-seed uniform draws of the nominal envelope: the same list on every run."""
+    rng = np.random.default_rng(params.envelope.seed)
+    draws = []
+    for _ in range(n):
+        draws.append(
+            {d.name: float(rng.uniform(d.nominal_low, d.nominal_high)) for d in params.envelope.dimensions}
+        )
+    return draws
+
+
+def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
+    env = params.envelope
+    n = env.nominal_flights_quick if mode == "quick" else env.nominal_flights_full
+    out = []
+    for i, draw in enumerate(nominal_draws(params, n)):
+        app: list[str] = []
+        sim: list[str] = []
+        for d in env.dimensions:
+            if d.nominal_high > d.nominal_low:
+                _split(d, draw[d.name], app, sim)
+        point = tuple(sorted(draw.items()))
+        out.append(
+            Trial(
+                "envelope_nominal",
+                "nominal",
+                _flight(params, env.world, env.seed + i, app=app, sim=sim),
+                point,
+            )
+        )
+    return out
+
+
+def _sweep_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
+    env = params.envelope
+    n = env.sweep_flights_quick if mode == "quick" else env.sweep_flights_full
+    out = []
+    for d in env.dimensions:
+        for value in d.sweep:
+            for k in range(n):
+                app: list[str] = []
+                sim: list[str] = []
+                _split(d, value, app, sim)
+                out.append(
+                    Trial(
+                        "envelope_sweep",
+                        d.name,
+                        _flight(params, env.world, env.seed + k, app=app, sim=sim),
+                        ((d.name, value),),
+                    )
+                )
+    return out
+
+
+def _dimension(params: EvaluationParams, name: str) -> Dimension:
+    for d in params.envelope.dimensions:
+        if d.name == name:
+            return d
+    raise SuiteError(f"envelope.heatmap names {name!r}, which is not in envelope.dimensions")
+
+
+def heatmap_axes(params: EvaluationParams) -> tuple[Dimension, list[float], Dimension, list[float]]:
+    env = params.envelope
+    dx, dy = (_dimension(params, n) for n in env.heatmap)
+
+    def axis(d: Dimension) -> list[float]:
+        lo, hi = (min(d.sweep), max(d.sweep)) if d.sweep else (d.nominal_low, d.nominal_high)
+        return [float(v) for v in np.linspace(lo, hi, env.heatmap_points)]
+
+    return dx, axis(dx), dy, axis(dy)
+
+
+def _heatmap_trials(params: EvaluationParams) -> list[Trial]:
+    env = params.envelope
+    dx, xs, dy, ys = heatmap_axes(params)
+    out = []
+    for x in xs:
+        for y in ys:
+            for k in range(env.heatmap_flights):
+                app: list[str] = []
+                sim: list[str] = []
+                _split(dx, x, app, sim)
+                _split(dy, y, app, sim)
+                out.append(
+                    Trial(
+                        "envelope_heatmap",
+                        "grid",
+                        _flight(params, env.world, env.seed + k, app=app, sim=sim),
+                        ((dx.name, x), (dy.name, y)),
+                    )
+                )
+    return out
+
+
+def calibration_grid(params: EvaluationParams) -> list[tuple[float, float, float]]:
+    c = params.calibration
+    return [(fr, st, wl) for fr in c.friction for st in c.stiffness_n_m for wl in c.wall_thrust_loss]
+
+
+def _calibration_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
+    c = params.calibration
+    grid = calibration_grid(params)
+    if mode == "quick":
+        grid = grid[: c.quick_points]
+    f = params.flights
+    out = []
+    for fr, st, wl in grid:
+        sim = [f"{c.friction_key}={fr:g}", f"{c.stiffness_key}={st:g}", f"{c.wall_loss_key}={wl:g}"]
+        point = (("friction", fr), ("stiffness_n_m", st), ("wall_thrust_loss", wl))
+        for name, world in (("gap", f.gap_world), ("passageway", f.passageway_world)):
+            out.append(Trial("calibration", name, _flight(params, world, 0, sim=sim), point))
+    return out
+
+
+# --- summaries ---------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class VariantSummary:
+    """Aggregates over the records of one (experiment, variant[, point])."""
+
+    experiment: str
+    variant: str
+    point: tuple[tuple[str, float], ...]
+    records: int
+    errors: int
+    success: Proportion
+    means: dict[str, float] = field(default_factory=dict)  # mean of each metric / value over ok records
+    maxima: dict[str, float] = field(default_factory=dict)
+
+
+FLIGHT_METRICS = (
+    "height_loss_m",
+    "interaction_time_s",
+    "contact_time_s",
+    "contact_episodes",
+    "peak_contact_force_n",
+    "peak_fold_rad",
+    "yaw_change_rad",
+    "peak_yaw_deviation_rad",
+    "final_desired_yaw_rad",
+    "final_yaw_error_rad",
+    "final_position_error_m",
+    "duration_s",
+)
+
+
+def _finite_mean(xs: list[float]) -> float:
+    vals = [x for x in xs if not math.isnan(x)]
+    return float(np.mean(vals)) if vals else math.nan
+
+
+def _finite_max(xs: list[float]) -> float:
+    vals = [x for x in xs if not math.isnan(x)]
+    return float(np.max(vals)) if vals else math.nan
+
+
+def summarise_group(
+    experiment: str, variant: str, point: tuple[tuple[str, float], ...], records: Sequence[FlightRecord]
+) -> VariantSummary:
+    ok = [r for r in records if r.status == "ok"]
+    flights = [r for r in ok if r.metrics is not None]
+    successes = sum(1 for r in flights if r.metrics is not None and r.metrics.success)
+    means: dict[str, float] = {}
+    maxima: dict[str, float] = {}
+    if flights:
+        for name in FLIGHT_METRICS:
+            xs = [float(getattr(r.metrics, name)) for r in flights]
+            means[name] = _finite_mean(xs)
+            maxima[name] = _finite_max(xs)
+    value_names = sorted({k for r in ok for k, _ in r.values})
+    for name in value_names:
+        xs = [v for r in ok for k, v in r.values if k == name]
+        means[name] = _finite_mean(xs)
+        maxima[name] = _finite_max(xs)
+    return VariantSummary(
+        experiment,
+        variant,
+        point,
+        len(records),
+        len(records) - len(ok),
+        wilson_interval(successes, len(flights)),
+        means,
+        maxima,
+    )
+
+
+def summarise(trials: Sequence[Trial], records: Mapping[str, FlightRecord]) -> list[VariantSummary]:
+    """One summary per (experiment, variant, point), in suite order. Missing records count as absent."""
+    groups: dict[tuple[str, str, tuple[tuple[str, float], ...]], list[FlightRecord]] = {}
+    for t in trials:
+        # Nominal Monte Carlo points are all different: they aggregate as one variant.
+        point = () if t.experiment == "envelope_nominal" else t.point
+        bucket = groups.setdefault((t.experiment, t.variant, point), [])
+        rec = records.get(t.job.key)
+        if rec is not None:
+            bucket.append(rec)
+    return [summarise_group(e, v, p, rs) for (e, v, p), rs in groups.items()]
+
+
+def find(summaries: Sequence[VariantSummary], experiment: str, variant: str) -> VariantSummary | None:
+    for s in summaries:
+        if s.experiment == experiment and s.variant == variant and not s.point:
+            return s
+    return None
+
+
+def sweep_boundaries(
+    params: EvaluationParams, summaries: Sequence[VariantSummary]
+) -> dict[str, float | None]:
+    """Per swept dimension: the value where success falls below ``envelope.boundary_rate``."""
+    out: dict[str, float | None] = {}
+    for d in params.envelope.dimensions:
+        pts = [s for s in summaries if s.experiment == "envelope_sweep" and s.variant == d.name]
+        if not pts:
+            continue
+        values = [dict(s.point)[d.name] for s in pts]
+        rates = [s.success.rate for s in pts]
+        out[d.name] = success_boundary(values, rates, params.envelope.boundary_rate, decreasing=d.decreasing)
+    return out
+
+
+def calibration_scores(
+    params: EvaluationParams, summaries: Sequence[VariantSummary]
+) -> list[dict[str, float]]:
+    """Per grid point: our height losses and their RMS distance to the paper's (gap, passageway)."""
+    by_point: dict[tuple[tuple[str, float], ...], dict[str, float]] = {}
+    for s in summaries:
+        if s.experiment != "calibration" or not s.records:
+            continue
+        by_point.setdefault(s.point, dict(s.point))[f"{s.variant}_height_loss_m"] = s.means.get(
+            "height_loss_m", math.nan
+        )
+        by_point[s.point][f"{s.variant}_success"] = s.success.rate
+    paper = params.paper
+    rows = []
+    for row in by_point.values():
+        g = row.get("gap_height_loss_m", math.nan)
+        p = row.get("passageway_height_loss_m", math.nan)
+        row["rms_error_m"] = math.sqrt(
+            0.5 * ((g - paper.gap_height_loss_m) ** 2 + (p - paper.passageway_height_loss_m) ** 2)
+        )
+        rows.append(row)
+    rows.sort(key=lambda r: (math.isnan(r["rms_error_m"]), r["rms_error_m"]))
+    return rows
+
+
+# --- headlines and regression ------------------------------------------------------------------------
+def headlines(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> dict[str, float]:
+    """The numbers the README quotes and CI guards; NaN when the experiment was not run."""
+    out: dict[str, float] = {}
+
+    def put(prefix: str, s: VariantSummary | None) -> None:
+        if s is None or not s.success.trials:
+            return
+        out[f"{prefix}_success_rate"] = s.success.rate
+        for name in (
+            "height_loss_m",
+            "interaction_time_s",
+            "final_position_error_m",
+            "peak_fold_rad",
+            "contact_episodes",
+            "peak_contact_force_n",
+            "yaw_change_rad",
+        ):
+            if name in s.means:
+                out[f"{prefix}_{name}"] = s.means[name]
+
+    put("gap", find(summaries, "paper_flights", "gap"))
+    put("passageway", find(summaries, "paper_flights", "passageway"))
+    put("rigid_gap", find(summaries, "rigid", "rigid"))
+    metric = params.paper_sim.metric
+    ad = find(summaries, "controller_sim", "adaptive")
+    st = find(summaries, "controller_sim", "standard")
+    if ad is not None and st is not None and metric in ad.means and metric in st.means:
+        out["paper_sim_adaptive_" + metric] = ad.means[metric]
+        out["paper_sim_standard_" + metric] = st.means[metric]
+        out["paper_sim_standard_over_adaptive"] = (
+            st.means[metric] / ad.means[metric] if ad.means[metric] > 0 else math.inf
+        )
+    nom = find(summaries, "envelope_nominal", "nominal")
+    if nom is not None and nom.success.trials:
+        out["envelope_nominal_success_rate"] = nom.success.rate
+        out["envelope_nominal_success_low"] = nom.success.low
+        out["envelope_nominal_flights"] = float(nom.success.trials)
+    return out
+
+
+def check_headlines(params: EvaluationParams, values: Mapping[str, float]) -> list[str]:
+    """Regressions beyond ``tolerances``: one message per violated headline; absent headlines are skipped."""
+    tol = params.tolerances
+    problems: list[str] = []
+
+    def have(name: str) -> bool:
+        return name in values and not math.isnan(values[name])
+
+    def at_most(name: str, limit: float) -> None:
+        if have(name) and values[name] > limit:
+            problems.append(f"{name} = {values[name]:.3f} exceeds {limit:.3f}")
+
+    if tol.gap_must_succeed and have("gap_success_rate") and values["gap_success_rate"] < 1.0:
+        problems.append(f"gap_success_rate = {values['gap_success_rate']:.2f}: SQUEEZE must pass the gap")
+    if (
+        tol.passageway_must_succeed
+        and have("passageway_success_rate")
+        and values["passageway_success_rate"] < 1.0
+    ):
+        problems.append(
+            f"passageway_success_rate = {values['passageway_success_rate']:.2f}: "
+            "SQUEEZE must pass the passageway"
+        )
+    if tol.rigid_gap_must_fail and have("rigid_gap_success_rate") and values["rigid_gap_success_rate"] > 0.0:
+        problems.append(
+            f"rigid_gap_success_rate = {values['rigid_gap_success_rate']:.2f}: "
+            "a rigid frame wider than the gap must not pass"
+        )
+    at_most("gap_height_loss_m", tol.gap_height_loss_max_m)
+    at_most("passageway_height_loss_m", tol.passageway_height_loss_max_m)
+    at_most("gap_interaction_time_s", tol.interaction_time_max_s)
+    at_most("passageway_interaction_time_s", tol.interaction_time_max_s)
+    at_most("gap_final_position_error_m", tol.final_position_error_max_m)
+    at_most("passageway_final_position_error_m", tol.final_position_error_max_m)
+    ratio = "paper_sim_standard_over_adaptive"
+    if have(ratio) and values[ratio] < tol.adaptive_advantage_min:
+        problems.append(
+            f"{ratio} = {values[ratio]:.3f} below {tol.adaptive_advantage_min:.3f}: "
+            "the adaptive controller no longer beats the standard one"
+        )
+    return problems

@@ -1,0 +1,151 @@
+"""Configuration of the mock PX4 autopilot: the ``autopilot`` section of config/sim.yaml.
+
+PX4's own tuning (gains, limits, failsafe settings) is *PX4 parameters* (mockpx4/px4_params.py),
+changed over MAVLink like on the real firmware; ``px4_params`` below plays the airframe file that
+sets some of them at boot. This section holds what a PX4 build fixes at compile or start-up time:
+identity, endpoints, loop and stream rates, the simulated sensors' noise and the estimator tuning.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from squeeze_onboard.control.params import AttitudeGains
+from squeeze_onboard.settings.loader import field_spec
+
+Firmware = Literal["px4", "squeeze"]
+
+
+@dataclass(frozen=True, slots=True)
+class StreamRates:
+    """Default rate of each telemetry stream on every link [Hz]; 0 = off until SET_MESSAGE_INTERVAL."""
+
+    heartbeat_hz: float = field_spec(1.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 sends 1 Hz")
+    sys_status_hz: float = field_spec(5.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard link: 5 Hz")
+    extended_sys_state_hz: float = field_spec(5.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 5 Hz")
+    attitude_hz: float = field_spec(20.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 20 Hz")
+    attitude_quaternion_hz: float = field_spec(
+        50.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard link: 50 Hz (PX4_FACTS)"
+    )
+    local_position_ned_hz: float = field_spec(30.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 30 Hz")
+    global_position_int_hz: float = field_spec(50.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 50 Hz")
+    home_position_hz: float = field_spec(0.5, unit="Hz", min=0.0, max=1000.0, doc="PX4: 0.5 Hz")
+    odometry_hz: float = field_spec(
+        30.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 30 Hz (PX4_FACTS)"
+    )
+    altitude_hz: float = field_spec(10.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 10 Hz")
+    battery_status_hz: float = field_spec(0.5, unit="Hz", min=0.0, max=1000.0, doc="PX4: 0.5 Hz")
+    highres_imu_hz: float = field_spec(50.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 50 Hz")
+    vfr_hud_hz: float = field_spec(10.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 10 Hz")
+    timesync_hz: float = field_spec(10.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 sends TIMESYNC at 10 Hz")
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotParams:
+    """The ``autopilot`` section of config/sim.yaml."""
+
+    firmware: Firmware = field_spec(  # noqa: RUF009 - field_spec returns a dataclasses.field
+        "px4",
+        doc="px4: stock PX4 cascade; squeeze: the paper's modified "
+        "Pixhawk with the adaptive attitude loop of eq. (control_tau)",
+    )
+    system_id: int = field_spec(1, min=1, max=255, doc="MAV_SYS_ID; MAVSDK looks for 1")
+    component_id: int = field_spec(1, min=1, max=255, doc="MAVSDK treats only compid 1 as the autopilot")
+    bind_host: str = field_spec("127.0.0.1", doc="PX4 SITL binds 0.0.0.0; loopback keeps the sim local")
+    remote_host: str = field_spec("127.0.0.1", doc="where PX4 SITL sends its UDP streams")
+    api_bind_port: int = field_spec(14580, min=0, max=65535, doc="PX4 SITL offboard/API link: binds 14580")
+    api_remote_port: int = field_spec(14540, min=1, max=65535, doc="... and sends to 14540")
+    gcs_enabled: bool = field_spec(True, doc="also serve the ground-station link (QGroundControl)")
+    gcs_bind_port: int = field_spec(18570, min=0, max=65535, doc="PX4 SITL GCS link: binds 18570")
+    gcs_remote_port: int = field_spec(14550, min=1, max=65535, doc="... and sends to 14550")
+    serial_device: str = field_spec(
+        "",
+        doc="'' = no serial link; 'pty' = open a pseudo-terminal (its "
+        "path goes to the info file); else a device path",
+    )
+    serial_baud: int = field_spec(921600, min=1200, doc="for a real device; a pty ignores it")
+    loop_rate_hz: float = field_spec(
+        250.0, unit="Hz", min=50.0, max=1000.0, doc="PX4's rate loop on SIH runs at 250 Hz"
+    )
+    home_lat_rad: float = field_spec(
+        math.radians(33.4213),
+        unit="rad",
+        degrees=True,
+        min=-90.0,
+        max=90.0,
+        doc="fixed home: Arizona State University, Tempe (the paper's lab)",
+    )
+    home_lon_rad: float = field_spec(
+        math.radians(-111.9313), unit="rad", degrees=True, min=-180.0, max=180.0, doc="see home_lat_deg"
+    )
+    home_alt_amsl_m: float = field_spec(360.0, unit="m", min=-500.0, max=9000.0, doc="Tempe elevation")
+    motor_curve_factor: float = field_spec(
+        0.3,
+        min=0.0,
+        max=1.0,
+        doc="the simulated motor's thrust curve (mockpx4/thrust_model.py); "
+        "0.3 is typical of small props; THR_MDL_FAC defaults to it",
+    )
+    gyro_noise_std_rad_s: float = field_spec(
+        0.002, unit="rad/s", min=0.0, max=1.0, doc="flight-controller gyro white noise per loop sample"
+    )
+    accel_noise_std_m_s2: float = field_spec(
+        0.03, unit="m/s^2", min=0.0, max=10.0, doc="flight-controller accelerometer white noise per sample"
+    )
+    mag_heading_noise_std_rad: float = field_spec(
+        0.02, unit="rad", min=0.0, max=1.0, doc="heading noise of the simulated compass"
+    )
+    ekf_tilt_gain_rad_s: float = field_spec(
+        0.5, unit="1/s", min=0.0, max=100.0, doc="accelerometer tilt correction; slow, as gyros are good"
+    )
+    ekf_yaw_gain_rad_s: float = field_spec(
+        1.0, unit="1/s", min=0.0, max=100.0, doc="heading correction from vision yaw or compass"
+    )
+    ekf_pos_omega_rad_s: float = field_spec(
+        8.0,
+        unit="rad/s",
+        min=0.1,
+        max=100.0,
+        doc="position observer bandwidth: tracks 30-120 Hz vision tightly yet smooths its noise",
+    )
+    ev_reset_gap_s: float = field_spec(
+        0.2, unit="s", min=0.0, max=10.0, doc="EKF2 resets vision fusion after a 200 ms gap (PX4_FACTS)"
+    )
+    ev_valid_timeout_s: float = field_spec(
+        0.5,
+        unit="s",
+        min=0.01,
+        max=10.0,
+        doc="local position invalid this long after the last vision "
+        "sample (EKF2 dead-reckons up to EKF2_NOAID_TOUT; indoors "
+        "we declare it lost sooner)",
+    )
+    land_detect_time_s: float = field_spec(
+        1.0, unit="s", min=0.05, max=10.0, doc="PX4's land detector needs its criteria about 1 s"
+    )
+    takeoff_detect_height_m: float = field_spec(
+        0.15, unit="m", min=0.01, max=5.0, doc="height over the arming point that counts as in air"
+    )
+    geometry_stale_s: float = field_spec(
+        0.2, unit="s", min=0.01, max=10.0, doc="squeeze firmware: SQZGEOM older than this -> nominal J"
+    )
+    squeeze_attitude: AttitudeGains = field_spec(  # noqa: RUF009
+        default_factory=AttitudeGains,
+        doc="squeeze firmware: k_R, k_Omega of eq. (control_tau), the app's defaults",
+    )
+    battery_voltage_v: float = field_spec(12.0, unit="V", min=0.0, max=60.0, doc="3S pack, constant")
+    battery_remaining_percent: int = field_spec(80, unit="%", min=0, max=100, doc="constant")
+    px4_params: tuple[str, ...] = field_spec(
+        ("EKF2_EV_CTRL=15", "EKF2_HGT_REF=3", "COM_RC_IN_MODE=4", "COM_OBL_RC_ACT=5", "COM_ARM_WO_GPS=1"),
+        doc="NAME=value PX4 parameters set at boot, like an airframe file: mocap setup (PX4_FACTS) "
+        "and no-RC indoor failsafes",
+    )
+    streams: StreamRates = field_spec(default_factory=StreamRates)  # noqa: RUF009
+
+    def __post_init__(self) -> None:
+        for item in self.px4_params:
+            name, sep, value = item.partition("=")
+            if not sep or not name.strip() or not value.strip():
+                raise ValueError(f"px4_params entry {item!r}: expected NAME=value")

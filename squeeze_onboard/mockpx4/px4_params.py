@@ -1,0 +1,138 @@
+"""The PX4 parameters the mock implements: names, types, PX4 defaults, units and ranges.
+
+Defaults are PX4 main's, except where the airframe differs (documented per entry): the rotor geometry
+CA_ROTORi_* is SQUEEZE's unfolded geometry about the unfolded CG, KM carries the paper's c_tau with
+the yaw signs of eq. (torque), MPC_THR_HOVER is this airframe's hover thrust and THR_MDL_FAC matches
+the simulated motor. Everything here can be changed over MAVLink while running; PX4 1.16 semantics:
+CA_* and MC_*RATE_K take effect while armed too.
+"""
+
+from __future__ import annotations
+
+import math
+
+from squeeze_onboard.mockpx4.parameters import PARAM_TYPE_INT32, PARAM_TYPE_REAL32, ParamDef, ParamStore
+from squeeze_onboard.mockpx4.thrust_model import ThrustModel
+from squeeze_onboard.model.geometry import ROTOR_YAW_SIGNS, mass_properties
+from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
+
+ROTOR_COUNT = 4
+
+
+def _f(
+    name: str, default: float, unit: str = "", lo: float = -math.inf, hi: float = math.inf, doc: str = ""
+) -> ParamDef:
+    return ParamDef(name, PARAM_TYPE_REAL32, default, unit, lo, hi, doc)
+
+
+def _i(name: str, default: int, lo: float = -math.inf, hi: float = math.inf, doc: str = "") -> ParamDef:
+    return ParamDef(name, PARAM_TYPE_INT32, float(default), "", lo, hi, doc)
+
+
+def px4_param_defs(vehicle: VehicleParams, motor_curve_factor: float) -> list[ParamDef]:
+    """The full table for ``vehicle`` (see the module doc for the non-PX4 defaults)."""
+    unfolded = mass_properties(vehicle, vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad)
+    thrust = ThrustModel.from_vehicle(vehicle, motor_curve_factor, motor_curve_factor)
+    hover = thrust.normalized(vehicle.total_mass_kg * GRAVITY_M_S2)
+    defs = [
+        _i("MAV_SYS_ID", 1, 1, 255, "system id"),
+        _i("MAV_TYPE", 2, 0, 40, "quadrotor"),
+        _i("SYS_AUTOSTART", 1100, 0, 9999999, "the SIH quadcopter airframe"),
+        _i("SYS_HITL", 0, -1, 2),
+        _f("MIS_TAKEOFF_ALT", 2.5, "m", 0.0, 100.0, "takeoff altitude above home"),
+        _f("COM_OF_LOSS_T", 1.0, "s", 0.0, 60.0, "offboard setpoint timeout"),
+        _i(
+            "COM_OBL_RC_ACT",
+            0,
+            0,
+            7,
+            "offboard loss action: 0 Position, 1 Altitude, 2 Stabilized, "
+            "3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm",
+        ),
+        _i("COM_RC_IN_MODE", 3, 0, 4, "4 = stick input disabled"),
+        _f("COM_DISARM_LAND", 2.0, "s", -1.0, 20.0, "auto-disarm after landing (<= 0 off)"),
+        _f("COM_DISARM_PRFLT", 10.0, "s", -1.0, 20.0, "auto-disarm if no takeoff (<= 0 off)"),
+        _i("COM_ARM_WO_GPS", 1, 0, 2, "allow arming without GPS"),
+        _i("EKF2_EV_CTRL", 0, 0, 15, "vision aiding bits: 1 hpos, 2 vpos, 4 vel, 8 yaw"),
+        _i("EKF2_HGT_REF", 1, 0, 3, "height reference: 3 = vision"),
+        _f("EKF2_EV_DELAY", 0.0, "ms", 0.0, 300.0, "accepted, not modelled"),
+        _i("EKF2_EV_NOISE_MD", 0, 0, 1, "accepted, not modelled"),
+        _f("EKF2_EVP_NOISE", 0.1, "m", 0.01, 10.0, "accepted, not modelled"),
+        _f("EKF2_EVA_NOISE", 0.1, "rad", 0.05, 10.0, "accepted, not modelled"),
+        _f("MPC_XY_P", 0.95, "1/s", 0.0, 2.0),
+        _f("MPC_Z_P", 1.0, "1/s", 0.0, 1.5),
+        _f("MPC_XY_VEL_P_ACC", 1.8, "1/s", 1.2, 5.0),
+        _f("MPC_XY_VEL_I_ACC", 0.4, "1/s^2", 0.0, 60.0),
+        _f("MPC_XY_VEL_D_ACC", 0.2, "", 0.1, 2.0),
+        _f("MPC_Z_VEL_P_ACC", 4.0, "1/s", 2.0, 15.0),
+        _f("MPC_Z_VEL_I_ACC", 2.0, "1/s^2", 0.2, 3.0),
+        _f("MPC_Z_VEL_D_ACC", 0.0, "", 0.0, 2.0),
+        _f("MPC_XY_VEL_MAX", 12.0, "m/s", 0.0, 20.0),
+        _f("MPC_Z_VEL_MAX_UP", 3.0, "m/s", 0.5, 8.0),
+        _f("MPC_Z_VEL_MAX_DN", 1.5, "m/s", 0.5, 4.0),
+        _f("MPC_TKO_SPEED", 1.5, "m/s", 1.0, 5.0),
+        _f("MPC_LAND_SPEED", 0.7, "m/s", 0.6, 4.0),
+        _f("MPC_TILTMAX_AIR", 45.0, "deg", 20.0, 89.0),
+        _f("MPC_THR_HOVER", round(hover, 4), "", 0.1, 0.8, "this airframe's hover thrust (PX4: 0.5)"),
+        _f("MPC_THR_MIN", 0.12, "", 0.05, 1.0),
+        _f("MPC_THR_MAX", 1.0, "", 0.0, 1.0),
+        _f("MC_ROLL_P", 6.5, "1/s", 0.0, 12.0),
+        _f("MC_PITCH_P", 6.5, "1/s", 0.0, 12.0),
+        _f("MC_YAW_P", 2.8, "1/s", 0.0, 5.0),
+        _f("MC_YAW_WEIGHT", 0.4, "", 0.0, 1.0),
+        _f("MC_ROLLRATE_MAX", 220.0, "deg/s", 0.0, 1800.0),
+        _f("MC_PITCHRATE_MAX", 220.0, "deg/s", 0.0, 1800.0),
+        _f("MC_YAWRATE_MAX", 200.0, "deg/s", 0.0, 1800.0),
+    ]
+    for axis, p, i, d, lim in (
+        ("ROLL", 0.15, 0.2, 0.003, "RR"),
+        ("PITCH", 0.15, 0.2, 0.003, "PR"),
+        ("YAW", 0.2, 0.1, 0.0, "YR"),
+    ):
+        defs += [
+            _f(f"MC_{axis}RATE_P", p, "", 0.01, 0.6),
+            _f(f"MC_{axis}RATE_I", i, "", 0.0, 3.0 if axis == "YAW" else 0.5),
+            _f(f"MC_{axis}RATE_D", d, "", 0.0, 0.01 if axis != "YAW" else 0.1),
+            _f(f"MC_{axis}RATE_FF", 0.0, "", 0.0, 1.0),
+            _f(f"MC_{axis}RATE_K", 1.0, "", 0.01, 5.0, "scales P, I and D: the stock way to follow J"),
+            _f(f"MC_{lim}_INT_LIM", 0.3, "", 0.0, 1.0),
+        ]
+    defs += [
+        _i("CA_AIRFRAME", 0, 0, 20, "multirotor"),
+        _i("CA_ROTOR_COUNT", ROTOR_COUNT, ROTOR_COUNT, ROTOR_COUNT, "fixed: four motors"),
+        _f("THR_MDL_FAC", motor_curve_factor, "", 0.0, 1.0, "matches the simulated motor"),
+    ]
+    for i in range(ROTOR_COUNT):
+        px, py, pz = (float(v) for v in unfolded.rotor_positions_cg_m[i])
+        defs += [
+            _f(f"CA_ROTOR{i}_PX", round(px, 6), "m", -100.0, 100.0, f"motor {i + 1}, unfolded, from the CG"),
+            _f(f"CA_ROTOR{i}_PY", round(py, 6), "m", -100.0, 100.0),
+            _f(f"CA_ROTOR{i}_PZ", round(pz, 6), "m", -100.0, 100.0),
+            _f(f"CA_ROTOR{i}_AX", 0.0, "", -100.0, 100.0),
+            _f(f"CA_ROTOR{i}_AY", 0.0, "", -100.0, 100.0),
+            _f(f"CA_ROTOR{i}_AZ", -1.0, "", -100.0, 100.0),
+            _f(f"CA_ROTOR{i}_CT", 6.5, "", 0.0, 100.0),
+            _f(
+                f"CA_ROTOR{i}_KM",
+                float(ROTOR_YAW_SIGNS[i]) * vehicle.yaw_moment_coeff_m,
+                "m",
+                -1.0,
+                1.0,
+                "paper's c_tau, sign of eq. (torque)",
+            ),
+        ]
+    return defs
+
+
+def apply_boot_params(store: ParamStore, items: tuple[str, ...]) -> None:
+    """Apply ``NAME=value`` strings (AutopilotParams.px4_params); ValueError names a bad entry."""
+    for item in items:
+        name, _, raw = item.partition("=")
+        name = name.strip()
+        if name not in store:
+            raise ValueError(f"px4_params: unknown PX4 parameter {name!r} in {item!r}")
+        try:
+            value = float(raw)
+        except ValueError:
+            raise ValueError(f"px4_params: {item!r}: value is not a number") from None
+        store.set(name, value)

@@ -1,0 +1,172 @@
+"""The ``squeeze`` firmware flavour: the paper's modified Pixhawk attitude loop.
+
+Replaces PX4's attitude + rate loops and allocator with the adaptive controller of eq. (control_tau)
+(``squeeze_onboard.control.GeometricAttitudeController``) and the allocation of eq. (cam), both using
+the fold geometry the companion streams in SQZGEOM (DEBUG_FLOAT_ARRAY, docs/SQZGEOM.md): beta1, beta2,
+the CG in the q frame and J about the CG. A stream older than ``geometry_stale_s`` falls back to the
+nominal (unfolded) J and geometry, like a firmware that cannot trust what it last heard.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from squeeze_onboard.control.attitude import GeometricAttitudeController
+from squeeze_onboard.mockpx4.ekf import EkfOutput
+from squeeze_onboard.mockpx4.params import AutopilotParams
+from squeeze_onboard.model.geometry import (
+    allocation_matrix_from_positions,
+    mass_properties,
+    rotor_positions_q,
+)
+from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.model.rotations import quat_to_rotation
+
+FloatArray = NDArray[np.float64]
+
+SQZGEOM_NAME = "SQZGEOM"
+SQZGEOM_ARRAY_ID = 1
+SQZGEOM_LENGTH = 11  # beta1, beta2, cg x y z, J xx yy zz xy yz zx
+_MAX_CG_OFFSET_M = 0.5  # a CG further than this from the geometric centre is not this airframe
+_DESAT_STEPS = 8  # bisection steps when scaling roll/pitch torque into the motor range
+
+
+@dataclass(frozen=True, slots=True)
+class GeometrySample:
+    """A decoded SQZGEOM message."""
+
+    timestamp_s: float  # receive time
+    beta_rad: tuple[float, float]
+    cg_q_m: FloatArray  # (3,)
+    inertia_kg_m2: FloatArray  # (3, 3)
+
+
+def decode_sqzgeom(
+    name: str, array_id: int, data: list[float] | tuple[float, ...], now_s: float
+) -> GeometrySample:
+    """Validate and decode a SQZGEOM payload; ValueError says what is wrong."""
+    if name != SQZGEOM_NAME:
+        raise ValueError(f"DEBUG_FLOAT_ARRAY name {name!r} is not {SQZGEOM_NAME}")
+    if array_id != SQZGEOM_ARRAY_ID:
+        raise ValueError(f"SQZGEOM array_id {array_id} unsupported (expected {SQZGEOM_ARRAY_ID})")
+    if len(data) < SQZGEOM_LENGTH:
+        raise ValueError(f"SQZGEOM needs {SQZGEOM_LENGTH} values, got {len(data)}")
+    vals = [float(v) for v in data[:SQZGEOM_LENGTH]]
+    if not all(math.isfinite(v) for v in vals):
+        raise ValueError("SQZGEOM: non-finite value")
+    b1, b2 = vals[0], vals[1]
+    if not (0.0 <= b1 <= math.pi and 0.0 <= b2 <= math.pi):
+        raise ValueError(f"SQZGEOM: beta ({b1:.3f}, {b2:.3f}) rad outside [0, pi]")
+    cg = np.array(vals[2:5])
+    if float(np.linalg.norm(cg)) > _MAX_CG_OFFSET_M:
+        raise ValueError(f"SQZGEOM: CG offset {float(np.linalg.norm(cg)):.3f} m is implausible")
+    jxx, jyy, jzz, jxy, jyz, jzx = vals[5:11]
+    J = np.array([[jxx, jxy, jzx], [jxy, jyy, jyz], [jzx, jyz, jzz]])
+    if float(np.linalg.eigvalsh(J).min()) <= 0.0:
+        raise ValueError("SQZGEOM: inertia is not positive definite")
+    return GeometrySample(now_s, (b1, b2), cg, J)
+
+
+class SqueezeAttitudeLoop:
+    """Attitude setpoint + thrust [N] -> motor thrusts [N] via eq. (control_tau) and eq. (cam)."""
+
+    def __init__(self, vehicle: VehicleParams, params: AutopilotParams) -> None:
+        self.vehicle = vehicle
+        self.stale_s = params.geometry_stale_s
+        self.controller = GeometricAttitudeController(params.squeeze_attitude)
+        nominal = mass_properties(vehicle, vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad)
+        self.nominal_inertia = nominal.inertia_kg_m2
+        self.nominal_cam = allocation_matrix_from_positions(
+            nominal.rotor_positions_cg_m, vehicle.yaw_moment_coeff_m
+        )
+        self.geometry: GeometrySample | None = None
+        self.samples_accepted = 0
+        self.samples_rejected = 0
+        self._cam = self.nominal_cam
+        self._cam_key: tuple[float, ...] | None = None
+
+    def handle_geometry(self, msg: Any, now_s: float) -> str | None:
+        """Take a DEBUG_FLOAT_ARRAY; returns an error text for a bad SQZGEOM, None otherwise."""
+        raw = msg.name
+        name = (raw.decode("ascii", "replace") if isinstance(raw, bytes | bytearray) else str(raw)).split(
+            "\0"
+        )[0]
+        if name != SQZGEOM_NAME:
+            return None  # someone else's debug array
+        try:
+            sample = decode_sqzgeom(name, int(msg.array_id), list(msg.data), now_s)
+        except ValueError as exc:
+            self.samples_rejected += 1
+            return str(exc)
+        self.geometry = sample
+        self.samples_accepted += 1
+        return None
+
+    def fresh(self, now_s: float) -> bool:
+        return self.geometry is not None and now_s - self.geometry.timestamp_s <= self.stale_s
+
+    def current_model(self, now_s: float) -> tuple[FloatArray, FloatArray]:
+        """(J, CAM) in use now: from SQZGEOM when fresh, the unfolded nominal otherwise."""
+        g = self.geometry
+        if g is None or not self.fresh(now_s):
+            return self.nominal_inertia, self.nominal_cam
+        key = (*g.beta_rad, *g.cg_q_m.tolist())
+        if key != self._cam_key:
+            positions = rotor_positions_q(self.vehicle, g.beta_rad[0], g.beta_rad[1]) - g.cg_q_m
+            self._cam = allocation_matrix_from_positions(positions, self.vehicle.yaw_moment_coeff_m)
+            self._cam_key = key
+        return g.inertia_kg_m2, self._cam
+
+    def update(
+        self,
+        now_s: float,
+        est: EkfOutput,
+        q_sp: FloatArray,
+        rates_sp: FloatArray | None,
+        yaw_rate_sp: float,
+        thrust_n: float,
+        landed: bool,
+        dt_s: float,
+    ) -> FloatArray:
+        J, cam = self.current_model(now_s)
+        R = quat_to_rotation(est.quat_wxyz)
+        if rates_sp is not None:
+            R_d = R
+            omega_d = np.asarray(rates_sp, dtype=float)
+        else:
+            R_d = quat_to_rotation(q_sp)
+            omega_d = np.array([0.0, 0.0, yaw_rate_sp if math.isfinite(yaw_rate_sp) else 0.0])
+        result = self.controller.compute(R, est.omega_frd_rad_s, R_d, omega_d, np.zeros(3), J, dt_s)
+        torque = result.torque_nm
+        if landed and thrust_n <= 4.0 * self.vehicle.motor_thrust_min_n:
+            torque = np.zeros(3)
+        return self._allocate(cam, thrust_n, torque)
+
+    def _allocate(self, cam: FloatArray, thrust_n: float, torque: FloatArray) -> FloatArray:
+        lo, hi = self.vehicle.motor_thrust_min_n, self.vehicle.motor_thrust_max_n
+
+        def solve(t: FloatArray) -> FloatArray:
+            return np.linalg.solve(cam, np.array([thrust_n, t[0], t[1], t[2]]))
+
+        f = solve(torque)
+        if np.all((f >= lo) & (f <= hi)):
+            return f
+        # Yaw is given up first (it has the least authority), then roll/pitch is scaled, as PX4 does.
+        no_yaw = np.array([torque[0], torque[1], 0.0])
+        f = solve(no_yaw)
+        if not np.all((f >= lo) & (f <= hi)):
+            scale_lo, scale_hi = 0.0, 1.0
+            for _ in range(_DESAT_STEPS):
+                mid = 0.5 * (scale_lo + scale_hi)
+                trial = solve(no_yaw * mid)
+                if np.all((trial >= lo) & (trial <= hi)):
+                    scale_lo = mid
+                else:
+                    scale_hi = mid
+            f = solve(no_yaw * scale_lo)
+        return np.clip(f, lo, hi)

@@ -1,0 +1,574 @@
+"""The onboard application: sensors in, MAVLink out, the mission and the failsafes in between.
+
+Threads (NatNet, arm-IMU serial, MAVLink reader) publish through ``ThreadBridge`` into latest-value
+topics; everything else runs on one asyncio loop:
+
+* the control loop (one step per mocap frame, or per timer tick; a timer backstop keeps it alive
+  without mocap): reads the topics with their age limits, runs ``ControlStep``, sends the setpoint, logs
+  one row, pets the systemd watchdog. A setpoint is sent only from inputs within their limits, and only
+  by this loop: nothing resends an old one, so a stalled loop or lost mocap lets PX4's offboard-loss
+  action (COM_OF_LOSS_T, COM_OBL_RC_ACT) take over;
+* vision to PX4 (ODOMETRY / VISION_POSITION_ESTIMATE) on every mocap frame;
+* the supervisor (10 Hz): link health, mocap-loss action, arm-IMU fallback warnings, heartbeat;
+* the mission task: preflight, arm, offboard, legs, hover, land (MAVSDK for arm/land/hold);
+* the geometry task (px4 mode): CA_ROTOR*_PX/PY and MC_*RATE_K with echo check, rate-limited.
+
+SIGHUP reloads the live keys (admittance gains, ...) after validating the whole file.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from squeeze_onboard.errors import CommandError, ConfigError, SqueezeError
+from squeeze_onboard.model.rotations import quat_to_euler_zyx
+from squeeze_onboard.runtime import preflight as preflight_mod
+from squeeze_onboard.runtime.bridge import ThreadBridge, Topic
+from squeeze_onboard.runtime.config import AppConfig, live_update, load_app_config
+from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutput
+from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
+from squeeze_onboard.runtime.flightlog import FlightLog
+from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTarget, geometry_target
+from squeeze_onboard.runtime.link import PX4_AUTO_SUB_LOITER, PX4_MAIN_MODE_AUTO, PX4_MAIN_MODE_OFFBOARD, MavlinkLink
+from squeeze_onboard.runtime.mission import MissionReference, Reference, load_mission
+from squeeze_onboard.runtime.params import MissionSpec
+from squeeze_onboard.runtime.sdnotify import SdNotifier, watchdog_period_s
+from squeeze_onboard.runtime.sources import SampleSource
+from squeeze_onboard.topics import ArmAngles, ArmImuSample, MocapPose
+
+log = logging.getLogger(__name__)
+
+SUPERVISOR_PERIOD_S = 0.1
+TIMER_BACKSTOP_PERIODS = 1.5  # in mocap-trigger mode a step also runs after 1.5 periods without a frame
+MISSION_POLL_S = 0.02
+ARM_TIMEOUT_S = 5.0
+OFFBOARD_PRESTREAM_S = 0.3  # PX4 wants setpoints before it accepts OFFBOARD (within COM_OF_LOSS_T)
+LAND_TIMEOUT_S = 30.0
+TASK_CANCEL_TIMEOUT_S = 3.0
+
+
+class PreflightError(SqueezeError, RuntimeError):
+    """A preflight condition failed; the app does not arm."""
+
+
+@dataclass(slots=True)
+class Health:
+    """What the supervisor and the log report."""
+
+    mocap_ok: bool = False
+    arm_ok: tuple[bool, bool] = (False, False)
+    link_up: bool = False
+    armed: bool = False
+    mocap_lost_since_s: float = math.inf
+    mocap_loss_handled: bool = False
+    warnings: list[str] = field(default_factory=list)
+
+
+class OnboardApp:
+    """One run of the app. ``run()`` returns the exit status (0: mission done or stopped cleanly)."""
+
+    def __init__(self, config: AppConfig, *, config_path: Path | None, mocap: SampleSource,
+                 arm_imu: SampleSource, link_factory: Callable[[ThreadBridge], MavlinkLink],
+                 clock: Callable[[], float] = time.monotonic, notifier: SdNotifier | None = None,
+                 log_dir: Path | None = None, mission: MissionSpec | None = None) -> None:
+        self.config = config
+        self.config_path = config_path
+        self._mocap_source = mocap
+        self._arm_source = arm_imu
+        self._link_factory = link_factory
+        self.clock = clock
+        self.notifier = notifier or SdNotifier()
+        base_dir = config_path.parent if config_path is not None else Path.cwd()
+        self.mission_spec = mission if mission is not None else load_mission(config.mission, base_dir)
+        self.log_dir = log_dir if log_dir is not None else Path(config.logging.directory)
+        self.mocap: Topic[MocapPose] = Topic("mocap")
+        self.arm_samples: Topic[ArmImuSample] = Topic("arm_imu")
+        self.arm_angles: Topic[ArmAngles] = Topic("arm_angles")
+        self.step_out: Topic[StepOutput] = Topic("step")
+        self.health = Health()
+        self.link: MavlinkLink | None = None
+        self.control = ControlStep(config.vehicle, config.control, config.offboard, self.mission_spec)
+        self.arm_stage = ArmAngleStage(config)
+        self.velocity_stage = VelocityStage(config)
+        self.reference: MissionReference | None = None
+        self.streaming = False
+        self.setpoints_sent = 0
+        self.vision_sent = 0
+        self.rejected_steps = 0
+        self.mission_result: str = "not started"
+        self.flight_log: FlightLog | None = None
+        self._ref: Reference | None = None
+        self._frame_event = asyncio.Event()
+        self._stop_event = asyncio.Event()
+        self._tasks: list[asyncio.Task[Any]] = []
+        self._armed_by_us = False
+        self._never_arm_again = False
+        self._geometry_target: GeometryTarget | None = None
+        self._geometry_policy = GeometryPushPolicy(config.geometry_updates)
+        self._last_sqzgeom_s = -math.inf
+        self._last_watchdog_s = -math.inf
+        self._watchdog_period_s = watchdog_period_s()
+        self._last_step_s = -math.inf
+        self._warned_arm = [False, False]
+        self.on_step: Callable[[StepOutput, bool], None] | None = None  # tests and the bench observe steps
+
+    # ------------------------------------------------------------------ lifecycle
+    async def run(self) -> int:
+        loop = asyncio.get_running_loop()
+        bridge = ThreadBridge(loop)
+        self.link = self._link_factory(bridge)
+        self.link.on_connection_change = self._on_link_change
+        self.mocap.on_publish(self._on_mocap)
+        self.arm_samples.on_publish(self._on_arm_sample)
+        if self.config.logging.flight_log:
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            self.flight_log = FlightLog(self.log_dir / f"flight-{stamp}.csv", self.config.logging.flush_rows)
+            log.info("flight log: %s", self.flight_log.path)
+        self.link.start()
+        self._mocap_source.start(bridge.publisher(self.mocap, lambda m: m.timestamp_s))
+        self._arm_source.start(bridge.publisher(self.arm_samples, lambda s: s.timestamp_s))
+        with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+            loop.add_signal_handler(signal.SIGHUP, self.reload)
+            loop.add_signal_handler(signal.SIGTERM, self.stop)
+            loop.add_signal_handler(signal.SIGINT, self.stop)
+        self._tasks = [
+            asyncio.create_task(self._control_loop(), name="control-loop"),
+            asyncio.create_task(self._supervisor(), name="supervisor"),
+        ]
+        if self.config.control.mode == "px4":
+            self._tasks.append(asyncio.create_task(self._geometry_task(), name="geometry"))
+        mission_task: asyncio.Task[str] | None = None
+        if self.config.mission.autostart:
+            mission_task = asyncio.create_task(self._mission(), name="mission")
+        self.notifier.ready(f"mission {self.mission_spec.name}: waiting for preflight")
+        status = 0
+        try:
+            if mission_task is not None:
+                done, _ = await asyncio.wait({mission_task, asyncio.create_task(self._stop_event.wait())},
+                                             return_when=asyncio.FIRST_COMPLETED)
+                if mission_task in done:
+                    self.mission_result = mission_task.result()
+                    status = 0 if self.mission_result == "done" else 1
+            else:
+                await self._stop_event.wait()
+        except PreflightError as exc:
+            log.error("preflight failed: %s", exc)
+            self.mission_result = f"preflight failed: {exc}"
+            status = 2
+        finally:
+            await self._shutdown(mission_task)
+        log.info("mission %s: %s", self.mission_spec.name, self.mission_result)
+        return status
+
+    def stop(self) -> None:
+        log.info("stop requested")
+        self._stop_event.set()
+
+    async def _shutdown(self, mission_task: asyncio.Task[str] | None) -> None:
+        self.notifier.stopping()
+        self.streaming = False
+        tasks = [*self._tasks, *([mission_task] if mission_task is not None else [])]
+        for t in tasks:
+            t.cancel()
+        for t in tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await asyncio.wait_for(t, TASK_CANCEL_TIMEOUT_S)
+        self._mocap_source.stop()
+        self._arm_source.stop()
+        if self.link is not None:
+            self.link.close()
+        if self.flight_log is not None:
+            self.flight_log.close()
+
+    # ------------------------------------------------------------------ inputs
+    def _on_mocap(self, pose: MocapPose) -> None:
+        """Every mocap frame: vision to PX4 (at the mocap rate), wake the control loop."""
+        now = self.clock()
+        if (pose.tracking_valid and _pose_finite(pose)
+                and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s):
+            self.velocity_stage.update(pose)
+            self._send_vision(pose)
+        self._frame_event.set()
+
+    def _send_vision(self, pose: MocapPose) -> None:
+        link = self.link
+        if link is None:
+            return
+        lp = self.config.link
+        usec = int(pose.timestamp_s * 1e6)
+        if lp.vision_message == "odometry":
+            ok = link.send_built(lambda: link.encoder.odometry(
+                usec, pose.position_ned_m, pose.quat_ned_frd_wxyz, lp.vision_position_std_m,
+                lp.vision_attitude_std_rad), "vision odometry")
+        else:
+            rpy = quat_to_euler_zyx(np.asarray(pose.quat_ned_frd_wxyz))
+            ok = link.send_built(lambda: link.encoder.vision_position_estimate(usec, pose.position_ned_m, rpy),
+                                 "vision position estimate")
+        self.vision_sent += ok
+
+    def _on_arm_sample(self, sample: ArmImuSample) -> None:
+        body = self.link.attitude.latest if self.link is not None else None
+        angles = self.arm_stage.update(sample, body.value if body is not None else None, self.clock())
+        if angles is not None:
+            self.arm_angles.publish(angles, angles.timestamp_s)
+
+    # ------------------------------------------------------------------ control loop
+    async def _control_loop(self) -> None:
+        period = 1.0 / self.config.offboard.rate_hz
+        timer = self.config.offboard.trigger == "timer"
+        loop = asyncio.get_running_loop()
+        next_tick = loop.time()
+        while True:
+            if timer:
+                next_tick += period
+                delay = next_tick - loop.time()
+                if delay < -period:  # fell behind (stall): restart the schedule, never burst old steps
+                    next_tick = loop.time()
+                    delay = 0.0
+                await asyncio.sleep(max(0.0, delay))
+            else:
+                self._frame_event.clear()
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._frame_event.wait(), period * TIMER_BACKSTOP_PERIODS)
+            self.step(self.clock())
+
+    def step(self, now: float) -> StepOutput | None:
+        """One control step at ``now`` (monotonic s). Public for the bench and the tests."""
+        fs = self.config.failsafe
+        late = now - self._last_step_s
+        if self._last_step_s > -math.inf and late > fs.loop_overrun_warn_s + 1.0 / self.config.offboard.rate_hz:
+            log.warning("control step %.1f ms late", 1e3 * (late - 1.0 / self.config.offboard.rate_hz))
+        self._last_step_s = now
+        t0 = time.perf_counter()
+        pose = self.mocap.fresh(now, fs.mocap_timeout_s)
+        mocap_ok = pose is not None and pose.tracking_valid and _pose_finite(pose)
+        angles = self.arm_angles.latest
+        arm_valid = (False, False)
+        if angles is not None and now - angles.timestamp_s <= fs.arm_imu_timeout_s:
+            arm_valid = angles.value.valid
+        self.health.mocap_ok = mocap_ok
+        self.health.arm_ok = arm_valid
+        out: StepOutput | None = None
+        sent = False
+        if mocap_ok:
+            assert pose is not None
+            ref = self._update_reference(now, pose)
+            try:
+                out = self.control.step(now, pose, angles.value if angles is not None else None, arm_valid, ref,
+                                        self.velocity_stage.velocity(now))
+            except ValueError as exc:  # a bad sample is rejected; the loop keeps running and says why
+                self.rejected_steps += 1
+                log.error("control step rejected its inputs: %s", exc)
+                out = None
+        if out is not None:
+            self.step_out.publish(out, now)
+            self._geometry_target = geometry_target(out.props, self.control.nominal, self.config.geometry_updates)
+            if self.streaming and out.setpoint is not None:
+                sent = self._send_setpoint(out.setpoint, now)
+            if self.streaming and self.config.control.mode == "squeeze-firmware":
+                self._send_sqzgeom(out, now)
+        self._pet_watchdog(now)
+        if self.flight_log is not None:
+            self._log_row(now, pose if mocap_ok else None, out, sent, time.perf_counter() - t0)
+        if self.on_step is not None and out is not None:
+            self.on_step(out, sent)
+        return out
+
+    def _update_reference(self, now: float, pose: MocapPose) -> Reference | None:
+        if self.reference is None or not self.streaming:
+            return self._ref if self._ref is not None and self.streaming else None
+        self._ref = self.reference.update(now, np.asarray(pose.position_ned_m))
+        return self._ref
+
+    def _send_setpoint(self, sp: Setpoint, now: float) -> bool:
+        """Send one setpoint, only if every input it came from is within its age limit right now."""
+        link = self.link
+        if link is None or now - sp.input_time_s > self.config.failsafe.mocap_timeout_s:
+            return False
+        ms = link.time_boot_ms()
+        if self.config.control.mode == "attitude":
+            q, thrust = sp.quat_ned_frd_wxyz, sp.thrust_normalised
+            if q is None or thrust is None:
+                return False
+            ok = link.send_built(lambda: link.encoder.attitude_target(ms, q, thrust), "attitude setpoint")
+        else:
+            ok = link.send_built(lambda: link.encoder.position_target(
+                ms, sp.position_ned_m, sp.velocity_ned_m_s, sp.yaw_rad), "position setpoint")
+        self.setpoints_sent += ok
+        return ok
+
+    def _send_sqzgeom(self, out: StepOutput, now: float) -> None:
+        if now - self._last_sqzgeom_s < 1.0 / self.config.geometry_updates.sqzgeom_rate_hz:
+            return
+        link = self.link
+        if link is None:
+            return
+        self._last_sqzgeom_s = now
+        props = out.props
+        link.send_built(lambda: link.encoder.sqzgeom(int(now * 1e6), out.beta_rad, props.cg_m.tolist(),
+                                                     props.inertia_kg_m2.tolist()), "SQZGEOM")
+
+    def _pet_watchdog(self, now: float) -> None:
+        period = self._watchdog_period_s
+        if period is not None and now - self._last_watchdog_s >= period:
+            self._last_watchdog_s = now
+            self.notifier.watchdog()
+
+    def _log_row(self, now: float, pose: MocapPose | None, out: StepOutput | None, sent: bool,
+                 duration_s: float) -> None:
+        assert self.flight_log is not None
+        nan = math.nan
+        p = pose.position_ned_m if pose is not None else (nan, nan, nan)
+        q = pose.quat_ned_frd_wxyz if pose is not None else (nan, nan, nan, nan)
+        ref = self._ref
+        rp = ref.position_ned_m if ref is not None else (nan, nan, nan)
+        rv = ref.velocity_ned_m_s if ref is not None else (nan, nan, nan)
+        if out is not None:
+            beta = out.beta_rad
+            cg = out.props.cg_m
+            J = out.props.inertia_kg_m2
+            cgt = (float(cg[0]), float(cg[1]), float(cg[2]))
+            jd = (float(J[0, 0]), float(J[1, 1]), float(J[2, 2]))
+            yaw, yaw_d, adm = out.yaw_rad, out.yaw_d_rad, out.admittance_on
+            sp = out.setpoint
+        else:
+            beta, cgt, jd, yaw, yaw_d, adm, sp = (nan, nan), (nan,) * 3, (nan,) * 3, nan, nan, False, None
+        sq = sp.quat_ned_frd_wxyz if sp is not None and sp.quat_ned_frd_wxyz is not None else (nan,) * 4
+        thrust = sp.thrust_normalised if sp is not None and sp.thrust_normalised is not None else nan
+        arm = self.arm_angles.latest
+        arm_age = now - arm.timestamp_s if arm is not None else nan
+        status = self.link.status.latest if self.link is not None else None
+        self.flight_log.row((
+            now, ref.phase if ref is not None else "idle", self.config.control.mode, sent,
+            *p, *q, yaw, yaw_d, ref.heading_rad if ref is not None else nan, adm, *rp, *rv,
+            *beta, *cgt, *jd, *sq, thrust,
+            self.mocap.age_s(now), arm_age, arm_age, self.health.mocap_ok, self.health.arm_ok[0],
+            self.health.arm_ok[1], self.health.link_up, status.value.armed if status is not None else False,
+            duration_s,
+        ))
+
+    # ------------------------------------------------------------------ supervisor and failsafes
+    async def _supervisor(self) -> None:
+        next_heartbeat = 0.0
+        while True:
+            await asyncio.sleep(SUPERVISOR_PERIOD_S)
+            now = self.clock()
+            link = self.link
+            assert link is not None
+            self.health.link_up = link.check_connection(now)
+            status = link.status.latest
+            self.health.armed = bool(status is not None and status.value.armed)
+            if now >= next_heartbeat:
+                link.send_heartbeat()
+                next_heartbeat = now + self.config.link.heartbeat_period_s
+            self._check_mocap_loss(now)
+            self._check_arm_imus()
+
+    def _check_mocap_loss(self, now: float) -> None:
+        fs = self.config.failsafe
+        if self.health.mocap_ok:
+            if self.health.mocap_lost_since_s < math.inf:
+                log.warning("mocap back after %.2f s; the mission stays aborted",
+                            now - self.health.mocap_lost_since_s)
+            self.health.mocap_lost_since_s = math.inf
+            return
+        if self.health.mocap_lost_since_s == math.inf:
+            self.health.mocap_lost_since_s = now
+            if self.streaming:
+                log.error("mocap stale (> %.3f s): setpoint streaming stops", fs.mocap_timeout_s)
+        if (self.streaming and not self.health.mocap_loss_handled
+                and now - self.health.mocap_lost_since_s >= fs.mocap_loss_grace_s):
+            self.health.mocap_loss_handled = True
+            self.streaming = False
+            self.mission_result = "aborted: mocap lost"
+            if fs.mocap_loss_action != "none":
+                self._tasks.append(asyncio.create_task(self._failsafe_action(fs.mocap_loss_action)))
+
+    async def _failsafe_action(self, action: str) -> None:
+        link = self.link
+        assert link is not None
+        log.error("mocap lost: asking the autopilot to %s", action)
+        try:
+            if action == "land":
+                await self._mavsdk_action("land")
+            else:
+                await link.set_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_LOITER)
+        except (CommandError, SqueezeError, Exception) as exc:  # PX4's own offboard-loss action remains
+            log.error("failsafe %s not confirmed: %s", action, exc)
+
+    def _check_arm_imus(self) -> None:
+        for i, ok in enumerate(self.health.arm_ok):
+            if not ok and not self._warned_arm[i] and self.streaming:
+                log.warning("arm IMU %d stale: flying with the nominal (unfolded) geometry for that arm", i)
+                self._warned_arm[i] = True
+            elif ok and self._warned_arm[i]:
+                log.info("arm IMU %d back", i)
+                self._warned_arm[i] = False
+
+    def _on_link_change(self, up: bool) -> None:
+        self.health.link_up = up
+        if not up and self._armed_by_us:
+            # PX4 flies its own failsafe now; we keep running and reconnecting, but never arm again.
+            self._never_arm_again = True
+            if self.streaming:
+                self.mission_result = "aborted: autopilot link lost"
+
+    # ------------------------------------------------------------------ live reload
+    def reload(self) -> bool:
+        """SIGHUP: validate the whole file, then apply only the live keys. False if refused."""
+        if self.config_path is None:
+            log.warning("reload: no config file to reload")
+            return False
+        self.notifier.reloading()
+        try:
+            new = load_app_config(self.config_path, self._overrides)
+        except ConfigError as exc:
+            log.error("reload refused, old values kept: %s", exc)
+            self.notifier.ready("reload refused")
+            return False
+        merged, applied, ignored = live_update(self.config, new)
+        adm = merged.control.admittance
+        try:
+            self.control.set_admittance_gains(adm.m_psi_s2, adm.d_psi_s, adm.k_psi)
+        except ValueError as exc:
+            log.error("reload refused, old values kept: %s", exc)
+            self.notifier.ready("reload refused")
+            return False
+        self.config = merged
+        self._geometry_policy.params = merged.geometry_updates
+        logging.getLogger("squeeze_onboard").setLevel(merged.logging.level)
+        if ignored:
+            log.warning("reload: these keys change only on restart: %s", ", ".join(ignored))
+        log.info("reload applied: %s", ", ".join(applied) or "nothing changed")
+        self.notifier.ready("reloaded")
+        return True
+
+    _overrides: tuple[str, ...] = ()
+
+    def set_overrides(self, overrides: tuple[str, ...]) -> None:
+        """The ``--set`` overrides of the command line, re-applied on every reload."""
+        self._overrides = overrides
+
+    # ------------------------------------------------------------------ geometry (px4 mode)
+    async def _geometry_task(self) -> None:
+        while True:
+            await asyncio.sleep(self.config.geometry_updates.min_period_s)
+            target = self._geometry_target
+            link = self.link
+            if target is None or link is None or not self.health.link_up:
+                continue
+            now = self.clock()
+            due = self._geometry_policy.due(target, now)
+            if not due:
+                continue
+            done: set[str] = set()
+            for name, value in due.items():
+                try:
+                    await link.set_param(name, value, preflight_mod.PARAM_TYPE_REAL32)
+                    done.add(name)
+                except CommandError as exc:
+                    log.warning("geometry update: %s", exc)
+            self._geometry_policy.sent(target, done, now)
+
+    # ------------------------------------------------------------------ mission
+    async def _mavsdk_action(self, what: str) -> None:
+        link = self.link
+        assert link is not None
+        system = await link.autopilot_system(self.config.preflight.autopilot_timeout_s)
+        if system is None:
+            raise CommandError(f"{what}: MAVSDK found no autopilot")
+        from mavsdk.asyncio.plugins.action import ActionAsync
+
+        action = ActionAsync(system)
+        try:
+            await getattr(action, what)()
+        except Exception as exc:  # MAVSDK's ActionError carries the reason
+            raise CommandError(f"{what}: {exc}") from exc
+
+    async def _wait(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = self.clock() + timeout_s
+        while not condition():
+            if self.clock() > deadline:
+                raise PreflightError(f"{what} (waited {timeout_s:.1f} s)")
+            await asyncio.sleep(MISSION_POLL_S)
+
+    async def _mission(self) -> str:
+        link = self.link
+        assert link is not None
+        cfg = self.config
+        await preflight_mod.run_preflight(self, link, cfg)
+        if self._never_arm_again:
+            return "aborted: autopilot link lost before arming"
+        pose = self.mocap.fresh(self.clock(), cfg.failsafe.mocap_timeout_s)
+        if pose is None or not pose.tracking_valid:
+            raise PreflightError("no live mocap at take-off: refusing to arm")
+        self.reference = MissionReference(self.mission_spec)
+        yaw = quat_to_euler_zyx(np.asarray(pose.quat_ned_frd_wxyz))[2]
+        self.reference.start(self.clock(), np.asarray(pose.position_ned_m), yaw)
+        self._ref = self.reference.update(self.clock(), np.asarray(pose.position_ned_m))
+        self.streaming = True
+        self.mission_result = "flying"
+        self.notifier.status(f"mission {self.mission_spec.name}: arming")
+        await asyncio.sleep(OFFBOARD_PRESTREAM_S)
+        await self._mavsdk_action("arm")
+        self._armed_by_us = True
+        await self._wait(lambda: self.health.armed or bool(
+            link.status.latest and link.status.latest.value.armed), ARM_TIMEOUT_S, "armed state")
+        await link.set_mode(PX4_MAIN_MODE_OFFBOARD)
+        log.info("offboard: flying mission %s", self.mission_spec.name)
+        self.notifier.status(f"mission {self.mission_spec.name}: flying")
+        while self.reference.phase != "done":
+            if not self.streaming or self._never_arm_again:
+                self.streaming = False
+                if self._never_arm_again:
+                    self.mission_result = "aborted: autopilot link lost"
+                return await self._after_abort()
+            await asyncio.sleep(MISSION_POLL_S)
+        if self.reference.timed_out_legs:
+            log.warning("legs %s ended on timeout, not within the goal tolerance", self.reference.timed_out_legs)
+        if self.mission_spec.land:
+            self.notifier.status(f"mission {self.mission_spec.name}: landing")
+            await self._mavsdk_action("land")
+            self.streaming = False
+            await self._wait_disarmed(LAND_TIMEOUT_S)
+        return "done"
+
+    async def _after_abort(self) -> str:
+        """Keep running (vision still streams, the link reconnects) until PX4 reports disarmed."""
+        result = self.mission_result
+        log.error("mission %s: %s; waiting for the autopilot to land and disarm", self.mission_spec.name, result)
+        self.notifier.status(result)
+        link = self.link
+        assert link is not None
+        while True:
+            status = link.status.latest
+            if status is not None and link.connected(self.clock()) and not status.value.armed:
+                return result
+            await asyncio.sleep(SUPERVISOR_PERIOD_S)
+
+    async def _wait_disarmed(self, timeout_s: float) -> None:
+        link = self.link
+        assert link is not None
+        deadline = self.clock() + timeout_s
+        while self.clock() < deadline:
+            status = link.status.latest
+            if status is not None and not status.value.armed:
+                return
+            await asyncio.sleep(MISSION_POLL_S)
+        log.warning("still armed %.0f s after landing", timeout_s)
+
+
+def _pose_finite(pose: MocapPose) -> bool:
+    return all(math.isfinite(v) for v in pose.position_ned_m) and all(
+        math.isfinite(v) for v in pose.quat_ned_frd_wxyz)

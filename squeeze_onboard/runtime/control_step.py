@@ -1,0 +1,159 @@
+"""One control step of the onboard app: from the latest inputs to the setpoint of the configured mode.
+
+Pure apart from the objects it holds (no I/O, no clock: ``now_s`` is passed in). The app calls
+``step(...)`` and sends what it returns; a ``None`` setpoint means "send nothing" (an input is stale or
+the reference is not active), which is how PX4's offboard-loss failsafe gets its chance.
+
+Modes (``control.mode``):
+* px4 and squeeze-firmware: position + velocity + yaw, the yaw from the admittance, eq. (admittance);
+* attitude: the onboard P-PID position loop and desired attitude, thrust in newtons mapped to PX4's
+  normalised thrust through the documented thrust model (mockpx4/thrust_model.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+import numpy as np
+
+from squeeze_onboard.control.admittance import YawAdmittance
+from squeeze_onboard.control.params import ControlParams
+from squeeze_onboard.control.position import PositionController
+from squeeze_onboard.mockpx4.thrust_model import ThrustModel
+from squeeze_onboard.model import MassProperties, VehicleParams, mass_properties
+from squeeze_onboard.model.rotations import quat_to_rotation, rotation_to_quat, wrap_pi, yaw_of_rotation
+from squeeze_onboard.runtime.mission import Reference
+from squeeze_onboard.runtime.params import MissionSpec, OffboardParams
+from squeeze_onboard.topics import ArmAngles, MocapPose
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """What one step sends (NED; quaternion body FRD -> NED). Attitude fields are NaN in px4 mode."""
+
+    timestamp_s: float
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_m_s: tuple[float, float, float]
+    yaw_rad: float
+    quat_ned_frd_wxyz: tuple[float, float, float, float] | None
+    thrust_normalised: float | None
+    input_time_s: float  # receive time of the oldest input it was computed from
+
+
+@dataclass(frozen=True, slots=True)
+class StepOutput:
+    timestamp_s: float
+    setpoint: Setpoint | None
+    yaw_rad: float
+    yaw_d_rad: float
+    admittance_on: bool
+    beta_rad: tuple[float, float]
+    props: MassProperties
+
+
+class AdmittanceSwitch:
+    """When eq. (admittance) drives the yaw set-point: always, per leg, on contact (arm fold) or never."""
+
+    def __init__(self, spec: MissionSpec) -> None:
+        self.spec = spec
+        self._contact_until = -math.inf
+
+    def engaged(self, now_s: float, ref: Reference, beta_rad: tuple[float, float], unfolded_rad: float) -> bool:
+        policy = self.spec.admittance
+        if ref.phase in ("takeoff", "done") or policy == "off":
+            return False
+        if policy == "always":
+            return True
+        if policy == "segment":
+            return ref.leg_admittance
+        fold = max(abs(beta_rad[0] - unfolded_rad), abs(beta_rad[1] - unfolded_rad))
+        if fold > self.spec.contact_fold_rad:
+            self._contact_until = now_s + self.spec.contact_hold_s
+        return now_s <= self._contact_until
+
+
+class ControlStep:
+    """Holds the admittance, the attitude-mode controllers and the last outputs; see the module doc."""
+
+    def __init__(self, vehicle: VehicleParams, control: ControlParams, offboard: OffboardParams,
+                 mission: MissionSpec) -> None:
+        self.vehicle = vehicle
+        self.control = control
+        adm = control.admittance
+        self.admittance = YawAdmittance(adm.m_psi_s2, adm.d_psi_s, adm.k_psi)
+        self.switch = AdmittanceSwitch(mission)
+        self.thrust_model = ThrustModel.from_vehicle(vehicle, offboard.thr_mdl_fac, offboard.motor_curve_factor)
+        self.nominal = mass_properties(vehicle, vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad)
+        self.position_controller: PositionController | None = None
+        if control.mode == "attitude":
+            self.position_controller = PositionController(
+                control.position, vehicle.total_mass_kg, self.thrust_model.max_total_thrust_n)
+        self._engaged = False
+        self._yaw_sp = math.nan
+        self._last_leg = -2
+        self._last_time_s: float | None = None
+        self._props_cache: tuple[tuple[float, float], MassProperties] | None = None
+        self._nominal_dt_s = 1.0 / offboard.rate_hz
+
+    def set_admittance_gains(self, m: float, d: float, k: float) -> None:
+        self.admittance.set_gains(m, d, k)
+
+    def mass_properties(self, beta_rad: tuple[float, float]) -> MassProperties:
+        cached = self._props_cache
+        if cached is not None and cached[0] == beta_rad:
+            return cached[1]
+        props = mass_properties(self.vehicle, beta_rad[0], beta_rad[1])
+        self._props_cache = (beta_rad, props)
+        return props
+
+    def step(self, now_s: float, pose: MocapPose, arms: ArmAngles | None, arm_valid: tuple[bool, bool],
+             ref: Reference | None, velocity_ned_m_s: np.ndarray | None) -> StepOutput:
+        """One step. ``arms`` None or an arm not valid: that arm takes the nominal (unfolded) angle."""
+        dt = 0.0 if self._last_time_s is None else max(0.0, now_s - self._last_time_s)
+        self._last_time_s = now_s
+        unfolded = self.vehicle.beta_unfolded_rad
+        b1 = arms.beta1_rad if arms is not None and arm_valid[0] else unfolded
+        b2 = arms.beta2_rad if arms is not None and arm_valid[1] else unfolded
+        beta = (b1, b2)
+        props = self.mass_properties(beta)
+        R = quat_to_rotation(np.asarray(pose.quat_ned_frd_wxyz))
+        yaw = yaw_of_rotation(R)
+        if ref is None:
+            self._engaged = False
+            return StepOutput(now_s, None, yaw, math.nan, False, beta, props)
+        if ref.leg_index != self._last_leg:
+            # A new leg flies with its own heading; the admittance re-engages from the current yaw.
+            self._last_leg = ref.leg_index
+            self._yaw_sp = ref.heading_rad
+            self._engaged = False
+        engaged = self.switch.engaged(now_s, ref, beta, unfolded)
+        if engaged and not self._engaged:
+            self.admittance.reset(yaw)
+        if engaged:
+            self._yaw_sp = self.admittance.update(yaw, dt)
+        # On disengage the last admittance yaw is held until the next leg: no jump back into the obstacle.
+        self._engaged = engaged
+        yaw_sp = self._yaw_sp
+        quat_sp: tuple[float, float, float, float] | None = None
+        thrust_sp: float | None = None
+        if self.control.mode == "attitude":
+            quat_sp, thrust_sp = self._attitude(now_s, pose, ref, yaw_sp, props, velocity_ned_m_s, dt)
+        setpoint = Setpoint(now_s, ref.position_ned_m, ref.velocity_ned_m_s, wrap_pi(yaw_sp), quat_sp, thrust_sp,
+                            pose.timestamp_s if arms is None else min(pose.timestamp_s, arms.timestamp_s)
+                            if all(arm_valid) else pose.timestamp_s)
+        return StepOutput(now_s, setpoint, yaw, yaw_sp, engaged, beta, props)
+
+    def _attitude(self, now_s: float, pose: MocapPose, ref: Reference, yaw_sp: float, props: MassProperties,
+                  velocity_ned_m_s: np.ndarray | None, dt: float,
+                  ) -> tuple[tuple[float, float, float, float], float]:
+        """P-PID position loop and desired attitude (control/position.py); thrust N -> PX4's 0..1."""
+        if self.position_controller is None:
+            raise RuntimeError("control.mode attitude needs a position controller")
+        R = quat_to_rotation(np.asarray(pose.quat_ned_frd_wxyz))
+        vel = np.zeros(3) if velocity_ned_m_s is None else velocity_ned_m_s
+        b1d = np.array([math.cos(yaw_sp), math.sin(yaw_sp), 0.0])
+        out = self.position_controller.update(
+            np.asarray(pose.position_ned_m), vel, R, np.asarray(ref.position_ned_m), b1d,
+            dt if dt > 0.0 else self._nominal_dt_s, velocity_feedforward_ned_m_s=np.asarray(ref.velocity_ned_m_s))
+        q = rotation_to_quat(out.R_d)
+        return (float(q[0]), float(q[1]), float(q[2]), float(q[3])), self.thrust_model.normalized(out.thrust_n)

@@ -1,0 +1,181 @@
+"""MAVLink encoders for everything the app streams, with the guard that no non-finite value leaves.
+
+Each function takes SI values in our frames (NED, FRD, quaternions (w, x, y, z) body FRD -> NED) and
+returns packed bytes. Any NaN or infinity in an input raises ``NonFiniteError`` (a FrameError, so a
+ValueError) before a byte is produced: the caller drops that message and reports it; the link is never
+handed a half-built frame. NaN is only written where MAVLink defines it as "unknown" (covariances).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from squeeze_onboard.errors import FrameError
+
+# SET_POSITION_TARGET_LOCAL_NED type mask: use position, velocity and yaw; ignore acceleration and
+# yaw rate (bits 6-8 acceleration, 11 yaw rate). Same as MAVSDK's position+velocity+yaw setpoint.
+POS_VEL_YAW_TYPE_MASK = (
+    mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)
+# SET_ATTITUDE_TARGET: use the quaternion and thrust, ignore the three body rates (bits 1, 2, 4).
+ATTITUDE_IGNORE_RATES_MASK = (
+    mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+)
+SQZGEOM_NAME = b"SQZGEOM"
+SQZGEOM_ARRAY_ID = 1
+SQZGEOM_ARRAY_LEN = 58  # DEBUG_FLOAT_ARRAY's fixed data length
+ODOMETRY_FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
+ODOMETRY_CHILD_FRAME_BODY_FRD = mavlink.MAV_FRAME_BODY_FRD
+ESTIMATOR_TYPE_VISION = mavlink.MAV_ESTIMATOR_TYPE_VISION
+QUAT_NORM_TOLERANCE = 1e-5  # EKF2 drops a vision quaternion whose norm is further than this from 1
+
+
+class NonFiniteError(FrameError):
+    """A value about to be encoded is NaN or infinite; the message names which."""
+
+
+def check_finite(name: str, values: float | Iterable[float]) -> None:
+    """Raise NonFiniteError naming ``name`` if any value is not finite."""
+    items = (values,) if isinstance(values, int | float) else tuple(values)
+    for i, v in enumerate(items):
+        if not math.isfinite(v):
+            where = name if len(items) == 1 else f"{name}[{i}]"
+            raise NonFiniteError(f"refusing to send {where} = {v!r}: not finite")
+
+
+def normalised_quat(name: str, quat_wxyz: Sequence[float]) -> list[float]:
+    """The quaternion scaled to unit norm (w >= 0), checked finite and non-degenerate."""
+    check_finite(name, quat_wxyz)
+    n = math.sqrt(sum(c * c for c in quat_wxyz))
+    if n < 1e-6:
+        raise NonFiniteError(f"refusing to send {name}: quaternion has zero norm")
+    sign = 1.0 if quat_wxyz[0] >= 0.0 else -1.0
+    return [sign * c / n for c in quat_wxyz]
+
+
+class Encoder:
+    """Packs messages from one MAVLink identity (our system id, the app's component id)."""
+
+    def __init__(self, system_id: int, component_id: int, target_system: int, target_component: int) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.target_system = target_system
+        self.target_component = target_component
+
+    def _pack(self, msg: mavlink.MAVLink_message) -> bytes:
+        return bytes(msg.pack(self.mav))
+
+    def odometry(self, time_usec: int, position_ned_m: Sequence[float], quat_ned_frd_wxyz: Sequence[float],
+                 position_std_m: float, attitude_std_rad: float, reset_counter: int = 0) -> bytes:
+        """External vision as ODOMETRY (estimator VISION, LOCAL_NED position, FRD body), no velocity."""
+        check_finite("vision position_ned_m", position_ned_m)
+        q = normalised_quat("vision quat_ned_frd_wxyz", quat_ned_frd_wxyz)
+        check_finite("vision std", (position_std_m, attitude_std_rad))
+        pos_var = position_std_m**2
+        att_var = attitude_std_rad**2
+        # Upper-triangular 6x6 (21 values): variances on the diagonal, 0 elsewhere.
+        pose_cov = [0.0] * 21
+        for i, idx in enumerate((0, 6, 11, 15, 18, 20)):
+            pose_cov[idx] = pos_var if i < 3 else att_var
+        vel_cov = [math.nan] + [0.0] * 20  # first element NaN: velocity unknown (MAVLink convention)
+        nan = math.nan
+        msg = self.mav.odometry_encode(
+            time_usec, ODOMETRY_FRAME_LOCAL_NED, ODOMETRY_CHILD_FRAME_BODY_FRD,
+            *position_ned_m, q, nan, nan, nan, nan, nan, nan, pose_cov, vel_cov,
+            reset_counter, ESTIMATOR_TYPE_VISION, 100,
+        )
+        return self._pack(msg)
+
+    def vision_position_estimate(self, time_usec: int, position_ned_m: Sequence[float],
+                                 roll_pitch_yaw_rad: Sequence[float], reset_counter: int = 0) -> bytes:
+        check_finite("vision position_ned_m", position_ned_m)
+        check_finite("vision roll_pitch_yaw_rad", roll_pitch_yaw_rad)
+        cov = [math.nan] + [0.0] * 20
+        msg = self.mav.vision_position_estimate_encode(time_usec, *position_ned_m, *roll_pitch_yaw_rad,
+                                                       cov, reset_counter)
+        return self._pack(msg)
+
+    def position_target(self, time_boot_ms: int, position_ned_m: Sequence[float],
+                        velocity_ned_m_s: Sequence[float], yaw_rad: float) -> bytes:
+        check_finite("setpoint position_ned_m", position_ned_m)
+        check_finite("setpoint velocity_ned_m_s", velocity_ned_m_s)
+        check_finite("setpoint yaw_rad", yaw_rad)
+        msg = self.mav.set_position_target_local_ned_encode(
+            time_boot_ms & 0xFFFFFFFF, self.target_system, self.target_component, mavlink.MAV_FRAME_LOCAL_NED,
+            POS_VEL_YAW_TYPE_MASK, *position_ned_m, *velocity_ned_m_s, 0.0, 0.0, 0.0, yaw_rad, 0.0,
+        )
+        return self._pack(msg)
+
+    def attitude_target(self, time_boot_ms: int, quat_ned_frd_wxyz: Sequence[float],
+                        thrust_normalised: float) -> bytes:
+        q = normalised_quat("attitude setpoint quat", quat_ned_frd_wxyz)
+        check_finite("attitude setpoint thrust", thrust_normalised)
+        if not 0.0 <= thrust_normalised <= 1.0:
+            raise NonFiniteError(f"refusing to send thrust {thrust_normalised!r}: outside 0..1")
+        msg = self.mav.set_attitude_target_encode(
+            time_boot_ms & 0xFFFFFFFF, self.target_system, self.target_component, ATTITUDE_IGNORE_RATES_MASK,
+            q, 0.0, 0.0, 0.0, thrust_normalised,
+        )
+        return self._pack(msg)
+
+    def sqzgeom(self, time_usec: int, beta_rad: Sequence[float], cg_q_m: Sequence[float],
+                inertia_kg_m2: Sequence[Sequence[float]]) -> bytes:
+        """DEBUG_FLOAT_ARRAY "SQZGEOM": beta1, beta2, CG (q frame), J (xx, yy, zz, xy, yz, zx)."""
+        J = inertia_kg_m2
+        data = [*beta_rad, *cg_q_m, J[0][0], J[1][1], J[2][2], J[0][1], J[1][2], J[2][0]]
+        check_finite("SQZGEOM data", data)
+        data += [0.0] * (SQZGEOM_ARRAY_LEN - len(data))
+        msg = self.mav.debug_float_array_encode(time_usec, SQZGEOM_NAME, SQZGEOM_ARRAY_ID, data)
+        return self._pack(msg)
+
+    def param_set(self, name: str, value: float, param_type: int) -> bytes:
+        check_finite(f"parameter {name}", value)
+        if len(name) > 16:
+            raise FrameError(f"parameter name {name!r} is longer than 16 characters")
+        wire = param_wire_value(value, param_type)
+        msg = self.mav.param_set_encode(self.target_system, self.target_component, name.encode(), wire,
+                                        param_type)
+        return self._pack(msg)
+
+    def param_request_read(self, name: str) -> bytes:
+        msg = self.mav.param_request_read_encode(self.target_system, self.target_component, name.encode(), -1)
+        return self._pack(msg)
+
+    def command_long(self, command: int, params: Sequence[float]) -> bytes:
+        p = [*params] + [0.0] * (7 - len(params))
+        msg = self.mav.command_long_encode(self.target_system, self.target_component, command, 0, *p)
+        return self._pack(msg)
+
+    def heartbeat(self) -> bytes:
+        msg = self.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID,
+                                        0, 0, mavlink.MAV_STATE_ACTIVE)
+        return self._pack(msg)
+
+    def timesync(self, tc1: int, ts1: int) -> bytes:
+        return self._pack(self.mav.timesync_encode(tc1, ts1))
+
+
+def param_wire_value(value: float, param_type: int) -> float:
+    """PX4 encodes integer parameters bytewise: the int32's bytes reinterpreted as the float32 field."""
+    import struct
+
+    if param_type == mavlink.MAV_PARAM_TYPE_INT32:
+        return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
+    return float(value)
+
+
+def param_value_from_wire(wire: float, param_type: int) -> float:
+    """Inverse of ``param_wire_value``."""
+    import struct
+
+    if param_type == mavlink.MAV_PARAM_TYPE_INT32:
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    return float(wire)

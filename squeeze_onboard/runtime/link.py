@@ -1,0 +1,492 @@
+"""The one MAVLink link to the autopilot, shared by MAVSDK and pymavlink (PX4_FACTS: "One transport").
+
+The app owns the UDP socket or serial port. A reader thread hands every received chunk to MAVSDK
+(``pass_received_raw_bytes`` on a ``raw://`` connection), mirrors it to the ground station if configured,
+and posts it to the event loop, where pymavlink's parser turns it into messages for the app (heartbeat,
+TIMESYNC, COMMAND_ACK, PARAM_VALUE, LOCAL_POSITION_NED). MAVSDK's outgoing bytes and pymavlink's streams
+(component ``app_component_id``) share one locked write.
+
+MAVSDK is used for supervision only (discovery, arm, takeoff, hold, land); its asyncio calls cost
+100-250 us and never run in the control loop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+from urllib.parse import urlparse
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from squeeze_onboard.errors import CommandError, ConfigError
+from squeeze_onboard.runtime.bridge import ReaderThread, ThreadBridge, Topic
+from squeeze_onboard.runtime.encoder import Encoder, NonFiniteError, param_value_from_wire
+from squeeze_onboard.runtime.params import LinkParams
+from squeeze_onboard.topics import BodyAttitude
+
+log = logging.getLogger(__name__)
+
+READ_TIMEOUT_S = 0.1  # reader threads wake this often to notice the stop event
+READ_CHUNK_BYTES = 4096
+THREAD_JOIN_TIMEOUT_S = 2.0
+PX4_MAIN_MODE_OFFBOARD = 6
+PX4_MAIN_MODE_AUTO = 4
+PX4_AUTO_SUB_LOITER = 3
+PX4_AUTO_SUB_LAND = 6
+
+
+class Transport(Protocol):
+    def read(self, timeout_s: float) -> bytes: ...
+    def write(self, data: bytes) -> None: ...
+    def close(self) -> None: ...
+    @property
+    def description(self) -> str: ...
+
+
+def parse_link_url(url: str) -> tuple[str, str, int]:
+    """('udpin'|'udpout'|'serial', host or device, port or baud) from a link URL; ConfigError if bad."""
+    parsed = urlparse(url)
+    scheme = parsed.scheme
+    if scheme in ("udpin", "udpout", "udp"):
+        host = parsed.hostname or ""
+        port = parsed.port
+        if not host or port is None:
+            raise ConfigError(f"link url {url!r}: expected {scheme}://HOST:PORT")
+        return ("udpin" if scheme == "udp" else scheme), host, port
+    if scheme == "serial":
+        path, _, baud = (parsed.netloc + parsed.path).rpartition(":")
+        if not path or not baud.isdigit():
+            raise ConfigError(f"link url {url!r}: expected serial:///dev/DEVICE:BAUD")
+        return "serial", path, int(baud)
+    raise ConfigError(f"link url {url!r}: scheme must be udpin, udpout or serial")
+
+
+class UdpTransport:
+    """udpin: bind HOST:PORT and answer the last sender (PX4 SITL style). udpout: send to HOST:PORT."""
+
+    def __init__(self, mode: str, host: str, port: int) -> None:
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._remote: tuple[str, int] | None = None
+        if mode == "udpin":
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self._sock.bind((host, port))
+        else:
+            self._sock.bind(("0.0.0.0" if host != "127.0.0.1" else "127.0.0.1", 0))
+            self._remote = (host, port)
+        self._sock.settimeout(READ_TIMEOUT_S)
+        self._mode = mode
+        self.description = f"{mode}://{host}:{port}"
+
+    @property
+    def local_port(self) -> int:
+        return int(self._sock.getsockname()[1])
+
+    def read(self, timeout_s: float) -> bytes:
+        try:
+            data, addr = self._sock.recvfrom(65536)
+        except (TimeoutError, BlockingIOError):
+            return b""
+        except OSError:
+            if self._sock.fileno() < 0:
+                return b""
+            raise
+        if self._mode == "udpin":
+            self._remote = (addr[0], addr[1])
+        return data
+
+    def write(self, data: bytes) -> None:
+        remote = self._remote
+        if remote is None:
+            return  # udpin before the autopilot spoke: nobody to talk to yet (as PX4's own udp links)
+        with contextlib.suppress(OSError):
+            self._sock.sendto(data, remote)
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+class SerialTransport:
+    """A serial port (pyserial), reopened after errors: the link to a Pixhawk TELEM port."""
+
+    def __init__(self, device: str, baud: int, reconnect_period_s: float) -> None:
+        import serial  # imported here: only deployments on a UART need pyserial loaded
+
+        self._serial_mod = serial
+        self._device = device
+        self._baud = baud
+        self._reconnect_period_s = reconnect_period_s
+        self._port: Any = None
+        self._lock = threading.Lock()
+        self.description = f"serial://{device}:{baud}"
+        self._open()
+
+    def _open(self) -> None:
+        try:
+            self._port = self._serial_mod.Serial(self._device, self._baud, timeout=READ_TIMEOUT_S,
+                                                 write_timeout=0)
+        except (OSError, self._serial_mod.SerialException) as exc:
+            log.warning("serial link %s: cannot open (%s); retrying", self.description, exc)
+            self._port = None
+
+    def read(self, timeout_s: float) -> bytes:
+        port = self._port
+        if port is None:
+            time.sleep(self._reconnect_period_s)  # reader thread only: nothing else waits on it
+            self._open()
+            return b""
+        try:
+            n = max(1, port.in_waiting)
+            return bytes(port.read(min(n, READ_CHUNK_BYTES)))
+        except (OSError, self._serial_mod.SerialException) as exc:
+            log.warning("serial link %s: read failed (%s); reopening", self.description, exc)
+            with contextlib.suppress(Exception):
+                port.close()
+            self._port = None
+            return b""
+
+    def write(self, data: bytes) -> None:
+        port = self._port
+        if port is None:
+            return
+        try:
+            port.write(data)
+        except (OSError, self._serial_mod.SerialException, self._serial_mod.SerialTimeoutException):
+            pass  # a full buffer drops this frame; the reader notices a dead port and reopens it
+
+    def close(self) -> None:
+        if self._port is not None:
+            self._port.close()
+            self._port = None
+
+
+def open_transport(url: str, reconnect_period_s: float) -> Transport:
+    kind, where, num = parse_link_url(url)
+    if kind == "serial":
+        return SerialTransport(where, num, reconnect_period_s)
+    return UdpTransport(kind, where, num)
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotStatus:
+    """What the autopilot's heartbeat says."""
+
+    timestamp_s: float
+    armed: bool
+    main_mode: int
+    sub_mode: int
+    system_status: int
+
+
+@dataclass(frozen=True, slots=True)
+class LocalPosition:
+    """PX4's own estimate (LOCAL_POSITION_NED)."""
+
+    timestamp_s: float
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_m_s: tuple[float, float, float]
+
+
+@dataclass(slots=True)
+class LinkStats:
+    rx_bytes: int = 0
+    rx_messages: int = 0
+    rx_bad: int = 0
+    tx_bytes: int = 0
+    tx_messages: int = 0
+    tx_refused_non_finite: int = 0
+    timesync_answered: int = 0
+
+
+class MavlinkLink:
+    """Owns the transport, the pymavlink parser and encoder, and the MAVSDK instance on ``raw://``."""
+
+    def __init__(self, params: LinkParams, bridge: ThreadBridge, clock: Callable[[], float] = time.monotonic,
+                 transport: Transport | None = None, use_mavsdk: bool = True) -> None:
+        self.params = params
+        self._bridge = bridge
+        self._clock = clock
+        self._transport = transport if transport is not None else open_transport(
+            params.url, params.reconnect_period_s)
+        self._write_lock = threading.Lock()
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+        self.encoder = Encoder(params.system_id, params.app_component_id, params.target_system_id,
+                               params.target_component_id)
+        self.stats = LinkStats()
+        self.status: Topic[AutopilotStatus] = Topic("autopilot_status")
+        self.local_position: Topic[LocalPosition] = Topic("local_position")
+        self.attitude: Topic[BodyAttitude] = Topic("autopilot_attitude")
+        self._handlers: dict[str, list[Callable[[Any], None]]] = {}
+        self._ack_waiters: dict[int, list[asyncio.Future[int]]] = {}
+        self._param_waiters: dict[str, list[asyncio.Future[tuple[float, int]]]] = {}
+        self._threads: list[ReaderThread] = []
+        self._gcs: UdpTransport | None = None
+        self._mavsdk: Any = None
+        self._mavsdk_system: Any = None
+        self._use_mavsdk = use_mavsdk
+        self._boot_s = clock()
+        self._was_connected = False
+        self.on_connection_change: Callable[[bool], None] | None = None
+
+    # ---------------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        if self._use_mavsdk:
+            self._start_mavsdk()
+        if self.params.gcs_forward_url:
+            kind, host, port = parse_link_url(self.params.gcs_forward_url)
+            if kind != "udpout":
+                raise ConfigError(f"link.gcs_forward_url {self.params.gcs_forward_url!r}: must be udpout://")
+            self._gcs = UdpTransport("udpout", host, port)
+            self._threads.append(ReaderThread("mavlink-gcs-rx", self._gcs_reader))
+        self._threads.append(ReaderThread("mavlink-rx", self._reader))
+        for t in self._threads:
+            t.start()
+
+    def close(self) -> None:
+        for t in self._threads:
+            t.stop_event.set()
+        for t in self._threads:
+            t.stop(THREAD_JOIN_TIMEOUT_S)
+        if self._mavsdk is not None:
+            self._mavsdk.destroy()
+            self._mavsdk = None
+        self._transport.close()
+        if self._gcs is not None:
+            self._gcs.close()
+
+    def _start_mavsdk(self) -> None:
+        from mavsdk.mavsdk import Configuration, Mavsdk
+
+        config = Configuration.create_manual(self.params.system_id, self.params.mavsdk_component_id, True)
+        self._mavsdk = Mavsdk(config)
+        # Subscribe before adding the connection, or MAVSDK's first bytes are lost (PX4_FACTS).
+        self._mavsdk.subscribe_raw_bytes_to_be_sent(self._write)
+        self._mavsdk.add_any_connection("raw://")
+
+    async def autopilot_system(self, timeout_s: float) -> Any:
+        """MAVSDK's asyncio System of the autopilot, or None on timeout (discovery runs in MAVSDK)."""
+        if self._mavsdk is None:
+            return None
+        if self._mavsdk_system is None:
+            from mavsdk.asyncio.system import System as AsyncSystem
+
+            loop = asyncio.get_running_loop()
+            fut: asyncio.Future[Any] = loop.create_future()
+
+            def on_result(raw: Any) -> None:
+                self._bridge.post(lambda: None if fut.done() else fut.set_result(raw))
+
+            handle = self._mavsdk.first_autopilot_async(timeout_s, on_result)
+            try:
+                raw = await fut
+            finally:
+                self._mavsdk.cancel_first_autopilot(handle)
+            if raw is None:
+                return None
+            self._mavsdk_system = AsyncSystem(raw)
+        return self._mavsdk_system
+
+    # ---------------------------------------------------------------- threads
+    def _reader(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            data = self._transport.read(READ_TIMEOUT_S)
+            if not data:
+                continue
+            if self._mavsdk is not None:
+                self._mavsdk.pass_received_raw_bytes(data)
+            if self._gcs is not None:
+                self._gcs.write(data)
+            self._bridge.post(self._on_bytes, data)
+
+    def _gcs_reader(self, stop: threading.Event) -> None:
+        assert self._gcs is not None
+        while not stop.is_set():
+            data = self._gcs.read(READ_TIMEOUT_S)
+            if data:
+                self._write(data)
+
+    def _write(self, data: bytes) -> None:
+        with self._write_lock:
+            self._transport.write(data)
+
+    # ---------------------------------------------------------------- loop side
+    def now_s(self) -> float:
+        return self._clock()
+
+    def time_boot_ms(self) -> int:
+        return int((self._clock() - self._boot_s) * 1e3)
+
+    def send(self, data: bytes) -> None:
+        self.stats.tx_bytes += len(data)
+        self.stats.tx_messages += 1
+        self._write(data)
+
+    def send_built(self, build: Callable[[], bytes], what: str) -> bool:
+        """Encode and send; a NonFiniteError drops the message (counted, logged) and returns False."""
+        try:
+            data = build()
+        except NonFiniteError as exc:
+            self.stats.tx_refused_non_finite += 1
+            if self.stats.tx_refused_non_finite <= 5 or self.stats.tx_refused_non_finite % 100 == 0:
+                log.error("%s not sent (%d so far): %s", what, self.stats.tx_refused_non_finite, exc)
+            return False
+        self.send(data)
+        return True
+
+    def on_message(self, msg_type: str, handler: Callable[[Any], None]) -> None:
+        self._handlers.setdefault(msg_type, []).append(handler)
+
+    def _on_bytes(self, data: bytes) -> None:
+        self.stats.rx_bytes += len(data)
+        try:
+            messages = self._parser.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raises bare MAVError on some corrupt inputs even when robust
+            self.stats.rx_bad += 1
+            log.debug("unparseable MAVLink bytes: %s", exc)
+            return
+        for msg in messages:
+            msg_type = msg.get_type()
+            if msg_type == "BAD_DATA":
+                self.stats.rx_bad += 1
+                continue
+            self.stats.rx_messages += 1
+            self._dispatch(msg_type, msg)
+
+    def _dispatch(self, msg_type: str, msg: Any) -> None:
+        now = self._clock()
+        from_autopilot = (msg.get_srcSystem() == self.params.target_system_id
+                          and msg.get_srcComponent() == self.params.target_component_id)
+        if msg_type == "HEARTBEAT" and from_autopilot:
+            custom = int(msg.custom_mode)
+            self.status.publish(AutopilotStatus(
+                now, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), (custom >> 16) & 0xFF,
+                (custom >> 24) & 0xFF, int(msg.system_status)), now)
+        elif msg_type == "TIMESYNC" and from_autopilot:
+            if msg.tc1 == 0 and self.params.answer_timesync:
+                self.send(self.encoder.timesync(time.monotonic_ns(), msg.ts1))
+                self.stats.timesync_answered += 1
+        elif msg_type == "COMMAND_ACK" and from_autopilot:
+            for fut in self._ack_waiters.pop(int(msg.command), []):
+                if not fut.done():
+                    fut.set_result(int(msg.result))
+        elif msg_type == "PARAM_VALUE" and from_autopilot:
+            name = msg.param_id.rstrip("\0") if isinstance(msg.param_id, str) else msg.param_id
+            for pfut in self._param_waiters.pop(name, []):
+                if not pfut.done():
+                    pfut.set_result((param_value_from_wire(msg.param_value, msg.param_type), msg.param_type))
+        elif msg_type == "LOCAL_POSITION_NED" and from_autopilot:
+            self.local_position.publish(LocalPosition(now, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)), now)
+        elif msg_type == "ATTITUDE_QUATERNION" and from_autopilot:
+            self.attitude.publish(BodyAttitude(now, (msg.q1, msg.q2, msg.q3, msg.q4),
+                                               (msg.rollspeed, msg.pitchspeed, msg.yawspeed)), now)
+        elif msg_type == "STATUSTEXT" and from_autopilot:
+            log.info("autopilot: %s", msg.text)
+        for handler in self._handlers.get(msg_type, ()):
+            handler(msg)
+
+    # ---------------------------------------------------------------- health
+    def connected(self, now_s: float) -> bool:
+        return self.status.age_s(now_s) <= self.params.heartbeat_timeout_s
+
+    def check_connection(self, now_s: float) -> bool:
+        """Edge-detect link loss and return; called by the supervisor at ~10 Hz."""
+        up = self.connected(now_s)
+        if up != self._was_connected:
+            self._was_connected = up
+            if up:
+                log.info("autopilot link up (%s)", self._transport.description)
+            else:
+                log.warning("autopilot link lost: no heartbeat for %.1f s", self.params.heartbeat_timeout_s)
+            if self.on_connection_change is not None:
+                self.on_connection_change(up)
+        return up
+
+    def send_heartbeat(self) -> None:
+        self.send(self.encoder.heartbeat())
+
+    # ---------------------------------------------------------------- commands and parameters
+    async def command(self, command: int, params: list[float], timeout_s: float | None = None) -> int:
+        """COMMAND_LONG from the app's component, resent like MAVSDK; returns MAV_RESULT or raises."""
+        timeout = self.params.command_timeout_s if timeout_s is None else timeout_s
+        attempts = 4
+        loop = asyncio.get_running_loop()
+        for _ in range(attempts):
+            fut: asyncio.Future[int] = loop.create_future()
+            self._ack_waiters.setdefault(command, []).append(fut)
+            self.send(self.encoder.command_long(command, params))
+            try:
+                result = await asyncio.wait_for(fut, timeout / attempts)
+            except TimeoutError:
+                continue
+            if result == mavlink.MAV_RESULT_IN_PROGRESS:
+                continue
+            return result
+        raise CommandError(f"command {command}: no COMMAND_ACK within {timeout:.1f} s")
+
+    async def request_message_rate(self, message_id: int, rate_hz: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL (best effort: a refusal is logged, not fatal)."""
+        try:
+            result = await self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, [message_id, 1e6 / rate_hz])
+        except CommandError as exc:
+            log.warning("message %d at %.0f Hz: %s", message_id, rate_hz, exc)
+            return
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            log.warning("message %d at %.0f Hz refused (MAV_RESULT %d)", message_id, rate_hz, result)
+
+    async def set_mode(self, main_mode: int, sub_mode: int = 0) -> None:
+        status = self.status.latest
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if status is not None and status.value.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        result = await self.command(mavlink.MAV_CMD_DO_SET_MODE, [base, main_mode, sub_mode])
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise CommandError(f"mode change to {main_mode}/{sub_mode} refused (MAV_RESULT {result})")
+
+    async def get_param(self, name: str, timeout_s: float | None = None) -> tuple[float, int]:
+        timeout = self.params.command_timeout_s if timeout_s is None else timeout_s
+        loop = asyncio.get_running_loop()
+        for _ in range(3):
+            fut: asyncio.Future[tuple[float, int]] = loop.create_future()
+            self._param_waiters.setdefault(name, []).append(fut)
+            self.send(self.encoder.param_request_read(name))
+            try:
+                return await asyncio.wait_for(fut, timeout / 3)
+            except TimeoutError:
+                continue
+        raise CommandError(f"parameter {name}: no PARAM_VALUE within {timeout:.1f} s")
+
+    async def set_param(self, name: str, value: float, param_type: int, timeout_s: float | None = None) -> None:
+        """PARAM_SET and wait for the echo with the same value (as MAVSDK does); raises CommandError."""
+        timeout = self.params.command_timeout_s if timeout_s is None else timeout_s
+        loop = asyncio.get_running_loop()
+        last: tuple[float, int] | None = None
+        for _ in range(3):
+            fut: asyncio.Future[tuple[float, int]] = loop.create_future()
+            self._param_waiters.setdefault(name, []).append(fut)
+            self.send(self.encoder.param_set(name, value, param_type))
+            try:
+                last = await asyncio.wait_for(fut, timeout / 3)
+            except TimeoutError:
+                continue
+            echoed, echoed_type = last
+            if echoed_type == param_type and _same_value(echoed, value, param_type):
+                return
+        if last is None:
+            raise CommandError(f"parameter {name}: no PARAM_VALUE echo within {timeout:.1f} s")
+        raise CommandError(f"parameter {name}: set to {value!r} but the autopilot echoed {last[0]!r}")
+
+
+def _same_value(a: float, b: float, param_type: int) -> bool:
+    if param_type == mavlink.MAV_PARAM_TYPE_INT32:
+        return int(a) == int(b)
+    # REAL32 on the wire: compare at float32 precision.
+    import struct
+
+    return bool(struct.pack("<f", a) == struct.pack("<f", b))

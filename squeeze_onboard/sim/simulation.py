@@ -1,0 +1,923 @@
+"""Rigid-body + folding-arm physics of SQUEEZE: the project's ground truth.
+
+Model (docs/SIMULATOR.md has the derivation):
+
+* Bodies: the centre body (sphere M of diameter D plus the point masses m of motors 1 and 3, which
+  do not fold) and two point masses m at the tips of arms 2 and 4, hinged about the body z axis through
+  the geometric centre O. The mass distribution is the paper's lumped model, so the CG and J(beta)
+  are eq. (cg) and eq. (moi) (checked against ``model.mass_properties`` by the tests).
+* State: CG position and velocity (NED), attitude quaternion (body FRD -> NED), the total angular
+  momentum about the CG in NED, fold angles beta1 (arm 2), beta2 (arm 4) and their rates, four motor
+  thrusts. Tracking the CG makes the translational equation exact (eq. dynamics, first row, with every
+  external force); integrating the world angular momentum directly makes it exactly conserved when no
+  external torque acts, whatever the arms do.
+* Rotation: H = J(beta) Omega + A(beta) beta_dot (the arms' relative angular momentum). The shape
+  equations (one per hinge, the arm's moment balance about its hinge axis) and the body's Euler equation
+  form a symmetric 5x5 mass matrix [[J, A], [A^T, B]] solved by a Schur complement on scalars.
+  The paper's eq. (dynamics) is the beta_dot = 0 case: J Omega_dot = tau - Omega x J Omega.
+* Forces: thrust along body -z at the rotor positions (which follow the arms), yaw moment
+  (-1)^i c_tau f_i (eq. torque), first-order motor lag, quadratic drag, penalty contacts with
+  regularised Coulomb friction for the guards, the centre body and the landing feet.
+* Integration: semi-implicit (symplectic) Euler at a fixed step: momenta and rates first, then
+  positions with the new rates; attitude by the exponential map and renormalisation, so it stays on SO(3).
+
+Everything is deterministic scalar float arithmetic in a fixed order: the same inputs give the same
+run bit for bit. The step loop is written with local scalars because it must cost < 50 us.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from squeeze_onboard.errors import ConfigError, SqueezeError
+from squeeze_onboard.model.geometry import ROTOR_YAW_SIGNS
+from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.sim.params import PhysicsParams
+from squeeze_onboard.sim.state import Contact, SimState
+from squeeze_onboard.sim.world import World
+
+FloatArray = NDArray[np.float64]
+
+# The arm IMU sits half-way along its arm (under the arm, at the motor height h): where the paper's
+# IMUs "underneath each arm" are mounted is not given; the middle keeps it off the hinge and the motor.
+ARM_IMU_FRACTION = 0.5
+# Squared-sine floor when projecting a direction into a guard's plane: avoids 0/0 when the guard's
+# plane is perpendicular to the direction (a 90-deg tilt), where the ring touches edge-on.
+_EDGE_ON_FLOOR = 1e-9
+
+
+# (part, obstacle, point NED, force NED on the vehicle, penetration): a Contact before it is built
+_RawContact = tuple[str, str, tuple[float, float, float], tuple[float, float, float], float]
+
+
+class MotorCommandError(SqueezeError, ValueError):
+    """A motor command was malformed (wrong length, not finite); the simulator state is unchanged."""
+
+
+def _readonly(values: Sequence[float] | FloatArray, shape: tuple[int, ...] | None = None) -> FloatArray:
+    arr = np.array(values, dtype=float)
+    if shape is not None:
+        arr = arr.reshape(shape)
+    arr.setflags(write=False)
+    return arr
+
+
+class Simulation:
+    """Fixed-step physics of one SQUEEZE in a ``World`` (see the module docstring and docs/SIMULATOR.md).
+
+    ``rigid=True`` locks both arms at 90 deg (a conventional rigid quadrotor of the same mass and size).
+    ``clamped=True`` holds the centre body still in the air (a test stand): only the arms move.
+    ``seed`` seeds ``self.rng``; the physics itself draws no random numbers.
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        physics: PhysicsParams,
+        world: World,
+        *,
+        rigid: bool = False,
+        seed: int = 0,
+        clamped: bool = False,
+    ) -> None:
+        if physics.rotor_radius_m >= vehicle.guard_radius_m:
+            raise ConfigError(
+                f"physics.rotor_radius_m ({physics.rotor_radius_m} m) must be smaller than "
+                f"vehicle.guard_radius_m ({vehicle.guard_radius_m} m): the guard surrounds the propeller"
+            )
+        self.vehicle = vehicle
+        self.physics = physics
+        self.world = world
+        self.rigid = rigid
+        self.clamped = clamped
+        self.rng = np.random.default_rng(seed)
+        self.dt_s = physics.dt_s
+
+        m, M = vehicle.arm_mass_kg, vehicle.center_mass_kg
+        self._m = m
+        self._mt = vehicle.total_mass_kg
+        self._C = m / self._mt
+        self._l = vehicle.arm_length_m
+        self._h = vehicle.arm_height_m
+        self._Js = 0.4 * M * (vehicle.center_diameter_m / 2.0) ** 2
+        self._beta_unfolded = vehicle.beta_unfolded_rad
+        self._beta_folded = vehicle.beta_folded_rad
+        tau = vehicle.motor_time_constant_s
+        self._motor_alpha = 1.0 if tau <= 0.0 else 1.0 - math.exp(-self.dt_s / tau)
+        self._yaw_coeff = tuple(float(s) * vehicle.yaw_moment_coeff_m for s in ROTOR_YAW_SIGNS)
+        # Obstacles as flat tuples for the inner loop: (name, is_cylinder, n_min, n_max, e_min, e_max,
+        # centre_n, centre_e, radius, z_top, z_bottom).
+        self._obstacles = tuple(
+            (
+                o.name,
+                o.shape == "cylinder",
+                o.center_ne_m[0] - o.half_size_ne_m[0],
+                o.center_ne_m[0] + o.half_size_ne_m[0],
+                o.center_ne_m[1] - o.half_size_ne_m[1],
+                o.center_ne_m[1] + o.half_size_ne_m[1],
+                o.center_ne_m[0],
+                o.center_ne_m[1],
+                o.radius_m,
+                o.z_top_ned_m,
+                o.z_bottom_ned_m,
+            )
+            for o in world.obstacles
+        )
+        a, d = physics.gear_half_span_m, physics.gear_depth_m
+        self._gear_q = ((a, a, d), (a, -a, d), (-a, -a, d), (-a, a, d))
+        self._external_force_ned_n = (0.0, 0.0, 0.0)
+        self._external_torque_frd_nm = (0.0, 0.0, 0.0)
+        self._cmd = [0.0, 0.0, 0.0, 0.0]
+        start = world.start_ned_m
+        self.reset((start[0], start[1], 0.0), world.start_yaw_rad)
+
+    # ------------------------------------------------------------------ public API
+
+    @property
+    def time_s(self) -> float:
+        return self._t
+
+    @property
+    def step_count(self) -> int:
+        """Physics steps since the last reset."""
+        return self._steps
+
+    @property
+    def crashed(self) -> bool:
+        return self._crashed
+
+    def rest_height_ned_m(self) -> float:
+        """CG z [m, NED] at which the level, unfolded vehicle rests on its feet on the floor."""
+        cz = 2.0 * self._C * self._h
+        sink = self._mt * self.physics.gravity_m_s2 / (4.0 * self.physics.ground_stiffness_n_m)
+        return -(self.physics.gear_depth_m - cz) + sink
+
+    def reset(
+        self,
+        position_ned_m: Sequence[float] | FloatArray,
+        yaw_rad: float,
+        *,
+        velocity_ned_m_s: Sequence[float] | FloatArray = (0.0, 0.0, 0.0),
+        omega_frd_rad_s: Sequence[float] | FloatArray = (0.0, 0.0, 0.0),
+        beta_rad: Sequence[float] | FloatArray | None = None,
+        beta_rate_rad_s: Sequence[float] | FloatArray = (0.0, 0.0),
+        motor_thrust_n: Sequence[float] | FloatArray | None = None,
+    ) -> SimState:
+        """Place the vehicle level, CG at ``position_ned_m``, heading ``yaw_rad``; time restarts at 0.
+
+        A position below the floor (or on it) puts the vehicle at rest on its feet. Arms start unfolded
+        unless ``beta_rad`` is given; motors start stopped unless ``motor_thrust_n`` is given (the
+        commanded thrust is set to the same values).
+        """
+        pos = self._finite_vector(position_ned_m, 3, "position_ned_m")
+        vel = self._finite_vector(velocity_ned_m_s, 3, "velocity_ned_m_s")
+        omega = self._finite_vector(omega_frd_rad_s, 3, "omega_frd_rad_s")
+        beta = self._finite_vector(
+            (self._beta_unfolded, self._beta_unfolded) if beta_rad is None or self.rigid else beta_rad,
+            2, "beta_rad")
+        beta_rate = self._finite_vector((0.0, 0.0) if self.rigid else beta_rate_rad_s, 2, "beta_rate_rad_s")
+        if not math.isfinite(yaw_rad):
+            raise ValueError(f"yaw_rad must be finite, got {yaw_rad!r}")
+        thrust = (0.0, 0.0, 0.0, 0.0) if motor_thrust_n is None else self._clamp_thrust(motor_thrust_n)
+        rest_z = self.rest_height_ned_m()
+        z = pos[2] if pos[2] < rest_z else rest_z
+        self._x = [pos[0], pos[1], z]
+        self._v = list(vel)
+        self._q = [math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)]
+        self._beta = list(beta)
+        self._beta_rate = list(beta_rate)
+        self._f = list(thrust)
+        self._cmd = list(thrust)
+        self._t = 0.0
+        self._steps = 0
+        self._crashed = False
+        self._on_ground = False
+        self._contacts: list[_RawContact] = []
+        self._specific_force_frd = (0.0, 0.0, 0.0)
+        self._omega_dot = (0.0, 0.0, 0.0)
+        self._beta_acc = (0.0, 0.0)
+        # Angular momentum about the CG (NED) of the requested body rate and arm rates.
+        R = self._rotation()
+        geo = self._geometry(self._beta[0], self._beta[1])
+        J, A = geo[0], geo[2]
+        bd1, bd2 = self._beta_rate
+        Hb = [
+            J[0][0] * omega[0] + J[0][1] * omega[1] + J[0][2] * omega[2] + A[0][0] * bd1 + A[0][1] * bd2,
+            J[1][0] * omega[0] + J[1][1] * omega[1] + J[1][2] * omega[2] + A[1][0] * bd1 + A[1][1] * bd2,
+            J[2][0] * omega[0] + J[2][1] * omega[1] + J[2][2] * omega[2] + A[2][0] * bd1 + A[2][1] * bd2,
+        ]
+        self._L = [sum(R[i][j] * Hb[j] for j in range(3)) for i in range(3)]
+        self._omega = list(omega)
+        self._state: SimState | None = None
+        return self.state
+
+    def command_motors(self, thrust_n: Sequence[float] | FloatArray) -> None:
+        """Set the four commanded thrusts [N] of motors 1..4 (the motors follow with their time constant).
+
+        A value <= 0 stops that motor; a positive one is clamped to [motor_thrust_min_n, motor_thrust_max_n].
+        A malformed command raises ``MotorCommandError`` and leaves the previous command in force.
+        """
+        self._cmd = list(self._clamp_thrust(thrust_n))
+
+    def set_external_wrench(
+        self,
+        force_ned_n: Sequence[float] | FloatArray = (0.0, 0.0, 0.0),
+        torque_frd_nm: Sequence[float] | FloatArray = (0.0, 0.0, 0.0),
+    ) -> None:
+        """Apply a constant external force (NED, at the CG) and torque (FRD) until changed (tests, gusts)."""
+        force = self._finite_vector(force_ned_n, 3, "force_ned_n")
+        torque = self._finite_vector(torque_frd_nm, 3, "torque_frd_nm")
+        self._external_force_ned_n = (force[0], force[1], force[2])
+        self._external_torque_frd_nm = (torque[0], torque[1], torque[2])
+
+    def step(self, n: int = 1) -> SimState:
+        """Advance ``n`` physics steps of ``dt_s`` and return the state after the last one."""
+        if n < 0:
+            raise ValueError(f"step count must be >= 0, got {n}")
+        if n:
+            self._advance(n)
+            self._state = None
+        return self.state
+
+    @property
+    def state(self) -> SimState:
+        """Ground truth after the last step (built on demand and cached until the next step)."""
+        if self._state is None:
+            self._state = self._build_state()
+        return self._state
+
+    # ------------------------------------------------------------------ helpers
+
+    @staticmethod
+    def _finite_vector(values: Sequence[float] | FloatArray, n: int, name: str) -> tuple[float, ...]:
+        try:
+            out = tuple(float(v) for v in values)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: expected {n} numbers, got {values!r}") from exc
+        if len(out) != n:
+            raise ValueError(f"{name}: expected {n} values, got {len(out)}")
+        if not all(math.isfinite(v) for v in out):
+            raise ValueError(f"{name}: values must be finite, got {out!r}")
+        return out
+
+    def _clamp_thrust(self, thrust_n: Sequence[float] | FloatArray) -> tuple[float, float, float, float]:
+        try:
+            values = self._finite_vector(thrust_n, 4, "motor thrust command")
+        except ValueError as exc:
+            raise MotorCommandError(str(exc)) from exc
+        lo, hi = self.vehicle.motor_thrust_min_n, self.vehicle.motor_thrust_max_n
+        out = tuple(0.0 if f <= 0.0 else min(max(f, lo), hi) for f in values)
+        return (out[0], out[1], out[2], out[3])
+
+    def _rotation(self) -> list[list[float]]:
+        w, x, y, z = self._q
+        return [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+
+    def _geometry(
+        self, b1: float, b2: float
+    ) -> tuple[list[list[float]], list[list[float]], list[list[float]], tuple[float, float, float]]:
+        """(J about the CG, J^-1, A (3x2: arms' angular momentum per unit beta rate), CG in q) at (b1, b2).
+
+        The readable twin of the inner loop's inline code; the tests check both against mass_properties.
+        """
+        m, mt, C, l, h = self._m, self._mt, self._C, self._l, self._h
+        cb1, sb1, cb2, sb2 = math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2)
+        p2 = (-l * cb1, -l * sb1, h)
+        p4 = (-l * cb2, l * sb2, h)
+        t2 = (l * sb1, -l * cb1, 0.0)
+        t4 = (l * sb2, l * cb2, 0.0)
+        c = (C * (p2[0] + p4[0]), C * (p2[1] + p4[1]), C * 2.0 * h)
+        pts = ((l, 0.0, 0.0), p2, (-l, 0.0, 0.0), p4)
+        J = [[self._Js if i == j else 0.0 for j in range(3)] for i in range(3)]
+        for p in pts:
+            pp = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
+            for i in range(3):
+                for j in range(3):
+                    J[i][j] += m * ((pp if i == j else 0.0) - p[i] * p[j])
+        cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+        for i in range(3):
+            for j in range(3):
+                J[i][j] -= mt * ((cc if i == j else 0.0) - c[i] * c[j])
+        Ji = _inverse3(J)
+        r2 = (p2[0] - c[0], p2[1] - c[1], p2[2] - c[2])
+        r4 = (p4[0] - c[0], p4[1] - c[1], p4[2] - c[2])
+        a1 = _cross(r2, t2)
+        a4 = _cross(r4, t4)
+        A = [[m * a1[i], m * a4[i]] for i in range(3)]
+        return J, Ji, A, c
+
+    # ------------------------------------------------------------------ the step loop
+
+    def _advance(self, n: int) -> None:
+        ph, vp = self.physics, self.vehicle
+        dt = self.dt_s
+        m, mt, C, l, h, Js = self._m, self._mt, self._C, self._l, self._h, self._Js
+        g = ph.gravity_m_s2
+        rigid, clamped = self.rigid, self.clamped
+        stops = ph.hinge_stops and not rigid
+        k_spring, rest = vp.spring_stiffness_nm_rad, vp.spring_rest_rad
+        c_hinge = ph.hinge_damping_nm_s_rad
+        k_stop, c_stop = ph.stop_stiffness_nm_rad, ph.stop_damping_nm_s_rad
+        b_unf, b_fold = self._beta_unfolded, self._beta_folded
+        alpha = self._motor_alpha
+        ky1, ky2, ky3, ky4 = self._yaw_coeff
+        torque_on_arm = ph.rotor_torque_on_arm
+        r_g = vp.guard_radius_m
+        r_c = vp.center_diameter_m / 2.0
+        r_p = ph.rotor_radius_m
+        loss_frac = ph.wall_thrust_loss
+        margin = max(r_g, 2.0 * r_p) if loss_frac > 0.0 else r_g
+        k_c, c_c, mu_c = ph.contact_stiffness_n_m, ph.contact_damping_n_s_m, ph.contact_friction
+        v_eps2 = ph.friction_velocity_m_s**2
+        k_gr, c_gr, mu_gr = ph.ground_stiffness_n_m, ph.ground_damping_n_s_m, ph.ground_friction
+        crash_speed = ph.crash_impact_speed_m_s
+        cos_crash_tilt = math.cos(ph.crash_tilt_rad)
+        k_drag, k_wdrag = ph.drag_coeff_n_s2_m2, ph.angular_drag_nm_s_rad
+        gear = self._gear_q
+        obstacles = self._obstacles
+        efx, efy, efz = self._external_force_ned_n
+        etx, ety, etz = self._external_torque_frd_nm
+        cmd1, cmd2, cmd3, cmd4 = self._cmd
+        B11 = m * (1.0 - C) * l * l
+        inv_arm_inertia = 1.0 / (m * l * l)
+        sqrt, cos, sin = math.sqrt, math.cos, math.sin
+
+        px, py, pz = self._x
+        vx, vy, vz = self._v
+        qw, qx, qy, qz = self._q
+        Lx, Ly, Lz = self._L
+        b1, b2 = self._beta
+        bd1, bd2 = self._beta_rate
+        f1, f2, f3, f4 = self._f
+        t = self._t
+        crashed = self._crashed
+        contacts: list[_RawContact] = []
+        on_ground = False
+        sfx = sfy = sfz = 0.0
+        wdx = wdy = wdz = 0.0
+        bdd1 = bdd2 = 0.0
+
+        for _ in range(n):
+            # --- motors: exact discretisation of the first-order lag
+            f1 += (cmd1 - f1) * alpha
+            f2 += (cmd2 - f2) * alpha
+            f3 += (cmd3 - f3) * alpha
+            f4 += (cmd4 - f4) * alpha
+
+            # --- rotation matrix (body -> NED)
+            R00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+            R01 = 2.0 * (qx * qy - qw * qz)
+            R02 = 2.0 * (qx * qz + qw * qy)
+            R10 = 2.0 * (qx * qy + qw * qz)
+            R11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+            R12 = 2.0 * (qy * qz - qw * qx)
+            R20 = 2.0 * (qx * qz - qw * qy)
+            R21 = 2.0 * (qy * qz + qw * qx)
+            R22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+
+            # --- geometry: eq. (cg), eq. (moi) (about O, then shifted to the CG), arm tangents
+            cb1, sb1, cb2, sb2 = cos(b1), sin(b1), cos(b2), sin(b2)
+            p2x, p2y = -l * cb1, -l * sb1
+            p4x, p4y = -l * cb2, l * sb2
+            t2x, t2y = -p2y, p2x  # d p2 / d beta1 = e_z x p2
+            t4x, t4y = p4y, -p4x  # d p4 / d beta2 = -e_z x p4
+            cx = C * (p2x + p4x)
+            cy = C * (p2y + p4y)
+            cz = 2.0 * C * h
+            cdx = C * (t2x * bd1 + t4x * bd2)
+            cdy = C * (t2y * bd1 + t4y * bd2)
+            hh = h * h
+            Jxx = Js + m * (p2y * p2y + p4y * p4y + 2.0 * hh)
+            Jyy = Js + m * (2.0 * l * l + p2x * p2x + p4x * p4x + 2.0 * hh)
+            Jzz = Js + 4.0 * m * l * l
+            Jxy = -m * (p2x * p2y + p4x * p4y)
+            Jxz = -m * h * (p2x + p4x)
+            Jyz = -m * h * (p2y + p4y)
+            cc = cx * cx + cy * cy + cz * cz
+            Jxx -= mt * (cc - cx * cx)
+            Jyy -= mt * (cc - cy * cy)
+            Jzz -= mt * (cc - cz * cz)
+            Jxy += mt * cx * cy
+            Jxz += mt * cx * cz
+            Jyz += mt * cy * cz
+            i11 = Jyy * Jzz - Jyz * Jyz
+            i12 = Jxz * Jyz - Jxy * Jzz
+            i13 = Jxy * Jyz - Jxz * Jyy
+            i22 = Jxx * Jzz - Jxz * Jxz
+            i23 = Jxy * Jxz - Jxx * Jyz
+            i33 = Jxx * Jyy - Jxy * Jxy
+            inv_det = 1.0 / (Jxx * i11 + Jxy * i12 + Jxz * i13)
+            i11 *= inv_det
+            i12 *= inv_det
+            i13 *= inv_det
+            i22 *= inv_det
+            i23 *= inv_det
+            i33 *= inv_det
+            # rotor positions relative to the CG (FRD)
+            r1x, r1y, r1z = l - cx, -cy, -cz
+            r3x, r3y, r3z = -l - cx, -cy, -cz
+            r2x, r2y, r2z = p2x - cx, p2y - cy, h - cz
+            r4x, r4y, r4z = p4x - cx, p4y - cy, h - cz
+            # A = m [rho2 x t2, rho4 x t4]: the arms' angular momentum about the CG per unit beta rate
+            a1x, a1y, a1z = -m * r2z * t2y, m * r2z * t2x, m * (r2x * t2y - r2y * t2x)
+            a4x, a4y, a4z = -m * r4z * t4y, m * r4z * t4x, m * (r4x * t4y - r4y * t4x)
+
+            # --- body rate from the angular momentum: J Omega = R^T L - A beta_dot
+            if clamped:
+                wx = wy = wz = 0.0
+                Hx = Hy = Hz = 0.0
+            else:
+                Hx = R00 * Lx + R10 * Ly + R20 * Lz
+                Hy = R01 * Lx + R11 * Ly + R21 * Lz
+                Hz = R02 * Lx + R12 * Ly + R22 * Lz
+                ux = Hx - a1x * bd1 - a4x * bd2
+                uy = Hy - a1y * bd1 - a4y * bd2
+                uz = Hz - a1z * bd1 - a4z * bd2
+                wx = i11 * ux + i12 * uy + i13 * uz
+                wy = i12 * ux + i22 * uy + i23 * uz
+                wz = i13 * ux + i23 * uy + i33 * uz
+
+            # --- forces (body FRD, without gravity) and torques about the CG
+            Fbx = Fby = Fbz = 0.0
+            Twx = Twy = Twz = 0.0  # contact forces in NED, rotated to the body once
+            tx, ty, tz = etx, ety, etz
+            Q1 = Q2 = 0.0
+            loss1 = loss2 = loss3 = loss4 = 0.0
+            if contacts:
+                contacts = []
+            on_ground = False
+
+            # guards and centre body against obstacles; rotor thrust loss near walls
+            for k in range(5):
+                if k == 0:
+                    rbx, rby, rbz, arm, rad, part = r1x, r1y, r1z, 0, r_g, "guard1"
+                elif k == 1:
+                    rbx, rby, rbz, arm, rad, part = r2x, r2y, r2z, 1, r_g, "guard2"
+                elif k == 2:
+                    rbx, rby, rbz, arm, rad, part = r3x, r3y, r3z, 0, r_g, "guard3"
+                elif k == 3:
+                    rbx, rby, rbz, arm, rad, part = r4x, r4y, r4z, 2, r_g, "guard4"
+                else:
+                    rbx, rby, rbz, arm, rad, part = -cx, -cy, -cz, 0, r_c, "center"
+                Gx = px + R00 * rbx + R01 * rby + R02 * rbz
+                Gy = py + R10 * rbx + R11 * rby + R12 * rbz
+                Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
+                for ob in obstacles:
+                    if Gz < ob[9] - rad or Gz > ob[10] + rad:
+                        continue
+                    if Gx < ob[2] - margin or Gx > ob[3] + margin:
+                        continue
+                    if Gy < ob[4] - margin or Gy > ob[5] + margin:
+                        continue
+                    if ob[1]:
+                        dn, de = Gx - ob[6], Gy - ob[7]
+                        dist = sqrt(dn * dn + de * de)
+                        if dist <= 0.0:
+                            un, ue = 1.0, 0.0
+                        else:
+                            un, ue = dn / dist, de / dist
+                        dist -= ob[8]
+                    else:
+                        qn = ob[2] if Gx < ob[2] else (ob[3] if Gx > ob[3] else Gx)
+                        qe = ob[4] if Gy < ob[4] else (ob[5] if Gy > ob[5] else Gy)
+                        dn, de = Gx - qn, Gy - qe
+                        dist = sqrt(dn * dn + de * de)
+                        if dist > 0.0:
+                            un, ue = dn / dist, de / dist
+                        else:
+                            # centre inside the box: push out through the nearest face
+                            faces = (Gx - ob[2], ob[3] - Gx, Gy - ob[4], ob[5] - Gy)
+                            j = faces.index(min(faces))
+                            un, ue = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))[j]
+                            dist = -faces[j]
+                    if dist < 0.0:
+                        crashed = True  # the guard's centre went through the surface: tunnelled
+                    if loss_frac > 0.0 and k < 4:
+                        lossk = loss_frac * min(max(1.0 - (dist - r_p) / r_p, 0.0), 1.0)
+                        if k == 0:
+                            loss1 = max(loss1, lossk)
+                        elif k == 1:
+                            loss2 = max(loss2, lossk)
+                        elif k == 2:
+                            loss3 = max(loss3, lossk)
+                        else:
+                            loss4 = max(loss4, lossk)
+                    if k < 4:
+                        # the ring lies in the body xy plane: its horizontal reach along u is
+                        # r sqrt(1 - (u.b3)^2)
+                        kd = un * R02 + ue * R12
+                        s = sqrt(max(1.0 - kd * kd, _EDGE_ON_FLOOR))
+                        pen = rad * s - dist
+                        if pen <= 0.0:
+                            continue
+                        wn, we, wz_ = (un - kd * R02) / s, (ue - kd * R12) / s, -kd * R22 / s
+                        Px, Py, Pz = Gx - rad * wn, Gy - rad * we, Gz - rad * wz_
+                    else:
+                        pen = rad - dist
+                        if pen <= 0.0:
+                            continue
+                        Px, Py, Pz = Gx - rad * un, Gy - rad * ue, Gz
+                    if Pz < ob[9] or Pz > ob[10]:
+                        continue
+                    # contact point relative to the CG in the body frame, and its velocity
+                    dPx, dPy, dPz = Px - px, Py - py, Pz - pz
+                    rPx = R00 * dPx + R10 * dPy + R20 * dPz
+                    rPy = R01 * dPx + R11 * dPy + R21 * dPz
+                    rPz = R02 * dPx + R12 * dPy + R22 * dPz
+                    qPx, qPy = rPx + cx, rPy + cy  # relative to the hinge axis
+                    if arm == 1:
+                        rdx, rdy = -bd1 * qPy - cdx, bd1 * qPx - cdy
+                    elif arm == 2:
+                        rdx, rdy = bd2 * qPy - cdx, -bd2 * qPx - cdy
+                    else:
+                        rdx, rdy = -cdx, -cdy
+                    ubx = wy * rPz - wz * rPy + rdx
+                    uby = wz * rPx - wx * rPz + rdy
+                    ubz = wx * rPy - wy * rPx
+                    vPx = vx + R00 * ubx + R01 * uby + R02 * ubz
+                    vPy = vy + R10 * ubx + R11 * uby + R12 * ubz
+                    vPz = vz + R20 * ubx + R21 * uby + R22 * ubz
+                    vn = vPx * un + vPy * ue
+                    fn = k_c * pen - c_c * vn
+                    if fn <= 0.0:
+                        continue
+                    vtx, vty, vtz = vPx - vn * un, vPy - vn * ue, vPz
+                    fr = -mu_c * fn / sqrt(vtx * vtx + vty * vty + vtz * vtz + v_eps2)
+                    Fwx, Fwy, Fwz = fn * un + fr * vtx, fn * ue + fr * vty, fr * vtz
+                    Fx = R00 * Fwx + R10 * Fwy + R20 * Fwz
+                    Fy = R01 * Fwx + R11 * Fwy + R21 * Fwz
+                    Fz = R02 * Fwx + R12 * Fwy + R22 * Fwz
+                    Twx += Fwx
+                    Twy += Fwy
+                    Twz += Fwz
+                    tx += rPy * Fz - rPz * Fy
+                    ty += rPz * Fx - rPx * Fz
+                    tz += rPx * Fy - rPy * Fx
+                    # its moment about the hinge axis folds the arm (generalised force on beta)
+                    if arm == 1:
+                        Q1 += qPx * Fy - qPy * Fx
+                    elif arm == 2:
+                        Q2 -= qPx * Fy - qPy * Fx
+                    contacts.append((part, ob[0], (Px, Py, Pz), (Fwx, Fwy, Fwz), pen))
+
+            # feet and guard rims against the floor (z_ned = 0)
+            if not clamped:
+                for k in range(8):
+                    if k < 4:
+                        gq = gear[k]
+                        rbx, rby, rbz = gq[0] - cx, gq[1] - cy, gq[2] - cz
+                        Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
+                        if Gz <= 0.0:
+                            continue
+                        Px = px + R00 * rbx + R01 * rby + R02 * rbz
+                        Py = py + R10 * rbx + R11 * rby + R12 * rbz
+                        Pz = Gz
+                        pen = Gz
+                        part = "gear"
+                        arm = 0
+                        qPx, qPy = gq[0], gq[1]
+                    else:
+                        j = k - 4
+                        if j == 0:
+                            rbx, rby, rbz, arm = r1x, r1y, r1z, 0
+                        elif j == 1:
+                            rbx, rby, rbz, arm = r2x, r2y, r2z, 1
+                        elif j == 2:
+                            rbx, rby, rbz, arm = r3x, r3y, r3z, 0
+                        else:
+                            rbx, rby, rbz, arm = r4x, r4y, r4z, 2
+                        Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
+                        if Gz < -r_g:
+                            continue
+                        # lowest point of the ring: its in-plane direction closest to world down
+                        s = sqrt(max(1.0 - R22 * R22, _EDGE_ON_FLOOR))
+                        pen = Gz + r_g * s
+                        if pen <= 0.0:
+                            continue
+                        wn, we, wz_ = -R22 * R02 / s, -R22 * R12 / s, (1.0 - R22 * R22) / s
+                        Px = px + R00 * rbx + R01 * rby + R02 * rbz + r_g * wn
+                        Py = py + R10 * rbx + R11 * rby + R12 * rbz + r_g * we
+                        Pz = Gz + r_g * wz_
+                        part = ("guard1", "guard2", "guard3", "guard4")[j]
+                        qPx, qPy = 0.0, 0.0
+                    dPx, dPy, dPz = Px - px, Py - py, Pz - pz
+                    rPx = R00 * dPx + R10 * dPy + R20 * dPz
+                    rPy = R01 * dPx + R11 * dPy + R21 * dPz
+                    rPz = R02 * dPx + R12 * dPy + R22 * dPz
+                    if arm:
+                        qPx, qPy = rPx + cx, rPy + cy
+                    if arm == 1:
+                        rdx, rdy = -bd1 * qPy - cdx, bd1 * qPx - cdy
+                    elif arm == 2:
+                        rdx, rdy = bd2 * qPy - cdx, -bd2 * qPx - cdy
+                    else:
+                        rdx, rdy = -cdx, -cdy
+                    ubx = wy * rPz - wz * rPy + rdx
+                    uby = wz * rPx - wx * rPz + rdy
+                    ubz = wx * rPy - wy * rPx
+                    vPx = vx + R00 * ubx + R01 * uby + R02 * ubz
+                    vPy = vy + R10 * ubx + R11 * uby + R12 * ubz
+                    vPz = vz + R20 * ubx + R21 * uby + R22 * ubz
+                    if k < 4:
+                        on_ground = True
+                    if vPz > crash_speed and not self._on_ground:
+                        crashed = True  # hit the floor too fast
+                    fn = k_gr * pen + c_gr * vPz
+                    if fn <= 0.0:
+                        continue
+                    fr = -mu_gr * fn / sqrt(vPx * vPx + vPy * vPy + v_eps2)
+                    Fwx, Fwy, Fwz = fr * vPx, fr * vPy, -fn
+                    Fx = R00 * Fwx + R10 * Fwy + R20 * Fwz
+                    Fy = R01 * Fwx + R11 * Fwy + R21 * Fwz
+                    Fz = R02 * Fwx + R12 * Fwy + R22 * Fwz
+                    Twx += Fwx
+                    Twy += Fwy
+                    Twz += Fwz
+                    tx += rPy * Fz - rPz * Fy
+                    ty += rPz * Fx - rPx * Fz
+                    tz += rPx * Fy - rPy * Fx
+                    if arm == 1:
+                        Q1 += qPx * Fy - qPy * Fx
+                    elif arm == 2:
+                        Q2 -= qPx * Fy - qPy * Fx
+                    name = f"gear{k + 1}" if k < 4 else part
+                    contacts.append((name, "ground", (Px, Py, Pz), (Fwx, Fwy, Fwz), pen))
+                if on_ground and cos_crash_tilt > R22:
+                    crashed = True  # tipped over
+            self._on_ground = on_ground
+
+            # thrust along body -z at each rotor, with the near-wall loss; yaw moment (-1)^i c_tau f_i
+            e1, e2, e3, e4 = f1 * (1.0 - loss1), f2 * (1.0 - loss2), f3 * (1.0 - loss3), f4 * (1.0 - loss4)
+            Fbz -= e1 + e2 + e3 + e4
+            tx -= r1y * e1 + r2y * e2 + r3y * e3 + r4y * e4
+            ty += r1x * e1 + r2x * e2 + r3x * e3 + r4x * e4
+            tz += ky1 * e1 + ky2 * e2 + ky3 * e3 + ky4 * e4
+            if torque_on_arm:
+                Q1 += ky2 * e2
+                Q2 -= ky4 * e4
+            # external force and air drag (NED) join the contact forces; one rotation into the body
+            speed = sqrt(vx * vx + vy * vy + vz * vz)
+            Twx += efx - k_drag * speed * vx
+            Twy += efy - k_drag * speed * vy
+            Twz += efz - k_drag * speed * vz
+            Fbx += R00 * Twx + R10 * Twy + R20 * Twz
+            Fby += R01 * Twx + R11 * Twy + R21 * Twz
+            Fbz += R02 * Twx + R12 * Twy + R22 * Twz
+            tx -= k_wdrag * wx
+            ty -= k_wdrag * wy
+            tz -= k_wdrag * wz
+
+            # --- hinges: spring to the rest angle, viscous friction, one-sided hard stops
+            if not rigid:
+                Q1 += -k_spring * (b1 - rest) - c_hinge * bd1
+                Q2 += -k_spring * (b2 - rest) - c_hinge * bd2
+                if stops:
+                    if b1 > b_unf:
+                        Q1 += min(-k_stop * (b1 - b_unf) - c_stop * bd1, 0.0)
+                    elif b1 < b_fold:
+                        Q1 += max(k_stop * (b_fold - b1) - c_stop * bd1, 0.0)
+                    if b2 > b_unf:
+                        Q2 += min(-k_stop * (b2 - b_unf) - c_stop * bd2, 0.0)
+                    elif b2 < b_fold:
+                        Q2 += max(k_stop * (b_fold - b2) - c_stop * bd2, 0.0)
+
+            # specific force at the CG (body) and the CG's acceleration (NED)
+            sfx, sfy, sfz = Fbx / mt, Fby / mt, Fbz / mt
+
+            if clamped:
+                # test stand: the base is held, each arm is a pendulum of inertia m l^2 about its hinge
+                gbx, gby = R20 * g, R21 * g
+                bdd1 = (Q1 + m * (gbx * t2x + gby * t2y)) * inv_arm_inertia
+                bdd2 = (Q2 + m * (gbx * t4x + gby * t4y)) * inv_arm_inertia
+                wdx = wdy = wdz = 0.0
+            else:
+                # Euler's equation about the CG with the arms' reaction:
+                # J w_dot + A beta_ddot = tau - w x H - J_dot w - sum m rho_k x (d2p_k/dbeta2) beta_dot^2
+                n2x, n2y = -p2x, -p2y  # d2 p2 / d beta1^2
+                n4x, n4y = -p4x, -p4y
+                bd1s, bd2s = bd1 * bd1, bd2 * bd2
+                # J_dot w = 2 tr(S) w - S w - S^T w with S = m (p2 t2^T bd1 + p4 t4^T bd2) - m_t c c_dot^T
+                cdw = cdx * wx + cdy * wy
+                cw = cx * wx + cy * wy + cz * wz
+                t2w, t4w = t2x * wx + t2y * wy, t4x * wx + t4y * wy
+                p2w = p2x * wx + p2y * wy + h * wz
+                p4w = p4x * wx + p4y * wy + h * wz
+                trS = -mt * (cx * cdx + cy * cdy)
+                Swx = m * (p2x * t2w * bd1 + p4x * t4w * bd2) - mt * cx * cdw
+                Swy = m * (p2y * t2w * bd1 + p4y * t4w * bd2) - mt * cy * cdw
+                Swz = m * (h * t2w * bd1 + h * t4w * bd2) - mt * cz * cdw
+                STwx = m * (t2x * p2w * bd1 + t4x * p4w * bd2) - mt * cdx * cw
+                STwy = m * (t2y * p2w * bd1 + t4y * p4w * bd2) - mt * cdy * cw
+                jdx = 2.0 * trS * wx - Swx - STwx
+                jdy = 2.0 * trS * wy - Swy - STwy
+                jdz = 2.0 * trS * wz - Swz
+                rox = tx - (wy * Hz - wz * Hy) - jdx + m * (r2z * n2y * bd1s + r4z * n4y * bd2s)
+                roy = ty - (wz * Hx - wx * Hz) - jdy - m * (r2z * n2x * bd1s + r4z * n4x * bd2s)
+                roz = (tz - (wx * Hy - wy * Hx) - jdz
+                       - m * ((r2x * n2y - r2y * n2x) * bd1s + (r4x * n4y - r4y * n4x) * bd2s))
+                # w_ = J^-1 rhs
+                wrx = i11 * rox + i12 * roy + i13 * roz
+                wry = i12 * rox + i22 * roy + i23 * roz
+                wrz = i13 * rox + i23 * roy + i33 * roz
+                if rigid:
+                    bdd1 = bdd2 = 0.0
+                    wdx, wdy, wdz = wrx, wry, wrz
+                else:
+                    # hinge equations m t_k . a_k = Q_k, with a_k the arm mass's acceleration (body):
+                    # a_k = a_cg + w_dot x rho_k + w x (w x rho_k) + 2 w x rho_k_dot + rho_k_ddot
+                    ww = wx * wx + wy * wy + wz * wz
+                    rd2x, rd2y = t2x * bd1 - cdx, t2y * bd1 - cdy
+                    rd4x, rd4y = t4x * bd2 - cdx, t4y * bd2 - cdy
+                    wr2 = wx * r2x + wy * r2y + wz * r2z
+                    wr4 = wx * r4x + wy * r4y + wz * r4z
+                    ak2x = (sfx + wx * wr2 - r2x * ww - 2.0 * wz * rd2y
+                           + (1.0 - C) * n2x * bd1s - C * n4x * bd2s)
+                    ak2y = (sfy + wy * wr2 - r2y * ww + 2.0 * wz * rd2x
+                           + (1.0 - C) * n2y * bd1s - C * n4y * bd2s)
+                    ak4x = (sfx + wx * wr4 - r4x * ww - 2.0 * wz * rd4y
+                           + (1.0 - C) * n4x * bd2s - C * n2x * bd1s)
+                    ak4y = (sfy + wy * wr4 - r4y * ww + 2.0 * wz * rd4x
+                           + (1.0 - C) * n4y * bd2s - C * n2y * bd1s)
+                    rb1 = Q1 - m * (t2x * ak2x + t2y * ak2y)
+                    rb2 = Q2 - m * (t4x * ak4x + t4y * ak4y)
+                    # Schur complement of J in [[J, A], [A^T, B]]
+                    u1x = i11 * a1x + i12 * a1y + i13 * a1z
+                    u1y = i12 * a1x + i22 * a1y + i23 * a1z
+                    u1z = i13 * a1x + i23 * a1y + i33 * a1z
+                    u4x = i11 * a4x + i12 * a4y + i13 * a4z
+                    u4y = i12 * a4x + i22 * a4y + i23 * a4z
+                    u4z = i13 * a4x + i23 * a4y + i33 * a4z
+                    B12 = -m * C * (t2x * t4x + t2y * t4y)
+                    K11 = B11 - (a1x * u1x + a1y * u1y + a1z * u1z)
+                    K12 = B12 - (a1x * u4x + a1y * u4y + a1z * u4z)
+                    K22 = B11 - (a4x * u4x + a4y * u4y + a4z * u4z)
+                    g1 = rb1 - (u1x * rox + u1y * roy + u1z * roz)
+                    g2 = rb2 - (u4x * rox + u4y * roy + u4z * roz)
+                    inv_k = 1.0 / (K11 * K22 - K12 * K12)
+                    bdd1 = (K22 * g1 - K12 * g2) * inv_k
+                    bdd2 = (K11 * g2 - K12 * g1) * inv_k
+                    wdx = wrx - u1x * bdd1 - u4x * bdd2
+                    wdy = wry - u1y * bdd1 - u4y * bdd2
+                    wdz = wrz - u1z * bdd1 - u4z * bdd2
+
+            # --- semi-implicit Euler: momenta and rates first ...
+            t += dt
+            if not clamped:
+                ax_ = R00 * Fbx + R01 * Fby + R02 * Fbz
+                ay_ = R10 * Fbx + R11 * Fby + R12 * Fbz
+                az_ = R20 * Fbx + R21 * Fby + R22 * Fbz
+                vx += ax_ / mt * dt
+                vy += ay_ / mt * dt
+                vz += (az_ / mt + g) * dt
+                Lx += (R00 * tx + R01 * ty + R02 * tz) * dt
+                Ly += (R10 * tx + R11 * ty + R12 * tz) * dt
+                Lz += (R20 * tx + R21 * ty + R22 * tz) * dt
+            if not rigid:
+                bd1 += bdd1 * dt
+                bd2 += bdd2 * dt
+            # ... then positions with the new rates
+            if not clamped:
+                px += vx * dt
+                py += vy * dt
+                pz += vz * dt
+                Hx = R00 * Lx + R10 * Ly + R20 * Lz
+                Hy = R01 * Lx + R11 * Ly + R21 * Lz
+                Hz = R02 * Lx + R12 * Ly + R22 * Lz
+                ux = Hx - a1x * bd1 - a4x * bd2
+                uy = Hy - a1y * bd1 - a4y * bd2
+                uz = Hz - a1z * bd1 - a4z * bd2
+                wx = i11 * ux + i12 * uy + i13 * uz
+                wy = i12 * ux + i22 * uy + i23 * uz
+                wz = i13 * ux + i23 * uy + i33 * uz
+                # exponential map of the body rate: q <- q (x) exp(w dt / 2)
+                wn_ = sqrt(wx * wx + wy * wy + wz * wz)
+                if wn_ > 0.0:
+                    half = 0.5 * wn_ * dt
+                    sc = sin(half) / wn_
+                    dw, dx_, dy_, dz_ = cos(half), wx * sc, wy * sc, wz * sc
+                    qw, qx, qy, qz = (
+                        qw * dw - qx * dx_ - qy * dy_ - qz * dz_,
+                        qw * dx_ + qx * dw + qy * dz_ - qz * dy_,
+                        qw * dy_ - qx * dz_ + qy * dw + qz * dx_,
+                        qw * dz_ + qx * dy_ - qy * dx_ + qz * dw,
+                    )
+                    qn_ = 1.0 / sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+                    qw, qx, qy, qz = qw * qn_, qx * qn_, qy * qn_, qz * qn_
+            if not rigid:
+                b1 += bd1 * dt
+                b2 += bd2 * dt
+
+        self._x = [px, py, pz]
+        self._v = [vx, vy, vz]
+        self._q = [qw, qx, qy, qz]
+        self._L = [Lx, Ly, Lz]
+        self._beta = [b1, b2]
+        self._beta_rate = [bd1, bd2]
+        self._f = [f1, f2, f3, f4]
+        self._t = t
+        self._steps += n
+        self._crashed = crashed
+        self._on_ground = on_ground
+        self._contacts = contacts
+        self._specific_force_frd = (sfx, sfy, sfz)
+        self._omega_dot = (wdx, wdy, wdz)
+        self._beta_acc = (bdd1, bdd2)
+        self._omega = list(self._omega_from_momentum())
+
+    def _omega_from_momentum(self) -> tuple[float, float, float]:
+        if self.clamped:
+            return (0.0, 0.0, 0.0)
+        R = self._rotation()
+        _, Ji, A, _ = self._geometry(self._beta[0], self._beta[1])
+        bd1, bd2 = self._beta_rate
+        H = [sum(R[j][i] * self._L[j] for j in range(3)) for i in range(3)]
+        u = [H[i] - A[i][0] * bd1 - A[i][1] * bd2 for i in range(3)]
+        w = [sum(Ji[i][j] * u[j] for j in range(3)) for i in range(3)]
+        return (w[0], w[1], w[2])
+
+    # ------------------------------------------------------------------ state output
+
+    def _build_state(self) -> SimState:
+        w = np.array(self._omega)
+        b = np.array(self._beta)
+        bd = np.array(self._beta_rate)
+        sf = np.array(self._specific_force_frd)
+        wd = np.array(self._omega_dot)
+        bdd = np.array(self._beta_acc)
+        gyro, accel = self._arm_imus(w, b, bd, sf, wd, bdd)
+        return SimState(
+            time_s=self._t,
+            position_ned_m=_readonly(self._x),
+            velocity_ned_m_s=_readonly(self._v),
+            quat_wxyz=_readonly(self._q),
+            omega_frd_rad_s=_readonly(w),
+            beta_rad=_readonly(b),
+            beta_rate_rad_s=_readonly(bd),
+            motor_thrust_n=_readonly(self._f),
+            specific_force_frd_m_s2=_readonly(sf),
+            arm_gyro_rad_s=_readonly(gyro),
+            arm_specific_force_m_s2=_readonly(accel),
+            contacts=tuple(
+                Contact(part=p, obstacle=o, point_ned_m=pt, force_ned_n=f, penetration_m=d)
+                for p, o, pt, f, d in self._contacts
+            ),
+            on_ground=self._on_ground,
+            crashed=self._crashed,
+        )
+
+    def _arm_imus(
+        self, w: FloatArray, b: FloatArray, bd: FloatArray, sf: FloatArray, wd: FloatArray, bdd: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """True rate and specific force at each arm IMU, in its arm frame (topics.ArmImuSample).
+
+        Accelerations are those of the last step (computed at its start), so they lag the pose by dt.
+        """
+        l, h, C = self._l, self._h, self._C
+        c1, s1, c2, s2 = np.cos(b[0]), np.sin(b[0]), np.cos(b[1]), np.sin(b[1])
+        p = (np.array([-l * c1, -l * s1, h]), np.array([-l * c2, l * s2, h]))
+        tv = (np.array([l * s1, -l * c1, 0.0]), np.array([l * s2, l * c2, 0.0]))
+        nv = (np.array([l * c1, l * s1, 0.0]), np.array([l * c2, -l * s2, 0.0]))
+        c = C * (p[0] + p[1])
+        c_dot = C * (tv[0] * bd[0] + tv[1] * bd[1])
+        c_ddot = C * (tv[0] * bdd[0] + nv[0] * bd[0] ** 2 + tv[1] * bdd[1] + nv[1] * bd[1] ** 2)
+        gyro = np.zeros((2, 3))
+        accel = np.zeros((2, 3))
+        ez = np.array([0.0, 0.0, 1.0])
+        for i, (phi, sign) in enumerate(((b[0] - math.pi / 2, 1.0), (math.pi / 2 - b[1], -1.0))):
+            s = ARM_IMU_FRACTION
+            pos = np.array([s * p[i][0], s * p[i][1], h])
+            rho = pos - c
+            rho_dot = s * tv[i] * bd[i] - c_dot
+            rho_ddot = s * (tv[i] * bdd[i] + nv[i] * bd[i] ** 2) - c_ddot
+            a = sf + np.cross(wd, rho) + np.cross(w, np.cross(w, rho)) + 2.0 * np.cross(w, rho_dot) + rho_ddot
+            rate = w + sign * bd[i] * ez
+            cphi, sphi = math.cos(phi), math.sin(phi)
+            rz_t = np.array([[cphi, sphi, 0.0], [-sphi, cphi, 0.0], [0.0, 0.0, 1.0]])  # Rz(phi)^T
+            gyro[i] = rz_t @ rate
+            accel[i] = rz_t @ a
+        return gyro, accel
+
+
+def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _inverse3(J: list[list[float]]) -> list[list[float]]:
+    """Inverse of a symmetric positive-definite 3x3 matrix by cofactors."""
+    (a, b, c), (_, d, e), (_, _, f) = J
+    i11, i12, i13 = d * f - e * e, c * e - b * f, b * e - c * d
+    i22, i23, i33 = a * f - c * c, b * c - a * e, a * d - b * b
+    inv = 1.0 / (a * i11 + b * i12 + c * i13)
+    return [
+        [i11 * inv, i12 * inv, i13 * inv],
+        [i12 * inv, i22 * inv, i23 * inv],
+        [i13 * inv, i23 * inv, i33 * inv],
+    ]

@@ -1,0 +1,225 @@
+"""The runtime end to end in one process: mock sensor sources, the real link, a fake PX4 over loopback UDP.
+
+Each test flies a short inline mission and injects one fault; assertions are on what the fake autopilot
+received (setpoints, vision, commands), as in MAVSDK's own tests.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from app.fake_autopilot import FakeAutopilot, free_udp_port
+from squeeze_onboard.drivers.mock_sources import MockArmImuSource, MockMocapSource
+from squeeze_onboard.runtime.app import OnboardApp
+from squeeze_onboard.runtime.config import AppConfig, load_app_config
+from squeeze_onboard.runtime.link import MavlinkLink
+from squeeze_onboard.runtime.params import MissionSegment, MissionSpec
+
+CONFIG = Path(__file__).resolve().parents[2] / "config" / "squeeze.yaml"
+FLIGHT_TIMEOUT_S = 20.0
+CONDITION_TIMEOUT_S = 5.0
+
+# Hovering at the start point already: take-off is instant, one short leg, brief hover, land.
+SHORT_MISSION = MissionSpec(
+    name="unit", world="open", start_enu_m=(0.0, 0.0, 0.8), admittance="always",
+    segments=(MissionSegment(to_enu_m=(0.0, 0.0, 0.8), speed_m_s=0.5),), hover_s=1.0, leg_timeout_margin_s=0.5)
+# The mock mocap never moves: a leg it cannot finish keeps the app streaming until it times out.
+LONG_MISSION = replace(SHORT_MISSION, segments=(MissionSegment(to_enu_m=(0.0, 3.0, 0.8), speed_m_s=0.5),),
+                       leg_timeout_margin_s=0.0)
+
+
+def app_config(port: int, *extra: str) -> AppConfig:
+    return load_app_config(CONFIG, [
+        f"link.url=udpin://127.0.0.1:{port}", "link.heartbeat_timeout_s=0.5", "link.command_timeout_s=1.0",
+        "mocap.backend=mock", "arm_imu.backend=mock", "preflight.autopilot_timeout_s=5",
+        "preflight.sensors_timeout_s=5", "logging.flight_log=false", *extra])
+
+
+@dataclass
+class Flight:
+    app: OnboardApp
+    px4: FakeAutopilot
+    mocap: MockMocapSource
+    arms: MockArmImuSource
+    status: int
+
+
+Scenario = Callable[[OnboardApp, FakeAutopilot, MockMocapSource, MockArmImuSource], Awaitable[None]]
+
+
+async def until(condition: Callable[[], object], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        await asyncio.sleep(0.005)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def fly(mission: MissionSpec, *extra: str, scenario: Scenario | None = None, tmp: Path | None = None) -> Flight:
+    port = free_udp_port()
+    config = app_config(port, *extra)
+    if tmp is not None:
+        config = replace(config, logging=replace(config.logging, flight_log=True, flush_rows=10))
+    mocap = MockMocapSource(config.mocap)
+    arms = MockArmImuSource(config.arm_imu)
+    px4 = FakeAutopilot(port).start()
+    app = OnboardApp(config, config_path=CONFIG, mocap=mocap, arm_imu=arms, mission=mission, log_dir=tmp,
+                     link_factory=lambda bridge: MavlinkLink(config.link, bridge))
+
+    async def main() -> int:
+        run = asyncio.create_task(app.run())
+        if scenario is not None:
+            await scenario(app, px4, mocap, arms)
+        return await asyncio.wait_for(run, FLIGHT_TIMEOUT_S)
+
+    try:
+        status = asyncio.run(main())
+    finally:
+        px4.stop()
+    return Flight(app, px4, mocap, arms, status)
+
+
+@pytest.mark.integration
+def test_a_mission_streams_setpoints_and_vision_then_lands(tmp_path: Path) -> None:
+    f = fly(SHORT_MISSION, tmp=tmp_path)
+    assert f.status == 0 and f.app.mission_result == "done"
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[0].msg.get_srcComponent() == 195  # MAVSDK
+    assert f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
+    modes = [r.msg.param2 for r in f.px4.commands(mavlink.MAV_CMD_DO_SET_MODE)]
+    assert 6 in modes  # OFFBOARD
+    setpoints = f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196)
+    assert len(setpoints) > 100
+    last = setpoints[-1].msg
+    assert (last.x, last.y, last.z) == pytest.approx((0.0, 0.0, -0.8), abs=1e-6)
+    # Streamed at the loop rate (one per 120 Hz mocap frame), not in bursts.
+    times = [r.time_s for r in setpoints]
+    rate = (len(times) - 1) / (times[-1] - times[0])
+    assert 90.0 < rate < 140.0
+    odometry = f.px4.messages("ODOMETRY", 196)
+    assert len(odometry) > len(setpoints)  # vision also before arming and after landing
+    q = odometry[-1].msg.q
+    assert abs(math.sqrt(sum(c * c for c in q)) - 1.0) < 1e-5
+    assert odometry[-1].msg.estimator_type == mavlink.MAV_ESTIMATOR_TYPE_VISION
+    # The geometry push (px4 mode) reached the autopilot's parameters.
+    assert f.px4.params["CA_ROTOR0_PX"][0] == pytest.approx(f.app.control.nominal.rotor_positions_cg_m[0, 0], abs=1e-6)
+    assert f.px4.params["EKF2_EV_CTRL"] == (15.0, mavlink.MAV_PARAM_TYPE_INT32)
+    log_files = list(tmp_path.glob("flight-*.csv"))
+    assert len(log_files) == 1
+    rows = log_files[0].read_text().splitlines()
+    assert len(rows) > 100 and rows[0].startswith("time_s,phase,mode,sent")
+
+
+@pytest.mark.integration
+def test_mocap_loss_stops_the_stream_and_asks_px4_to_land() -> None:
+    paused_at: list[float] = []
+
+    async def lose_mocap(app: OnboardApp, px4: FakeAutopilot, mocap: MockMocapSource, _a: object) -> None:
+        await until(lambda: app.setpoints_sent > 50, CONDITION_TIMEOUT_S, "setpoints streaming")
+        mocap.pause()
+        paused_at.append(time.monotonic())
+
+    f = fly(LONG_MISSION, scenario=lose_mocap)
+    assert f.app.mission_result == "aborted: mocap lost" and f.status == 1
+    limit = f.app.config.failsafe.mocap_timeout_s
+    late = [r for r in f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196) if r.time_s > paused_at[0] + limit + 0.05]
+    assert late == []
+    lands = f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
+    assert lands and lands[0].time_s > paused_at[0]
+
+
+@pytest.mark.integration
+def test_a_stale_arm_imu_falls_back_to_the_nominal_geometry(caplog: pytest.LogCaptureFixture) -> None:
+    seen: list[tuple[float, float]] = []
+
+    async def unplug(app: OnboardApp, _p: FakeAutopilot, _m: object, arms: MockArmImuSource) -> None:
+        await until(lambda: app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "setpoints streaming")
+        arms.pause()
+        await until(lambda: not any(app.health.arm_ok), CONDITION_TIMEOUT_S, "arm IMUs marked stale")
+        sent_before = app.setpoints_sent
+        await until(lambda: app.setpoints_sent > sent_before + 20, CONDITION_TIMEOUT_S, "streaming goes on")
+        out = app.step_out.latest
+        assert out is not None
+        seen.append(out.value.beta_rad)
+        app.stop()
+
+    with caplog.at_level(logging.WARNING, logger="squeeze_onboard"):
+        f = fly(LONG_MISSION, scenario=unplug)
+    assert seen == [(math.pi / 2, math.pi / 2)]
+    assert any("arm IMU 0 stale" in r.message for r in caplog.records)
+    assert f.app.mission_result == "flying"  # still flying when stopped: an IMU loss is not an abort
+
+
+@pytest.mark.integration
+def test_link_loss_keeps_running_and_never_arms_again() -> None:
+    async def cut_link(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: px4.custom_mode == 6 << 16, CONDITION_TIMEOUT_S, "offboard flight")
+        px4.send_heartbeats = False
+        await until(lambda: not app.health.link_up, CONDITION_TIMEOUT_S, "link counted lost")
+        vision_before = app.vision_sent
+        await until(lambda: app.vision_sent > vision_before + 20, CONDITION_TIMEOUT_S, "app keeps running")
+        px4.armed = False  # PX4 landed on its own failsafe meanwhile
+        px4.send_heartbeats = True
+        await until(lambda: app.health.link_up, CONDITION_TIMEOUT_S, "link back")
+
+    f = fly(LONG_MISSION, scenario=cut_link)
+    assert f.app.mission_result == "aborted: autopilot link lost"
+    assert len(f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)) == 1  # the one arm, never again
+
+
+@pytest.mark.integration
+def test_a_stalled_control_loop_lets_no_stale_setpoint_through() -> None:
+    stall_s = 0.5
+    window: list[float] = []
+
+    async def stall(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "setpoints streaming")
+        window.append(time.monotonic())
+        time.sleep(stall_s)  # blocks the event loop: the control loop is stalled
+        window.append(time.monotonic())
+        sent = app.setpoints_sent
+        await until(lambda: app.setpoints_sent > sent + 10, CONDITION_TIMEOUT_S, "streaming resumes")
+        app.stop()
+
+    f = fly(LONG_MISSION, scenario=stall)
+    got = f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196)
+    during = [r for r in got if window[0] + 0.02 < r.time_s < window[1]]
+    assert during == []
+    # After the stall the first setpoint's reference time is the resumed step's, not a pre-stall one.
+    after = [r for r in got if r.time_s >= window[1]]
+    assert after and after[0].msg.time_boot_ms > 0
+    assert f.app.setpoints_sent == len(got)  # nothing resent, nothing queued during the stall
+
+
+@pytest.mark.integration
+def test_non_finite_mocap_never_leaves_the_app() -> None:
+    async def nan_pose(app: OnboardApp, px4: FakeAutopilot, mocap: MockMocapSource, _a: object) -> None:
+        await until(lambda: app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "setpoints streaming")
+        mocap._pose_fn = lambda _t: ((0.0, math.nan, -0.8), (1.0, 0.0, 0.0, 0.0))  # tracking still "valid"
+        await until(lambda: not app.health.mocap_ok, CONDITION_TIMEOUT_S, "NaN pose rejected")
+        app.stop()
+
+    f = fly(LONG_MISSION, scenario=nan_pose)
+    for kind in ("SET_POSITION_TARGET_LOCAL_NED", "ODOMETRY"):
+        for r in f.px4.messages(kind, 196):
+            values = [r.msg.x, r.msg.y, r.msg.z]
+            assert all(math.isfinite(v) for v in values), kind
+
+
+@pytest.mark.integration
+def test_preflight_refuses_to_arm_without_mocap() -> None:
+    async def no_mocap(app: OnboardApp, _p: FakeAutopilot, mocap: MockMocapSource, _a: object) -> None:
+        mocap.pause()
+
+    f = fly(SHORT_MISSION, "preflight.sensors_timeout_s=0.5", scenario=no_mocap)
+    assert f.status == 2 and "no live mocap" in f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []

@@ -1,0 +1,123 @@
+"""The MAVLink link against a fake autopilot over loopback UDP: both libraries on one socket."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Awaitable, Callable
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from squeeze_onboard.errors import CommandError, ConfigError
+from squeeze_onboard.runtime.bridge import ThreadBridge
+from squeeze_onboard.runtime.link import MavlinkLink, parse_link_url
+from squeeze_onboard.runtime.params import LinkParams
+from app.fake_autopilot import FakeAutopilot, free_udp_port
+
+DISCOVERY_TIMEOUT_S = 5.0
+CONDITION_TIMEOUT_S = 3.0
+
+
+async def until(condition: object, timeout_s: float, what: str) -> None:
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while loop.time() < deadline:
+        if condition():  # type: ignore[operator]
+            return
+        await asyncio.sleep(0.005)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+LinkTest = Callable[[MavlinkLink, FakeAutopilot], Awaitable[None]]
+
+
+def with_link(body: LinkTest) -> None:
+    """Run ``body`` with a started link and a fake autopilot on loopback UDP, then tear both down."""
+
+    async def main() -> None:
+        port = free_udp_port()
+        link = MavlinkLink(LinkParams(url=f"udpin://127.0.0.1:{port}", command_timeout_s=1.0),
+                           ThreadBridge(asyncio.get_running_loop()))
+        px4 = FakeAutopilot(port).start()
+        link.start()
+        try:
+            await body(link, px4)
+        finally:
+            link.close()
+            px4.stop()
+
+    asyncio.run(main())
+
+
+def test_parse_link_url_accepts_the_three_forms_and_names_bad_ones() -> None:
+    assert parse_link_url("udpin://0.0.0.0:14540") == ("udpin", "0.0.0.0", 14540)
+    assert parse_link_url("udpout://10.0.0.2:14550") == ("udpout", "10.0.0.2", 14550)
+    assert parse_link_url("serial:///dev/ttyS1:921600") == ("serial", "/dev/ttyS1", 921600)
+    with pytest.raises(ConfigError, match="serial:///dev/DEVICE:BAUD"):
+        parse_link_url("serial:///dev/ttyS1")
+    with pytest.raises(ConfigError, match="scheme"):
+        parse_link_url("tcp://1.2.3.4:5760")
+
+
+def test_heartbeat_timesync_and_mavsdk_share_the_socket() -> None:
+    async def body(link: MavlinkLink, px4: FakeAutopilot) -> None:
+        await until(lambda: link.connected(link.now_s()), DISCOVERY_TIMEOUT_S, "autopilot heartbeat")
+        # MAVSDK discovers the autopilot through raw:// bytes fed from our socket ...
+        system = await link.autopilot_system(DISCOVERY_TIMEOUT_S)
+        assert system is not None
+        # ... and its own traffic leaves through the same socket under component 195.
+        await until(lambda: px4.messages("HEARTBEAT", 195), CONDITION_TIMEOUT_S, "MAVSDK heartbeat")
+        px4.send(px4.mav.timesync_encode(0, 123456789))
+        await until(lambda: px4.messages("TIMESYNC", 196), CONDITION_TIMEOUT_S, "TIMESYNC answer")
+        answer = px4.messages("TIMESYNC", 196)[0].msg
+        assert answer.ts1 == 123456789 and answer.tc1 > 0
+
+    with_link(body)
+
+
+def test_param_set_waits_for_the_echo_and_reports_a_missing_one() -> None:
+    async def body(link: MavlinkLink, px4: FakeAutopilot) -> None:
+        await link.set_param("EKF2_EV_CTRL", 15, mavlink.MAV_PARAM_TYPE_INT32)
+        assert px4.params["EKF2_EV_CTRL"] == (15.0, mavlink.MAV_PARAM_TYPE_INT32)
+        await link.set_param("CA_ROTOR1_PX", 0.1234, mavlink.MAV_PARAM_TYPE_REAL32)
+        assert await link.get_param("CA_ROTOR1_PX") == (pytest.approx(0.1234), mavlink.MAV_PARAM_TYPE_REAL32)
+        px4.refuse_params.add("COM_OF_LOSS_T")
+        with pytest.raises(CommandError, match="COM_OF_LOSS_T: no PARAM_VALUE echo"):
+            await link.set_param("COM_OF_LOSS_T", 0.5, mavlink.MAV_PARAM_TYPE_REAL32)
+
+    with_link(body)
+
+
+def test_set_mode_sends_do_set_mode_and_reads_the_ack() -> None:
+    async def body(link: MavlinkLink, px4: FakeAutopilot) -> None:
+        await link.set_mode(6)
+        assert px4.custom_mode == 6 << 16
+
+    with_link(body)
+
+
+def test_non_finite_values_never_reach_the_socket() -> None:
+    async def body(link: MavlinkLink, px4: FakeAutopilot) -> None:
+        await until(lambda: link.connected(link.now_s()), DISCOVERY_TIMEOUT_S, "autopilot heartbeat")
+        enc = link.encoder
+        assert not link.send_built(lambda: enc.position_target(0, (0.0, math.nan, 0.0), (0, 0, 0), 0.0), "sp")
+        assert not link.send_built(lambda: enc.attitude_target(0, (1.0, 0, 0, 0), math.inf), "att")
+        assert not link.send_built(lambda: enc.odometry(0, (0, 0, 0), (math.nan, 0, 0, 0), 0.01, 0.01), "ev")
+        assert link.send_built(lambda: enc.position_target(0, (1.0, 2.0, -0.8), (0, 0, 0), 0.5), "sp")
+        await until(lambda: px4.messages("SET_POSITION_TARGET_LOCAL_NED"), CONDITION_TIMEOUT_S, "setpoint")
+        got = px4.messages("SET_POSITION_TARGET_LOCAL_NED")
+        assert len(got) == 1 and (got[0].msg.x, got[0].msg.y, got[0].msg.z) == (1.0, 2.0, pytest.approx(-0.8))
+        assert link.stats.tx_refused_non_finite == 3
+
+    with_link(body)
+
+
+def test_garbage_on_the_link_is_counted_and_survived() -> None:
+    async def body(link: MavlinkLink, px4: FakeAutopilot) -> None:
+        px4.send_raw(bytes(range(256)) * 4 + b"\xfd\x09\x00\x00\x00\x01\x01\x00\x00\x00garbage")
+        await until(lambda: link.connected(link.now_s()), DISCOVERY_TIMEOUT_S, "heartbeat after garbage")
+        await link.set_mode(4, 3)
+        assert px4.custom_mode == (4 << 16 | 3 << 24)
+
+    with_link(body)

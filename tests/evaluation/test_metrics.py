@@ -1,0 +1,129 @@
+"""The section V metrics on synthetic flights whose answers are known by construction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from squeeze_onboard.evaluation import metrics as M
+from squeeze_onboard.evaluation.metrics import MetricParams, ObstacleSpan
+
+from eval_synthetic import SAMPLE_RATE_HZ, make_flight
+
+PARAMS = MetricParams()
+DT = 1.0 / SAMPLE_RATE_HZ
+
+
+def evaluate(syn, **kw):
+    return syn.trace.evaluate(syn.span, syn.goal_ned_m, kw.get("params", PARAMS))
+
+
+def test_paper_gap_like_flight_gives_the_constructed_numbers(synthetic) -> None:
+    m = evaluate(synthetic)
+    assert m.success and not m.crashed and m.passed_obstacle
+    assert m.height_loss_m == pytest.approx(synthetic.height_loss_m, abs=1e-3)
+    assert m.interaction_time_s == pytest.approx(synthetic.contact_end_s - synthetic.contact_start_s, abs=1e-9)
+    assert m.interaction_time_s == pytest.approx(0.8, abs=DT)
+    assert m.contact_episodes == 1
+    assert m.peak_contact_force_n == pytest.approx(synthetic.peak_force_n)
+    assert m.peak_fold_rad == pytest.approx(synthetic.fold_rad, abs=1e-3)
+    assert m.yaw_change_rad == pytest.approx(synthetic.yaw_change_rad, abs=1e-9)
+    assert m.final_position_error_m == pytest.approx(0.0, abs=1e-9)
+    assert math.isnan(m.final_desired_yaw_rad)
+
+
+def test_bounces_shorter_than_merge_gap_are_one_episode_longer_ones_are_not() -> None:
+    syn = make_flight(bounce_gaps_s=(4.2, 4.5))
+    assert evaluate(syn).contact_episodes == 1  # 30 ms gaps < 50 ms merge gap
+    strict = MetricParams(merge_gap_s=0.01)
+    m = evaluate(syn, params=strict)
+    assert m.contact_episodes == 3
+    # The span from first contact to last does not depend on merging; the summed contact time does.
+    assert m.interaction_time_s == pytest.approx(evaluate(syn).interaction_time_s)
+    assert m.contact_time_s < m.interaction_time_s
+
+
+def test_episodes_of_an_explicit_pattern() -> None:
+    t = np.arange(10) * 0.1
+    active = np.array([0, 1, 1, 0, 0, 0, 1, 0, 1, 1], dtype=bool)
+    # Gaps are measured from the last active sample to the next active one: 0.4 s and 0.2 s here.
+    np.testing.assert_allclose(M.episodes(t, active, merge_gap_s=0.1), [[0.1, 0.2], [0.6, 0.6], [0.8, 0.9]])
+    np.testing.assert_allclose(M.episodes(t, active, merge_gap_s=0.25), [[0.1, 0.2], [0.6, 0.9]])
+    np.testing.assert_allclose(M.episodes(t, active, merge_gap_s=0.5), [[0.1, 0.9]])
+    assert M.episodes(t, np.zeros(10, dtype=bool), 0.1).shape == (0, 2)
+
+
+def test_no_contact_and_no_dip_is_zero_loss_and_zero_interaction() -> None:
+    syn = make_flight(dip_m=0.0, peak_force_n=0.0, fold_deg=0.0, yaw_step_deg=0.0)
+    m = evaluate(syn)
+    assert m.contact_episodes == 0
+    assert m.interaction_time_s == 0.0
+    assert m.height_loss_m == pytest.approx(0.0, abs=1e-12)
+    assert m.peak_fold_rad == pytest.approx(0.0, abs=1e-12)
+    assert m.success
+
+
+def test_height_loss_without_contact_is_found_from_the_obstacle_span() -> None:
+    # Near-wall thrust loss: the vehicle sinks inside the span without touching anything.
+    syn = make_flight(contact=(1.7, 2.3), peak_force_n=0.0)  # north 0.43-0.58 m at 0.25 m/s
+    m = evaluate(syn)
+    assert m.contact_episodes == 0
+    assert m.height_loss_m > 0.25
+
+
+def test_a_crash_or_stopping_short_is_a_failure() -> None:
+    assert not evaluate(make_flight(crash_at_s=5.0)).success
+    short = make_flight(end_north_m=0.6)  # never clears the obstacle exit + half the vehicle
+    m = evaluate(short)
+    assert not m.passed_obstacle and not m.success
+    assert m.final_position_error_m == pytest.approx(0.9, abs=1e-9)
+
+
+def test_yaw_change_wraps_across_pi() -> None:
+    syn = make_flight(initial_yaw_deg=175.0, yaw_step_deg=20.0)  # ends at 195 = -165 deg
+    m = evaluate(syn)
+    assert m.yaw_change_rad == pytest.approx(math.radians(20.0), abs=1e-9)
+    assert m.peak_yaw_deviation_rad == pytest.approx(math.radians(20.0), abs=1e-9)
+
+
+def test_desired_yaw_is_reported_and_compared() -> None:
+    syn = make_flight()
+    desired = syn.trace.yaw_rad - math.radians(2.0)
+    m = M.evaluate_flight(
+        time_s=syn.trace.time_s, position_ned_m=syn.trace.position_ned_m, yaw_rad=syn.trace.yaw_rad,
+        beta_rad=syn.trace.beta_rad, contact_force_n=syn.trace.contact_force_n, crashed=syn.trace.crashed,
+        span=syn.span, goal_ned_m=np.array(syn.goal_ned_m), params=PARAMS, desired_yaw_rad=desired,
+    )
+    assert m.final_desired_yaw_rad == pytest.approx(desired[-1])
+    assert m.final_yaw_error_rad == pytest.approx(math.radians(2.0))
+
+
+def test_bad_input_is_named() -> None:
+    t = np.array([0.0, 0.1, 0.1])
+    with pytest.raises(ValueError, match="time_s: must be strictly increasing"):
+        M.episodes(t, np.zeros(3, dtype=bool), 0.1)
+    with pytest.raises(ValueError, match="active: expected 4 samples"):
+        M.episodes(np.arange(4.0), np.zeros(3, dtype=bool), 0.1)
+    with pytest.raises(ValueError, match=r"beta_rad: expected shape \(N, 2\)"):
+        M.peak_fold_rad(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="north_end_m"):
+        ObstacleSpan(1.0, 0.5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    dip=st.floats(0.0, 0.5),
+    start=st.floats(3.0, 5.0),
+    length=st.floats(0.2, 1.5),
+    offset=st.floats(-1.0, 2.0),
+)
+def test_height_loss_and_interaction_time_track_the_construction(dip, start, length, offset) -> None:
+    syn = make_flight(dip_m=dip, contact=(start, start + length), altitude_m=0.8 + offset)
+    m = evaluate(syn)
+    assert m.height_loss_m == pytest.approx(dip, abs=2e-3 + 0.02 * dip)
+    assert m.interaction_time_s == pytest.approx(length, abs=2 * DT + 1e-9)  # both ends quantised
+    assert m.contact_episodes == 1

@@ -1,0 +1,98 @@
+#!/usr/bin/env python3
+"""Physics speed of the simulator: steps per second and real-time factor at the configured rate.
+
+Scenarios: ``passageway`` (the vehicle hovering inside the 0.29 m passageway, both folded guards
+pressed on the walls: contacts active every step) and ``open`` (free hover, no contacts).
+Target (issue 3): >= 20x real time at 1 kHz on one core, i.e. < 50 us per step.
+
+    tools/bench_sim.py [--steps N] [--repeat K] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from squeeze_onboard.model import VehicleParams, allocation_matrix
+from squeeze_onboard.sim import PhysicsParams, Simulation, load_world
+
+REAL_TIME_TARGET = 20.0
+# Inside the passage the guards' reach l sin(beta) + r_guard equals the half width at this fold;
+# starting a little wider presses them on the walls.
+PRESS_M = 0.003
+
+
+def _scenario(name: str, vehicle: VehicleParams, physics: PhysicsParams) -> Simulation:
+    world = load_world(name)
+    sim = Simulation(vehicle, physics, world)
+    if name == "passageway":
+        wall = world.walls[0]
+        half_width = abs(wall.center_ne_m[1]) - wall.half_size_ne_m[1]
+        beta = math.asin((half_width + PRESS_M - vehicle.guard_radius_m) / vehicle.arm_length_m)
+        north = wall.center_ne_m[0]
+    else:
+        beta = vehicle.beta_unfolded_rad
+        north = world.start_ned_m[0]
+    hover = np.linalg.solve(allocation_matrix(vehicle, beta, beta),
+                            [vehicle.total_mass_kg * physics.gravity_m_s2, 0.0, 0.0, 0.0])
+    sim.reset((north, 0.0, world.start_ned_m[2]), 0.0, beta_rad=(beta, beta), motor_thrust_n=hover)
+    sim.command_motors(hover)
+    return sim
+
+
+def bench(name: str, steps: int, repeat: int) -> dict[str, float | str]:
+    vehicle, physics = VehicleParams(), PhysicsParams()
+    best = math.inf
+    contact_steps = 0
+    for _ in range(repeat):
+        sim = _scenario(name, vehicle, physics)
+        sim.step(10)
+        contact_steps = 0
+        chunk = 100
+        t0 = time.perf_counter()
+        for _ in range(steps // chunk):
+            if sim.step(chunk).contacts:
+                contact_steps += chunk
+        best = min(best, time.perf_counter() - t0)
+    done = (steps // chunk) * chunk
+    sps = done / best
+    return {
+        "scenario": name,
+        "step_rate_hz": physics.step_rate_hz,
+        "steps": done,
+        "us_per_step": 1e6 / sps,
+        "steps_per_s": sps,
+        "real_time_factor": sps / physics.step_rate_hz,
+        "contact_fraction": contact_steps / done,
+        "target_real_time_factor": REAL_TIME_TARGET,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=5000, help="physics steps per run (default 5000)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per scenario, best kept (default 3)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    results = [bench(name, args.steps, args.repeat) for name in ("passageway", "open")]
+    if args.json:
+        print(json.dumps({"results": results}, indent=2))
+    else:
+        for r in results:
+            print(f"{r['scenario']:>10}: {r['us_per_step']:6.1f} us/step  {r['steps_per_s']:9.0f} steps/s  "
+                  f"{r['real_time_factor']:5.1f}x real time at {r['step_rate_hz']:.0f} Hz  "
+                  f"(contacts in {100 * float(r['contact_fraction']):.0f} % of steps; target "
+                  f"{REAL_TIME_TARGET:.0f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

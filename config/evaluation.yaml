@@ -9,6 +9,7 @@ metrics:
   pre_window_s: 0.5
   recovery_window_s: 1.5
   goal_radius_m: 0.25
+  settle_window_s: 1.0
   clearance_margin_m: 0.21
 
 paper:                      # section V, printed beside our numbers
@@ -49,23 +50,24 @@ envelope:
   heatmap: [lateral_offset, yaw]
   heatmap_points: 5
   heatmap_flights: 4
-  # Values are in the unit of the key each template sets.
+  # Values are in the unit of the key each template sets. Templates: app = the app's --set, sim = the
+  # simulator's --set (world.* keys edit the world file), app entries starting "mission:" edit the
+  # mission file (list indices and * allowed).
   dimensions:
     - name: lateral_offset
-      app: ["mission.approach_offset_east_m={value}"]
-      sim: ["world.start_enu_m=[{value}, 0.0, 0.8]"]
+      sim: ["world.passageway.center_x_m={value}"]   # the passage moves, the path stays on x = 0
       unit: m
       nominal_low: -0.05
       nominal_high: 0.05
       sweep: [0.0, 0.05, 0.10, 0.15, 0.20]
     - name: yaw
-      app: ["mission.approach_yaw_deg={value}"]
+      sim: ["world.start_yaw_deg={value}"]   # initial heading only: the app turns to the leg's heading
       unit: deg
       nominal_low: -10.0
       nominal_high: 10.0
       sweep: [0.0, 10.0, 20.0, 30.0, 45.0]
     - name: speed
-      app: ["mission.approach_speed_m_s={value}"]
+      app: ["mission:segments.*.speed_m_s={value}"]   # edits the mission file's legs
       unit: m/s
       nominal_low: 0.3
       nominal_high: 1.0

@@ -8,8 +8,8 @@ physics:
   gravity_m_s2: 9.81   # [m/s^2] the paper's g; 0 only for free-floating tests
   hinge_damping_nm_s_rad: 0.003   # [N m s/rad] hinge friction as viscous damping: damping ratio ~0.1 with the 0.21 N m/rad spring and m l^2
   hinge_stops: true   # hard stops at the unfolded (90 deg) and folded angles; false only to test the bare spring
-  stop_stiffness_nm_rad: 20.0   # [N m/rad] penalty stiffness of a hard stop: ~100x the spring, ~0.3 deg overshoot per 0.1 N m, omega*dt ~0.12 at 1 kHz
-  stop_damping_nm_s_rad: 0.1   # [N m s/rad] stop damping: damping ratio ~0.3, arms do not rattle
+  stop_stiffness_nm_rad: 50.0   # [N m/rad] penalty stiffness of a hard stop: ~240x the spring, 0.1 deg per 0.1 N m held against it, omega*dt ~0.18 at 1 kHz
+  stop_damping_nm_s_rad: 0.2   # [N m s/rad] stop damping: damping ratio ~0.35, arms do not rattle
   rotor_torque_on_arm: false   # apply rotor drag torque to its folding arm instead of the centre body; true folds arm 4 by c_tau f/k ~ 0.2 rad in hover, which the real vehicle does not show
   contact_stiffness_n_m: 3000.0   # [N/m] PLA guard ring against a beam or wall: 1 N squeezes 0.3 mm
   contact_damping_n_s_m: 5.0   # [N s/m] damping ratio ~0.25 at the arm tip's effective mass
@@ -29,6 +29,59 @@ physics:
   record_every_n_steps: 10   # [steps] ground-truth CSV row every N physics steps: 100 Hz at 1 kHz
 
 # --- autopilot and sensors sections below ---
+
+autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilot"); PX4 tuning is PX4 parameters, see px4_params
+  firmware: "px4"   # px4: stock PX4 cascade; squeeze: the paper's modified Pixhawk with the adaptive attitude loop of eq. (control_tau)
+  system_id: 1   # MAV_SYS_ID; MAVSDK looks for 1
+  component_id: 1   # MAVSDK treats only compid 1 as the autopilot
+  bind_host: "127.0.0.1"   # PX4 SITL binds 0.0.0.0; loopback keeps the sim local
+  remote_host: "127.0.0.1"   # where PX4 SITL sends its UDP streams
+  api_bind_port: 14580   # PX4 SITL offboard/API link: binds 14580
+  api_remote_port: 14540   # ... and sends to 14540
+  gcs_enabled: true   # also serve the ground-station link (QGroundControl)
+  gcs_bind_port: 18570   # PX4 SITL GCS link: binds 18570
+  gcs_remote_port: 14550   # ... and sends to 14550
+  serial_device: ""   # '' = no serial link; 'pty' = open a pseudo-terminal (its path goes to the info file); else a device path
+  serial_baud: 921600   # for a real device; a pty ignores it
+  loop_rate_hz: 250.0   # [Hz] PX4's rate loop on SIH runs at 250 Hz
+  home_lat_deg: 33.4213   # [deg] fixed home: Arizona State University, Tempe (the paper's lab)
+  home_lon_deg: -111.9313   # [deg] see home_lat_deg
+  home_alt_amsl_m: 360.0   # [m] Tempe elevation
+  motor_curve_factor: 0.3   # the simulated motor's thrust curve (mockpx4/thrust_model.py); 0.3 is typical of small props; THR_MDL_FAC defaults to it
+  gyro_noise_std_rad_s: 0.002   # [rad/s] flight-controller gyro white noise per loop sample
+  accel_noise_std_m_s2: 0.03   # [m/s^2] flight-controller accelerometer white noise per sample
+  mag_heading_noise_std_rad: 0.02   # [rad] heading noise of the simulated compass
+  ekf_tilt_gain_rad_s: 0.5   # [1/s] accelerometer tilt correction; slow, as gyros are good
+  ekf_yaw_gain_rad_s: 1.0   # [1/s] heading correction from vision yaw or compass
+  ekf_pos_omega_rad_s: 8.0   # [rad/s] position observer bandwidth: tracks 30-120 Hz vision tightly yet smooths its noise
+  ev_reset_gap_s: 0.2   # [s] EKF2 resets vision fusion after a 200 ms gap (PX4_FACTS)
+  ev_valid_timeout_s: 0.5   # [s] local position invalid this long after the last vision sample (EKF2 dead-reckons up to EKF2_NOAID_TOUT; indoors we declare it lost sooner)
+  land_detect_time_s: 1.0   # [s] PX4's land detector needs its criteria about 1 s
+  takeoff_detect_height_m: 0.15   # [m] height over the arming point that counts as in air
+  geometry_stale_s: 0.2   # [s] squeeze firmware: SQZGEOM older than this -> nominal J
+  squeeze_attitude:  # squeeze firmware: k_R, k_Omega of eq. (control_tau), the app's defaults
+    k_r_1_s2: [150.0, 150.0, 20.0]   # [1/s^2] k_R: roll/pitch natural frequency ~12 rad/s, well inside motor lag 1/0.03 s; yaw ~4.5 rad/s because c_tau makes yaw torque scarce
+    k_omega_1_s: [20.0, 20.0, 8.0]   # [1/s] k_Omega: damping ratio ~0.8 on roll/pitch, ~0.9 on yaw
+    k_omega_d: 0.0   # [1] k_Omega_d on d(e_Omega)/dt; the paper drops it in flight (noisy)
+  battery_voltage_v: 12.0   # [V] 3S pack, constant
+  battery_remaining_percent: 80   # [%] constant
+  px4_params: ["EKF2_EV_CTRL=15", "EKF2_HGT_REF=3", "COM_RC_IN_MODE=4", "COM_OBL_RC_ACT=5", "COM_ARM_WO_GPS=1"]   # NAME=value PX4 parameters set at boot, like an airframe file: mocap setup (PX4_FACTS) and no-RC indoor failsafes
+  streams:  # StreamRates
+    heartbeat_hz: 1.0   # [Hz] PX4 sends 1 Hz
+    sys_status_hz: 5.0   # [Hz] PX4 onboard link: 5 Hz
+    extended_sys_state_hz: 5.0   # [Hz] PX4 onboard: 5 Hz
+    attitude_hz: 20.0   # [Hz] PX4 onboard: 20 Hz
+    attitude_quaternion_hz: 50.0   # [Hz] PX4 onboard link: 50 Hz (PX4_FACTS)
+    local_position_ned_hz: 30.0   # [Hz] PX4 onboard: 30 Hz
+    global_position_int_hz: 50.0   # [Hz] PX4 onboard: 50 Hz
+    home_position_hz: 0.5   # [Hz] PX4: 0.5 Hz
+    odometry_hz: 30.0   # [Hz] PX4 onboard: 30 Hz (PX4_FACTS)
+    altitude_hz: 10.0   # [Hz] PX4 onboard: 10 Hz
+    battery_status_hz: 0.5   # [Hz] PX4: 0.5 Hz
+    highres_imu_hz: 50.0   # [Hz] PX4 onboard: 50 Hz
+    vfr_hud_hz: 10.0   # [Hz] PX4 onboard: 10 Hz
+    timesync_hz: 10.0   # [Hz] PX4 sends TIMESYNC at 10 Hz
+
 
 sensors:  # emulators/params.py: the simulator's NatNet server and arm-IMU pty (docs/NATNET.md, docs/arm_imu_protocol.md)
   natnet:  # What the emulated Motive streams, and how it fails.

@@ -169,6 +169,7 @@ mocap:  # drivers/params.py: OptiTrack Motive over NatNet (docs/NATNET.md)
   rate_window_s: 1.0   # [s] rate measured over this
   connect_timeout_s: 2.0   # [s] one NAT_CONNECT attempt; retried until stop
   reconnect_backoff_s: 1.0   # [s] pause between connect attempts
+  reconnect_after_stale_s: 2.0   # [s] no pose for this long: send NAT_CONNECT again (a restarted Motive may forget unicast clients)
   modeldef_retry_s: 0.5   # [s] re-request model definitions until the body is found
   poll_interval_s: 0.05   # [s] longest wait for a datagram: bounds stop() and keep-alives
   motive_clock_hz: 10000000.0   # [Hz] tick rate of Motive's hi-res stamps (10 MHz QueryPerformanceCounter); natnet 0.3.0 does not expose the server's value

@@ -2,7 +2,8 @@
 """Physics speed of the simulator: steps per second and real-time factor at the configured rate.
 
 Scenarios: ``passageway`` (the vehicle hovering inside the 0.29 m passageway, both folded guards
-pressed on the walls: contacts active every step) and ``open`` (free hover, no contacts).
+pressed on the walls: contacts active every step), ``passageway_tick`` (the same, stepped 4 at a time
+with the state read after each call, as the 250 Hz mock autopilot does) and ``open`` (free hover).
 Target (issue 3): >= 20x real time at 1 kHz on one core, i.e. < 50 us per step.
 
     tools/bench_sim.py [--steps N] [--repeat K] [--json]
@@ -28,6 +29,8 @@ REAL_TIME_TARGET = 20.0
 # Inside the passage the guards' reach l sin(beta) + r_guard equals the half width at this fold;
 # starting a little wider presses them on the walls.
 PRESS_M = 0.003
+CHUNK_STEPS = 100  # steps per step() call: the physics alone
+TICK_STEPS = 4  # 1 kHz physics under the 250 Hz mock autopilot, which reads the state every tick
 
 
 def _scenario(name: str, vehicle: VehicleParams, physics: PhysicsParams) -> Simulation:
@@ -48,7 +51,7 @@ def _scenario(name: str, vehicle: VehicleParams, physics: PhysicsParams) -> Simu
     return sim
 
 
-def bench(name: str, steps: int, repeat: int) -> dict[str, float | str]:
+def bench(name: str, steps: int, repeat: int, chunk: int) -> dict[str, float | str]:
     vehicle, physics = VehicleParams(), PhysicsParams()
     best = math.inf
     contact_steps = 0
@@ -56,7 +59,6 @@ def bench(name: str, steps: int, repeat: int) -> dict[str, float | str]:
         sim = _scenario(name, vehicle, physics)
         sim.step(10)
         contact_steps = 0
-        chunk = 100
         t0 = time.perf_counter()
         for _ in range(steps // chunk):
             if sim.step(chunk).contacts:
@@ -65,7 +67,8 @@ def bench(name: str, steps: int, repeat: int) -> dict[str, float | str]:
     done = (steps // chunk) * chunk
     sps = done / best
     return {
-        "scenario": name,
+        "scenario": name if chunk == CHUNK_STEPS else f"{name}_tick",
+        "steps_per_call": chunk,
         "step_rate_hz": physics.step_rate_hz,
         "steps": done,
         "us_per_step": 1e6 / sps,
@@ -82,12 +85,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3, help="runs per scenario, best kept (default 3)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
-    results = [bench(name, args.steps, args.repeat) for name in ("passageway", "open")]
+    results = [
+        bench("passageway", args.steps, args.repeat, CHUNK_STEPS),
+        bench("passageway", args.steps, args.repeat, TICK_STEPS),
+        bench("open", args.steps, args.repeat, CHUNK_STEPS),
+    ]
     if args.json:
         print(json.dumps({"results": results}, indent=2))
     else:
         for r in results:
-            print(f"{r['scenario']:>10}: {r['us_per_step']:6.1f} us/step  {r['steps_per_s']:9.0f} steps/s  "
+            print(f"{r['scenario']:>15}: {r['us_per_step']:6.1f} us/step  {r['steps_per_s']:9.0f} steps/s  "
                   f"{r['real_time_factor']:5.1f}x real time at {r['step_rate_hz']:.0f} Hz  "
                   f"(contacts in {100 * float(r['contact_fraction']):.0f} % of steps; target "
                   f"{REAL_TIME_TARGET:.0f}x)")

@@ -5,7 +5,7 @@ world: open
 start_enu_m: [0.0, 0.0, 0.8]
 takeoff_method: offboard
 takeoff_speed_m_s: 0.4
-admittance: off
+admittance: "off"        # no obstacle: the heading of the flight throughout
 segments:
   - to_enu_m: [0.0, 1.5, 0.8]
     speed_m_s: 0.5

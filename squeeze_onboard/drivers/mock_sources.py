@@ -128,6 +128,10 @@ class MockMocapSource:
     def resume(self) -> None:
         self._thread.resume()
 
+    def set_pose_function(self, pose_fn: PoseFunction) -> None:
+        """Replace the trajectory mid-run (e.g. a pose with NaN in it, a jump)."""
+        self._pose_fn = pose_fn
+
     def set_tracking(self, valid: bool) -> None:
         """Emulate occlusion: frames keep coming with ``tracking_valid`` false and NaN pose."""
         self._tracking = valid
@@ -186,6 +190,10 @@ class MockArmImuSource:
 
     def resume(self) -> None:
         self._thread.resume()
+
+    def set_sample_function(self, sample_fn: ImuFunction) -> None:
+        """Replace the signal mid-run (e.g. an arm folding)."""
+        self._sample_fn = sample_fn
 
     def _emit(self, t_s: float) -> None:
         seq = self._sequence

@@ -12,8 +12,9 @@ streaming id from them (re-requesting until found). Each data frame with that bo
 receive time from the injected clock, Motive's own latency (transmit minus mid-exposure stamps over
 ``motive_clock_hz``) and its tracking-valid flag. An untracked body is published with
 ``tracking_valid`` false and NaN pose so nobody can fly on it. Frames whose number does not increase
-(duplicates, reordering) are dropped. If a stray datagram changes the protocol version the library
-parses with, the client reconnects.
+(duplicates, reordering) are dropped. The client reconnects (NAT_CONNECT again) when a stray
+datagram changes the protocol version the library parses with, and when no pose came for
+``reconnect_after_stale_s`` (a restarted Motive may have forgotten its unicast clients).
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ class NatNetMocapSource:
         self._counts: dict[str, int] = dict.fromkeys(
             ("connects", "connect_failures", "frames_received", "parse_errors", "body_missing",
              "untracked", "invalid_pose", "out_of_order", "protocol_changes", "callback_errors",
-             "modeldef_requests", "stale_events", "frame_number_resets"), 0)
+             "modeldef_requests", "stale_events", "stale_reconnects", "frame_number_resets"), 0)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._on_pose: PoseCallback | None = None
@@ -146,6 +147,7 @@ class NatNetMocapSource:
     def _serve(self, client: NatNetClient, version: Any) -> None:
         sockets = _client_sockets(client)
         last_request = -math.inf
+        connected_at = self._clock()
         while not self._stop.is_set():
             now = self._clock()
             if self._body_id is None and now - last_request >= self._p.modeldef_retry_s:
@@ -173,14 +175,22 @@ class NatNetMocapSource:
                 log.warning("NatNet protocol version changed to %s by a stray packet; reconnecting",
                             client.protocol_version)
                 return
-            self._check_stale()
+            if self._check_stale(connected_at):
+                self._count("stale_reconnects")
+                log.warning("NatNet: no pose for %.1f s; reconnecting", self._p.reconnect_after_stale_s)
+                return
 
-    def _check_stale(self) -> None:
-        stale = self._monitor.snapshot(self._clock())[2][0]
+    def _check_stale(self, connected_at: float) -> bool:
+        """Log the stream going stale (once per episode); True when it is time to reconnect."""
+        now = self._clock()
+        age = self._monitor.snapshot(now)[0][0]
+        stale = age > self._p.stale_timeout_s
         if stale and self._monitor.samples and not self._stale_reported:
             self._count("stale_events")
             log.warning("NatNet stream stale: no pose for more than %.3f s", self._p.stale_timeout_s)
         self._stale_reported = stale
+        silent_for = min(age, now - connected_at)
+        return silent_for > self._p.reconnect_after_stale_s
 
     # -- library callbacks (run in this thread, inside update_sync) --------------------------------
     def _on_descriptions(self, descriptions: Any) -> None:

@@ -37,6 +37,9 @@ class MocapParams:
                                           doc="one NAT_CONNECT attempt; retried until stop")
     reconnect_backoff_s: float = field_spec(1.0, unit="s", min=0.01, max=60.0,
                                             doc="pause between connect attempts")
+    reconnect_after_stale_s: float = field_spec(2.0, unit="s", min=0.1, max=600.0,
+                                                doc="no pose for this long: send NAT_CONNECT again (a "
+                                                    "restarted Motive may forget unicast clients)")
     modeldef_retry_s: float = field_spec(0.5, unit="s", min=0.01, max=60.0,
                                          doc="re-request model definitions until the body is found")
     poll_interval_s: float = field_spec(0.05, unit="s", min=0.001, max=1.0,

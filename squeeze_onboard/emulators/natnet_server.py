@@ -10,8 +10,8 @@ layout that the ``natnet`` 0.3.0 client library and the NatNet SDK's PacketClien
   frame; NAT_REQUEST (string command) -> NAT_RESPONSE int32 0; NAT_KEEPALIVE keeps a unicast client;
   NAT_DISCONNECT drops it; any other id -> NAT_UNRECOGNIZED_REQUEST.
 - data: NAT_FRAMEOFDATA at ``rate_hz``, to the multicast group:data_port, or (unicast) to the address
-  each client's commands come from: in unicast the client's data socket sits on an ephemeral port
-  nobody is told about, so frames go to its command socket, as Motive does.
+  each client's commands come from: in unicast the natnet client binds its data socket to an
+  ephemeral port it tells nobody, so its command socket is the only place it can receive frames.
 
 Frames carry the rigid body pose in Motive's Y-up frame (frames/optitrack.py), tracking-valid flag,
 mean marker error, and the suffix's timestamp and high-resolution stamps (mid-exposure, data
@@ -208,8 +208,7 @@ class NatNetServer:
             self._clients[addr] = now
             self._reply(self._server_info_packet(), addr)
         elif message_id == NAT_KEEPALIVE:
-            if addr in self._clients or not self._p.multicast:
-                self._clients[addr] = now
+            self._touch(addr, now)  # only NAT_CONNECT subscribes: a restarted server forgets clients
         elif message_id == NAT_REQUEST_MODELDEF:
             self._touch(addr, now)
             self._reply(self._modeldef_packet(), addr)

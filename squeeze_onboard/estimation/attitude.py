@@ -2,7 +2,7 @@
 heading from the motion capture (Mahony et al. 2008, explicit complementary filter with bias).
 
     omega_c = omega_gyro - b + k_a (d_meas x d_est) + k_psi wrap(psi_mocap - psi_est) R^T e3
-    b'      = -k_i (d_meas x d_est)                      (clamped to |b| <= max_bias)
+    b'      = -k_i (d_meas x d_est + wrap(psi_mocap - psi_est) R^T e3)      (clamped to |b| <= max_bias)
     q+      = q (x) exp(omega_c dt / 2)
 
 d = R^T e3 is "down" in the body frame; the accelerometer measures specific force, -g R^T e3 in
@@ -130,12 +130,15 @@ class ComplementaryAttitudeFilter:
             e = np.cross(d_meas, d_est)
             correction += p.accel_gain_1_s * e
             self._bias = self._bias - p.bias_gain_1_s2 * e * dt_s
-            b_norm = float(np.linalg.norm(self._bias))
-            if b_norm > p.max_bias_rad_s:
-                self._bias *= p.max_bias_rad_s / b_norm
+            self._clamp_bias()
         if yaw_mocap_rad is not None:
             yaw_err = wrap_pi(yaw_mocap_rad - yaw_of_rotation(R))
-            correction += p.yaw_gain_1_s * yaw_err * R[2, :]
+            e_yaw = yaw_err * R[2, :]  # about the world vertical, in body axes
+            correction += p.yaw_gain_1_s * e_yaw
+            # The heading error also feeds the bias integral, else the vertical gyro bias stays unobservable
+            # in level flight and becomes a constant heading error of b_z / k_psi.
+            self._bias = self._bias - p.bias_gain_1_s2 * e_yaw * dt_s
+            self._clamp_bias()
         self._q = quat_normalize(quat_multiply(self._q, _quat_exp((omega + correction) * dt_s)))
         return self._estimate(timestamp_s, omega, accel_used=accel_ok)
 
@@ -146,6 +149,11 @@ class ComplementaryAttitudeFilter:
         c, s = math.cos(turn), math.sin(turn)
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self._q = rotation_to_quat(Rz @ R)
+
+    def _clamp_bias(self) -> None:
+        b_norm = float(np.linalg.norm(self._bias))
+        if b_norm > self._p.max_bias_rad_s:
+            self._bias *= self._p.max_bias_rad_s / b_norm
 
     def _estimate(self, timestamp_s: float, omega: FloatArray, *, accel_used: bool) -> AttitudeEstimate:
         return AttitudeEstimate(timestamp_s, self._q.copy(), omega, self._bias.copy(), accel_used)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from squeeze_onboard.errors import SqueezeError
-from squeeze_onboard.evaluation.executor import BACKENDS, default_workers, run_jobs
+from squeeze_onboard.evaluation.executor import BACKENDS, DASK_CONNECT_TIMEOUT_S, default_workers, run_jobs
 from squeeze_onboard.evaluation.params import EvaluationParams, load_evaluation_params, repo_root
 from squeeze_onboard.evaluation.report import render_markdown, write_figures
 from squeeze_onboard.evaluation.runners import JobExecutor
@@ -73,6 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ADDRESS",
         help="Dask distributed scheduler address (implies --backend dask)",
     )
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=DASK_CONNECT_TIMEOUT_S,
+        metavar="S",
+        help=f"give up connecting to the scheduler after S seconds (default {DASK_CONNECT_TIMEOUT_S:g})",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--write-docs", action="store_true", help="write docs/RESULTS.md and docs/figures/*.png")
     p.add_argument("--docs-dir", type=Path, default=None, help="where RESULTS.md goes (default: docs/)")
@@ -113,6 +120,7 @@ def run_suite(
     backend: str = "process",
     workers: int | None = None,
     scheduler: str | None = None,
+    connect_timeout_s: float = DASK_CONNECT_TIMEOUT_S,
     progress: bool = True,
     run: bool = True,
     write_docs: bool = False,
@@ -131,6 +139,7 @@ def run_suite(
             backend=backend,  # type: ignore[arg-type]
             workers=workers or _default_workers(trials),
             scheduler=scheduler,
+            connect_timeout_s=connect_timeout_s,
             progress=progress,
             desc=f"evaluate {mode}",
         )
@@ -228,6 +237,7 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
             backend=backend,
             workers=args.workers,
             scheduler=args.scheduler,
+            connect_timeout_s=args.connect_timeout,
             progress=not args.no_progress and not args.json,
             run=not args.report_only,
             write_docs=args.write_docs,

@@ -26,6 +26,8 @@ from squeeze_onboard.evaluation.store import ResultStore
 Backend = Literal["serial", "process", "dask"]
 BACKENDS: tuple[str, ...] = ("serial", "process", "dask")
 ExecuteFn = Callable[[FlightJob, str], FlightRecord]
+# Dask's own default: long enough for a scheduler across a LAN, short enough to fail fast on a typo.
+DASK_CONNECT_TIMEOUT_S = 10.0
 
 
 class EngineError(SqueezeError, RuntimeError):
@@ -95,6 +97,7 @@ def run_jobs(
     scheduler: str | None = None,
     progress: bool = True,
     desc: str = "evaluate",
+    connect_timeout_s: float = DASK_CONNECT_TIMEOUT_S,
 ) -> RunSummary:
     """Run every job of ``jobs`` without an ``ok`` record in ``store``; store each record as it finishes.
 
@@ -113,7 +116,7 @@ def run_jobs(
     ran = errors = 0
     bar = _progress(len(todo), progress, desc)
     try:
-        for record in _engine(backend, todo, store, execute, workers, scheduler):
+        for record in _engine(backend, todo, store, execute, workers, scheduler, connect_timeout_s):
             store.put(record)
             ran += 1
             if record.status != "ok":
@@ -139,6 +142,7 @@ def _engine(
     execute: ExecuteFn,
     workers: int | None,
     scheduler: str | None,
+    connect_timeout_s: float,
 ) -> Iterator[FlightRecord]:
     if not jobs:
         return
@@ -149,7 +153,7 @@ def _engine(
         yield from _run_process_pool(jobs, store, execute, workers or default_workers())
     else:
         assert scheduler is not None
-        yield from _run_dask(jobs, store, execute, scheduler)
+        yield from _run_dask(jobs, store, execute, scheduler, connect_timeout_s)
 
 
 def _run_process_pool(
@@ -186,14 +190,14 @@ def _result_or_error(
 
 
 def _run_dask(
-    jobs: list[FlightJob], store: ResultStore, execute: ExecuteFn, scheduler: str
+    jobs: list[FlightJob], store: ResultStore, execute: ExecuteFn, scheduler: str, connect_timeout_s: float
 ) -> Iterator[FlightRecord]:
     try:
         from distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - installed with the test extra
         raise EngineError("the dask backend needs the 'distributed' package") from exc
     try:
-        client = Client(scheduler, timeout="10s", set_as_default=False)
+        client = Client(scheduler, timeout=connect_timeout_s, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise EngineError(f"cannot connect to the Dask scheduler at {scheduler!r}: {exc}") from exc
     try:
@@ -206,7 +210,7 @@ def _run_dask(
             )
             futures[fut.key] = (fut, job)
         try:
-            for fut in as_completed([f for f, _ in futures.values()]):
+            for fut in as_completed([f for f, _ in futures.values()], loop=client.loop):
                 job = futures[fut.key][1]
                 try:
                     yield fut.result()

@@ -14,6 +14,8 @@ The quantities the paper reports for its two flights (section V-B, V-C) and how 
   inside the obstacle's along-track span, so near-wall thrust loss without contact still counts;
 * **yaw change**: heading at the end of the flight minus the heading before the interaction window;
 * **peak fold**: the largest ``beta_unfolded - beta`` over both folding arms;
+* **final position error**: the smallest mean distance to the goal over any ``settle_window_s`` after
+  the interaction (the missions hover at the goal, then land);
 * **contact episodes**: runs of contact force above a threshold, merged across gaps shorter than
   ``merge_gap_s`` (a bouncing guard is one episode, not twenty).
 
@@ -72,6 +74,13 @@ class MetricParams:
         min=0.0,
         min_exclusive=True,
         doc="success needs the final CG within this of the goal: under one vehicle width (0.41 m)",
+    )
+    settle_window_s: float = field_spec(
+        1.0,
+        unit="s",
+        min=0.0,
+        min_exclusive=True,
+        doc="the goal must be held this long: half the missions' 2 s hover, so the landing is not scored",
     )
     clearance_margin_m: float = field_spec(
         0.21,
@@ -267,12 +276,37 @@ def peak_fold_rad(beta_rad: FloatArray, unfolded_rad: float = BETA_UNFOLDED_RAD)
     return max(0.0, float(np.max(unfolded_rad - b)))
 
 
-def final_position_error_m(position_ned_m: FloatArray, goal_ned_m: FloatArray) -> float:
-    """Distance from the last CG position to the goal [m]."""
+def final_position_error_m(
+    time_s: FloatArray,
+    position_ned_m: FloatArray,
+    goal_ned_m: FloatArray,
+    after_s: float,
+    settle_window_s: float,
+) -> float:
+    """How close the vehicle came to holding the goal after ``after_s`` [m].
+
+    The smallest mean distance to the goal over any ``settle_window_s`` stretch after ``after_s``: the
+    mission hovers at the goal and then lands, so the last sample (on the floor) says nothing about
+    reaching the target, and a single close sample would reward flying through it.
+    """
+    t = _check_time(time_s)
     p = np.asarray(position_ned_m, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] == 0:
-        raise ValueError(f"position_ned_m: expected shape (N, 3) with N > 0, got {p.shape}")
-    return float(np.linalg.norm(p[-1] - np.asarray(goal_ned_m, dtype=np.float64)))
+    if p.shape != (t.size, 3):
+        raise ValueError(f"position_ned_m: expected shape ({t.size}, 3), got {p.shape}")
+    dist = np.linalg.norm(p - np.asarray(goal_ned_m, dtype=np.float64), axis=1)
+    sel = t >= after_s
+    if not sel.any():
+        return float(dist[-1])
+    ts, ds = t[sel], dist[sel]
+    # Mean over [t_i, t_i + window] for each start i, from cumulative trapezoids (uneven sampling allowed).
+    cum = np.concatenate(([0.0], np.cumsum(0.5 * (ds[1:] + ds[:-1]) * np.diff(ts))))
+    ends = np.searchsorted(ts, ts + settle_window_s, side="right") - 1
+    full = ts[ends] - ts >= settle_window_s - 1e-9
+    if not full.any():
+        return float(np.mean(ds))
+    starts = np.flatnonzero(full)
+    means = (cum[ends[starts]] - cum[starts]) / (ts[ends[starts]] - ts[starts])
+    return float(np.min(means))
 
 
 def passed_obstacle(north_m: FloatArray, span: ObstacleSpan, clearance_margin_m: float) -> bool:
@@ -308,7 +342,8 @@ def evaluate_flight(
     t_ref = window[0] if window is not None else float(t[0])
     crashed_any = bool(crash.any())
     passed = passed_obstacle(north, span, params.clearance_margin_m)
-    final_err = final_position_error_m(pos, goal_ned_m)
+    t_after = window[1] if window is not None else float(t[0])
+    final_err = final_position_error_m(t, pos, goal_ned_m, t_after, params.settle_window_s)
     yaw = _as_1d("yaw_rad", yaw_rad, t.size)
     final_desired = math.nan
     final_yaw_err = math.nan

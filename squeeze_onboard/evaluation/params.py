@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+
 from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.evaluation.metrics import MetricParams
 from squeeze_onboard.settings.loader import build_dataclass, field_spec, load_yaml_mapping

@@ -1,7 +1,9 @@
 """Turn one ``FlightJob`` into one ``FlightRecord``: the only place the suite touches other parts.
 
-* ``flight``: flies the mission with the app engineer's launcher (see ``fly``) and scores the simulator's
-  ground-truth CSV with ``metrics``; the suite never re-implements the launcher.
+* ``flight``: flies the mission with the app's demo launcher (``runtime.demo.run_demo``, see ``fly``)
+  and scores the simulator's ground-truth CSV with ``metrics``; the suite never re-implements the
+  launcher. App overrides starting ``mission:`` edit the world's mission file (legs are a list that
+  ``--set`` cannot reach): ``mission:segments.*.speed_m_s=0.8``.
 * ``paper_sim``: calls the core engineer's paper simulation (tools/paper_sim.py) for one controller.
 * ``trace``: scores an existing CSV (re-evaluation, and cheap jobs for engine tests).
 
@@ -11,14 +13,13 @@ settings with the job instead of re-reading config files on another machine.
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import math
-import os
-import subprocess
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -112,7 +113,7 @@ class JobExecutor:
         return self._scored(job, trace, span, goal, "trace", (("ground_truth_csv", str(path)),))
 
     def _paper_sim(self, job: FlightJob) -> FlightRecord:
-        """One controller of tools/paper_sim.py: its own ``simulate`` and ``metrics``, nothing re-implemented."""
+        """One controller of tools/paper_sim.py, through its own ``simulate`` and ``metrics``."""
         from squeeze_onboard.control import ControlParams
         from squeeze_onboard.model import VehicleParams
 
@@ -149,7 +150,7 @@ class JobExecutor:
         artifacts = [("ground_truth_csv", str(out.ground_truth_csv))]
         if out.app_log is not None:
             artifacts.append(("app_log", str(out.app_log)))
-            trace = _merge_desired_yaw(trace, out.app_log)
+            trace = _merge_desired_yaw(trace, out.app_log, out.span)
         record = self._scored(job, trace, out.span, out.goal_ned_m, out.runner, tuple(artifacts))
         if out.summary is not None:
             (work_dir / "summary.json").write_text(
@@ -187,141 +188,158 @@ def load_tool_module(relative_path: str) -> ModuleType:
     return module
 
 
-def _merge_desired_yaw(trace: FlightTrace, app_log: Path) -> FlightTrace:
-    """Attach the app's desired yaw when its log has one on the simulation time base; else unchanged."""
-    from squeeze_onboard.evaluation.traces import DESIRED_YAW_COLUMNS, with_desired_yaw
+def _merge_desired_yaw(trace: FlightTrace, app_log: Path, span: ObstacleSpan) -> FlightTrace:
+    """Attach the app's desired yaw (its flight log) to the ground truth; unchanged if not alignable."""
+    from squeeze_onboard.evaluation.traces import (
+        APP_NORTH_COLUMNS,
+        DESIRED_YAW_COLUMNS,
+        clock_offset_s,
+        with_desired_yaw,
+    )
 
     try:
-        import csv
-
         with app_log.open(newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(row for row in fh if not row.startswith("#"))
             names = reader.fieldnames or []
-            col = next((c for c in DESIRED_YAW_COLUMNS if c in names), None)
-            tcol = next((c for c in ("sim_time_s", "time_s") if c in names), None)
-            if col is None or tcol is None:
+            ycol = next((c for c in DESIRED_YAW_COLUMNS if c in names), None)
+            ncol = next((c for c in APP_NORTH_COLUMNS if c in names), None)
+            if ycol is None or ncol is None or "time_s" not in names:
                 return trace
-            rows = [(float(r[tcol]), float(r[col])) for r in reader if r.get(col) not in (None, "")]
+            rows = [
+                (float(r["time_s"]), float(r[ncol]), float(r[ycol]))
+                for r in reader
+                if r.get(ycol) not in (None, "") and r.get(ncol) not in (None, "")
+            ]
     except (OSError, ValueError):
         return trace
-    if not rows:
+    if len(rows) < 2:
         return trace
     arr = np.array(rows)
-    order = np.argsort(arr[:, 0], kind="stable")
-    return with_desired_yaw(trace, arr[order, 0], arr[order, 1])
+    arr = arr[np.argsort(arr[:, 0], kind="stable")]
+    # Align where the vehicle approaches the obstacle: both logs are there, whatever the take-off did.
+    level = span.north_start_m - 0.5 * (span.north_start_m - float(trace.position_ned_m[0, 0]))
+    offset = clock_offset_s(trace.time_s, trace.position_ned_m[:, 0], arr[:, 0], arr[:, 1], level)
+    if offset is None:
+        return trace
+    return with_desired_yaw(trace, arr[:, 0] - offset, arr[:, 2])
 
 
 # --- flying one mission -------------------------------------------------------------------------------
-def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutputs:
-    """Fly ``job`` once and return the paths of its logs.
-
-    Uses the app's demo launcher (``squeeze-onboard demo --json``) as a subprocess, so each flight gets
-    fresh processes and ports, and a hung flight is killed after ``flights.timeout_s``.
-    """
-    if job.kind != "flight":
-        raise JobSpecError(f"fly: not a flight job: {job.describe()}")
-    work_dir.mkdir(parents=True, exist_ok=True)
-    argv = demo_argv(job, work_dir, params)
-    env = dict(os.environ)
-    env.setdefault("PYTHONUNBUFFERED", "1")
-    try:
-        proc = subprocess.run(
-            argv,
-            cwd=repo_root(),
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=params.flights.timeout_s,
-            check=False,
-        )
-    except subprocess.TimeoutExpired as exc:
-        raise RunnerError(f"flight timed out after {params.flights.timeout_s} s: {' '.join(argv)}") from exc
-    (work_dir / "demo.stdout").write_text(proc.stdout, encoding="utf-8")
-    (work_dir / "demo.stderr").write_text(proc.stderr, encoding="utf-8")
-    summary = _last_json_object(proc.stdout)
-    if summary is None:
-        tail = "\n".join(proc.stderr.strip().splitlines()[-8:])
-        raise RunnerError(f"demo exited {proc.returncode} without a JSON summary: {' '.join(argv)}\n{tail}")
-    return outputs_from_summary(summary, work_dir, job, f"demo-cli(rc={proc.returncode})")
-
-
-def demo_argv(job: FlightJob, work_dir: Path, params: EvaluationParams) -> list[str]:
-    """The demo command line of one flight job."""
-    argv = [
-        sys.executable,
-        "-m",
-        "squeeze_onboard.cli",
-        "demo",
-        "--world",
-        job.world,
-        "--json",
-        "--seed",
-        str(job.seed),
-        "--log-dir",
-        str(work_dir),
-    ]
-    if job.mode:
-        argv += ["--mode", job.mode]
+def sim_arguments(job: FlightJob) -> list[str]:
+    """The squeeze-sim arguments of a job beyond what the demo launcher sets itself."""
+    argv = ["--seed", str(job.seed)]
     if job.rigid:
         argv.append("--rigid")
-    for text in job.app_overrides:
-        argv += ["--set", text]
     for text in job.sim_overrides:
-        argv += ["--sim-set", text]
+        argv += ["--set", text]
     return argv
 
 
-def _last_json_object(stdout: str) -> dict[str, Any] | None:
-    """The demo prints one JSON object (possibly after other lines): take the last parseable one."""
-    text = stdout.strip()
-    if not text:
-        return None
+def mission_overrides(job: FlightJob) -> tuple[list[str], list[str]]:
+    """Split a job's app overrides into (mission-file edits ``mission:key.path=v``, plain app overrides)."""
+    edits = [o.removeprefix(MISSION_PREFIX) for o in job.app_overrides if o.startswith(MISSION_PREFIX)]
+    plain = [o for o in job.app_overrides if not o.startswith(MISSION_PREFIX)]
+    return edits, plain
+
+
+MISSION_PREFIX = "mission:"
+
+
+def edit_mapping(data: Any, edits: Sequence[str]) -> Any:
+    """Apply ``a.0.b=value`` edits (integer parts index lists, ``*`` means every element) to a YAML tree.
+
+    The app's ``--set`` cannot reach into the mission file's list of legs, so the suite writes a derived
+    mission file per job and points ``mission.file`` at it.
+    """
+    import copy
+
+    from squeeze_onboard.settings.loader import parse_override
+
+    out = copy.deepcopy(data)
+    for text in edits:
+        parts, value = parse_override(text)
+        nodes = [out]
+        for depth, part in enumerate(parts):
+            last = depth == len(parts) - 1
+            nxt = []
+            for node in nodes:
+                keys: list[Any]
+                if isinstance(node, list):
+                    if part == "*":
+                        keys = list(range(len(node)))
+                    elif part.lstrip("-").isdigit() and -len(node) <= int(part) < len(node):
+                        keys = [int(part)]
+                    else:
+                        raise RunnerError(
+                            f"mission edit {text!r}: {part!r} does not index a {len(node)}-list"
+                        )
+                elif isinstance(node, dict):
+                    if not last and part not in node:
+                        raise RunnerError(f"mission edit {text!r}: no key {part!r}")
+                    keys = [part]
+                else:
+                    raise RunnerError(f"mission edit {text!r}: {part!r} is below a value, not a section")
+                for k in keys:
+                    if last:
+                        node[k] = copy.deepcopy(value)
+                    else:
+                        nxt.append(node[k])
+            nodes = nxt
+    return out
+
+
+def write_mission_variant(world: str, edits: Sequence[str], work_dir: Path) -> Path:
+    """The world's mission file with ``edits`` applied, written into the job's folder."""
+    import yaml
+
+    from squeeze_onboard.settings.loader import load_yaml_mapping
+
+    source = repo_root() / "config" / "missions" / f"{world}.yaml"
+    data = edit_mapping(load_yaml_mapping(source), edits)
+    path = work_dir / "mission.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutputs:
+    """Fly ``job`` once with the app's demo launcher (``runtime.demo.run_demo``) and locate its logs.
+
+    The launcher starts squeeze-sim and ``squeeze-onboard run`` as two processes on free loopback ports,
+    so flights in parallel workers do not collide.
+    """
+    if job.kind != "flight":
+        raise JobSpecError(f"fly: not a flight job: {job.describe()}")
     try:
-        data = json.loads(text)
-        return data if isinstance(data, dict) else None
-    except json.JSONDecodeError:
-        pass
-    for line in reversed(text.splitlines()):
-        line = line.strip()
-        if line.startswith("{"):
-            try:
-                data = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            if isinstance(data, dict):
-                return data
-    return None
-
-
-def _find_key(data: Mapping[str, Any], names: tuple[str, ...]) -> Any:
-    """Search a nested JSON summary for the first of ``names`` (depth-first)."""
-    for name in names:
-        if name in data:
-            return data[name]
-    for value in data.values():
-        if isinstance(value, Mapping):
-            found = _find_key(value, names)
-            if found is not None:
-                return found
-    return None
-
-
-def outputs_from_summary(
-    summary: Mapping[str, Any], work_dir: Path, job: FlightJob, runner: str
-) -> FlightOutputs:
-    """Locate the ground-truth CSV, app log, obstacle span and goal from a demo summary (or the world)."""
-    gt = _find_key(summary, ("ground_truth_csv", "ground_truth", "sim_csv", "truth_csv"))
-    gt_path = Path(gt) if gt else None
-    if gt_path is None or not gt_path.is_file():
-        candidates = sorted(work_dir.rglob("*ground*truth*.csv")) or sorted(work_dir.rglob("*truth*.csv"))
-        if not candidates:
-            raise RunnerError(f"no ground-truth CSV in the demo summary or under {work_dir}")
-        gt_path = candidates[-1]
-    log = _find_key(summary, ("flight_log", "app_log", "flight_log_csv"))
-    log_path = Path(log) if log and Path(log).is_file() else None
+        from squeeze_onboard.runtime.demo import run_demo
+    except ImportError as exc:
+        raise RunnerError("squeeze_onboard.runtime.demo.run_demo is not available: cannot fly") from exc
+    work_dir.mkdir(parents=True, exist_ok=True)
+    edits, app = mission_overrides(job)
+    if edits:
+        app = [f"mission.file={write_mission_variant(job.world, edits, work_dir)}", *app]
+    summary = run_demo(
+        world=job.world,
+        mode=job.mode or None,
+        config_path=repo_root() / "config" / "squeeze.yaml",
+        out_dir=work_dir,
+        overrides=app,
+        timeout_s=params.flights.timeout_s,
+        plots=False,
+        sim_extra=sim_arguments(job),
+    )
+    gt = summary.get("ground_truth_csv")
+    if not gt or not Path(gt).is_file():
+        reason = summary.get("reason", "no reason given")
+        raise RunnerError(f"the demo left no ground truth ({reason}) in {work_dir}")
+    log = summary.get("flight_log")
     span, goal = world_geometry(job)
     return FlightOutputs(
-        ground_truth_csv=gt_path, span=span, goal_ned_m=goal, app_log=log_path, summary=summary, runner=runner
+        ground_truth_csv=Path(gt),
+        span=span,
+        goal_ned_m=goal,
+        app_log=Path(log) if log and Path(log).is_file() else None,
+        summary=summary,
+        runner="runtime.demo.run_demo",
     )
 
 
@@ -337,32 +355,10 @@ def world_geometry(job: FlightJob) -> tuple[ObstacleSpan, tuple[float, float, fl
 
 
 def obstacle_span_of(world: Any) -> ObstacleSpan:
-    """North extent of every obstacle of a world (beams, walls): min and max over their north bounds."""
-    lows: list[float] = []
-    highs: list[float] = []
-    for obstacle in getattr(world, "obstacles", ()):
-        lo, hi = _north_bounds(obstacle)
-        lows.append(lo)
-        highs.append(hi)
+    """North extent of all obstacles of a ``sim.world.World``; a zero-length span midway if it has none."""
+    lows = [o.center_ne_m[0] - o.half_size_ne_m[0] for o in world.obstacles]
+    highs = [o.center_ne_m[0] + o.half_size_ne_m[0] for o in world.obstacles]
     if not lows:
-        start = float(world.start_ned_m[0])
-        goal = float(world.goal_ned_m[0])
-        mid = 0.5 * (start + goal)
+        mid = 0.5 * (float(world.start_ned_m[0]) + float(world.goal_ned_m[0]))
         return ObstacleSpan(mid, mid)
-    return ObstacleSpan(min(lows), max(highs))
-
-
-def _north_bounds(obstacle: Any) -> tuple[float, float]:
-    for lo_name, hi_name in (("min_ned_m", "max_ned_m"), ("lower_ned_m", "upper_ned_m")):
-        lo, hi = getattr(obstacle, lo_name, None), getattr(obstacle, hi_name, None)
-        if lo is not None and hi is not None:
-            return float(lo[0]), float(hi[0])
-    centre = getattr(obstacle, "center_ned_m", None)
-    size = getattr(obstacle, "size_m", None)
-    if centre is not None and size is not None:
-        return float(centre[0]) - 0.5 * float(size[0]), float(centre[0]) + 0.5 * float(size[0])
-    raise RunnerError(f"obstacle {obstacle!r}: cannot find its north extent")
-
-
-def nan_if_none(x: float | None) -> float:
-    return math.nan if x is None else float(x)
+    return ObstacleSpan(float(min(lows)), float(max(highs)))

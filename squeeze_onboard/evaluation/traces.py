@@ -1,8 +1,10 @@
 """Ground-truth traces: read the simulator's CSV into arrays, score them, and decimate them for plots.
 
 The CSV is written by ``sim/recorder.py``. Columns are found by name (see ``COLUMNS``), so added
-columns are harmless and a missing one is a ``TraceError`` naming it. The app's log may add a desired
-yaw column (``desired_yaw_rad``), merged onto the ground-truth time base by ``with_desired_yaw``.
+columns are harmless and a missing one is a ``TraceError`` naming it. The app's flight log
+(runtime/flightlog.py) carries the desired yaw (``yaw_d_rad``) on the app's own clock; ``clock_offset_s``
+finds that clock's offset from the simulation time by where both logs cross the same north position,
+and ``with_desired_yaw`` resamples it onto the ground-truth time base.
 """
 
 from __future__ import annotations
@@ -38,11 +40,13 @@ COLUMNS: Mapping[str, Sequence[str]] = {
     "qz": ("qz", "quat_wxyz_3"),
     "beta1": ("beta1_rad", "beta_rad_0"),
     "beta2": ("beta2_rad", "beta_rad_1"),
-    "contact_force": ("contact_force_n", "obstacle_force_n"),
+    "contact_force": ("contact_max_force_n", "contact_force_n"),
+    "on_ground": ("on_ground",),
     "crashed": ("crashed",),
 }
-OPTIONAL = ("crashed",)
-DESIRED_YAW_COLUMNS = ("desired_yaw_rad", "yaw_sp_rad", "yaw_setpoint_rad")
+OPTIONAL = ("crashed", "on_ground")
+DESIRED_YAW_COLUMNS = ("yaw_d_rad", "desired_yaw_rad")
+APP_NORTH_COLUMNS = ("pos_n_m", "north_m")
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,12 +155,15 @@ def load_ground_truth_csv(path: str | Path) -> FlightTrace:
         raise TraceError(f"{p}: time column is not strictly increasing")
     desired_idx = _find(header, DESIRED_YAW_COLUMNS)
     n = time_s.size
+    on_ground = (cols["on_ground"] > 0.5) if "on_ground" in cols else np.zeros(n, dtype=bool)
     return FlightTrace(
         time_s=time_s,
         position_ned_m=np.column_stack((cols["north"], cols["east"], cols["down"])),
         yaw_rad=yaw_from_quat_wxyz(cols["qw"], cols["qx"], cols["qy"], cols["qz"]),
         beta_rad=np.column_stack((cols["beta1"], cols["beta2"])),
-        contact_force_n=np.nan_to_num(cols["contact_force"], nan=0.0),
+        # The recorder's largest contact force includes the floor; on the ground it is the floor's, and an
+        # obstacle interaction is what the metrics count, so those rows are masked.
+        contact_force_n=np.where(on_ground, 0.0, np.nan_to_num(cols["contact_force"], nan=0.0)),
         crashed=(cols["crashed"] > 0.5) if "crashed" in cols else np.zeros(n, dtype=bool),
         desired_yaw_rad=None if desired_idx is None else data[:, desired_idx],
     )
@@ -182,3 +189,35 @@ def with_desired_yaw(trace: FlightTrace, time_s: FloatArray, desired_yaw_rad: Fl
         crashed=trace.crashed,
         desired_yaw_rad=np.asarray(held, dtype=np.float64),
     )
+
+
+def first_crossing_s(time_s: FloatArray, values: FloatArray, level: float) -> float | None:
+    """First time [s] ``values`` rises through ``level`` (linear interpolation); None if it never does."""
+    t = np.asarray(time_s, dtype=np.float64)
+    v = np.asarray(values, dtype=np.float64)
+    above = v >= level
+    if not above.any():
+        return None
+    i = int(np.argmax(above))
+    if i == 0:
+        return float(t[0])
+    v0, v1 = v[i - 1], v[i]
+    return float(t[i - 1] + (level - v0) / (v1 - v0) * (t[i] - t[i - 1]))
+
+
+def clock_offset_s(
+    truth_time_s: FloatArray,
+    truth_north_m: FloatArray,
+    app_time_s: FloatArray,
+    app_north_m: FloatArray,
+    level_m: float,
+) -> float | None:
+    """``app_time - sim_time`` [s] from where both logs first cross ``level_m`` north; None if one never does.
+
+    The app's north comes from motion capture, a few milliseconds late: that is the error of this offset.
+    """
+    a = first_crossing_s(truth_time_s, truth_north_m, level_m)
+    b = first_crossing_s(app_time_s, app_north_m, level_m)
+    if a is None or b is None:
+        return None
+    return b - a

@@ -1213,8 +1213,6 @@ class MockAutopilot:
             return mav.MAVLink_timesync_message(0, self._time_ns(now_s))
         if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self._autopilot_version()
-        if msg_id == mav.MAVLINK_MSG_ID_PROTOCOL_VERSION:
-            return mav.MAVLink_protocol_version_message(200, 100, 200, [0] * 8, [0] * 8)
         return None
 
 

@@ -11,7 +11,9 @@ Not PX4's 24-state EKF, but the same contract a client can observe:
 Attitude: gyro integration with a Mahony-style accelerometer tilt correction and a heading
 correction from vision yaw (bit 8) or, without it, from the simulated magnetometer heading.
 Position: a second-order complementary observer (natural frequency ``pos_omega_rad_s``, critically
-damped) driven by the accelerometer, corrected at each vision sample. Pure: time is passed in.
+damped) driven by the accelerometer, corrected at each vision sample; while no vision height is fresh
+the barometer holds the height (``fuse_baro``), so the "descend" failsafe still has a vertical speed.
+Pure: time is passed in.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ class EkfTuning:
     pos_omega_rad_s: float  # position observer natural frequency
     reset_gap_s: float
     valid_timeout_s: float
+    baro_omega_rad_s: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,6 +92,8 @@ class VisionEkf:
         self._last_sample_s = -math.inf
         self._pending_yaw_err = 0.0
         self._now_s = 0.0
+        # Baro reads height with its own datum; the offset to the EKF's z is learnt while vision is good.
+        self._baro_offset: float | None = None
 
     def predict(
         self,
@@ -163,6 +168,21 @@ class VisionEkf:
             self._last_h_s = t
         if use_v:
             self._last_v_s = t
+
+    def fuse_baro(self, now_s: float, dt_s: float, z_ned_m: float) -> None:
+        """Barometric height (NED z): EKF2's height fallback while no vision height is fresh.
+
+        Without it a vision loss would leave the height to dead reckoning; PX4 keeps flying on baro.
+        """
+        if self.z_valid(now_s) or not math.isfinite(z_ned_m):
+            self._baro_offset = self.p[2] - z_ned_m if self._baro_offset is None else self._baro_offset
+            return
+        if self._baro_offset is None:
+            self._baro_offset = self.p[2] - z_ned_m
+        err = z_ned_m + self._baro_offset - self.p[2]
+        om = self.tuning.baro_omega_rad_s
+        self.p[2] += 2.0 * om * err * dt_s
+        self.v[2] += om * om * err * dt_s
 
     def _snap_yaw(self, yaw_rad: float) -> None:
         dyaw = wrap_pi(yaw_rad - yaw_of_quat(self.q))

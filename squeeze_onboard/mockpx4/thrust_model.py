@@ -4,7 +4,7 @@ The chain, as on a PX4 multicopter:
 
 * the allocator's per-motor output ``u`` in [0, 1] is meant to be *linear in thrust*;
 * PX4 turns it into an ESC command ``s`` by inverting its motor model with ``THR_MDL_FAC`` = a:
-  ``u = (1 - a) s + a s^2``, so ``s = (-(1 - a) + sqrt((1 - a)^2 + 4 a u)) / (2 a)``;
+  ``u = (1 - a) s + a s^2``, so ``s = 2u / ((1 - a) + sqrt((1 - a)^2 + 4 a u))``;
 * the (simulated) motor turns ``s`` into thrust with its own curve factor c:
   ``f = f_idle + (f_max - f_idle) ((1 - c) s + c s^2)``.
 
@@ -20,17 +20,17 @@ from dataclasses import dataclass
 
 from squeeze_onboard.model.params import VehicleParams
 
-# Below this factor the quadratic term is numerically absent and the model is the linear one.
-_LINEAR_FACTOR_EPS = 1e-6
-
 
 def esc_from_normalized(u: float, thr_mdl_fac: float) -> float:
     """ESC command s in [0, 1] that PX4 sends for a normalised (thrust-linear) output u in [0, 1]."""
     u = min(max(u, 0.0), 1.0)
-    a = thr_mdl_fac
-    if a < _LINEAR_FACTOR_EPS:
-        return u
-    return (-(1.0 - a) + math.sqrt((1.0 - a) ** 2 + 4.0 * a * u)) / (2.0 * a)
+    return _solve_curve(u, thr_mdl_fac)
+
+
+def _solve_curve(y: float, c: float) -> float:
+    """The s in [0, 1] with (1 - c) s + c s^2 = y, in the cancellation-free form 2y / (b + sqrt(b^2 + 4cy))."""
+    b = 1.0 - c
+    return 2.0 * y / (b + math.sqrt(b * b + 4.0 * c * y)) if y > 0.0 else 0.0
 
 
 def motor_curve(esc: float, curve_factor: float) -> float:
@@ -89,10 +89,6 @@ class ThrustModel:
         per_motor = thrust_n / self.motor_count
         span = self.motor_thrust_max_n - self.motor_thrust_idle_n
         fraction = min(max((per_motor - self.motor_thrust_idle_n) / span, 0.0), 1.0)
-        c = self.motor_curve_factor
-        if c < _LINEAR_FACTOR_EPS:
-            esc = fraction
-        else:
-            esc = (-(1.0 - c) + math.sqrt((1.0 - c) ** 2 + 4.0 * c * fraction)) / (2.0 * c)
+        esc = _solve_curve(fraction, self.motor_curve_factor)
         a = self.thr_mdl_fac
         return min(max((1.0 - a) * esc + a * esc * esc, 0.0), 1.0)

@@ -41,6 +41,8 @@ SINGULAR_RATIO_MIN = 1e-4
 PINV_RCOND = 1e-3
 # Coefficients smaller than this (N per unit of scale) do not constrain a scale factor: avoids 0/0.
 _TINY = 1e-12
+# Rounding slack on the limits [N]: a request exactly on a limit must not fall off it through round-off.
+_SLACK_N = 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,13 +88,14 @@ def generalized_inverse(cam: FloatArray) -> tuple[FloatArray, bool]:
 
 def _scale_interval(base: FloatArray, direction: FloatArray, lo: float, hi: float) -> tuple[float, float]:
     """[t_lo, t_hi] with lo <= base + t direction <= hi for every motor (t_lo > t_hi when empty)."""
+    lo, hi = lo - _SLACK_N, hi + _SLACK_N
     t_lo, t_hi = -math.inf, math.inf
     for b, d in zip(base.tolist(), direction.tolist(), strict=True):
         if d > _TINY:
             t_lo, t_hi = max(t_lo, (lo - b) / d), min(t_hi, (hi - b) / d)
         elif d < -_TINY:
             t_lo, t_hi = max(t_lo, (hi - b) / d), min(t_hi, (lo - b) / d)
-        elif not lo - 1e-9 <= b <= hi + 1e-9:
+        elif not lo - _SLACK_N <= b <= hi + _SLACK_N:
             return math.inf, -math.inf
     return t_lo, t_hi
 
@@ -144,22 +147,26 @@ def _allocate(
     lo, hi = limits.min_n, limits.max_n
     u = g @ np.array((thrust, tau1, tau2, tau3))
     u_list = u.tolist()
-    if min(u_list) >= lo and max(u_list) <= hi:  # the common case: the exact inverse is feasible
-        return u, 1.0, 1.0
+    if min(u_list) >= lo - _SLACK_N and max(u_list) <= hi + _SLACK_N:  # common case: exact and feasible
+        return np.clip(u, lo, hi), 1.0, 1.0
     g0, g1, g2, g3 = g[:, 0], g[:, 1], g[:, 2], g[:, 3]
     rp = tau1 * g1 + tau2 * g2
+    yaw_dir = tau3 * g3
     u_rp = thrust * g0 + rp
     rp_scale = 1.0
-    if not (float(u_rp.min()) >= lo and float(u_rp.max()) <= hi):
+    # Level 1: thrust and roll/pitch exact with as much of the yaw as fits (yaw may even be what keeps a
+    # motor off its limit, so the yaw interval is searched before yaw is dropped).
+    y_lo, y_hi = _scale_interval(u_rp, yaw_dir, lo, hi)
+    y_lo, y_hi = max(y_lo, 0.0), min(y_hi, 1.0)
+    if y_lo <= y_hi:
+        yaw_scale = y_hi
+    else:
+        # Level 2: roll/pitch before thrust, yaw dropped to make room, then given what is left.
         rp_scale, thrust = _roll_pitch_with_thrust(g0, rp, thrust, lo, hi)
         u_rp = thrust * g0 + rp_scale * rp
-    yaw_dir = tau3 * g3
-    u = u_rp + yaw_dir
-    yaw_scale = 1.0
-    if not (float(u.min()) >= lo and float(u.max()) <= hi):
         _, t_hi = _scale_interval(u_rp, yaw_dir, lo, hi)
         yaw_scale = min(1.0, max(0.0, t_hi))
-        u = u_rp + yaw_scale * yaw_dir
+    u = u_rp + yaw_scale * yaw_dir
     # Backstop for degenerate geometry (the algebra above already respects the limits when it can).
     u = np.clip(np.nan_to_num(u, nan=lo, posinf=hi, neginf=lo), lo, hi)
     return u, rp_scale, yaw_scale

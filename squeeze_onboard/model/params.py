@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 from squeeze_onboard.settings.loader import field_spec
+
+if TYPE_CHECKING:  # annotations only: the model never touches files itself
+    from pathlib import Path
 
 GRAVITY_M_S2 = 9.81  # the paper's g (section III-D)
 

@@ -23,6 +23,7 @@ import contextlib
 import logging
 import math
 import signal
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -56,6 +57,9 @@ ARM_TIMEOUT_S = 5.0
 OFFBOARD_PRESTREAM_S = 0.3  # PX4 wants setpoints before it accepts OFFBOARD (within COM_OF_LOSS_T)
 LAND_TIMEOUT_S = 30.0
 TASK_CANCEL_TIMEOUT_S = 3.0
+# Python hands the GIL between threads every 5 ms by default: a busy worker (flight-log writer, NatNet
+# parser) could then delay the control step by up to 5 ms. 0.5 ms bounds that at a few % of overhead.
+GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 class PreflightError(SqueezeError, RuntimeError):
@@ -109,7 +113,6 @@ class OnboardApp:
         self.mission_result: str = "not started"
         self.flight_log: FlightLog | None = None
         self._ref: Reference | None = None
-        self._frame_event = asyncio.Event()
         self._stop_event = asyncio.Event()
         self._tasks: list[asyncio.Task[Any]] = []
         self._armed_by_us = False
@@ -120,11 +123,13 @@ class OnboardApp:
         self._last_watchdog_s = -math.inf
         self._watchdog_period_s = watchdog_period_s()
         self._last_step_s = -math.inf
+        self._last_sent_frame = -1
         self._warned_arm = [False, False]
         self.on_step: Callable[[StepOutput, bool], None] | None = None  # tests and the bench observe steps
 
     # ------------------------------------------------------------------ lifecycle
     async def run(self) -> int:
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         loop = asyncio.get_running_loop()
         bridge = ThreadBridge(loop)
         self.link = self._link_factory(bridge)
@@ -199,7 +204,8 @@ class OnboardApp:
                 and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s):
             self.velocity_stage.update(pose)
             self._send_vision(pose)
-        self._frame_event.set()
+        if self.config.offboard.trigger == "mocap":
+            self.step(now)
 
     def _send_vision(self, pose: MocapPose) -> None:
         link = self.link
@@ -225,22 +231,25 @@ class OnboardApp:
 
     # ------------------------------------------------------------------ control loop
     async def _control_loop(self) -> None:
+        """Timer trigger: a step per tick. Mocap trigger: steps run in ``_on_mocap``; this is the backstop
+        that keeps failsafes, the log and the watchdog going when frames stop."""
         period = 1.0 / self.config.offboard.rate_hz
-        timer = self.config.offboard.trigger == "timer"
         loop = asyncio.get_running_loop()
+        if self.config.offboard.trigger == "mocap":
+            backstop = period * TIMER_BACKSTOP_PERIODS
+            while True:
+                await asyncio.sleep(backstop)
+                now = self.clock()
+                if now - self._last_step_s >= backstop:
+                    self.step(now)
         next_tick = loop.time()
         while True:
-            if timer:
-                next_tick += period
-                delay = next_tick - loop.time()
-                if delay < -period:  # fell behind (stall): restart the schedule, never burst old steps
-                    next_tick = loop.time()
-                    delay = 0.0
-                await asyncio.sleep(max(0.0, delay))
-            else:
-                self._frame_event.clear()
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(self._frame_event.wait(), period * TIMER_BACKSTOP_PERIODS)
+            next_tick += period
+            delay = next_tick - loop.time()
+            if delay < -period:  # fell behind (stall): restart the schedule, never burst old steps
+                next_tick = loop.time()
+                delay = 0.0
+            await asyncio.sleep(max(0.0, delay))
             self.step(self.clock())
 
     def step(self, now: float) -> StepOutput | None:
@@ -274,8 +283,13 @@ class OnboardApp:
         if out is not None:
             self.step_out.publish(out, now)
             self._geometry_target = geometry_target(out.props, self.control.nominal, self.config.geometry_updates)
-            if self.streaming and out.setpoint is not None:
+            assert pose is not None
+            # Mocap trigger: one setpoint per frame; a backstop step on the same frame resends nothing.
+            new_input = self.config.offboard.trigger == "timer" or pose.frame_number != self._last_sent_frame
+            if self.streaming and out.setpoint is not None and new_input:
                 sent = self._send_setpoint(out.setpoint, now)
+                if sent:
+                    self._last_sent_frame = pose.frame_number
             if self.streaming and self.config.control.mode == "squeeze-firmware":
                 self._send_sqzgeom(out, now)
         self._pet_watchdog(now)
@@ -378,7 +392,7 @@ class OnboardApp:
     def _check_mocap_loss(self, now: float) -> None:
         fs = self.config.failsafe
         if self.health.mocap_ok:
-            if self.health.mocap_lost_since_s < math.inf:
+            if self.health.mocap_lost_since_s < math.inf and self.health.mocap_loss_handled:
                 log.warning("mocap back after %.2f s; the mission stays aborted",
                             now - self.health.mocap_lost_since_s)
             self.health.mocap_lost_since_s = math.inf
@@ -526,6 +540,12 @@ class OnboardApp:
         await self._wait(lambda: self.health.armed or bool(
             link.status.latest and link.status.latest.value.armed), ARM_TIMEOUT_S, "armed state")
         await link.set_mode(PX4_MAIN_MODE_OFFBOARD)
+        # The climb starts now, from where the vehicle is: a ramp that ran while arming would have wound
+        # up the position loop's integrators against the ground.
+        pose = self.mocap.fresh(self.clock(), cfg.failsafe.mocap_timeout_s)
+        if pose is not None:
+            self.reference.start(self.clock(), np.asarray(pose.position_ned_m), yaw)
+        self.control.reset()
         log.info("offboard: flying mission %s", self.mission_spec.name)
         self.notifier.status(f"mission {self.mission_spec.name}: flying")
         while self.reference.phase != "done":

@@ -95,6 +95,11 @@ class ControlStep:
         self._props_cache: tuple[tuple[float, float], MassProperties] | None = None
         self._nominal_dt_s = 1.0 / offboard.rate_hz
 
+    def reset(self) -> None:
+        """Forget the position loop's memory (integrators), e.g. when offboard control begins."""
+        if self.position_controller is not None:
+            self.position_controller.reset()
+
     def set_admittance_gains(self, m: float, d: float, k: float) -> None:
         self.admittance.set_gains(m, d, k)
 

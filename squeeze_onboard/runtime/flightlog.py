@@ -69,7 +69,8 @@ class FlightLog:
                 batch = self._queue.get()
                 if batch is _SENTINEL:
                     break
-                writer.writerows([_cell(v) for v in row] for row in batch)
+                for row in batch:  # row by row: the GIL goes back to the control loop between rows
+                    writer.writerow([_cell(v) for v in row])
                 self.rows_written += len(batch)
                 fh.flush()
 

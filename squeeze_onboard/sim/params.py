@@ -44,14 +44,14 @@ class PhysicsParams:
         ),
     )
     stop_stiffness_nm_rad: float = field_spec(
-        20.0, unit="N m/rad", min=0.0, min_exclusive=True,
+        50.0, unit="N m/rad", min=0.0, min_exclusive=True,
         doc=(
-            "penalty stiffness of a hard stop: ~100x the spring, ~0.3 deg overshoot per 0.1 N m, "
-            "omega*dt ~0.12 at 1 kHz"
+            "penalty stiffness of a hard stop: ~240x the spring, 0.1 deg per 0.1 N m held against it, "
+            "omega*dt ~0.18 at 1 kHz"
         ),
     )
     stop_damping_nm_s_rad: float = field_spec(
-        0.1, unit="N m s/rad", min=0.0, doc="stop damping: damping ratio ~0.3, arms do not rattle",
+        0.2, unit="N m s/rad", min=0.0, doc="stop damping: damping ratio ~0.35, arms do not rattle",
     )
     rotor_torque_on_arm: bool = field_spec(
         False,

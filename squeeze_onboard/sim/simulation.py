@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +42,7 @@ from squeeze_onboard.sim.state import Contact, SimState
 from squeeze_onboard.sim.world import World
 
 FloatArray = NDArray[np.float64]
+VectorLike = Sequence[float] | NDArray[Any]  # any float array or sequence; converted to floats on entry
 
 # The arm IMU sits half-way along its arm (under the arm, at the motor height h): where the paper's
 # IMUs "underneath each arm" are mounted is not given; the middle keeps it off the hinge and the motor.
@@ -58,7 +60,7 @@ class MotorCommandError(SqueezeError, ValueError):
     """A motor command was malformed (wrong length, not finite); the simulator state is unchanged."""
 
 
-def _readonly(values: Sequence[float] | FloatArray, shape: tuple[int, ...] | None = None) -> FloatArray:
+def _readonly(values: VectorLike, shape: tuple[int, ...] | None = None) -> FloatArray:
     arr = np.array(values, dtype=float)
     if shape is not None:
         arr = arr.reshape(shape)
@@ -70,7 +72,8 @@ class Simulation:
     """Fixed-step physics of one SQUEEZE in a ``World`` (see the module docstring and docs/SIMULATOR.md).
 
     ``rigid=True`` locks both arms at 90 deg (a conventional rigid quadrotor of the same mass and size).
-    ``clamped=True`` holds the centre body still in the air (a test stand): only the arms move.
+    ``clamped=True`` holds the centre body still (a test stand: the hinge point stays where ``reset``
+    put it, the CG moves with the arms): only the arms move.
     ``seed`` seeds ``self.rng``; the physics itself draws no random numbers.
     """
 
@@ -158,14 +161,14 @@ class Simulation:
 
     def reset(
         self,
-        position_ned_m: Sequence[float] | FloatArray,
+        position_ned_m: VectorLike,
         yaw_rad: float,
         *,
-        velocity_ned_m_s: Sequence[float] | FloatArray = (0.0, 0.0, 0.0),
-        omega_frd_rad_s: Sequence[float] | FloatArray = (0.0, 0.0, 0.0),
-        beta_rad: Sequence[float] | FloatArray | None = None,
-        beta_rate_rad_s: Sequence[float] | FloatArray = (0.0, 0.0),
-        motor_thrust_n: Sequence[float] | FloatArray | None = None,
+        velocity_ned_m_s: VectorLike = (0.0, 0.0, 0.0),
+        omega_frd_rad_s: VectorLike = (0.0, 0.0, 0.0),
+        beta_rad: VectorLike | None = None,
+        beta_rate_rad_s: VectorLike = (0.0, 0.0),
+        motor_thrust_n: VectorLike | None = None,
     ) -> SimState:
         """Place the vehicle level, CG at ``position_ned_m``, heading ``yaw_rad``; time restarts at 0.
 
@@ -211,11 +214,13 @@ class Simulation:
             J[2][0] * omega[0] + J[2][1] * omega[1] + J[2][2] * omega[2] + A[2][0] * bd1 + A[2][1] * bd2,
         ]
         self._L = [sum(R[i][j] * Hb[j] for j in range(3)) for i in range(3)]
+        c = geo[3]
+        self._clamp_origin = [self._x[i] - sum(R[i][j] * c[j] for j in range(3)) for i in range(3)]
         self._omega = list(omega)
         self._state: SimState | None = None
         return self.state
 
-    def command_motors(self, thrust_n: Sequence[float] | FloatArray) -> None:
+    def command_motors(self, thrust_n: VectorLike) -> None:
         """Set the four commanded thrusts [N] of motors 1..4 (the motors follow with their time constant).
 
         A value <= 0 stops that motor; a positive one is clamped to [motor_thrust_min_n, motor_thrust_max_n].
@@ -225,8 +230,8 @@ class Simulation:
 
     def set_external_wrench(
         self,
-        force_ned_n: Sequence[float] | FloatArray = (0.0, 0.0, 0.0),
-        torque_frd_nm: Sequence[float] | FloatArray = (0.0, 0.0, 0.0),
+        force_ned_n: VectorLike = (0.0, 0.0, 0.0),
+        torque_frd_nm: VectorLike = (0.0, 0.0, 0.0),
     ) -> None:
         """Apply a constant external force (NED, at the CG) and torque (FRD) until changed (tests, gusts)."""
         force = self._finite_vector(force_ned_n, 3, "force_ned_n")
@@ -253,7 +258,7 @@ class Simulation:
     # ------------------------------------------------------------------ helpers
 
     @staticmethod
-    def _finite_vector(values: Sequence[float] | FloatArray, n: int, name: str) -> tuple[float, ...]:
+    def _finite_vector(values: VectorLike, n: int, name: str) -> tuple[float, ...]:
         try:
             out = tuple(float(v) for v in values)
         except (TypeError, ValueError) as exc:
@@ -264,7 +269,7 @@ class Simulation:
             raise ValueError(f"{name}: values must be finite, got {out!r}")
         return out
 
-    def _clamp_thrust(self, thrust_n: Sequence[float] | FloatArray) -> tuple[float, float, float, float]:
+    def _clamp_thrust(self, thrust_n: VectorLike) -> tuple[float, float, float, float]:
         try:
             values = self._finite_vector(thrust_n, 4, "motor thrust command")
         except ValueError as exc:
@@ -351,6 +356,7 @@ class Simulation:
         sqrt, cos, sin = math.sqrt, math.cos, math.sin
 
         px, py, pz = self._x
+        ox, oy, oz = self._clamp_origin
         vx, vy, vz = self._v
         qw, qx, qy, qz = self._q
         Lx, Ly, Lz = self._L
@@ -421,6 +427,14 @@ class Simulation:
             i22 *= inv_det
             i23 *= inv_det
             i33 *= inv_det
+            if clamped:
+                # test stand: the hinge point O is held, so the CG moves with the arms
+                px = ox + R00 * cx + R01 * cy + R02 * cz
+                py = oy + R10 * cx + R11 * cy + R12 * cz
+                pz = oz + R20 * cx + R21 * cy + R22 * cz
+                vx = R00 * cdx + R01 * cdy
+                vy = R10 * cdx + R11 * cdy
+                vz = R20 * cdx + R21 * cdy
             # rotor positions relative to the CG (FRD)
             r1x, r1y, r1z = l - cx, -cy, -cz
             r3x, r3y, r3z = -l - cx, -cy, -cz
@@ -846,25 +860,19 @@ class Simulation:
     # ------------------------------------------------------------------ state output
 
     def _build_state(self) -> SimState:
-        w = np.array(self._omega)
-        b = np.array(self._beta)
-        bd = np.array(self._beta_rate)
-        sf = np.array(self._specific_force_frd)
-        wd = np.array(self._omega_dot)
-        bdd = np.array(self._beta_acc)
-        gyro, accel = self._arm_imus(w, b, bd, sf, wd, bdd)
+        gyro, accel = self._arm_imus()
         return SimState(
             time_s=self._t,
             position_ned_m=_readonly(self._x),
             velocity_ned_m_s=_readonly(self._v),
             quat_wxyz=_readonly(self._q),
-            omega_frd_rad_s=_readonly(w),
-            beta_rad=_readonly(b),
-            beta_rate_rad_s=_readonly(bd),
+            omega_frd_rad_s=_readonly(self._omega),
+            beta_rad=_readonly(self._beta),
+            beta_rate_rad_s=_readonly(self._beta_rate),
             motor_thrust_n=_readonly(self._f),
-            specific_force_frd_m_s2=_readonly(sf),
-            arm_gyro_rad_s=_readonly(gyro),
-            arm_specific_force_m_s2=_readonly(accel),
+            specific_force_frd_m_s2=_readonly(self._specific_force_frd),
+            arm_gyro_rad_s=_readonly(gyro, (2, 3)),
+            arm_specific_force_m_s2=_readonly(accel, (2, 3)),
             contacts=tuple(
                 Contact(part=p, obstacle=o, point_ned_m=pt, force_ned_n=f, penetration_m=d)
                 for p, o, pt, f, d in self._contacts
@@ -873,36 +881,48 @@ class Simulation:
             crashed=self._crashed,
         )
 
-    def _arm_imus(
-        self, w: FloatArray, b: FloatArray, bd: FloatArray, sf: FloatArray, wd: FloatArray, bdd: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """True rate and specific force at each arm IMU, in its arm frame (topics.ArmImuSample).
+    def _arm_imus(self) -> tuple[list[float], list[float]]:
+        """True rate and specific force at each arm IMU in its arm frame (topics.ArmImuSample), flattened.
 
-        Accelerations are those of the last step (computed at its start), so they lag the pose by dt.
+        a = f_cg + w_dot x rho + w x (w x rho) + 2 w x rho_dot + rho_ddot at the IMU point rho (body,
+        from the CG). Accelerations are the last step's (computed at its start): they lag the pose by dt.
         """
         l, h, C = self._l, self._h, self._C
-        c1, s1, c2, s2 = np.cos(b[0]), np.sin(b[0]), np.cos(b[1]), np.sin(b[1])
-        p = (np.array([-l * c1, -l * s1, h]), np.array([-l * c2, l * s2, h]))
-        tv = (np.array([l * s1, -l * c1, 0.0]), np.array([l * s2, l * c2, 0.0]))
-        nv = (np.array([l * c1, l * s1, 0.0]), np.array([l * c2, -l * s2, 0.0]))
-        c = C * (p[0] + p[1])
-        c_dot = C * (tv[0] * bd[0] + tv[1] * bd[1])
-        c_ddot = C * (tv[0] * bdd[0] + nv[0] * bd[0] ** 2 + tv[1] * bdd[1] + nv[1] * bd[1] ** 2)
-        gyro = np.zeros((2, 3))
-        accel = np.zeros((2, 3))
-        ez = np.array([0.0, 0.0, 1.0])
-        for i, (phi, sign) in enumerate(((b[0] - math.pi / 2, 1.0), (math.pi / 2 - b[1], -1.0))):
-            s = ARM_IMU_FRACTION
-            pos = np.array([s * p[i][0], s * p[i][1], h])
-            rho = pos - c
-            rho_dot = s * tv[i] * bd[i] - c_dot
-            rho_ddot = s * (tv[i] * bdd[i] + nv[i] * bd[i] ** 2) - c_ddot
-            a = sf + np.cross(wd, rho) + np.cross(w, np.cross(w, rho)) + 2.0 * np.cross(w, rho_dot) + rho_ddot
-            rate = w + sign * bd[i] * ez
-            cphi, sphi = math.cos(phi), math.sin(phi)
-            rz_t = np.array([[cphi, sphi, 0.0], [-sphi, cphi, 0.0], [0.0, 0.0, 1.0]])  # Rz(phi)^T
-            gyro[i] = rz_t @ rate
-            accel[i] = rz_t @ a
+        wx, wy, wz = self._omega
+        ax0, ay0, az0 = self._specific_force_frd
+        wdx, wdy, wdz = self._omega_dot
+        (b1, b2), (bd1, bd2), (bdd1, bdd2) = self._beta, self._beta_rate, self._beta_acc
+        c1, s1, c2, s2 = math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2)
+        # per arm: position p, tangent t = dp/dbeta, n = d2p/dbeta2 (horizontal), rate, acceleration
+        arms = (
+            ((-l * c1, -l * s1), (l * s1, -l * c1), (l * c1, l * s1), bd1, bdd1, b1 - math.pi / 2, 1.0),
+            ((-l * c2, l * s2), (l * s2, l * c2), (l * c2, -l * s2), bd2, bdd2, math.pi / 2 - b2, -1.0),
+        )
+        cx = C * (arms[0][0][0] + arms[1][0][0])
+        cy = C * (arms[0][0][1] + arms[1][0][1])
+        cz = 2.0 * C * h
+        cdx = C * (arms[0][1][0] * bd1 + arms[1][1][0] * bd2)
+        cdy = C * (arms[0][1][1] * bd1 + arms[1][1][1] * bd2)
+        cddx = C * sum(t[0] * bdd + n[0] * bd * bd for _, t, n, bd, bdd, _, _ in arms)
+        cddy = C * sum(t[1] * bdd + n[1] * bd * bd for _, t, n, bd, bdd, _, _ in arms)
+        s = ARM_IMU_FRACTION
+        gyro: list[float] = []
+        accel: list[float] = []
+        for p, t, n, bd, bdd, phi, sign in arms:
+            rx, ry, rz = s * p[0] - cx, s * p[1] - cy, h - cz
+            vx, vy = s * t[0] * bd - cdx, s * t[1] * bd - cdy  # rho_dot (z: 0)
+            ddx = s * (t[0] * bdd + n[0] * bd * bd) - cddx
+            ddy = s * (t[1] * bdd + n[1] * bd * bd) - cddy
+            wr = wx * rx + wy * ry + wz * rz
+            ww = wx * wx + wy * wy + wz * wz
+            ax = ax0 + (wdy * rz - wdz * ry) + (wx * wr - rx * ww) + 2.0 * (-wz * vy) + ddx
+            ay = ay0 + (wdz * rx - wdx * rz) + (wy * wr - ry * ww) + 2.0 * (wz * vx) + ddy
+            az = az0 + (wdx * ry - wdy * rx) + (wz * wr - rz * ww) + 2.0 * (wx * vy - wy * vx)
+            rate_z = wz + sign * bd
+            cp, sp = math.cos(phi), math.sin(phi)
+            # vectors into the arm frame: Rz(phi)^T v
+            gyro += [cp * wx + sp * wy, -sp * wx + cp * wy, rate_z]
+            accel += [cp * ax + sp * ay, -sp * ax + cp * ay, az]
         return gyro, accel
 
 

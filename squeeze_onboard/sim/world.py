@@ -104,6 +104,20 @@ class Obstacle:
     z_top_ned_m: float
     z_bottom_ned_m: float
 
+    @property
+    def min_ned_m(self) -> tuple[float, float, float]:
+        """Lower corner of the bounding box (north, east, down) [m]."""
+        n, e = self.center_ne_m
+        hn, he = self.half_size_ne_m
+        return (n - hn, e - he, self.z_top_ned_m)
+
+    @property
+    def max_ned_m(self) -> tuple[float, float, float]:
+        """Upper corner of the bounding box (north, east, down) [m]."""
+        n, e = self.center_ne_m
+        hn, he = self.half_size_ne_m
+        return (n + hn, e + he, self.z_bottom_ned_m)
+
     def signed_distance_m(self, north_m: float, east_m: float) -> float:
         """Horizontal signed distance from a point to the cross-section (negative inside) [m]."""
         dn = north_m - self.center_ne_m[0]

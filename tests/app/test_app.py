@@ -9,6 +9,8 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import os
+import signal
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, replace
@@ -37,11 +39,14 @@ LONG_MISSION = replace(SHORT_MISSION, segments=(MissionSegment(to_enu_m=(0.0, 3.
                        leg_timeout_margin_s=0.0)
 
 
+def app_overrides(port: int, *extra: str) -> tuple[str, ...]:
+    return (f"link.url=udpin://127.0.0.1:{port}", "link.heartbeat_timeout_s=0.5", "link.command_timeout_s=1.0",
+            "mocap.backend=mock", "arm_imu.backend=mock", "preflight.autopilot_timeout_s=5",
+            "preflight.sensors_timeout_s=5", "logging.flight_log=false", *extra)
+
+
 def app_config(port: int, *extra: str) -> AppConfig:
-    return load_app_config(CONFIG, [
-        f"link.url=udpin://127.0.0.1:{port}", "link.heartbeat_timeout_s=0.5", "link.command_timeout_s=1.0",
-        "mocap.backend=mock", "arm_imu.backend=mock", "preflight.autopilot_timeout_s=5",
-        "preflight.sensors_timeout_s=5", "logging.flight_log=false", *extra])
+    return load_app_config(CONFIG, app_overrides(port, *extra))
 
 
 @dataclass
@@ -65,7 +70,8 @@ async def until(condition: Callable[[], object], timeout_s: float, what: str) ->
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
-def fly(mission: MissionSpec, *extra: str, scenario: Scenario | None = None, tmp: Path | None = None) -> Flight:
+def fly(mission: MissionSpec, *extra: str, scenario: Scenario | None = None, tmp: Path | None = None,
+        config_path: Path = CONFIG) -> Flight:
     port = free_udp_port()
     config = app_config(port, *extra)
     if tmp is not None:
@@ -73,8 +79,9 @@ def fly(mission: MissionSpec, *extra: str, scenario: Scenario | None = None, tmp
     mocap = MockMocapSource(config.mocap)
     arms = MockArmImuSource(config.arm_imu)
     px4 = FakeAutopilot(port).start()
-    app = OnboardApp(config, config_path=CONFIG, mocap=mocap, arm_imu=arms, mission=mission, log_dir=tmp,
+    app = OnboardApp(config, config_path=config_path, mocap=mocap, arm_imu=arms, mission=mission, log_dir=tmp,
                      link_factory=lambda bridge: MavlinkLink(config.link, bridge))
+    app.set_overrides(app_overrides(port, *extra))
 
     async def main() -> int:
         run = asyncio.create_task(app.run())
@@ -223,3 +230,28 @@ def test_preflight_refuses_to_arm_without_mocap() -> None:
     f = fly(SHORT_MISSION, "preflight.sensors_timeout_s=0.5", scenario=no_mocap)
     assert f.status == 2 and "no live mocap" in f.app.mission_result
     assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+
+
+@pytest.mark.integration
+def test_sighup_reloads_live_gains_and_refuses_an_invalid_file(tmp_path: Path) -> None:
+    cfg = tmp_path / "squeeze.yaml"
+    original = CONFIG.read_text()
+    cfg.write_text(original)
+    gains: list[tuple[float, float, float]] = []
+
+    async def retune(app: OnboardApp, _p: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: app.setpoints_sent > 10, CONDITION_TIMEOUT_S, "setpoints streaming")
+        cfg.write_text(original.replace("m_psi_s2: 0.01", "m_psi_s2: 0.04").replace("d_psi_s: 0.2", "d_psi_s: 0.4"))
+        os.kill(os.getpid(), signal.SIGHUP)
+        await until(lambda: app.control.admittance.gains[0] == 0.04, CONDITION_TIMEOUT_S, "gains reloaded")
+        gains.append(app.control.admittance.gains)
+        cfg.write_text(original.replace("k_psi: 1.0", "k_psi: -1.0"))
+        os.kill(os.getpid(), signal.SIGHUP)
+        sent = app.setpoints_sent
+        await until(lambda: app.setpoints_sent > sent + 20, CONDITION_TIMEOUT_S, "still flying after a bad reload")
+        gains.append(app.control.admittance.gains)
+        app.stop()
+
+    f = fly(LONG_MISSION, scenario=retune, config_path=cfg)
+    assert gains == [(0.04, 0.4, 1.0), (0.04, 0.4, 1.0)]
+    assert f.app.config.control.admittance.k_psi == 1.0

@@ -91,7 +91,12 @@ def make_flight(
 def write_csv(path: Path, trace: FlightTrace) -> Path:
     """Write a trace in the recorder's column names (the first accepted name of each quantity)."""
     q = np.column_stack(
-        (np.cos(trace.yaw_rad / 2), np.zeros(trace.time_s.size), np.zeros(trace.time_s.size), np.sin(trace.yaw_rad / 2))
+        (
+            np.cos(trace.yaw_rad / 2),
+            np.zeros(trace.time_s.size),
+            np.zeros(trace.time_s.size),
+            np.sin(trace.yaw_rad / 2),
+        )
     )
     cols = {
         COLUMNS["time"][0]: trace.time_s,
@@ -105,6 +110,7 @@ def write_csv(path: Path, trace: FlightTrace) -> Path:
         COLUMNS["beta1"][0]: trace.beta_rad[:, 0],
         COLUMNS["beta2"][0]: trace.beta_rad[:, 1],
         COLUMNS["contact_force"][0]: trace.contact_force_n,
+        COLUMNS["on_ground"][0]: np.zeros(trace.time_s.size, dtype=int),
         COLUMNS["crashed"][0]: trace.crashed.astype(int),
     }
     with path.open("w", newline="", encoding="utf-8") as fh:

@@ -14,7 +14,9 @@ from squeeze_onboard.evaluation.store import ResultStore
 
 
 def _job(**kw) -> FlightJob:
-    base = dict(kind="flight", world="gap", mode="attitude", seed=3, app_overrides=("control.adaptive=false",))
+    base = dict(
+        kind="flight", world="gap", mode="attitude", seed=3, app_overrides=("control.adaptive=false",)
+    )
     base.update(kw)
     return FlightJob(**base)
 
@@ -23,9 +25,15 @@ def test_key_is_a_function_of_the_spec_only() -> None:
     a = _job()
     assert a.key == _job().key
     assert len(a.key) == 20
-    distinct = {a.key, _job(seed=4).key, _job(rigid=True).key, _job(world="passageway").key,
-                _job(app_overrides=()).key, _job(sim_overrides=("physics.contact_friction=0.3",)).key,
-                _job(app_overrides=(), sim_overrides=("control.adaptive=false",)).key}
+    distinct = {
+        a.key,
+        _job(seed=4).key,
+        _job(rigid=True).key,
+        _job(world="passageway").key,
+        _job(app_overrides=()).key,
+        _job(sim_overrides=("physics.contact_friction=0.3",)).key,
+        _job(app_overrides=(), sim_overrides=("control.adaptive=false",)).key,
+    }
     assert len(distinct) == 7
     o1 = FlightJob.make("paper_sim", options={"controller": "adaptive", "beta_deg": 30.0})
     o2 = FlightJob.make("paper_sim", options={"beta_deg": 30.0, "controller": "adaptive"})
@@ -63,8 +71,13 @@ def test_record_round_trips_through_json_including_nan(synthetic) -> None:
     metrics = synthetic.trace.evaluate(synthetic.span, synthetic.goal_ned_m, MetricParams())
     assert math.isnan(metrics.final_desired_yaw_rad)
     job = _job()
-    rec = _record(job, metrics=metrics, values=(("x", 1.5), ("y", math.nan)), artifacts=(("csv", "/tmp/a.csv"),),
-                  series={"t": [0.0, 0.1]})
+    rec = _record(
+        job,
+        metrics=metrics,
+        values=(("x", 1.5), ("y", math.nan)),
+        artifacts=(("csv", "/tmp/a.csv"),),
+        series={"t": [0.0, 0.1]},
+    )
     back = FlightRecord.from_json(rec.to_json())
     assert back.job == job
     assert back.metrics is not None

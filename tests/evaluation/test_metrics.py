@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from eval_synthetic import SAMPLE_RATE_HZ, make_flight
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from squeeze_onboard.evaluation import metrics as M
+from squeeze_onboard.evaluation import metrics as metrics_mod
 from squeeze_onboard.evaluation.metrics import MetricParams, ObstacleSpan
-
-from eval_synthetic import SAMPLE_RATE_HZ, make_flight
 
 PARAMS = MetricParams()
 DT = 1.0 / SAMPLE_RATE_HZ
@@ -26,7 +25,9 @@ def test_paper_gap_like_flight_gives_the_constructed_numbers(synthetic) -> None:
     m = evaluate(synthetic)
     assert m.success and not m.crashed and m.passed_obstacle
     assert m.height_loss_m == pytest.approx(synthetic.height_loss_m, abs=1e-3)
-    assert m.interaction_time_s == pytest.approx(synthetic.contact_end_s - synthetic.contact_start_s, abs=1e-9)
+    assert m.interaction_time_s == pytest.approx(
+        synthetic.contact_end_s - synthetic.contact_start_s, abs=1e-9
+    )
     assert m.interaction_time_s == pytest.approx(0.8, abs=DT)
     assert m.contact_episodes == 1
     assert m.peak_contact_force_n == pytest.approx(synthetic.peak_force_n)
@@ -51,10 +52,12 @@ def test_episodes_of_an_explicit_pattern() -> None:
     t = np.arange(10) * 0.1
     active = np.array([0, 1, 1, 0, 0, 0, 1, 0, 1, 1], dtype=bool)
     # Gaps are measured from the last active sample to the next active one: 0.4 s and 0.2 s here.
-    np.testing.assert_allclose(M.episodes(t, active, merge_gap_s=0.1), [[0.1, 0.2], [0.6, 0.6], [0.8, 0.9]])
-    np.testing.assert_allclose(M.episodes(t, active, merge_gap_s=0.25), [[0.1, 0.2], [0.6, 0.9]])
-    np.testing.assert_allclose(M.episodes(t, active, merge_gap_s=0.5), [[0.1, 0.9]])
-    assert M.episodes(t, np.zeros(10, dtype=bool), 0.1).shape == (0, 2)
+    np.testing.assert_allclose(
+        metrics_mod.episodes(t, active, merge_gap_s=0.1), [[0.1, 0.2], [0.6, 0.6], [0.8, 0.9]]
+    )
+    np.testing.assert_allclose(metrics_mod.episodes(t, active, merge_gap_s=0.25), [[0.1, 0.2], [0.6, 0.9]])
+    np.testing.assert_allclose(metrics_mod.episodes(t, active, merge_gap_s=0.5), [[0.1, 0.9]])
+    assert metrics_mod.episodes(t, np.zeros(10, dtype=bool), 0.1).shape == (0, 2)
 
 
 def test_no_contact_and_no_dip_is_zero_loss_and_zero_interaction() -> None:
@@ -93,10 +96,17 @@ def test_yaw_change_wraps_across_pi() -> None:
 def test_desired_yaw_is_reported_and_compared() -> None:
     syn = make_flight()
     desired = syn.trace.yaw_rad - math.radians(2.0)
-    m = M.evaluate_flight(
-        time_s=syn.trace.time_s, position_ned_m=syn.trace.position_ned_m, yaw_rad=syn.trace.yaw_rad,
-        beta_rad=syn.trace.beta_rad, contact_force_n=syn.trace.contact_force_n, crashed=syn.trace.crashed,
-        span=syn.span, goal_ned_m=np.array(syn.goal_ned_m), params=PARAMS, desired_yaw_rad=desired,
+    m = metrics_mod.evaluate_flight(
+        time_s=syn.trace.time_s,
+        position_ned_m=syn.trace.position_ned_m,
+        yaw_rad=syn.trace.yaw_rad,
+        beta_rad=syn.trace.beta_rad,
+        contact_force_n=syn.trace.contact_force_n,
+        crashed=syn.trace.crashed,
+        span=syn.span,
+        goal_ned_m=np.array(syn.goal_ned_m),
+        params=PARAMS,
+        desired_yaw_rad=desired,
     )
     assert m.final_desired_yaw_rad == pytest.approx(desired[-1])
     assert m.final_yaw_error_rad == pytest.approx(math.radians(2.0))
@@ -105,11 +115,11 @@ def test_desired_yaw_is_reported_and_compared() -> None:
 def test_bad_input_is_named() -> None:
     t = np.array([0.0, 0.1, 0.1])
     with pytest.raises(ValueError, match="time_s: must be strictly increasing"):
-        M.episodes(t, np.zeros(3, dtype=bool), 0.1)
+        metrics_mod.episodes(t, np.zeros(3, dtype=bool), 0.1)
     with pytest.raises(ValueError, match="active: expected 4 samples"):
-        M.episodes(np.arange(4.0), np.zeros(3, dtype=bool), 0.1)
+        metrics_mod.episodes(np.arange(4.0), np.zeros(3, dtype=bool), 0.1)
     with pytest.raises(ValueError, match=r"beta_rad: expected shape \(N, 2\)"):
-        M.peak_fold_rad(np.zeros((3, 3)))
+        metrics_mod.peak_fold_rad(np.zeros((3, 3)))
     with pytest.raises(ValueError, match="north_end_m"):
         ObstacleSpan(1.0, 0.5)
 

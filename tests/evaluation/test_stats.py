@@ -34,7 +34,8 @@ def test_wilson_contains_the_estimate_and_stays_in_unit_interval(n, data) -> Non
 def test_wilson_covers_the_true_rate_about_95_percent_of_the_time() -> None:
     rng = np.random.default_rng(7)
     true_p, n, reps = 0.3, 50, 2000
-    hits = sum(1 for k in rng.binomial(n, true_p, size=reps) if (lambda w: w.low <= true_p <= w.high)(wilson_interval(int(k), n)))
+    intervals = [wilson_interval(int(k), n) for k in rng.binomial(n, true_p, size=reps)]
+    hits = sum(1 for w in intervals if w.low <= true_p <= w.high)
     assert 0.93 <= hits / reps <= 0.975
 
 

@@ -39,7 +39,8 @@ def make_state(
     )
 
 
-def wait_until(condition: Callable[[], bool], timeout_s: float = WAIT_TIMEOUT_S, what: str = "condition") -> None:
+def wait_until(condition: Callable[[], bool], timeout_s: float = WAIT_TIMEOUT_S,
+               what: str = "condition") -> None:
     """Poll ``condition`` until true; fail the test naming ``what`` after ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
     while not condition():

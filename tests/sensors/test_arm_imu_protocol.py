@@ -50,6 +50,9 @@ def test_frame_layout_matches_the_documented_example() -> None:
     data = encode_frame(arm_index=1, sequence=0x1234, board_time_us=0x89ABCDEF,
                         gyro_arm_rad_s=(1.0, -0.5, 0.25), accel_arm_m_s2=(0.0, 0.0, -9.81), status=0x02)
     assert len(data) == FRAME_LEN == 38
+    # the example printed in docs/arm_imu_protocol.md, byte for byte
+    assert data == bytes.fromhex("a55a0120 01023412 efcdab89 0000803f000000bf0000803e"
+                                 "00000000 00000000 c3f51cc1 416e".replace(" ", ""))
     assert data[:4] == bytes((0xA5, 0x5A, 0x01, 0x20))
     assert data[4:8] == bytes((0x01, 0x02, 0x34, 0x12))
     assert struct.unpack_from("<I", data, 8)[0] == 0x89ABCDEF

@@ -35,8 +35,8 @@ def offset_clock() -> float:
 @dataclass
 class Backend:
     source: Any
-    protocol: type
-    message: type
+    protocol: Any  # MocapSource or ArmImuSource
+    message: Any
     channels: int
     silence: Callable[[], None]
 
@@ -67,7 +67,7 @@ def backend(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Backend]
 
 @pytest.mark.integration
 def test_source_contract(backend: Backend) -> None:
-    source = backend.source
+    source: Any = backend.source
     assert isinstance(source, backend.protocol)
     h0 = source.health()
     assert h0.samples_published == 0 and h0.stale
@@ -124,3 +124,30 @@ def test_factory_picks_the_backend_from_config() -> None:
     assert isinstance(make_mocap_source(MocapParams()), NatNetMocapSource)
     assert isinstance(make_arm_imu_source(ArmImuParams(backend="mock")), MockArmImuSource)
     assert isinstance(make_arm_imu_source(ArmImuParams()), SerialArmImuSource)
+
+
+def test_mock_sources_follow_their_functions_and_occlusion() -> None:
+    mocap = MockMocapSource(MocapParams(backend="mock"))
+    poses: list[MocapPose] = []
+    mocap.start(poses.append)
+    try:
+        wait_until(lambda: len(poses) >= 3, what="mock poses")
+        mocap.set_pose_function(lambda t: ((1.0, 2.0, -3.0), (1.0, 0.0, 0.0, 0.0)))
+        n = len(poses)
+        wait_until(lambda: len(poses) > n + 1, what="poses on the new trajectory")
+        assert poses[-1].position_ned_m == (1.0, 2.0, -3.0)
+        mocap.set_tracking(False)
+        n = len(poses)
+        wait_until(lambda: len(poses) > n + 1, what="untracked poses")
+        assert not poses[-1].tracking_valid and math.isnan(poses[-1].position_ned_m[0])
+    finally:
+        mocap.stop()
+    arms = MockArmImuSource(ArmImuParams(backend="mock"))
+    samples: list[ArmImuSample] = []
+    arms.set_sample_function(lambda t, arm: ((0.0, 0.0, float(arm)), (0.0, 0.0, -9.81)))
+    arms.start(samples.append)
+    try:
+        wait_until(lambda: len(samples) >= 4, what="mock IMU samples")
+    finally:
+        arms.stop()
+    assert all(s.gyro_arm_rad_s[2] == s.arm_index for s in samples)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 import socket
 import struct
@@ -19,7 +21,7 @@ from squeeze_onboard.emulators.natnet_server import NatNetServer
 from squeeze_onboard.emulators.params import NatNetEmulationParams
 from squeeze_onboard.model.geometry import mass_properties
 from squeeze_onboard.model.params import VehicleParams
-from squeeze_onboard.model.rotations import quat_multiply, quat_conjugate, quat_to_rotation
+from squeeze_onboard.model.rotations import quat_conjugate, quat_multiply, quat_to_rotation
 from squeeze_onboard.sim.state import SimState
 from squeeze_onboard.topics import MocapPose
 from tests.sensors.helpers import Feeder, make_state, wait_until
@@ -57,9 +59,8 @@ def streaming(emu: NatNetEmulationParams, state: SimState, mocap: MocapParams | 
                                                                        Collector, Feeder]]:
     server = NatNetServer(emu, vehicle=vehicle)
     params = mocap or MocapParams()
-    params = MocapParams(**{**_fields(params), "command_port": server.command_port,
-                            "data_port": server.data_port, "multicast": emu.multicast,
-                            "poll_interval_s": 0.02})
+    params = dataclasses.replace(params, command_port=server.command_port, data_port=server.data_port,
+                                 multicast=emu.multicast, poll_interval_s=0.02)
     source = NatNetMocapSource(params)
     got = Collector()
     feeder = Feeder(server, state)
@@ -72,10 +73,6 @@ def streaming(emu: NatNetEmulationParams, state: SimState, mocap: MocapParams | 
                 source.stop()
     finally:
         server.close()
-
-
-def _fields(p: MocapParams) -> dict[str, object]:
-    return {name: getattr(p, name) for name in p.__dataclass_fields__}
 
 
 def angle_between(q1: tuple[float, ...], q2: np.ndarray) -> float:
@@ -174,27 +171,39 @@ def test_untracked_frames_outages_and_stale_detection() -> None:
         assert all(math.isnan(p.position_ned_m[0]) and math.isnan(p.quat_ned_frd_wxyz[0]) for p in invalid)
         wait_until(lambda: server.counters.frames_dropped_random > 3, what="dropouts")
         numbers = [p.frame_number for p in got.snapshot()]
-        assert any(b - a > 1 for a, b in zip(numbers, numbers[1:], strict=False))  # gaps show drops
+        assert any(b - a > 1 for a, b in itertools.pairwise(numbers))  # gaps show drops
         assert not source.health().stale
         feeder.pause()  # Motive stops streaming
         wait_until(lambda: source.health().stale, what="stale stream")
         wait_until(lambda: source.health().counter("stale_events") == 1, what="one stale event")
 
 
+def loopback_multicast_works(group: str, port: int) -> bool:
+    """Whether this kernel delivers multicast on 127.0.0.1 (the test skips, rather than fails, if not)."""
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx, \
+                socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            rx.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            rx.bind((group, port))
+            rx.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
+                          socket.inet_aton(group) + socket.inet_aton("127.0.0.1"))
+            rx.settimeout(1.0)
+            tx.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+            tx.sendto(b"probe", (group, port))
+            return rx.recv(16) == b"probe"
+    except OSError:
+        return False
+
+
 def test_multicast_on_loopback() -> None:
     port = free_udp_port()
     emu = NatNetEmulationParams(command_port=0, data_port=port, multicast=True)
-    try:
-        ctx = streaming(emu, make_state())
-        server, source, got, _ = ctx.__enter__()
-    except OSError as exc:  # pragma: no cover - depends on the kernel's loopback multicast
-        pytest.skip(f"loopback multicast unavailable: {exc}")
-    try:
+    if not loopback_multicast_works(emu.multicast_address, port):
+        pytest.skip("this kernel does not deliver multicast on loopback")
+    with streaming(emu, make_state()) as (server, _source, got, _):
         wait_until(lambda: got.count() >= 10, what="multicast poses")
         assert server.counters.datagrams_sent >= 10
         assert server.clients  # NAT_CONNECT was answered even in multicast
-    finally:
-        ctx.__exit__(None, None, None)
 
 
 def test_rigid_body_by_id_and_foreign_bodies_ignored() -> None:
@@ -260,3 +269,30 @@ def test_a_stray_server_info_packet_makes_the_driver_reconnect() -> None:
         wait_until(lambda: source.health().counter("connects") >= 2, what="reconnect")
         before = got.count()
         wait_until(lambda: got.count() >= before + 10, what="poses after reconnect")
+
+
+def test_driver_reconnects_to_a_restarted_server() -> None:
+    emu = NatNetEmulationParams(command_port=0, data_port=0)
+    state = make_state()
+    first = NatNetServer(emu)
+    port = first.command_port
+    params = MocapParams(command_port=port, poll_interval_s=0.02, reconnect_after_stale_s=0.3,
+                         connect_timeout_s=0.5, reconnect_backoff_s=0.1)
+    source = NatNetMocapSource(params)
+    got = Collector()
+    try:
+        with Feeder(first, state):
+            source.start(got)
+            wait_until(lambda: got.count() >= 5, what="poses from the first server")
+        first.close()  # Motive quits; its successor knows no clients
+        second = NatNetServer(dataclasses.replace(emu, command_port=port))
+        try:
+            with Feeder(second, state):
+                before = got.count()
+                wait_until(lambda: got.count() >= before + 10, what="poses from the restarted server")
+            h = source.health()
+            assert h.counter("stale_reconnects") >= 1 and h.counter("connects") >= 2
+        finally:
+            second.close()
+    finally:
+        source.stop()

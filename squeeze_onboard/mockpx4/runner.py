@@ -1,0 +1,257 @@
+"""The squeeze-sim process loop: physics, mock PX4, MAVLink I/O and sensor emulators in one thread.
+
+Per autopilot period (1 / ``autopilot.loop_rate_hz``, 4 ms by default):
+
+1. read every MAVLink endpoint (non-blocking) and hand the messages to the autopilot;
+2. answer NatNet commands;
+3. ``MockAutopilot.step`` on the latest ground truth -> motor thrusts -> ``Simulation.command_motors``;
+4. advance the physics by its fixed step (1 kHz: 4 steps) and tick the emulators with sim time;
+5. record the ground truth and send the autopilot's outgoing messages.
+
+Pacing: ``speed`` = 1 keeps sim time on the monotonic clock (what the app needs), > 1 runs faster,
+``lockstep`` drops the pacing entirely (see ``SimRunner.advance``). Single-threaded on purpose: the
+loop costs well under one core at 1x (tools/sim_bench.py measures it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from squeeze_onboard.emulators.arm_imu_pty import ArmImuPty
+from squeeze_onboard.emulators.natnet_server import NatNetServer
+from squeeze_onboard.mockpx4.autopilot import MockAutopilot
+from squeeze_onboard.mockpx4.link import MavlinkEndpoint, SerialEndpoint, UdpEndpoint
+from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.sim.recorder import GroundTruthRecorder
+from squeeze_onboard.sim.simulation import Simulation
+from squeeze_onboard.sim.state import SimState
+from squeeze_onboard.sim.world import World
+from squeeze_onboard.sim_config import SimConfig
+
+# Behind the wall clock by more than this, the loop stops trying to catch up and re-anchors its clock
+# (the overrun is counted and reported) instead of running a burst of fast-forward physics.
+MAX_LAG_S = 0.1
+GROUND_TRUTH_FILE = "ground_truth.csv"
+
+
+@dataclass(frozen=True, slots=True)
+class RunStats:
+    sim_time_s: float
+    wall_time_s: float
+    ticks: int
+    overruns: int
+    busy_fraction: float  # loop work time / wall time
+
+
+class SimRunner:
+    """Owns the simulation and every endpoint; see the module doc. Call ``close()`` (or use ``with``)."""
+
+    def __init__(
+        self,
+        config: SimConfig,
+        vehicle: VehicleParams,
+        world: World,
+        *,
+        rigid: bool = False,
+        seed: int = 0,
+        speed: float = 1.0,
+        lockstep: bool = False,
+        log_dir: str | Path | None = None,
+        enable_sensors: bool = True,
+    ) -> None:
+        if not speed > 0.0 or not math.isfinite(speed):
+            raise ValueError(f"speed must be a positive factor, got {speed!r}")
+        self.config = config
+        self.speed = speed
+        self.lockstep = lockstep
+        self.sim = Simulation(vehicle, config.physics, world, rigid=rigid, seed=seed)
+        ap_cfg = config.autopilot
+        self.autopilot = MockAutopilot(vehicle, ap_cfg, seed=seed)
+        self.steps_per_tick = max(1, round(self.sim.dt_s**-1 / ap_cfg.loop_rate_hz))
+        self.tick_s = self.steps_per_tick * self.sim.dt_s
+        self.endpoints: list[tuple[int, MavlinkEndpoint]] = []
+        self.natnet: NatNetServer | None = None
+        self.arm_imu: ArmImuPty | None = None
+        self.recorder: GroundTruthRecorder | None = None
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        # The CSV row period: physics.record_every_n_steps rounded to whole autopilot periods.
+        self.record_every_ticks = max(1, round(config.physics.record_every_n_steps / self.steps_per_tick))
+        self.ticks = 0
+        self.overruns = 0
+        self._busy_s = 0.0
+        self._closed = False
+        try:
+            self._open_endpoints(enable_sensors, vehicle)
+            if self.log_dir is not None:
+                self.log_dir.mkdir(parents=True, exist_ok=True)
+                self.recorder = GroundTruthRecorder(self.log_dir / GROUND_TRUTH_FILE)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open_endpoints(self, enable_sensors: bool, vehicle: VehicleParams) -> None:
+        p = self.config.autopilot
+        api = UdpEndpoint(
+            "api",
+            (p.bind_host, p.api_bind_port),
+            (p.remote_host, p.api_remote_port),
+            p.system_id,
+            p.component_id,
+        )
+        self._add_endpoint(api)
+        if p.gcs_enabled:
+            gcs = UdpEndpoint(
+                "gcs",
+                (p.bind_host, p.gcs_bind_port),
+                (p.remote_host, p.gcs_remote_port),
+                p.system_id,
+                p.component_id,
+            )
+            self._add_endpoint(gcs)
+        if p.serial_device:
+            self._add_endpoint(
+                SerialEndpoint("serial", p.serial_device, p.serial_baud, p.system_id, p.component_id)
+            )
+        if enable_sensors:
+            self.natnet = NatNetServer(self.config.sensors.natnet, vehicle=vehicle)
+            self.arm_imu = ArmImuPty(self.config.sensors.arm_imu)
+
+    def _add_endpoint(self, endpoint: MavlinkEndpoint) -> None:
+        self.endpoints.append((self.autopilot.add_link(endpoint.name), endpoint))
+
+    # -------------------------------------------------------------- info
+    def info(self) -> dict[str, Any]:
+        """The endpoints this process serves (the --info-file content)."""
+        mavlink = {ep.name: ep.describe() for _, ep in self.endpoints}
+        info: dict[str, Any] = {
+            "pid": os.getpid(),
+            "firmware": self.autopilot.firmware,
+            "world": self.sim.world.name,
+            "system_id": self.config.autopilot.system_id,
+            "mavlink": mavlink,
+            "natnet": None,
+            "arm_imu_pty": None,
+            "ground_truth_csv": str(self.log_dir / GROUND_TRUTH_FILE) if self.log_dir is not None else None,
+            "lockstep": self.lockstep,
+            "speed": self.speed,
+        }
+        if self.natnet is not None:
+            n = self.config.sensors.natnet
+            info["natnet"] = {
+                "server_address": n.local_address,
+                "command_port": self.natnet.command_port,
+                "data_port": self.natnet.data_port,
+                "multicast": n.multicast,
+                "multicast_address": n.multicast_address,
+                "rigid_body_id": n.rigid_body_id,
+                "rigid_body_name": n.rigid_body_name,
+                "rate_hz": n.rate_hz,
+            }
+        if self.arm_imu is not None:
+            info["arm_imu_pty"] = self.arm_imu.port
+        return info
+
+    def write_info_file(self, path: str | Path) -> None:
+        """Write ``info()`` as JSON atomically (a reader never sees half a file)."""
+        target = Path(path)
+        tmp = target.with_name(target.name + ".tmp")
+        tmp.write_text(json.dumps(self.info(), indent=2) + "\n", encoding="utf-8")
+        tmp.replace(target)
+
+    # -------------------------------------------------------------- loop
+    @property
+    def sim_time_s(self) -> float:
+        return self.sim.time_s
+
+    @property
+    def state(self) -> SimState:
+        return self.sim.state
+
+    def tick(self) -> SimState:
+        """One autopilot period (see the module doc); returns the ground truth after it."""
+        started = time.perf_counter()
+        ap = self.autopilot
+        now = self.sim.time_s
+        for link_id, ep in self.endpoints:
+            for msg in ep.receive():
+                ap.handle_message(link_id, msg, now)
+        if self.natnet is not None:
+            self.natnet.poll()
+        state = self.sim.state
+        self.sim.command_motors(ap.step(now, state))
+        state = self.sim.step(self.steps_per_tick)
+        t = self.sim.time_s
+        if self.natnet is not None:
+            self.natnet.tick(t, state)
+        if self.arm_imu is not None and self.arm_imu.plugged:
+            self.arm_imu.tick(t, state)
+        if self.recorder is not None and self.ticks % self.record_every_ticks == 0:
+            self.recorder.record(state)
+        for link_id, ep in self.endpoints:
+            out = ap.drain(link_id)
+            if out:
+                ep.send(out)
+        self.ticks += 1
+        self._busy_s += time.perf_counter() - started
+        return state
+
+    def advance(self, duration_s: float) -> SimState:
+        """Run ``duration_s`` of sim time as fast as possible (the lockstep / in-process API)."""
+        end = self.sim.time_s + duration_s - 1e-9
+        state = self.sim.state
+        while self.sim.time_s < end:
+            state = self.tick()
+        return state
+
+    def run(
+        self, duration_s: float | None = None, should_stop: Callable[[], bool] = lambda: False
+    ) -> RunStats:
+        """Run until ``duration_s`` of sim time has passed (None = forever) or ``should_stop()``."""
+        wall0 = time.monotonic()
+        sim0 = self.sim.time_s
+        anchor_wall, anchor_sim = wall0, sim0
+        ticks0, busy0 = self.ticks, self._busy_s
+        end = math.inf if duration_s is None else sim0 + duration_s - 1e-9
+        while self.sim.time_s < end and not should_stop():
+            if not self.lockstep:
+                due = anchor_wall + (self.sim.time_s - anchor_sim) / self.speed
+                wait = due - time.monotonic()
+                if wait > 0.0:
+                    time.sleep(wait)
+                elif wait < -MAX_LAG_S:
+                    self.overruns += 1
+                    anchor_wall, anchor_sim = time.monotonic(), self.sim.time_s
+            self.tick()
+        wall = time.monotonic() - wall0
+        return RunStats(
+            self.sim.time_s - sim0,
+            wall,
+            self.ticks - ticks0,
+            self.overruns,
+            (self._busy_s - busy0) / wall if wall > 0.0 else 0.0,
+        )
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for _, ep in self.endpoints:
+            ep.close()
+        for closable in (self.natnet, self.arm_imu, self.recorder):
+            if closable is not None:
+                with contextlib.suppress(Exception):
+                    closable.close()
+
+    def __enter__(self) -> SimRunner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,245 @@
+"""``squeeze-onboard demo``: the simulator and the app as two processes, over real UDP and a pty.
+
+Starts ``squeeze-sim`` (free ports, ground truth to the output folder), waits for its ``--info-file``,
+starts ``squeeze-onboard run`` pointed at those endpoints, waits for the mission to end, stops the
+simulator and summarises the flight from the simulator's ground truth (success criteria of issue 4:
+goal within tolerance, no crash, arms folded in the obstacle and back to 90 deg after it).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from squeeze_onboard.runtime.mission import load_mission_file
+
+log = logging.getLogger(__name__)
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+INFO_TIMEOUT_S = 20.0
+STOP_TIMEOUT_S = 10.0
+POLL_S = 0.05
+FOLD_DETECT_RAD = math.radians(5.0)  # a fold this far below 90 deg counts as "folded in the obstacle"
+UNFOLDED_TOL_RAD = math.radians(3.0)  # "back to 90 deg": within this at the end
+GOAL_TOLERANCE_M = 0.15
+AIRBORNE_MIN_ALT_M = 0.2
+SIM_FIRMWARE = {"px4": "px4", "attitude": "px4", "squeeze-firmware": "squeeze"}
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_file(path: Path, proc: subprocess.Popen[bytes], timeout_s: float) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"squeeze-sim exited with status {proc.returncode} before it was ready")
+        if path.is_file():
+            try:
+                return dict(json.loads(path.read_text()))
+            except json.JSONDecodeError:
+                pass  # half written
+        time.sleep(POLL_S)
+    raise RuntimeError(f"squeeze-sim wrote no {path} within {timeout_s:.0f} s")
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(STOP_TIMEOUT_S)
+
+
+def start_sim(world: str, mode: str, out_dir: Path, app_port: int, extra: list[str] | None = None,
+              ) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
+    info_file = out_dir / "sim-info.json"
+    info_file.unlink(missing_ok=True)
+    cmd = [sys.executable, "-m", "squeeze_onboard.sim_cli", "--world", world, "--info-file", str(info_file),
+           "--log-dir", str(out_dir), "--api-port", "0", "--api-remote-port", str(app_port),
+           "--natnet-command-port", "0", "--natnet-data-port", "0", "--no-gcs",
+           "--firmware", SIM_FIRMWARE[mode], "--vehicle", str(REPO_ROOT / "config" / "squeeze.yaml"),
+           *(extra or [])]
+    sim_log = (out_dir / "sim.log").open("wb")
+    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=sim_log, stderr=subprocess.STDOUT)
+    try:
+        info = _wait_file(info_file, proc, INFO_TIMEOUT_S)
+    except Exception:
+        _stop(proc)
+        raise
+    return proc, info
+
+
+def app_command(config_path: Path, info: dict[str, Any], app_port: int, world: str, mode: str,
+                out_dir: Path, overrides: list[str]) -> list[str]:
+    natnet = info["natnet"]
+    sets = [
+        f"link.url=udpin://127.0.0.1:{app_port}",
+        "mocap.backend=natnet", f"mocap.server_address={natnet['server_address']}",
+        f"mocap.command_port={natnet['command_port']}", f"mocap.data_port={natnet['data_port']}",
+        f"mocap.rigid_body_name={natnet['rigid_body_name']}", "mocap.rigid_body_id=-1",
+        "arm_imu.backend=serial", f"arm_imu.port={info['arm_imu_pty']}",
+        f"mission.file={REPO_ROOT / 'config' / 'missions' / (world + '.yaml')}",
+        f"control.mode={mode}", f"logging.directory={out_dir}",
+        *overrides,
+    ]
+    cmd = [sys.executable, "-m", "squeeze_onboard.cli", "run", "--config", str(config_path),
+           "--log-dir", str(out_dir)]
+    for s in sets:
+        cmd += ["--set", s]
+    return cmd
+
+
+def run_demo(world: str, mode: str | None, config_path: Path, out_dir: Path, overrides: list[str],
+             timeout_s: float, plots: bool, sim_extra: list[str] | None = None) -> dict[str, Any]:
+    """Fly the world's mission; return the summary (also written to out_dir/summary.json)."""
+    from squeeze_onboard.runtime.config import load_app_config
+
+    out_dir = out_dir.resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for old in out_dir.glob("flight-*.csv"):
+        old.unlink()
+    config = load_app_config(config_path, overrides)
+    mode = mode or config.control.mode
+    app_port = free_udp_port()
+    sim, info = start_sim(world, mode, out_dir, app_port, sim_extra)
+    t0 = time.monotonic()
+    app_status: int | None = None
+    try:
+        cmd = app_command(config_path, info, app_port, world, mode, out_dir, overrides)
+        with (out_dir / "app.log").open("wb") as app_log:
+            app = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=app_log, stderr=subprocess.STDOUT,
+                                   env={**os.environ, "PYTHONUNBUFFERED": "1"})
+            try:
+                app_status = app.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                log.error("demo: the app did not finish within %.0f s", timeout_s)
+            finally:
+                _stop(app)
+    finally:
+        _stop(sim)
+    wall_s = time.monotonic() - t0
+    flight_logs = sorted(out_dir.glob("flight-*.csv"))
+    summary = summarize(out_dir / "ground_truth.csv", flight_logs[-1] if flight_logs else None, world)
+    summary.update({"world": world, "mode": mode, "app_exit_status": app_status, "wall_time_s": wall_s,
+                    "output_dir": str(out_dir)})
+    summary["success"] = bool(summary["success"] and app_status == 0)
+    if plots and flight_logs:
+        from squeeze_onboard.runtime.plots import plot_flight
+
+        summary["plots"] = [str(p) for p in plot_flight(flight_logs[-1], out_dir, world=world,
+                                                        truth_csv=out_dir / "ground_truth.csv")]
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
+    return summary
+
+
+def _read_csv(path: Path) -> dict[str, list[float]]:
+    import csv
+
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        cols: dict[str, list[float]] = {k: [] for k in reader.fieldnames or ()}
+        for row in reader:
+            for k, v in row.items():
+                try:
+                    cols[k].append(float(v))
+                except (TypeError, ValueError):
+                    cols[k].append(math.nan)
+    return cols
+
+
+def _yaw(qw: float, qx: float, qy: float, qz: float) -> float:
+    return math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+
+
+def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str, Any]:
+    """Success, height loss, time in the obstacle, peak fold, yaw change: from the simulator's truth."""
+    from squeeze_onboard.sim.world import load_world
+
+    w = load_world(world)
+    spec = load_mission_file(REPO_ROOT / "config" / "missions" / f"{world}.yaml")
+    if not truth_csv.is_file():
+        return {"success": False, "reason": f"no ground truth at {truth_csv}"}
+    t = _read_csv(truth_csv)
+    n = len(t["time_s"])
+    if n == 0:
+        return {"success": False, "reason": "empty ground truth"}
+    goal = w.goal_ned_m
+    start_alt = -w.start_ned_m[2]
+    north, east, down = t["north_m"], t["east_m"], t["down_m"]
+    b1, b2 = t["beta1_rad"], t["beta2_rad"]
+    # The obstacle region along the flight (north) axis, from the world's obstacles.
+    if w.obstacles:
+        lo = min(o.center_ne_m[0] - o.half_size_ne_m[0] for o in w.obstacles)
+        hi = max(o.center_ne_m[0] + o.half_size_ne_m[0] for o in w.obstacles)
+    else:
+        lo = hi = math.nan
+    inside = [i for i in range(n) if lo <= north[i] <= hi and down[i] < -0.2]
+    dt = (t["time_s"][-1] - t["time_s"][0]) / max(n - 1, 1)
+    closest = min(math.dist((north[i], east[i], down[i]), goal) for i in range(n))
+    # Hover at the goal: the position when the mission's legs end is the closest approach while airborne.
+    crashed = any(c > 0.5 for c in t["crashed"])
+    fold = [max(math.pi / 2 - b1[i], math.pi / 2 - b2[i]) for i in range(n)]
+    peak_fold = max(fold)
+    folded_inside = bool(inside) and max(fold[i] for i in inside) > FOLD_DETECT_RAD
+    after = [i for i in range(n) if not math.isnan(hi) and north[i] > hi + 0.3]
+    back_unfolded = (max(fold[i] for i in after[-50:]) < UNFOLDED_TOL_RAD) if after else fold[-1] < UNFOLDED_TOL_RAD
+    # Airborne above the floor effects: yaw while sitting or touching down is not the flight's.
+    flying = [i for i in range(n) if t["on_ground"][i] < 0.5 and -down[i] > AIRBORNE_MIN_ALT_M]
+    cruise = [i for i in flying if north[i] < (lo if not math.isnan(lo) else goal[0]) - 0.1 and -down[i] > 0.5 * start_alt]
+    cruise_alt = (sum(-down[i] for i in cruise[-60:]) / len(cruise[-60:])) if cruise else start_alt
+    window = [i for i in flying if (lo - 0.2 if not math.isnan(lo) else 0) <= north[i] <= (hi + 0.5 if not math.isnan(hi) else goal[0])]
+    height_loss = max((cruise_alt - -down[i] for i in window), default=0.0)
+    yaws = [_yaw(t["qw"][i], t["qx"][i], t["qy"][i], t["qz"][i]) for i in flying] or [0.0]
+    yaw_change = max(abs(math.remainder(y - yaws[0], 2 * math.pi)) for y in yaws)
+    obstacle_ok = (folded_inside and back_unfolded) if w.obstacles else True
+    success = closest <= GOAL_TOLERANCE_M and not crashed and obstacle_ok
+    reason = [] if success else [r for r, bad in (
+        (f"closest approach to the goal {closest:.3f} m > {GOAL_TOLERANCE_M} m", closest > GOAL_TOLERANCE_M),
+        ("crashed", crashed), ("arms did not fold in the obstacle", bool(w.obstacles) and not folded_inside),
+        ("arms not back to 90 deg after the obstacle", bool(w.obstacles) and not back_unfolded)) if bad]
+    return {
+        "success": success, "reason": "; ".join(reason), "mission": spec.name,
+        "goal_error_m": closest, "crashed": crashed, "height_loss_m": height_loss,
+        "time_in_obstacle_s": len(inside) * dt, "peak_fold_deg": math.degrees(peak_fold),
+        "arms_folded_in_obstacle": folded_inside, "arms_back_to_90_deg": back_unfolded,
+        "yaw_change_deg": math.degrees(yaw_change), "flight_log": str(flight_log) if flight_log else None,
+        "ground_truth_csv": str(truth_csv),
+    }
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    lines = [f"SQUEEZE demo: world {s.get('world')}, mode {s.get('mode')}: "
+             f"{'SUCCESS' if s.get('success') else 'FAILED'}"]
+    if s.get("reason"):
+        lines.append(f"  why: {s['reason']}")
+    for key, label, fmt in (("goal_error_m", "goal error", "{:.3f} m"), ("height_loss_m", "height loss", "{:.3f} m"),
+                            ("time_in_obstacle_s", "time in the obstacle", "{:.2f} s"),
+                            ("peak_fold_deg", "peak arm fold", "{:.1f} deg"), ("yaw_change_deg", "yaw change",
+                                                                               "{:.1f} deg"),
+                            ("wall_time_s", "wall time", "{:.1f} s")):
+        if key in s and isinstance(s[key], int | float):
+            lines.append(f"  {label}: {fmt.format(s[key])}")
+    for key in ("crashed", "arms_folded_in_obstacle", "arms_back_to_90_deg", "app_exit_status"):
+        if key in s:
+            lines.append(f"  {key.replace('_', ' ')}: {s[key]}")
+    for key in ("flight_log", "ground_truth_csv"):
+        if s.get(key):
+            lines.append(f"  {key.replace('_', ' ')}: {s[key]}")
+    for p in s.get("plots", []):
+        lines.append(f"  plot: {p}")
+    return "\n".join(lines)

@@ -1,0 +1,111 @@
+"""The paper's figures from a flight log (matplotlib, Agg, PNG): degrees and ENU only at this edge.
+
+* trajectory_3d.png: the 3D path in the arena's ENU coordinates with the obstacles (Fig. gap/passageway);
+* yaw.png: current yaw and the admittance's desired yaw over time (Fig. yawplotgap/passagewayyaw);
+* arms.png: the fold angles beta1, beta2 over time (90 deg = unfolded).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from squeeze_onboard.runtime.flightlog import read_flight_log
+
+
+def _world(name: str | None) -> Any:
+    if not name:
+        return None
+    from squeeze_onboard.sim.world import load_world
+
+    try:
+        return load_world(name)
+    except (ValueError, OSError):
+        return None
+
+
+def _draw_obstacles(ax: Any, world: Any) -> None:
+    import numpy as np
+
+    for ob in world.obstacles:
+        n0, e0 = ob.center_ne_m
+        hn, he = ob.half_size_ne_m
+        z0, z1 = -ob.z_bottom_ned_m, -ob.z_top_ned_m
+        # ENU: x = east, y = north, z = up. A box as its vertical edges and top/bottom outlines.
+        xs = [e0 - he, e0 + he, e0 + he, e0 - he, e0 - he]
+        ys = [n0 - hn, n0 - hn, n0 + hn, n0 + hn, n0 - hn]
+        for z in (z0, z1):
+            ax.plot(xs, ys, [z] * 5, color="0.4", linewidth=0.8)
+        for x, y in zip(xs[:4], ys[:4], strict=True):
+            ax.plot([x, x], [y, y], [z0, z1], color="0.4", linewidth=0.8)
+        xx, zz = np.meshgrid([e0 - he, e0 + he], [z0, z1])
+        ax.plot_surface(xx, np.full_like(xx, n0 - hn), zz, color="0.6", alpha=0.25)
+
+
+def plot_flight(log_csv: Path, out_dir: Path, *, world: str | None = None,
+                truth_csv: Path | None = None) -> list[Path]:
+    """Write the three PNGs for ``log_csv`` into ``out_dir``; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    data = read_flight_log(log_csv)
+    t = data["time_s"]
+    if not t:
+        raise ValueError(f"{log_csv}: the flight log has no rows")
+    t0 = t[0]
+    ts = [x - t0 for x in t]
+    w = _world(world)
+    paths: list[Path] = []
+
+    fig = plt.figure(figsize=(6, 6))
+    ax = fig.add_subplot(projection="3d")
+    east, north, up = data["pos_e_m"], data["pos_n_m"], [-d for d in data["pos_d_m"]]
+    label = "mocap (app)"
+    if truth_csv is not None and truth_csv.is_file():
+        truth = read_flight_log(truth_csv)
+        east, north, up = truth["east_m"], truth["north_m"], [-d for d in truth["down_m"]]
+        label = "ground truth"
+    ax.plot(east, north, up, label=label, color="C0")
+    ref_e, ref_n, ref_u = data["ref_e_m"], data["ref_n_m"], [-d for d in data["ref_d_m"]]
+    ax.plot(ref_e, ref_n, ref_u, "--", label="reference", color="C1", linewidth=0.8)
+    if w is not None:
+        _draw_obstacles(ax, w)
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_zlabel("z up [m]")
+    ax.set_title("3D trajectory" + (f" ({w.name})" if w is not None else ""))
+    ax.legend(loc="upper left")
+    paths.append(out_dir / "trajectory_3d.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    fig, ax2 = plt.subplots(figsize=(7, 3.5))
+    ax2.plot(ts, [math.degrees(v) for v in data["yaw_rad"]], label="yaw")
+    ax2.plot(ts, [math.degrees(v) for v in data["yaw_d_rad"]], label="desired yaw (admittance)")
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("yaw [deg]")
+    ax2.grid(True, alpha=0.3)
+    ax2.legend()
+    ax2.set_title("Yaw and desired yaw, eq. (admittance)")
+    fig.tight_layout()
+    paths.append(out_dir / "yaw.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    fig, ax3 = plt.subplots(figsize=(7, 3.5))
+    ax3.plot(ts, [math.degrees(v) for v in data["beta1_rad"]], label="beta1 (arm 2)")
+    ax3.plot(ts, [math.degrees(v) for v in data["beta2_rad"]], label="beta2 (arm 4)")
+    ax3.set_xlabel("time [s]")
+    ax3.set_ylabel("arm angle [deg]")
+    ax3.grid(True, alpha=0.3)
+    ax3.legend()
+    ax3.set_title("Arm fold angles (90 deg = unfolded)")
+    fig.tight_layout()
+    paths.append(out_dir / "arms.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,136 @@
+"""Missions (reference generator, files), the geometry push policy, the app config and live reload."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from squeeze_onboard.errors import ConfigError
+from squeeze_onboard.model import VehicleParams, mass_properties
+from squeeze_onboard.runtime.config import live_update, load_app_config
+from squeeze_onboard.runtime.control_step import AdmittanceSwitch
+from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, geometry_target
+from squeeze_onboard.runtime.mission import MissionReference, load_mission_file
+from squeeze_onboard.runtime.params import GeometryUpdateParams, MissionSegment, MissionSpec
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "config" / "squeeze.yaml"
+MISSIONS = ROOT / "config" / "missions"
+
+
+@pytest.mark.parametrize("name", ["gap", "passageway", "open"])
+def test_shipped_missions_load_and_fly_north(name: str) -> None:
+    spec = load_mission_file(MISSIONS / f"{name}.yaml")
+    ref = MissionReference(spec)
+    ref.start(0.0, np.array([0.0, 0.0, 0.0]), 0.0)
+    ref.begin_legs(0.0, np.array([0.0, 0.0, -0.8]))
+    r = ref.update(0.5, np.array([0.0, 0.0, -0.8]))
+    assert r.phase == "leg" and r.heading_rad == pytest.approx(0.0)  # the paper's flights go north
+    assert r.velocity_ned_m_s[0] == pytest.approx(spec.segments[0].speed_m_s)
+
+
+def test_reference_moves_at_the_leg_speed_then_waits_for_the_vehicle() -> None:
+    spec = MissionSpec(start_enu_m=(0.0, 0.0, 1.0), takeoff_speed_m_s=0.5,
+                       segments=(MissionSegment(to_enu_m=(1.0, 0.0, 1.0), speed_m_s=0.25),), hover_s=1.0)
+    ref = MissionReference(spec)
+    ref.start(0.0, np.array([0.0, 0.0, 0.0]), 0.3)
+    r = ref.update(1.0, np.zeros(3))
+    assert r.phase == "takeoff" and r.position_ned_m[2] == pytest.approx(-0.5) and r.heading_rad == 0.3
+    r = ref.update(2.0, np.zeros(3))  # the ramp is at the start point but the vehicle is not: wait
+    assert r.phase == "takeoff" and r.position_ned_m == pytest.approx((0.0, 0.0, -1.0))
+    r = ref.update(2.1, np.array([0.0, 0.0, -1.0]))  # arrived: first leg, east (NED yaw +90 deg)
+    assert r.phase == "leg" and r.heading_rad == pytest.approx(math.pi / 2)
+    r = ref.update(4.1, np.array([0.0, 0.5, -1.0]))
+    assert r.position_ned_m == pytest.approx((0.0, 0.5, -1.0))
+    r = ref.update(6.2, np.array([0.0, 1.0, -1.0]))
+    assert r.phase == "hover"
+    assert ref.update(7.3, np.array([0.0, 1.0, -1.0])).phase == "done"
+
+
+def test_a_bad_mission_file_is_refused_with_the_key(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("schema_version: 1\nsegments:\n  - to_enu_m: [0, 1]\n")
+    with pytest.raises(ConfigError, match=r"segments\[0\]\.to_enu_m: expected a list of 3 values"):
+        load_mission_file(bad)
+    bad.write_text("schema_version: 1\nadmittance: sometimes\nsegments: [{to_enu_m: [0, 1, 1]}]\n")
+    with pytest.raises(ConfigError, match="admittance: must be one of"):
+        load_mission_file(bad)
+
+
+def test_contact_policy_engages_on_fold_and_holds() -> None:
+    spec = MissionSpec(admittance="contact", contact_fold_rad=math.radians(8), contact_hold_s=1.0,
+                       segments=(MissionSegment(to_enu_m=(0.0, 1.0, 1.0)),))
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, np.zeros(3))
+    r = ref.update(0.1, np.zeros(3))
+    sw = AdmittanceSwitch(spec)
+    half = math.pi / 2
+    assert not sw.engaged(0.1, r, (half, half), half)
+    assert sw.engaged(0.2, r, (half - math.radians(20), half), half)
+    assert sw.engaged(1.1, r, (half, half), half)
+    assert not sw.engaged(1.3, r, (half, half), half)
+
+
+def test_geometry_push_sends_rotor_positions_from_the_moving_cg_and_respects_the_deadband() -> None:
+    v = VehicleParams()
+    nominal = mass_properties(v, math.pi / 2, math.pi / 2)
+    folded = mass_properties(v, math.radians(40), math.radians(40))
+    params = GeometryUpdateParams(min_period_s=0.2)
+    policy = GeometryPushPolicy(params)
+    t0 = geometry_target(nominal, nominal, params)
+    assert t0.rate_k == pytest.approx((1.0, 1.0, 1.0))
+    first = policy.due(t0, 0.0)
+    assert len(first) == 11
+    policy.sent(t0, set(first), 0.0)
+    assert policy.due(t0, 1.0) == {}  # nothing changed
+    t1 = geometry_target(folded, nominal, params)
+    assert policy.due(t1, 0.1) == {}  # rate limit
+    due = policy.due(t1, 0.3)
+    # Arms 2 and 4 moved; the CG moved, so every rotor's position relative to it changed too.
+    assert due["CA_ROTOR1_PX"] == pytest.approx(folded.rotor_positions_cg_m[1, 0])
+    assert "MC_YAWRATE_K" in due
+    ratio = folded.inertia_kg_m2[2, 2] / nominal.inertia_kg_m2[2, 2]
+    assert due["MC_YAWRATE_K"] == pytest.approx(ratio)
+
+
+def test_the_shipped_config_loads_and_a_bad_value_names_its_key() -> None:
+    cfg = load_app_config(CONFIG)
+    assert cfg.link.app_component_id == 196 and cfg.offboard.rate_hz == 120.0
+    with pytest.raises(ConfigError, match=r"failsafe\.mocap_timeout_s: must be >= 0\.005 s"):
+        load_app_config(CONFIG, ["failsafe.mocap_timeout_s=0"])
+    with pytest.raises(ConfigError, match=r"link\.urll: unknown key"):
+        load_app_config(CONFIG, ["link.urll=udpin://0.0.0.0:1"])
+    with pytest.raises(ConfigError, match="schema_version must be 1"):
+        load_app_config(CONFIG, ["schema_version=2"])
+
+
+def test_live_update_takes_only_live_keys() -> None:
+    old = load_app_config(CONFIG)
+    new = load_app_config(CONFIG, ["control.admittance.d_psi_s=0.4", "control.admittance.m_psi_s2=0.04",
+                                   "link.url=udpin://0.0.0.0:9999"])
+    merged, applied, ignored = live_update(old, new)
+    assert merged.control.admittance.d_psi_s == 0.4 and merged.control.admittance.m_psi_s2 == 0.04
+    assert merged.link.url == old.link.url
+    assert sorted(applied) == ["control.admittance.d_psi_s", "control.admittance.m_psi_s2"]
+    assert ignored == ["link.url"]
+
+
+def test_check_config_cli_accepts_the_shipped_file_and_refuses_a_bad_one(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from squeeze_onboard.cli import main
+
+    assert main(["check-config", str(CONFIG)]) == 0
+    assert "OK" in capsys.readouterr().out
+    bad = tmp_path / "squeeze.yaml"
+    shutil.copy(CONFIG, bad)
+    (tmp_path / "missions").mkdir()
+    shutil.copy(MISSIONS / "passageway.yaml", tmp_path / "missions")
+    bad.write_text(bad.read_text().replace("  rate_hz: 120  # [Hz] control step", "  rate_hz: 5000  # [Hz] control step"))
+    assert main(["check-config", str(bad)]) == 2
+    assert "offboard.rate_hz: must be <= 500" in capsys.readouterr().err
+    assert main(["check-config", str(CONFIG), "--set", "control.mode=fast"]) == 2
+    assert "control.mode: must be one of" in capsys.readouterr().err

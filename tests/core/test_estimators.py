@@ -1,0 +1,260 @@
+"""Estimators against synthetic truth with noise, bias, dropouts and late frames."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from squeeze_onboard.estimation import (
+    ArmAngleEstimator,
+    ComplementaryAttitudeFilter,
+    EstimationParams,
+    FrameVerdict,
+    MocapKalmanFilter,
+    arm_angle_estimator,
+)
+from squeeze_onboard.model import VehicleParams
+from squeeze_onboard.model.rotations import exp_so3, quat_to_rotation, rotation_to_quat, yaw_of_rotation
+from squeeze_onboard.topics import ArmImuSample, BodyAttitude
+
+EST = EstimationParams()
+P = VehicleParams()
+G = 9.81
+
+
+# --- mocap Kalman filter ----------------------------------------------------------------------------------
+
+def _truth(t: float) -> tuple[np.ndarray, np.ndarray]:
+    p = np.array([1.5 * math.sin(1.3 * t), math.cos(0.7 * t), -1.0 - 0.3 * math.sin(2.0 * t)])
+    v = np.array([1.95 * math.cos(1.3 * t), -0.7 * math.sin(0.7 * t), -0.6 * math.cos(2.0 * t)])
+    return p, v
+
+
+def test_kalman_tracks_with_jitter_dropouts_and_late_frames() -> None:
+    rng = np.random.default_rng(11)
+    kf = MocapKalmanFilter(EST.mocap)
+    noise_m = 0.001
+    frames = []
+    t = 0.0
+    for k in range(int(20.0 * 120)):
+        t = k / 120.0 + rng.uniform(-0.001, 0.001)  # receive jitter
+        if rng.random() < 0.15 or 600 <= k < 612:  # 15 % random drops plus a 0.1 s burst
+            continue
+        frames.append((t, _truth(t)[0] + rng.normal(0.0, noise_m, 3)))
+    # Every 40th frame also arrives again later, out of order (older than the state by then).
+    delivery = []
+    late = 0
+    for i, frame in enumerate(frames):
+        delivery.append(frame)
+        if i % 40 == 5 and i + 3 < len(frames):
+            delivery.insert(len(delivery), frames[i - 3])
+            late += 1
+    pos_err, vel_err = [], []
+    for t, z in delivery:
+        verdict = kf.update(t, z)
+        if t > 1.0 and verdict is FrameVerdict.ACCEPTED:
+            est = kf.predict(t)
+            p, v = _truth(t)
+            pos_err.append(np.linalg.norm(est.position_ned_m - p))
+            vel_err.append(np.linalg.norm(est.velocity_ned_m_s - v))
+    assert kf.counts[FrameVerdict.REJECTED_LATE] == late
+    assert kf.counts[FrameVerdict.REJECTED_OUTLIER] == 0
+    assert kf.counts[FrameVerdict.INITIALIZED] == 1
+    # Better than the raw frames, whose 3-D error RMS is sqrt(3) noise.
+    assert math.sqrt(np.mean(np.square(pos_err))) < math.sqrt(3.0) * noise_m
+    assert math.sqrt(np.mean(np.square(vel_err))) < 0.06
+    assert max(vel_err) < 0.25
+
+
+def test_kalman_prediction_extrapolates_and_does_not_change_state() -> None:
+    kf = MocapKalmanFilter(EST.mocap)
+    for k in range(240):
+        kf.update(k / 120.0, np.array([0.5 * k / 120.0, 0.0, -1.0]))  # 0.5 m/s north
+    t_last = 239 / 120.0
+    ahead = kf.predict(t_last + 0.1)
+    assert ahead.position_ned_m[0] == pytest.approx(0.5 * t_last + 0.05, abs=1e-3)
+    assert ahead.velocity_ned_m_s[0] == pytest.approx(0.5, abs=1e-3)
+    assert kf.predict(t_last).position_ned_m[0] == pytest.approx(0.5 * t_last, abs=1e-3)
+    assert kf.predict(t_last - 1.0).timestamp_s == t_last  # older than the state: the state itself
+    assert ahead.position_std_m > kf.predict(t_last).position_std_m
+
+
+def test_kalman_rejects_outliers_then_accepts_a_real_jump() -> None:
+    kf = MocapKalmanFilter(EST.mocap)
+    z = np.array([1.0, 2.0, -1.0])
+    for k in range(120):
+        kf.update(k / 120.0, z)
+    assert kf.update(120 / 120.0, z + [0.5, 0.0, 0.0]) is FrameVerdict.REJECTED_OUTLIER
+    assert kf.predict(1.0).position_ned_m == pytest.approx(z, abs=1e-4)
+    assert kf.update(121 / 120.0, z) is FrameVerdict.ACCEPTED
+    jumped = z + [0.0, 1.0, 0.0]  # the mocap re-centred: every frame from now on is "far"
+    verdicts = [kf.update((122 + k) / 120.0, jumped) for k in range(EST.mocap.max_rejections)]
+    assert verdicts[:-1] == [FrameVerdict.REJECTED_OUTLIER] * (EST.mocap.max_rejections - 1)
+    assert verdicts[-1] is FrameVerdict.INITIALIZED
+    assert kf.predict(kf.time_s or 0.0).position_ned_m == pytest.approx(jumped)
+
+
+def test_kalman_long_gap_reinitialises_and_bad_frames_are_rejected() -> None:
+    kf = MocapKalmanFilter(EST.mocap)
+    with pytest.raises(RuntimeError):
+        kf.predict(0.0)
+    assert kf.update(0.0, np.zeros(3)) is FrameVerdict.INITIALIZED
+    assert kf.update(0.01, np.array([math.nan, 0.0, 0.0])) is FrameVerdict.REJECTED_INVALID
+    assert kf.update(0.0, np.zeros(3)) is FrameVerdict.REJECTED_LATE  # duplicate time
+    assert kf.update(EST.mocap.max_gap_s + 0.1, np.ones(3)) is FrameVerdict.INITIALIZED
+    assert kf.predict(10.0).velocity_ned_m_s == pytest.approx(np.zeros(3))
+
+
+# --- complementary attitude filter ------------------------------------------------------------------------
+
+def _body_rate(t: float) -> np.ndarray:
+    return np.array([0.5 * math.sin(1.1 * t), 0.4 * math.cos(0.9 * t), 0.3 * math.sin(0.5 * t)])
+
+
+def test_complementary_filter_converges_and_learns_the_gyro_bias() -> None:
+    rng = np.random.default_rng(5)
+    dt = 0.004
+    bias = np.array([0.02, -0.015, 0.01])
+    R = exp_so3(np.array([0.1, -0.2, 2.5]))
+    filt = ComplementaryAttitudeFilter(EST.attitude)
+    filt.reset(rotation_to_quat(R @ exp_so3(np.array([0.12, -0.1, 0.15]))))  # ~12 deg off
+    errors = []
+    n = int(60.0 / dt)
+    for k in range(n):
+        t = k * dt
+        w = _body_rate(t)
+        R = R @ exp_so3(w * dt)
+        gyro = w + bias + rng.normal(0.0, 0.005, 3)
+        accel = -G * R[2, :] + rng.normal(0.0, 0.05, 3)  # R^T e3 is row 2 of R
+        yaw = yaw_of_rotation(R) + rng.normal(0.0, 0.002) if k % 3 == 0 else None  # ~83 Hz mocap
+        est = filt.update(t, gyro, accel, dt, yaw)
+        R_est = quat_to_rotation(est.quat_ned_frd_wxyz)
+        errors.append(math.acos(min(1.0, (np.trace(R_est.T @ R) - 1.0) / 2.0)))
+    late = errors[-int(10.0 / dt):]
+    assert max(late) < math.radians(1.0)
+    np.testing.assert_allclose(filt.gyro_bias_rad_s, bias, atol=0.004)
+
+
+def test_complementary_filter_initialises_from_gravity_and_gates_bad_accel() -> None:
+    filt = ComplementaryAttitudeFilter(EST.attitude)
+    R_true = exp_so3(np.array([0.3, -0.2, 0.0]))
+    accel = -G * R_true[2, :]
+    assert not filt.update(0.0, np.zeros(3), 3.0 * accel, 0.004).accel_used  # 3 g: not gravity
+    assert not filt.initialized
+    est = filt.update(0.004, np.zeros(3), accel, 0.004, yaw_mocap_rad=yaw_of_rotation(R_true))
+    assert filt.initialized and est.accel_used
+    R_est = quat_to_rotation(est.quat_ned_frd_wxyz)
+    np.testing.assert_allclose(R_est[2, :], R_true[2, :], atol=1e-9)  # gravity direction exact
+    before = filt.quat_ned_frd_wxyz
+    skipped = filt.update(0.008, np.array([math.nan, 0, 0]), accel, 0.004)
+    np.testing.assert_array_equal(skipped.quat_ned_frd_wxyz, before)
+    with pytest.raises(ValueError):
+        filt.update(0.012, np.zeros(3), accel, -0.004)
+    filt.set_heading(1.0)
+    R_new = quat_to_rotation(filt.quat_ned_frd_wxyz)
+    assert yaw_of_rotation(R_new) == pytest.approx(1.0)
+    np.testing.assert_allclose(R_new[2, :], R_true[2, :], atol=1e-9)  # heading change keeps the tilt
+
+
+# --- arm angles -------------------------------------------------------------------------------------------
+
+def _fold_profile(t: float, start: float, depth_rad: float) -> tuple[float, float]:
+    """beta and beta' of one fold: 0.3 s in, 1.0 s held, 0.3 s out (cosine ramps), repeating every 4 s."""
+    tc = (t - start) % 4.0
+    if t < start or tc >= 1.6:
+        return math.pi / 2, 0.0
+    if tc < 0.3:
+        x = tc / 0.3
+        return math.pi / 2 - depth_rad * 0.5 * (1 - math.cos(math.pi * x)), \
+            -depth_rad * 0.5 * math.pi * math.sin(math.pi * x) / 0.3
+    if tc < 1.3:
+        return math.pi / 2 - depth_rad, 0.0
+    x = (tc - 1.3) / 0.3
+    return math.pi / 2 - depth_rad * 0.5 * (1 + math.cos(math.pi * x)), \
+        depth_rad * 0.5 * math.pi * math.sin(math.pi * x) / 0.3
+
+
+def _omega_z(t: float) -> float:
+    return 0.5 * math.sin(2.0 * t)
+
+
+def _arm_run(duration_s: float, dropout: tuple[float, float] | None = None,
+             seed: int = 3) -> tuple[ArmAngleEstimator, list[tuple[float, float, float, bool, bool]]]:
+    rng = np.random.default_rng(seed)
+    est = arm_angle_estimator(EST, P)
+    biases = (0.03, -0.02)
+    depth = (math.radians(50.0), math.radians(35.0))
+    starts = (2.0, 2.7)
+    events = []
+    for i in range(2):
+        for k in range(int(duration_s * 200)):
+            ts = k / 200.0 + i * 0.0021
+            if dropout is not None and i == 0 and dropout[0] <= ts < dropout[1]:
+                continue
+            events.append((ts + 0.002 + rng.uniform(0, 0.001), "imu", i, k, ts))
+    for k in range(int(duration_s * 100)):
+        ts = k / 100.0 + 0.0013
+        events.append((ts + 0.003, "body", 0, k, ts))
+    events.sort()
+    log = []
+    for recv, kind, i, k, ts in events:
+        if kind == "body":
+            w = (0.0, 0.0, _omega_z(ts) + float(rng.normal(0, 0.003)))
+            est.update_body(BodyAttitude(recv, (1.0, 0.0, 0.0, 0.0), w))
+            continue
+        _, rate = _fold_profile(ts, starts[i], depth[i])
+        sign = 1.0 if i == 0 else -1.0
+        gz = _omega_z(ts) + sign * rate + biases[i] + float(rng.normal(0, 0.005))
+        assert est.update_imu(ArmImuSample(recv, i, k & 0xFFFF, ts, (0.0, 0.0, gz), (0.0, 0.0, -G)))
+        out = est.estimate(recv)
+        b1, _ = _fold_profile(recv, starts[0], depth[0])
+        b2, _ = _fold_profile(recv, starts[1], depth[1])
+        log.append((recv, out.beta1_rad - b1, out.beta2_rad - b2, out.valid[0], out.valid[1]))
+        assert P.beta_folded_rad <= out.beta1_rad <= math.pi / 2
+        assert P.beta_folded_rad <= out.beta2_rad <= math.pi / 2
+    return est, log
+
+
+def test_arm_angles_follow_folds_and_learn_the_bias() -> None:
+    est, log = _arm_run(26.0)
+    settled = [(e1, e2) for t, e1, e2, v1, v2 in log if t > 1.0]
+    # Sampling: the truth is evaluated at receive time, 2-3 ms after the sample; at up to 4.6 rad/s of
+    # fold rate that is up to ~0.8 deg of apparent error on the ramps.
+    assert max(abs(e) for pair in settled for e in pair) < math.radians(3.0)
+    late = [(e1, e2) for t, e1, e2, v1, v2 in log if t > 14.0]
+    assert max(abs(e) for pair in late for e in pair) < math.radians(1.5)
+    assert est.bias_rad_s(0) == pytest.approx(0.03, abs=0.004)
+    assert est.bias_rad_s(1) == pytest.approx(0.02, abs=0.004)  # relative-rate bias: sign of arm 4 flips
+
+
+def test_arm_dropout_marks_invalid_and_does_not_integrate_across() -> None:
+    _, log = _arm_run(6.0, dropout=(3.0, 3.3))
+    during = [v1 for t, e1, e2, v1, v2 in log if 3.0 + EST.arm_angles.imu_timeout_s + 0.01 < t < 3.3]
+    assert during and not any(during)
+    after = [(v1, e1) for t, e1, e2, v1, v2 in log if t > 3.32]
+    assert all(v for v, _ in after)
+    # Arm 2 folded across the dropout (2.3..3.3 s is the hold at -50 deg, then the return ramp): the
+    # estimate misses the motion during the gap but picks up at the right rate; the rest corrects it.
+    assert max(abs(e) for t, e1, e2, v1, v2 in log if t > 5.0 for e in (e1,)) < math.radians(3.0)
+
+
+def test_arm_estimator_rejects_bad_samples_and_stale_body_rates() -> None:
+    est = ArmAngleEstimator(EST.arm_angles, P.beta_folded_rad)
+    est.update_body(BodyAttitude(0.0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    ok = ArmImuSample(0.01, 0, 1, 0.01, (0.0, 0.0, 0.0), (0.0, 0.0, -G))
+    assert est.update_imu(ok)
+    assert not est.update_imu(ArmImuSample(0.005, 0, 2, 0.005, (0.0, 0.0, 0.0), (0.0, 0.0, -G)))  # older
+    assert not est.update_imu(ArmImuSample(0.02, 2, 3, 0.02, (0.0, 0.0, 0.0), (0.0, 0.0, -G)))  # bad index
+    assert not est.update_imu(ArmImuSample(0.02, 1, 3, 0.02, (0.0, 0.0, math.nan), (0.0, 0.0, -G)))
+    assert est.rejected == 3
+    # Body rate 1 s old: the relative rate is unknown, nothing is integrated, the arm is invalid.
+    for k in range(2, 100):
+        t = 0.01 + k * 0.005
+        est.update_imu(ArmImuSample(t + 1.0, 0, k, t + 1.0, (0.0, 0.0, -2.0), (0.0, 0.0, -G)))
+    out = est.estimate(1.5)
+    assert out.beta1_rad == math.pi / 2 and not out.valid[0]
+    assert not out.valid[1]  # arm 4 never reported
+    with pytest.raises(ValueError):
+        ArmAngleEstimator(EST.arm_angles, 2.0)

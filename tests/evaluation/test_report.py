@@ -1,0 +1,72 @@
+"""RESULTS.md and the figures from records (synthetic flights scored by the real trace runner)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from eval_synthetic import make_flight, trace_job, write_csv
+
+from squeeze_onboard.evaluation.params import load_evaluation_params
+from squeeze_onboard.evaluation.report import render_markdown, write_figures
+from squeeze_onboard.evaluation.runners import JobExecutor
+from squeeze_onboard.evaluation.suite import build_suite, summarise
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory):
+    params = load_evaluation_params()
+    execute = JobExecutor(params)
+    tmp = tmp_path_factory.mktemp("report")
+    trials = build_suite(params, "quick", ["paper_flights", "rigid"])
+    records = {}
+    for i, t in enumerate(trials):
+        if t.job.key in records:
+            continue
+        if t.job.rigid:
+            syn = make_flight(end_north_m=0.45, crash_at_s=5.0)
+        elif t.job.world == "gap":
+            syn = make_flight(dip_m=0.27)
+        else:
+            syn = make_flight(dip_m=0.12, contact=(4.0, 5.1))
+        rec = execute(trace_job(write_csv(tmp / f"{i}.csv", syn.trace), syn), str(tmp))
+        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+    return params, trials, records, summarise(trials, records), tmp
+
+
+def test_markdown_puts_the_paper_beside_our_numbers(suite) -> None:
+    params, trials, records, summaries, _ = suite
+    text = render_markdown(
+        params,
+        trials,
+        records,
+        summaries,
+        mode="quick",
+        figures=["x/trajectories_3d.png"],
+        generated="2026-01-01 00:00 UTC",
+    )
+    assert "| height loss [m] | ~0.30 | 0.27 | ~0.15 | 0.12 |" in text
+    gap, pas = (
+        next(r.metrics for r in records.values() if r.job.world == w and not r.job.rigid)
+        for w in ("gap", "passageway")
+    )
+    assert (
+        f"| interaction time [s] | ~0.8 | {gap.interaction_time_s:.2f} | ~1.0 | "
+        f"{pas.interaction_time_s:.2f} |"
+    ) in text
+    assert 1.05 < pas.interaction_time_s < 1.15
+    assert "SQUEEZE vs the rigid variant" in text and "| rigid | 0/1 (0 %" in text
+    assert "Nominal envelope: not run." in text  # what was not run says so
+    assert "![trajectories_3d](figures/trajectories_3d.png)" in text
+
+
+def test_figures_are_written_as_png(suite) -> None:
+    params, trials, records, summaries, tmp = suite
+    paths = write_figures(params, trials, records, summaries, tmp / "figures")
+    names = sorted(p.rsplit("/", 1)[-1] for p in paths)
+    assert names == ["arm_angles.png", "trajectories_3d.png", "yaw.png"]  # no heat-map data, no heat map
+    for p in paths:
+        with open(p, "rb") as fh:
+            assert fh.read(8) == PNG_MAGIC

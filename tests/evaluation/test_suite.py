@@ -1,0 +1,148 @@
+"""Suite construction, summaries, headlines and the regression check."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from eval_synthetic import make_flight
+
+from squeeze_onboard.errors import ConfigError
+from squeeze_onboard.evaluation.jobs import FlightRecord
+from squeeze_onboard.evaluation.metrics import MetricParams
+from squeeze_onboard.evaluation.params import Dimension, EvaluationParams, load_evaluation_params
+from squeeze_onboard.evaluation.suite import (
+    EXPERIMENTS,
+    SuiteError,
+    build_suite,
+    check_headlines,
+    find,
+    headlines,
+    nominal_draws,
+    summarise,
+    sweep_boundaries,
+)
+
+
+@pytest.fixture(scope="module")
+def params() -> EvaluationParams:
+    return load_evaluation_params()
+
+
+def test_the_shipped_config_loads_and_the_full_suite_has_the_issue_goal(params) -> None:
+    trials = build_suite(params, "full")
+    nominal = [t for t in trials if t.experiment == "envelope_nominal"]
+    assert len(nominal) >= 200 and all(t.job.world == "passageway" for t in nominal)
+    assert {t.experiment for t in trials} >= {
+        "paper_flights",
+        "rigid",
+        "controller_sim",
+        "modes",
+        "calibration",
+    }
+    rigid = [t.job for t in trials if t.experiment == "rigid" and t.variant == "rigid"]
+    assert rigid and all(j.rigid and j.world == "gap" for j in rigid)
+    modes = {t.job.mode for t in trials if t.experiment == "modes"}
+    assert modes == set(params.flights.modes)
+
+
+def test_quick_suite_is_small_and_shares_jobs(params) -> None:
+    trials = build_suite(params, "quick")
+    flights = {t.job.key for t in trials if t.job.kind == "flight"}
+    assert len(flights) <= 6  # a flight is ~25 s with two processes: the quick suite must stay under 3 min
+    # the nominal gap flight is also the SQUEEZE side of the rigid comparison: run once
+    gap = next(t.job for t in trials if t.experiment == "paper_flights" and t.variant == "gap")
+    assert any(t.job == gap for t in trials if t.experiment == "rigid" and t.variant == "squeeze")
+
+
+def test_unknown_experiment_is_named(params) -> None:
+    with pytest.raises(SuiteError, match="unknown experiment 'nope'"):
+        build_suite(params, "quick", ["nope"])
+    assert set(EXPERIMENTS) >= {"improvement", "envelope_heatmap"}
+
+
+def test_nominal_draws_are_reproducible_and_inside_the_envelope(params) -> None:
+    a, b = nominal_draws(params, 50), nominal_draws(params, 50)
+    assert a == b
+    for d in params.envelope.dimensions:
+        vals = [x[d.name] for x in a]
+        assert all(d.nominal_low <= v <= d.nominal_high for v in vals)
+        if d.nominal_high > d.nominal_low:
+            assert len(set(vals)) == 50
+    trials = build_suite(params, "full", ["envelope_nominal"])
+    assert len({t.job.key for t in trials}) == len(trials)  # every draw is its own job
+
+
+def test_dimension_templates_are_validated() -> None:
+    with pytest.raises(ConfigError, match="template must be"):
+        Dimension(name="x", app=("mission.speed",))
+    with pytest.raises(ConfigError, match="at least one"):
+        Dimension(name="x")
+    d = Dimension(name="off", app=("a.b={value}",), sim=("w.start=[{value}, 0.0, 0.8]",))
+    assert d.overrides(0.05) == (["a.b=0.05"], ["w.start=[0.05, 0.0, 0.8]"])
+
+
+def _record_for(job, syn) -> FlightRecord:
+    return FlightRecord(
+        timestamp_s=0.0,
+        key=job.key,
+        job=job,
+        status="ok",
+        metrics=syn.trace.evaluate(syn.span, syn.goal_ned_m, MetricParams()),
+    )
+
+
+def test_summaries_and_headlines_from_records(params) -> None:
+    trials = build_suite(params, "quick", ["paper_flights", "rigid"])
+    records = {}
+    for t in trials:
+        if t.job.rigid:
+            syn = make_flight(end_north_m=0.45, crash_at_s=5.0)  # stuck at the beams
+        elif t.job.world == "gap":
+            syn = make_flight(dip_m=0.30)
+        else:
+            syn = make_flight(dip_m=0.15, contact=(4.0, 5.0))
+        records[t.job.key] = _record_for(t.job, syn)
+    summaries = summarise(trials, records)
+    gap = find(summaries, "paper_flights", "gap")
+    assert gap is not None and gap.success.successes == gap.success.trials == 1
+    h = headlines(params, summaries)
+    assert h["gap_height_loss_m"] == pytest.approx(0.30, abs=3e-3)
+    assert h["passageway_interaction_time_s"] == pytest.approx(1.0, abs=0.02)
+    assert h["rigid_gap_success_rate"] == 0.0
+    assert check_headlines(params, h) == []
+
+
+def test_check_headlines_flags_each_regression(params) -> None:
+    good = {
+        "gap_success_rate": 1.0,
+        "passageway_success_rate": 1.0,
+        "rigid_gap_success_rate": 0.0,
+        "gap_height_loss_m": 0.3,
+        "passageway_height_loss_m": 0.15,
+        "paper_sim_standard_over_adaptive": 10.0,
+    }
+    assert check_headlines(params, good) == []
+    for key, bad in [
+        ("gap_success_rate", 0.0),
+        ("rigid_gap_success_rate", 1.0),
+        ("gap_height_loss_m", 0.9),
+        ("passageway_height_loss_m", 0.5),
+        ("paper_sim_standard_over_adaptive", 0.5),
+    ]:
+        problems = check_headlines(params, {**good, key: bad})
+        assert len(problems) == 1 and key in problems[0]
+    assert check_headlines(params, {"gap_height_loss_m": math.nan}) == []  # not run is not a regression
+
+
+def test_sweep_boundary_from_summaries(params) -> None:
+    two = dataclasses.replace(params, envelope=dataclasses.replace(params.envelope, sweep_flights_full=2))
+    trials = [t for t in build_suite(two, "full", ["envelope_sweep"]) if t.variant == "lateral_offset"]
+    records = {}
+    for t in trials:
+        offset = dict(t.point)["lateral_offset"]
+        syn = make_flight(crash_at_s=5.0) if offset >= 0.15 else make_flight()
+        records[t.job.key] = _record_for(t.job, syn)
+    bounds = sweep_boundaries(params, summarise(trials, records))
+    assert bounds["lateral_offset"] == pytest.approx(0.125)  # 100 % at 0.10, 0 % at 0.15: 50 % halfway

@@ -1,0 +1,104 @@
+"""PX4-style allocation: the effectiveness model equals eq. (cam); geometry updates take effect while armed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from squeeze_onboard.mockpx4.allocator import ControlAllocator, RotorGeometry, effectiveness_matrix
+from squeeze_onboard.mockpx4.parameters import PARAM_TYPE_REAL32
+from squeeze_onboard.model.geometry import ROTOR_YAW_SIGNS, allocation_matrix_from_positions, mass_properties
+from squeeze_onboard.model.params import VehicleParams
+from tests.mockpx4.helpers import Bench, command, from_client
+
+CT = 6.5
+
+
+def rotors_for(vehicle: VehicleParams, beta1: float, beta2: float) -> tuple[RotorGeometry, ...]:
+    props = mass_properties(vehicle, beta1, beta2)
+    return tuple(
+        RotorGeometry(tuple(float(v) for v in props.rotor_positions_cg_m[i]), (0.0, 0.0, -1.0), CT,
+                      float(ROTOR_YAW_SIGNS[i]) * vehicle.yaw_moment_coeff_m)  # type: ignore[arg-type]
+        for i in range(4)
+    )
+
+
+@pytest.mark.parametrize("betas", [(math.pi / 2, math.pi / 2), (math.radians(40), math.radians(60))])
+def test_effectiveness_is_the_papers_cam(betas: tuple[float, float]) -> None:
+    v = VehicleParams()
+    b = effectiveness_matrix(rotors_for(v, *betas))
+    cam = allocation_matrix_from_positions(mass_properties(v, *betas).rotor_positions_cg_m, v.yaw_moment_coeff_m)
+    # PX4 rows (roll, pitch, yaw moment, Fz) vs the paper's (tau1, tau2, tau3, f); Fz points down.
+    np.testing.assert_allclose(b[0:3], CT * cam[1:4], atol=1e-12)
+    np.testing.assert_allclose(b[5], -CT * cam[0], atol=1e-12)
+    np.testing.assert_allclose(b[3:5], 0.0, atol=1e-12)
+
+
+def test_allocation_produces_only_the_demanded_axis() -> None:
+    alloc = ControlAllocator(rotors_for(VehicleParams(), math.pi / 2, math.pi / 2))
+    hover = alloc.allocate(np.zeros(3), 0.45)
+    np.testing.assert_allclose(hover, 0.45, atol=1e-12)
+    for axis in range(3):
+        demand = np.zeros(3)
+        demand[axis] = 0.1
+        u = alloc.allocate(demand, 0.45)
+        wrench = alloc.effectiveness @ (u - hover)
+        others = [i for i in range(3) if i != axis]
+        assert wrench[axis] > 0.0
+        np.testing.assert_allclose(wrench[others], 0.0, atol=1e-9)
+        assert wrench[5] == pytest.approx(0.0, abs=1e-9)  # thrust unchanged
+
+
+def test_desaturation_keeps_outputs_in_range_and_roll_sign() -> None:
+    alloc = ControlAllocator(rotors_for(VehicleParams(), math.pi / 2, math.pi / 2))
+    u = alloc.allocate(np.array([1.0, 0.0, 1.0]), 0.95)
+    assert np.all((u >= 0.0) & (u <= 1.0))
+    wrench = alloc.effectiveness @ u
+    assert wrench[0] > 0.0  # roll kept (priority over yaw); thrust reduced, never increased
+    assert -wrench[5] / CT <= 4 * 0.95 + 1e-9
+
+
+def test_singular_geometry_is_refused_and_previous_kept() -> None:
+    alloc = ControlAllocator(rotors_for(VehicleParams(), math.pi / 2, math.pi / 2))
+    before = alloc.mix.copy()
+    line = tuple(RotorGeometry((0.1 * i, 0.0, 0.0)) for i in range(4))  # no roll authority
+    with pytest.raises(ValueError, match="singular"):
+        alloc.update_geometry(line)
+    np.testing.assert_array_equal(alloc.mix, before)
+
+
+def _param_set(name: str, value: float) -> object:
+    return from_client(mav.MAVLink_param_set_message(1, 1, name.encode(), value, PARAM_TYPE_REAL32))
+
+
+def test_ca_rotor_update_while_armed_rebuilds_the_matrix() -> None:
+    bench = Bench()
+    v = bench.ap.vehicle
+    bench.run(0.5)
+    assert bench.ack(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED
+    bench.run(0.1)
+    before = bench.ap.allocator.effectiveness.copy()
+    folded = rotors_for(v, math.radians(35), math.radians(35))
+    for i, rotor in enumerate(folded):
+        for axis, value in zip("XYZ", rotor.position_frd_m, strict=True):
+            bench.send(_param_set(f"CA_ROTOR{i}_P{axis}", value))
+    bench.run(0.02)
+    assert bench.ap.armed
+    np.testing.assert_allclose(bench.ap.allocator.effectiveness, effectiveness_matrix(folded), atol=1e-6)
+    assert not np.allclose(bench.ap.allocator.effectiveness, before)
+    echoes = [m for m in bench.take("PARAM_VALUE") if m.param_id.startswith("CA_ROTOR")]
+    assert len(echoes) == 12 and all(m.param_type == PARAM_TYPE_REAL32 for m in echoes)
+
+
+def test_rate_gain_k_scales_the_rate_loop_while_armed() -> None:
+    bench = Bench()
+    bench.run(0.3)
+    bench.ack(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0))
+    p0 = bench.ap.rate_gains().p
+    bench.send(_param_set("MC_ROLLRATE_K", 2.0))
+    g = bench.ap.rate_gains()
+    assert g.p[0] == pytest.approx(2.0 * p0[0]) and g.p[1] == pytest.approx(p0[1])
+    assert g.i[0] == pytest.approx(2.0 * bench.ap.params.get("MC_ROLLRATE_I"))

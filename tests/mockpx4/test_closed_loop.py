@@ -1,0 +1,139 @@
+"""The mock flying the real physics in-process (sim time, no sockets): takeoff, hold, failsafes, SQZGEOM."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from squeeze_onboard.mockpx4.autopilot import MockAutopilot
+from squeeze_onboard.mockpx4.modes import FlightMode
+from squeeze_onboard.mockpx4.params import AutopilotParams
+from squeeze_onboard.mockpx4.squeeze_fw import decode_sqzgeom
+from squeeze_onboard.model.geometry import mass_properties
+from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.sim import PhysicsParams, Simulation, World
+from tests.mockpx4.helpers import command, from_client, vision_of
+
+AP_DT_S = 1.0 / 250.0
+
+
+class Flight:
+    def __init__(self, firmware: str = "px4") -> None:
+        self.vehicle = VehicleParams()
+        self.sim = Simulation(self.vehicle, PhysicsParams(), World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ()))
+        self.ap = MockAutopilot(self.vehicle, AutopilotParams(firmware=firmware), seed=3)  # type: ignore[arg-type]
+        self.link = self.ap.add_link("test")
+        self.steps = round(AP_DT_S / self.sim.dt_s)
+        self.vision = True
+        self.max_tilt_rad = 0.0
+
+    @property
+    def t(self) -> float:
+        return self.sim.time_s
+
+    def send(self, msg: object) -> object:
+        self.ap.handle_message(self.link, msg, self.t)
+        return next((m for m in self.ap.drain(self.link) if m.get_type() == "COMMAND_ACK"), None)
+
+    def fly(self, seconds: float, until: Callable[[], bool] | None = None,
+            each: Callable[[], None] | None = None) -> bool:
+        end = self.t + seconds
+        while self.t < end:
+            state = self.sim.state
+            if self.vision:
+                self.ap.handle_message(self.link, vision_of(state, self.t), self.t)
+            if each is not None:
+                each()
+            self.sim.command_motors(self.ap.step(self.t, state))
+            self.sim.step(self.steps)
+            self.ap.drain(self.link)
+            R_z = 1.0 - 2.0 * (state.quat_wxyz[1] ** 2 + state.quat_wxyz[2] ** 2)
+            self.max_tilt_rad = max(self.max_tilt_rad, math.acos(min(1.0, R_z)))
+            if until is not None and until():
+                return True
+        return until is None
+
+
+def _takeoff(f: Flight) -> None:
+    f.fly(0.3)
+    assert f.send(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    assert f.send(command(mav.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("firmware", ["px4", "squeeze"])
+def test_takeoff_hold_and_vision_loss_failsafe_landing(firmware: str) -> None:
+    f = Flight(firmware)
+    ground_z = f.sim.state.position_ned_m[2]
+    _takeoff(f)
+    assert f.fly(8.0, until=lambda: f.ap.mode is FlightMode.HOLD), "takeoff never completed"
+    f.fly(2.0)
+    target_z = ground_z - f.ap.params.get("MIS_TAKEOFF_ALT")
+    truth = f.sim.state
+    assert truth.position_ned_m[2] == pytest.approx(target_z, abs=0.15)
+    assert float(np.linalg.norm(truth.position_ned_m[0:2])) < 0.15
+    assert f.max_tilt_rad < math.radians(10.0)
+    # The app's mocap forwarding stops: no position estimate, so PX4 can only descend.
+    f.vision = False
+    assert f.fly(15.0, until=lambda: not f.ap.armed), "never landed and disarmed"
+    truth = f.sim.state
+    assert f.ap.failsafe is False and truth.on_ground and not truth.crashed
+    assert truth.position_ned_m[2] == pytest.approx(ground_z, abs=0.03)
+
+
+def test_offboard_position_setpoints_move_the_vehicle() -> None:
+    f = Flight()
+    _takeoff(f)
+    assert f.fly(8.0, until=lambda: f.ap.mode is FlightMode.HOLD)
+    target = (1.0, -0.5, -2.0)
+
+    def stream() -> None:
+        f.ap.handle_message(f.link, from_client(mav.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 2552, *target, 0, 0, 0, 0, 0, 0, 0.0, 0.0)), f.t)
+
+    stream()
+    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 129.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    f.fly(8.0, each=stream)
+    np.testing.assert_allclose(f.sim.state.position_ned_m, target, atol=0.15)
+    assert f.ap.mode is FlightMode.OFFBOARD
+
+
+def _sqzgeom(vehicle: VehicleParams, beta: float) -> object:
+    props = mass_properties(vehicle, beta, beta)
+    J = props.inertia_kg_m2
+    data = [beta, beta, *props.cg_m, J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[2, 0]]
+    data += [0.0] * (58 - len(data))
+    return from_client(mav.MAVLink_debug_float_array_message(0, b"SQZGEOM", 1, data))
+
+
+def test_sqzgeom_is_used_while_fresh_then_falls_back_to_nominal() -> None:
+    f = Flight("squeeze")
+    loop = f.ap._squeeze
+    assert loop is not None
+    folded = math.radians(50.0)
+    f.ap.handle_message(f.link, _sqzgeom(f.vehicle, folded), f.t)
+    J, cam = loop.current_model(f.t)
+    np.testing.assert_allclose(J, mass_properties(f.vehicle, folded, folded).inertia_kg_m2, rtol=1e-6)
+    assert not np.allclose(cam, loop.nominal_cam)
+    f.fly(0.25, until=None)
+    J, cam = loop.current_model(f.t)
+    np.testing.assert_array_equal(J, loop.nominal_inertia)
+    np.testing.assert_array_equal(cam, loop.nominal_cam)
+
+
+def test_sqzgeom_validation_names_the_problem() -> None:
+    good = [1.0, 1.2, 0.0, 0.0, 0.0, 0.004, 0.004, 0.007, 0.0, 0.0, 0.0]
+    decode_sqzgeom("SQZGEOM", 1, good, 0.0)
+    with pytest.raises(ValueError, match="array_id 2"):
+        decode_sqzgeom("SQZGEOM", 2, good, 0.0)
+    with pytest.raises(ValueError, match="positive definite"):
+        decode_sqzgeom("SQZGEOM", 1, [*good[:5], -0.004, *good[6:]], 0.0)
+    with pytest.raises(ValueError, match="beta"):
+        decode_sqzgeom("SQZGEOM", 1, [4.0, *good[1:]], 0.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        decode_sqzgeom("SQZGEOM", 1, [math.nan, *good[1:]], 0.0)
+    with pytest.raises(ValueError, match="needs 11"):
+        decode_sqzgeom("SQZGEOM", 1, good[:5], 0.0)

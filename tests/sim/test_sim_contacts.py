@@ -1,0 +1,192 @@
+"""Contacts: a beam folds the arm it pushes; a compliant vehicle passes a 0.30 m gap, a rigid one cannot."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sim_flight import SimpleFlightController
+
+from squeeze_onboard.model import VehicleParams, allocation_matrix, mass_properties
+from squeeze_onboard.model.rotations import quat_to_euler_zyx
+from squeeze_onboard.sim import PhysicsParams, SimState, Simulation, World, load_world
+from squeeze_onboard.sim.world import world_from_mapping
+
+CONTROL_EVERY_STEPS = 4  # 250 Hz control, as the mock autopilot
+FLIGHT_SPEED_M_S = 0.5
+FLIGHT_TIME_S = 8.0
+HEIGHT_M = 0.8
+
+
+def _fly_north(sim: Simulation, vehicle: VehicleParams, world: World) -> list[SimState]:
+    """Hover at the world's start, then track a reference moving north at FLIGHT_SPEED_M_S to the goal."""
+    controller = SimpleFlightController(vehicle, sim.physics.gravity_m_s2)
+    start, goal = np.array(world.start_ned_m), np.array(world.goal_ned_m)
+    hover = [vehicle.total_mass_kg * sim.physics.gravity_m_s2 / 4.0] * 4
+    s = sim.reset(start, 0.0, motor_thrust_n=hover)
+    states = []
+    for _ in range(round(FLIGHT_TIME_S / (CONTROL_EVERY_STEPS * sim.dt_s))):
+        along = min(FLIGHT_SPEED_M_S * s.time_s, goal[0] - start[0])
+        setpoint = start + np.array([along, 0.0, 0.0])
+        velocity = np.array([FLIGHT_SPEED_M_S if along < goal[0] - start[0] else 0.0, 0.0, 0.0])
+        sim.command_motors(controller.motors(s, setpoint, velocity))
+        s = sim.step(CONTROL_EVERY_STEPS)
+        states.append(s)
+    return states
+
+
+def test_compliant_vehicle_squeezes_through_the_gap(vehicle: VehicleParams, physics: PhysicsParams) -> None:
+    world = load_world("gap")
+    states = _fly_north(Simulation(vehicle, physics, world), vehicle, world)
+    beam_north = world.beams[0].center_ne_m[0]
+    end = states[-1]
+    assert end.position_ned_m[0] == pytest.approx(world.goal_ned_m[0], abs=0.05)
+    assert not end.crashed
+    touched = [s for s in states if any(c.obstacle.startswith("beam") for c in s.contacts)]
+    assert touched, "the guards never touched the beams"
+    assert {c.part for s in touched for c in s.contacts} <= {"guard2", "guard4"}
+    # the beams folded both arms to (nearly) the folded width while the vehicle was between them
+    min_beta = min(float(s.beta_rad.min()) for s in states)
+    assert min_beta < math.asin((0.15 - vehicle.guard_radius_m) / vehicle.arm_length_m) + 0.02
+    assert all(abs(s.position_ned_m[0] - beam_north) < 0.3 for s in touched)
+    # after the gap the springs unfold the arms again
+    assert end.beta_rad == pytest.approx([vehicle.beta_unfolded_rad] * 2, abs=math.radians(1.0))
+
+
+def test_rigid_vehicle_is_stopped_by_the_gap(vehicle: VehicleParams, physics: PhysicsParams) -> None:
+    world = load_world("gap")
+    states = _fly_north(Simulation(vehicle, physics, world, rigid=True), vehicle, world)
+    beam = world.beams[0]
+    face = beam.center_ne_m[0] - beam.half_size_ne_m[0]
+    inner_edge = abs(beam.center_ne_m[1]) - beam.half_size_ne_m[1]
+    # the guards (reach l + r = 0.205 m > 0.15 m) meet the beams' inner south corners
+    touch = face - math.sqrt(vehicle.guard_radius_m**2 - (inner_edge - vehicle.arm_length_m) ** 2)
+    end = states[-1]
+    farthest = max(s.position_ned_m[0] for s in states)
+    assert farthest < touch + 0.02
+    assert end.position_ned_m[0] == pytest.approx(touch, abs=0.005)
+    assert any(c.obstacle.startswith("beam") for c in end.contacts)
+    assert not end.crashed
+
+
+def test_compliant_vehicle_passes_the_passageway(vehicle: VehicleParams, physics: PhysicsParams) -> None:
+    world = load_world("passageway")
+    states = _fly_north(Simulation(vehicle, physics, world), vehicle, world)
+    assert states[-1].position_ned_m[0] == pytest.approx(world.goal_ned_m[0], abs=0.05)
+    inside = [s for s in states if any(c.obstacle.startswith("wall") for c in s.contacts)]
+    assert len(inside) * CONTROL_EVERY_STEPS * physics.dt_s > 1.0  # rubbing along the walls for > 1 s
+    assert not states[-1].crashed
+
+
+def _single_beam_world(east_m: float) -> World:
+    return world_from_mapping({
+        "name": "one_beam",
+        "start_enu_m": [0.0, 0.0, HEIGHT_M],
+        "goal_enu_m": [0.0, 1.0, HEIGHT_M],
+        "obstacles": [{"name": "post", "shape": "cylinder", "radius_m": 0.02,
+                       "center_enu_m": [east_m, 0.5], "height_m": 1.5}],
+    })
+
+
+def test_a_beam_pushing_on_one_guard_folds_that_arm_and_yaws_the_body(
+    vehicle: VehicleParams, physics: PhysicsParams
+) -> None:
+    # a post in line with arm 4's guard (east side, yaw 0): it hits the guard's front
+    world = _single_beam_world(east_m=vehicle.arm_length_m + 0.03)
+    states = _fly_north(Simulation(vehicle, physics, world), vehicle, world)
+    hits = [s for s in states if s.contacts]
+    assert hits and {c.part for s in hits for c in s.contacts} == {"guard4"}
+    beta2_min = min(float(s.beta_rad[1]) for s in states)
+    beta1_min = min(float(s.beta_rad[0]) for s in states)
+    assert beta2_min < math.radians(70.0)  # arm 4 folded back
+    assert beta1_min > beta2_min + math.radians(10.0)  # arm 2 only swings with the body's yaw
+    # the contact force acts behind-right of the CG: it yaws the nose towards the post (+yaw, east)
+    yaws = [quat_to_euler_zyx(s.quat_wxyz)[2] for s in states]
+    assert max(yaws) > math.radians(1.0)
+    assert max(yaws) > -min(yaws)
+    # every contact force pushes the vehicle away from the post (plus friction along its surface)
+    post = world.obstacles[0]
+    for s in hits:
+        for c in s.contacts:
+            away = np.array(c.point_ned_m[:2]) - np.array(post.center_ne_m)
+            assert np.dot(away, c.force_ned_n[:2]) > 0.0
+
+
+def test_held_guard_against_wall_folds_by_the_spring_law(vehicle: VehicleParams) -> None:
+    """Quasi-static: the beam's moment about the hinge equals the spring torque k (90 deg - beta)."""
+    physics = PhysicsParams(contact_friction=0.0)
+    world = world_from_mapping({
+        "name": "wall_east",
+        "obstacles": [{"name": "wall", "kind": "wall", "center_enu_m": [0.18, 0.0], "size_enu_m": [0.02, 2.0],
+                       "height_m": 2.0}],
+    })
+    sim = Simulation(vehicle, physics, world, clamped=True)
+    s = sim.reset((0.0, 0.0, -1.0), 0.0)
+    s = sim.step(3000)
+    contact = [c for c in s.contacts if c.part == "guard4"]
+    assert len(contact) == 1
+    assert float(np.abs(s.beta_rate_rad_s).max()) < 1e-4
+    force = np.array(contact[0].force_ned_n)
+    assert force[1] < 0.0 and abs(force[0]) < 1e-9  # pure normal force, westwards
+    # arm 4 folded until its guard's reach equals the wall distance (plus the penetration)
+    reach = vehicle.arm_length_m * math.sin(s.beta_rad[1]) + vehicle.guard_radius_m
+    assert reach == pytest.approx(0.17 + contact[0].penetration_m, abs=1e-9)
+    # the moment of that force about the hinge axis (the fixed geometric centre) is the spring torque
+    hinge = s.position_ned_m - mass_properties(vehicle, *s.beta_rad).cg_m  # level, yaw 0: q = NED axes
+    assert hinge == pytest.approx([0.0, 0.0, -1.0 - mass_properties(vehicle, 1.5707963, 1.5707963).cg_m[2]],
+                                  abs=1e-6)
+    arm = np.array(contact[0].point_ned_m) - hinge
+    moment_z = arm[0] * force[1] - arm[1] * force[0]
+    spring = vehicle.spring_stiffness_nm_rad * (vehicle.spring_rest_rad - s.beta_rad[1])
+    assert moment_z == pytest.approx(spring, rel=1e-3)
+    assert s.beta_rad[0] == pytest.approx(vehicle.beta_unfolded_rad, abs=1e-6)
+
+
+def test_near_wall_thrust_loss_pulls_the_vehicle_down(vehicle: VehicleParams) -> None:
+    world = load_world("passageway")
+    wall = world.walls[0]
+    half_width = abs(wall.center_ne_m[1]) - wall.half_size_ne_m[1]
+    beta = math.asin((half_width - vehicle.guard_radius_m) / vehicle.arm_length_m)
+    hover = np.linalg.solve(allocation_matrix(vehicle, beta, beta),
+                            [vehicle.total_mass_kg * 9.81, 0.0, 0.0, 0.0])
+    sink = {}
+    for loss in (0.0, 0.2):
+        # frictionless walls: the pressed guards' friction would otherwise carry the lost thrust
+        sim = Simulation(vehicle, PhysicsParams(wall_thrust_loss=loss, contact_friction=0.0), world)
+        sim.reset((wall.center_ne_m[0], 0.0, -HEIGHT_M), 0.0, beta_rad=(beta, beta), motor_thrust_n=hover)
+        sim.command_motors(hover)
+        sink[loss] = sim.step(200).velocity_ned_m_s[2]
+    assert abs(sink[0.0]) < 0.02
+    assert sink[0.2] > sink[0.0] + 0.1  # two of four rotors lose thrust: the vehicle sinks
+
+
+def test_tunnelling_through_an_obstacle_is_a_crash(vehicle: VehicleParams, physics: PhysicsParams) -> None:
+    world = _single_beam_world(east_m=0.0)
+    sim = Simulation(vehicle, physics, world)
+    post = world.obstacles[0]
+    # the front guard's centre placed inside the post
+    s = sim.reset((post.center_ne_m[0] - vehicle.arm_length_m, 0.0, -HEIGHT_M), 0.0)
+    s = sim.step(1)
+    assert s.crashed
+
+
+def test_centre_body_touches_a_post_between_the_arms(vehicle: VehicleParams, physics: PhysicsParams) -> None:
+    post_radius = 0.01
+    # a thin post 0.055 m from the geometric centre, between the front and the right arm (ENU x east, y north)
+    world = world_from_mapping({
+        "name": "post",
+        "obstacles": [{"name": "post", "shape": "cylinder", "radius_m": post_radius,
+                       "center_enu_m": [0.0389, 0.0389], "height_m": 2.0}],
+    })
+    sim = Simulation(vehicle, physics, world, clamped=True)
+    s = sim.reset((0.0, 0.0, -1.0), 0.0)
+    s = sim.step(1)
+    assert [c.part for c in s.contacts] == ["center"]
+    contact = s.contacts[0]
+    depth = vehicle.center_diameter_m / 2 + post_radius - math.hypot(0.0389, 0.0389)
+    assert contact.penetration_m == pytest.approx(depth, rel=1e-3)
+    away = -np.array([0.0389, 0.0389]) / math.hypot(0.0389, 0.0389)
+    force = np.array(contact.force_ned_n)
+    assert force[:2] / np.linalg.norm(force) == pytest.approx(away, abs=1e-9)
+    assert np.linalg.norm(force) == pytest.approx(physics.contact_stiffness_n_m * depth, rel=1e-3)

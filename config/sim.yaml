@@ -10,7 +10,7 @@ physics:
   hinge_stops: true   # hard stops at the unfolded (90 deg) and folded angles; false only to test the bare spring
   stop_stiffness_nm_rad: 50.0   # [N m/rad] penalty stiffness of a hard stop: ~240x the spring, 0.1 deg per 0.1 N m held against it, omega*dt ~0.18 at 1 kHz
   stop_damping_nm_s_rad: 0.2   # [N m s/rad] stop damping: damping ratio ~0.35, arms do not rattle
-  rotor_torque_on_arm: false   # apply rotor drag torque to its folding arm instead of the centre body; true folds arm 4 by c_tau f/k ~ 0.2 rad in hover, which the real vehicle does not show
+  rotor_torque_on_arm: false   # apply rotor drag torque to its folding arm instead of the centre body; true folds arm 4 by c_tau f/k ~ 0.2 rad in hover, but the paper's arms fold only on contact
   contact_stiffness_n_m: 3000.0   # [N/m] PLA guard ring against a beam or wall: 1 N squeezes 0.3 mm
   contact_damping_n_s_m: 5.0   # [N s/m] damping ratio ~0.25 at the arm tip's effective mass
   contact_friction: 0.3   # Coulomb coefficient, PLA on wood or acrylic
@@ -26,6 +26,7 @@ physics:
   wall_thrust_loss: 0.0   # fraction of a rotor's thrust lost at the wall (linear over one rotor radius from the disc edge); the paper only suspects the effect, so it is off by default
   crash_impact_speed_m_s: 2.5   # [m/s] vertical speed at ground contact that breaks the airframe
   crash_tilt_deg: 60.0   # [deg] tilt while touching the ground counted as tipped over
+  arm_imu_fraction: 0.5   # arm IMU position along its arm, hinge (0) to motor (1), at the motor height: the paper only says underneath each arm; the middle keeps it off the hinge and the motor
   record_every_n_steps: 10   # [steps] ground-truth CSV row every N physics steps: 100 Hz at 1 kHz
 
 # --- autopilot and sensors sections below ---

@@ -62,9 +62,9 @@ estimation:  # estimation/params.py
     # [1] ignore the accelerometer when | |a| - g | > this g: it is then not a gravity reference
     accel_gate_fraction: 0.15
   mocap:  # Constant-velocity Kalman filter on mocap positions (per axis, shared covariance).
-    # [m/s^2/sqrt(Hz)] white-acceleration spectral density: an agile indoor quadrotor; sets the velocity bandwidth
-    accel_noise_m_s2: 4.0
-    position_noise_m: 0.001  # [m] OptiTrack rigid-body jitter is ~0.1-1 mm
+    # [m/s^2/sqrt(Hz)] white-acceleration density: velocity noise ~0.05 m/s per axis at 0.5 mm, lag ~0.01 m/s at 2.5 m/s^2
+    accel_noise_m_s2: 1.0
+    position_noise_m: 0.0005  # [m] OptiTrack rigid-body jitter is ~0.1-1 mm
     gate_sigma: 6.0  # [1] reject a frame whose innovation exceeds this many sigmas
     # [frames] after this many consecutive rejections (0.1 s at 120 Hz) trust the mocap and reset: the vehicle really is elsewhere
     max_rejections: 12

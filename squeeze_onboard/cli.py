@@ -28,24 +28,36 @@ log = logging.getLogger("squeeze_onboard.cli")
 
 def setup_logging(level: str) -> None:
     # Under systemd journald stamps every line; on a terminal we add the time ourselves.
-    fmt = "%(levelname)s %(name)s: %(message)s" if os.environ.get("JOURNAL_STREAM") else \
-        "%(asctime)s %(levelname)s %(name)s: %(message)s"
+    fmt = (
+        "%(levelname)s %(name)s: %(message)s"
+        if os.environ.get("JOURNAL_STREAM")
+        else "%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
     logging.basicConfig(level=level, format=fmt, stream=sys.stderr, force=True)
     logging.getLogger("squeeze_onboard").setLevel(level)
 
 
 def _add_set(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config key (YAML value), e.g. --set control.mode=attitude")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key (YAML value), e.g. --set control.mode=attitude",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="squeeze-onboard", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="squeeze-onboard", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run the onboard app (the service)")
     run.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
-    run.add_argument("--log-dir", type=Path, default=None, help="flight log folder (default: logging.directory)")
+    run.add_argument(
+        "--log-dir", type=Path, default=None, help="flight log folder (default: logging.directory)"
+    )
     _add_set(run)
     demo = sub.add_parser("demo", help="fly the mission in the simulator (two processes, UDP and a pty)")
     demo.add_argument("--world", choices=("gap", "passageway", "open"), default="passageway")
@@ -76,9 +88,14 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     config = load_app_config(args.config, args.overrides)
     setup_logging(config.logging.level)
-    app = OnboardApp(config, config_path=args.config, mocap=make_mocap_source(config.mocap),
-                     arm_imu=make_arm_imu_source(config.arm_imu),
-                     link_factory=lambda bridge: MavlinkLink(config.link, bridge), log_dir=args.log_dir)
+    app = OnboardApp(
+        config,
+        config_path=args.config,
+        mocap=make_mocap_source(config.mocap),
+        arm_imu=make_arm_imu_source(config.arm_imu),
+        link_factory=lambda bridge: MavlinkLink(config.link, bridge),
+        log_dir=args.log_dir,
+    )
     app.set_overrides(tuple(args.overrides))
     return asyncio.run(app.run())
 
@@ -89,8 +106,10 @@ def cmd_check_config(args: argparse.Namespace) -> int:
 
     config = load_app_config(args.file, args.overrides)
     mission = load_mission(config.mission, args.file.parent)
-    print(f"{args.file}: OK (control.mode {config.control.mode}, link {config.link.url}, "
-          f"mission {mission.name} with {len(mission.segments)} legs)")
+    print(
+        f"{args.file}: OK (control.mode {config.control.mode}, link {config.link.url}, "
+        f"mission {mission.name} with {len(mission.segments)} legs)"
+    )
     return 0
 
 
@@ -98,8 +117,15 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from squeeze_onboard.runtime.demo import run_demo
 
     setup_logging("INFO")
-    summary = run_demo(world=args.world, mode=args.mode, config_path=args.config, out_dir=args.out,
-                       overrides=list(args.overrides), timeout_s=args.timeout, plots=not args.no_plots)
+    summary = run_demo(
+        world=args.world,
+        mode=args.mode,
+        config_path=args.config,
+        out_dir=args.out,
+        overrides=list(args.overrides),
+        timeout_s=args.timeout,
+        plots=not args.no_plots,
+    )
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True))
     else:

@@ -9,9 +9,11 @@ See docs/SIMULATOR.md for everything below and ``squeeze-sim --help`` for the op
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from collections.abc import Sequence
+from datetime import UTC, datetime
 from pathlib import Path
 from types import FrameType
 
@@ -22,6 +24,7 @@ from squeeze_onboard.sim_config import load_sim_config, load_vehicle
 
 DEFAULT_SIM_CONFIG = Path("config/sim.yaml")
 DEFAULT_VEHICLE_CONFIG = Path("config/squeeze.yaml")
+DEFAULT_LOG_ROOT = Path("logs")  # the app's logging.directory default: both records side by side
 
 _EPILOG = """\
 lockstep: the simulation does not follow the wall clock; each loop iteration drains all pending
@@ -91,8 +94,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--log-dir",
         type=Path,
         default=None,
-        help="write the ground truth of the flight to DIR/ground_truth.csv",
+        help="write the ground truth of the flight to DIR/ground_truth.csv "
+        f"(default: {DEFAULT_LOG_ROOT}/sim-<UTC time>-<pid>)",
     )
+    p.add_argument("--no-log", action="store_true", help="do not record the ground truth")
     p.add_argument(
         "--info-file",
         type=Path,
@@ -156,6 +161,10 @@ def make_runner(args: argparse.Namespace) -> SimRunner:
     config = load_sim_config(_default_path(args.config, DEFAULT_SIM_CONFIG), sim_o)
     vehicle = load_vehicle(_default_path(args.vehicle, DEFAULT_VEHICLE_CONFIG), vehicle_o)
     world = load_world(args.world, world_o)
+    log_dir = args.log_dir
+    if log_dir is None and not args.no_log:
+        stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+        log_dir = DEFAULT_LOG_ROOT / f"sim-{stamp}-{os.getpid()}"
     return SimRunner(
         config,
         vehicle,
@@ -164,7 +173,7 @@ def make_runner(args: argparse.Namespace) -> SimRunner:
         seed=args.seed,
         speed=args.speed,
         lockstep=args.lockstep,
-        log_dir=args.log_dir,
+        log_dir=log_dir,
         enable_sensors=not args.no_sensors,
     )
 

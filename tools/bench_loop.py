@@ -28,14 +28,14 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from squeeze_onboard.runtime.app import OnboardApp  # noqa: E402
-from squeeze_onboard.runtime.bridge import ThreadBridge  # noqa: E402
-from squeeze_onboard.runtime.config import load_app_config  # noqa: E402
-from squeeze_onboard.runtime.link import MavlinkLink, UdpTransport  # noqa: E402
-from squeeze_onboard.runtime.mission import MissionReference  # noqa: E402
-from squeeze_onboard.runtime.params import MissionSegment, MissionSpec  # noqa: E402
-from squeeze_onboard.runtime.sources import CallbackSource  # noqa: E402
-from squeeze_onboard.topics import MocapPose  # noqa: E402
+from squeeze_onboard.runtime.app import OnboardApp
+from squeeze_onboard.runtime.bridge import ThreadBridge
+from squeeze_onboard.runtime.config import load_app_config
+from squeeze_onboard.runtime.link import MavlinkLink, UdpTransport
+from squeeze_onboard.runtime.mission import MissionReference
+from squeeze_onboard.runtime.params import MissionSegment, MissionSpec
+from squeeze_onboard.runtime.sources import CallbackSource
+from squeeze_onboard.topics import MocapPose
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "config" / "squeeze.yaml"
@@ -43,8 +43,9 @@ SET_POSITION_TARGET_LOCAL_NED_ID = 84
 SET_ATTITUDE_TARGET_ID = 82
 WARMUP_S = 0.5
 EXTRA: list[str] = []
-MISSION = MissionSpec(name="bench", admittance="always",
-                      segments=(MissionSegment(to_enu_m=(0.0, 100.0, 0.8), speed_m_s=0.5),))
+MISSION = MissionSpec(
+    name="bench", admittance="always", segments=(MissionSegment(to_enu_m=(0.0, 100.0, 0.8), speed_m_s=0.5),)
+)
 
 
 class TimedTransport:
@@ -74,10 +75,21 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
     sink.bind(("127.0.0.1", 0))
     port = sink.getsockname()[1]
     log_dir = Path(tempfile.mkdtemp(prefix="bench-loop-"))
-    config = load_app_config(CONFIG, [
-        f"link.url=udpout://127.0.0.1:{port}", f"offboard.rate_hz={rate_hz}", "offboard.trigger=mocap",
-        f"control.mode={mode}", "mission.autostart=false", "geometry_updates.enabled=false",
-        "logging.level=WARNING", "mocap.backend=mock", *EXTRA, "arm_imu.backend=mock"])
+    config = load_app_config(
+        CONFIG,
+        [
+            f"link.url=udpout://127.0.0.1:{port}",
+            f"offboard.rate_hz={rate_hz}",
+            "offboard.trigger=mocap",
+            f"control.mode={mode}",
+            "mission.autostart=false",
+            "geometry_updates.enabled=false",
+            "logging.level=WARNING",
+            "mocap.backend=mock",
+            *EXTRA,
+            "arm_imu.backend=mock",
+        ],
+    )
     mocap = CallbackSource()
     arms = CallbackSource()
     transports: list[TimedTransport] = []
@@ -86,8 +98,15 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
         transports.append(TimedTransport(UdpTransport("udpout", "127.0.0.1", port)))
         return MavlinkLink(config.link, bridge, transport=transports[0], use_mavsdk=False)
 
-    app = OnboardApp(config, config_path=None, mocap=mocap, arm_imu=arms, link_factory=make_link,
-                     log_dir=log_dir, mission=MISSION)
+    app = OnboardApp(
+        config,
+        config_path=None,
+        mocap=mocap,
+        arm_imu=arms,
+        link_factory=make_link,
+        log_dir=log_dir,
+        mission=MISSION,
+    )
     arrivals: list[float] = []
     stop = threading.Event()
 
@@ -137,16 +156,24 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
             j += 1
         if arrivals and arrivals[j] <= t_sent:
             latencies.append(t_sent - arrivals[j])
-    latencies = latencies[int(len(latencies) * WARMUP_S / (seconds + WARMUP_S)):]
+    latencies = latencies[int(len(latencies) * WARMUP_S / (seconds + WARMUP_S)) :]
     latencies.sort()
 
     def pct(p: float) -> float:
         return 1e3 * latencies[min(len(latencies) - 1, int(p / 100.0 * len(latencies)))]
 
     return {
-        "rate_hz": rate_hz, "mode": mode, "steps": steps, "frames": len(arrivals),
-        "setpoints": len(sent), "latency_ms": {"p50": pct(50), "p99": pct(99), "max": 1e3 * latencies[-1],
-                                               "mean": 1e3 * statistics.fmean(latencies)},
+        "rate_hz": rate_hz,
+        "mode": mode,
+        "steps": steps,
+        "frames": len(arrivals),
+        "setpoints": len(sent),
+        "latency_ms": {
+            "p50": pct(50),
+            "p99": pct(99),
+            "max": 1e3 * latencies[-1],
+            "mean": 1e3 * statistics.fmean(latencies),
+        },
         "cpu_percent_of_one_core": 100.0 * cpu_s / wall_s,
         "cpu_us_per_step": 1e6 * cpu_s / max(steps, 1),
         "achieved_rate_hz": steps / wall_s,
@@ -154,7 +181,9 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--seconds", type=float, default=5.0, help="measured duration per rate")
     parser.add_argument("--rates", type=float, nargs="+", default=[120.0, 250.0, 500.0])
     parser.add_argument("--mode", choices=("px4", "attitude", "squeeze-firmware"), default="px4")
@@ -164,11 +193,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps({"results": results}, indent=2))
         return 0
-    print(f"{'rate Hz':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'CPU %':>7} {'us/step':>8} {'steps/s':>8}")
+    print(
+        f"{'rate Hz':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'CPU %':>7} {'us/step':>8} {'steps/s':>8}"
+    )
     for r in results:
         lat = r["latency_ms"]
-        print(f"{r['rate_hz']:8.0f} {lat['p50']:8.3f} {lat['p99']:8.3f} {lat['max']:8.3f} "
-              f"{r['cpu_percent_of_one_core']:7.1f} {r['cpu_us_per_step']:8.0f} {r['achieved_rate_hz']:8.1f}")
+        print(
+            f"{r['rate_hz']:8.0f} {lat['p50']:8.3f} {lat['p99']:8.3f} {lat['max']:8.3f} "
+            f"{r['cpu_percent_of_one_core']:7.1f} {r['cpu_us_per_step']:8.0f} {r['achieved_rate_hz']:8.1f}"
+        )
     return 0
 
 

@@ -17,7 +17,13 @@ import time
 import numpy as np
 
 from squeeze_onboard.control import ControlParams, GeometricAttitudeController
-from squeeze_onboard.model import MotorLimits, VehicleParams, allocate, allocation_matrix_from_positions, mass_properties
+from squeeze_onboard.model import (
+    MotorLimits,
+    VehicleParams,
+    allocate,
+    allocation_matrix_from_positions,
+    mass_properties,
+)
 from squeeze_onboard.model.rotations import euler_zyx_to_quat, quat_to_rotation
 
 TARGET_US = 50.0

@@ -21,8 +21,8 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from squeeze_onboard.runtime.config import AppConfig  # noqa: E402
-from squeeze_onboard.settings.loader import yaml_key  # noqa: E402
+from squeeze_onboard.runtime.config import AppConfig
+from squeeze_onboard.settings.loader import yaml_key
 
 BEGIN = "<!-- BEGIN CONFIG REFERENCE (tools/config_reference.py) -->"
 END = "<!-- END CONFIG REFERENCE -->"
@@ -100,11 +100,19 @@ def markdown(cls: type[Any] = AppConfig, prefix: str = "") -> list[str]:
             scalars.append((f, tp))
     if scalars and prefix:
         doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
-        lines += [f"### `{prefix}`", "", doc, "", "| key | type | unit | default | range | live | meaning |",
-                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            f"### `{prefix}`",
+            "",
+            doc,
+            "",
+            "| key | type | unit | default | range | live | meaning |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
         for f, tp in scalars:
-            lines.append(f"| `{yaml_key(f)}` | {_type_name(tp)} | {_unit(f)} | {_fmt(_default(f))} | "
-                         f"{_range(f)} | {'yes' if f.metadata.get('live') else ''} | {f.metadata.get('doc', '')} |")
+            lines.append(
+                f"| `{yaml_key(f)}` | {_type_name(tp)} | {_unit(f)} | {_fmt(_default(f))} | "
+                f"{_range(f)} | {'yes' if f.metadata.get('live') else ''} | {f.metadata.get('doc', '')} |"
+            )
         lines.append("")
     for f, tp in nested:
         lines += markdown(tp, f"{prefix}.{f.name}" if prefix else f.name)
@@ -125,8 +133,9 @@ def yaml_section(cls: type[Any], indent: int = 2) -> list[str]:
             lines += yaml_section(tp, indent + 2)
             continue
         value = _default(f)
-        if value is dataclasses.MISSING or (isinstance(value, tuple) and value
-                                            and dataclasses.is_dataclass(value[0])):
+        if value is dataclasses.MISSING or (
+            isinstance(value, tuple) and value and dataclasses.is_dataclass(value[0])
+        ):
             continue
         entry = f"{pad}{yaml_key(f)}: {_fmt(value)}"
         if len(entry) + len(comment) + 4 <= 110:
@@ -142,9 +151,15 @@ def reference_block() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--yaml", nargs="+", metavar="SECTION", help="print YAML for these AppConfig sections")
-    parser.add_argument("--check", metavar="FILE", help="fail if FILE's reference block differs from the code")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--yaml", nargs="+", metavar="SECTION", help="print YAML for these AppConfig sections"
+    )
+    parser.add_argument(
+        "--check", metavar="FILE", help="fail if FILE's reference block differs from the code"
+    )
     parser.add_argument("--write", metavar="FILE", help="replace FILE's reference block with a fresh one")
     args = parser.parse_args(argv)
     hints = typing.get_type_hints(AppConfig)
@@ -169,8 +184,10 @@ def main(argv: list[str] | None = None) -> int:
         current = text[start:stop]
         if args.check:
             if current != block:
-                print(f"{target}: config reference is stale; run tools/config_reference.py --write {target}",
-                      file=sys.stderr)
+                print(
+                    f"{target}: config reference is stale; run tools/config_reference.py --write {target}",
+                    file=sys.stderr,
+                )
                 return 1
             print(f"{target}: config reference up to date")
             return 0

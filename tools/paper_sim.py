@@ -25,8 +25,6 @@ from squeeze_onboard.control import (
     ControlParams,
     GeometricAttitudeController,
     PositionController,
-    attitude_error,
-    heading_vector,
 )
 from squeeze_onboard.model import (
     GRAVITY_M_S2,
@@ -46,9 +44,10 @@ TARGET_NED_M = (5.0, 5.0, -4.0)
 B1D = (1.0, 0.0, 0.0)
 
 
-def simulate(kind: str, duration_s: float, vehicle: VehicleParams, control: ControlParams) -> dict[str, Any]:
-    """Fly one controller ("adaptive" or "standard"); return time series (numpy arrays)."""
-    beta = math.radians(BETA_DEG)
+def simulate(kind: str, duration_s: float, vehicle: VehicleParams, control: ControlParams,
+             beta_deg: float = BETA_DEG) -> dict[str, Any]:
+    """Fly one controller ("adaptive" or "standard") with both arms held at beta_deg; return time series."""
+    beta = math.radians(beta_deg)
     true_props = mass_properties(vehicle, beta, beta)
     true_cam = allocation_matrix(vehicle, beta, beta)
     if kind == "adaptive":
@@ -61,7 +60,8 @@ def simulate(kind: str, duration_s: float, vehicle: VehicleParams, control: Cont
         raise ValueError(f"kind must be 'adaptive' or 'standard', got {kind!r}")
     inverse = generalized_inverse(ctrl_cam)
     limits = MotorLimits.from_vehicle(vehicle)
-    att = GeometricAttitudeController(control.attitude, None if kind == "adaptive" else ctrl_props.inertia_kg_m2)
+    fixed_inertia = None if kind == "adaptive" else ctrl_props.inertia_kg_m2
+    att = GeometricAttitudeController(control.attitude, fixed_inertia)
     pos = PositionController(control.position, vehicle.total_mass_kg, 4.0 * vehicle.motor_thrust_max_n)
     plant = RigidBodyReference(vehicle.total_mass_kg)
     plant.reset(np.zeros(3), np.eye(3))
@@ -95,9 +95,6 @@ def simulate(kind: str, duration_s: float, vehicle: VehicleParams, control: Cont
             break  # diverged: report what we have
     series = {k: np.array(v) for k, v in rows.items()}
     series["target"] = target
-    # Body-frame attitude error vs the *level* attitude with the desired heading is what a viewer sees; the
-    # error against R_d (from the position loop) is what the attitude controller is judged on.
-    _ = attitude_error
     return series
 
 
@@ -105,11 +102,12 @@ def metrics(series: dict[str, Any], settle_s: float) -> dict[str, float]:
     t = series["t"]
     err = np.linalg.norm(series["pos"] - series["target"], axis=1)
     late = t >= settle_s
+    rms_late = float(np.sqrt(np.mean(err[late] ** 2))) if late.any() else math.nan
     return {
         "position_error_rms_m": float(np.sqrt(np.mean(err**2))),
         "position_error_max_m": float(err.max()),
         "position_error_final_m": float(err[-1]),
-        "position_error_rms_after_settle_m": float(np.sqrt(np.mean(err[late] ** 2))) if late.any() else math.nan,
+        "position_error_rms_after_settle_m": rms_late,
         "attitude_error_rms_deg": float(np.sqrt(np.mean(series["att_err_deg"] ** 2))),
         "attitude_error_max_deg": float(series["att_err_deg"].max()),
         "final_yaw_deg": float(series["yaw_deg"][-1]),
@@ -117,7 +115,7 @@ def metrics(series: dict[str, Any], settle_s: float) -> dict[str, float]:
     }
 
 
-def plot(results: dict[str, dict[str, Any]], out_dir: Path) -> Path:
+def plot(results: dict[str, dict[str, Any]], out_dir: Path, beta_deg: float) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -128,8 +126,7 @@ def plot(results: dict[str, dict[str, Any]], out_dir: Path) -> Path:
     for kind, style in (("adaptive", "-"), ("standard", "--")):
         s = results[kind]
         for i in range(3):
-            ax = axes[i // 2][i % 2] if i < 3 else None
-            assert ax is not None
+            ax = axes[i // 2][i % 2]
             ax.plot(s["t"], s["pos"][:, i], style, label=kind)
             ax.axhline(s["target"][i], color="k", lw=0.6)
             ax.set_ylabel(labels[i])
@@ -145,7 +142,7 @@ def plot(results: dict[str, dict[str, Any]], out_dir: Path) -> Path:
         for ax in row:
             ax.grid(True, lw=0.3)
             ax.legend(fontsize=8)
-    fig.suptitle(f"SQUEEZE, beta1 = beta2 = {BETA_DEG:.0f} deg: adaptive vs standard controller")
+    fig.suptitle(f"SQUEEZE, beta1 = beta2 = {beta_deg:.0f} deg: adaptive vs standard controller")
     fig.tight_layout()
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "paper_sim.png"
@@ -157,6 +154,7 @@ def plot(results: dict[str, dict[str, Any]], out_dir: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration-s", type=float, default=20.0)
+    ap.add_argument("--beta-deg", type=float, default=BETA_DEG, help="fold angle of both arms (paper: 30)")
     ap.add_argument("--settle-s", type=float, default=10.0, help="start of the 'after settle' RMS window")
     ap.add_argument("--out", type=Path, default=Path("runs/paper_sim"))
     ap.add_argument("--config", type=Path, default=None, help="squeeze.yaml for vehicle and control sections")
@@ -170,10 +168,12 @@ def main(argv: list[str] | None = None) -> int:
         data = load_yaml_mapping(args.config)
         vehicle = build_dataclass(VehicleParams, data.get("vehicle"), "vehicle")
         control = build_dataclass(ControlParams, data.get("control"), "control")
-    results = {kind: simulate(kind, args.duration_s, vehicle, control) for kind in ("adaptive", "standard")}
+    results = {kind: simulate(kind, args.duration_s, vehicle, control, args.beta_deg)
+               for kind in ("adaptive", "standard")}
     report: dict[str, Any] = {k: metrics(v, args.settle_s) for k, v in results.items()}
+    report["beta_deg"] = args.beta_deg
     if not args.no_plot:
-        report["plot"] = str(plot(results, args.out))
+        report["plot"] = str(plot(results, args.out, args.beta_deg))
     if args.json:
         print(json.dumps(report, indent=2))
     else:

@@ -23,15 +23,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from squeeze_onboard.control.params import AttitudeGains
+from squeeze_onboard.model.rotations import cross3
 
 FloatArray = NDArray[np.float64]
-
-
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    # np.cross costs ~10 us on 3-vectors; the control step budget is 50 us.
-    a0, a1, a2 = a.tolist()
-    b0, b1, b2 = b.tolist()
-    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
 def _error_from_relative(E: FloatArray) -> tuple[FloatArray, float]:
@@ -110,13 +104,13 @@ class GeometricAttitudeController:
         rel = E.T  # R^T R_d
         omega_d_body = rel @ omega_d_rad_s
         e_omega = omega - omega_d_body
-        zeta_d = rel @ omega_d_dot_rad_s2 - _cross(omega, omega_d_body)
+        zeta_d = rel @ omega_d_dot_rad_s2 - cross3(omega, omega_d_body)
         acc = zeta_d - self._k_r * e_r - self._k_omega * e_omega
         if self._k_omega_d != 0.0:
             if self._e_omega_prev is not None and dt_s > 0.0:
                 acc = acc - self._k_omega_d * (e_omega - self._e_omega_prev) / dt_s
             self._e_omega_prev = e_omega
-        torque = J @ acc + _cross(omega, J @ omega)
+        torque = J @ acc + cross3(omega, J @ omega)
         return AttitudeControlResult(torque_nm=torque, e_r=e_r, e_omega_rad_s=e_omega, error_angle_rad=angle)
 
 
@@ -147,10 +141,10 @@ def desired_attitude(
         candidates.append(np.asarray(fallback_b1, dtype=float))
     candidates.append(np.eye(3)[int(np.argmin(np.abs(b3)))])
     for b1 in candidates:
-        b2 = _cross(b3, b1)
+        b2 = cross3(b3, b1)
         n2 = math.sqrt(float(b2 @ b2))
         # 1e-6 of sin(angle): below it, rounding decides the heading.
         if math.isfinite(n2) and n2 > 1e-6 * max(1.0, math.sqrt(float(b1 @ b1))):
             b2 = b2 / n2
-            return np.column_stack((_cross(b2, b3), b2, b3))
+            return np.column_stack((cross3(b2, b3), b2, b3))
     raise AssertionError("unreachable: the world axis least aligned with b3d is never parallel to it")

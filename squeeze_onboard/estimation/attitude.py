@@ -21,6 +21,8 @@ from numpy.typing import NDArray
 from squeeze_onboard.estimation.params import AttitudeFilterParams
 from squeeze_onboard.model.params import GRAVITY_M_S2
 from squeeze_onboard.model.rotations import (
+    cross3,
+    euler_zyx_to_quat,
     quat_multiply,
     quat_normalize,
     quat_to_rotation,
@@ -58,10 +60,7 @@ def tilt_from_accel(accel_frd_m_s2: FloatArray, yaw_rad: float = 0.0) -> FloatAr
     down = -a / float(np.linalg.norm(a))  # world e3 in body axes
     roll = math.atan2(down[1], down[2])
     pitch = math.atan2(-down[0], math.hypot(down[1], down[2]))
-    cr, sr, cp, sp = math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
-    return quat_normalize(np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                                    cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]))
+    return euler_zyx_to_quat(roll, pitch, yaw_rad)
 
 
 class ComplementaryAttitudeFilter:
@@ -127,7 +126,7 @@ class ComplementaryAttitudeFilter:
         if accel_ok:
             d_meas = -accel / a_norm
             d_est = R[2, :]  # R^T e3
-            e = np.cross(d_meas, d_est)
+            e = cross3(d_meas, d_est)
             correction += p.accel_gain_1_s * e
             self._bias = self._bias - p.bias_gain_1_s2 * e * dt_s
             self._clamp_bias()

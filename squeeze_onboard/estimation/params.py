@@ -35,10 +35,10 @@ class AttitudeFilterParams:
 class MocapFilterParams:
     """Constant-velocity Kalman filter on mocap positions (per axis, shared covariance)."""
 
-    accel_noise_m_s2: float = field_spec(4.0, unit="m/s^2/sqrt(Hz)", min=0.0, min_exclusive=True,
-                                         doc="white-acceleration spectral density: an agile indoor "
-                                             "quadrotor; sets the velocity bandwidth")
-    position_noise_m: float = field_spec(0.001, unit="m", min=0.0, min_exclusive=True,
+    accel_noise_m_s2: float = field_spec(1.0, unit="m/s^2/sqrt(Hz)", min=0.0, min_exclusive=True,
+                                         doc="white-acceleration density: velocity noise ~0.05 m/s "
+                                             "per axis at 0.5 mm, lag ~0.01 m/s at 2.5 m/s^2")
+    position_noise_m: float = field_spec(0.0005, unit="m", min=0.0, min_exclusive=True,
                                          doc="OptiTrack rigid-body jitter is ~0.1-1 mm")
     gate_sigma: float = field_spec(6.0, unit="1", min=0.0, min_exclusive=True,
                                    doc="reject a frame whose innovation exceeds this many sigmas")

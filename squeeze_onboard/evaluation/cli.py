@@ -86,6 +86,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--check", action="store_true", help="exit 1 if a headline regressed beyond the tolerances"
     )
+    p.add_argument(
+        "--rescore",
+        action="store_true",
+        help="re-score stored flights from their logs with the current metric settings",
+    )
     p.add_argument("--report-only", action="store_true", help="do not run anything; summarise stored records")
     p.add_argument(
         "--list", action="store_true", help="list the jobs (key, experiment, variant, spec) and exit"
@@ -125,6 +130,7 @@ def run_suite(
     run: bool = True,
     write_docs: bool = False,
     docs_dir: Path | None = None,
+    rescore: bool = False,
 ) -> dict[str, Any]:
     """Run (or just summarise) the suite; the returned mapping is what ``--json`` prints."""
     trials = build_suite(params, mode, only)
@@ -150,6 +156,12 @@ def run_suite(
             "errors": summary.errors,
             "wall_time_s": round(summary.wall_time_s, 2),
         }
+    if rescore:
+        executor = JobExecutor(params)
+        for record in store.lookup(jobs).values():
+            fresh = executor.rescore(record)
+            if fresh is not record:
+                store.put(fresh)
     records = store.lookup(jobs)
     summaries = summarise(trials, records)
     heads = headlines(params, summaries)
@@ -242,6 +254,7 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
             run=not args.report_only,
             write_docs=args.write_docs,
             docs_dir=args.docs_dir,
+            rescore=args.rescore,
         )
     except SqueezeError as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)

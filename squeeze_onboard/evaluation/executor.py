@@ -12,6 +12,7 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import os
+import sys
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -121,7 +122,7 @@ def run_jobs(
             ran += 1
             if record.status != "ok":
                 errors += 1
-                bar.write(f"error: {record.job.describe()}: {record.error.splitlines()[0]}")
+                bar.write(f"error: {record.job.describe()}: {record.error.splitlines()[0]}", file=sys.stderr)
             bar.update(1)
     finally:
         bar.close()

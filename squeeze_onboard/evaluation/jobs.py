@@ -169,6 +169,7 @@ class FlightRecord:
     wall_time_s: float = 0.0
     runner: str = ""
     series: dict[str, list[float]] = field(default_factory=dict)  # small plot-ready series (decimated)
+    notes: str = ""  # why a flight failed, in the launcher's words (not an infrastructure error)
 
     def value(self, name: str) -> float:
         for key, v in self.values:
@@ -195,6 +196,7 @@ class FlightRecord:
             "wall_time_s": self.wall_time_s,
             "runner": self.runner,
             "series": {k: [_float_to_json(x) for x in v] for k, v in self.series.items()},
+            "notes": self.notes,
         }
         return json.dumps(data, indent=1, sort_keys=True)
 
@@ -215,6 +217,7 @@ class FlightRecord:
                 wall_time_s=float(data.get("wall_time_s", 0.0)),
                 runner=str(data.get("runner", "")),
                 series={str(k): [_float_from_json(x) for x in v] for k, v in data.get("series", {}).items()},
+                notes=str(data.get("notes", "")),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise JobSpecError(f"FlightRecord: not a valid record: {exc}") from exc

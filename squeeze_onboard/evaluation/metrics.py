@@ -12,10 +12,12 @@ The quantities the paper reports for its two flights (section V-B, V-C) and how 
   minus the lowest altitude from the window's start to ``recovery_window_s`` after its end ("a loss of
   height by approximately 30 cm"). The window is the contact span, widened to the time the CG spends
   inside the obstacle's along-track span, so near-wall thrust loss without contact still counts;
-* **yaw change**: heading at the end of the flight minus the heading before the interaction window;
+* **yaw change**: heading at the last airborne sample minus the heading before the interaction window;
 * **peak fold**: the largest ``beta_unfolded - beta`` over both folding arms;
 * **final position error**: the smallest mean distance to the goal over any ``settle_window_s`` after
   the interaction (the missions hover at the goal, then land);
+* **passed the obstacle**: the CG got ``clearance_margin_m`` past its exit without ever being above its
+  top inside it (flying over the beams is not flying through the gap);
 * **contact episodes**: runs of contact force above a threshold, merged across gaps shorter than
   ``merge_gap_s`` (a bouncing guard is one episode, not twenty).
 
@@ -92,10 +94,12 @@ class MetricParams:
 
 @dataclass(frozen=True, slots=True)
 class ObstacleSpan:
-    """Where the obstacle is along the flight direction (north, NED) [m], from entry to exit."""
+    """Where the obstacle is along the flight direction (north, NED) [m], from entry to exit, and how
+    high its lowest top is above the floor [m] (a vehicle above it went over, not through)."""
 
     north_start_m: float
     north_end_m: float
+    top_up_m: float = math.inf
 
     def __post_init__(self) -> None:
         if not self.north_end_m >= self.north_start_m:
@@ -112,6 +116,7 @@ class FlightMetrics:
     success: bool
     crashed: bool
     passed_obstacle: bool
+    flew_over: bool  # the CG was above the obstacle's top while inside its span: over it, not through it
     height_loss_m: float
     interaction_time_s: float
     contact_time_s: float  # summed duration of the episodes (<= interaction_time_s)
@@ -315,6 +320,14 @@ def passed_obstacle(north_m: FloatArray, span: ObstacleSpan, clearance_margin_m:
     return bool(n.size and np.max(n) >= span.north_end_m + clearance_margin_m)
 
 
+def flew_over(north_m: FloatArray, altitude_up_m: FloatArray, span: ObstacleSpan) -> bool:
+    """True if the CG was ever above the obstacle's top while inside its north extent."""
+    n = _as_1d("north_m", north_m)
+    alt = _as_1d("altitude_up_m", altitude_up_m, n.size)
+    inside = (n >= span.north_start_m) & (n <= span.north_end_m)
+    return bool(np.any(alt[inside] > span.top_up_m))
+
+
 def evaluate_flight(
     *,
     time_s: FloatArray,
@@ -327,8 +340,13 @@ def evaluate_flight(
     goal_ned_m: FloatArray,
     params: MetricParams,
     desired_yaw_rad: FloatArray | None = None,
+    on_ground: BoolArray | None = None,
 ) -> FlightMetrics:
-    """All of section V's numbers for one flight. Shapes: (N,), (N, 3), (N,), (N, 2), (N,), (N,)."""
+    """All of section V's numbers for one flight. Shapes: (N,), (N, 3), (N,), (N, 2), (N,), (N,).
+
+    ``on_ground`` (N,) marks samples resting on the floor: headings are read at the last airborne sample,
+    since touching down can twist the vehicle on its feet.
+    """
     t = _check_time(time_s)
     pos = np.asarray(position_ned_m, dtype=np.float64)
     if pos.shape != (t.size, 3):
@@ -341,14 +359,20 @@ def evaluate_flight(
     window = interaction_window(t, north, eps, span)
     t_ref = window[0] if window is not None else float(t[0])
     crashed_any = bool(crash.any())
-    passed = passed_obstacle(north, span, params.clearance_margin_m)
+    over = flew_over(north, altitude, span)
+    passed = passed_obstacle(north, span, params.clearance_margin_m) and not over
     t_after = window[1] if window is not None else float(t[0])
     final_err = final_position_error_m(t, pos, goal_ned_m, t_after, params.settle_window_s)
     yaw = _as_1d("yaw_rad", yaw_rad, t.size)
+    end = t.size
+    if on_ground is not None:
+        airborne = np.flatnonzero(~_as_1d("on_ground", on_ground, t.size).astype(bool))
+        if airborne.size:
+            end = int(airborne[-1]) + 1
     final_desired = math.nan
     final_yaw_err = math.nan
     if desired_yaw_rad is not None:
-        desired = _as_1d("desired_yaw_rad", desired_yaw_rad, t.size)
+        desired = _as_1d("desired_yaw_rad", desired_yaw_rad, t.size)[:end]
         finite = np.flatnonzero(np.isfinite(desired))
         if finite.size:
             final_desired = float(desired[finite[-1]])
@@ -357,14 +381,15 @@ def evaluate_flight(
         success=(not crashed_any) and passed and final_err <= params.goal_radius_m,
         crashed=crashed_any,
         passed_obstacle=passed,
+        flew_over=over,
         height_loss_m=height_loss_m(t, altitude, window, params.pre_window_s, params.recovery_window_s),
         interaction_time_s=interaction_time_s(eps),
         contact_time_s=float(np.sum(eps[:, 1] - eps[:, 0])) if len(eps) else 0.0,
         contact_episodes=len(eps),
         peak_contact_force_n=float(np.max(force)) if force.size else 0.0,
         peak_fold_rad=peak_fold_rad(beta_rad),
-        yaw_change_rad=yaw_change_rad(t, yaw, t_ref, params.pre_window_s),
-        peak_yaw_deviation_rad=peak_yaw_deviation_rad(t, yaw, t_ref, params.pre_window_s),
+        yaw_change_rad=yaw_change_rad(t[:end], yaw[:end], t_ref, params.pre_window_s),
+        peak_yaw_deviation_rad=peak_yaw_deviation_rad(t[:end], yaw[:end], t_ref, params.pre_window_s),
         final_desired_yaw_rad=final_desired,
         final_yaw_error_rad=final_yaw_err,
         final_position_error_m=final_err,

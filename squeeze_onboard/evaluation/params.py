@@ -46,9 +46,8 @@ class FlightDefaults:
     passageway_world: str = field_spec(
         "passageway", doc="config/worlds/passageway.yaml: the paper's V-C set-up"
     )
-    paper_mode: str = field_spec(
-        "attitude",
-        doc="the mode closest to the paper's set-up (its controller on the autopilot, admittance outside)",
+    baseline_mode: str = field_spec(
+        "px4", doc="mode of the headline flights: the app's default; experiment 'modes' flies every mode"
     )
     modes: tuple[str, ...] = field_spec(("px4", "attitude", "squeeze-firmware"), doc="control.mode values")
     mode_key: str = field_spec("control.mode", doc="the app key that selects the mode")
@@ -56,7 +55,7 @@ class FlightDefaults:
         ("control.adaptive=false",), doc="app overrides: the paper's non-adaptive controller"
     )
     admittance_off: tuple[str, ...] = field_spec(
-        ("mission.admittance=off",), doc="app overrides: yaw admittance disabled"
+        ('mission:admittance="off"',), doc="app overrides: yaw admittance disabled"
     )
     geometry_updates_off: tuple[str, ...] = field_spec(
         ("geometry_updates.enabled=false",), doc="app overrides: no CA_ROTOR*/MC_*RATE_K pushes"
@@ -179,7 +178,12 @@ class Tolerances:
     rigid_gap_must_fail: bool = field_spec(True, doc="a 0.41 m rigid frame cannot pass a 0.30 m gap")
     gap_height_loss_max_m: float = field_spec(0.45, unit="m", min=0.0, doc="paper 0.30 m + 50 %")
     passageway_height_loss_max_m: float = field_spec(0.25, unit="m", min=0.0, doc="paper 0.15 m + 0.10 m")
-    interaction_time_max_s: float = field_spec(3.0, unit="s", min=0.0, doc="paper <= 1 s; 3x before it fails")
+    interaction_time_max_s: float = field_spec(
+        4.5,
+        unit="s",
+        min=0.0,
+        doc="1 m of passageway at the missions' 0.5 m/s takes >= 2 s plus the guards' reach; 1.5x that",
+    )
     final_position_error_max_m: float = field_spec(0.25, unit="m", min=0.0, doc="one goal radius")
     adaptive_advantage_min: float = field_spec(
         1.0, min=0.0, doc="standard / adaptive tracking error must stay >= this"

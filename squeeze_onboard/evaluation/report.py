@@ -11,8 +11,9 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from squeeze_onboard.evaluation.jobs import FlightRecord
-from squeeze_onboard.evaluation.params import EvaluationParams
+from squeeze_onboard.errors import ConfigError
+from squeeze_onboard.evaluation.jobs import FlightJob, FlightRecord
+from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
 from squeeze_onboard.evaluation.stats import Proportion
 from squeeze_onboard.evaluation.suite import (
     Trial,
@@ -23,6 +24,7 @@ from squeeze_onboard.evaluation.suite import (
     heatmap_axes,
     sweep_boundaries,
 )
+from squeeze_onboard.settings.loader import load_yaml_mapping
 
 NOT_RUN = "not run"
 
@@ -212,20 +214,39 @@ def render_markdown(
         ],
     ]
     lines += _table(["", "paper: gap", "ours: gap", "paper: passageway", "ours: passageway"], rows)
+    speeds = {
+        name: _leg_speeds(world)
+        for name, world in (
+            ("gap", params.flights.gap_world),
+            ("passageway", params.flights.passageway_world),
+        )
+    }
+    lines += [
+        f"Mode `{params.flights.baseline_mode}`; mean over the seeds flown. The missions fly their legs at "
+        + ", ".join(f"{s} m/s ({n})" for n, s in speeds.items() if s)
+        + "; the paper gives no speed (1 m of passageway in about 1 s suggests about 1 m/s), so our "
+        "interaction times scale with 1/speed and are not the paper's.",
+        "",
+    ]
 
     # the paper's simulation comparison
     lines += ["## Adaptive vs standard controller under persistent morphing (paper IV-A, Fig. 7)", ""]
     metric = params.paper_sim.metric
-    sim_rows = []
-    for ctrl in params.paper_sim.controllers:
-        s = find(summaries, "controller_sim", ctrl)
-        if s is None or not s.records or s.errors == s.records:
-            continue
-        sim_rows.append([ctrl, *[f"{k} = {_fmt(v, 4)}" for k, v in sorted(s.means.items())][:6]])
-    if sim_rows:
-        width = max(len(r) for r in sim_rows)
+    ran = [
+        (c, s)
+        for c in params.paper_sim.controllers
+        if (s := find(summaries, "controller_sim", c)) is not None and s.records > s.errors
+    ]
+    if ran:
+        names = sorted({k for _, s in ran for k in s.means})
+        lines += [
+            f"tools/paper_sim.py: arms held folded, {params.paper_sim.duration_s:g} s; after-settle "
+            f"values from {params.paper_sim.settle_s:g} s on.",
+            "",
+        ]
         lines += _table(
-            ["controller"] + ["result"] * (width - 1), [r + [""] * (width - len(r)) for r in sim_rows]
+            ["quantity", *(c for c, _ in ran)],
+            [[k, *(_fmt(s.means.get(k), 4) for _, s in ran)] for k in names],
         )
         h = headlines(params, summaries)
         if "paper_sim_standard_over_adaptive" in h:
@@ -256,6 +277,23 @@ def render_markdown(
             ]
         lines += _table(VARIANT_HEADER, rows) if rows else [NOT_RUN + ".", ""]
 
+    failed = [
+        r
+        for r in records.values()
+        if r.job.kind == "flight" and (r.status != "ok" or (r.metrics is not None and not r.metrics.success))
+    ]
+    if failed:
+        lines += [
+            "## Failed flights",
+            "",
+            "What the launcher or the runner said, per failed flight (logs: `RESULTS/work/KEY/`).",
+            "",
+        ]
+        rows = []
+        for r in sorted(failed, key=lambda r: r.job.describe()):
+            why = r.error.splitlines()[0] if r.status != "ok" else (r.notes or _why(r))
+            rows.append([f"`{r.key}`", r.job.describe(), why.replace("|", "/")])
+        lines += _table(["key", "job", "why"], rows)
     lines += _envelope_section(params, summaries)
     lines += _calibration_section(params, summaries)
     if figures:
@@ -263,6 +301,51 @@ def render_markdown(
         lines += [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
         lines += [""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def obstacle_edges_enu(job: FlightJob) -> list[tuple[list[float], list[float], list[float]]]:
+    """Edges of the job's world's obstacles as (x east, y north, z up) polylines, for the 3D plot."""
+    from squeeze_onboard.evaluation.runners import job_world
+
+    world = job_world(job)
+    lines = []
+    for o in world.obstacles:
+        (n, e), (hn, he) = o.center_ne_m, o.half_size_ne_m
+        bottom, top = -o.z_bottom_ned_m, -o.z_top_ned_m
+        corners = [(e - he, n - hn), (e + he, n - hn), (e + he, n + hn), (e - he, n + hn), (e - he, n - hn)]
+        for z in (bottom, top):
+            lines.append(([c[0] for c in corners], [c[1] for c in corners], [z] * len(corners)))
+        for x, y in corners[:4]:
+            lines.append(([x, x], [y, y], [bottom, top]))
+    return lines
+
+
+def _leg_speeds(world: str) -> str:
+    """The leg speeds [m/s] of the world's mission file, for the report's caption ("" if unreadable)."""
+
+    try:
+        data = load_yaml_mapping(repo_root() / "config" / "missions" / f"{world}.yaml")
+    except ConfigError:
+        return ""
+    speeds = sorted({float(s["speed_m_s"]) for s in data.get("segments") or () if "speed_m_s" in s})
+    return "/".join(f"{v:g}" for v in speeds)
+
+
+def _why(record: FlightRecord) -> str:
+    m = record.metrics
+    if m is None:
+        return "no metrics"
+    reasons = [
+        text
+        for text, bad in (
+            ("crashed", m.crashed),
+            ("flew over the obstacle", m.flew_over),
+            ("did not get through", not m.passed_obstacle),
+            (f"final position error {m.final_position_error_m:.2f} m", True),
+        )
+        if bad
+    ]
+    return "; ".join(reasons)
 
 
 def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> list[str]:
@@ -379,7 +462,6 @@ def write_figures(
         (name, _first_flight(trials, records, "paper_flights", name)) for name in ("gap", "passageway")
     ]
     flights: list[tuple[str, FlightRecord]] = [(n, r) for n, r in candidates if r is not None]
-    widths = {"gap": params.paper.gap_width_m, "passageway": params.paper.passageway_width_m}
     if flights:
         fig = plt.figure(figsize=(5.0 * len(flights), 4.2))
         for i, (name, rec) in enumerate(flights, start=1):
@@ -389,12 +471,8 @@ def write_figures(
             ax.plot(
                 s["east_m"], s["north_m"], [-d for d in s["down_m"]], color="tab:blue", label="SQUEEZE CG"
             )
-            n0, n1 = rec.value("span_north_start_m"), rec.value("span_north_end_m")
-            for east in (-widths[name] / 2, widths[name] / 2):
-                xs = [east, east, east, east, east]
-                ys = [n0, n1, n1, n0, n0]
-                zs = [0.0, 0.0, 0.9, 0.9, 0.0]
-                ax.plot(xs, ys, zs, color="saddlebrown")
+            for xs, ys, zs in obstacle_edges_enu(rec.job):
+                ax.plot(xs, ys, zs, color="saddlebrown", lw=0.8)
             ax.set_xlabel("x east [m]")
             ax.set_ylabel("y north [m]")
             ax.set_zlabel("z up [m]")
@@ -436,6 +514,28 @@ def write_figures(
         axes[-1, 0].set_xlabel("time [s]")
         fig.tight_layout()
         path = out_dir / "arm_angles.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(str(path))
+
+    sims = [
+        (ctrl, _first_flight(trials, records, "controller_sim", ctrl))
+        for ctrl in params.paper_sim.controllers
+    ]
+    sim_records = [(c, r) for c, r in sims if r is not None and "position_error_m" in r.series]
+    if sim_records:
+        fig, ax = plt.subplots(figsize=(6.4, 3.2))
+        for ctrl, rec in sim_records:
+            ax.semilogy(
+                rec.series["time_s"], [max(e, 1e-4) for e in rec.series["position_error_m"]], label=ctrl
+            )
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("|x - x_d| [m]")
+        ax.set_title("paper IV-A simulation: persistent morphing")
+        ax.legend(loc="best")
+        ax.grid(True, lw=0.3)
+        fig.tight_layout()
+        path = out_dir / "paper_sim.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(str(path))

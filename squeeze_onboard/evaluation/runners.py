@@ -14,8 +14,8 @@ settings with the job instead of re-reading config files on another machine.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib.util
-import json
 import math
 import sys
 import time
@@ -31,7 +31,18 @@ from squeeze_onboard.errors import SqueezeError
 from squeeze_onboard.evaluation.jobs import FlightJob, FlightRecord, JobSpecError
 from squeeze_onboard.evaluation.metrics import ObstacleSpan
 from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
-from squeeze_onboard.evaluation.traces import FlightTrace, load_ground_truth_csv
+from squeeze_onboard.evaluation.traces import (
+    APP_NORTH_COLUMNS,
+    DESIRED_YAW_COLUMNS,
+    FlightTrace,
+    clock_offset_s,
+    load_ground_truth_csv,
+    with_desired_yaw,
+)
+
+MISSION_PREFIX = "mission:"
+APP_CONFIG_ERROR_STATUS = 2  # squeeze-onboard's exit status for an invalid configuration (cli.py)
+LOG_TAIL_LINES = 5  # of app.log quoted in an error record
 
 
 class RunnerError(SqueezeError, RuntimeError):
@@ -43,10 +54,8 @@ class FlightOutputs:
     """What flying one mission left behind."""
 
     ground_truth_csv: Path
-    span: ObstacleSpan
-    goal_ned_m: tuple[float, float, float]
     app_log: Path | None = None
-    summary: Mapping[str, Any] | None = None  # the launcher's own JSON summary, kept in the record
+    summary: Mapping[str, Any] | None = None  # the launcher's own summary (also its summary.json)
     runner: str = ""
 
 
@@ -64,19 +73,7 @@ class JobExecutor:
             record = self._paper_sim(job)
         else:
             record = self._flight(job, Path(work_dir))
-        return FlightRecord(
-            timestamp_s=time.time(),
-            key=job.key,
-            job=job,
-            status=record.status,
-            error=record.error,
-            metrics=record.metrics,
-            values=record.values,
-            artifacts=record.artifacts,
-            wall_time_s=time.monotonic() - start,
-            runner=record.runner,
-            series=record.series,
-        )
+        return dataclasses.replace(record, timestamp_s=time.time(), wall_time_s=time.monotonic() - start)
 
     # --- kinds ---------------------------------------------------------------------------------------
     def _scored(
@@ -98,12 +95,20 @@ class JobExecutor:
             artifacts=artifacts,
             runner=runner,
             series=trace.series(self.params.flights.series_points),
-            values=(("span_north_start_m", span.north_start_m), ("span_north_end_m", span.north_end_m)),
+            values=(
+                ("span_north_start_m", span.north_start_m),
+                ("span_north_end_m", span.north_end_m),
+                ("span_top_up_m", span.top_up_m),
+            ),
         )
 
     def _trace(self, job: FlightJob) -> FlightRecord:
         path = Path(str(job.option("path")))
-        span = ObstacleSpan(float(job.option("span_north_start_m")), float(job.option("span_north_end_m")))
+        span = ObstacleSpan(
+            float(job.option("span_north_start_m")),
+            float(job.option("span_north_end_m")),
+            float(job.option("span_top_up_m", math.inf)),
+        )
         goal = (
             float(job.option("goal_north_m")),
             float(job.option("goal_east_m")),
@@ -146,17 +151,37 @@ class JobExecutor:
 
     def _flight(self, job: FlightJob, work_dir: Path) -> FlightRecord:
         out = fly(job, work_dir, self.params)
-        trace = load_ground_truth_csv(out.ground_truth_csv)
-        artifacts = [("ground_truth_csv", str(out.ground_truth_csv))]
-        if out.app_log is not None:
-            artifacts.append(("app_log", str(out.app_log)))
-            trace = _merge_desired_yaw(trace, out.app_log, out.span)
-        record = self._scored(job, trace, out.span, out.goal_ned_m, out.runner, tuple(artifacts))
-        if out.summary is not None:
-            (work_dir / "summary.json").write_text(
-                json.dumps(out.summary, indent=1, default=str), encoding="utf-8"
-            )
-        return record
+        record = self._score_logs(job, out.ground_truth_csv, out.app_log, out.runner)
+        summary = out.summary or {}
+        notes = [str(summary["reason"])] if summary.get("reason") else []
+        if summary.get("app_exit_status") not in (0, None):
+            notes.append(f"app exit status {summary['app_exit_status']}")
+        return dataclasses.replace(record, notes="; ".join(notes))
+
+    def _score_logs(self, job: FlightJob, truth: Path, app_log: Path | None, runner: str) -> FlightRecord:
+        span, goal = world_geometry(job)
+        trace = load_ground_truth_csv(truth)
+        artifacts = [("ground_truth_csv", str(truth))]
+        if app_log is not None:
+            artifacts.append(("app_log", str(app_log)))
+            trace = _merge_desired_yaw(trace, app_log, span)
+        return self._scored(job, trace, span, goal, runner, tuple(artifacts))
+
+    def rescore(self, record: FlightRecord) -> FlightRecord:
+        """The record re-scored from its logs with the current metric settings (no flying).
+
+        Records whose logs are not on this machine (another Dask worker's disk) are returned unchanged.
+        """
+        truth = record.artifact("ground_truth_csv")
+        if record.status != "ok" or record.job.kind != "flight" or truth is None or not Path(truth).is_file():
+            return record
+        log = record.artifact("app_log")
+        fresh = self._score_logs(
+            record.job, Path(truth), Path(log) if log and Path(log).is_file() else None, record.runner
+        )
+        return dataclasses.replace(
+            fresh, timestamp_s=time.time(), wall_time_s=record.wall_time_s, notes=record.notes
+        )
 
 
 def _scalars(result: Any, where: str) -> tuple[tuple[str, float], ...]:
@@ -190,13 +215,6 @@ def load_tool_module(relative_path: str) -> ModuleType:
 
 def _merge_desired_yaw(trace: FlightTrace, app_log: Path, span: ObstacleSpan) -> FlightTrace:
     """Attach the app's desired yaw (its flight log) to the ground truth; unchanged if not alignable."""
-    from squeeze_onboard.evaluation.traces import (
-        APP_NORTH_COLUMNS,
-        DESIRED_YAW_COLUMNS,
-        clock_offset_s,
-        with_desired_yaw,
-    )
-
     try:
         with app_log.open(newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(row for row in fh if not row.startswith("#"))
@@ -242,7 +260,12 @@ def mission_overrides(job: FlightJob) -> tuple[list[str], list[str]]:
     return edits, plain
 
 
-MISSION_PREFIX = "mission:"
+def _tail(path: Path) -> str:
+    try:
+        lines = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+    except OSError:
+        return f"(no {path.name})"
+    return " | ".join(lines[-LOG_TAIL_LINES:])
 
 
 def edit_mapping(data: Any, edits: Sequence[str]) -> Any:
@@ -327,31 +350,35 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
         plots=False,
         sim_extra=sim_arguments(job),
     )
+    if summary.get("app_exit_status") == APP_CONFIG_ERROR_STATUS:
+        tail = _tail(work_dir / "app.log")
+        raise RunnerError(f"the app refused its configuration (exit {APP_CONFIG_ERROR_STATUS}): {tail}")
     gt = summary.get("ground_truth_csv")
     if not gt or not Path(gt).is_file():
         reason = summary.get("reason", "no reason given")
         raise RunnerError(f"the demo left no ground truth ({reason}) in {work_dir}")
     log = summary.get("flight_log")
-    span, goal = world_geometry(job)
     return FlightOutputs(
         ground_truth_csv=Path(gt),
-        span=span,
-        goal_ned_m=goal,
         app_log=Path(log) if log and Path(log).is_file() else None,
         summary=summary,
         runner="runtime.demo.run_demo",
     )
 
 
+def job_world(job: FlightJob) -> Any:
+    """The ``sim.world.World`` a job flies in: its world file with the job's ``world.*`` sim overrides."""
+    from squeeze_onboard.sim.world import load_world
+
+    overrides = [o.removeprefix("world.") for o in job.sim_overrides if o.startswith("world.")]
+    return load_world(job.world, overrides)
+
+
 def world_geometry(job: FlightJob) -> tuple[ObstacleSpan, tuple[float, float, float]]:
-    """Obstacle span along north and the goal (NED) of a job's world, from the simulator's world loader."""
-    try:
-        from squeeze_onboard.sim import world as world_mod
-    except ImportError as exc:
-        raise RunnerError("squeeze_onboard.sim.world is not available: cannot locate the obstacles") from exc
-    world_overrides = [o.split("world.", 1)[1] for o in job.sim_overrides if o.startswith("world.")]
-    world = world_mod.load_world(job.world, world_overrides)
-    return obstacle_span_of(world), tuple(float(x) for x in world.goal_ned_m)  # type: ignore[return-value]
+    """Obstacle span along north and the goal (NED) of a job's world."""
+    world = job_world(job)
+    goal = world.goal_ned_m
+    return obstacle_span_of(world), (float(goal[0]), float(goal[1]), float(goal[2]))
 
 
 def obstacle_span_of(world: Any) -> ObstacleSpan:
@@ -361,4 +388,5 @@ def obstacle_span_of(world: Any) -> ObstacleSpan:
     if not lows:
         mid = 0.5 * (float(world.start_ned_m[0]) + float(world.goal_ned_m[0]))
         return ObstacleSpan(mid, mid)
-    return ObstacleSpan(float(min(lows)), float(max(highs)))
+    top = min(-o.z_top_ned_m for o in world.obstacles)
+    return ObstacleSpan(float(min(lows)), float(max(highs)), float(top))

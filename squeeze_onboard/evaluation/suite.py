@@ -72,7 +72,7 @@ def _flight(
     return FlightJob(
         kind="flight",
         world=world,
-        mode=params.flights.paper_mode if mode is None else mode,
+        mode=params.flights.baseline_mode if mode is None else mode,
         seed=seed,
         rigid=rigid,
         app_overrides=tuple(app),

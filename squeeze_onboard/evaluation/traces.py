@@ -60,6 +60,7 @@ class FlightTrace:
     contact_force_n: FloatArray
     crashed: NDArray[np.bool_]
     desired_yaw_rad: FloatArray | None = None
+    on_ground: NDArray[np.bool_] | None = None
 
     def evaluate(
         self, span: ObstacleSpan, goal_ned_m: Sequence[float], params: MetricParams
@@ -75,6 +76,7 @@ class FlightTrace:
             goal_ned_m=np.asarray(goal_ned_m, dtype=np.float64),
             params=params,
             desired_yaw_rad=self.desired_yaw_rad,
+            on_ground=self.on_ground,
         )
 
     def series(self, max_points: int) -> dict[str, list[float]]:
@@ -166,6 +168,7 @@ def load_ground_truth_csv(path: str | Path) -> FlightTrace:
         contact_force_n=np.where(on_ground, 0.0, np.nan_to_num(cols["contact_force"], nan=0.0)),
         crashed=(cols["crashed"] > 0.5) if "crashed" in cols else np.zeros(n, dtype=bool),
         desired_yaw_rad=None if desired_idx is None else data[:, desired_idx],
+        on_ground=on_ground,
     )
 
 
@@ -188,6 +191,7 @@ def with_desired_yaw(trace: FlightTrace, time_s: FloatArray, desired_yaw_rad: Fl
         contact_force_n=trace.contact_force_n,
         crashed=trace.crashed,
         desired_yaw_rad=np.asarray(held, dtype=np.float64),
+        on_ground=trace.on_ground,
     )
 
 

@@ -176,6 +176,7 @@ class MockAutopilot:
                 params.ekf_pos_omega_rad_s,
                 params.ev_reset_gap_s,
                 params.ev_valid_timeout_s,
+                params.ekf_baro_omega_rad_s,
             ),
             np.array([1.0, 0.0, 0.0, 0.0]),
         )
@@ -580,7 +581,8 @@ class MockAutopilot:
         if failures:
             self.statustext(mav.MAV_SEVERITY_CRITICAL, f"Arming denied: {failures[0]}")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
-        if self.mode == FlightMode.OFFBOARD and not self._offboard_fresh(now_s):
+        # PX4's failsafe state machine acts only while armed; disarmed, OFFBOARD just cannot arm.
+        if self.mode == FlightMode.OFFBOARD and self.armed and not self._offboard_fresh(now_s):
             self.statustext(mav.MAV_SEVERITY_CRITICAL, "Arming denied: no offboard setpoint")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
         self.armed = True
@@ -669,7 +671,8 @@ class MockAutopilot:
 
     def _commander(self, now_s: float) -> None:
         lpos = self._est.xy_valid and self._est.z_valid
-        if self.mode == FlightMode.OFFBOARD and not self._offboard_fresh(now_s):
+        # PX4's failsafe state machine acts only while armed; disarmed, OFFBOARD just cannot arm.
+        if self.mode == FlightMode.OFFBOARD and self.armed and not self._offboard_fresh(now_s):
             action = self.params.get_int("COM_OBL_RC_ACT")
             target = OFFBOARD_LOSS_ACTIONS.get(action)
             self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: offboard signal lost", now_s)
@@ -707,13 +710,15 @@ class MockAutopilot:
                 self._disarm(now_s, "auto disarm: no takeoff")
 
     # -------------------------------------------------------------- sensors
-    def _sample_imu(self, truth: SimState) -> tuple[FloatArray, FloatArray, float]:
+    def _sample_sensors(self, truth: SimState) -> tuple[FloatArray, FloatArray, float, float]:
+        """Gyro, accelerometer, compass heading and baro height (NED z) of the flight controller."""
         gyro = truth.omega_frd_rad_s + self._rng.normal(0.0, self.p.gyro_noise_std_rad_s, 3)
         accel = truth.specific_force_frd_m_s2 + self._rng.normal(0.0, self.p.accel_noise_std_m_s2, 3)
         mag_yaw = yaw_of_quat(truth.quat_wxyz) + float(
             self._rng.normal(0.0, self.p.mag_heading_noise_std_rad)
         )
-        return gyro, accel, mag_yaw
+        baro_z = float(truth.position_ned_m[2]) + float(self._rng.normal(0.0, self.p.baro_noise_std_m))
+        return gyro, accel, mag_yaw, baro_z
 
     # ----------------------------------------------------------------- step
     def step(self, now_s: float, truth: SimState) -> FloatArray:
@@ -722,9 +727,10 @@ class MockAutopilot:
         if not dt > 0.0:
             dt = 1.0 / self.p.loop_rate_hz
         self._last_step_s = now_s
-        gyro, accel, mag_yaw = self._sample_imu(truth)
+        gyro, accel, mag_yaw, baro_z = self._sample_sensors(truth)
         self._imu_gyro, self._imu_accel = gyro, accel
         self._ekf.predict(now_s, dt, gyro, accel, mag_yaw, self.params.get_int("EKF2_EV_CTRL"))
+        self._ekf.fuse_baro(now_s, dt, baro_z)
         self._est = self._ekf.output(now_s)
         if self._geometry_dirty:
             self._geometry_dirty = False
@@ -826,7 +832,14 @@ class MockAutopilot:
             )
         if self.mode == FlightMode.LAND:
             if self.failsafe:
-                return None
+                # "Descend": no horizontal position, so level attitude (see _control) and baro height.
+                return PositionSetpoint(
+                    _NAN3.copy(),
+                    np.array([math.nan, math.nan, self.params.get("MPC_LAND_SPEED")]),
+                    _NAN3.copy(),
+                    math.nan,
+                    math.nan,
+                )
             hold = self._hold_sp
             assert hold is not None
             return PositionSetpoint(
@@ -877,6 +890,8 @@ class MockAutopilot:
                 thr = self._pos_ctl.update(
                     self._position_gains(), sp, est.position_ned_m, est.velocity_ned_m_s, dt
                 )
+                if self.failsafe:
+                    thr[0:2] = 0.0
                 yaw_sp = sp.yaw_rad if math.isfinite(sp.yaw_rad) else yaw_now
                 if math.isfinite(sp.yaw_rate_rad_s):
                     yaw_rate_sp = sp.yaw_rate_rad_s
@@ -896,9 +911,9 @@ class MockAutopilot:
                 q_sp = est.quat_wxyz
                 thrust = off.thrust if math.isfinite(off.thrust) else self._collective
             else:
-                # Blind descent / stabilized: level, just under hover thrust.
+                # Stabilized with centred sticks: level at hover thrust.
                 q_sp, _ = thrust_to_attitude(np.array([0.0, 0.0, -1.0]), yaw_now)
-                thrust = hover * (0.9 if self.mode == FlightMode.LAND else 1.0)
+                thrust = 0.0 if self.landed else hover
         self._collective = thrust
         if self._squeeze is not None:
             self._motors_n = self._squeeze.update(
@@ -948,9 +963,9 @@ class MockAutopilot:
                 abs(est.velocity_ned_m_s[2]) < 0.15 and float(np.linalg.norm(est.velocity_ned_m_s[0:2])) < 0.3
             )
             if self.failsafe:
-                # No velocity estimate to trust: the accelerometer feels the ground (1 g at low thrust).
+                # Horizontal velocity is dead-reckoned garbage: baro vertical speed and a 1 g accelerometer.
                 f = float(np.linalg.norm(self._imu_accel))
-                criteria = abs(f - GRAVITY_M_S2) < 0.05 * GRAVITY_M_S2 and self._collective < 0.95 * hover
+                criteria = abs(est.velocity_ned_m_s[2]) < 0.15 and abs(f - GRAVITY_M_S2) < 0.05 * GRAVITY_M_S2
             elif self.mode == FlightMode.LAND:
                 criteria = low_speed
             else:

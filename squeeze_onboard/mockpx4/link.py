@@ -60,7 +60,10 @@ class MavlinkEndpoint(Protocol):
 
 
 class UdpEndpoint:
-    """Binds ``bind``; sends to ``remote`` until a peer talks, then to that peer (as PX4's UDP links)."""
+    """Binds ``bind``; sends to ``remote`` until a peer talks, then to the first peer that talked.
+
+    PX4's UDP links do the same: the first (local) sender becomes the link's partner and stays it.
+    """
 
     def __init__(
         self, name: str, bind: tuple[str, int], remote: tuple[str, int], system_id: int, component_id: int
@@ -98,7 +101,8 @@ class UdpEndpoint:
                 break
             except OSError:
                 continue  # ICMP port unreachable from an earlier send: the peer is not up yet
-            self.peer = (str(addr[0]), int(addr[1]))
+            if self.peer is None:
+                self.peer = (str(addr[0]), int(addr[1]))
             out.extend(self._framer.decode(data))
         return out
 

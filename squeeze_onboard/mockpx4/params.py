@@ -110,6 +110,12 @@ class AutopilotParams:
         max=100.0,
         doc="position observer bandwidth: tracks 30-120 Hz vision tightly yet smooths its noise",
     )
+    ekf_baro_omega_rad_s: float = field_spec(
+        2.0, unit="rad/s", min=0.1, max=50.0, doc="baro height observer bandwidth (height fallback only)"
+    )
+    baro_noise_std_m: float = field_spec(
+        0.05, unit="m", min=0.0, max=10.0, doc="baro height noise per sample"
+    )
     ev_reset_gap_s: float = field_spec(
         0.2, unit="s", min=0.0, max=10.0, doc="EKF2 resets vision fusion after a 200 ms gap (PX4_FACTS)"
     )

@@ -10,7 +10,8 @@ Per autopilot period (1 / ``autopilot.loop_rate_hz``, 4 ms by default):
 
 Pacing: ``speed`` = 1 keeps sim time on the monotonic clock (what the app needs), > 1 runs faster,
 ``lockstep`` drops the pacing entirely (see ``SimRunner.advance``). Single-threaded on purpose: the
-loop costs well under one core at 1x (tools/sim_bench.py measures it).
+loop costs well under one core at 1x (``squeeze-sim`` prints its load on exit; a ``--lockstep
+--duration`` run gives the speed-up).
 """
 
 from __future__ import annotations

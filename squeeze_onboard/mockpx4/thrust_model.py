@@ -28,7 +28,7 @@ def esc_from_normalized(u: float, thr_mdl_fac: float) -> float:
 
 
 def _solve_curve(y: float, c: float) -> float:
-    """The s in [0, 1] with (1 - c) s + c s^2 = y, in the cancellation-free form 2y / (b + sqrt(b^2 + 4cy))."""
+    """The s in [0, 1] with (1 - c) s + c s^2 = y, cancellation-free: 2y / (b + sqrt(b^2 + 4cy))."""
     b = 1.0 - c
     return 2.0 * y / (b + math.sqrt(b * b + 4.0 * c * y)) if y > 0.0 else 0.0
 

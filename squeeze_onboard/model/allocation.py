@@ -35,7 +35,7 @@ from squeeze_onboard.model.params import VehicleParams
 FloatArray = NDArray[np.float64]
 
 # |det| / prod(row norms) below which the CAM counts as singular. The unfolded SQUEEZE scores about 1 and
-# the folded stops about 0.5; 1e-4 means a solve would amplify rounding by ~1e4, i.e. lose four digits.
+# the folded stops 0.80; 1e-4 means a solve would amplify rounding by ~1e4, i.e. lose four digits.
 SINGULAR_RATIO_MIN = 1e-4
 # Relative singular-value cut-off of the fallback pseudo-inverse (numpy's rcond): drops the lost direction.
 PINV_RCOND = 1e-3
@@ -147,7 +147,10 @@ def _allocate(
     lo, hi = limits.min_n, limits.max_n
     u = g @ np.array((thrust, tau1, tau2, tau3))
     u_list = u.tolist()
-    if min(u_list) >= lo - _SLACK_N and max(u_list) <= hi + _SLACK_N:  # common case: exact and feasible
+    u_min, u_max = min(u_list), max(u_list)
+    if u_min >= lo and u_max <= hi:  # the common case: the exact inverse is feasible
+        return u, 1.0, 1.0
+    if u_min >= lo - _SLACK_N and u_max <= hi + _SLACK_N:  # on a limit up to round-off
         return np.clip(u, lo, hi), 1.0, 1.0
     g0, g1, g2, g3 = g[:, 0], g[:, 1], g[:, 2], g[:, 3]
     rp = tau1 * g1 + tau2 * g2

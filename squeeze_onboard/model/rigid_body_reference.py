@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from squeeze_onboard.model.params import GRAVITY_M_S2
-from squeeze_onboard.model.rotations import exp_so3, orthonormalize
+from squeeze_onboard.model.rotations import cross3, exp_so3, orthonormalize
 
 FloatArray = NDArray[np.float64]
 
@@ -38,9 +38,7 @@ class RigidBodyState:
 
 
 def _omega_dot(J: FloatArray, J_inv: FloatArray, tau: FloatArray, w: FloatArray) -> FloatArray:
-    Jw = J @ w
-    return J_inv @ (tau - np.array([w[1] * Jw[2] - w[2] * Jw[1], w[2] * Jw[0] - w[0] * Jw[2],
-                                    w[0] * Jw[1] - w[1] * Jw[0]]))
+    return J_inv @ (tau - cross3(w, J @ w))
 
 
 class RigidBodyReference:

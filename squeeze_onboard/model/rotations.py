@@ -18,6 +18,13 @@ def hat(v: FloatArray) -> FloatArray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a x b for 3-vectors; np.cross costs ~10 us on them, this ~1 us (the control step budget is 50 us)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+
+
 def vee(m: FloatArray) -> FloatArray:
     """Inverse of ``hat`` for a skew-symmetric matrix."""
     return np.array([m[2, 1], m[0, 2], m[1, 0]])

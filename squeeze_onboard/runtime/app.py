@@ -41,7 +41,12 @@ from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutp
 from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
 from squeeze_onboard.runtime.flightlog import FlightLog
 from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTarget, geometry_target
-from squeeze_onboard.runtime.link import PX4_AUTO_SUB_LOITER, PX4_MAIN_MODE_AUTO, PX4_MAIN_MODE_OFFBOARD, MavlinkLink
+from squeeze_onboard.runtime.link import (
+    PX4_AUTO_SUB_LOITER,
+    PX4_MAIN_MODE_AUTO,
+    PX4_MAIN_MODE_OFFBOARD,
+    MavlinkLink,
+)
 from squeeze_onboard.runtime.mission import MissionReference, Reference, load_mission
 from squeeze_onboard.runtime.params import MissionSpec
 from squeeze_onboard.runtime.sdnotify import SdNotifier, watchdog_period_s
@@ -56,6 +61,7 @@ MISSION_POLL_S = 0.02
 ARM_TIMEOUT_S = 5.0
 OFFBOARD_PRESTREAM_S = 0.3  # PX4 wants setpoints before it accepts OFFBOARD (within COM_OF_LOSS_T)
 LAND_TIMEOUT_S = 30.0
+OFFBOARD_CONFIRM_TIMEOUT_S = 3.5  # PX4 heartbeats at 1 Hz; MAVSDK too gives a mode switch ~3 s to show
 TASK_CANCEL_TIMEOUT_S = 3.0
 # Python hands the GIL between threads every 5 ms by default: a busy worker (flight-log writer, NatNet
 # parser) could then delay the control step by up to 5 ms. 0.5 ms bounds that at a few % of overhead.
@@ -82,10 +88,19 @@ class Health:
 class OnboardApp:
     """One run of the app. ``run()`` returns the exit status (0: mission done or stopped cleanly)."""
 
-    def __init__(self, config: AppConfig, *, config_path: Path | None, mocap: SampleSource,
-                 arm_imu: SampleSource, link_factory: Callable[[ThreadBridge], MavlinkLink],
-                 clock: Callable[[], float] = time.monotonic, notifier: SdNotifier | None = None,
-                 log_dir: Path | None = None, mission: MissionSpec | None = None) -> None:
+    def __init__(
+        self,
+        config: AppConfig,
+        *,
+        config_path: Path | None,
+        mocap: SampleSource,
+        arm_imu: SampleSource,
+        link_factory: Callable[[ThreadBridge], MavlinkLink],
+        clock: Callable[[], float] = time.monotonic,
+        notifier: SdNotifier | None = None,
+        log_dir: Path | None = None,
+        mission: MissionSpec | None = None,
+    ) -> None:
         self.config = config
         self.config_path = config_path
         self._mocap_source = mocap
@@ -160,8 +175,10 @@ class OnboardApp:
         status = 0
         try:
             if mission_task is not None:
-                done, _ = await asyncio.wait({mission_task, asyncio.create_task(self._stop_event.wait())},
-                                             return_when=asyncio.FIRST_COMPLETED)
+                done, _ = await asyncio.wait(
+                    {mission_task, asyncio.create_task(self._stop_event.wait())},
+                    return_when=asyncio.FIRST_COMPLETED,
+                )
                 if mission_task in done:
                     self.mission_result = mission_task.result()
                     status = 0 if self.mission_result == "done" else 1
@@ -200,8 +217,11 @@ class OnboardApp:
     def _on_mocap(self, pose: MocapPose) -> None:
         """Every mocap frame: vision to PX4 (at the mocap rate), wake the control loop."""
         now = self.clock()
-        if (pose.tracking_valid and _pose_finite(pose)
-                and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s):
+        if (
+            pose.tracking_valid
+            and _pose_finite(pose)
+            and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s
+        ):
             self.velocity_stage.update(pose)
             self._send_vision(pose)
         if self.config.offboard.trigger == "mocap":
@@ -214,13 +234,22 @@ class OnboardApp:
         lp = self.config.link
         usec = int(pose.timestamp_s * 1e6)
         if lp.vision_message == "odometry":
-            ok = link.send_built(lambda: link.encoder.odometry(
-                usec, pose.position_ned_m, pose.quat_ned_frd_wxyz, lp.vision_position_std_m,
-                lp.vision_attitude_std_rad), "vision odometry")
+            ok = link.send_built(
+                lambda: link.encoder.odometry(
+                    usec,
+                    pose.position_ned_m,
+                    pose.quat_ned_frd_wxyz,
+                    lp.vision_position_std_m,
+                    lp.vision_attitude_std_rad,
+                ),
+                "vision odometry",
+            )
         else:
             rpy = quat_to_euler_zyx(np.asarray(pose.quat_ned_frd_wxyz))
-            ok = link.send_built(lambda: link.encoder.vision_position_estimate(usec, pose.position_ned_m, rpy),
-                                 "vision position estimate")
+            ok = link.send_built(
+                lambda: link.encoder.vision_position_estimate(usec, pose.position_ned_m, rpy),
+                "vision position estimate",
+            )
         self.vision_sent += ok
 
     def _on_arm_sample(self, sample: ArmImuSample) -> None:
@@ -256,8 +285,21 @@ class OnboardApp:
         """One control step at ``now`` (monotonic s). Public for the bench and the tests."""
         fs = self.config.failsafe
         late = now - self._last_step_s
-        if self._last_step_s > -math.inf and late > fs.loop_overrun_warn_s + 1.0 / self.config.offboard.rate_hz:
+        if (
+            self._last_step_s > -math.inf
+            and late > fs.loop_overrun_warn_s + 1.0 / self.config.offboard.rate_hz
+        ):
             log.warning("control step %.1f ms late", 1e3 * (late - 1.0 / self.config.offboard.rate_hz))
+        if (
+            self.streaming
+            and self._last_step_s > -math.inf
+            and late > self.config.preflight.offboard_loss_timeout_s
+        ):
+            # PX4 has had no setpoint for longer than COM_OF_LOSS_T and flies its failsafe now: a loop
+            # that wakes up must not take the vehicle back with setpoints from before its stall.
+            log.error("control loop stalled for %.2f s: streaming stops, the mission is aborted", late)
+            self.streaming = False
+            self.mission_result = "aborted: control loop stalled"
         self._last_step_s = now
         t0 = time.perf_counter()
         pose = self.mocap.fresh(now, fs.mocap_timeout_s)
@@ -274,15 +316,23 @@ class OnboardApp:
             assert pose is not None
             ref = self._update_reference(now, pose)
             try:
-                out = self.control.step(now, pose, angles.value if angles is not None else None, arm_valid, ref,
-                                        self.velocity_stage.velocity(now))
+                out = self.control.step(
+                    now,
+                    pose,
+                    angles.value if angles is not None else None,
+                    arm_valid,
+                    ref,
+                    self.velocity_stage.velocity(now),
+                )
             except ValueError as exc:  # a bad sample is rejected; the loop keeps running and says why
                 self.rejected_steps += 1
                 log.error("control step rejected its inputs: %s", exc)
                 out = None
         if out is not None:
             self.step_out.publish(out, now)
-            self._geometry_target = geometry_target(out.props, self.control.nominal, self.config.geometry_updates)
+            self._geometry_target = geometry_target(
+                out.props, self.control.nominal, self.config.geometry_updates
+            )
             assert pose is not None
             # Mocap trigger: one setpoint per frame; a backstop step on the same frame resends nothing.
             new_input = self.config.offboard.trigger == "timer" or pose.frame_number != self._last_sent_frame
@@ -317,8 +367,10 @@ class OnboardApp:
                 return False
             ok = link.send_built(lambda: link.encoder.attitude_target(ms, q, thrust), "attitude setpoint")
         else:
-            ok = link.send_built(lambda: link.encoder.position_target(
-                ms, sp.position_ned_m, sp.velocity_ned_m_s, sp.yaw_rad), "position setpoint")
+            ok = link.send_built(
+                lambda: link.encoder.position_target(ms, sp.position_ned_m, sp.velocity_ned_m_s, sp.yaw_rad),
+                "position setpoint",
+            )
         self.setpoints_sent += ok
         return ok
 
@@ -330,8 +382,12 @@ class OnboardApp:
             return
         self._last_sqzgeom_s = now
         props = out.props
-        link.send_built(lambda: link.encoder.sqzgeom(int(now * 1e6), out.beta_rad, props.cg_m.tolist(),
-                                                     props.inertia_kg_m2.tolist()), "SQZGEOM")
+        link.send_built(
+            lambda: link.encoder.sqzgeom(
+                int(now * 1e6), out.beta_rad, props.cg_m.tolist(), props.inertia_kg_m2.tolist()
+            ),
+            "SQZGEOM",
+        )
 
     def _pet_watchdog(self, now: float) -> None:
         period = self._watchdog_period_s
@@ -339,8 +395,9 @@ class OnboardApp:
             self._last_watchdog_s = now
             self.notifier.watchdog()
 
-    def _log_row(self, now: float, pose: MocapPose | None, out: StepOutput | None, sent: bool,
-                 duration_s: float) -> None:
+    def _log_row(
+        self, now: float, pose: MocapPose | None, out: StepOutput | None, sent: bool, duration_s: float
+    ) -> None:
         assert self.flight_log is not None
         nan = math.nan
         p = pose.position_ned_m if pose is not None else (nan, nan, nan)
@@ -363,14 +420,36 @@ class OnboardApp:
         arm = self.arm_angles.latest
         arm_age = now - arm.timestamp_s if arm is not None else nan
         status = self.link.status.latest if self.link is not None else None
-        self.flight_log.row((
-            now, ref.phase if ref is not None else "idle", self.config.control.mode, sent,
-            *p, *q, yaw, yaw_d, ref.heading_rad if ref is not None else nan, adm, *rp, *rv,
-            *beta, *cgt, *jd, *sq, thrust,
-            self.mocap.age_s(now), arm_age, arm_age, self.health.mocap_ok, self.health.arm_ok[0],
-            self.health.arm_ok[1], self.health.link_up, status.value.armed if status is not None else False,
-            duration_s,
-        ))
+        self.flight_log.row(
+            (
+                now,
+                ref.phase if ref is not None else "idle",
+                self.config.control.mode,
+                sent,
+                *p,
+                *q,
+                yaw,
+                yaw_d,
+                ref.heading_rad if ref is not None else nan,
+                adm,
+                *rp,
+                *rv,
+                *beta,
+                *cgt,
+                *jd,
+                *sq,
+                thrust,
+                self.mocap.age_s(now),
+                arm_age,
+                arm_age,
+                self.health.mocap_ok,
+                self.health.arm_ok[0],
+                self.health.arm_ok[1],
+                self.health.link_up,
+                status.value.armed if status is not None else False,
+                duration_s,
+            )
+        )
 
     # ------------------------------------------------------------------ supervisor and failsafes
     async def _supervisor(self) -> None:
@@ -393,16 +472,20 @@ class OnboardApp:
         fs = self.config.failsafe
         if self.health.mocap_ok:
             if self.health.mocap_lost_since_s < math.inf and self.health.mocap_loss_handled:
-                log.warning("mocap back after %.2f s; the mission stays aborted",
-                            now - self.health.mocap_lost_since_s)
+                log.warning(
+                    "mocap back after %.2f s; the mission stays aborted", now - self.health.mocap_lost_since_s
+                )
             self.health.mocap_lost_since_s = math.inf
             return
         if self.health.mocap_lost_since_s == math.inf:
             self.health.mocap_lost_since_s = now
             if self.streaming:
                 log.error("mocap stale (> %.3f s): setpoint streaming stops", fs.mocap_timeout_s)
-        if (self.streaming and not self.health.mocap_loss_handled
-                and now - self.health.mocap_lost_since_s >= fs.mocap_loss_grace_s):
+        if (
+            self.streaming
+            and not self.health.mocap_loss_handled
+            and now - self.health.mocap_lost_since_s >= fs.mocap_loss_grace_s
+        ):
             self.health.mocap_loss_handled = True
             self.streaming = False
             self.mission_result = "aborted: mocap lost"
@@ -537,8 +620,11 @@ class OnboardApp:
         await asyncio.sleep(OFFBOARD_PRESTREAM_S)
         await self._mavsdk_action("arm")
         self._armed_by_us = True
-        await self._wait(lambda: self.health.armed or bool(
-            link.status.latest and link.status.latest.value.armed), ARM_TIMEOUT_S, "armed state")
+        await self._wait(
+            lambda: self.health.armed or bool(link.status.latest and link.status.latest.value.armed),
+            ARM_TIMEOUT_S,
+            "armed state",
+        )
         await link.set_mode(PX4_MAIN_MODE_OFFBOARD)
         # The climb starts now, from where the vehicle is: a ramp that ran while arming would have wound
         # up the position loop's integrators against the ground.
@@ -548,7 +634,25 @@ class OnboardApp:
         self.control.reset()
         log.info("offboard: flying mission %s", self.mission_spec.name)
         self.notifier.status(f"mission {self.mission_spec.name}: flying")
+        offboard_confirmed = False
+        switched_at = self.clock()
         while self.reference.phase != "done":
+            status = link.status.latest
+            if status is not None and link.connected(self.clock()) and status.timestamp_s > switched_at:
+                in_offboard = status.value.main_mode == PX4_MAIN_MODE_OFFBOARD
+                if in_offboard:
+                    offboard_confirmed = True
+                elif offboard_confirmed and self.streaming:
+                    # A pilot or PX4's own failsafe took over: never fight it.
+                    self.streaming = False
+                    self.mission_result = "aborted: the autopilot left offboard mode"
+            if (
+                not offboard_confirmed
+                and self.clock() - switched_at > OFFBOARD_CONFIRM_TIMEOUT_S
+                and self.streaming
+            ):
+                self.streaming = False
+                self.mission_result = "aborted: the autopilot never showed offboard mode"
             if not self.streaming or self._never_arm_again:
                 self.streaming = False
                 if self._never_arm_again:
@@ -556,7 +660,9 @@ class OnboardApp:
                 return await self._after_abort()
             await asyncio.sleep(MISSION_POLL_S)
         if self.reference.timed_out_legs:
-            log.warning("legs %s ended on timeout, not within the goal tolerance", self.reference.timed_out_legs)
+            log.warning(
+                "legs %s ended on timeout, not within the goal tolerance", self.reference.timed_out_legs
+            )
         if self.mission_spec.land:
             self.notifier.status(f"mission {self.mission_spec.name}: landing")
             await self._mavsdk_action("land")
@@ -567,7 +673,9 @@ class OnboardApp:
     async def _after_abort(self) -> str:
         """Keep running (vision still streams, the link reconnects) until PX4 reports disarmed."""
         result = self.mission_result
-        log.error("mission %s: %s; waiting for the autopilot to land and disarm", self.mission_spec.name, result)
+        log.error(
+            "mission %s: %s; waiting for the autopilot to land and disarm", self.mission_spec.name, result
+        )
         self.notifier.status(result)
         link = self.link
         assert link is not None
@@ -591,4 +699,5 @@ class OnboardApp:
 
 def _pose_finite(pose: MocapPose) -> bool:
     return all(math.isfinite(v) for v in pose.position_ned_m) and all(
-        math.isfinite(v) for v in pose.quat_ned_frd_wxyz)
+        math.isfinite(v) for v in pose.quat_ned_frd_wxyz
+    )

@@ -9,6 +9,7 @@ thread, so it needs no locks.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import threading
 from collections.abc import Callable
@@ -79,11 +80,9 @@ class ThreadBridge:
 
     def post(self, fn: Callable[..., Any], *args: Any) -> None:
         """Run ``fn(*args)`` on the loop thread soon. Safe from any thread; dropped once the loop closed."""
-        try:
+        # The loop is closing during shutdown: a late sample has nowhere to go and is not an error.
+        with contextlib.suppress(RuntimeError):
             self._loop.call_soon_threadsafe(fn, *args)
-        except RuntimeError:
-            # The loop is closing during shutdown: a late sample has nowhere to go and is not an error.
-            pass
 
     def publisher(self, topic: Topic[Any], stamp: Callable[[Any], float]) -> Callable[[Any], None]:
         """A thread-side callable that publishes a message on ``topic`` with its ``stamp(msg)`` time."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
 import numpy as np
 
 from squeeze_onboard.control.admittance import YawAdmittance
@@ -58,7 +59,9 @@ class AdmittanceSwitch:
         self.spec = spec
         self._contact_until = -math.inf
 
-    def engaged(self, now_s: float, ref: Reference, beta_rad: tuple[float, float], unfolded_rad: float) -> bool:
+    def engaged(
+        self, now_s: float, ref: Reference, beta_rad: tuple[float, float], unfolded_rad: float
+    ) -> bool:
         policy = self.spec.admittance
         if ref.phase in ("takeoff", "done") or policy == "off":
             return False
@@ -75,19 +78,23 @@ class AdmittanceSwitch:
 class ControlStep:
     """Holds the admittance, the attitude-mode controllers and the last outputs; see the module doc."""
 
-    def __init__(self, vehicle: VehicleParams, control: ControlParams, offboard: OffboardParams,
-                 mission: MissionSpec) -> None:
+    def __init__(
+        self, vehicle: VehicleParams, control: ControlParams, offboard: OffboardParams, mission: MissionSpec
+    ) -> None:
         self.vehicle = vehicle
         self.control = control
         adm = control.admittance
         self.admittance = YawAdmittance(adm.m_psi_s2, adm.d_psi_s, adm.k_psi)
         self.switch = AdmittanceSwitch(mission)
-        self.thrust_model = ThrustModel.from_vehicle(vehicle, offboard.thr_mdl_fac, offboard.motor_curve_factor)
+        self.thrust_model = ThrustModel.from_vehicle(
+            vehicle, offboard.thr_mdl_fac, offboard.motor_curve_factor
+        )
         self.nominal = mass_properties(vehicle, vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad)
         self.position_controller: PositionController | None = None
         if control.mode == "attitude":
             self.position_controller = PositionController(
-                control.position, vehicle.total_mass_kg, self.thrust_model.max_total_thrust_n)
+                control.position, vehicle.total_mass_kg, self.thrust_model.max_total_thrust_n
+            )
         self._engaged = False
         self._yaw_sp = math.nan
         self._last_leg = -2
@@ -111,8 +118,15 @@ class ControlStep:
         self._props_cache = (beta_rad, props)
         return props
 
-    def step(self, now_s: float, pose: MocapPose, arms: ArmAngles | None, arm_valid: tuple[bool, bool],
-             ref: Reference | None, velocity_ned_m_s: np.ndarray | None) -> StepOutput:
+    def step(
+        self,
+        now_s: float,
+        pose: MocapPose,
+        arms: ArmAngles | None,
+        arm_valid: tuple[bool, bool],
+        ref: Reference | None,
+        velocity_ned_m_s: np.ndarray | None,
+    ) -> StepOutput:
         """One step. ``arms`` None or an arm not valid: that arm takes the nominal (unfolded) angle."""
         dt = 0.0 if self._last_time_s is None else max(0.0, now_s - self._last_time_s)
         self._last_time_s = now_s
@@ -143,14 +157,31 @@ class ControlStep:
         thrust_sp: float | None = None
         if self.control.mode == "attitude":
             quat_sp, thrust_sp = self._attitude(now_s, pose, ref, yaw_sp, props, velocity_ned_m_s, dt)
-        setpoint = Setpoint(now_s, ref.position_ned_m, ref.velocity_ned_m_s, wrap_pi(yaw_sp), quat_sp, thrust_sp,
-                            pose.timestamp_s if arms is None else min(pose.timestamp_s, arms.timestamp_s)
-                            if all(arm_valid) else pose.timestamp_s)
+        setpoint = Setpoint(
+            now_s,
+            ref.position_ned_m,
+            ref.velocity_ned_m_s,
+            wrap_pi(yaw_sp),
+            quat_sp,
+            thrust_sp,
+            pose.timestamp_s
+            if arms is None
+            else min(pose.timestamp_s, arms.timestamp_s)
+            if all(arm_valid)
+            else pose.timestamp_s,
+        )
         return StepOutput(now_s, setpoint, yaw, yaw_sp, engaged, beta, props)
 
-    def _attitude(self, now_s: float, pose: MocapPose, ref: Reference, yaw_sp: float, props: MassProperties,
-                  velocity_ned_m_s: np.ndarray | None, dt: float,
-                  ) -> tuple[tuple[float, float, float, float], float]:
+    def _attitude(
+        self,
+        now_s: float,
+        pose: MocapPose,
+        ref: Reference,
+        yaw_sp: float,
+        props: MassProperties,
+        velocity_ned_m_s: np.ndarray | None,
+        dt: float,
+    ) -> tuple[tuple[float, float, float, float], float]:
         """P-PID position loop and desired attitude (control/position.py); thrust N -> PX4's 0..1."""
         if self.position_controller is None:
             raise RuntimeError("control.mode attitude needs a position controller")
@@ -158,7 +189,15 @@ class ControlStep:
         vel = np.zeros(3) if velocity_ned_m_s is None else velocity_ned_m_s
         b1d = np.array([math.cos(yaw_sp), math.sin(yaw_sp), 0.0])
         out = self.position_controller.update(
-            np.asarray(pose.position_ned_m), vel, R, np.asarray(ref.position_ned_m), b1d,
-            dt if dt > 0.0 else self._nominal_dt_s, velocity_feedforward_ned_m_s=np.asarray(ref.velocity_ned_m_s))
+            np.asarray(pose.position_ned_m),
+            vel,
+            R,
+            np.asarray(ref.position_ned_m),
+            b1d,
+            dt if dt > 0.0 else self._nominal_dt_s,
+            velocity_feedforward_ned_m_s=np.asarray(ref.velocity_ned_m_s),
+        )
         q = rotation_to_quat(out.R_d)
-        return (float(q[0]), float(q[1]), float(q[2]), float(q[3])), self.thrust_model.normalized(out.thrust_n)
+        return (float(q[0]), float(q[1]), float(q[2]), float(q[3])), self.thrust_model.normalized(
+            out.thrust_n
+        )

@@ -65,15 +65,40 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
             proc.wait(STOP_TIMEOUT_S)
 
 
-def start_sim(world: str, mode: str, out_dir: Path, app_port: int, extra: list[str] | None = None,
-              ) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
+def start_sim(
+    world: str,
+    mode: str,
+    out_dir: Path,
+    app_port: int,
+    extra: list[str] | None = None,
+) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
     info_file = out_dir / "sim-info.json"
     info_file.unlink(missing_ok=True)
-    cmd = [sys.executable, "-m", "squeeze_onboard.sim_cli", "--world", world, "--info-file", str(info_file),
-           "--log-dir", str(out_dir), "--api-port", "0", "--api-remote-port", str(app_port),
-           "--natnet-command-port", "0", "--natnet-data-port", "0", "--no-gcs",
-           "--firmware", SIM_FIRMWARE[mode], "--vehicle", str(REPO_ROOT / "config" / "squeeze.yaml"),
-           *(extra or [])]
+    cmd = [
+        sys.executable,
+        "-m",
+        "squeeze_onboard.sim_cli",
+        "--world",
+        world,
+        "--info-file",
+        str(info_file),
+        "--log-dir",
+        str(out_dir),
+        "--api-port",
+        "0",
+        "--api-remote-port",
+        str(app_port),
+        "--natnet-command-port",
+        "0",
+        "--natnet-data-port",
+        "0",
+        "--no-gcs",
+        "--firmware",
+        SIM_FIRMWARE[mode],
+        "--vehicle",
+        str(REPO_ROOT / "config" / "squeeze.yaml"),
+        *(extra or []),
+    ]
     sim_log = (out_dir / "sim.log").open("wb")
     proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=sim_log, stderr=subprocess.STDOUT)
     try:
@@ -84,28 +109,56 @@ def start_sim(world: str, mode: str, out_dir: Path, app_port: int, extra: list[s
     return proc, info
 
 
-def app_command(config_path: Path, info: dict[str, Any], app_port: int, world: str, mode: str,
-                out_dir: Path, overrides: list[str]) -> list[str]:
+def app_command(
+    config_path: Path,
+    info: dict[str, Any],
+    app_port: int,
+    world: str,
+    mode: str,
+    out_dir: Path,
+    overrides: list[str],
+) -> list[str]:
     natnet = info["natnet"]
     sets = [
         f"link.url=udpin://127.0.0.1:{app_port}",
-        "mocap.backend=natnet", f"mocap.server_address={natnet['server_address']}",
-        f"mocap.command_port={natnet['command_port']}", f"mocap.data_port={natnet['data_port']}",
-        f"mocap.rigid_body_name={natnet['rigid_body_name']}", "mocap.rigid_body_id=-1",
-        "arm_imu.backend=serial", f"arm_imu.port={info['arm_imu_pty']}",
+        "mocap.backend=natnet",
+        f"mocap.server_address={natnet['server_address']}",
+        f"mocap.command_port={natnet['command_port']}",
+        f"mocap.data_port={natnet['data_port']}",
+        f"mocap.rigid_body_name={natnet['rigid_body_name']}",
+        "mocap.rigid_body_id=-1",
+        "arm_imu.backend=serial",
+        f"arm_imu.port={info['arm_imu_pty']}",
         f"mission.file={REPO_ROOT / 'config' / 'missions' / (world + '.yaml')}",
-        f"control.mode={mode}", f"logging.directory={out_dir}",
+        f"control.mode={mode}",
+        f"logging.directory={out_dir}",
         *overrides,
     ]
-    cmd = [sys.executable, "-m", "squeeze_onboard.cli", "run", "--config", str(config_path),
-           "--log-dir", str(out_dir)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "squeeze_onboard.cli",
+        "run",
+        "--config",
+        str(config_path),
+        "--log-dir",
+        str(out_dir),
+    ]
     for s in sets:
         cmd += ["--set", s]
     return cmd
 
 
-def run_demo(world: str, mode: str | None, config_path: Path, out_dir: Path, overrides: list[str],
-             timeout_s: float, plots: bool, sim_extra: list[str] | None = None) -> dict[str, Any]:
+def run_demo(
+    world: str,
+    mode: str | None,
+    config_path: Path,
+    out_dir: Path,
+    overrides: list[str],
+    timeout_s: float,
+    plots: bool,
+    sim_extra: list[str] | None = None,
+) -> dict[str, Any]:
     """Fly the world's mission; return the summary (also written to out_dir/summary.json)."""
     from squeeze_onboard.runtime.config import load_app_config
 
@@ -122,8 +175,13 @@ def run_demo(world: str, mode: str | None, config_path: Path, out_dir: Path, ove
     try:
         cmd = app_command(config_path, info, app_port, world, mode, out_dir, overrides)
         with (out_dir / "app.log").open("wb") as app_log:
-            app = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=app_log, stderr=subprocess.STDOUT,
-                                   env={**os.environ, "PYTHONUNBUFFERED": "1"})
+            app = subprocess.Popen(
+                cmd,
+                cwd=REPO_ROOT,
+                stdout=app_log,
+                stderr=subprocess.STDOUT,
+                env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            )
             try:
                 app_status = app.wait(timeout_s)
             except subprocess.TimeoutExpired:
@@ -135,14 +193,25 @@ def run_demo(world: str, mode: str | None, config_path: Path, out_dir: Path, ove
     wall_s = time.monotonic() - t0
     flight_logs = sorted(out_dir.glob("flight-*.csv"))
     summary = summarize(out_dir / "ground_truth.csv", flight_logs[-1] if flight_logs else None, world)
-    summary.update({"world": world, "mode": mode, "app_exit_status": app_status, "wall_time_s": wall_s,
-                    "output_dir": str(out_dir)})
+    summary.update(
+        {
+            "world": world,
+            "mode": mode,
+            "app_exit_status": app_status,
+            "wall_time_s": wall_s,
+            "output_dir": str(out_dir),
+        }
+    )
     summary["success"] = bool(summary["success"] and app_status == 0)
     if plots and flight_logs:
         from squeeze_onboard.runtime.plots import plot_flight
 
-        summary["plots"] = [str(p) for p in plot_flight(flight_logs[-1], out_dir, world=world,
-                                                        truth_csv=out_dir / "ground_truth.csv")]
+        summary["plots"] = [
+            str(p)
+            for p in plot_flight(
+                flight_logs[-1], out_dir, world=world, truth_csv=out_dir / "ground_truth.csv"
+            )
+        ]
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     return summary
 
@@ -197,41 +266,80 @@ def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str,
     peak_fold = max(fold)
     folded_inside = bool(inside) and max(fold[i] for i in inside) > FOLD_DETECT_RAD
     after = [i for i in range(n) if not math.isnan(hi) and north[i] > hi + 0.3]
-    back_unfolded = (max(fold[i] for i in after[-50:]) < UNFOLDED_TOL_RAD) if after else fold[-1] < UNFOLDED_TOL_RAD
+    back_unfolded = (
+        (max(fold[i] for i in after[-50:]) < UNFOLDED_TOL_RAD) if after else fold[-1] < UNFOLDED_TOL_RAD
+    )
     # Airborne above the floor effects: yaw while sitting or touching down is not the flight's.
     flying = [i for i in range(n) if t["on_ground"][i] < 0.5 and -down[i] > AIRBORNE_MIN_ALT_M]
-    cruise = [i for i in flying if north[i] < (lo if not math.isnan(lo) else goal[0]) - 0.1 and -down[i] > 0.5 * start_alt]
+    cruise = [
+        i
+        for i in flying
+        if north[i] < (lo if not math.isnan(lo) else goal[0]) - 0.1 and -down[i] > 0.5 * start_alt
+    ]
     cruise_alt = (sum(-down[i] for i in cruise[-60:]) / len(cruise[-60:])) if cruise else start_alt
-    window = [i for i in flying if (lo - 0.2 if not math.isnan(lo) else 0) <= north[i] <= (hi + 0.5 if not math.isnan(hi) else goal[0])]
+    window = [
+        i
+        for i in flying
+        if (lo - 0.2 if not math.isnan(lo) else 0)
+        <= north[i]
+        <= (hi + 0.5 if not math.isnan(hi) else goal[0])
+    ]
     height_loss = max((cruise_alt - -down[i] for i in window), default=0.0)
     yaws = [_yaw(t["qw"][i], t["qx"][i], t["qy"][i], t["qz"][i]) for i in flying] or [0.0]
     yaw_change = max(abs(math.remainder(y - yaws[0], 2 * math.pi)) for y in yaws)
     obstacle_ok = (folded_inside and back_unfolded) if w.obstacles else True
     success = closest <= GOAL_TOLERANCE_M and not crashed and obstacle_ok
-    reason = [] if success else [r for r, bad in (
-        (f"closest approach to the goal {closest:.3f} m > {GOAL_TOLERANCE_M} m", closest > GOAL_TOLERANCE_M),
-        ("crashed", crashed), ("arms did not fold in the obstacle", bool(w.obstacles) and not folded_inside),
-        ("arms not back to 90 deg after the obstacle", bool(w.obstacles) and not back_unfolded)) if bad]
+    reason = (
+        []
+        if success
+        else [
+            r
+            for r, bad in (
+                (
+                    f"closest approach to the goal {closest:.3f} m > {GOAL_TOLERANCE_M} m",
+                    closest > GOAL_TOLERANCE_M,
+                ),
+                ("crashed", crashed),
+                ("arms did not fold in the obstacle", bool(w.obstacles) and not folded_inside),
+                ("arms not back to 90 deg after the obstacle", bool(w.obstacles) and not back_unfolded),
+            )
+            if bad
+        ]
+    )
     return {
-        "success": success, "reason": "; ".join(reason), "mission": spec.name,
-        "goal_error_m": closest, "crashed": crashed, "height_loss_m": height_loss,
-        "time_in_obstacle_s": len(inside) * dt, "peak_fold_deg": math.degrees(peak_fold),
-        "arms_folded_in_obstacle": folded_inside, "arms_back_to_90_deg": back_unfolded,
-        "yaw_change_deg": math.degrees(yaw_change), "flight_log": str(flight_log) if flight_log else None,
+        "success": success,
+        "reason": "; ".join(reason),
+        "mission": spec.name,
+        "goal_error_m": closest,
+        "crashed": crashed,
+        "height_loss_m": height_loss,
+        "time_in_obstacle_s": len(inside) * dt,
+        "contact_time_s": sum(1 for i in flying if t["contact_count"][i] > 0) * dt,
+        "peak_fold_deg": math.degrees(peak_fold),
+        "arms_folded_in_obstacle": folded_inside,
+        "arms_back_to_90_deg": back_unfolded,
+        "yaw_change_deg": math.degrees(yaw_change),
+        "flight_log": str(flight_log) if flight_log else None,
         "ground_truth_csv": str(truth_csv),
     }
 
 
 def format_summary(s: dict[str, Any]) -> str:
-    lines = [f"SQUEEZE demo: world {s.get('world')}, mode {s.get('mode')}: "
-             f"{'SUCCESS' if s.get('success') else 'FAILED'}"]
+    lines = [
+        f"SQUEEZE demo: world {s.get('world')}, mode {s.get('mode')}: "
+        f"{'SUCCESS' if s.get('success') else 'FAILED'}"
+    ]
     if s.get("reason"):
         lines.append(f"  why: {s['reason']}")
-    for key, label, fmt in (("goal_error_m", "goal error", "{:.3f} m"), ("height_loss_m", "height loss", "{:.3f} m"),
-                            ("time_in_obstacle_s", "time in the obstacle", "{:.2f} s"),
-                            ("peak_fold_deg", "peak arm fold", "{:.1f} deg"), ("yaw_change_deg", "yaw change",
-                                                                               "{:.1f} deg"),
-                            ("wall_time_s", "wall time", "{:.1f} s")):
+    for key, label, fmt in (
+        ("goal_error_m", "goal error", "{:.3f} m"),
+        ("height_loss_m", "height loss", "{:.3f} m"),
+        ("time_in_obstacle_s", "time in the obstacle", "{:.2f} s"),
+        ("contact_time_s", "time in contact", "{:.2f} s"),
+        ("peak_fold_deg", "peak arm fold", "{:.1f} deg"),
+        ("yaw_change_deg", "yaw change", "{:.1f} deg"),
+        ("wall_time_s", "wall time", "{:.1f} s"),
+    ):
         if key in s and isinstance(s[key], int | float):
             lines.append(f"  {label}: {fmt.format(s[key])}")
     for key in ("crashed", "arms_folded_in_obstacle", "arms_back_to_90_deg", "app_exit_status"):

@@ -73,8 +73,15 @@ class Encoder:
     def _pack(self, msg: mavlink.MAVLink_message) -> bytes:
         return bytes(msg.pack(self.mav))
 
-    def odometry(self, time_usec: int, position_ned_m: Sequence[float], quat_ned_frd_wxyz: Sequence[float],
-                 position_std_m: float, attitude_std_rad: float, reset_counter: int = 0) -> bytes:
+    def odometry(
+        self,
+        time_usec: int,
+        position_ned_m: Sequence[float],
+        quat_ned_frd_wxyz: Sequence[float],
+        position_std_m: float,
+        attitude_std_rad: float,
+        reset_counter: int = 0,
+    ) -> bytes:
         """External vision as ODOMETRY (estimator VISION, LOCAL_NED position, FRD body), no velocity."""
         check_finite("vision position_ned_m", position_ned_m)
         q = normalised_quat("vision quat_ned_frd_wxyz", quat_ned_frd_wxyz)
@@ -88,46 +95,93 @@ class Encoder:
         vel_cov = [math.nan] + [0.0] * 20  # first element NaN: velocity unknown (MAVLink convention)
         nan = math.nan
         msg = self.mav.odometry_encode(
-            time_usec, ODOMETRY_FRAME_LOCAL_NED, ODOMETRY_CHILD_FRAME_BODY_FRD,
-            *position_ned_m, q, nan, nan, nan, nan, nan, nan, pose_cov, vel_cov,
-            reset_counter, ESTIMATOR_TYPE_VISION, 100,
+            time_usec,
+            ODOMETRY_FRAME_LOCAL_NED,
+            ODOMETRY_CHILD_FRAME_BODY_FRD,
+            *position_ned_m,
+            q,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            pose_cov,
+            vel_cov,
+            reset_counter,
+            ESTIMATOR_TYPE_VISION,
+            100,
         )
         return self._pack(msg)
 
-    def vision_position_estimate(self, time_usec: int, position_ned_m: Sequence[float],
-                                 roll_pitch_yaw_rad: Sequence[float], reset_counter: int = 0) -> bytes:
+    def vision_position_estimate(
+        self,
+        time_usec: int,
+        position_ned_m: Sequence[float],
+        roll_pitch_yaw_rad: Sequence[float],
+        reset_counter: int = 0,
+    ) -> bytes:
         check_finite("vision position_ned_m", position_ned_m)
         check_finite("vision roll_pitch_yaw_rad", roll_pitch_yaw_rad)
         cov = [math.nan] + [0.0] * 20
-        msg = self.mav.vision_position_estimate_encode(time_usec, *position_ned_m, *roll_pitch_yaw_rad,
-                                                       cov, reset_counter)
+        msg = self.mav.vision_position_estimate_encode(
+            time_usec, *position_ned_m, *roll_pitch_yaw_rad, cov, reset_counter
+        )
         return self._pack(msg)
 
-    def position_target(self, time_boot_ms: int, position_ned_m: Sequence[float],
-                        velocity_ned_m_s: Sequence[float], yaw_rad: float) -> bytes:
+    def position_target(
+        self,
+        time_boot_ms: int,
+        position_ned_m: Sequence[float],
+        velocity_ned_m_s: Sequence[float],
+        yaw_rad: float,
+    ) -> bytes:
         check_finite("setpoint position_ned_m", position_ned_m)
         check_finite("setpoint velocity_ned_m_s", velocity_ned_m_s)
         check_finite("setpoint yaw_rad", yaw_rad)
         msg = self.mav.set_position_target_local_ned_encode(
-            time_boot_ms & 0xFFFFFFFF, self.target_system, self.target_component, mavlink.MAV_FRAME_LOCAL_NED,
-            POS_VEL_YAW_TYPE_MASK, *position_ned_m, *velocity_ned_m_s, 0.0, 0.0, 0.0, yaw_rad, 0.0,
+            time_boot_ms & 0xFFFFFFFF,
+            self.target_system,
+            self.target_component,
+            mavlink.MAV_FRAME_LOCAL_NED,
+            POS_VEL_YAW_TYPE_MASK,
+            *position_ned_m,
+            *velocity_ned_m_s,
+            0.0,
+            0.0,
+            0.0,
+            yaw_rad,
+            0.0,
         )
         return self._pack(msg)
 
-    def attitude_target(self, time_boot_ms: int, quat_ned_frd_wxyz: Sequence[float],
-                        thrust_normalised: float) -> bytes:
+    def attitude_target(
+        self, time_boot_ms: int, quat_ned_frd_wxyz: Sequence[float], thrust_normalised: float
+    ) -> bytes:
         q = normalised_quat("attitude setpoint quat", quat_ned_frd_wxyz)
         check_finite("attitude setpoint thrust", thrust_normalised)
         if not 0.0 <= thrust_normalised <= 1.0:
             raise NonFiniteError(f"refusing to send thrust {thrust_normalised!r}: outside 0..1")
         msg = self.mav.set_attitude_target_encode(
-            time_boot_ms & 0xFFFFFFFF, self.target_system, self.target_component, ATTITUDE_IGNORE_RATES_MASK,
-            q, 0.0, 0.0, 0.0, thrust_normalised,
+            time_boot_ms & 0xFFFFFFFF,
+            self.target_system,
+            self.target_component,
+            ATTITUDE_IGNORE_RATES_MASK,
+            q,
+            0.0,
+            0.0,
+            0.0,
+            thrust_normalised,
         )
         return self._pack(msg)
 
-    def sqzgeom(self, time_usec: int, beta_rad: Sequence[float], cg_q_m: Sequence[float],
-                inertia_kg_m2: Sequence[Sequence[float]]) -> bytes:
+    def sqzgeom(
+        self,
+        time_usec: int,
+        beta_rad: Sequence[float],
+        cg_q_m: Sequence[float],
+        inertia_kg_m2: Sequence[Sequence[float]],
+    ) -> bytes:
         """DEBUG_FLOAT_ARRAY "SQZGEOM": beta1, beta2, CG (q frame), J (xx, yy, zz, xy, yz, zx)."""
         J = inertia_kg_m2
         data = [*beta_rad, *cg_q_m, J[0][0], J[1][1], J[2][2], J[0][1], J[1][2], J[2][0]]
@@ -141,8 +195,9 @@ class Encoder:
         if len(name) > 16:
             raise FrameError(f"parameter name {name!r} is longer than 16 characters")
         wire = param_wire_value(value, param_type)
-        msg = self.mav.param_set_encode(self.target_system, self.target_component, name.encode(), wire,
-                                        param_type)
+        msg = self.mav.param_set_encode(
+            self.target_system, self.target_component, name.encode(), wire, param_type
+        )
         return self._pack(msg)
 
     def param_request_read(self, name: str) -> bytes:
@@ -155,8 +210,9 @@ class Encoder:
         return self._pack(msg)
 
     def heartbeat(self) -> bytes:
-        msg = self.mav.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID,
-                                        0, 0, mavlink.MAV_STATE_ACTIVE)
+        msg = self.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+        )
         return self._pack(msg)
 
     def timesync(self, tc1: int, ts1: int) -> bytes:

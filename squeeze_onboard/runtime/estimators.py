@@ -23,7 +23,9 @@ if TYPE_CHECKING:
 class ArmAngleStage:
     def __init__(self, config: AppConfig) -> None:
         v = config.vehicle
-        self.estimator = ArmAngleEstimator(config.estimation.arm_angles, v.beta_folded_rad, v.beta_unfolded_rad)
+        self.estimator = ArmAngleEstimator(
+            config.estimation.arm_angles, v.beta_folded_rad, v.beta_unfolded_rad
+        )
         self._last_body_t = -float("inf")
 
     def update(self, sample: ArmImuSample, body: BodyAttitude | None, now_s: float) -> ArmAngles | None:

@@ -42,7 +42,9 @@ class GeometryTarget:
         return out
 
 
-def geometry_target(props: MassProperties, nominal: MassProperties, params: GeometryUpdateParams) -> GeometryTarget:
+def geometry_target(
+    props: MassProperties, nominal: MassProperties, params: GeometryUpdateParams
+) -> GeometryTarget:
     """Rotor positions relative to the moving CG and rate gains scaled by J_ii / J_ii(nominal).
 
     PX4's rotors are numbered from 0 in the order of the paper's motors 1..4 (our airframe file maps them so).
@@ -50,8 +52,9 @@ def geometry_target(props: MassProperties, nominal: MassProperties, params: Geom
     rel = props.rotor_positions_cg_m
     ratio = np.diag(props.inertia_kg_m2) / np.diag(nominal.inertia_kg_m2)
     gains = np.clip(np.asarray(params.nominal_rate_k) * ratio, params.rate_gain_min, params.rate_gain_max)
-    return GeometryTarget(tuple((float(r[0]), float(r[1])) for r in rel),
-                          (float(gains[0]), float(gains[1]), float(gains[2])))
+    return GeometryTarget(
+        tuple((float(r[0]), float(r[1])) for r in rel), (float(gains[0]), float(gains[1]), float(gains[2]))
+    )
 
 
 class GeometryPushPolicy:

@@ -129,8 +129,9 @@ class SerialTransport:
 
     def _open(self) -> None:
         try:
-            self._port = self._serial_mod.Serial(self._device, self._baud, timeout=READ_TIMEOUT_S,
-                                                 write_timeout=0)
+            self._port = self._serial_mod.Serial(
+                self._device, self._baud, timeout=READ_TIMEOUT_S, write_timeout=0
+            )
         except (OSError, self._serial_mod.SerialException) as exc:
             log.warning("serial link %s: cannot open (%s); retrying", self.description, exc)
             self._port = None
@@ -155,10 +156,9 @@ class SerialTransport:
         port = self._port
         if port is None:
             return
-        try:
+        # A full buffer drops this frame; the reader notices a dead port and reopens it.
+        with contextlib.suppress(OSError, self._serial_mod.SerialException):
             port.write(data)
-        except (OSError, self._serial_mod.SerialException, self._serial_mod.SerialTimeoutException):
-            pass  # a full buffer drops this frame; the reader notices a dead port and reopens it
 
     def close(self) -> None:
         if self._port is not None:
@@ -207,18 +207,26 @@ class LinkStats:
 class MavlinkLink:
     """Owns the transport, the pymavlink parser and encoder, and the MAVSDK instance on ``raw://``."""
 
-    def __init__(self, params: LinkParams, bridge: ThreadBridge, clock: Callable[[], float] = time.monotonic,
-                 transport: Transport | None = None, use_mavsdk: bool = True) -> None:
+    def __init__(
+        self,
+        params: LinkParams,
+        bridge: ThreadBridge,
+        clock: Callable[[], float] = time.monotonic,
+        transport: Transport | None = None,
+        use_mavsdk: bool = True,
+    ) -> None:
         self.params = params
         self._bridge = bridge
         self._clock = clock
-        self._transport = transport if transport is not None else open_transport(
-            params.url, params.reconnect_period_s)
+        self._transport = (
+            transport if transport is not None else open_transport(params.url, params.reconnect_period_s)
+        )
         self._write_lock = threading.Lock()
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
-        self.encoder = Encoder(params.system_id, params.app_component_id, params.target_system_id,
-                               params.target_component_id)
+        self.encoder = Encoder(
+            params.system_id, params.app_component_id, params.target_system_id, params.target_component_id
+        )
         self.stats = LinkStats()
         self.status: Topic[AutopilotStatus] = Topic("autopilot_status")
         self.local_position: Topic[LocalPosition] = Topic("local_position")
@@ -361,13 +369,22 @@ class MavlinkLink:
 
     def _dispatch(self, msg_type: str, msg: Any) -> None:
         now = self._clock()
-        from_autopilot = (msg.get_srcSystem() == self.params.target_system_id
-                          and msg.get_srcComponent() == self.params.target_component_id)
+        from_autopilot = (
+            msg.get_srcSystem() == self.params.target_system_id
+            and msg.get_srcComponent() == self.params.target_component_id
+        )
         if msg_type == "HEARTBEAT" and from_autopilot:
             custom = int(msg.custom_mode)
-            self.status.publish(AutopilotStatus(
-                now, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), (custom >> 16) & 0xFF,
-                (custom >> 24) & 0xFF, int(msg.system_status)), now)
+            self.status.publish(
+                AutopilotStatus(
+                    now,
+                    bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
+                    (custom >> 16) & 0xFF,
+                    (custom >> 24) & 0xFF,
+                    int(msg.system_status),
+                ),
+                now,
+            )
         elif msg_type == "TIMESYNC" and from_autopilot:
             if msg.tc1 == 0 and self.params.answer_timesync:
                 self.send(self.encoder.timesync(time.monotonic_ns(), msg.ts1))
@@ -382,10 +399,16 @@ class MavlinkLink:
                 if not pfut.done():
                     pfut.set_result((param_value_from_wire(msg.param_value, msg.param_type), msg.param_type))
         elif msg_type == "LOCAL_POSITION_NED" and from_autopilot:
-            self.local_position.publish(LocalPosition(now, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)), now)
+            self.local_position.publish(
+                LocalPosition(now, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)), now
+            )
         elif msg_type == "ATTITUDE_QUATERNION" and from_autopilot:
-            self.attitude.publish(BodyAttitude(now, (msg.q1, msg.q2, msg.q3, msg.q4),
-                                               (msg.rollspeed, msg.pitchspeed, msg.yawspeed)), now)
+            self.attitude.publish(
+                BodyAttitude(
+                    now, (msg.q1, msg.q2, msg.q3, msg.q4), (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+                ),
+                now,
+            )
         elif msg_type == "STATUSTEXT" and from_autopilot:
             log.info("autopilot: %s", msg.text)
         for handler in self._handlers.get(msg_type, ()):
@@ -462,7 +485,9 @@ class MavlinkLink:
                 continue
         raise CommandError(f"parameter {name}: no PARAM_VALUE within {timeout:.1f} s")
 
-    async def set_param(self, name: str, value: float, param_type: int, timeout_s: float | None = None) -> None:
+    async def set_param(
+        self, name: str, value: float, param_type: int, timeout_s: float | None = None
+    ) -> None:
         """PARAM_SET and wait for the echo with the same value (as MAVSDK does); raises CommandError."""
         timeout = self.params.command_timeout_s if timeout_s is None else timeout_s
         loop = asyncio.get_running_loop()

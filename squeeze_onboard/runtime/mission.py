@@ -151,6 +151,12 @@ class MissionReference:
 
     def _reference(self, now_s: float, pos: np.ndarray, vel: np.ndarray) -> Reference:
         leg_adm = self._leg >= 0 and self._phase == "leg" and self.spec.segments[self._leg].admittance
-        return Reference(now_s, (float(pos[0]), float(pos[1]), float(pos[2])),
-                         (float(vel[0]), float(vel[1]), float(vel[2])), self._heading, self._phase,
-                         self._leg if self._phase != "takeoff" else -1, leg_adm)
+        return Reference(
+            now_s,
+            (float(pos[0]), float(pos[1]), float(pos[2])),
+            (float(vel[0]), float(vel[1]), float(vel[2])),
+            self._heading,
+            self._phase,
+            self._leg if self._phase != "takeoff" else -1,
+            leg_adm,
+        )

@@ -24,73 +24,104 @@ TakeoffMethod = Literal["action", "offboard"]
 class LinkParams:
     """The one MAVLink link to the autopilot, shared by MAVSDK (supervision) and pymavlink (streams)."""
 
-    url: str = field_spec("udpin://0.0.0.0:14540",
-                          doc="serial:///dev/ttyS1:921600, udpin://HOST:PORT (listen) or udpout://HOST:PORT")
+    url: str = field_spec(
+        "udpin://0.0.0.0:14540",
+        doc="serial:///dev/ttyS1:921600, udpin://HOST:PORT (listen) or udpout://HOST:PORT",
+    )
     system_id: int = field_spec(1, min=1, max=255, doc="our MAVLink system id: the vehicle's (PX4 default 1)")
-    app_component_id: int = field_spec(196, min=1, max=255,
-                                       doc="pymavlink streams go out under this component id")
-    mavsdk_component_id: int = field_spec(195, min=1, max=255,
-                                          doc="MAVSDK's component id (MAV_COMP_ID_ONBOARD_COMPUTER)")
+    app_component_id: int = field_spec(
+        196, min=1, max=255, doc="pymavlink streams go out under this component id"
+    )
+    mavsdk_component_id: int = field_spec(
+        195, min=1, max=255, doc="MAVSDK's component id (MAV_COMP_ID_ONBOARD_COMPUTER)"
+    )
     target_system_id: int = field_spec(1, min=1, max=255, doc="the autopilot's system id")
     target_component_id: int = field_spec(1, min=1, max=255, doc="the autopilot is component 1 (PX4_FACTS)")
-    gcs_forward_url: str = field_spec("", doc="udpout://HOST:PORT to mirror the link to a ground station; "
-                                              "empty = off")
-    heartbeat_timeout_s: float = field_spec(3.0, unit="s", min=0.1, max=60.0,
-                                            doc="link counted lost without an autopilot heartbeat; "
-                                                "MAVSDK uses 3 s too")
-    heartbeat_period_s: float = field_spec(1.0, unit="s", min=0.1, max=10.0,
-                                           doc="our own heartbeat as the onboard app (PX4 sends 1 Hz)")
-    reconnect_period_s: float = field_spec(1.0, unit="s", min=0.05, max=60.0,
-                                           doc="retry period for a serial port that failed or vanished")
+    gcs_forward_url: str = field_spec(
+        "", doc="udpout://HOST:PORT to mirror the link to a ground station; empty = off"
+    )
+    heartbeat_timeout_s: float = field_spec(
+        3.0,
+        unit="s",
+        min=0.1,
+        max=60.0,
+        doc="link counted lost without an autopilot heartbeat; MAVSDK uses 3 s too",
+    )
+    heartbeat_period_s: float = field_spec(
+        1.0, unit="s", min=0.1, max=10.0, doc="our own heartbeat as the onboard app (PX4 sends 1 Hz)"
+    )
+    reconnect_period_s: float = field_spec(
+        1.0, unit="s", min=0.05, max=60.0, doc="retry period for a serial port that failed or vanished"
+    )
     answer_timesync: bool = field_spec(True, doc="answer PX4's TIMESYNC requests (tc1 = our time in ns)")
-    vision_message: VisionMessage = field_spec("odometry",
-                                               doc="ODOMETRY (estimator VISION) or VISION_POSITION_ESTIMATE")
-    vision_position_std_m: float = field_spec(0.01, unit="m", min=0.0, min_exclusive=True,
-                                              doc="reported mocap position noise; OptiTrack is ~mm")
-    vision_attitude_std_rad: float = field_spec(math.radians(1.0), unit="rad", degrees=True, min=0.0,
-                                                min_exclusive=True, doc="reported mocap attitude noise")
-    command_timeout_s: float = field_spec(3.0, unit="s", min=0.1, max=30.0,
-                                          doc="wait for a COMMAND_ACK / PARAM_VALUE echo (MAVSDK uses 2-3 s)")
+    vision_message: VisionMessage = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
+        "odometry", doc="ODOMETRY (estimator VISION) or VISION_POSITION_ESTIMATE"
+    )
+    vision_position_std_m: float = field_spec(
+        0.01, unit="m", min=0.0, min_exclusive=True, doc="reported mocap position noise; OptiTrack is ~mm"
+    )
+    vision_attitude_std_rad: float = field_spec(
+        math.radians(1.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        min_exclusive=True,
+        doc="reported mocap attitude noise",
+    )
+    command_timeout_s: float = field_spec(
+        3.0, unit="s", min=0.1, max=30.0, doc="wait for a COMMAND_ACK / PARAM_VALUE echo (MAVSDK uses 2-3 s)"
+    )
 
 
 @dataclass(frozen=True, slots=True)
 class PreflightParams:
     """What must be true before the app arms the vehicle."""
 
-    autopilot_timeout_s: float = field_spec(30.0, unit="s", min=0.1, max=600.0,
-                                            doc="wait for the autopilot's heartbeat")
-    sensors_timeout_s: float = field_spec(15.0, unit="s", min=0.1, max=600.0,
-                                          doc="wait for live mocap, both arm IMUs and a valid estimate")
-    param_policy: ParamPolicy = field_spec("set",
-                                           doc="check: refuse on mismatch; set: write the expected values; "
-                                               "ignore: skip")
+    autopilot_timeout_s: float = field_spec(
+        30.0, unit="s", min=0.1, max=600.0, doc="wait for the autopilot's heartbeat"
+    )
+    sensors_timeout_s: float = field_spec(
+        15.0, unit="s", min=0.1, max=600.0, doc="wait for live mocap, both arm IMUs and a valid estimate"
+    )
+    param_policy: ParamPolicy = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
+        "set", doc="check: refuse on mismatch; set: write the expected values; ignore: skip"
+    )
     ev_ctrl: int = field_spec(15, min=0, max=15, doc="EKF2_EV_CTRL: hpos+vpos+vel+yaw from vision")
     hgt_ref: int = field_spec(3, min=0, max=3, doc="EKF2_HGT_REF: 3 = vision height (needs a reboot)")
-    offboard_loss_timeout_s: float = field_spec(0.5, unit="s", min=0.1, max=60.0,
-                                                doc="COM_OF_LOSS_T: short indoors, so PX4 acts fast")
+    offboard_loss_timeout_s: float = field_spec(
+        0.5, unit="s", min=0.1, max=60.0, doc="COM_OF_LOSS_T: short indoors, so PX4 acts fast"
+    )
     offboard_loss_action: int = field_spec(4, min=0, max=7, doc="COM_OBL_RC_ACT: 4 = Land (no RC indoors)")
     rc_in_mode: int = field_spec(4, min=0, max=4, doc="COM_RC_IN_MODE: 4 = no RC checks")
-    estimate_max_error_m: float = field_spec(0.10, unit="m", min=0.0, min_exclusive=True,
-                                             doc="PX4's local position must agree with mocap this well")
-    require_estimate: bool = field_spec(True,
-                                        doc="wait for PX4's LOCAL_POSITION_NED to agree with mocap")
+    estimate_max_error_m: float = field_spec(
+        0.10,
+        unit="m",
+        min=0.0,
+        min_exclusive=True,
+        doc="PX4's local position must agree with mocap this well",
+    )
+    require_estimate: bool = field_spec(True, doc="wait for PX4's LOCAL_POSITION_NED to agree with mocap")
 
 
 @dataclass(frozen=True, slots=True)
 class FailsafeParams:
     """Input age limits and what the app does when one is exceeded."""
 
-    mocap_timeout_s: float = field_spec(0.1, unit="s", min=0.005, max=5.0,
-                                        doc="12 frames at 120 Hz: no setpoint from older mocap")
-    arm_imu_timeout_s: float = field_spec(0.1, unit="s", min=0.005, max=5.0,
-                                          doc="older arm angles fall back to the nominal geometry")
-    mocap_loss_action: MocapLossAction = field_spec("land",
-                                                    doc="after mocap loss, ask PX4 for hold or land; "
-                                                        "PX4's offboard-loss action covers the rest")
-    mocap_loss_grace_s: float = field_spec(0.3, unit="s", min=0.0, max=10.0,
-                                           doc="mocap must be gone this long before the action is sent")
-    loop_overrun_warn_s: float = field_spec(0.02, unit="s", min=0.001, max=1.0,
-                                            doc="warn when a control step starts this late")
+    mocap_timeout_s: float = field_spec(
+        0.1, unit="s", min=0.005, max=5.0, doc="12 frames at 120 Hz: no setpoint from older mocap"
+    )
+    arm_imu_timeout_s: float = field_spec(
+        0.1, unit="s", min=0.005, max=5.0, doc="older arm angles fall back to the nominal geometry"
+    )
+    mocap_loss_action: MocapLossAction = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
+        "land", doc="after mocap loss, ask PX4 for hold or land; PX4's offboard-loss action covers the rest"
+    )
+    mocap_loss_grace_s: float = field_spec(
+        0.3, unit="s", min=0.0, max=10.0, doc="mocap must be gone this long before the action is sent"
+    )
+    loop_overrun_warn_s: float = field_spec(
+        0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,18 +129,32 @@ class GeometryUpdateParams:
     """Geometry and inertia pushed to the autopilot (control.mode px4 and squeeze-firmware)."""
 
     enabled: bool = field_spec(True, live=True, doc="push CA_ROTOR*_PX/PY and MC_*RATE_K in px4 mode")
-    min_period_s: float = field_spec(0.2, unit="s", min=0.01, max=60.0, live=True,
-                                     doc="rate limit: one parameter batch per period (PARAM_SET is slow)")
-    position_deadband_m: float = field_spec(0.002, unit="m", min=0.0, live=True,
-                                            doc="rotor moves below this are not pushed (2 mm ~ 1 deg fold)")
-    gain_deadband: float = field_spec(0.01, min=0.0, live=True,
-                                      doc="MC_*RATE_K changes below this ratio are not pushed")
-    sqzgeom_rate_hz: float = field_spec(120.0, unit="Hz", min=1.0, max=500.0,
-                                        doc="SQZGEOM stream rate in squeeze-firmware mode: the mocap rate")
+    min_period_s: float = field_spec(
+        0.2,
+        unit="s",
+        min=0.01,
+        max=60.0,
+        live=True,
+        doc="rate limit: one parameter batch per period (PARAM_SET is slow)",
+    )
+    position_deadband_m: float = field_spec(
+        0.002, unit="m", min=0.0, live=True, doc="rotor moves below this are not pushed (2 mm ~ 1 deg fold)"
+    )
+    gain_deadband: float = field_spec(
+        0.01, min=0.0, live=True, doc="MC_*RATE_K changes below this ratio are not pushed"
+    )
+    sqzgeom_rate_hz: float = field_spec(
+        120.0,
+        unit="Hz",
+        min=1.0,
+        max=500.0,
+        doc="SQZGEOM stream rate in squeeze-firmware mode: the mocap rate",
+    )
     rate_gain_min: float = field_spec(0.01, min=0.01, max=5.0, doc="PX4's MC_*RATE_K lower limit")
     rate_gain_max: float = field_spec(5.0, min=0.01, max=5.0, doc="PX4's MC_*RATE_K upper limit")
     nominal_rate_k: tuple[float, float, float] = field_spec(
-        (1.0, 1.0, 1.0), min=0.01, max=5.0, doc="MC_ROLL/PITCH/YAWRATE_K tuned for the unfolded vehicle")
+        (1.0, 1.0, 1.0), min=0.01, max=5.0, doc="MC_ROLL/PITCH/YAWRATE_K tuned for the unfolded vehicle"
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,24 +173,38 @@ class MissionSpec:
 
     name: str = field_spec("mission", doc="shown in logs and summaries")
     world: str = field_spec("open", doc="the world this mission is written for (config/worlds)")
-    start_enu_m: tuple[float, float, float] = field_spec((0.0, 0.0, 0.8), unit="m",
-                                                         doc="hover point after take-off (paper: (0, 0, 0.8))")
-    takeoff_method: TakeoffMethod = field_spec("offboard",
-                                               doc="action: MAVSDK takeoff to MIS_TAKEOFF_ALT, then offboard; "
-                                                   "offboard: climb on our own setpoints")
-    takeoff_speed_m_s: float = field_spec(0.4, unit="m/s", min=0.05, max=3.0, doc="climb rate of the take-off")
-    admittance: AdmittancePolicy = field_spec("always",
-                                              doc="always, per segment, on contact (arm fold), or off")
-    contact_fold_rad: float = field_spec(math.radians(8.0), unit="rad", degrees=True, min=0.0, max=90.0,
-                                         doc="a fold this far from 90 deg counts as contact")
-    contact_hold_s: float = field_spec(1.0, unit="s", min=0.0, max=60.0,
-                                       doc="admittance stays engaged this long after the contact ends")
+    start_enu_m: tuple[float, float, float] = field_spec(
+        (0.0, 0.0, 0.8), unit="m", doc="hover point after take-off (paper: (0, 0, 0.8))"
+    )
+    takeoff_method: TakeoffMethod = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
+        "offboard",
+        doc="action: MAVSDK takeoff to MIS_TAKEOFF_ALT, then offboard; offboard: climb on our own setpoints",
+    )
+    takeoff_speed_m_s: float = field_spec(
+        0.4, unit="m/s", min=0.05, max=3.0, doc="climb rate of the take-off"
+    )
+    admittance: AdmittancePolicy = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
+        "always", doc="always, per segment, on contact (arm fold), or off"
+    )
+    contact_fold_rad: float = field_spec(
+        math.radians(8.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=90.0,
+        doc="a fold this far from 90 deg counts as contact",
+    )
+    contact_hold_s: float = field_spec(
+        1.0, unit="s", min=0.0, max=60.0, doc="admittance stays engaged this long after the contact ends"
+    )
     segments: tuple[MissionSegment, ...] = field_spec((), doc="legs flown in order after take-off")
     hover_s: float = field_spec(2.0, unit="s", min=0.0, max=600.0, doc="hover at the goal before landing")
-    goal_tolerance_m: float = field_spec(0.15, unit="m", min=0.01, max=5.0,
-                                         doc="a leg ends within this distance of its end point")
-    leg_timeout_margin_s: float = field_spec(10.0, unit="s", min=0.0, max=600.0,
-                                             doc="a leg may take this much longer than distance/speed")
+    goal_tolerance_m: float = field_spec(
+        0.15, unit="m", min=0.01, max=5.0, doc="a leg ends within this distance of its end point"
+    )
+    leg_timeout_margin_s: float = field_spec(
+        10.0, unit="s", min=0.0, max=600.0, doc="a leg may take this much longer than distance/speed"
+    )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 
 
@@ -154,7 +213,7 @@ class MissionParams:
     """Which mission ``run`` flies: a file (relative paths from the config file's folder) or inline."""
 
     file: str = field_spec("missions/passageway.yaml", doc="mission YAML; empty to use 'inline'")
-    inline: MissionSpec | None = field_spec(None, doc="a mission written in place (used when file is empty)")
+    inline: MissionSpec | None = field_spec(None, doc="a mission written in place (used when file is empty)")  # noqa: RUF009 - Literal aliases and Optional sections are immutable
     autostart: bool = field_spec(True, doc="fly the mission once preflight passes; false: supervise only")
 
 
@@ -162,24 +221,33 @@ class MissionParams:
 class LoggingParams:
     """Flight log (CSV) and console logging."""
 
-    level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = field_spec("INFO", live=True,
-                                                                     doc="python logging level")
+    level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = field_spec(
+        "INFO", live=True, doc="python logging level"
+    )
     directory: str = field_spec("logs", doc="flight logs go here (relative to the working directory)")
     flight_log: bool = field_spec(True, doc="write one CSV row per control step")
-    flush_rows: int = field_spec(240, min=1, max=100000,
-                                 doc="rows per hand-over to the writer thread (2 s at 120 Hz)")
+    flush_rows: int = field_spec(
+        240, min=1, max=100000, doc="rows per hand-over to the writer thread (2 s at 120 Hz)"
+    )
 
 
 @dataclass(frozen=True, slots=True)
 class OffboardParams:
     """The control step's schedule and the thrust model of control.mode attitude."""
 
-    rate_hz: float = field_spec(120.0, unit="Hz", min=10.0, max=500.0,
-                                doc="control step rate: the paper's mocap rate (120 Hz); up to 500 Hz")
-    trigger: Literal["mocap", "timer"] = field_spec("mocap",
-                                                    doc="mocap: one step per mocap frame (timer as backstop "
-                                                        "at 1.5 periods); timer: fixed rate")
-    thr_mdl_fac: float = field_spec(0.3, min=0.0, max=1.0,
-                                    doc="PX4's THR_MDL_FAC, as set on the autopilot (mockpx4/thrust_model.py)")
-    motor_curve_factor: float = field_spec(0.3, min=0.0, max=1.0,
-                                           doc="the motors' real thrust curve; equal to THR_MDL_FAC when tuned")
+    rate_hz: float = field_spec(
+        120.0,
+        unit="Hz",
+        min=10.0,
+        max=500.0,
+        doc="control step rate: the paper's mocap rate (120 Hz); up to 500 Hz",
+    )
+    trigger: Literal["mocap", "timer"] = field_spec(
+        "mocap", doc="mocap: one step per mocap frame (timer as backstop at 1.5 periods); timer: fixed rate"
+    )
+    thr_mdl_fac: float = field_spec(
+        0.3, min=0.0, max=1.0, doc="PX4's THR_MDL_FAC, as set on the autopilot (mockpx4/thrust_model.py)"
+    )
+    motor_curve_factor: float = field_spec(
+        0.3, min=0.0, max=1.0, doc="the motors' real thrust curve; equal to THR_MDL_FAC when tuned"
+    )

@@ -43,8 +43,9 @@ def _draw_obstacles(ax: Any, world: Any) -> None:
         ax.plot_surface(xx, np.full_like(xx, n0 - hn), zz, color="0.6", alpha=0.25)
 
 
-def plot_flight(log_csv: Path, out_dir: Path, *, world: str | None = None,
-                truth_csv: Path | None = None) -> list[Path]:
+def plot_flight(
+    log_csv: Path, out_dir: Path, *, world: str | None = None, truth_csv: Path | None = None
+) -> list[Path]:
     """Write the three PNGs for ``log_csv`` into ``out_dir``; returns their paths."""
     import matplotlib
 

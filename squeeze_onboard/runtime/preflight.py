@@ -94,10 +94,14 @@ async def run_preflight(app: OnboardApp, link: MavlinkLink, config: AppConfig) -
     problems = await check_params(link, config)
     if problems:
         raise PreflightError("PX4 parameters: " + "; ".join(problems))
-    await app._wait(lambda: (m := app.mocap.fresh(app.clock(), fs.mocap_timeout_s)) is not None
-                    and m.tracking_valid, pf.sensors_timeout_s, "no live mocap")
+    await app._wait(
+        lambda: (m := app.mocap.fresh(app.clock(), fs.mocap_timeout_s)) is not None and m.tracking_valid,
+        pf.sensors_timeout_s,
+        "no live mocap",
+    )
     await app._wait(lambda: all(app.health.arm_ok), pf.sensors_timeout_s, "arm IMUs not both live")
     if pf.require_estimate:
+
         def estimate_ok() -> bool:
             now = app.clock()
             est = link.local_position.fresh(now, 1.0)

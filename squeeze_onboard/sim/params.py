@@ -57,7 +57,7 @@ class PhysicsParams:
         False,
         doc=(
             "apply rotor drag torque to its folding arm instead of the centre body; true folds arm 4 "
-            "by c_tau f/k ~ 0.2 rad in hover, which the real vehicle does not show"
+            "by c_tau f/k ~ 0.2 rad in hover, but the paper's arms fold only on contact"
         ),
     )
     # --- obstacle contacts (guards and centre body) ---
@@ -121,6 +121,14 @@ class PhysicsParams:
     crash_tilt_rad: float = field_spec(
         math.radians(60.0), unit="rad", degrees=True, min=5.0, max=180.0,
         doc="tilt while touching the ground counted as tipped over",
+    )
+    # --- ground truth for the sensor emulators ---
+    arm_imu_fraction: float = field_spec(
+        0.5, unit="", min=0.0, max=1.0,
+        doc=(
+            "arm IMU position along its arm, hinge (0) to motor (1), at the motor height: the paper "
+            "only says underneath each arm; the middle keeps it off the hinge and the motor"
+        ),
     )
     # --- recording ---
     record_every_n_steps: int = field_spec(

@@ -18,7 +18,7 @@ Model (docs/SIMULATOR.md has the derivation):
 * Forces: thrust along body -z at the rotor positions (which follow the arms), yaw moment
   (-1)^i c_tau f_i (eq. torque), first-order motor lag, quadratic drag, penalty contacts with
   regularised Coulomb friction for the guards, the centre body and the landing feet.
-* Integration: semi-implicit (symplectic) Euler at a fixed step: momenta and rates first, then
+* Integration: semi-implicit Euler at a fixed step: momenta and rates first, then
   positions with the new rates; attitude by the exponential map and renormalisation, so it stays on SO(3).
 
 Everything is deterministic scalar float arithmetic in a fixed order: the same inputs give the same
@@ -44,12 +44,11 @@ from squeeze_onboard.sim.world import World
 FloatArray = NDArray[np.float64]
 VectorLike = Sequence[float] | NDArray[Any]  # any float array or sequence; converted to floats on entry
 
-# The arm IMU sits half-way along its arm (under the arm, at the motor height h): where the paper's
-# IMUs "underneath each arm" are mounted is not given; the middle keeps it off the hinge and the motor.
-ARM_IMU_FRACTION = 0.5
 # Squared-sine floor when projecting a direction into a guard's plane: avoids 0/0 when the guard's
 # plane is perpendicular to the direction (a 90-deg tilt), where the ring touches edge-on.
 _EDGE_ON_FLOOR = 1e-9
+GUARD_NAMES = ("guard1", "guard2", "guard3", "guard4")
+GEAR_NAMES = ("gear1", "gear2", "gear3", "gear4")
 
 
 # (part, obstacle, point NED, force NED on the vehicle, penetration): a Contact before it is built
@@ -367,6 +366,7 @@ class Simulation:
         crashed = self._crashed
         contacts: list[_RawContact] = []
         on_ground = False
+        was_on_ground = self._on_ground
         sfx = sfy = sfz = 0.0
         wdx = wdy = wdz = 0.0
         bdd1 = bdd2 = 0.0
@@ -469,7 +469,9 @@ class Simulation:
                 contacts = []
             on_ground = False
 
-            # guards and centre body against obstacles; rotor thrust loss near walls
+            # --- contact detection: candidates (part, obstacle, arm, point NED, outward normal NED, depth,
+            # on the floor). Guards and centre body against obstacles, with the rotors' near-wall loss.
+            found: list[tuple[str, str, int, float, float, float, float, float, float, float, bool]] = []
             for k in range(5):
                 if k == 0:
                     rbx, rby, rbz, arm, rad, part = r1x, r1y, r1z, 0, r_g, "guard1"
@@ -513,7 +515,7 @@ class Simulation:
                             un, ue = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))[j]
                             dist = -faces[j]
                     if dist < 0.0:
-                        crashed = True  # the guard's centre went through the surface: tunnelled
+                        crashed = True  # the part's centre went through the surface: tunnelled
                     if loss_frac > 0.0 and k < 4:
                         lossk = loss_frac * min(max(1.0 - (dist - r_p) / r_p, 0.0), 1.0)
                         if k == 0:
@@ -532,141 +534,99 @@ class Simulation:
                         pen = rad * s - dist
                         if pen <= 0.0:
                             continue
-                        wn, we, wz_ = (un - kd * R02) / s, (ue - kd * R12) / s, -kd * R22 / s
-                        Px, Py, Pz = Gx - rad * wn, Gy - rad * we, Gz - rad * wz_
+                        Px = Gx - rad * (un - kd * R02) / s
+                        Py = Gy - rad * (ue - kd * R12) / s
+                        Pz = Gz + rad * kd * R22 / s
                     else:
                         pen = rad - dist
                         if pen <= 0.0:
                             continue
                         Px, Py, Pz = Gx - rad * un, Gy - rad * ue, Gz
-                    if Pz < ob[9] or Pz > ob[10]:
-                        continue
-                    # contact point relative to the CG in the body frame, and its velocity
-                    dPx, dPy, dPz = Px - px, Py - py, Pz - pz
-                    rPx = R00 * dPx + R10 * dPy + R20 * dPz
-                    rPy = R01 * dPx + R11 * dPy + R21 * dPz
-                    rPz = R02 * dPx + R12 * dPy + R22 * dPz
-                    qPx, qPy = rPx + cx, rPy + cy  # relative to the hinge axis
-                    if arm == 1:
-                        rdx, rdy = -bd1 * qPy - cdx, bd1 * qPx - cdy
-                    elif arm == 2:
-                        rdx, rdy = bd2 * qPy - cdx, -bd2 * qPx - cdy
-                    else:
-                        rdx, rdy = -cdx, -cdy
-                    ubx = wy * rPz - wz * rPy + rdx
-                    uby = wz * rPx - wx * rPz + rdy
-                    ubz = wx * rPy - wy * rPx
-                    vPx = vx + R00 * ubx + R01 * uby + R02 * ubz
-                    vPy = vy + R10 * ubx + R11 * uby + R12 * ubz
-                    vPz = vz + R20 * ubx + R21 * uby + R22 * ubz
-                    vn = vPx * un + vPy * ue
-                    fn = k_c * pen - c_c * vn
-                    if fn <= 0.0:
-                        continue
-                    vtx, vty, vtz = vPx - vn * un, vPy - vn * ue, vPz
-                    fr = -mu_c * fn / sqrt(vtx * vtx + vty * vty + vtz * vtz + v_eps2)
-                    Fwx, Fwy, Fwz = fn * un + fr * vtx, fn * ue + fr * vty, fr * vtz
-                    Fx = R00 * Fwx + R10 * Fwy + R20 * Fwz
-                    Fy = R01 * Fwx + R11 * Fwy + R21 * Fwz
-                    Fz = R02 * Fwx + R12 * Fwy + R22 * Fwz
-                    Twx += Fwx
-                    Twy += Fwy
-                    Twz += Fwz
-                    tx += rPy * Fz - rPz * Fy
-                    ty += rPz * Fx - rPx * Fz
-                    tz += rPx * Fy - rPy * Fx
-                    # its moment about the hinge axis folds the arm (generalised force on beta)
-                    if arm == 1:
-                        Q1 += qPx * Fy - qPy * Fx
-                    elif arm == 2:
-                        Q2 -= qPx * Fy - qPy * Fx
-                    contacts.append((part, ob[0], (Px, Py, Pz), (Fwx, Fwy, Fwz), pen))
+                    if ob[9] <= Pz <= ob[10]:
+                        found.append((part, ob[0], arm, Px, Py, Pz, un, ue, 0.0, pen, False))
 
-            # feet and guard rims against the floor (z_ned = 0)
+            # landing feet and guard rims against the floor (z_ned = 0); its normal is up, -z
             if not clamped:
-                for k in range(8):
-                    if k < 4:
-                        gq = gear[k]
-                        rbx, rby, rbz = gq[0] - cx, gq[1] - cy, gq[2] - cz
-                        Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
-                        if Gz <= 0.0:
-                            continue
+                for k in range(4):
+                    gq = gear[k]
+                    rbx, rby, rbz = gq[0] - cx, gq[1] - cy, gq[2] - cz
+                    Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
+                    if Gz > 0.0:
+                        on_ground = True
                         Px = px + R00 * rbx + R01 * rby + R02 * rbz
                         Py = py + R10 * rbx + R11 * rby + R12 * rbz
-                        Pz = Gz
-                        pen = Gz
-                        part = "gear"
-                        arm = 0
-                        qPx, qPy = gq[0], gq[1]
+                        found.append((GEAR_NAMES[k], "ground", 0, Px, Py, Gz, 0.0, 0.0, -1.0, Gz, True))
+                s = sqrt(max(1.0 - R22 * R22, _EDGE_ON_FLOOR))
+                for k in range(4):
+                    if k == 0:
+                        rbx, rby, rbz, arm = r1x, r1y, r1z, 0
+                    elif k == 1:
+                        rbx, rby, rbz, arm = r2x, r2y, r2z, 1
+                    elif k == 2:
+                        rbx, rby, rbz, arm = r3x, r3y, r3z, 0
                     else:
-                        j = k - 4
-                        if j == 0:
-                            rbx, rby, rbz, arm = r1x, r1y, r1z, 0
-                        elif j == 1:
-                            rbx, rby, rbz, arm = r2x, r2y, r2z, 1
-                        elif j == 2:
-                            rbx, rby, rbz, arm = r3x, r3y, r3z, 0
-                        else:
-                            rbx, rby, rbz, arm = r4x, r4y, r4z, 2
-                        Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
-                        if Gz < -r_g:
-                            continue
-                        # lowest point of the ring: its in-plane direction closest to world down
-                        s = sqrt(max(1.0 - R22 * R22, _EDGE_ON_FLOOR))
-                        pen = Gz + r_g * s
-                        if pen <= 0.0:
-                            continue
-                        wn, we, wz_ = -R22 * R02 / s, -R22 * R12 / s, (1.0 - R22 * R22) / s
-                        Px = px + R00 * rbx + R01 * rby + R02 * rbz + r_g * wn
-                        Py = py + R10 * rbx + R11 * rby + R12 * rbz + r_g * we
-                        Pz = Gz + r_g * wz_
-                        part = ("guard1", "guard2", "guard3", "guard4")[j]
-                        qPx, qPy = 0.0, 0.0
-                    dPx, dPy, dPz = Px - px, Py - py, Pz - pz
-                    rPx = R00 * dPx + R10 * dPy + R20 * dPz
-                    rPy = R01 * dPx + R11 * dPy + R21 * dPz
-                    rPz = R02 * dPx + R12 * dPy + R22 * dPz
-                    if arm:
-                        qPx, qPy = rPx + cx, rPy + cy
-                    if arm == 1:
-                        rdx, rdy = -bd1 * qPy - cdx, bd1 * qPx - cdy
-                    elif arm == 2:
-                        rdx, rdy = bd2 * qPy - cdx, -bd2 * qPx - cdy
-                    else:
-                        rdx, rdy = -cdx, -cdy
-                    ubx = wy * rPz - wz * rPy + rdx
-                    uby = wz * rPx - wx * rPz + rdy
-                    ubz = wx * rPy - wy * rPx
-                    vPx = vx + R00 * ubx + R01 * uby + R02 * ubz
-                    vPy = vy + R10 * ubx + R11 * uby + R12 * ubz
-                    vPz = vz + R20 * ubx + R21 * uby + R22 * ubz
-                    if k < 4:
-                        on_ground = True
-                    if vPz > crash_speed and not self._on_ground:
-                        crashed = True  # hit the floor too fast
-                    fn = k_gr * pen + c_gr * vPz
-                    if fn <= 0.0:
+                        rbx, rby, rbz, arm = r4x, r4y, r4z, 2
+                    Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
+                    pen = Gz + r_g * s  # the ring's lowest point: its in-plane direction closest to down
+                    if pen <= 0.0:
                         continue
-                    fr = -mu_gr * fn / sqrt(vPx * vPx + vPy * vPy + v_eps2)
-                    Fwx, Fwy, Fwz = fr * vPx, fr * vPy, -fn
-                    Fx = R00 * Fwx + R10 * Fwy + R20 * Fwz
-                    Fy = R01 * Fwx + R11 * Fwy + R21 * Fwz
-                    Fz = R02 * Fwx + R12 * Fwy + R22 * Fwz
-                    Twx += Fwx
-                    Twy += Fwy
-                    Twz += Fwz
-                    tx += rPy * Fz - rPz * Fy
-                    ty += rPz * Fx - rPx * Fz
-                    tz += rPx * Fy - rPy * Fx
-                    if arm == 1:
-                        Q1 += qPx * Fy - qPy * Fx
-                    elif arm == 2:
-                        Q2 -= qPx * Fy - qPy * Fx
-                    name = f"gear{k + 1}" if k < 4 else part
-                    contacts.append((name, "ground", (Px, Py, Pz), (Fwx, Fwy, Fwz), pen))
+                    Px = px + R00 * rbx + R01 * rby + R02 * rbz - r_g * R22 * R02 / s
+                    Py = py + R10 * rbx + R11 * rby + R12 * rbz - r_g * R22 * R12 / s
+                    found.append((GUARD_NAMES[k], "ground", arm, Px, Py, pen, 0.0, 0.0, -1.0, pen, True))
+                    on_ground = True
                 if on_ground and cos_crash_tilt > R22:
                     crashed = True  # tipped over
-            self._on_ground = on_ground
+
+            # --- contact forces: penalty normal force (never pulling), regularised Coulomb friction
+            for part, obstacle, arm, Px, Py, Pz, un, ue, uz, pen, floor in found:
+                # the contact point relative to the CG (body), relative to the hinge axis, its velocity
+                dPx, dPy, dPz = Px - px, Py - py, Pz - pz
+                rPx = R00 * dPx + R10 * dPy + R20 * dPz
+                rPy = R01 * dPx + R11 * dPy + R21 * dPz
+                rPz = R02 * dPx + R12 * dPy + R22 * dPz
+                qPx, qPy = rPx + cx, rPy + cy
+                if arm == 1:
+                    rdx, rdy = -bd1 * qPy - cdx, bd1 * qPx - cdy
+                elif arm == 2:
+                    rdx, rdy = bd2 * qPy - cdx, -bd2 * qPx - cdy
+                else:
+                    rdx, rdy = -cdx, -cdy
+                ubx = wy * rPz - wz * rPy + rdx
+                uby = wz * rPx - wx * rPz + rdy
+                ubz = wx * rPy - wy * rPx
+                vPx = vx + R00 * ubx + R01 * uby + R02 * ubz
+                vPy = vy + R10 * ubx + R11 * uby + R12 * ubz
+                vPz = vz + R20 * ubx + R21 * uby + R22 * ubz
+                vn = vPx * un + vPy * ue + vPz * uz
+                if floor:
+                    if -vn > crash_speed and not was_on_ground:
+                        crashed = True  # hit the floor too fast
+                    fn = k_gr * pen - c_gr * vn
+                    mu = mu_gr
+                else:
+                    fn = k_c * pen - c_c * vn
+                    mu = mu_c
+                if fn <= 0.0:
+                    continue
+                vtx, vty, vtz = vPx - vn * un, vPy - vn * ue, vPz - vn * uz
+                fr = -mu * fn / sqrt(vtx * vtx + vty * vty + vtz * vtz + v_eps2)
+                Fwx, Fwy, Fwz = fn * un + fr * vtx, fn * ue + fr * vty, fn * uz + fr * vtz
+                Fx = R00 * Fwx + R10 * Fwy + R20 * Fwz
+                Fy = R01 * Fwx + R11 * Fwy + R21 * Fwz
+                Fz = R02 * Fwx + R12 * Fwy + R22 * Fwz
+                Twx += Fwx
+                Twy += Fwy
+                Twz += Fwz
+                tx += rPy * Fz - rPz * Fy
+                ty += rPz * Fx - rPx * Fz
+                tz += rPx * Fy - rPy * Fx
+                # its moment about the hinge axis folds the arm (generalised force on beta)
+                if arm == 1:
+                    Q1 += qPx * Fy - qPy * Fx
+                elif arm == 2:
+                    Q2 -= qPx * Fy - qPy * Fx
+                contacts.append((part, obstacle, (Px, Py, Pz), (Fwx, Fwy, Fwz), pen))
+            was_on_ground = on_ground
 
             # thrust along body -z at each rotor, with the near-wall loss; yaw moment (-1)^i c_tau f_i
             e1, e2, e3, e4 = f1 * (1.0 - loss1), f2 * (1.0 - loss2), f3 * (1.0 - loss3), f4 * (1.0 - loss4)
@@ -703,7 +663,7 @@ class Simulation:
                     elif b2 < b_fold:
                         Q2 += max(k_stop * (b_fold - b2) - c_stop * bd2, 0.0)
 
-            # specific force at the CG (body) and the CG's acceleration (NED)
+            # specific force at the CG (body): what an accelerometer there reads
             sfx, sfy, sfz = Fbx / mt, Fby / mt, Fbz / mt
 
             if clamped:
@@ -737,7 +697,7 @@ class Simulation:
                 roy = ty - (wz * Hx - wx * Hz) - jdy - m * (r2z * n2x * bd1s + r4z * n4x * bd2s)
                 roz = (tz - (wx * Hy - wy * Hx) - jdz
                        - m * ((r2x * n2y - r2y * n2x) * bd1s + (r4x * n4y - r4y * n4x) * bd2s))
-                # w_ = J^-1 rhs
+                # J^-1 times the right-hand side: the body's angular acceleration were the arms locked
                 wrx = i11 * rox + i12 * roy + i13 * roz
                 wry = i12 * rox + i22 * roy + i23 * roz
                 wrz = i13 * rox + i23 * roy + i33 * roz
@@ -802,6 +762,8 @@ class Simulation:
                 px += vx * dt
                 py += vy * dt
                 pz += vz * dt
+                # the body rate of the updated momenta (same map as at the step's start, inlined for
+                # speed) turns the attitude: the semi-implicit half of the scheme
                 Hx = R00 * Lx + R10 * Ly + R20 * Lz
                 Hy = R01 * Lx + R11 * Ly + R21 * Lz
                 Hz = R02 * Lx + R12 * Ly + R22 * Lz
@@ -905,7 +867,7 @@ class Simulation:
         cdy = C * (arms[0][1][1] * bd1 + arms[1][1][1] * bd2)
         cddx = C * sum(t[0] * bdd + n[0] * bd * bd for _, t, n, bd, bdd, _, _ in arms)
         cddy = C * sum(t[1] * bdd + n[1] * bd * bd for _, t, n, bd, bdd, _, _ in arms)
-        s = ARM_IMU_FRACTION
+        s = self.physics.arm_imu_fraction
         gyro: list[float] = []
         accel: list[float] = []
         for p, t, n, bd, bdd, phi, sign in arms:

@@ -37,5 +37,5 @@ class SimState:
     arm_gyro_rad_s: FloatArray  # (2, 3) true angular rate in each arm frame (see topics.ArmImuSample)
     arm_specific_force_m_s2: FloatArray  # (2, 3) true specific force in each arm frame
     contacts: tuple[Contact, ...]
-    on_ground: bool
+    on_ground: bool  # a foot or a guard rim touches the floor
     crashed: bool  # an unrecoverable event (hit the ground fast, tipped over, tunnelled into an obstacle)

@@ -227,7 +227,7 @@ def load_world(name_or_path: str | Path, overrides: Sequence[str] = ()) -> World
     """
     text = str(name_or_path)
     path = Path(text)
-    if not (path.suffix in (".yaml", ".yml") or path.exists()):
+    if not (path.suffix in (".yaml", ".yml") or path.is_file()):
         path = WORLDS_DIR / f"{text}.yaml"
         if not path.exists():
             known = ", ".join(sorted(p.stem for p in WORLDS_DIR.glob("*.yaml")))

@@ -54,8 +54,10 @@ class FakeAutopilot:
         self._stop = threading.Event()
         self._disarm_at: float | None = None
         self._lock = threading.Lock()
-        self._threads = [threading.Thread(target=self._rx, daemon=True, name="fake-px4-rx"),
-                         threading.Thread(target=self._tx, daemon=True, name="fake-px4-tx")]
+        self._threads = [
+            threading.Thread(target=self._rx, daemon=True, name="fake-px4-rx"),
+            threading.Thread(target=self._tx, daemon=True, name="fake-px4-tx"),
+        ]
 
     def start(self) -> FakeAutopilot:
         for t in self._threads:
@@ -80,8 +82,12 @@ class FakeAutopilot:
 
     def messages(self, msg_type: str, src_component: int | None = None) -> list[Received]:
         with self._lock:
-            return [r for r in self.received if r.msg.get_type() == msg_type
-                    and (src_component is None or r.msg.get_srcComponent() == src_component)]
+            return [
+                r
+                for r in self.received
+                if r.msg.get_type() == msg_type
+                and (src_component is None or r.msg.get_srcComponent() == src_component)
+            ]
 
     def _tx(self) -> None:
         next_hb = 0.0
@@ -100,9 +106,17 @@ class FakeAutopilot:
             next_hb = now + HEARTBEAT_PERIOD_S
             if self.send_heartbeats:
                 base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
-                    mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
-                self.send(self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
-                                                    base, self.custom_mode, mavlink.MAV_STATE_STANDBY))
+                    mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+                )
+                self.send(
+                    self.mav.heartbeat_encode(
+                        mavlink.MAV_TYPE_QUADROTOR,
+                        mavlink.MAV_AUTOPILOT_PX4,
+                        base,
+                        self.custom_mode,
+                        mavlink.MAV_STATE_STANDBY,
+                    )
+                )
 
     def _rx(self) -> None:
         while not self._stop.is_set():
@@ -127,8 +141,16 @@ class FakeAutopilot:
             elif msg.command == mavlink.MAV_CMD_NAV_LAND:
                 self.custom_mode = 4 << 16 | 6 << 24
                 self._disarm_at = time.monotonic() + LAND_DURATION_S
-            self.send(self.mav.command_ack_encode(msg.command, mavlink.MAV_RESULT_ACCEPTED, 0, 0,
-                                                  msg.get_srcSystem(), msg.get_srcComponent()))
+            self.send(
+                self.mav.command_ack_encode(
+                    msg.command,
+                    mavlink.MAV_RESULT_ACCEPTED,
+                    0,
+                    0,
+                    msg.get_srcSystem(),
+                    msg.get_srcComponent(),
+                )
+            )
         elif t in ("PARAM_SET", "PARAM_REQUEST_READ"):
             name = msg.param_id
             if name in self.refuse_params:

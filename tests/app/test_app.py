@@ -32,17 +32,34 @@ CONDITION_TIMEOUT_S = 5.0
 
 # Hovering at the start point already: take-off is instant, one short leg, brief hover, land.
 SHORT_MISSION = MissionSpec(
-    name="unit", world="open", start_enu_m=(0.0, 0.0, 0.8), admittance="always",
-    segments=(MissionSegment(to_enu_m=(0.0, 0.0, 0.8), speed_m_s=0.5),), hover_s=1.0, leg_timeout_margin_s=0.5)
+    name="unit",
+    world="open",
+    start_enu_m=(0.0, 0.0, 0.8),
+    admittance="always",
+    segments=(MissionSegment(to_enu_m=(0.0, 0.0, 0.8), speed_m_s=0.5),),
+    hover_s=1.0,
+    leg_timeout_margin_s=0.5,
+)
 # The mock mocap never moves: a leg it cannot finish keeps the app streaming until it times out.
-LONG_MISSION = replace(SHORT_MISSION, segments=(MissionSegment(to_enu_m=(0.0, 3.0, 0.8), speed_m_s=0.5),),
-                       leg_timeout_margin_s=0.0)
+LONG_MISSION = replace(
+    SHORT_MISSION,
+    segments=(MissionSegment(to_enu_m=(0.0, 3.0, 0.8), speed_m_s=0.5),),
+    leg_timeout_margin_s=0.0,
+)
 
 
 def app_overrides(port: int, *extra: str) -> tuple[str, ...]:
-    return (f"link.url=udpin://127.0.0.1:{port}", "link.heartbeat_timeout_s=0.5", "link.command_timeout_s=1.0",
-            "mocap.backend=mock", "arm_imu.backend=mock", "preflight.autopilot_timeout_s=5",
-            "preflight.sensors_timeout_s=5", "logging.flight_log=false", *extra)
+    return (
+        f"link.url=udpin://127.0.0.1:{port}",
+        "link.heartbeat_timeout_s=0.5",
+        "link.command_timeout_s=1.0",
+        "mocap.backend=mock",
+        "arm_imu.backend=mock",
+        "preflight.autopilot_timeout_s=5",
+        "preflight.sensors_timeout_s=5",
+        "logging.flight_log=false",
+        *extra,
+    )
 
 
 def app_config(port: int, *extra: str) -> AppConfig:
@@ -70,8 +87,13 @@ async def until(condition: Callable[[], object], timeout_s: float, what: str) ->
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
-def fly(mission: MissionSpec, *extra: str, scenario: Scenario | None = None, tmp: Path | None = None,
-        config_path: Path = CONFIG) -> Flight:
+def fly(
+    mission: MissionSpec,
+    *extra: str,
+    scenario: Scenario | None = None,
+    tmp: Path | None = None,
+    config_path: Path = CONFIG,
+) -> Flight:
     port = free_udp_port()
     config = app_config(port, *extra)
     if tmp is not None:
@@ -79,8 +101,15 @@ def fly(mission: MissionSpec, *extra: str, scenario: Scenario | None = None, tmp
     mocap = MockMocapSource(config.mocap)
     arms = MockArmImuSource(config.arm_imu)
     px4 = FakeAutopilot(port).start()
-    app = OnboardApp(config, config_path=config_path, mocap=mocap, arm_imu=arms, mission=mission, log_dir=tmp,
-                     link_factory=lambda bridge: MavlinkLink(config.link, bridge))
+    app = OnboardApp(
+        config,
+        config_path=config_path,
+        mocap=mocap,
+        arm_imu=arms,
+        mission=mission,
+        log_dir=tmp,
+        link_factory=lambda bridge: MavlinkLink(config.link, bridge),
+    )
     app.set_overrides(app_overrides(port, *extra))
 
     async def main() -> int:
@@ -118,7 +147,9 @@ def test_a_mission_streams_setpoints_and_vision_then_lands(tmp_path: Path) -> No
     assert abs(math.sqrt(sum(c * c for c in q)) - 1.0) < 1e-5
     assert odometry[-1].msg.estimator_type == mavlink.MAV_ESTIMATOR_TYPE_VISION
     # The geometry push (px4 mode) reached the autopilot's parameters.
-    assert f.px4.params["CA_ROTOR0_PX"][0] == pytest.approx(f.app.control.nominal.rotor_positions_cg_m[0, 0], abs=1e-6)
+    assert f.px4.params["CA_ROTOR0_PX"][0] == pytest.approx(
+        f.app.control.nominal.rotor_positions_cg_m[0, 0], abs=1e-6
+    )
     assert f.px4.params["EKF2_EV_CTRL"] == (15.0, mavlink.MAV_PARAM_TYPE_INT32)
     log_files = list(tmp_path.glob("flight-*.csv"))
     assert len(log_files) == 1
@@ -138,7 +169,11 @@ def test_mocap_loss_stops_the_stream_and_asks_px4_to_land() -> None:
     f = fly(LONG_MISSION, scenario=lose_mocap)
     assert f.app.mission_result == "aborted: mocap lost" and f.status == 1
     limit = f.app.config.failsafe.mocap_timeout_s
-    late = [r for r in f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196) if r.time_s > paused_at[0] + limit + 0.05]
+    late = [
+        r
+        for r in f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196)
+        if r.time_s > paused_at[0] + limit + 0.05
+    ]
     assert late == []
     lands = f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
     assert lands and lands[0].time_s > paused_at[0]
@@ -175,36 +210,41 @@ def test_link_loss_keeps_running_and_never_arms_again() -> None:
         vision_before = app.vision_sent
         await until(lambda: app.vision_sent > vision_before + 20, CONDITION_TIMEOUT_S, "app keeps running")
         px4.armed = False  # PX4 landed on its own failsafe meanwhile
-        px4.send_heartbeats = True
-        await until(lambda: app.health.link_up, CONDITION_TIMEOUT_S, "link back")
+        px4.send_heartbeats = True  # the link comes back: the app sees it disarmed and ends the run
 
     f = fly(LONG_MISSION, scenario=cut_link)
-    assert f.app.mission_result == "aborted: autopilot link lost"
+    assert f.app.mission_result == "aborted: autopilot link lost" and f.status == 1
     assert len(f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)) == 1  # the one arm, never again
 
 
 @pytest.mark.integration
 def test_a_stalled_control_loop_lets_no_stale_setpoint_through() -> None:
-    stall_s = 0.5
-    window: list[float] = []
+    short_stall_s, long_stall_s = 0.15, 0.8  # below and above COM_OF_LOSS_T (preflight 0.5 s)
+    windows: list[tuple[float, float]] = []
+
+    def block(seconds: float) -> None:
+        t0 = time.monotonic()
+        time.sleep(seconds)  # blocks the event loop: the control loop is stalled
+        windows.append((t0, time.monotonic()))
 
     async def stall(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
-        await until(lambda: app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "setpoints streaming")
-        window.append(time.monotonic())
-        time.sleep(stall_s)  # blocks the event loop: the control loop is stalled
-        window.append(time.monotonic())
+        await until(lambda: px4.custom_mode == 6 << 16, CONDITION_TIMEOUT_S, "offboard flight")
+        block(short_stall_s)
         sent = app.setpoints_sent
         await until(lambda: app.setpoints_sent > sent + 10, CONDITION_TIMEOUT_S, "streaming resumes")
-        app.stop()
+        block(long_stall_s)
+        await until(
+            lambda: app.mission_result == "aborted: control loop stalled", CONDITION_TIMEOUT_S, "abort"
+        )
+        px4.armed = False  # PX4's offboard-loss action landed it
 
     f = fly(LONG_MISSION, scenario=stall)
     got = f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196)
-    during = [r for r in got if window[0] + 0.02 < r.time_s < window[1]]
-    assert during == []
-    # After the stall the first setpoint's reference time is the resumed step's, not a pre-stall one.
-    after = [r for r in got if r.time_s >= window[1]]
-    assert after and after[0].msg.time_boot_ms > 0
-    assert f.app.setpoints_sent == len(got)  # nothing resent, nothing queued during the stall
+    for t0, t1 in windows:
+        assert [r for r in got if t0 + 0.02 < r.time_s < t1] == []
+    # After the long stall PX4 flies its failsafe: not one more setpoint, the mission is over.
+    assert [r for r in got if r.time_s > windows[1][1] + 0.02] == []
+    assert f.status == 1 and f.app.setpoints_sent == len(got)
 
 
 @pytest.mark.integration
@@ -241,14 +281,18 @@ def test_sighup_reloads_live_gains_and_refuses_an_invalid_file(tmp_path: Path) -
 
     async def retune(app: OnboardApp, _p: FakeAutopilot, _m: object, _a: object) -> None:
         await until(lambda: app.setpoints_sent > 10, CONDITION_TIMEOUT_S, "setpoints streaming")
-        cfg.write_text(original.replace("m_psi_s2: 0.01", "m_psi_s2: 0.04").replace("d_psi_s: 0.2", "d_psi_s: 0.4"))
+        cfg.write_text(
+            original.replace("m_psi_s2: 0.01", "m_psi_s2: 0.04").replace("d_psi_s: 0.2", "d_psi_s: 0.4")
+        )
         os.kill(os.getpid(), signal.SIGHUP)
         await until(lambda: app.control.admittance.gains[0] == 0.04, CONDITION_TIMEOUT_S, "gains reloaded")
         gains.append(app.control.admittance.gains)
         cfg.write_text(original.replace("k_psi: 1.0", "k_psi: -1.0"))
         os.kill(os.getpid(), signal.SIGHUP)
         sent = app.setpoints_sent
-        await until(lambda: app.setpoints_sent > sent + 20, CONDITION_TIMEOUT_S, "still flying after a bad reload")
+        await until(
+            lambda: app.setpoints_sent > sent + 20, CONDITION_TIMEOUT_S, "still flying after a bad reload"
+        )
         gains.append(app.control.admittance.gains)
         app.stop()
 

@@ -9,11 +9,11 @@ from collections.abc import Awaitable, Callable
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from app.fake_autopilot import FakeAutopilot, free_udp_port
 from squeeze_onboard.errors import CommandError, ConfigError
 from squeeze_onboard.runtime.bridge import ThreadBridge
 from squeeze_onboard.runtime.link import MavlinkLink, parse_link_url
 from squeeze_onboard.runtime.params import LinkParams
-from app.fake_autopilot import FakeAutopilot, free_udp_port
 
 DISCOVERY_TIMEOUT_S = 5.0
 CONDITION_TIMEOUT_S = 3.0
@@ -37,8 +37,10 @@ def with_link(body: LinkTest) -> None:
 
     async def main() -> None:
         port = free_udp_port()
-        link = MavlinkLink(LinkParams(url=f"udpin://127.0.0.1:{port}", command_timeout_s=1.0),
-                           ThreadBridge(asyncio.get_running_loop()))
+        link = MavlinkLink(
+            LinkParams(url=f"udpin://127.0.0.1:{port}", command_timeout_s=1.0),
+            ThreadBridge(asyncio.get_running_loop()),
+        )
         px4 = FakeAutopilot(port).start()
         link.start()
         try:

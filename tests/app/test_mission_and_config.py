@@ -34,8 +34,12 @@ def test_shipped_missions_load_and_fly_north(name: str) -> None:
 
 
 def test_reference_moves_at_the_leg_speed_then_waits_for_the_vehicle() -> None:
-    spec = MissionSpec(start_enu_m=(0.0, 0.0, 1.0), takeoff_speed_m_s=0.5,
-                       segments=(MissionSegment(to_enu_m=(1.0, 0.0, 1.0), speed_m_s=0.25),), hover_s=1.0)
+    spec = MissionSpec(
+        start_enu_m=(0.0, 0.0, 1.0),
+        takeoff_speed_m_s=0.5,
+        segments=(MissionSegment(to_enu_m=(1.0, 0.0, 1.0), speed_m_s=0.25),),
+        hover_s=1.0,
+    )
     ref = MissionReference(spec)
     ref.start(0.0, np.array([0.0, 0.0, 0.0]), 0.3)
     r = ref.update(1.0, np.zeros(3))
@@ -62,8 +66,12 @@ def test_a_bad_mission_file_is_refused_with_the_key(tmp_path: Path) -> None:
 
 
 def test_contact_policy_engages_on_fold_and_holds() -> None:
-    spec = MissionSpec(admittance="contact", contact_fold_rad=math.radians(8), contact_hold_s=1.0,
-                       segments=(MissionSegment(to_enu_m=(0.0, 1.0, 1.0)),))
+    spec = MissionSpec(
+        admittance="contact",
+        contact_fold_rad=math.radians(8),
+        contact_hold_s=1.0,
+        segments=(MissionSegment(to_enu_m=(0.0, 1.0, 1.0)),),
+    )
     ref = MissionReference(spec)
     ref.begin_legs(0.0, np.zeros(3))
     r = ref.update(0.1, np.zeros(3))
@@ -110,8 +118,14 @@ def test_the_shipped_config_loads_and_a_bad_value_names_its_key() -> None:
 
 def test_live_update_takes_only_live_keys() -> None:
     old = load_app_config(CONFIG)
-    new = load_app_config(CONFIG, ["control.admittance.d_psi_s=0.4", "control.admittance.m_psi_s2=0.04",
-                                   "link.url=udpin://0.0.0.0:9999"])
+    new = load_app_config(
+        CONFIG,
+        [
+            "control.admittance.d_psi_s=0.4",
+            "control.admittance.m_psi_s2=0.04",
+            "link.url=udpin://0.0.0.0:9999",
+        ],
+    )
     merged, applied, ignored = live_update(old, new)
     assert merged.control.admittance.d_psi_s == 0.4 and merged.control.admittance.m_psi_s2 == 0.04
     assert merged.link.url == old.link.url
@@ -120,7 +134,8 @@ def test_live_update_takes_only_live_keys() -> None:
 
 
 def test_check_config_cli_accepts_the_shipped_file_and_refuses_a_bad_one(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from squeeze_onboard.cli import main
 
     assert main(["check-config", str(CONFIG)]) == 0
@@ -129,7 +144,9 @@ def test_check_config_cli_accepts_the_shipped_file_and_refuses_a_bad_one(
     shutil.copy(CONFIG, bad)
     (tmp_path / "missions").mkdir()
     shutil.copy(MISSIONS / "passageway.yaml", tmp_path / "missions")
-    bad.write_text(bad.read_text().replace("  rate_hz: 120  # [Hz] control step", "  rate_hz: 5000  # [Hz] control step"))
+    bad.write_text(
+        bad.read_text().replace("  rate_hz: 120  # [Hz] control step", "  rate_hz: 5000  # [Hz] control step")
+    )
     assert main(["check-config", str(bad)]) == 2
     assert "offboard.rate_hz: must be <= 500" in capsys.readouterr().err
     assert main(["check-config", str(CONFIG), "--set", "control.mode=fast"]) == 2

@@ -22,8 +22,9 @@ def listener(tmp_path: Path) -> socket.socket:
     sock.close()
 
 
-def test_ready_watchdog_and_status_arrive_as_datagrams(listener: socket.socket,
-                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+def test_ready_watchdog_and_status_arrive_as_datagrams(
+    listener: socket.socket, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setenv("NOTIFY_SOCKET", listener.getsockname())
     n = SdNotifier()
     assert n.enabled

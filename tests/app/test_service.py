@@ -5,6 +5,7 @@ from __future__ import annotations
 import configparser
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,10 +32,20 @@ def test_unit_is_a_watchdogged_notify_service_with_hardening() -> None:
 
 
 def test_install_service_dry_run_prints_every_step_and_changes_nothing(tmp_path: Path) -> None:
-    env = {**os.environ, "SQUEEZE_PREFIX": str(tmp_path / "opt"), "SQUEEZE_CONF_DIR": str(tmp_path / "etc"),
-           "SQUEEZE_UNIT_DIR": str(tmp_path / "units")}
-    out = subprocess.run([str(ROOT / "tools" / "install-service"), "--dry-run"], env=env, capture_output=True,
-                         text=True, timeout=INSTALL_TIMEOUT_S, check=True).stdout
+    env = {
+        **os.environ,
+        "SQUEEZE_PREFIX": str(tmp_path / "opt"),
+        "SQUEEZE_CONF_DIR": str(tmp_path / "etc"),
+        "SQUEEZE_UNIT_DIR": str(tmp_path / "units"),
+    }
+    out = subprocess.run(
+        [str(ROOT / "tools" / "install-service"), "--dry-run"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=INSTALL_TIMEOUT_S,
+        check=True,
+    ).stdout
     assert "useradd --system" in out or "user squeeze exists" in out
     assert f"venv {tmp_path / 'opt'}/venv" in out
     assert f"{tmp_path / 'etc'}/squeeze.yaml" in out
@@ -44,6 +55,17 @@ def test_install_service_dry_run_prints_every_step_and_changes_nothing(tmp_path:
 
 
 def test_install_service_rejects_unknown_options() -> None:
-    result = subprocess.run([str(ROOT / "tools" / "install-service"), "--force"], capture_output=True, text=True,
-                            timeout=INSTALL_TIMEOUT_S)
+    result = subprocess.run(
+        [str(ROOT / "tools" / "install-service"), "--force"],
+        capture_output=True,
+        text=True,
+        timeout=INSTALL_TIMEOUT_S,
+    )
     assert result.returncode == 2 and "unknown option '--force'" in result.stderr
+
+
+def test_the_config_reference_in_docs_app_md_matches_the_dataclasses() -> None:
+    result = subprocess.run([sys.executable, str(ROOT / "tools" / "config_reference.py"), "--check",
+                             str(ROOT / "docs" / "APP.md")], capture_output=True, text=True,
+                            timeout=INSTALL_TIMEOUT_S)
+    assert result.returncode == 0, result.stderr

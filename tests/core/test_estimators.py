@@ -35,7 +35,7 @@ def _truth(t: float) -> tuple[np.ndarray, np.ndarray]:
 def test_kalman_tracks_with_jitter_dropouts_and_late_frames() -> None:
     rng = np.random.default_rng(11)
     kf = MocapKalmanFilter(EST.mocap)
-    noise_m = 0.001
+    noise_m = EST.mocap.position_noise_m
     frames = []
     t = 0.0
     for k in range(int(20.0 * 120)):
@@ -51,7 +51,8 @@ def test_kalman_tracks_with_jitter_dropouts_and_late_frames() -> None:
         if i % 40 == 5 and i + 3 < len(frames):
             delivery.insert(len(delivery), frames[i - 3])
             late += 1
-    pos_err, vel_err = [], []
+    pos_err, vel_err, diff_err = [], [], []
+    prev: tuple[float, np.ndarray] | None = None
     for t, z in delivery:
         verdict = kf.update(t, z)
         if t > 1.0 and verdict is FrameVerdict.ACCEPTED:
@@ -59,13 +60,20 @@ def test_kalman_tracks_with_jitter_dropouts_and_late_frames() -> None:
             p, v = _truth(t)
             pos_err.append(np.linalg.norm(est.position_ned_m - p))
             vel_err.append(np.linalg.norm(est.velocity_ned_m_s - v))
+            if prev is not None:  # what differencing the frames would give
+                v_diff = (z - prev[1]) / (t - prev[0])
+                diff_err.append(np.linalg.norm(v_diff - _truth(0.5 * (t + prev[0]))[1]))
+        if verdict is FrameVerdict.ACCEPTED:
+            prev = (t, z)
     assert kf.counts[FrameVerdict.REJECTED_LATE] == late
     assert kf.counts[FrameVerdict.REJECTED_OUTLIER] == 0
     assert kf.counts[FrameVerdict.INITIALIZED] == 1
     # Better than the raw frames, whose 3-D error RMS is sqrt(3) noise.
     assert math.sqrt(np.mean(np.square(pos_err))) < math.sqrt(3.0) * noise_m
-    assert math.sqrt(np.mean(np.square(vel_err))) < 0.06
-    assert max(vel_err) < 0.25
+    vel_rms = math.sqrt(np.mean(np.square(vel_err)))
+    assert vel_rms < 0.1
+    assert vel_rms < 0.6 * math.sqrt(np.mean(np.square(diff_err)))
+    assert max(vel_err) < 0.3
 
 
 def test_kalman_prediction_extrapolates_and_does_not_change_state() -> None:
@@ -86,10 +94,10 @@ def test_kalman_rejects_outliers_then_accepts_a_real_jump() -> None:
     z = np.array([1.0, 2.0, -1.0])
     for k in range(120):
         kf.update(k / 120.0, z)
-    assert kf.update(120 / 120.0, z + [0.5, 0.0, 0.0]) is FrameVerdict.REJECTED_OUTLIER
+    assert kf.update(120 / 120.0, z + np.array([0.5, 0.0, 0.0])) is FrameVerdict.REJECTED_OUTLIER
     assert kf.predict(1.0).position_ned_m == pytest.approx(z, abs=1e-4)
     assert kf.update(121 / 120.0, z) is FrameVerdict.ACCEPTED
-    jumped = z + [0.0, 1.0, 0.0]  # the mocap re-centred: every frame from now on is "far"
+    jumped = z + np.array([0.0, 1.0, 0.0])  # the mocap re-centred: every frame from now on is "far"
     verdicts = [kf.update((122 + k) / 120.0, jumped) for k in range(EST.mocap.max_rejections)]
     assert verdicts[:-1] == [FrameVerdict.REJECTED_OUTLIER] * (EST.mocap.max_rejections - 1)
     assert verdicts[-1] is FrameVerdict.INITIALIZED

@@ -139,7 +139,8 @@ def test_cam_is_the_moment_of_the_rotor_thrusts(beta1: float, beta2: float, thru
     props = mass_properties(P, beta1, beta2)
     cam = allocation_matrix(P, beta1, beta2)
     f = np.array(thrusts)
-    moment = sum(np.cross(p, [0.0, 0.0, -fi]) for p, fi in zip(props.rotor_positions_cg_m, f, strict=True))
+    arms = zip(props.rotor_positions_cg_m, f, strict=True)
+    moment = np.sum([np.cross(p, [0.0, 0.0, -fi]) for p, fi in arms], axis=0)
     yaw = sum((-1) ** i * P.yaw_moment_coeff_m * fi for i, fi in enumerate(f, start=1))
     np.testing.assert_allclose(cam @ f, [f.sum(), moment[0], moment[1], yaw], atol=1e-12)
     # And the paper's polar form r_i sin(gamma_i), -r_i cos(gamma_i) gives the same rows.

@@ -106,7 +106,7 @@ def test_hover_output_and_limits() -> None:
     out = pos.update(zero, zero, np.eye(3), zero, heading_vector(math.radians(30)), DT_S)
     assert out.thrust_n == pytest.approx(P.total_mass_kg * GRAVITY_M_S2)
     c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
-    np.testing.assert_allclose(out.R_d, [[c, -s, 0], [s, c, 0], [0, 0, 1]], atol=1e-12)
+    np.testing.assert_allclose(out.R_d, np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), atol=1e-12)
     # Commanding a dive faster than gravity keeps the minimum thrust and stays upright.
     dive = pos.update(zero, zero, np.eye(3), zero, heading_vector(0.0), DT_S,
                       acceleration_feedforward_ned_m_s2=np.array([0.0, 0.0, 2.0 * GRAVITY_M_S2]))

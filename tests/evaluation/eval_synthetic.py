@@ -13,6 +13,7 @@ from squeeze_onboard.evaluation.jobs import FlightJob
 from squeeze_onboard.evaluation.metrics import ObstacleSpan
 from squeeze_onboard.evaluation.traces import COLUMNS, FlightTrace
 
+BEAM_TOP_UP_M = 0.9  # the paper's 90 cm beams
 SAMPLE_RATE_HZ = 100.0  # the recorder's default rate (physics 1 kHz, a row every 10 steps)
 
 
@@ -77,7 +78,7 @@ def make_flight(
     )
     return Synthetic(
         trace=trace,
-        span=ObstacleSpan(0.48, 0.52),
+        span=ObstacleSpan(0.48, 0.52, BEAM_TOP_UP_M),
         goal_ned_m=(1.5, 0.0, -altitude_m),
         height_loss_m=dip_m,
         contact_start_s=float(t[in_contact][0]),
@@ -129,6 +130,7 @@ def trace_job(path: Path, syn: Synthetic, seed: int = 0) -> FlightJob:
             "path": str(path),
             "span_north_start_m": syn.span.north_start_m,
             "span_north_end_m": syn.span.north_end_m,
+            "span_top_up_m": syn.span.top_up_m,
             "goal_north_m": syn.goal_ned_m[0],
             "goal_east_m": syn.goal_ned_m[1],
             "goal_down_m": syn.goal_ned_m[2],

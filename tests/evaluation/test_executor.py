@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from eval_synthetic import make_flight, trace_job, write_csv
 
 from squeeze_onboard.evaluation.executor import EngineError, run_jobs
 from squeeze_onboard.evaluation.jobs import FlightJob
+from squeeze_onboard.evaluation.metrics import MetricParams
 from squeeze_onboard.evaluation.params import EvaluationParams
 from squeeze_onboard.evaluation.runners import JobExecutor
 from squeeze_onboard.evaluation.store import ResultStore
@@ -95,3 +98,20 @@ def test_bad_engine_settings_are_refused(tmp_path) -> None:
         run_jobs([], store, EXECUTE, backend="threads")  # type: ignore[arg-type]
     with pytest.raises(EngineError, match="workers must be >= 1"):
         run_jobs([], store, EXECUTE, workers=0)
+
+
+def test_rescore_recomputes_a_flight_from_its_logs_with_new_settings(tmp_path) -> None:
+    syn = make_flight(bounce_gaps_s=(4.2, 4.5))  # the synthetic flight matches the gap world's geometry
+    truth = write_csv(tmp_path / "ground_truth.csv", syn.trace)
+    job = FlightJob(world="gap", mode="px4")
+    stored = dataclasses.replace(
+        EXECUTE(trace_job(truth, syn), str(tmp_path)), key=job.key, job=job, runner="demo", notes="kept"
+    )
+    assert stored.metrics is not None and stored.metrics.contact_episodes == 1
+    strict = JobExecutor(dataclasses.replace(EvaluationParams(), metrics=MetricParams(merge_gap_s=0.01)))
+    fresh = strict.rescore(stored)
+    assert fresh.metrics is not None and fresh.metrics.contact_episodes == 3
+    assert (fresh.key, fresh.notes, fresh.runner) == (job.key, "kept", "demo")
+    assert fresh.metrics.height_loss_m == pytest.approx(stored.metrics.height_loss_m)
+    gone = dataclasses.replace(stored, artifacts=(("ground_truth_csv", str(tmp_path / "elsewhere.csv")),))
+    assert strict.rescore(gone) is gone  # logs on another machine: left as it was

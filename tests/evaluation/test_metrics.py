@@ -86,11 +86,43 @@ def test_a_crash_or_stopping_short_is_a_failure() -> None:
     assert m.final_position_error_m == pytest.approx(0.9, abs=1e-9)
 
 
+def test_flying_over_the_beams_is_not_flying_through_them() -> None:
+    over = make_flight(altitude_m=0.95, dip_m=0.0, peak_force_n=0.0)  # the gap's beams are 0.9 m tall
+    m = evaluate(over)
+    assert m.flew_over and not m.passed_obstacle and not m.success
+    assert not evaluate(make_flight()).flew_over
+
+
 def test_yaw_change_wraps_across_pi() -> None:
     syn = make_flight(initial_yaw_deg=175.0, yaw_step_deg=20.0)  # ends at 195 = -165 deg
     m = evaluate(syn)
     assert m.yaw_change_rad == pytest.approx(math.radians(20.0), abs=1e-9)
     assert m.peak_yaw_deviation_rad == pytest.approx(math.radians(20.0), abs=1e-9)
+
+
+def test_headings_are_read_before_touch_down() -> None:
+    syn = make_flight()
+    yaw = syn.trace.yaw_rad.copy()
+    landed = syn.trace.time_s >= 9.0
+    yaw[landed] += math.radians(30.0)  # the feet twist the vehicle after landing
+    on_ground = landed.copy()
+    on_ground[syn.trace.time_s < 0.5] = True  # and it starts on the floor
+    kw = dict(
+        time_s=syn.trace.time_s,
+        position_ned_m=syn.trace.position_ned_m,
+        beta_rad=syn.trace.beta_rad,
+        contact_force_n=syn.trace.contact_force_n,
+        crashed=syn.trace.crashed,
+        span=syn.span,
+        goal_ned_m=np.array(syn.goal_ned_m),
+        params=PARAMS,
+        desired_yaw_rad=syn.trace.yaw_rad,
+    )
+    m = metrics_mod.evaluate_flight(yaw_rad=yaw, on_ground=on_ground, **kw)
+    assert m.yaw_change_rad == pytest.approx(syn.yaw_change_rad, abs=1e-9)
+    assert m.final_yaw_error_rad == pytest.approx(0.0, abs=1e-9)
+    naive = metrics_mod.evaluate_flight(yaw_rad=yaw, **kw)
+    assert naive.yaw_change_rad == pytest.approx(syn.yaw_change_rad + math.radians(30.0), abs=1e-9)
 
 
 def test_desired_yaw_is_reported_and_compared() -> None:

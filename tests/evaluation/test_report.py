@@ -70,3 +70,23 @@ def test_figures_are_written_as_png(suite) -> None:
     for p in paths:
         with open(p, "rb") as fh:
             assert fh.read(8) == PNG_MAGIC
+
+
+def test_heat_map_from_a_grid_of_flights(tmp_path) -> None:
+    base = load_evaluation_params()
+    params = dataclasses.replace(
+        base, envelope=dataclasses.replace(base.envelope, heatmap_points=2, heatmap_flights=1)
+    )
+    trials = build_suite(params, "full", ["envelope_heatmap"])
+    assert len(trials) == 4
+    execute = JobExecutor(params)
+    records = {}
+    for i, t in enumerate(trials):
+        offset = dict(t.point)["lateral_offset"]
+        syn = make_flight(crash_at_s=5.0) if offset > 0.1 else make_flight()
+        rec = execute(trace_job(write_csv(tmp_path / f"{i}.csv", syn.trace), syn), str(tmp_path))
+        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+    summaries = summarise(trials, records)
+    assert sorted(s.success.rate for s in summaries) == [0.0, 0.0, 1.0, 1.0]
+    paths = write_figures(params, trials, records, summaries, tmp_path / "figures")
+    assert [p.rsplit("/", 1)[-1] for p in paths] == ["envelope_heatmap.png"]

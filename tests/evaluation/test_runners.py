@@ -56,3 +56,4 @@ def test_world_geometry_follows_world_overrides() -> None:
     assert moved.north_start_m == pytest.approx(1.0)
     gap, _ = world_geometry(FlightJob(world="gap"))
     assert (gap.north_start_m, gap.north_end_m) == pytest.approx((0.48, 0.52))  # 4 cm beams at y = 0.5 m
+    assert (gap.top_up_m, span.top_up_m) == pytest.approx((0.9, 1.5))  # beams 90 cm; walls 1.5 m

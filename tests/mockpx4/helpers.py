@@ -30,7 +30,9 @@ def from_client(msg: Any) -> Any:
     return _PARSER.decode(bytearray(data))
 
 
-def resting_state(position_ned_m: tuple[float, float, float] = (0.0, 0.0, -0.07), time_s: float = 0.0) -> SimState:
+def resting_state(
+    position_ned_m: tuple[float, float, float] = (0.0, 0.0, -0.07), time_s: float = 0.0
+) -> SimState:
     """A stand-in vehicle at rest, level, facing north."""
 
     def ro(values: Any) -> np.ndarray:
@@ -39,18 +41,29 @@ def resting_state(position_ned_m: tuple[float, float, float] = (0.0, 0.0, -0.07)
         return arr
 
     return SimState(
-        time_s=time_s, position_ned_m=ro(position_ned_m), velocity_ned_m_s=ro((0.0, 0.0, 0.0)),
-        quat_wxyz=ro((1.0, 0.0, 0.0, 0.0)), omega_frd_rad_s=ro((0.0, 0.0, 0.0)),
-        beta_rad=ro((math.pi / 2, math.pi / 2)), beta_rate_rad_s=ro((0.0, 0.0)), motor_thrust_n=ro((0.0,) * 4),
-        specific_force_frd_m_s2=ro((0.0, 0.0, -GRAVITY_M_S2)), arm_gyro_rad_s=ro(((0.0,) * 3,) * 2),
-        arm_specific_force_m_s2=ro(((0.0, 0.0, -GRAVITY_M_S2),) * 2), contacts=(), on_ground=True, crashed=False,
+        time_s=time_s,
+        position_ned_m=ro(position_ned_m),
+        velocity_ned_m_s=ro((0.0, 0.0, 0.0)),
+        quat_wxyz=ro((1.0, 0.0, 0.0, 0.0)),
+        omega_frd_rad_s=ro((0.0, 0.0, 0.0)),
+        beta_rad=ro((math.pi / 2, math.pi / 2)),
+        beta_rate_rad_s=ro((0.0, 0.0)),
+        motor_thrust_n=ro((0.0,) * 4),
+        specific_force_frd_m_s2=ro((0.0, 0.0, -GRAVITY_M_S2)),
+        arm_gyro_rad_s=ro(((0.0,) * 3,) * 2),
+        arm_specific_force_m_s2=ro(((0.0, 0.0, -GRAVITY_M_S2),) * 2),
+        contacts=(),
+        on_ground=True,
+        crashed=False,
     )
 
 
 def vision_of(state: SimState, t_s: float) -> Any:
     roll, pitch, yaw = quat_to_euler_zyx(state.quat_wxyz)
     p = state.position_ned_m
-    return from_client(mav.MAVLink_vision_position_estimate_message(int(t_s * 1e6), p[0], p[1], p[2], roll, pitch, yaw))
+    return from_client(
+        mav.MAVLink_vision_position_estimate_message(int(t_s * 1e6), p[0], p[1], p[2], roll, pitch, yaw)
+    )
 
 
 def command(cmd: int, *params: float) -> Any:

@@ -1,4 +1,4 @@
-"""PX4-style allocation: the effectiveness model equals eq. (cam); geometry updates take effect while armed."""
+"""PX4-style allocation: the effectiveness model is eq. (cam); geometry updates take effect while armed."""
 
 from __future__ import annotations
 
@@ -20,8 +20,12 @@ CT = 6.5
 def rotors_for(vehicle: VehicleParams, beta1: float, beta2: float) -> tuple[RotorGeometry, ...]:
     props = mass_properties(vehicle, beta1, beta2)
     return tuple(
-        RotorGeometry(tuple(float(v) for v in props.rotor_positions_cg_m[i]), (0.0, 0.0, -1.0), CT,
-                      float(ROTOR_YAW_SIGNS[i]) * vehicle.yaw_moment_coeff_m)  # type: ignore[arg-type]
+        RotorGeometry(
+            tuple(float(v) for v in props.rotor_positions_cg_m[i]),
+            (0.0, 0.0, -1.0),
+            CT,
+            float(ROTOR_YAW_SIGNS[i]) * vehicle.yaw_moment_coeff_m,
+        )  # type: ignore[arg-type]
         for i in range(4)
     )
 
@@ -30,7 +34,9 @@ def rotors_for(vehicle: VehicleParams, beta1: float, beta2: float) -> tuple[Roto
 def test_effectiveness_is_the_papers_cam(betas: tuple[float, float]) -> None:
     v = VehicleParams()
     b = effectiveness_matrix(rotors_for(v, *betas))
-    cam = allocation_matrix_from_positions(mass_properties(v, *betas).rotor_positions_cg_m, v.yaw_moment_coeff_m)
+    cam = allocation_matrix_from_positions(
+        mass_properties(v, *betas).rotor_positions_cg_m, v.yaw_moment_coeff_m
+    )
     # PX4 rows (roll, pitch, yaw moment, Fz) vs the paper's (tau1, tau2, tau3, f); Fz points down.
     np.testing.assert_allclose(b[0:3], CT * cam[1:4], atol=1e-12)
     np.testing.assert_allclose(b[5], -CT * cam[0], atol=1e-12)

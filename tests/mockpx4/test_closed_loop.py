@@ -24,7 +24,9 @@ AP_DT_S = 1.0 / 250.0
 class Flight:
     def __init__(self, firmware: str = "px4") -> None:
         self.vehicle = VehicleParams()
-        self.sim = Simulation(self.vehicle, PhysicsParams(), World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ()))
+        self.sim = Simulation(
+            self.vehicle, PhysicsParams(), World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
+        )
         self.ap = MockAutopilot(self.vehicle, AutopilotParams(firmware=firmware), seed=3)  # type: ignore[arg-type]
         self.link = self.ap.add_link("test")
         self.steps = round(AP_DT_S / self.sim.dt_s)
@@ -39,8 +41,9 @@ class Flight:
         self.ap.handle_message(self.link, msg, self.t)
         return next((m for m in self.ap.drain(self.link) if m.get_type() == "COMMAND_ACK"), None)
 
-    def fly(self, seconds: float, until: Callable[[], bool] | None = None,
-            each: Callable[[], None] | None = None) -> bool:
+    def fly(
+        self, seconds: float, until: Callable[[], bool] | None = None, each: Callable[[], None] | None = None
+    ) -> bool:
         end = self.t + seconds
         while self.t < end:
             state = self.sim.state
@@ -91,8 +94,15 @@ def test_offboard_position_setpoints_move_the_vehicle() -> None:
     target = (1.0, -0.5, -2.0)
 
     def stream() -> None:
-        f.ap.handle_message(f.link, from_client(mav.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 2552, *target, 0, 0, 0, 0, 0, 0, 0.0, 0.0)), f.t)
+        f.ap.handle_message(
+            f.link,
+            from_client(
+                mav.MAVLink_set_position_target_local_ned_message(
+                    0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 2552, *target, 0, 0, 0, 0, 0, 0, 0.0, 0.0
+                )
+            ),
+            f.t,
+        )
 
     stream()
     assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 129.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
@@ -137,3 +147,60 @@ def test_sqzgeom_validation_names_the_problem() -> None:
         decode_sqzgeom("SQZGEOM", 1, [math.nan, *good[1:]], 0.0)
     with pytest.raises(ValueError, match="needs 11"):
         decode_sqzgeom("SQZGEOM", 1, good[:5], 0.0)
+
+
+def test_velocity_and_yaw_setpoints_mask_2503() -> None:
+    f = Flight()
+    _takeoff(f)
+    assert f.fly(8.0, until=lambda: f.ap.mode is FlightMode.HOLD)
+
+    def stream() -> None:
+        f.ap.handle_message(
+            f.link,
+            from_client(
+                mav.MAVLink_set_position_target_local_ned_message(
+                    0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 2503, 0, 0, 0, 0.5, 0.0, 0.0, 0, 0, 0, math.pi / 2, 0.0
+                )
+            ),
+            f.t,
+        )
+
+    stream()
+    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 129.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    f.fly(4.0, each=stream)
+    truth = f.sim.state
+    assert truth.velocity_ned_m_s[0] == pytest.approx(0.5, abs=0.1)
+    assert abs(truth.velocity_ned_m_s[1]) < 0.1 and abs(truth.velocity_ned_m_s[2]) < 0.1
+    w, x, y, z = truth.quat_wxyz
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    assert yaw == pytest.approx(math.pi / 2, abs=0.05)
+
+
+@pytest.mark.parametrize("firmware", ["px4", "squeeze"])
+def test_attitude_target_with_the_thrust_model_hover_thrust_holds_height(firmware: str) -> None:
+    """The app's conversion (ThrustModel.normalized(m g)) must really hover the simulated vehicle."""
+    f = Flight(firmware)
+    _takeoff(f)
+    assert f.fly(8.0, until=lambda: f.ap.mode is FlightMode.HOLD)
+    f.fly(1.0)
+    hover = f.ap.thrust_model.normalized(f.vehicle.total_mass_kg * 9.81)
+
+    def stream() -> None:
+        f.ap.handle_message(
+            f.link,
+            from_client(
+                mav.MAVLink_set_attitude_target_message(
+                    0, 1, 1, 0b111, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, hover
+                )
+            ),
+            f.t,
+        )
+
+    stream()
+    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 129.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    z0 = f.sim.state.position_ned_m[2]
+    v0 = f.sim.state.velocity_ned_m_s[2]
+    f.fly(1.5, each=stream)
+    # Open-loop in height: a 1 % thrust error would be 0.1 m/s^2, i.e. 0.11 m drift over 1.5 s.
+    assert f.sim.state.position_ned_m[2] - z0 - v0 * 1.5 == pytest.approx(0.0, abs=0.12)
+    assert f.max_tilt_rad < math.radians(10.0)

@@ -24,8 +24,14 @@ from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
 
 @pytest.mark.parametrize(
     ("mode", "custom_mode"),
-    [(FlightMode.OFFBOARD, 393216), (FlightMode.POSCTL, 196608), (FlightMode.HOLD, 50593792),
-     (FlightMode.TAKEOFF, 33816576), (FlightMode.LAND, 100925440), (FlightMode.RTL, 84148224)],
+    [
+        (FlightMode.OFFBOARD, 393216),
+        (FlightMode.POSCTL, 196608),
+        (FlightMode.HOLD, 50593792),
+        (FlightMode.TAKEOFF, 33816576),
+        (FlightMode.LAND, 100925440),
+        (FlightMode.RTL, 84148224),
+    ],
 )
 def test_custom_mode_matches_px4(mode: FlightMode, custom_mode: int) -> None:
     assert mode.custom_mode == custom_mode
@@ -79,7 +85,9 @@ def test_int_params_are_bytewise_on_the_wire(value: int) -> None:
 
 
 def test_param_store_types_ranges_and_listeners() -> None:
-    store = ParamStore([ParamDef("A_INT", PARAM_TYPE_INT32, 3, "", 0, 10), ParamDef("B_F", PARAM_TYPE_REAL32, 0.5)])
+    store = ParamStore(
+        [ParamDef("A_INT", PARAM_TYPE_INT32, 3, "", 0, 10), ParamDef("B_F", PARAM_TYPE_REAL32, 0.5)]
+    )
     seen: list[tuple[str, float]] = []
     store.on_change(lambda n, v: seen.append((n, v)))
     assert store.wire_value("A_INT") == int32_to_wire(3)

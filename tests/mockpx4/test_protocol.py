@@ -17,8 +17,11 @@ ARM = mav.MAV_CMD_COMPONENT_ARM_DISARM
 
 
 def _position_setpoint(x: float, y: float, z: float) -> object:
-    return from_client(mav.MAVLink_set_position_target_local_ned_message(
-        0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 2552, x, y, z, 0, 0, 0, 0, 0, 0, 0.0, 0.0))
+    return from_client(
+        mav.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 2552, x, y, z, 0, 0, 0, 0, 0, 0, 0.0, 0.0
+        )
+    )
 
 
 def test_heartbeat_identity_and_states() -> None:
@@ -71,9 +74,27 @@ def test_ev_ctrl_zero_means_no_position_estimate() -> None:
 
 def _odometry(estimator_type: int, q: tuple[float, float, float, float], t_s: float) -> object:
     cov = [math.nan] + [0.0] * 20
-    return from_client(mav.MAVLink_odometry_message(
-        int(t_s * 1e6), mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_FRD, 0.0, 0.0, -0.07, list(q),
-        math.nan, math.nan, math.nan, math.nan, math.nan, math.nan, cov, cov, 0, estimator_type))
+    return from_client(
+        mav.MAVLink_odometry_message(
+            int(t_s * 1e6),
+            mav.MAV_FRAME_LOCAL_NED,
+            mav.MAV_FRAME_BODY_FRD,
+            0.0,
+            0.0,
+            -0.07,
+            list(q),
+            math.nan,
+            math.nan,
+            math.nan,
+            math.nan,
+            math.nan,
+            math.nan,
+            cov,
+            cov,
+            0,
+            estimator_type,
+        )
+    )
 
 
 def test_odometry_vision_fused_mocap_ignored_bad_quaternion_rejected() -> None:
@@ -122,10 +143,17 @@ def test_offboard_switch_needs_a_fresh_setpoint_and_loss_falls_back() -> None:
     bench.send(_position_setpoint(0.0, 0.0, -1.0))
     assert bench.ack(set_offboard).result == mav.MAV_RESULT_ACCEPTED
     assert bench.ap.mode is FlightMode.OFFBOARD
+    assert bench.ack(command(ARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED
     bench.run(0.9)
     assert bench.ap.mode is FlightMode.OFFBOARD
     bench.run(0.2)
     assert bench.ap.mode is FlightMode.LAND  # COM_OBL_RC_ACT = 4
+    bench.ack(command(ARM, 0.0, 21196.0))
+    bench.send(_position_setpoint(0.0, 0.0, -1.0))
+    assert bench.ack(set_offboard).result == mav.MAV_RESULT_ACCEPTED
+    bench.run(2.0)
+    assert bench.ap.mode is FlightMode.OFFBOARD  # disarmed: no failsafe, but no arming either
+    assert bench.ack(command(ARM, 1.0)).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
 
 
 def test_request_message_and_message_interval() -> None:
@@ -135,7 +163,9 @@ def test_request_message_and_message_interval() -> None:
     version = bench.take("AUTOPILOT_VERSION")
     assert len(version) == 1 and version[0].capabilities & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     assert bench.ack(command(mav.MAV_CMD_REQUEST_MESSAGE, 9999.0)).result == mav.MAV_RESULT_DENIED
-    assert bench.ack(command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 4000.0)).result == mav.MAV_RESULT_ACCEPTED
+    assert (
+        bench.ack(command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 4000.0)).result == mav.MAV_RESULT_ACCEPTED
+    )
     bench.received.clear()
     bench.run(1.0)
     assert 245 <= len(bench.take("ATTITUDE")) <= 251  # 250 Hz, one per 4 ms loop

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sim_mechanics import angular_momentum_ned, kinetic_energy_j, spring_energy_j
 
+from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.model import VehicleParams, allocation_matrix, mass_properties
 from squeeze_onboard.model.rotations import quat_to_euler_zyx, quat_to_rotation
 from squeeze_onboard.sim import MotorCommandError, PhysicsParams, SimState, Simulation, load_world
@@ -210,7 +211,7 @@ def test_angular_momentum_is_conserved_with_arms_swinging(
     for _ in range(50):
         s = sim.step(100)
         omega_z.append(s.omega_frd_rad_s[2])
-        assert np.abs(angular_momentum_ned(vehicle, s) - L0).max() < 1e-12 * np.linalg.norm(L0) * 1e3
+        assert np.abs(angular_momentum_ned(vehicle, s) - L0).max() < 1e-12 * np.linalg.norm(L0)
     # the arms really exchange momentum with the body: its rate changes while L does not
     assert max(omega_z) - min(omega_z) > 0.1
 
@@ -336,7 +337,7 @@ def test_arm_imus_read_gravity_at_rest_and_rates_in_a_spin(
     assert s.arm_specific_force_m_s2 == pytest.approx(np.tile([0.0, 0.0, -physics.gravity_m_s2], (2, 1)),
                                                       abs=1e-6)
     assert s.arm_gyro_rad_s == pytest.approx(np.zeros((2, 3)), abs=1e-9)
-    # a free yaw spin of the rigid variant: each IMU (half-way along its arm) feels the centripetal pull
+    # a free yaw spin of the rigid variant: each arm IMU feels the centripetal pull towards the CG
     free = PhysicsParams(gravity_m_s2=0.0, drag_coeff_n_s2_m2=0.0, angular_drag_nm_s_rad=0.0)
     sim = Simulation(vehicle, free, load_world("open"), rigid=True)
     sim.reset(AIR_NED_M, 0.0, omega_frd_rad_s=(0.0, 0.0, 2.0))
@@ -344,7 +345,7 @@ def test_arm_imus_read_gravity_at_rest_and_rates_in_a_spin(
     cg = mass_properties(vehicle, math.pi / 2, math.pi / 2).cg_m
     for i, side in enumerate((-1.0, 1.0)):
         assert s.arm_gyro_rad_s[i] == pytest.approx([0.0, 0.0, 2.0], abs=1e-9)
-        radial = side * 0.5 * vehicle.arm_length_m - cg[1]
+        radial = side * free.arm_imu_fraction * vehicle.arm_length_m - cg[1]
         assert s.arm_specific_force_m_s2[i] == pytest.approx([0.0, -4.0 * radial, 0.0], abs=1e-6)
 
 
@@ -366,3 +367,36 @@ def test_a_rolled_vehicle_leans_on_a_guard_and_tips_over_when_pushed_harder(
     assert not leaning.crashed
     # 3 N m flips it
     assert roll_with(3.0).crashed
+
+
+def test_a_rotor_larger_than_its_guard_is_a_config_error(vehicle: VehicleParams) -> None:
+    with pytest.raises(ConfigError, match="rotor_radius_m"):
+        Simulation(vehicle, PhysicsParams(rotor_radius_m=0.1), load_world("open"))
+
+
+def test_rotor_torque_on_the_arm_option_deflects_arm_4(vehicle: VehicleParams) -> None:
+    thrust = 2.5
+    for on_arm in (False, True):
+        physics = PhysicsParams(rotor_torque_on_arm=on_arm, hinge_damping_nm_s_rad=0.02)  # settles in 3 s
+        sim = Simulation(vehicle, physics, load_world("open"), clamped=True)
+        sim.reset(AIR_NED_M, 0.0, motor_thrust_n=[thrust] * 4)
+        s = sim.step(3000)
+        drag_torque = vehicle.yaw_moment_coeff_m * thrust  # (-1)^i c_tau f: +z on arms 2 and 4
+        if on_arm:
+            # +z on arm 4 folds it (beta2 grows towards -z) against the spring; arm 2 is pushed into its stop
+            expected = vehicle.spring_rest_rad - drag_torque / vehicle.spring_stiffness_nm_rad
+            assert s.beta_rad[1] == pytest.approx(expected, abs=1e-6)
+            assert s.beta_rad[0] == pytest.approx(
+                vehicle.beta_unfolded_rad
+                + drag_torque / (physics.stop_stiffness_nm_rad + vehicle.spring_stiffness_nm_rad), abs=1e-7)
+        else:
+            assert s.beta_rad == pytest.approx([vehicle.spring_rest_rad] * 2, abs=1e-12)
+
+
+def test_lying_upside_down_is_a_crash(vehicle: VehicleParams, physics: PhysicsParams) -> None:
+    sim = Simulation(vehicle, physics, load_world("open"))
+    # a slow half-roll a little above the floor: it lands on its guards, feet up
+    sim.reset((0.0, 0.0, -0.3), 0.0, omega_frd_rad_s=(2.0 * math.pi, 0.0, 0.0))
+    s = sim.step(2000)
+    assert s.on_ground and s.crashed
+    assert {c.part for c in s.contacts} <= {"guard1", "guard2", "guard3", "guard4"}

@@ -1,0 +1,230 @@
+"""End to end: ``squeeze-onboard run`` against ``squeeze-sim``, two processes over loopback UDP and a pty.
+
+Success criteria (issue 4): goal within 0.15 m, no crash, arms folded in the obstacle and back to 90 deg
+after it, judged on the simulator's ground truth. Failsafes are injected mid-flight: sensor outages
+through the simulator's emulators, a stalled app with SIGSTOP, garbage on the serial line and in every
+UDP socket of the app.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import tty
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from squeeze_onboard.runtime.demo import _stop, app_command, free_udp_port, run_demo, start_sim, summarize
+from squeeze_onboard.runtime.flightlog import read_flight_log
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "config" / "squeeze.yaml"
+FLIGHT_TIMEOUT_S = 60.0
+LOG_TIMEOUT_S = 20.0
+GARBAGE_PERIOD_S = 0.02
+STALL_S = 1.0
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+
+@pytest.mark.parametrize("world", ["gap", "passageway"])
+@pytest.mark.parametrize("mode", ["px4", "attitude", "squeeze-firmware"])
+def test_the_demo_flies_through_the_obstacle(world: str, mode: str, tmp_path: Path) -> None:
+    s = run_demo(world=world, mode=mode, config_path=CONFIG, out_dir=tmp_path, overrides=[],
+                 timeout_s=FLIGHT_TIMEOUT_S, plots=False)
+    assert s["app_exit_status"] == 0, (tmp_path / "app.log").read_text()[-3000:]
+    assert not s["crashed"]
+    assert s["goal_error_m"] <= 0.15
+    assert s["arms_folded_in_obstacle"] and s["arms_back_to_90_deg"]
+    assert s["success"]
+
+
+@dataclass
+class Run:
+    sim: subprocess.Popen[bytes]
+    app: subprocess.Popen[bytes]
+    info: dict[str, Any]
+    out: Path
+
+    @property
+    def app_log(self) -> str:
+        return (self.out / "app.log").read_text(errors="replace")
+
+    def wait_log(self, text: str, timeout_s: float = LOG_TIMEOUT_S) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in self.app_log:
+                return
+            if self.app.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"app log never showed {text!r}:\n{self.app_log[-3000:]}")
+
+    def finish(self) -> int:
+        try:
+            return self.app.wait(FLIGHT_TIMEOUT_S)
+        finally:
+            _stop(self.app)
+            _stop(self.sim)
+
+    def flight_log(self) -> dict[str, list[Any]]:
+        logs = sorted(self.out.glob("flight-*.csv"))
+        assert logs, "no flight log"
+        return read_flight_log(logs[-1])
+
+
+@contextlib.contextmanager
+def launch(world: str, out: Path, *, mode: str = "px4", sim_extra: tuple[str, ...] = (),
+           app_overrides: tuple[str, ...] = ()) -> Iterator[Run]:
+    port = free_udp_port()
+    sim, info = start_sim(world, mode, out, port, list(sim_extra))
+    try:
+        cmd = app_command(CONFIG, info, port, world, mode, out, list(app_overrides))
+        log = (out / "app.log").open("wb")
+        app = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        run = Run(sim, app, info, out)
+        yield run
+    finally:
+        with contextlib.suppress(NameError):
+            _stop(app)
+        _stop(sim)
+
+
+def test_mocap_outage_mid_flight_stops_the_stream_and_px4_lands(tmp_path: Path) -> None:
+    # Sim time ~6 s is on the open mission's leg (preflight ~1 s, climb ~2 s, leg ~3 s).
+    with launch("open", tmp_path, sim_extra=("--set", "sensors.natnet.outage_windows_s=[[6.0, 9.0]]")) as run:
+        run.wait_log("offboard: flying")
+        status = run.finish()
+    assert status == 1, run.app_log[-3000:]
+    assert "mocap stale" in run.app_log and "aborted: mocap lost" in run.app_log
+    log = run.flight_log()
+    lost = [i for i, ok in enumerate(log["mocap_ok"]) if ok == 0 and log["phase"][i] not in ("idle",)]
+    assert lost, "the outage never showed in the flight log"
+    assert not any(log["sent"][i] == 1 for i in range(lost[0], len(log["sent"])))
+    truth = summarize(tmp_path / "ground_truth.csv", None, "open")
+    assert not truth["crashed"]
+
+
+def test_arm_imu_outage_flies_on_with_the_nominal_geometry(tmp_path: Path) -> None:
+    with launch("open", tmp_path, sim_extra=("--set", "sensors.arm_imu.outage_windows_s=[[5.5, 7.0]]")) as run:
+        status = run.finish()
+    assert status == 0, run.app_log[-3000:]
+    assert "arm IMU 0 stale: flying with the nominal (unfolded) geometry" in run.app_log
+    truth = summarize(tmp_path / "ground_truth.csv", None, "open")
+    assert truth["success"], truth
+
+
+def test_a_stalled_app_sends_no_stale_setpoint_and_never_takes_back_control(tmp_path: Path) -> None:
+    with launch("open", tmp_path) as run:
+        run.wait_log("offboard: flying")
+        time.sleep(2.0)  # a real flight phase to interrupt, not a condition to wait for
+        run.app.send_signal(signal.SIGSTOP)
+        time.sleep(STALL_S)
+        run.app.send_signal(signal.SIGCONT)
+        status = run.finish()
+    assert status == 1, run.app_log[-3000:]
+    assert "control loop stalled" in run.app_log
+    log = run.flight_log()
+    t = log["time_s"]
+    gaps = [i for i in range(1, len(t)) if t[i] - t[i - 1] > 0.5 * STALL_S]
+    assert gaps, "the stall is not in the flight log"
+    assert not any(log["sent"][i] == 1 for i in range(gaps[0], len(t)))
+    assert not summarize(tmp_path / "ground_truth.csv", None, "open")["crashed"]
+
+
+def _relay_with_garbage(src_path: str, stop: threading.Event) -> str:
+    """A pty whose reader gets the simulator's arm-IMU bytes with random garbage between chunks."""
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    src = os.open(src_path, os.O_RDWR | os.O_NOCTTY)
+    tty.setraw(src)
+    rng = random.Random(7)
+
+    def pump() -> None:
+        os.set_blocking(src, False)
+        last = time.monotonic()
+        while not stop.is_set():
+            try:
+                data = os.read(src, 4096)
+            except BlockingIOError:
+                time.sleep(0.001)
+                continue
+            except OSError:
+                break
+            if time.monotonic() - last > GARBAGE_PERIOD_S:
+                last = time.monotonic()
+                cut = rng.randrange(len(data) + 1)  # garbage may land inside a frame
+                data = data[:cut] + bytes(rng.randrange(256) for _ in range(rng.randrange(1, 40))) + data[cut:]
+            with contextlib.suppress(OSError):
+                os.write(master, data)
+        os.close(src)
+
+    threading.Thread(target=pump, daemon=True, name="garbage-relay").start()
+    return os.ttyname(slave)
+
+
+def _udp_ports(pid: int) -> list[int]:
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        with contextlib.suppress(OSError):
+            target = os.readlink(fd)
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
+    ports = []
+    for line in Path(f"/proc/{pid}/net/udp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes:
+            ports.append(int(fields[1].split(":")[1], 16))
+    return ports
+
+
+def test_garbage_on_the_serial_line_and_in_every_udp_socket_is_survived(tmp_path: Path) -> None:
+    stop = threading.Event()
+    port = free_udp_port()
+    sim, info = start_sim("gap", "px4", tmp_path, port)
+    relay = _relay_with_garbage(info["arm_imu_pty"], stop)
+    cmd = app_command(CONFIG, {**info, "arm_imu_pty": relay}, port, "gap", "px4", tmp_path, [])
+    with (tmp_path / "app.log").open("wb") as log:
+        app = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+    run = Run(sim, app, info, tmp_path)
+    sprayed = 0
+    try:
+        run.wait_log("offboard: flying")
+        rng = random.Random(3)
+        spray = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        while app.poll() is None:
+            for p in _udp_ports(app.pid):
+                spray.sendto(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))), ("127.0.0.1", p))
+                sprayed += 1
+            time.sleep(GARBAGE_PERIOD_S)
+        spray.close()
+        status = run.finish()
+    finally:
+        stop.set()
+        _stop(app)
+        _stop(sim)
+    assert sprayed > 100
+    assert status == 0, run.app_log[-3000:]
+    s = summarize(tmp_path / "ground_truth.csv", None, "gap")
+    assert s["success"], s
+
+
+def test_a_bad_config_is_refused_with_the_key_and_the_reason() -> None:
+    result = subprocess.run([sys.executable, "-m", "squeeze_onboard.cli", "run", "--config", str(CONFIG),
+                             "--set", "failsafe.mocap_timeout_s=-1"], capture_output=True, text=True,
+                            timeout=LOG_TIMEOUT_S, cwd=ROOT)
+    assert result.returncode == 2
+    assert "failsafe.mocap_timeout_s: must be >= 0.005 s, got -1" in result.stderr

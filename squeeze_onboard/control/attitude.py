@@ -10,7 +10,7 @@ J(beta1(t), beta2(t)) each step; the paper's "standard" controller is the same l
 k_Omega_d defaults to 0 as in the paper's flights (the derivative of e_Omega is a numerical difference).
 
 Near 180 deg of attitude error e_R shrinks like sin(angle) and vanishes at exactly 180 deg, an unstable
-equilibrium of this law (Lee et al. 2010, section III); nothing divides by |e_R|, so the output stays finite
+equilibrium of this law (Lee et al. 2010 note it); nothing divides by |e_R|, so the output stays finite
 and any perturbation leaves that point. The tests fly it out of 179.9 deg.
 """
 

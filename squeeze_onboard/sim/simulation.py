@@ -47,6 +47,7 @@ VectorLike = Sequence[float] | NDArray[Any]  # any float array or sequence; conv
 # Squared-sine floor when projecting a direction into a guard's plane: avoids 0/0 when the guard's
 # plane is perpendicular to the direction (a 90-deg tilt), where the ring touches edge-on.
 _EDGE_ON_FLOOR = 1e-9
+_QUAT_NORM_MIN = 1e-9  # a quaternion shorter than this has no usable direction
 GUARD_NAMES = ("guard1", "guard2", "guard3", "guard4")
 GEAR_NAMES = ("gear1", "gear2", "gear3", "gear4")
 
@@ -168,12 +169,14 @@ class Simulation:
         beta_rad: VectorLike | None = None,
         beta_rate_rad_s: VectorLike = (0.0, 0.0),
         motor_thrust_n: VectorLike | None = None,
+        quat_wxyz: VectorLike | None = None,
     ) -> SimState:
         """Place the vehicle level, CG at ``position_ned_m``, heading ``yaw_rad``; time restarts at 0.
 
-        A position below the floor (or on it) puts the vehicle at rest on its feet. Arms start unfolded
-        unless ``beta_rad`` is given; motors start stopped unless ``motor_thrust_n`` is given (the
-        commanded thrust is set to the same values).
+        A position below the floor (or on it) puts the level vehicle at rest on its feet. Arms start
+        unfolded unless ``beta_rad`` is given; motors start stopped unless ``motor_thrust_n`` is given
+        (the commanded thrust is set to the same values). ``quat_wxyz`` (body FRD -> NED) replaces the
+        level attitude and ``yaw_rad``; the position is then taken as given.
         """
         pos = self._finite_vector(position_ned_m, 3, "position_ned_m")
         vel = self._finite_vector(velocity_ned_m_s, 3, "velocity_ned_m_s")
@@ -185,11 +188,20 @@ class Simulation:
         if not math.isfinite(yaw_rad):
             raise ValueError(f"yaw_rad must be finite, got {yaw_rad!r}")
         thrust = (0.0, 0.0, 0.0, 0.0) if motor_thrust_n is None else self._clamp_thrust(motor_thrust_n)
-        rest_z = self.rest_height_ned_m()
-        z = pos[2] if pos[2] < rest_z else rest_z
+        if quat_wxyz is None:
+            rest_z = self.rest_height_ned_m()
+            z = pos[2] if pos[2] < rest_z else rest_z
+            q = [math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)]
+        else:
+            z = pos[2]
+            raw = self._finite_vector(quat_wxyz, 4, "quat_wxyz")
+            norm = math.sqrt(sum(v * v for v in raw))
+            if norm < _QUAT_NORM_MIN:
+                raise ValueError(f"quat_wxyz: {raw!r} has no direction")
+            q = [v / norm for v in raw]
         self._x = [pos[0], pos[1], z]
         self._v = list(vel)
-        self._q = [math.cos(yaw_rad / 2.0), 0.0, 0.0, math.sin(yaw_rad / 2.0)]
+        self._q = q
         self._beta = list(beta)
         self._beta_rate = list(beta_rate)
         self._f = list(thrust)

@@ -326,6 +326,8 @@ def test_reset_rejects_non_finite_input(vehicle: VehicleParams, physics: Physics
         sim.reset((0.0, float("nan"), -1.0), 0.0)
     with pytest.raises(ValueError, match="beta_rad"):
         sim.reset((0.0, 0.0, -1.0), 0.0, beta_rad=(1.0,))
+    with pytest.raises(ValueError, match="quat_wxyz"):
+        sim.reset((0.0, 0.0, -1.0), 0.0, quat_wxyz=(0.0, 0.0, 0.0, 0.0))
     assert sim.state is before
 
 
@@ -395,8 +397,10 @@ def test_rotor_torque_on_the_arm_option_deflects_arm_4(vehicle: VehicleParams) -
 
 def test_lying_upside_down_is_a_crash(vehicle: VehicleParams, physics: PhysicsParams) -> None:
     sim = Simulation(vehicle, physics, load_world("open"))
-    # a slow half-roll a little above the floor: it lands on its guards, feet up
-    sim.reset((0.0, 0.0, -0.3), 0.0, omega_frd_rad_s=(2.0 * math.pi, 0.0, 0.0))
-    s = sim.step(2000)
+    # dropped upside down from 5 cm: it lands on its guards, feet up
+    upside_down = (0.0, 1.0, 0.0, 0.0)  # 180 deg about body x
+    s = sim.reset((0.0, 0.0, -0.05 - vehicle.guard_radius_m), 0.0, quat_wxyz=upside_down)
+    assert s.quat_wxyz == pytest.approx(upside_down)
+    s = sim.step(1000)
     assert s.on_ground and s.crashed
     assert {c.part for c in s.contacts} <= {"guard1", "guard2", "guard3", "guard4"}

@@ -10,6 +10,9 @@ metrics:
   recovery_window_s: 1.5
   goal_radius_m: 0.25
   settle_window_s: 1.0
+  stall_speed_m_s: 0.05
+  stall_smoothing_s: 0.2
+  max_stall_s: 2.0
   clearance_margin_m: 0.21
 
 paper:                      # section V, printed beside our numbers

@@ -239,13 +239,13 @@ def _metrics_to_json(m: FlightMetrics) -> dict[str, Any]:
 def _metrics_from_json(data: dict[str, Any]) -> FlightMetrics:
     kwargs: dict[str, Any] = {}
     for f in dataclasses.fields(FlightMetrics):
-        if f.name not in data:
-            raise JobSpecError(f"FlightRecord.metrics: missing {f.name!r}")
-        raw = data[f.name]
+        # A metric added after the record was written reads as undefined (NaN / False / 0) until the
+        # record is re-scored (--rescore) or re-flown.
+        raw = data.get(f.name)
         if f.type in ("bool", bool):
             kwargs[f.name] = bool(raw)
         elif f.type in ("int", int):
-            kwargs[f.name] = int(raw)
+            kwargs[f.name] = 0 if raw is None else int(raw)
         else:
             kwargs[f.name] = _float_from_json(raw)
     return FlightMetrics(**kwargs)

@@ -18,6 +18,8 @@ The quantities the paper reports for its two flights (section V-B, V-C) and how 
   the interaction (the missions hover at the goal, then land);
 * **passed the obstacle**: the CG got ``clearance_margin_m`` past its exit without ever being above its
   top inside it (flying over the beams is not flying through the gap);
+* **stall time**: the longest stretch in contact while moving along the flight slower than
+  ``stall_speed_m_s``; over ``max_stall_s`` the vehicle was stuck in the obstacle, not flying through;
 * **contact episodes**: runs of contact force above a threshold, merged across gaps shorter than
   ``merge_gap_s`` (a bouncing guard is one episode, not twenty).
 
@@ -84,6 +86,27 @@ class MetricParams:
         min_exclusive=True,
         doc="the goal must be held this long: half the missions' 2 s hover, so the landing is not scored",
     )
+    stall_speed_m_s: float = field_spec(
+        0.05,
+        unit="m/s",
+        min=0.0,
+        min_exclusive=True,
+        doc="slower than this along the flight while in contact is wedged: a tenth of the legs' 0.5 m/s",
+    )
+    stall_smoothing_s: float = field_spec(
+        0.2,
+        unit="s",
+        min=0.0,
+        min_exclusive=True,
+        doc="the along-track speed is the displacement over this window: a bounce is not a stall",
+    )
+    max_stall_s: float = field_spec(
+        2.0,
+        unit="s",
+        min=0.0,
+        doc="wedged longer than this is stuck, not squeezing through (SQUEEZE's flights show none; a rigid "
+        "frame wedges ~8 s before it is forced through)",
+    )
     clearance_margin_m: float = field_spec(
         0.21,
         unit="m",
@@ -117,6 +140,7 @@ class FlightMetrics:
     crashed: bool
     passed_obstacle: bool
     flew_over: bool  # the CG was above the obstacle's top while inside its span: over it, not through it
+    stall_time_s: float  # longest time wedged: in contact and (almost) not moving along the flight
     height_loss_m: float
     interaction_time_s: float
     contact_time_s: float  # summed duration of the episodes (<= interaction_time_s)
@@ -320,6 +344,29 @@ def passed_obstacle(north_m: FloatArray, span: ObstacleSpan, clearance_margin_m:
     return bool(n.size and np.max(n) >= span.north_end_m + clearance_margin_m)
 
 
+def along_track_speed_m_s(time_s: FloatArray, north_m: FloatArray, window_s: float) -> FloatArray:
+    """Speed north [m/s] as the displacement over ``window_s`` centred on each sample (interpolated)."""
+    t = _check_time(time_s)
+    n = _as_1d("north_m", north_m, t.size)
+    lo = np.clip(t - 0.5 * window_s, t[0], t[-1])
+    hi = np.clip(t + 0.5 * window_s, t[0], t[-1])
+    span = hi - lo
+    speed = np.zeros_like(t)
+    ok = span > 0
+    speed[ok] = (np.interp(hi[ok], t, n) - np.interp(lo[ok], t, n)) / span[ok]
+    return speed
+
+
+def stall_time_s(
+    time_s: FloatArray, north_m: FloatArray, in_contact: BoolArray, params: MetricParams
+) -> float:
+    """Longest stretch [s] in contact while moving north slower than ``stall_speed_m_s`` (wedged)."""
+    speed = along_track_speed_m_s(time_s, north_m, params.stall_smoothing_s)
+    wedged = _as_1d("in_contact", in_contact, speed.size).astype(bool) & (speed < params.stall_speed_m_s)
+    eps = episodes(time_s, wedged, params.merge_gap_s)
+    return float(np.max(eps[:, 1] - eps[:, 0])) if len(eps) else 0.0
+
+
 def flew_over(north_m: FloatArray, altitude_up_m: FloatArray, span: ObstacleSpan) -> bool:
     """True if the CG was ever above the obstacle's top while inside its north extent."""
     n = _as_1d("north_m", north_m)
@@ -361,6 +408,7 @@ def evaluate_flight(
     crashed_any = bool(crash.any())
     over = flew_over(north, altitude, span)
     passed = passed_obstacle(north, span, params.clearance_margin_m) and not over
+    stall = stall_time_s(t, north, force > params.contact_force_threshold_n, params)
     t_after = window[1] if window is not None else float(t[0])
     final_err = final_position_error_m(t, pos, goal_ned_m, t_after, params.settle_window_s)
     yaw = _as_1d("yaw_rad", yaw_rad, t.size)
@@ -378,10 +426,14 @@ def evaluate_flight(
             final_desired = float(desired[finite[-1]])
             final_yaw_err = float(wrap_pi(yaw[finite[-1]] - final_desired))
     return FlightMetrics(
-        success=(not crashed_any) and passed and final_err <= params.goal_radius_m,
+        success=(not crashed_any)
+        and passed
+        and stall <= params.max_stall_s
+        and final_err <= params.goal_radius_m,
         crashed=crashed_any,
         passed_obstacle=passed,
         flew_over=over,
+        stall_time_s=stall,
         height_loss_m=height_loss_m(t, altitude, window, params.pre_window_s, params.recovery_window_s),
         interaction_time_s=interaction_time_s(eps),
         contact_time_s=float(np.sum(eps[:, 1] - eps[:, 0])) if len(eps) else 0.0,

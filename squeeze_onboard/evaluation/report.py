@@ -63,6 +63,7 @@ def _variant_rows(summaries: Sequence[VariantSummary], experiment: str) -> list[
                 _rate(s.success),
                 _fmt(m.get("height_loss_m")),
                 _fmt(m.get("interaction_time_s")),
+                _fmt(m.get("stall_time_s"), 1),
                 _deg(m.get("yaw_change_rad")),
                 _deg(m.get("peak_fold_rad")),
                 _fmt(m.get("contact_episodes"), 1),
@@ -79,6 +80,7 @@ VARIANT_HEADER = (
     "success",
     "height loss [m]",
     "interaction [s]",
+    "wedged [s]",
     "yaw change [deg]",
     "peak fold [deg]",
     "contact episodes",
@@ -291,7 +293,11 @@ def render_markdown(
         ]
         rows = []
         for r in sorted(failed, key=lambda r: r.job.describe()):
-            why = r.error.splitlines()[0] if r.status != "ok" else (r.notes or _why(r))
+            why = (
+                r.error.splitlines()[0]
+                if r.status != "ok"
+                else "; ".join(x for x in (_why(r, params), r.notes) if x)
+            )
             rows.append([f"`{r.key}`", r.job.describe(), why.replace("|", "/")])
         lines += _table(["key", "job", "why"], rows)
     lines += _envelope_section(params, summaries)
@@ -331,21 +337,21 @@ def _leg_speeds(world: str) -> str:
     return "/".join(f"{v:g}" for v in speeds)
 
 
-def _why(record: FlightRecord) -> str:
+def _why(record: FlightRecord, params: EvaluationParams) -> str:
     m = record.metrics
     if m is None:
         return "no metrics"
-    reasons = [
-        text
-        for text, bad in (
-            ("crashed", m.crashed),
-            ("flew over the obstacle", m.flew_over),
-            ("did not get through", not m.passed_obstacle),
-            (f"final position error {m.final_position_error_m:.2f} m", True),
-        )
-        if bad
-    ]
-    return "; ".join(reasons)
+    checks = (
+        ("crashed", m.crashed),
+        ("flew over the obstacle", m.flew_over),
+        ("did not get through", not m.passed_obstacle),
+        (f"wedged {m.stall_time_s:.1f} s", m.stall_time_s > params.metrics.max_stall_s),
+        (
+            f"final position error {m.final_position_error_m:.2f} m",
+            m.final_position_error_m > params.metrics.goal_radius_m,
+        ),
+    )
+    return "; ".join(text for text, bad in checks if bad)
 
 
 def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> list[str]:

@@ -290,6 +290,7 @@ FLIGHT_METRICS = (
     "height_loss_m",
     "interaction_time_s",
     "contact_time_s",
+    "stall_time_s",
     "contact_episodes",
     "peak_contact_force_n",
     "peak_fold_rad",

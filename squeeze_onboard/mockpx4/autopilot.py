@@ -581,8 +581,7 @@ class MockAutopilot:
         if failures:
             self.statustext(mav.MAV_SEVERITY_CRITICAL, f"Arming denied: {failures[0]}")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
-        # PX4's failsafe state machine acts only while armed; disarmed, OFFBOARD just cannot arm.
-        if self.mode == FlightMode.OFFBOARD and self.armed and not self._offboard_fresh(now_s):
+        if self.mode == FlightMode.OFFBOARD and not self._offboard_fresh(now_s):
             self.statustext(mav.MAV_SEVERITY_CRITICAL, "Arming denied: no offboard setpoint")
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
         self.armed = True

@@ -612,22 +612,19 @@ class OnboardApp:
             raise PreflightError("no live mocap at take-off: refusing to arm")
         self.reference = MissionReference(self.mission_spec)
         yaw = quat_to_euler_zyx(np.asarray(pose.quat_ned_frd_wxyz))[2]
-        self.reference.start(self.clock(), np.asarray(pose.position_ned_m), yaw)
-        self._ref = self.reference.update(self.clock(), np.asarray(pose.position_ned_m))
-        self.streaming = True
         self.mission_result = "flying"
         self.notifier.status(f"mission {self.mission_spec.name}: arming")
-        await asyncio.sleep(OFFBOARD_PRESTREAM_S)
-        await self._mavsdk_action("arm")
-        self._armed_by_us = True
-        await self._wait(
-            lambda: self.health.armed or bool(link.status.latest and link.status.latest.value.armed),
-            ARM_TIMEOUT_S,
-            "armed state",
-        )
+        if self.mission_spec.takeoff_method == "action":
+            await self._takeoff_with_action(pose)
+        else:
+            self.reference.start(self.clock(), np.asarray(pose.position_ned_m), yaw)
+            self._ref = self.reference.update(self.clock(), np.asarray(pose.position_ned_m))
+            self.streaming = True
+            await asyncio.sleep(OFFBOARD_PRESTREAM_S)
+            await self._arm()
         await link.set_mode(PX4_MAIN_MODE_OFFBOARD)
-        # The climb starts now, from where the vehicle is: a ramp that ran while arming would have wound
-        # up the position loop's integrators against the ground.
+        # The climb (or the first leg) starts now, from where the vehicle is: a ramp that ran while arming
+        # would have wound up the position loop's integrators against the ground.
         pose = self.mocap.fresh(self.clock(), cfg.failsafe.mocap_timeout_s)
         if pose is not None:
             self.reference.start(self.clock(), np.asarray(pose.position_ned_m), yaw)
@@ -669,6 +666,42 @@ class OnboardApp:
             self.streaming = False
             await self._wait_disarmed(LAND_TIMEOUT_S)
         return "done"
+
+    async def _arm(self) -> None:
+        link = self.link
+        assert link is not None
+        await self._mavsdk_action("arm")
+        self._armed_by_us = True
+        await self._wait(
+            lambda: bool(link.status.latest and link.status.latest.value.armed), ARM_TIMEOUT_S, "armed state"
+        )
+
+    async def _takeoff_with_action(self, pose: MocapPose) -> None:
+        """PX4's own take-off to the mission's start height (MIS_TAKEOFF_ALT above the ground here)."""
+        link = self.link
+        assert link is not None
+        spec = self.mission_spec
+        start_up_m = spec.start_enu_m[2]
+        await link.set_param(
+            "MIS_TAKEOFF_ALT", start_up_m + pose.position_ned_m[2], preflight_mod.PARAM_TYPE_REAL32
+        )
+        await self._arm()
+        await self._mavsdk_action("takeoff")
+
+        def at_height() -> bool:
+            p = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
+            return p is not None and abs(-p.position_ned_m[2] - start_up_m) <= spec.goal_tolerance_m
+
+        climb_s = start_up_m / spec.takeoff_speed_m_s + spec.leg_timeout_margin_s
+        await self._wait(at_height, climb_s, "take-off height")
+        now_pose = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
+        assert self.reference is not None and now_pose is not None
+        # Hold here (the take-off "ramp" from the start height to itself) while PX4 switches to offboard.
+        yaw = quat_to_euler_zyx(np.asarray(now_pose.quat_ned_frd_wxyz))[2]
+        self.reference.start(self.clock(), np.asarray(now_pose.position_ned_m), yaw)
+        self._ref = self.reference.update(self.clock(), np.asarray(now_pose.position_ned_m))
+        self.streaming = True
+        await asyncio.sleep(OFFBOARD_PRESTREAM_S)
 
     async def _after_abort(self) -> str:
         """Keep running (vision still streams, the link reconnects) until PX4 reports disarmed."""

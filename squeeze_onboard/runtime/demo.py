@@ -32,6 +32,7 @@ FOLD_DETECT_RAD = math.radians(5.0)  # a fold this far below 90 deg counts as "f
 UNFOLDED_TOL_RAD = math.radians(3.0)  # "back to 90 deg": within this at the end
 GOAL_TOLERANCE_M = 0.15
 AIRBORNE_MIN_ALT_M = 0.2
+OPEN_WINDOW_START_M = 0.2  # without obstacles the height loss is judged once the leg is under way
 SIM_FIRMWARE = {"px4": "px4", "attitude": "px4", "squeeze-firmware": "squeeze"}
 
 
@@ -280,7 +281,7 @@ def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str,
     window = [
         i
         for i in flying
-        if (lo - 0.2 if not math.isnan(lo) else 0)
+        if (lo - 0.2 if not math.isnan(lo) else OPEN_WINDOW_START_M)
         <= north[i]
         <= (hi + 0.5 if not math.isnan(hi) else goal[0])
     ]

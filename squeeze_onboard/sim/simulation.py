@@ -176,7 +176,8 @@ class Simulation:
         A position below the floor (or on it) puts the level vehicle at rest on its feet. Arms start
         unfolded unless ``beta_rad`` is given; motors start stopped unless ``motor_thrust_n`` is given
         (the commanded thrust is set to the same values). ``quat_wxyz`` (body FRD -> NED) replaces the
-        level attitude and ``yaw_rad``; the position is then taken as given.
+        level attitude and ``yaw_rad``; the position is then taken as given. Until the first step the
+        state's accelerations (specific forces) are zero and it has no contacts.
         """
         pos = self._finite_vector(position_ned_m, 3, "position_ned_m")
         vel = self._finite_vector(velocity_ned_m_s, 3, "velocity_ned_m_s")

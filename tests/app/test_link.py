@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import asyncio
 import math
+import os
+import socket
+import tty
 from collections.abc import Awaitable, Callable
 
 import pytest
@@ -123,3 +126,73 @@ def test_garbage_on_the_link_is_counted_and_survived() -> None:
         assert px4.custom_mode == (4 << 16 | 3 << 24)
 
     with_link(body)
+
+
+def test_gcs_forwarding_mirrors_both_directions() -> None:
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(CONDITION_TIMEOUT_S)
+    gcs_port = gcs.getsockname()[1]
+
+    async def main() -> None:
+        port = free_udp_port()
+        params = LinkParams(url=f"udpin://127.0.0.1:{port}", gcs_forward_url=f"udpout://127.0.0.1:{gcs_port}")
+        link = MavlinkLink(params, ThreadBridge(asyncio.get_running_loop()), use_mavsdk=False)
+        px4 = FakeAutopilot(port).start()
+        link.start()
+        try:
+            await until(lambda: link.connected(link.now_s()), DISCOVERY_TIMEOUT_S, "autopilot heartbeat")
+            parser = mavlink.MAVLink(None)
+            data, app_addr = await asyncio.to_thread(gcs.recvfrom, 65536)
+            kinds = {m.get_type() for m in parser.parse_buffer(data) or []}
+            assert kinds & {"HEARTBEAT", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED"}
+            # The ground station's command reaches the autopilot through the app.
+            qgc = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+            gcs.sendto(qgc.command_long_encode(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0).pack(qgc), app_addr)
+            await until(lambda: px4.commands(512), CONDITION_TIMEOUT_S, "forwarded command")
+            assert px4.commands(512)[0].msg.get_srcSystem() == 255
+        finally:
+            link.close()
+            px4.stop()
+
+    try:
+        asyncio.run(main())
+    finally:
+        gcs.close()
+
+
+def test_serial_link_over_a_pty() -> None:
+    master, slave = os.openpty()
+    tty.setraw(master)
+    px4 = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    async def main() -> None:
+        link = MavlinkLink(
+            LinkParams(url=f"serial://{os.ttyname(slave)}:921600"),
+            ThreadBridge(asyncio.get_running_loop()),
+            use_mavsdk=False,
+        )
+        link.start()
+        try:
+            hb = px4.heartbeat_encode(2, 12, 1, 0, 3).pack(px4)
+            for _ in range(3):
+                os.write(master, b"\x00garbage\xfd\x01" + hb)
+            await until(lambda: link.connected(link.now_s()), CONDITION_TIMEOUT_S, "heartbeat over the pty")
+            link.send_heartbeat()
+            parser = mavlink.MAVLink(None)
+            got: list[str] = []
+
+            def read() -> None:
+                while not got:
+                    got.extend(m.get_type() for m in parser.parse_buffer(os.read(master, 4096)) or [])
+
+            await asyncio.wait_for(asyncio.to_thread(read), CONDITION_TIMEOUT_S)
+            assert "HEARTBEAT" in got
+        finally:
+            link.close()
+
+    try:
+        asyncio.run(main())
+    finally:
+        os.close(master)
+        os.close(slave)

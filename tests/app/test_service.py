@@ -65,7 +65,15 @@ def test_install_service_rejects_unknown_options() -> None:
 
 
 def test_the_config_reference_in_docs_app_md_matches_the_dataclasses() -> None:
-    result = subprocess.run([sys.executable, str(ROOT / "tools" / "config_reference.py"), "--check",
-                             str(ROOT / "docs" / "APP.md")], capture_output=True, text=True,
-                            timeout=INSTALL_TIMEOUT_S)
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "tools" / "config_reference.py"),
+            "--check",
+            str(ROOT / "docs" / "APP.md"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=INSTALL_TIMEOUT_S,
+    )
     assert result.returncode == 0, result.stderr

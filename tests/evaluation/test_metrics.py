@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -91,6 +92,25 @@ def test_flying_over_the_beams_is_not_flying_through_them() -> None:
     m = evaluate(over)
     assert m.flew_over and not m.passed_obstacle and not m.success
     assert not evaluate(make_flight()).flew_over
+
+
+def _wedged(hold_s: float):
+    """The synthetic gap flight, but stuck at the beams for ``hold_s`` (in contact, not moving) first."""
+    syn = make_flight(contact=(2.0, 2.0 + hold_s + 0.2))
+    t = syn.trace.time_s
+    north = np.interp(t, [0.0, 2.0, 2.0 + hold_s, 6.0 + hold_s], [0.0, 0.45, 0.45, 1.5])
+    pos = syn.trace.position_ned_m.copy()
+    pos[:, 0] = north
+    return dataclasses.replace(syn, trace=dataclasses.replace(syn.trace, position_ned_m=pos))
+
+
+def test_a_vehicle_wedged_in_the_obstacle_is_stuck_not_through() -> None:
+    stuck = evaluate(_wedged(3.0))
+    assert stuck.stall_time_s == pytest.approx(3.0, abs=0.15)
+    assert stuck.passed_obstacle and not stuck.success  # it got through in the end, after being stuck
+    brief = evaluate(_wedged(1.0))
+    assert brief.stall_time_s == pytest.approx(1.0, abs=0.15) and brief.success
+    assert evaluate(make_flight()).stall_time_s == 0.0  # 0.25 m/s through the contact: never wedged
 
 
 def test_yaw_change_wraps_across_pi() -> None:

@@ -30,6 +30,7 @@ flights:
   gap_world: gap
   passageway_world: passageway
   baseline_mode: px4        # the app's default; the experiment "modes" flies all three
+  controller_mode: squeeze-firmware   # adaptive vs standard: the mode that runs eq. (control_tau)
   modes: [px4, attitude, squeeze-firmware]
   standard_controller: ["control.adaptive=false"]
   admittance_off: ['mission:admittance="off"']   # quoted: bare off is YAML for false

@@ -52,9 +52,11 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
   gyro_noise_std_rad_s: 0.002   # [rad/s] flight-controller gyro white noise per loop sample
   accel_noise_std_m_s2: 0.03   # [m/s^2] flight-controller accelerometer white noise per sample
   mag_heading_noise_std_rad: 0.02   # [rad] heading noise of the simulated compass
-  ekf_tilt_gain_rad_s: 0.5   # [1/s] accelerometer tilt correction; slow, as gyros are good
+  ekf_tilt_gain_rad_s: 0.05   # [1/s] accelerometer tilt correction: slow (20 s) as manoeuvres bias the accelerometer; 0.5 gave 6 deg tilt error in 20 deg manoeuvres, 0.05 gives 0.6 deg
   ekf_yaw_gain_rad_s: 1.0   # [1/s] heading correction from vision yaw or compass
   ekf_pos_omega_rad_s: 8.0   # [rad/s] position observer bandwidth: tracks 30-120 Hz vision tightly yet smooths its noise
+  ekf_baro_omega_rad_s: 2.0   # [rad/s] baro height observer bandwidth (height fallback only)
+  baro_noise_std_m: 0.05   # [m] baro height noise per sample
   ev_reset_gap_s: 0.2   # [s] EKF2 resets vision fusion after a 200 ms gap (PX4_FACTS)
   ev_valid_timeout_s: 0.5   # [s] local position invalid this long after the last vision sample (EKF2 dead-reckons up to EKF2_NOAID_TOUT; indoors we declare it lost sooner)
   land_detect_time_s: 1.0   # [s] PX4's land detector needs its criteria about 1 s
@@ -82,7 +84,6 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
     highres_imu_hz: 50.0   # [Hz] PX4 onboard: 50 Hz
     vfr_hud_hz: 10.0   # [Hz] PX4 onboard: 10 Hz
     timesync_hz: 10.0   # [Hz] PX4 sends TIMESYNC at 10 Hz
-
 
 sensors:  # emulators/params.py: the simulator's NatNet server and arm-IMU pty (docs/NATNET.md, docs/arm_imu_protocol.md)
   natnet:  # What the emulated Motive streams, and how it fails.

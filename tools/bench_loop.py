@@ -2,7 +2,8 @@
 """Latency from a mocap frame's arrival to its setpoint leaving the socket, and CPU per control step.
 
 The real app (control loop, vision stream, flight log, supervisor, MAVLink link over loopback UDP) runs
-with mocap frames pushed from a thread, as the NatNet client does, at 120, 250 and 500 Hz. A frame's
+with mocap frames pushed from a thread, as the NatNet client does, at 120, 250 and 500 Hz, and the two
+arm IMUs' samples (2 x 200 Hz) from another. A frame's
 arrival time is its ``timestamp_s`` (the receive time a driver stamps); the setpoint's departure is the
 moment ``sendto`` returned for its SET_POSITION_TARGET_LOCAL_NED. CPU is the process's CPU time over
 the run (all threads) divided by wall time (% of one core) and by the number of steps.
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import logging
 import socket
 import statistics
 import sys
@@ -35,14 +37,14 @@ from squeeze_onboard.runtime.link import MavlinkLink, UdpTransport
 from squeeze_onboard.runtime.mission import MissionReference
 from squeeze_onboard.runtime.params import MissionSegment, MissionSpec
 from squeeze_onboard.runtime.sources import CallbackSource
-from squeeze_onboard.topics import MocapPose
+from squeeze_onboard.topics import ArmImuSample, MocapPose
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "config" / "squeeze.yaml"
 SET_POSITION_TARGET_LOCAL_NED_ID = 84
 SET_ATTITUDE_TARGET_ID = 82
 WARMUP_S = 0.5
-EXTRA: list[str] = []
+ARM_IMU_RATE_HZ = 200.0
 MISSION = MissionSpec(
     name="bench", admittance="always", segments=(MissionSegment(to_enu_m=(0.0, 100.0, 0.8), speed_m_s=0.5),)
 )
@@ -86,7 +88,6 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
             "geometry_updates.enabled=false",
             "logging.level=WARNING",
             "mocap.backend=mock",
-            *EXTRA,
             "arm_imu.backend=mock",
         ],
     )
@@ -124,6 +125,21 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
             arrivals.append(t)
             mocap.push(MocapPose(t, frame, 0.0, (0.0, 0.0, -0.8), (1.0, 0.0, 0.0, 0.0), True, 1))
 
+    def arm_imu_like_thread() -> None:
+        # The hub's two IMUs at 200 Hz each: their estimator stage shares the loop with the control step.
+        period = 1.0 / ARM_IMU_RATE_HZ
+        next_t = time.monotonic()
+        seq = 0
+        while not stop.is_set():
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            seq += 1
+            t = time.monotonic()
+            for arm in (0, 1):
+                arms.push(ArmImuSample(t, arm, seq & 0xFFFF, t, (0.0, 0.0, 0.0), (0.0, 0.0, -9.81)))
+
     async def main() -> tuple[float, float, int]:
         run = asyncio.create_task(app.run())
         while app.link is None:
@@ -133,6 +149,8 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
         app.streaming = True
         pusher = threading.Thread(target=natnet_like_thread, name="bench-mocap", daemon=True)
         pusher.start()
+        imu = threading.Thread(target=arm_imu_like_thread, name="bench-arm-imu", daemon=True)
+        imu.start()
         await asyncio.sleep(WARMUP_S)
         n0 = len(transports[0].sent_s)
         cpu0, wall0 = time.process_time(), time.monotonic()
@@ -141,6 +159,7 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
         n1 = len(transports[0].sent_s)
         stop.set()
         pusher.join(2.0)
+        imu.join(2.0)
         app.stop()
         await run
         return cpu1 - cpu0, wall1 - wall0, n1 - n0
@@ -189,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mode", choices=("px4", "attitude", "squeeze-firmware"), default="px4")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.ERROR)  # the bench has no autopilot: its arm-IMU warnings are noise
     results = [bench(r, args.seconds, args.mode) for r in args.rates]
     if args.json:
         print(json.dumps({"results": results}, indent=2))

@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--results",
         type=Path,
         default=None,
-        help="results directory (default: eval-results/MODE); reruns skip finished jobs",
+        help="results directory (default: runs/evaluation/MODE); reruns skip finished jobs",
     )
     p.add_argument(
         "--config", type=Path, default=None, help="evaluation config (default: config/evaluation.yaml)"
@@ -218,7 +218,7 @@ def _print_human(out: dict[str, Any]) -> None:
         loss_txt = "" if loss is None else f"  height loss {loss:.3f} m"
         pt = ", ".join(f"{k}={val:g}" for k, val in v["point"].items())
         print(
-            f"{v['experiment']:>18} {v['variant']:<22} {pt:<34} success {v['successes']}/{v['trials']} "
+            f"{v['experiment']:>18} {v['variant']:<30} {pt:<34} success {v['successes']}/{v['trials']} "
             f"({rate_txt}){loss_txt}{'  errors ' + str(v['errors']) if v['errors'] else ''}"
         )
     for name, value in out["headlines"].items():
@@ -236,7 +236,7 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
     try:
         params = load_evaluation_params(args.config, tuple(args.overrides))
         backend = args.backend or ("dask" if args.scheduler else "process")
-        results = args.results or (repo_root() / "eval-results" / args.mode)
+        results = args.results or (repo_root() / "runs" / "evaluation" / args.mode)
         if args.list:
             for t in build_suite(params, args.mode, args.only):
                 print(f"{t.job.key} {t.experiment}/{t.variant} {t.job.describe()}")

@@ -51,7 +51,7 @@ class MetricParams:
         0.05,
         unit="N",
         min=0.0,
-        doc="contact counts above this; well under the 0.2 N a 0.21 N m/rad spring needs to move a guard",
+        doc="contact counts above this: 2 % of the ~2.7 N a rotor carries in hover, above numerical noise",
     )
     merge_gap_s: float = field_spec(
         0.05,

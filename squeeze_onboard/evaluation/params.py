@@ -49,6 +49,10 @@ class FlightDefaults:
     baseline_mode: str = field_spec(
         "px4", doc="mode of the headline flights: the app's default; experiment 'modes' flies every mode"
     )
+    controller_mode: str = field_spec(
+        "squeeze-firmware",
+        doc="mode of the adaptive-vs-standard flights: the one that runs eq. (control_tau) with J(beta)",
+    )
     modes: tuple[str, ...] = field_spec(("px4", "attitude", "squeeze-firmware"), doc="control.mode values")
     mode_key: str = field_spec("control.mode", doc="the app key that selects the mode")
     standard_controller: tuple[str, ...] = field_spec(

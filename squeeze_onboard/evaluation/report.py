@@ -94,7 +94,8 @@ SECTIONS: tuple[tuple[str, str, str], ...] = (
     (
         "controller_flight",
         "Adaptive vs standard attitude controller (passageway)",
-        "control.adaptive=false flies the paper's standard controller with the unfolded J.",
+        "control.adaptive=false flies the paper's standard controller with the unfolded J, in "
+        "flights.controller_mode (the mode that runs eq. (control_tau) with J(beta)).",
     ),
     ("admittance", "Yaw admittance on vs off", "Eq. (admittance) outer loop engaged or not."),
     (
@@ -296,7 +297,9 @@ def render_markdown(
             why = (
                 r.error.splitlines()[0]
                 if r.status != "ok"
-                else "; ".join(x for x in (_why(r, params), r.notes) if x)
+                else "; ".join(
+                    dict.fromkeys(x for x in (*_why(r, params).split("; "), *r.notes.split("; ")) if x)
+                )
             )
             rows.append([f"`{r.key}`", r.job.describe(), why.replace("|", "/")])
         lines += _table(["key", "job", "why"], rows)

@@ -319,9 +319,35 @@ def write_mission_variant(world: str, edits: Sequence[str], work_dir: Path) -> P
 
     source = repo_root() / "config" / "missions" / f"{world}.yaml"
     data = edit_mapping(load_yaml_mapping(source), edits)
+    work_dir.mkdir(parents=True, exist_ok=True)
     path = work_dir / "mission.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return path
+
+
+def validate_flight_job(job: FlightJob, work_dir: Path) -> list[str]:
+    """Check every override of a flight job against the real config schemas before anything starts.
+
+    Returns the app overrides to fly with (mission edits become a ``mission.file`` in ``work_dir``).
+    A bad key or value raises ``ConfigError`` naming it, so a typo in config/evaluation.yaml is a job
+    error with the schema's message, not a flight that silently failed to take off.
+    """
+    from squeeze_onboard.runtime.config import load_app_config
+    from squeeze_onboard.runtime.mission import load_mission_file
+    from squeeze_onboard.sim_config import load_sim_config, load_vehicle
+
+    root = repo_root() / "config"
+    job_world(job)
+    sim = [o for o in job.sim_overrides if not o.startswith(("world.", "vehicle."))]
+    load_sim_config(root / "sim.yaml", sim)
+    load_vehicle(root / "squeeze.yaml", [o for o in job.sim_overrides if o.startswith("vehicle.")])
+    edits, app = mission_overrides(job)
+    if edits:
+        mission = write_mission_variant(job.world, edits, work_dir)
+        load_mission_file(mission)
+        app = [f"mission.file={mission}", *app]
+    load_app_config(root / "squeeze.yaml", app)
+    return app
 
 
 def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutputs:
@@ -337,9 +363,7 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
     except ImportError as exc:
         raise RunnerError("squeeze_onboard.runtime.demo.run_demo is not available: cannot fly") from exc
     work_dir.mkdir(parents=True, exist_ok=True)
-    edits, app = mission_overrides(job)
-    if edits:
-        app = [f"mission.file={write_mission_variant(job.world, edits, work_dir)}", *app]
+    app = validate_flight_job(job, work_dir)
     summary = run_demo(
         world=job.world,
         mode=job.mode or None,

@@ -116,8 +116,16 @@ def build_suite(params: EvaluationParams, mode: SuiteMode, only: Iterable[str] |
                 add(Trial(exp, ctrl, FlightJob.make("paper_sim", options=opts)))
         elif exp == "controller_flight":
             for s in seeds:
-                add(Trial(exp, "adaptive", _flight(params, f.passageway_world, s)))
-                add(Trial(exp, "standard", _flight(params, f.passageway_world, s, app=f.standard_controller)))
+                add(Trial(exp, "adaptive", _flight(params, f.passageway_world, s, mode=f.controller_mode)))
+                add(
+                    Trial(
+                        exp,
+                        "standard",
+                        _flight(
+                            params, f.passageway_world, s, mode=f.controller_mode, app=f.standard_controller
+                        ),
+                    )
+                )
         elif exp == "admittance":
             world_names = ("passageway",) if mode == "quick" else ("gap", "passageway")
             for name in world_names:

@@ -213,6 +213,7 @@ class MockAutopilot:
         self._imu_gyro = np.zeros(3)
         self._imu_accel = np.array([0.0, 0.0, -GRAVITY_M_S2])
         self.vision_samples_fused = 0
+        self.messages_rejected = 0
         self.vision_samples_rejected = 0
         self._statustext_last: dict[str, float] = {}
 
@@ -327,8 +328,15 @@ class MockAutopilot:
         """React to one decoded MAVLink message from a link. Bad content is rejected, never raised."""
         mtype = msg.get_type()
         handler = _HANDLERS.get(mtype)
-        if handler is not None:
+        if handler is None:
+            return
+        try:
             handler(self, link_id, msg, now_s)
+        except (ValueError, TypeError, OverflowError, IndexError) as exc:
+            # A field the handlers did not anticipate (NaN where an id is expected, ...): drop the message,
+            # keep flying, say why. Nothing was changed: handlers validate before they assign.
+            self.messages_rejected += 1
+            self.statustext(mav.MAV_SEVERITY_WARNING, f"{mtype} rejected: {exc}", now_s)
 
     def _on_command_long(self, link_id: int, msg: Any, now_s: float) -> None:
         if msg.target_system not in (0, self.p.system_id) or msg.target_component not in (
@@ -337,7 +345,7 @@ class MockAutopilot:
         ):
             return
         params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-        result = self._command(link_id, int(msg.command), params, now_s)
+        result = self._command_checked(link_id, int(msg.command), params, now_s)
         self._send(
             link_id,
             mav.MAVLink_command_ack_message(
@@ -352,13 +360,21 @@ class MockAutopilot:
         ):
             return
         params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
-        result = self._command(link_id, int(msg.command), params, now_s)
+        result = self._command_checked(link_id, int(msg.command), params, now_s)
         self._send(
             link_id,
             mav.MAVLink_command_ack_message(
                 int(msg.command), result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
             ),
         )
+
+    def _command_checked(self, link_id: int, command: int, p: tuple[float, ...], now_s: float) -> int:
+        """``_command``, with parameters that cannot be what the command needs answered DENIED."""
+        try:
+            return self._command(link_id, command, p, now_s)
+        except (ValueError, OverflowError) as exc:  # e.g. int(NaN) for a message id or a mode
+            self.statustext(mav.MAV_SEVERITY_WARNING, f"command {command} rejected: {exc}", now_s)
+            return mav.MAV_RESULT_DENIED
 
     def _command(self, link_id: int, command: int, p: tuple[float, ...], now_s: float) -> int:
         if command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -553,6 +569,18 @@ class MockAutopilot:
             if not np.all(np.isfinite(rates)):
                 return
             self._offboard = _OffboardSetpoint(now_s, "rates", body_rates_rad_s=rates, thrust=thrust)
+
+    def _on_mission_request_list(self, link_id: int, msg: Any, now_s: float) -> None:
+        # No mission support: answer "0 items" so ground stations finish their download instead of
+        # timing out (PX4 with an empty mission answers the same).
+        if msg.target_system not in (0, self.p.system_id):
+            return
+        self._send(
+            link_id,
+            mav.MAVLink_mission_count_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), 0, int(msg.mission_type)
+            ),
+        )
 
     def _on_debug_float_array(self, link_id: int, msg: Any, now_s: float) -> None:
         if self._squeeze is None:
@@ -798,12 +826,12 @@ class MockAutopilot:
             trio("P"),
             trio("I"),
             trio("D"),
-            trio("FF"),
+            trio("FF", scale=False),  # PX4 scales P, I and D by K, not the feed-forward
             (g("MC_RR_INT_LIM"), g("MC_PR_INT_LIM"), g("MC_YR_INT_LIM")),
         )
 
     def _mode_setpoint(self, now_s: float, dt: float) -> PositionSetpoint | None:
-        """The position-loop setpoint of the current mode; None = attitude/rate offboard or blind descent."""
+        """The position-loop setpoint of the current mode; None = attitude/rate offboard or stabilized."""
         est = self._est
         if self.mode == FlightMode.OFFBOARD:
             sp = self._offboard
@@ -1247,4 +1275,5 @@ _HANDLERS = {
     "SET_POSITION_TARGET_LOCAL_NED": MockAutopilot._on_set_position_target_local_ned,
     "SET_ATTITUDE_TARGET": MockAutopilot._on_set_attitude_target,
     "DEBUG_FLOAT_ARRAY": MockAutopilot._on_debug_float_array,
+    "MISSION_REQUEST_LIST": MockAutopilot._on_mission_request_list,
 }

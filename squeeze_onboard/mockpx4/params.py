@@ -98,7 +98,12 @@ class AutopilotParams:
         0.02, unit="rad", min=0.0, max=1.0, doc="heading noise of the simulated compass"
     )
     ekf_tilt_gain_rad_s: float = field_spec(
-        0.5, unit="1/s", min=0.0, max=100.0, doc="accelerometer tilt correction; slow, as gyros are good"
+        0.05,
+        unit="1/s",
+        min=0.0,
+        max=100.0,
+        doc="accelerometer tilt correction: slow (20 s) as manoeuvres bias the accelerometer; 0.5 gave "
+        "6 deg tilt error in 20 deg manoeuvres, 0.05 gives 0.6 deg",
     )
     ekf_yaw_gain_rad_s: float = field_spec(
         1.0, unit="1/s", min=0.0, max=100.0, doc="heading correction from vision yaw or compass"

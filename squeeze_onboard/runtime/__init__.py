@@ -1,0 +1,1 @@
+"""The onboard application: asyncio runtime, MAVLink link, missions, failsafes (docs/APP.md)."""

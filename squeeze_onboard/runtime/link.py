@@ -82,6 +82,7 @@ class UdpTransport:
             self._remote = (host, port)
         self._sock.settimeout(READ_TIMEOUT_S)
         self._mode = mode
+        self.last_sender: tuple[str, int] | None = None
         self.description = f"{mode}://{host}:{port}"
 
     @property
@@ -97,9 +98,16 @@ class UdpTransport:
             if self._sock.fileno() < 0:
                 return b""
             raise
-        if self._mode == "udpin":
-            self._remote = (addr[0], addr[1])
+        self.last_sender = (addr[0], addr[1])
         return data
+
+    def adopt_remote(self, addr: tuple[str, int]) -> None:
+        """udpin: answer ``addr`` from now on. Called only for a sender of valid autopilot frames, so a
+        stray or hostile datagram cannot redirect the link."""
+        if self._mode == "udpin" and addr != self._remote:
+            if self._remote is not None:
+                log.warning("autopilot moved from %s:%d to %s:%d", *self._remote, *addr)
+            self._remote = addr
 
     def write(self, data: bytes) -> None:
         remote = self._remote
@@ -311,7 +319,7 @@ class MavlinkLink:
                 self._mavsdk.pass_received_raw_bytes(data)
             if self._gcs is not None:
                 self._gcs.write(data)
-            self._bridge.post(self._on_bytes, data)
+            self._bridge.post(self._on_bytes, data, getattr(self._transport, "last_sender", None))
 
     def _gcs_reader(self, stop: threading.Event) -> None:
         assert self._gcs is not None
@@ -351,7 +359,7 @@ class MavlinkLink:
     def on_message(self, msg_type: str, handler: Callable[[Any], None]) -> None:
         self._handlers.setdefault(msg_type, []).append(handler)
 
-    def _on_bytes(self, data: bytes) -> None:
+    def _on_bytes(self, data: bytes, sender: tuple[str, int] | None = None) -> None:
         self.stats.rx_bytes += len(data)
         try:
             messages = self._parser.parse_buffer(data) or []
@@ -365,6 +373,14 @@ class MavlinkLink:
                 self.stats.rx_bad += 1
                 continue
             self.stats.rx_messages += 1
+            if (
+                sender is not None
+                and msg.get_srcSystem() == self.params.target_system_id
+                and msg.get_srcComponent() == self.params.target_component_id
+            ):
+                adopt = getattr(self._transport, "adopt_remote", None)
+                if adopt is not None:
+                    adopt(sender)
             self._dispatch(msg_type, msg)
 
     def _dispatch(self, msg_type: str, msg: Any) -> None:

@@ -7,10 +7,12 @@ received (setpoints, vision, commands), as in MAVSDK's own tests.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import math
 import os
 import signal
+import socket
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, replace
@@ -299,3 +301,58 @@ def test_sighup_reloads_live_gains_and_refuses_an_invalid_file(tmp_path: Path) -
     f = fly(LONG_MISSION, scenario=retune, config_path=cfg)
     assert gains == [(0.04, 0.4, 1.0), (0.04, 0.4, 1.0)]
     assert f.app.config.control.admittance.k_psi == 1.0
+
+
+@pytest.mark.integration
+def test_systemd_hears_ready_and_a_watchdog_kept_alive_by_the_control_loop(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(tmp_path / "notify"))
+    sock.setblocking(False)
+    monkeypatch.setenv("NOTIFY_SOCKET", str(tmp_path / "notify"))
+    monkeypatch.setenv("WATCHDOG_USEC", "200000")  # petted every 0.1 s
+    monkeypatch.setenv("WATCHDOG_PID", str(os.getpid()))
+    heard: list[bytes] = []
+
+    def drain() -> None:
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                heard.append(sock.recv(4096))
+
+    async def listen(app: OnboardApp, _p: FakeAutopilot, _m: object, _a: object) -> None:
+        loop_started = time.monotonic()
+        while time.monotonic() - loop_started < 1.0:  # a second of service life, then stop
+            drain()
+            await asyncio.sleep(0.01)
+        app.stop()
+
+    try:
+        fly(LONG_MISSION, scenario=listen)
+        drain()
+    finally:
+        sock.close()
+    assert heard[0].startswith(b"READY=1")
+    assert 5 <= heard.count(b"WATCHDOG=1") <= 15
+    assert heard[-1] == b"STOPPING=1"
+
+
+def test_plot_writes_the_three_figures(tmp_path: Path) -> None:
+    from squeeze_onboard.runtime.flightlog import COLUMNS, FlightLog
+    from squeeze_onboard.runtime.plots import plot_flight
+
+    log = FlightLog(tmp_path / "flight.csv", flush_rows=50)
+    for i in range(200):
+        row: list[object] = [0.0] * len(COLUMNS)
+        row[0] = i / 120.0
+        row[1], row[2] = "leg", "px4"
+        row[COLUMNS.index("pos_n_m")] = i / 100.0
+        row[COLUMNS.index("pos_d_m")] = -0.8
+        row[COLUMNS.index("beta1_rad")] = math.pi / 2 - 0.5 * math.sin(i / 50.0) ** 2
+        row[COLUMNS.index("beta2_rad")] = math.pi / 2
+        log.row(row)
+    log.close()
+    paths = plot_flight(tmp_path / "flight.csv", tmp_path / "plots", world="gap")
+    assert [p.name for p in paths] == ["trajectory_3d.png", "yaw.png", "arms.png"]
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000

@@ -120,8 +120,13 @@ def test_non_finite_values_never_reach_the_socket() -> None:
 
 def test_garbage_on_the_link_is_counted_and_survived() -> None:
     async def body(link: MavlinkLink, px4: FakeAutopilot) -> None:
+        await until(lambda: link.connected(link.now_s()), DISCOVERY_TIMEOUT_S, "heartbeat")
         px4.send_raw(bytes(range(256)) * 4 + b"\xfd\x09\x00\x00\x00\x01\x01\x00\x00\x00garbage")
-        await until(lambda: link.connected(link.now_s()), DISCOVERY_TIMEOUT_S, "heartbeat after garbage")
+        # Garbage from another sender must not redirect our replies away from the autopilot (udpin).
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stray:
+            for _ in range(20):
+                stray.sendto(bytes(range(97)), ("127.0.0.1", px4.app_port))
+        await until(lambda: link.stats.rx_bad > 0, CONDITION_TIMEOUT_S, "garbage counted")
         await link.set_mode(4, 3)
         assert px4.custom_mode == (4 << 16 | 3 << 24)
 
@@ -175,8 +180,9 @@ def test_serial_link_over_a_pty() -> None:
         link.start()
         try:
             hb = px4.heartbeat_encode(2, 12, 1, 0, 3).pack(px4)
-            for _ in range(3):
-                os.write(master, b"\x00garbage\xfd\x01" + hb)
+            os.write(master, b"\x00garbage\xfd\x09half a frame")  # the parser must resync after this
+            for _ in range(5):
+                os.write(master, hb)
             await until(lambda: link.connected(link.now_s()), CONDITION_TIMEOUT_S, "heartbeat over the pty")
             link.send_heartbeat()
             parser = mavlink.MAVLink(None)

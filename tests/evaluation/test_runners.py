@@ -5,15 +5,19 @@ from __future__ import annotations
 import pytest
 import yaml
 
+from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.evaluation.jobs import FlightJob
+from squeeze_onboard.evaluation.params import load_evaluation_params
 from squeeze_onboard.evaluation.runners import (
     RunnerError,
     edit_mapping,
     mission_overrides,
     sim_arguments,
+    validate_flight_job,
     world_geometry,
     write_mission_variant,
 )
+from squeeze_onboard.evaluation.suite import build_suite
 
 
 def test_sim_arguments_carry_seed_rigid_and_overrides() -> None:
@@ -57,3 +61,36 @@ def test_world_geometry_follows_world_overrides() -> None:
     gap, _ = world_geometry(FlightJob(world="gap"))
     assert (gap.north_start_m, gap.north_end_m) == pytest.approx((0.48, 0.52))  # 4 cm beams at y = 0.5 m
     assert (gap.top_up_m, span.top_up_m) == pytest.approx((0.9, 1.5))  # beams 90 cm; walls 1.5 m
+
+
+def _representative_flights():
+    """Every non-envelope flight of the full suite, and each envelope dimension at its extremes."""
+    params = load_evaluation_params()
+    trials = build_suite(params, "full")
+    seen = {}
+    for t in trials:
+        if t.job.kind != "flight":
+            continue
+        if t.experiment.startswith("envelope") and t.experiment != "envelope_sweep":
+            continue
+        seen.setdefault((t.job.world, t.job.app_overrides, t.job.sim_overrides, t.job.rigid), t.job)
+    for d in params.envelope.dimensions:
+        for v in (d.nominal_low, d.nominal_high):
+            app, sim = d.overrides(v)
+            job = FlightJob(world=params.envelope.world, app_overrides=tuple(app), sim_overrides=tuple(sim))
+            seen.setdefault((job.world, job.app_overrides, job.sim_overrides, False), job)
+    return list(seen.values())
+
+
+def test_every_override_the_suite_uses_is_accepted_by_the_real_schemas(tmp_path) -> None:
+    jobs = _representative_flights()
+    assert len(jobs) > 20
+    for i, job in enumerate(jobs):
+        validate_flight_job(job, tmp_path / str(i))
+
+
+def test_a_bad_override_is_refused_before_flying(tmp_path) -> None:
+    with pytest.raises(ConfigError, match="contact_frictoin"):
+        validate_flight_job(FlightJob(world="gap", sim_overrides=("physics.contact_frictoin=0.3",)), tmp_path)
+    with pytest.raises(ConfigError, match="admittance"):
+        validate_flight_job(FlightJob(world="gap", app_overrides=("mission:admittance=false",)), tmp_path)

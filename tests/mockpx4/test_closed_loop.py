@@ -15,6 +15,7 @@ from squeeze_onboard.mockpx4.params import AutopilotParams
 from squeeze_onboard.mockpx4.squeeze_fw import decode_sqzgeom
 from squeeze_onboard.model.geometry import mass_properties
 from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.model.rotations import quat_conjugate, quat_multiply
 from squeeze_onboard.sim import PhysicsParams, Simulation, World
 from tests.mockpx4.helpers import command, from_client, vision_of
 
@@ -87,7 +88,7 @@ def test_takeoff_hold_and_vision_loss_failsafe_landing(firmware: str) -> None:
     assert truth.position_ned_m[2] == pytest.approx(ground_z, abs=0.03)
 
 
-def test_offboard_position_setpoints_move_the_vehicle() -> None:
+def test_offboard_position_setpoints_move_the_vehicle_and_the_estimate_tracks_truth() -> None:
     f = Flight()
     _takeoff(f)
     assert f.fly(8.0, until=lambda: f.ap.mode is FlightMode.HOLD)
@@ -103,20 +104,26 @@ def test_offboard_position_setpoints_move_the_vehicle() -> None:
             ),
             f.t,
         )
+        truth, est = f.sim.state, f.ap.estimate
+        dq = quat_multiply(quat_conjugate(truth.quat_wxyz), est.quat_wxyz)
+        errors["attitude_rad"] = max(errors["attitude_rad"], 2.0 * math.acos(min(1.0, abs(float(dq[0])))))
+        errors["position_m"] = max(
+            errors["position_m"], float(np.linalg.norm(truth.position_ned_m - est.position_ned_m))
+        )
 
+    errors = {"attitude_rad": 0.0, "position_m": 0.0}
     stream()
     assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 129.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
     f.fly(8.0, each=stream)
     np.testing.assert_allclose(f.sim.state.position_ned_m, target, atol=0.15)
     assert f.ap.mode is FlightMode.OFFBOARD
+    assert f.max_tilt_rad > math.radians(7.0)  # a real manoeuvre, which biases the accelerometer
+    assert errors["attitude_rad"] < math.radians(1.5)  # EKF2-like attitude accuracy
+    assert errors["position_m"] < 0.03
 
 
 def _sqzgeom(vehicle: VehicleParams, beta: float) -> object:
-    props = mass_properties(vehicle, beta, beta)
-    J = props.inertia_kg_m2
-    data = [beta, beta, *props.cg_m, J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[2, 0]]
-    data += [0.0] * (58 - len(data))
-    return from_client(mav.MAVLink_debug_float_array_message(0, b"SQZGEOM", 1, data))
+    return _sqzgeom_pair(vehicle, beta, beta)
 
 
 def test_sqzgeom_is_used_while_fresh_then_falls_back_to_nominal() -> None:
@@ -204,3 +211,55 @@ def test_attitude_target_with_the_thrust_model_hover_thrust_holds_height(firmwar
     # Open-loop in height: a 1 % thrust error would be 0.1 m/s^2, i.e. 0.11 m drift over 1.5 s.
     assert f.sim.state.position_ned_m[2] - z0 - v0 * 1.5 == pytest.approx(0.0, abs=0.12)
     assert f.max_tilt_rad < math.radians(10.0)
+
+
+def test_squeeze_firmware_with_sqzgeom_flies_through_the_gap() -> None:
+    """The paper's scenario on the mock: offboard through the 0.30 m gap, arms fold, SQZGEOM streamed."""
+    from squeeze_onboard.sim import load_world
+
+    f = Flight("squeeze")
+    f.sim = Simulation(f.vehicle, PhysicsParams(), load_world("gap"))
+    world = f.sim.world
+    f.ap.params.set("MIS_TAKEOFF_ALT", -world.start_ned_m[2])
+    loop = f.ap._squeeze
+    assert loop is not None
+    min_beta = [math.pi, math.pi]
+
+    def stream() -> None:
+        st = f.sim.state
+        min_beta[0], min_beta[1] = min(min_beta[0], st.beta_rad[0]), min(min_beta[1], st.beta_rad[1])
+        f.ap.handle_message(
+            f.link, _sqzgeom_pair(f.vehicle, float(st.beta_rad[0]), float(st.beta_rad[1])), f.t
+        )
+        f.ap.handle_message(
+            f.link,
+            from_client(
+                mav.MAVLink_set_position_target_local_ned_message(
+                    0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 2552, *world.goal_ned_m, 0, 0, 0, 0, 0, 0, 0.0, 0.0
+                )
+            ),
+            f.t,
+        )
+        if loop.fresh(f.t):
+            fresh_samples.append(1)
+
+    fresh_samples: list[int] = []
+    _takeoff(f)
+    assert f.fly(8.0, until=lambda: f.ap.mode is FlightMode.HOLD)
+    stream()
+    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 129.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    f.fly(10.0, each=stream)
+    truth = f.sim.state
+    assert not truth.crashed
+    np.testing.assert_allclose(truth.position_ned_m, world.goal_ned_m, atol=0.15)
+    assert max(min_beta) < math.radians(60.0)  # both arms folded in the gap (0.30 m < 0.41 m)
+    assert loop.samples_accepted > 100 and fresh_samples
+
+
+def _sqzgeom_pair(vehicle: VehicleParams, beta1: float, beta2: float) -> object:
+    props = mass_properties(vehicle, beta1, beta2)
+    J = props.inertia_kg_m2
+    data = [beta1, beta2, *props.cg_m, J[0, 0], J[1, 1], J[2, 2], J[0, 1], J[1, 2], J[2, 0]]
+    return from_client(
+        mav.MAVLink_debug_float_array_message(0, b"SQZGEOM", 1, data + [0.0] * (58 - len(data)))
+    )

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
 
 from squeeze_onboard.mockpx4.modes import FlightMode
@@ -195,6 +197,13 @@ def test_param_read_is_bytewise_and_unknown_names_are_ignored() -> None:
     assert bench.ap.params.get("MIS_TAKEOFF_ALT") == 2.5
 
 
+def test_mission_download_is_answered_empty() -> None:
+    bench = Bench()
+    bench.send(from_client(mav.MAVLink_mission_request_list_message(1, 1, 0)))
+    count = [m for m in bench.ap.drain(bench.link) if m.get_type() == "MISSION_COUNT"]
+    assert len(count) == 1 and count[0].count == 0 and count[0].target_system == CLIENT_SYSID
+
+
 def test_takeoff_reaches_mis_takeoff_alt_on_the_standin() -> None:
     """The commander accepts takeoff when armed and switches to TAKEOFF (the stand-in does not move)."""
     bench = Bench()
@@ -204,3 +213,43 @@ def test_takeoff_reaches_mis_takeoff_alt_on_the_standin() -> None:
     assert bench.ap.mode is FlightMode.TAKEOFF
     bench.run(0.2)
     assert np.all(bench.ap.status(bench.t).motor_thrust_n > bench.ap.vehicle.motor_thrust_min_n)
+
+
+_FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=32)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.sampled_from([400, 22, 21, 20, 176, 511, 512, 520, 185, 246, 0, 65535]),
+    st.lists(_FLOATS, min_size=7, max_size=7),
+)
+def test_any_command_gets_exactly_one_ack_and_never_raises(cmd: int, params: list[float]) -> None:
+    bench = Bench()
+    bench.run(0.05)
+    ack = bench.ack(command(cmd, *params))
+    assert ack.command == cmd
+    assert ack.result in (
+        mav.MAV_RESULT_ACCEPTED,
+        mav.MAV_RESULT_TEMPORARILY_REJECTED,
+        mav.MAV_RESULT_DENIED,
+        mav.MAV_RESULT_UNSUPPORTED,
+    )
+    bench.run(0.05)  # and the autopilot keeps running
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 0xFFFF), st.lists(_FLOATS, min_size=16, max_size=16))
+def test_garbage_setpoints_and_vision_are_rejected_without_corrupting_the_estimate(
+    mask: int, v: list[float]
+) -> None:
+    bench = Bench()
+    bench.run(0.2)
+    before = bench.ap.estimate.position_ned_m.copy()
+    bench.send(from_client(mav.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, mask, *v[:11])))
+    bench.send(from_client(mav.MAVLink_set_attitude_target_message(0, 1, 1, mask & 0xFF, v[:4], *v[4:8])))
+    bench.send(from_client(mav.MAVLink_vision_position_estimate_message(0, *v[:6])))
+    bench.ap.step(bench.t, bench.state)
+    after = bench.ap.estimate.position_ned_m
+    assert np.all(np.isfinite(after))
+    if not all(math.isfinite(x) for x in v[:3]):
+        np.testing.assert_allclose(after, before, atol=0.05)

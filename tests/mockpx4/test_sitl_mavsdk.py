@@ -25,6 +25,7 @@ from mavsdk.asyncio.plugins.mocap import (
     VisionPositionEstimate,
 )
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
+from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync
 
 from tests.mockpx4.sitl import VisionBridge, min_distance_to, read_truth, squeeze_sim
@@ -59,7 +60,7 @@ async def _fly(port: int, bridge: VisionBridge) -> dict[str, object]:
         system = await mavsdk.first_autopilot(CONNECT_TIMEOUT_S)
         assert system is not None, "MAVSDK found no autopilot"
         telemetry, action = TelemetryAsync(system), ActionAsync(system)
-        offboard, mocap = OffboardAsync(system), MocapAsync(system)
+        offboard, mocap, param = OffboardAsync(system), MocapAsync(system), ParamAsync(system)
 
         async def forward_vision() -> None:
             while True:
@@ -85,6 +86,12 @@ async def _fly(port: int, bridge: VisionBridge) -> dict[str, object]:
                 return bool(h.is_local_position_ok and h.is_armable)
 
             await _wait_for("health: local position ok and armable", HEALTH_TIMEOUT_S, healthy)
+            # MAVSDK's parameter client: ints go bytewise for PX4; a set counts only once echoed.
+            await param.set_param_int("COM_OBL_RC_ACT", 4)
+            seen["com_obl_rc_act"] = await param.get_param_int("COM_OBL_RC_ACT")
+            await param.set_param_float("MPC_LAND_SPEED", 0.8)
+            seen["mpc_land_speed"] = await param.get_param_float("MPC_LAND_SPEED")
+            seen["home_ok"] = (await telemetry.health()).is_home_position_ok
             seen["flight_mode_before"] = await telemetry.flight_mode()
             ground_down = (await telemetry.position_velocity_ned()).position.down_m
             down = ground_down - TAKEOFF_ALT_M
@@ -133,6 +140,8 @@ def test_mavsdk_flies_a_square(tmp_path: Path) -> None:
     with squeeze_sim(tmp_path) as sim, VisionBridge(sim.info["natnet"]) as bridge:
         seen = asyncio.run(_fly(sim.client_port, bridge))
         assert sim.stop() == 0
+    assert seen["com_obl_rc_act"] == 4 and seen["mpc_land_speed"] == pytest.approx(0.8)
+    assert seen["home_ok"] is True
     assert seen["flight_mode_before"] == FlightMode.HOLD
     assert seen["in_air_flying"] is True and seen["landed_state_flying"] == LandedState.IN_AIR
     assert seen["flight_mode_offboard"] == FlightMode.OFFBOARD

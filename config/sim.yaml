@@ -12,9 +12,11 @@ physics:
   stop_damping_nm_s_rad: 0.2   # [N m s/rad] stop damping: damping ratio ~0.35, arms do not rattle
   rotor_torque_on_arm: false   # apply rotor drag torque to its folding arm instead of the centre body; true folds arm 4 by c_tau f/k ~ 0.2 rad in hover, but the paper's arms fold only on contact
   contact_stiffness_n_m: 3000.0   # [N/m] PLA guard ring against a beam or wall: 1 N squeezes 0.3 mm
-  contact_damping_n_s_m: 5.0   # [N s/m] damping ratio ~0.25 at the arm tip's effective mass
-  contact_friction: 0.3   # Coulomb coefficient, PLA on wood or acrylic
+  contact_damping_n_s_m: 0.0   # [N s/m] extra viscous contact damping on top of contact_damping_ratio; 0: the ratio alone sets it
+  contact_damping_ratio: 0.5   # damping ratio of each obstacle contact at its effective mass (c = 2 zeta sqrt(k m_eff)): 0.5 gives restitution ~0.16, a PLA guard hitting wood or acrylic does not bounce
+  contact_friction: 0.3   # Coulomb coefficient, PLA on wood or acrylic (typically 0.2-0.4): the middle of that range
   friction_velocity_m_s: 0.01   # [m/s] regularisation speed of Coulomb friction: full friction above ~1 cm/s slip
+  arm_link_radius_m: 0.02   # [m] half width of each arm link (hinge to guard, a capsule in the rotor plane): the 3D-printed arm root and hinge boss are ~4 cm wide; it also fills the 33 deg notch where the centre disc meets a guard ring, which would otherwise jam a wall end (docs/SIMULATOR.md)
   gear_half_span_m: 0.05   # [m] landing feet at (+-a, +-a) in the q frame: under the centre body
   gear_depth_m: 0.06   # [m] feet below the hinge plane (FRD +z): the guards clear the floor
   ground_stiffness_n_m: 20000.0   # [N/m] per foot: 0.13 mm static sink, omega*dt ~0.27 at 1 kHz

@@ -4,6 +4,7 @@
     squeeze-onboard demo [--world passageway] [--mode px4] [--json]
     squeeze-onboard check-config config/squeeze.yaml
     squeeze-onboard plot logs/flight-....csv [--world passageway] [--out DIR]
+    squeeze-onboard evaluate [...]                         # the evaluation suite (docs/EVALUATION.md)
 
 Every command takes ``--set key.path=value`` overrides (repeatable), applied on top of the config file.
 """
@@ -77,7 +78,17 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--truth", type=Path, default=None, help="the simulator's ground-truth CSV")
     plot.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: beside the log)")
     _add_set(plot)
+    evaluate = sub.add_parser(
+        "evaluate", add_help=False, help="the evaluation suite (squeeze_onboard/evaluation; see its --help)"
+    )
+    evaluate.add_argument("args", nargs=argparse.REMAINDER)
     return parser
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from squeeze_onboard.evaluation.cli import cli_main
+
+    return cli_main(args.args)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -144,10 +155,21 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "check-config": cmd_check_config, "demo": cmd_demo, "plot": cmd_plot}
+COMMANDS = {
+    "run": cmd_run,
+    "check-config": cmd_check_config,
+    "demo": cmd_demo,
+    "plot": cmd_plot,
+    "evaluate": cmd_evaluate,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["evaluate"]:
+        # Everything after "evaluate" belongs to the evaluation suite's own parser (argparse's REMAINDER
+        # would not pass a leading option such as --help through).
+        return cmd_evaluate(argparse.Namespace(args=argv[1:]))
     args = build_parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)

@@ -11,13 +11,20 @@ import argparse
 import datetime as dt
 import json
 import math
+import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from squeeze_onboard.errors import SqueezeError
-from squeeze_onboard.evaluation.executor import BACKENDS, DASK_CONNECT_TIMEOUT_S, default_workers, run_jobs
+from squeeze_onboard.evaluation.executor import (
+    BACKENDS,
+    DASK_CONNECT_TIMEOUT_S,
+    Backend,
+    default_workers,
+    run_jobs,
+)
 from squeeze_onboard.evaluation.params import EvaluationParams, load_evaluation_params, repo_root
 from squeeze_onboard.evaluation.report import render_markdown, write_figures
 from squeeze_onboard.evaluation.runners import JobExecutor
@@ -122,7 +129,7 @@ def run_suite(
     results: Path,
     *,
     only: Sequence[str] | None = None,
-    backend: str = "process",
+    backend: Backend = "process",
     workers: int | None = None,
     scheduler: str | None = None,
     connect_timeout_s: float = DASK_CONNECT_TIMEOUT_S,
@@ -131,6 +138,7 @@ def run_suite(
     write_docs: bool = False,
     docs_dir: Path | None = None,
     rescore: bool = False,
+    command: str = "tools/evaluate.py --write-docs",
 ) -> dict[str, Any]:
     """Run (or just summarise) the suite; the returned mapping is what ``--json`` prints."""
     trials = build_suite(params, mode, only)
@@ -142,7 +150,7 @@ def run_suite(
             jobs,
             store,
             JobExecutor(params),
-            backend=backend,  # type: ignore[arg-type]
+            backend=backend,
             workers=workers or _default_workers(trials),
             scheduler=scheduler,
             connect_timeout_s=connect_timeout_s,
@@ -197,7 +205,14 @@ def run_suite(
         figures = write_figures(params, trials, records, summaries, docs / "figures")
         generated = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
         text = render_markdown(
-            params, trials, records, summaries, mode=mode, figures=figures, generated=generated
+            params,
+            trials,
+            records,
+            summaries,
+            mode=mode,
+            figures=figures,
+            generated=generated,
+            command=command,
         )
         (docs / "RESULTS.md").write_text(text, encoding="utf-8")
         out["docs"] = [str(docs / "RESULTS.md"), *figures]
@@ -235,7 +250,7 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         params = load_evaluation_params(args.config, tuple(args.overrides))
-        backend = args.backend or ("dask" if args.scheduler else "process")
+        backend: Backend = args.backend or ("dask" if args.scheduler else "process")
         results = args.results or (repo_root() / "runs" / "evaluation" / args.mode)
         if args.list:
             for t in build_suite(params, args.mode, args.only):
@@ -255,6 +270,9 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
             write_docs=args.write_docs,
             docs_dir=args.docs_dir,
             rescore=args.rescore,
+            command=" ".join(
+                ["tools/evaluate.py", *(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))]
+            ),
         )
     except SqueezeError as exc:
         print(f"evaluate: error: {exc}", file=sys.stderr)

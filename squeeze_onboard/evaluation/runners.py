@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import importlib.util
+import inspect
 import math
 import sys
 import time
@@ -29,7 +30,7 @@ import numpy as np
 
 from squeeze_onboard.errors import SqueezeError
 from squeeze_onboard.evaluation.jobs import FlightJob, FlightRecord, JobSpecError
-from squeeze_onboard.evaluation.metrics import ObstacleSpan
+from squeeze_onboard.evaluation.metrics import FlightMetrics, MetricParams, ObstacleSpan
 from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
 from squeeze_onboard.evaluation.traces import (
     APP_NORTH_COLUMNS,
@@ -43,6 +44,16 @@ from squeeze_onboard.evaluation.traces import (
 MISSION_PREFIX = "mission:"
 APP_CONFIG_ERROR_STATUS = 2  # squeeze-onboard's exit status for an invalid configuration (cli.py)
 LOG_TAIL_LINES = 5  # of app.log quoted in an error record
+RUN_DEMO_PARAMETERS = (
+    "world",
+    "mode",
+    "config_path",
+    "out_dir",
+    "overrides",
+    "timeout_s",
+    "plots",
+    "sim_extra",
+)
 
 
 class RunnerError(SqueezeError, RuntimeError):
@@ -159,12 +170,10 @@ class JobExecutor:
         return dataclasses.replace(record, notes="; ".join(notes))
 
     def _score_logs(self, job: FlightJob, truth: Path, app_log: Path | None, runner: str) -> FlightRecord:
-        span, goal = world_geometry(job)
-        trace = load_ground_truth_csv(truth)
+        trace, span, goal = flight_trace(job, truth, app_log)
         artifacts = [("ground_truth_csv", str(truth))]
         if app_log is not None:
             artifacts.append(("app_log", str(app_log)))
-            trace = _merge_desired_yaw(trace, app_log, span)
         return self._scored(job, trace, span, goal, runner, tuple(artifacts))
 
     def rescore(self, record: FlightRecord) -> FlightRecord:
@@ -182,6 +191,35 @@ class JobExecutor:
         return dataclasses.replace(
             fresh, timestamp_s=time.time(), wall_time_s=record.wall_time_s, notes=record.notes
         )
+
+
+def flight_trace(
+    job: FlightJob, truth: Path, app_log: Path | None
+) -> tuple[FlightTrace, ObstacleSpan, tuple[float, float, float]]:
+    """A flown job's ground truth (with the app's desired yaw when its log is given), span and goal."""
+    span, goal = world_geometry(job)
+    trace = load_ground_truth_csv(truth)
+    if app_log is not None:
+        trace = _merge_desired_yaw(trace, app_log, span)
+    return trace, span, goal
+
+
+def score_flight(
+    truth_csv: str | Path,
+    world: str,
+    *,
+    flight_log: str | Path | None = None,
+    sim_overrides: Sequence[str] = (),
+    params: MetricParams | None = None,
+) -> FlightMetrics:
+    """Section V's numbers for one flown mission: the call for the demo's summary (``runtime/demo.py``).
+
+    ``truth_csv`` is squeeze-sim's ground truth, ``world`` the world it flew (with the simulator's
+    ``world.*`` overrides, if any), ``flight_log`` the app's flight CSV (for the desired yaw).
+    """
+    job = FlightJob(world=world, sim_overrides=tuple(sim_overrides))
+    trace, span, goal = flight_trace(job, Path(truth_csv), Path(flight_log) if flight_log else None)
+    return trace.evaluate(span, goal, params or MetricParams())
 
 
 def _scalars(result: Any, where: str) -> tuple[tuple[str, float], ...]:
@@ -362,6 +400,9 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
         from squeeze_onboard.runtime.demo import run_demo
     except ImportError as exc:
         raise RunnerError("squeeze_onboard.runtime.demo.run_demo is not available: cannot fly") from exc
+    missing = [p for p in RUN_DEMO_PARAMETERS if p not in inspect.signature(run_demo).parameters]
+    if missing:
+        raise RunnerError(f"runtime.demo.run_demo no longer takes {', '.join(missing)}: update runners.fly")
     work_dir.mkdir(parents=True, exist_ok=True)
     app = validate_flight_job(job, work_dir)
     summary = run_demo(

@@ -413,7 +413,7 @@ def calibration_scores(
 
 # --- headlines and regression ------------------------------------------------------------------------
 def headlines(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> dict[str, float]:
-    """The numbers the README quotes and CI guards; NaN when the experiment was not run."""
+    """The numbers the README quotes and CI guards; a headline whose experiment was not run is absent."""
     out: dict[str, float] = {}
 
     def put(prefix: str, s: VariantSummary | None) -> None:

@@ -66,6 +66,7 @@ TASK_CANCEL_TIMEOUT_S = 3.0
 # Python hands the GIL between threads every 5 ms by default: a busy worker (flight-log writer, NatNet
 # parser) could then delay the control step by up to 5 ms. 0.5 ms bounds that at a few % of overhead.
 GIL_SWITCH_INTERVAL_S = 0.0005
+LATE_WARN_PERIOD_S = 1.0  # a loaded machine makes many late steps: say so once a second, with a count
 
 
 class PreflightError(SqueezeError, RuntimeError):
@@ -139,6 +140,9 @@ class OnboardApp:
         self._watchdog_period_s = watchdog_period_s()
         self._last_step_s = -math.inf
         self._last_sent_frame = -1
+        self._late_steps = 0
+        self._late_warned_s = -math.inf
+        self._arm_sample_s = [math.nan, math.nan]
         self._warned_arm = [False, False]
         self.on_step: Callable[[StepOutput, bool], None] | None = None  # tests and the bench observe steps
 
@@ -253,6 +257,8 @@ class OnboardApp:
         self.vision_sent += ok
 
     def _on_arm_sample(self, sample: ArmImuSample) -> None:
+        if sample.arm_index in (0, 1):
+            self._arm_sample_s[sample.arm_index] = sample.timestamp_s
         body = self.link.attitude.latest if self.link is not None else None
         angles = self.arm_stage.update(sample, body.value if body is not None else None, self.clock())
         if angles is not None:
@@ -289,7 +295,14 @@ class OnboardApp:
             self._last_step_s > -math.inf
             and late > fs.loop_overrun_warn_s + 1.0 / self.config.offboard.rate_hz
         ):
-            log.warning("control step %.1f ms late", 1e3 * (late - 1.0 / self.config.offboard.rate_hz))
+            self._late_steps += 1
+            if now - self._late_warned_s >= LATE_WARN_PERIOD_S:
+                log.warning(
+                    "control step %.1f ms late (%d late steps so far)",
+                    1e3 * (late - 1.0 / self.config.offboard.rate_hz),
+                    self._late_steps,
+                )
+                self._late_warned_s = now
         if (
             self.streaming
             and self._last_step_s > -math.inf
@@ -417,8 +430,7 @@ class OnboardApp:
             beta, cgt, jd, yaw, yaw_d, adm, sp = (nan, nan), (nan,) * 3, (nan,) * 3, nan, nan, False, None
         sq = sp.quat_ned_frd_wxyz if sp is not None and sp.quat_ned_frd_wxyz is not None else (nan,) * 4
         thrust = sp.thrust_normalised if sp is not None and sp.thrust_normalised is not None else nan
-        arm = self.arm_angles.latest
-        arm_age = now - arm.timestamp_s if arm is not None else nan
+        arm0_age, arm1_age = now - self._arm_sample_s[0], now - self._arm_sample_s[1]
         status = self.link.status.latest if self.link is not None else None
         self.flight_log.row(
             (
@@ -440,8 +452,8 @@ class OnboardApp:
                 *sq,
                 thrust,
                 self.mocap.age_s(now),
-                arm_age,
-                arm_age,
+                arm0_age,
+                arm1_age,
                 self.health.mocap_ok,
                 self.health.arm_ok[0],
                 self.health.arm_ok[1],

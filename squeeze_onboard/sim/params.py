@@ -66,14 +66,31 @@ class PhysicsParams:
         doc="PLA guard ring against a beam or wall: 1 N squeezes 0.3 mm",
     )
     contact_damping_n_s_m: float = field_spec(
-        5.0, unit="N s/m", min=0.0, doc="damping ratio ~0.25 at the arm tip's effective mass",
+        0.0, unit="N s/m", min=0.0,
+        doc="extra viscous contact damping on top of contact_damping_ratio; 0: the ratio alone sets it",
+    )
+    contact_damping_ratio: float = field_spec(
+        0.5, unit="", min=0.0, max=1.5,
+        doc=(
+            "damping ratio of each obstacle contact at its effective mass (c = 2 zeta sqrt(k m_eff)): "
+            "0.5 gives restitution ~0.16, a PLA guard hitting wood or acrylic does not bounce"
+        ),
     )
     contact_friction: float = field_spec(
-        0.3, unit="", min=0.0, max=2.0, doc="Coulomb coefficient, PLA on wood or acrylic",
+        0.3, unit="", min=0.0, max=2.0,
+        doc="Coulomb coefficient, PLA on wood or acrylic (typically 0.2-0.4): the middle of that range",
     )
     friction_velocity_m_s: float = field_spec(
         0.01, unit="m/s", min=0.0, min_exclusive=True,
         doc="regularisation speed of Coulomb friction: full friction above ~1 cm/s slip",
+    )
+    arm_link_radius_m: float = field_spec(
+        0.02, unit="m", min=0.0, max=0.05,
+        doc=(
+            "half width of each arm link (hinge to guard, a capsule in the rotor plane): the 3D-printed "
+            "arm root and hinge boss are ~4 cm wide; it also fills the 33 deg notch where the centre "
+            "disc meets a guard ring, which would otherwise jam a wall end (docs/SIMULATOR.md)"
+        ),
     )
     # --- ground and landing gear ---
     gear_half_span_m: float = field_spec(

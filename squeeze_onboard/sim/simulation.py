@@ -50,6 +50,7 @@ _EDGE_ON_FLOOR = 1e-9
 _QUAT_NORM_MIN = 1e-9  # a quaternion shorter than this has no usable direction
 GUARD_NAMES = ("guard1", "guard2", "guard3", "guard4")
 GEAR_NAMES = ("gear1", "gear2", "gear3", "gear4")
+ARM_NAMES = ("arm1", "arm2", "arm3", "arm4")
 
 
 # (part, obstacle, point NED, force NED on the vehicle, penetration): a Contact before it is built
@@ -353,6 +354,11 @@ class Simulation:
         loss_frac = ph.wall_thrust_loss
         margin = max(r_g, 2.0 * r_p) if loss_frac > 0.0 else r_g
         k_c, c_c, mu_c = ph.contact_stiffness_n_m, ph.contact_damping_n_s_m, ph.contact_friction
+        # c = 2 zeta sqrt(k m_eff) = zeta_sqrt_k / sqrt(1 / m_eff): restitution set by zeta whatever part is hit
+        zeta_sqrt_k = 2.0 * ph.contact_damping_ratio * math.sqrt(k_c)
+        r_link = ph.arm_link_radius_m
+        link_len = max(l - r_g, 0.0)  # the link ends where the guard ring begins
+        inv_mt = 1.0 / mt
         v_eps2 = ph.friction_velocity_m_s**2
         k_gr, c_gr, mu_gr = ph.ground_stiffness_n_m, ph.ground_damping_n_s_m, ph.ground_friction
         crash_speed = ph.crash_impact_speed_m_s
@@ -364,6 +370,7 @@ class Simulation:
         etx, ety, etz = self._external_torque_frd_nm
         cmd1, cmd2, cmd3, cmd4 = self._cmd
         B11 = m * (1.0 - C) * l * l
+        inv_B11 = 1.0 / B11
         inv_arm_inertia = 1.0 / (m * l * l)
         sqrt, cos, sin = math.sqrt, math.cos, math.sin
 
@@ -558,6 +565,82 @@ class Simulation:
                     if ob[9] <= Pz <= ob[10]:
                         found.append((part, ob[0], arm, Px, Py, Pz, un, ue, 0.0, pen, False))
 
+            # arm links: capsules of radius r_link from the hinge axis to the guard's inner edge, in each
+            # rotor's plane. A wall end or beam between a guard and the centre body slides along the
+            # link (the closest point of segment and prism, so the normal is continuous round corners).
+            if r_link > 0.0 and obstacles:
+                for k in range(4):
+                    if k == 0:
+                        dbx, dby, zk, arm = 1.0, 0.0, 0.0, 0
+                    elif k == 1:
+                        dbx, dby, zk, arm = -cb1, -sb1, h, 1
+                    elif k == 2:
+                        dbx, dby, zk, arm = -1.0, 0.0, 0.0, 0
+                    else:
+                        dbx, dby, zk, arm = -cb2, sb2, h, 2
+                    rbx, rby, rbz = -cx, -cy, zk - cz  # the hinge axis at this arm's height, from the CG
+                    Ax = px + R00 * rbx + R01 * rby + R02 * rbz
+                    Ay = py + R10 * rbx + R11 * rby + R12 * rbz
+                    Az = pz + R20 * rbx + R21 * rby + R22 * rbz
+                    sx = (R00 * dbx + R01 * dby) * link_len
+                    sy = (R10 * dbx + R11 * dby) * link_len
+                    sz = (R20 * dbx + R21 * dby) * link_len
+                    Bx, By, Bz = Ax + sx, Ay + sy, Az + sz
+                    lo_x, hi_x = (Ax, Bx) if Ax < Bx else (Bx, Ax)
+                    lo_y, hi_y = (Ay, By) if Ay < By else (By, Ay)
+                    lo_z, hi_z = (Az, Bz) if Az < Bz else (Bz, Az)
+                    ss = sx * sx + sy * sy
+                    for ob in obstacles:
+                        if hi_z < ob[9] - r_link or lo_z > ob[10] + r_link:
+                            continue
+                        if hi_x < ob[2] - r_link or lo_x > ob[3] + r_link:
+                            continue
+                        if hi_y < ob[4] - r_link or lo_y > ob[5] + r_link:
+                            continue
+                        if ob[1]:
+                            ts = ((ob[6] - Ax) * sx + (ob[7] - Ay) * sy) / ss if ss > 0.0 else 0.0
+                            ts = 0.0 if ts < 0.0 else (1.0 if ts > 1.0 else ts)
+                            Sx, Sy = Ax + ts * sx, Ay + ts * sy
+                            dn, de = Sx - ob[6], Sy - ob[7]
+                            dist = sqrt(dn * dn + de * de)
+                            if dist <= 0.0:
+                                crashed = True
+                                continue
+                            un, ue = dn / dist, de / dist
+                            dist -= ob[8]
+                        else:
+                            # the closest pair is an endpoint with the box or a box corner with the segment
+                            best = math.inf
+                            Sx = Sy = un = ue = ts = 0.0
+                            for c in range(6):
+                                if c < 2:
+                                    tc = float(c)
+                                    Ex, Ey = Ax + tc * sx, Ay + tc * sy
+                                    Qx = ob[2] if Ex < ob[2] else (ob[3] if Ex > ob[3] else Ex)
+                                    Qy = ob[4] if Ey < ob[4] else (ob[5] if Ey > ob[5] else Ey)
+                                else:
+                                    Qx = ob[2] if c in (2, 3) else ob[3]
+                                    Qy = ob[4] if c in (2, 4) else ob[5]
+                                    tc = ((Qx - Ax) * sx + (Qy - Ay) * sy) / ss if ss > 0.0 else 0.0
+                                    tc = 0.0 if tc < 0.0 else (1.0 if tc > 1.0 else tc)
+                                    Ex, Ey = Ax + tc * sx, Ay + tc * sy
+                                dn, de = Ex - Qx, Ey - Qy
+                                dd = dn * dn + de * de
+                                if dd < best:
+                                    best, Sx, Sy, un, ue, ts = dd, Ex, Ey, dn, de, tc
+                            dist = sqrt(best)
+                            if dist <= 0.0 or _segment_crosses_box(Ax, Ay, sx, sy, ob[2], ob[3], ob[4], ob[5]):
+                                crashed = True  # the link's axis went into the obstacle: tunnelled
+                                continue
+                            un, ue = un / dist, ue / dist
+                        pen = r_link - dist
+                        if pen <= 0.0:
+                            continue
+                        Pz = Az + ts * sz
+                        if ob[9] <= Pz <= ob[10]:
+                            found.append((ARM_NAMES[k], ob[0], arm, Sx - r_link * un, Sy - r_link * ue, Pz,
+                                          un, ue, 0.0, pen, False))
+
             # landing feet and guard rims against the floor (z_ned = 0); its normal is up, -z
             if not clamped:
                 for k in range(4):
@@ -617,7 +700,26 @@ class Simulation:
                     fn = k_gr * pen - c_gr * vn
                     mu = mu_gr
                 else:
-                    fn = k_c * pen - c_c * vn
+                    # effective mass of the vehicle at the contact point along the normal: the rigid body's
+                    # 1/m_t + (r x n)^T J^-1 (r x n), plus the folding arm's (t . n)^2 / B
+                    nbx = R00 * un + R10 * ue + R20 * uz
+                    nby = R01 * un + R11 * ue + R21 * uz
+                    nbz = R02 * un + R12 * ue + R22 * uz
+                    if clamped:
+                        inv_m = 0.0
+                    else:
+                        cnx = rPy * nbz - rPz * nby
+                        cny = rPz * nbx - rPx * nbz
+                        cnz = rPx * nby - rPy * nbx
+                        inv_m = inv_mt + (cnx * (i11 * cnx + i12 * cny + i13 * cnz)
+                                          + cny * (i12 * cnx + i22 * cny + i23 * cnz)
+                                          + cnz * (i13 * cnx + i23 * cny + i33 * cnz))
+                    if arm and not rigid:
+                        tn = nby * qPx - nbx * qPy
+                        inv_m += tn * tn * (inv_arm_inertia if clamped else inv_B11)
+                    if inv_m <= 0.0:
+                        inv_m = inv_mt
+                    fn = k_c * pen - (c_c + zeta_sqrt_k / sqrt(inv_m)) * vn
                     mu = mu_c
                 if fn <= 0.0:
                     continue
@@ -899,6 +1001,28 @@ class Simulation:
             gyro += [cp * wx + sp * wy, -sp * wx + cp * wy, rate_z]
             accel += [cp * ax + sp * ay, -sp * ax + cp * ay, az]
         return gyro, accel
+
+
+def _segment_crosses_box(
+    ax: float, ay: float, sx: float, sy: float, n0: float, n1: float, e0: float, e1: float
+) -> bool:
+    """Whether the 2-D segment A + t s, t in [0, 1], passes through the box's interior (Liang-Barsky)."""
+    t0, t1 = 0.0, 1.0
+    for p, q in ((-sx, ax - n0), (sx, n1 - ax), (-sy, ay - e0), (sy, e1 - ay)):
+        if p == 0.0:
+            if q <= 0.0:
+                return False
+            continue
+        r = q / p
+        if p < 0.0:
+            if r > t1:
+                return False
+            t0 = max(t0, r)
+        else:
+            if r < t0:
+                return False
+            t1 = min(t1, r)
+    return t1 - t0 > 0.0
 
 
 def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:

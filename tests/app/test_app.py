@@ -356,3 +356,15 @@ def test_plot_writes_the_three_figures(tmp_path: Path) -> None:
     assert [p.name for p in paths] == ["trajectory_3d.png", "yaw.png", "arms.png"]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+
+
+@pytest.mark.integration
+def test_timer_trigger_streams_at_the_configured_rate_above_the_mocap_rate() -> None:
+    f = fly(SHORT_MISSION, "offboard.trigger=timer", "offboard.rate_hz=250")
+    assert f.status == 0
+    times = [r.time_s for r in f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196)]
+    rate = (len(times) - 1) / (times[-1] - times[0])
+    assert 200.0 < rate < 270.0  # 250 Hz steps on 120 Hz mocap
+    vision = [r.time_s for r in f.px4.messages("ODOMETRY", 196)]
+    vision_rate = (len(vision) - 1) / (vision[-1] - vision[0])
+    assert 100.0 < vision_rate < 140.0  # vision stays at the mocap rate

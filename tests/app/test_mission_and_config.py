@@ -151,3 +151,10 @@ def test_check_config_cli_accepts_the_shipped_file_and_refuses_a_bad_one(
     assert "offboard.rate_hz: must be <= 500" in capsys.readouterr().err
     assert main(["check-config", str(CONFIG), "--set", "control.mode=fast"]) == 2
     assert "control.mode: must be one of" in capsys.readouterr().err
+
+
+def test_evaluate_hands_every_argument_to_the_evaluation_suite(capsys: pytest.CaptureFixture[str]) -> None:
+    from squeeze_onboard.cli import main
+
+    assert main(["evaluate", "--list", "--mode", "quick"]) == 0
+    assert "paper_flights/gap" in capsys.readouterr().out

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from eval_synthetic import make_flight, write_csv
 
+from squeeze_onboard.evaluation import score_flight
 from squeeze_onboard.evaluation.metrics import MetricParams
 from squeeze_onboard.evaluation.runners import _merge_desired_yaw
 from squeeze_onboard.evaluation.traces import TraceError, clock_offset_s, load_ground_truth_csv
@@ -96,3 +97,14 @@ def test_desired_yaw_from_the_app_log_lands_on_the_truth_clock(tmp_path) -> None
     assert float(err.max()) < math.radians(12.0) * 0.04 / 0.8 + 1e-6
     m = merged.evaluate(syn.span, syn.goal_ned_m, MetricParams())
     assert m.final_yaw_error_rad == pytest.approx(math.radians(3.0), abs=1e-6)
+
+
+def test_score_flight_is_the_one_call_for_a_flown_mission(tmp_path) -> None:
+    syn = make_flight(dip_m=0.2)  # built on the gap world's geometry (beams at 0.48-0.52 m, goal 1.5 m)
+    truth = write_csv(tmp_path / "ground_truth.csv", syn.trace)
+    m = score_flight(truth, "gap")
+    # the world file gives the same span, top and goal the synthetic flight was built on
+    assert m == load_ground_truth_csv(truth).evaluate(syn.span, syn.goal_ned_m, MetricParams())
+    assert m.success and m.height_loss_m == pytest.approx(0.2, abs=2e-3)
+    moved = score_flight(truth, "gap", sim_overrides=["world.goal_enu_m=[0.0, 2.5, 0.8]"])
+    assert moved.final_position_error_m == pytest.approx(1.0, abs=1e-6) and not moved.success

@@ -77,8 +77,11 @@ class PhysicsParams:
         ),
     )
     contact_friction: float = field_spec(
-        0.3, unit="", min=0.0, max=2.0,
-        doc="Coulomb coefficient, PLA on wood or acrylic (typically 0.2-0.4): the middle of that range",
+        0.25, unit="", min=0.0, max=2.0,
+        doc=(
+            "Coulomb coefficient, printed PLA guard on wood or acrylic (typically 0.2-0.4); the low end, "
+            "as the paper's guards are shaped for smooth transitions"
+        ),
     )
     friction_velocity_m_s: float = field_spec(
         0.01, unit="m/s", min=0.0, min_exclusive=True,

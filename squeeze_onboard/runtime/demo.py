@@ -236,6 +236,22 @@ def _yaw(qw: float, qx: float, qy: float, qz: float) -> float:
     return math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
 
 
+def overshoot_m(
+    north_m: list[float],
+    east_m: list[float],
+    start_ned_m: tuple[float, float, float] | Any,
+    goal_ned_m: tuple[float, float, float] | Any,
+) -> float:
+    """How far the vehicle went past the goal along the horizontal start-to-goal direction (m, >= 0)."""
+    dn, de = goal_ned_m[0] - start_ned_m[0], goal_ned_m[1] - start_ned_m[1]
+    length = math.hypot(dn, de)
+    if length < 1e-9 or not north_m:
+        return 0.0
+    un, ue = dn / length, de / length
+    past = ((n - goal_ned_m[0]) * un + (e - goal_ned_m[1]) * ue for n, e in zip(north_m, east_m, strict=True))
+    return max(0.0, max(past))
+
+
 def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str, Any]:
     """Success, height loss, time in the obstacle, peak fold, yaw change: from the simulator's truth."""
     from squeeze_onboard.sim.world import load_world
@@ -286,6 +302,7 @@ def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str,
         <= (hi + 0.5 if not math.isnan(hi) else goal[0])
     ]
     height_loss = max((cruise_alt - -down[i] for i in window), default=0.0)
+    overshoot = overshoot_m(north, east, w.start_ned_m, goal)
     yaws = [_yaw(t["qw"][i], t["qx"][i], t["qy"][i], t["qz"][i]) for i in flying] or [0.0]
     yaw_change = max(abs(math.remainder(y - yaws[0], 2 * math.pi)) for y in yaws)
     obstacle_ok = (folded_inside and back_unfolded) if w.obstacles else True
@@ -312,6 +329,7 @@ def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str,
         "reason": "; ".join(reason),
         "mission": spec.name,
         "goal_error_m": closest,
+        "overshoot_m": overshoot,
         "crashed": crashed,
         "height_loss_m": height_loss,
         "time_in_obstacle_s": len(inside) * dt,
@@ -334,6 +352,7 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(f"  why: {s['reason']}")
     for key, label, fmt in (
         ("goal_error_m", "goal error", "{:.3f} m"),
+        ("overshoot_m", "overshoot past the goal", "{:.3f} m"),
         ("height_loss_m", "height loss", "{:.3f} m"),
         ("time_in_obstacle_s", "time in the obstacle", "{:.2f} s"),
         ("contact_time_s", "time in contact", "{:.2f} s"),

@@ -12,7 +12,7 @@ metrics:
   settle_window_s: 1.0
   stall_speed_m_s: 0.05
   stall_smoothing_s: 0.2
-  max_stall_s: 2.0
+  max_stall_s: 5.0
   clearance_margin_m: 0.21
 
 paper:                      # section V, printed beside our numbers
@@ -124,6 +124,6 @@ tolerances:                 # the CI test (tests/evaluation/test_quick_suite.py)
   rigid_gap_must_fail: true
   gap_height_loss_max_m: 0.45
   passageway_height_loss_max_m: 0.25
-  interaction_time_max_s: 4.5
+  interaction_time_max_s: 8.0
   final_position_error_max_m: 0.25
   adaptive_advantage_min: 1.0

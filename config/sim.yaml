@@ -13,7 +13,7 @@ physics:
   rotor_torque_on_arm: false   # apply rotor drag torque to its folding arm instead of the centre body; true folds arm 4 by c_tau f/k ~ 0.2 rad in hover, but the paper's arms fold only on contact
   contact_stiffness_n_m: 3000.0   # [N/m] PLA guard ring against a beam or wall: 1 N squeezes 0.3 mm
   contact_damping_n_s_m: 0.0   # [N s/m] extra viscous contact damping on top of contact_damping_ratio; 0: the ratio alone sets it
-  contact_damping_ratio: 0.5   # damping ratio of each obstacle contact at its effective mass (c = 2 zeta sqrt(k m_eff)): 0.5 gives restitution ~0.16, a PLA guard hitting wood or acrylic does not bounce
+  contact_damping_ratio: 0.8   # damping ratio of each obstacle contact at its effective mass (c = 2 zeta sqrt(k m_eff)): 0.8 gives restitution ~0.18 (a never-pulling contact), a PLA guard on wood or acrylic
   contact_friction: 0.25   # Coulomb coefficient, printed PLA guard on wood or acrylic (typically 0.2-0.4); the low end, as the paper's guards are shaped for smooth transitions
   friction_velocity_m_s: 0.01   # [m/s] regularisation speed of Coulomb friction: full friction above ~1 cm/s slip
   arm_link_radius_m: 0.02   # [m] half width of each arm link (hinge to guard, a capsule in the rotor plane): the 3D-printed arm root and hinge boss are ~4 cm wide; it also fills the 33 deg notch where the centre disc meets a guard ring, which would otherwise jam a wall end (docs/SIMULATOR.md)

@@ -15,4 +15,6 @@ segments:
     admittance: true
 hover_s: 2.0
 goal_tolerance_m: 0.15
+accel_limit_m_s2: 0.5    # trapezoidal legs: 1 s to reach 0.5 m/s, 0.25 m to stop
+max_lead_m: 0.45         # the reference waits for a vehicle held back by contacts
 land: true

@@ -101,11 +101,11 @@ class MetricParams:
         doc="the along-track speed is the displacement over this window: a bounce is not a stall",
     )
     max_stall_s: float = field_spec(
-        2.0,
+        5.0,
         unit="s",
         min=0.0,
-        doc="wedged longer than this is stuck, not squeezing through (SQUEEZE's flights show none; a rigid "
-        "frame wedges ~8 s before it is forced through)",
+        doc="wedged longer than this is stuck, not squeezing through: SQUEEZE pauses up to ~2 s while the "
+        "app's reference waits for it; a rigid frame stays wedged ~8 s until it is forced through",
     )
     clearance_margin_m: float = field_spec(
         0.21,

@@ -183,10 +183,11 @@ class Tolerances:
     gap_height_loss_max_m: float = field_spec(0.45, unit="m", min=0.0, doc="paper 0.30 m + 50 %")
     passageway_height_loss_max_m: float = field_spec(0.25, unit="m", min=0.0, doc="paper 0.15 m + 0.10 m")
     interaction_time_max_s: float = field_spec(
-        4.5,
+        8.0,
         unit="s",
         min=0.0,
-        doc="1 m of passageway at the missions' 0.5 m/s takes >= 2 s plus the guards' reach; 1.5x that",
+        doc="1 m of passageway at 0.5 m/s with a reference that waits for a held-back vehicle took up to "
+        "5 s; a vehicle stuck in the passage takes far longer",
     )
     final_position_error_max_m: float = field_spec(0.25, unit="m", min=0.0, doc="one goal radius")
     adaptive_advantage_min: float = field_spec(

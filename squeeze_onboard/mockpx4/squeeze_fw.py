@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from squeeze_onboard.control.attitude import GeometricAttitudeController
 from squeeze_onboard.mockpx4.ekf import EkfOutput
 from squeeze_onboard.mockpx4.params import AutopilotParams
+from squeeze_onboard.model.allocation import MotorLimits, allocate_detailed, generalized_inverse
 from squeeze_onboard.model.geometry import (
     allocation_matrix_from_positions,
     mass_properties,
@@ -33,7 +34,6 @@ SQZGEOM_NAME = "SQZGEOM"
 SQZGEOM_ARRAY_ID = 1
 SQZGEOM_LENGTH = 11  # beta1, beta2, cg x y z, J xx yy zz xy yz zx
 _MAX_CG_OFFSET_M = 0.5  # a CG further than this from the geometric centre is not this airframe
-_DESAT_STEPS = 8  # bisection steps when scaling roll/pitch torque into the motor range
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,6 +89,12 @@ class SqueezeAttitudeLoop:
         self.samples_rejected = 0
         self._cam = self.nominal_cam
         self._cam_key: tuple[float, ...] | None = None
+        self.limits = MotorLimits.from_vehicle(vehicle)
+        # The inverse is recomputed only when the geometry changes (STYLE 6), like PX4's allocator.
+        self._nominal_inverse = generalized_inverse(self.nominal_cam)
+        self._inverse = self._nominal_inverse
+        self.last_yaw_scale = 1.0  # how much of the yaw torque the last allocation kept (1 = all)
+        self.last_roll_pitch_scale = 1.0
 
     def handle_geometry(self, msg: Any, now_s: float) -> str | None:
         """Take a DEBUG_FLOAT_ARRAY; returns an error text for a bad SQZGEOM, None otherwise."""
@@ -112,15 +118,21 @@ class SqueezeAttitudeLoop:
 
     def current_model(self, now_s: float) -> tuple[FloatArray, FloatArray]:
         """(J, CAM) in use now: from SQZGEOM when fresh, the unfolded nominal otherwise."""
+        return self._model(now_s)[:2]
+
+    def _model(
+        self, now_s: float
+    ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, bool]]:
         g = self.geometry
         if g is None or not self.fresh(now_s):
-            return self.nominal_inertia, self.nominal_cam
+            return self.nominal_inertia, self.nominal_cam, self._nominal_inverse
         key = (*g.beta_rad, *g.cg_q_m.tolist())
         if key != self._cam_key:
             positions = rotor_positions_q(self.vehicle, g.beta_rad[0], g.beta_rad[1]) - g.cg_q_m
             self._cam = allocation_matrix_from_positions(positions, self.vehicle.yaw_moment_coeff_m)
+            self._inverse = generalized_inverse(self._cam)
             self._cam_key = key
-        return g.inertia_kg_m2, self._cam
+        return g.inertia_kg_m2, self._cam, self._inverse
 
     def update(
         self,
@@ -133,7 +145,7 @@ class SqueezeAttitudeLoop:
         landed: bool,
         dt_s: float,
     ) -> FloatArray:
-        J, cam = self.current_model(now_s)
+        J, cam, inverse = self._model(now_s)
         R = quat_to_rotation(est.quat_wxyz)
         if rates_sp is not None:
             R_d = R
@@ -145,28 +157,9 @@ class SqueezeAttitudeLoop:
         torque = result.torque_nm
         if landed and thrust_n <= 4.0 * self.vehicle.motor_thrust_min_n:
             torque = np.zeros(3)
-        return self._allocate(cam, thrust_n, torque)
-
-    def _allocate(self, cam: FloatArray, thrust_n: float, torque: FloatArray) -> FloatArray:
-        lo, hi = self.vehicle.motor_thrust_min_n, self.vehicle.motor_thrust_max_n
-
-        def solve(t: FloatArray) -> FloatArray:
-            return np.linalg.solve(cam, np.array([thrust_n, t[0], t[1], t[2]]))
-
-        f = solve(torque)
-        if np.all((f >= lo) & (f <= hi)):
-            return f
-        # Yaw is given up first (it has the least authority), then roll/pitch is scaled, as PX4 does.
-        no_yaw = np.array([torque[0], torque[1], 0.0])
-        f = solve(no_yaw)
-        if not np.all((f >= lo) & (f <= hi)):
-            scale_lo, scale_hi = 0.0, 1.0
-            for _ in range(_DESAT_STEPS):
-                mid = 0.5 * (scale_lo + scale_hi)
-                trial = solve(no_yaw * mid)
-                if np.all((trial >= lo) & (trial <= hi)):
-                    scale_lo = mid
-                else:
-                    scale_hi = mid
-            f = solve(no_yaw * scale_lo)
-        return np.clip(f, lo, hi)
+        # The core's solver (model/allocation.py): limits first, then roll/pitch, then thrust, and yaw
+        # trimmed to what fits before it is dropped, the same priorities as the app's own allocation.
+        alloc = allocate_detailed(cam, thrust_n, torque, self.limits, inverse)
+        self.last_yaw_scale = alloc.yaw_scale
+        self.last_roll_pitch_scale = alloc.roll_pitch_scale
+        return alloc.motor_thrust_n

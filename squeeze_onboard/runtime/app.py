@@ -381,7 +381,9 @@ class OnboardApp:
             ok = link.send_built(lambda: link.encoder.attitude_target(ms, q, thrust), "attitude setpoint")
         else:
             ok = link.send_built(
-                lambda: link.encoder.position_target(ms, sp.position_ned_m, sp.velocity_ned_m_s, sp.yaw_rad),
+                lambda: link.encoder.position_target(
+                    ms, sp.position_ned_m, sp.velocity_ned_m_s, sp.yaw_rad, sp.acceleration_ned_m_s2
+                ),
                 "position setpoint",
             )
         self.setpoints_sent += ok

@@ -5,7 +5,8 @@ Pure apart from the objects it holds (no I/O, no clock: ``now_s`` is passed in).
 the reference is not active), which is how PX4's offboard-loss failsafe gets its chance.
 
 Modes (``control.mode``):
-* px4 and squeeze-firmware: position + velocity + yaw, the yaw from the admittance, eq. (admittance);
+* px4 and squeeze-firmware: position + velocity + acceleration (the mission's feed-forwards) + yaw, the
+  yaw from the admittance, eq. (admittance);
 * attitude: the onboard P-PID position loop and desired attitude, thrust in newtons mapped to PX4's
   normalised thrust through the documented thrust model (mockpx4/thrust_model.py).
 """
@@ -39,6 +40,7 @@ class Setpoint:
     quat_ned_frd_wxyz: tuple[float, float, float, float] | None
     thrust_normalised: float | None
     input_time_s: float  # receive time of the oldest input it was computed from
+    acceleration_ned_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the reference's feed-forward
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,6 +171,7 @@ class ControlStep:
             else min(pose.timestamp_s, arms.timestamp_s)
             if all(arm_valid)
             else pose.timestamp_s,
+            ref.acceleration_ned_m_s2,
         )
         return StepOutput(now_s, setpoint, yaw, yaw_sp, engaged, beta, props)
 
@@ -196,6 +199,7 @@ class ControlStep:
             b1d,
             dt if dt > 0.0 else self._nominal_dt_s,
             velocity_feedforward_ned_m_s=np.asarray(ref.velocity_ned_m_s),
+            acceleration_feedforward_ned_m_s2=np.asarray(ref.acceleration_ned_m_s2),
         )
         q = rotation_to_quat(out.R_d)
         return (float(q[0]), float(q[1]), float(q[2]), float(q[3])), self.thrust_model.normalized(

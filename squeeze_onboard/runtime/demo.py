@@ -294,10 +294,16 @@ def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str,
         if north[i] < (lo if not math.isnan(lo) else goal[0]) - 0.1 and -down[i] > 0.5 * start_alt
     ]
     cruise_alt = (sum(-down[i] for i in cruise[-60:]) / len(cruise[-60:])) if cruise else start_alt
+    # The flight to the goal: up to the first arrival within tolerance (then hover and landing follow,
+    # and a landing short of the goal is not a height loss).
+    arrived = next(
+        (i for i in range(n) if math.dist((north[i], east[i], down[i]), goal) <= GOAL_TOLERANCE_M), n
+    )
     window = [
         i
         for i in flying
-        if (lo - 0.2 if not math.isnan(lo) else OPEN_WINDOW_START_M)
+        if i <= arrived
+        and (lo - 0.2 if not math.isnan(lo) else OPEN_WINDOW_START_M)
         <= north[i]
         <= (hi + 0.5 if not math.isnan(hi) else goal[0])
     ]

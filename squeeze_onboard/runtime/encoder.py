@@ -23,6 +23,8 @@ POS_VEL_YAW_TYPE_MASK = (
     | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
     | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 )
+# Position + velocity + acceleration (feed-forwards) + yaw: one of the combinations PX4 1.14+ accepts.
+POS_VEL_ACC_YAW_TYPE_MASK = mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
 # SET_ATTITUDE_TARGET: use the quaternion and thrust, ignore the three body rates (bits 1, 2, 4).
 ATTITUDE_IGNORE_RATES_MASK = (
     mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
@@ -135,21 +137,25 @@ class Encoder:
         position_ned_m: Sequence[float],
         velocity_ned_m_s: Sequence[float],
         yaw_rad: float,
+        acceleration_ned_m_s2: Sequence[float] | None = None,
     ) -> bytes:
+        """Position + velocity (+ acceleration when given) + yaw; the velocity and acceleration are
+        feed-forwards of the position reference."""
         check_finite("setpoint position_ned_m", position_ned_m)
         check_finite("setpoint velocity_ned_m_s", velocity_ned_m_s)
         check_finite("setpoint yaw_rad", yaw_rad)
+        if acceleration_ned_m_s2 is not None:
+            check_finite("setpoint acceleration_ned_m_s2", acceleration_ned_m_s2)
+        acc = (0.0, 0.0, 0.0) if acceleration_ned_m_s2 is None else tuple(acceleration_ned_m_s2)
         msg = self.mav.set_position_target_local_ned_encode(
             time_boot_ms & 0xFFFFFFFF,
             self.target_system,
             self.target_component,
             mavlink.MAV_FRAME_LOCAL_NED,
-            POS_VEL_YAW_TYPE_MASK,
+            POS_VEL_YAW_TYPE_MASK if acceleration_ned_m_s2 is None else POS_VEL_ACC_YAW_TYPE_MASK,
             *position_ned_m,
             *velocity_ned_m_s,
-            0.0,
-            0.0,
-            0.0,
+            *acc,
             yaw_rad,
             0.0,
         )

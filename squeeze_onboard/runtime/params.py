@@ -205,6 +205,21 @@ class MissionSpec:
     leg_timeout_margin_s: float = field_spec(
         10.0, unit="s", min=0.0, max=600.0, doc="a leg may take this much longer than distance/speed"
     )
+    accel_limit_m_s2: float = field_spec(
+        0.5,
+        unit="m/s^2",
+        min=0.01,
+        max=10.0,
+        doc="trapezoidal reference: speed-up and slow-down rate (0.5: 0.25 m to stop from 0.5 m/s)",
+    )
+    max_lead_m: float = field_spec(
+        0.25,
+        unit="m",
+        min=0.01,
+        max=5.0,
+        doc="the reference never runs further than this ahead of the vehicle along the leg "
+        "(0.25: about 0.25 m/s of position-loop push at MPC_XY_P 0.95, enough to fold the arms)",
+    )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 
 

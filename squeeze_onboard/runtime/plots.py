@@ -25,22 +25,52 @@ def _world(name: str | None) -> Any:
         return None
 
 
-def _draw_obstacles(ax: Any, world: Any) -> None:
-    import numpy as np
+PLOT_PAD_M = 0.25  # margin around the path and obstacles on every axis of the 3D plot
 
+
+def _obstacle_boxes(world: Any) -> list[tuple[tuple[float, float], tuple[float, float], tuple[float, float]]]:
+    """Each obstacle's (east, north, up) extents in the arena's ENU coordinates [m]."""
+    boxes = []
     for ob in world.obstacles:
         n0, e0 = ob.center_ne_m
         hn, he = ob.half_size_ne_m
-        z0, z1 = -ob.z_bottom_ned_m, -ob.z_top_ned_m
-        # ENU: x = east, y = north, z = up. A box as its vertical edges and top/bottom outlines.
-        xs = [e0 - he, e0 + he, e0 + he, e0 - he, e0 - he]
-        ys = [n0 - hn, n0 - hn, n0 + hn, n0 + hn, n0 - hn]
+        boxes.append(((e0 - he, e0 + he), (n0 - hn, n0 + hn), (-ob.z_bottom_ned_m, -ob.z_top_ned_m)))
+    return boxes
+
+
+def _draw_obstacles(ax: Any, world: Any, z_max_m: float) -> None:
+    import numpy as np
+
+    for (x0, x1), (y0, y1), (z0, z_top) in _obstacle_boxes(world):
+        z1 = min(z_top, z_max_m)  # drawn up to the top of the plot, not beyond
+        # ENU: x = east, y = north, z = up. The four vertical faces, translucent, and the edges.
+        xs = [x0, x1, x1, x0, x0]
+        ys = [y0, y0, y1, y1, y0]
         for z in (z0, z1):
-            ax.plot(xs, ys, [z] * 5, color="0.4", linewidth=0.8)
+            ax.plot(xs, ys, [z] * 5, color="0.4", linewidth=0.6)
         for x, y in zip(xs[:4], ys[:4], strict=True):
-            ax.plot([x, x], [y, y], [z0, z1], color="0.4", linewidth=0.8)
-        xx, zz = np.meshgrid([e0 - he, e0 + he], [z0, z1])
-        ax.plot_surface(xx, np.full_like(xx, n0 - hn), zz, color="0.6", alpha=0.25)
+            ax.plot([x, x], [y, y], [z0, z1], color="0.4", linewidth=0.6)
+        for i in range(4):
+            xx = np.array([[xs[i], xs[i + 1]], [xs[i], xs[i + 1]]])
+            yy = np.array([[ys[i], ys[i + 1]], [ys[i], ys[i + 1]]])
+            zz = np.array([[z0, z0], [z1, z1]])
+            ax.plot_surface(xx, yy, zz, color="0.6", alpha=0.2, linewidth=0)
+
+
+def _equal_scale(ax: Any, points: list[tuple[list[float], list[float], list[float]]]) -> float:
+    """One metre is the same length on every axis: limits from the data, box aspect from the ranges.
+
+    Returns the top of the z axis [m]."""
+    lims = []
+    for axis in range(3):
+        vals = [v for p in points for v in p[axis] if math.isfinite(v)]
+        lo, hi = (min(vals), max(vals)) if vals else (0.0, 1.0)
+        lims.append((lo - PLOT_PAD_M, hi + PLOT_PAD_M))
+    ax.set_xlim(*lims[0])
+    ax.set_ylim(*lims[1])
+    ax.set_zlim(*lims[2])
+    ax.set_box_aspect(tuple(hi - lo for lo, hi in lims))
+    return lims[2][1]
 
 
 def plot_flight(
@@ -62,7 +92,7 @@ def plot_flight(
     w = _world(world)
     paths: list[Path] = []
 
-    fig = plt.figure(figsize=(6, 6))
+    fig = plt.figure(figsize=(7, 7))
     ax = fig.add_subplot(projection="3d")
     east, north, up = data["pos_e_m"], data["pos_n_m"], [-d for d in data["pos_d_m"]]
     label = "mocap (app)"
@@ -73,8 +103,21 @@ def plot_flight(
     ax.plot(east, north, up, label=label, color="C0")
     ref_e, ref_n, ref_u = data["ref_e_m"], data["ref_n_m"], [-d for d in data["ref_d_m"]]
     ax.plot(ref_e, ref_n, ref_u, "--", label="reference", color="C1", linewidth=0.8)
+    extents: list[tuple[list[float], list[float], list[float]]] = [
+        (list(east), list(north), list(up)),
+        (list(ref_e), list(ref_n), list(ref_u)),
+    ]
     if w is not None:
-        _draw_obstacles(ax, w)
+        for bx, by, bz in _obstacle_boxes(w):
+            # Tall walls would flatten the plot: their height is clipped to the flight's.
+            extents.append((list(bx), list(by), [max(min(bz), 0.0)]))
+    z_max = _equal_scale(ax, extents)
+    if w is not None:
+        _draw_obstacles(ax, w, z_max)
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(4))
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
     ax.set_zlabel("z up [m]")

@@ -70,10 +70,10 @@ class PhysicsParams:
         doc="extra viscous contact damping on top of contact_damping_ratio; 0: the ratio alone sets it",
     )
     contact_damping_ratio: float = field_spec(
-        0.5, unit="", min=0.0, max=1.5,
+        0.8, unit="", min=0.0, max=1.5,
         doc=(
             "damping ratio of each obstacle contact at its effective mass (c = 2 zeta sqrt(k m_eff)): "
-            "0.5 gives restitution ~0.16, a PLA guard hitting wood or acrylic does not bounce"
+            "0.8 gives restitution ~0.18 (a never-pulling contact), a PLA guard on wood or acrylic"
         ),
     )
     contact_friction: float = field_spec(

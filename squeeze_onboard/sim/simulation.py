@@ -354,7 +354,7 @@ class Simulation:
         loss_frac = ph.wall_thrust_loss
         margin = max(r_g, 2.0 * r_p) if loss_frac > 0.0 else r_g
         k_c, c_c, mu_c = ph.contact_stiffness_n_m, ph.contact_damping_n_s_m, ph.contact_friction
-        # c = 2 zeta sqrt(k m_eff) = zeta_sqrt_k / sqrt(1 / m_eff): restitution set by zeta whatever part is hit
+        # c = 2 zeta sqrt(k m_eff) = zeta_sqrt_k / sqrt(1 / m_eff): zeta sets restitution, whatever is hit
         zeta_sqrt_k = 2.0 * ph.contact_damping_ratio * math.sqrt(k_c)
         r_link = ph.arm_link_radius_m
         link_len = max(l - r_g, 0.0)  # the link ends where the guard ring begins
@@ -629,7 +629,7 @@ class Simulation:
                                 if dd < best:
                                     best, Sx, Sy, un, ue, ts = dd, Ex, Ey, dn, de, tc
                             dist = sqrt(best)
-                            if dist <= 0.0 or _segment_crosses_box(Ax, Ay, sx, sy, ob[2], ob[3], ob[4], ob[5]):
+                            if dist <= 0.0 or _segment_crosses_box(Ax, Ay, sx, sy, *ob[2:6]):
                                 crashed = True  # the link's axis went into the obstacle: tunnelled
                                 continue
                             un, ue = un / dist, ue / dist

@@ -14,7 +14,7 @@ FloatArray = NDArray[np.float64]
 class Contact:
     """One active contact between a part of the vehicle and an obstacle (or the ground)."""
 
-    part: str  # "guard1".."guard4", "center" or "gear1".."gear4" (landing feet)
+    part: str  # "guard1".."guard4", "arm1".."arm4" (arm links), "center" or "gear1".."gear4" (feet)
     obstacle: str  # obstacle name from the world file, or "ground"
     point_ned_m: tuple[float, float, float]
     force_ned_n: tuple[float, float, float]  # force on the vehicle (normal + friction)

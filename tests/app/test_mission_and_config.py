@@ -27,8 +27,11 @@ def test_shipped_missions_load_and_fly_north(name: str) -> None:
     spec = load_mission_file(MISSIONS / f"{name}.yaml")
     ref = MissionReference(spec)
     ref.start(0.0, np.array([0.0, 0.0, 0.0]), 0.0)
-    ref.begin_legs(0.0, np.array([0.0, 0.0, -0.8]))
-    r = ref.update(0.5, np.array([0.0, 0.0, -0.8]))
+    pos = np.array([0.0, 0.0, -0.8])
+    ref.begin_legs(0.0, pos)
+    for k in range(1, 301):  # 2.5 s at 120 Hz, the vehicle on its reference: past the speed-up ramp
+        r = ref.update(k / 120.0, pos)
+        pos = np.asarray(r.position_ned_m)
     assert r.phase == "leg" and r.heading_rad == pytest.approx(0.0)  # the paper's flights go north
     assert r.velocity_ned_m_s[0] == pytest.approx(spec.segments[0].speed_m_s)
 
@@ -40,19 +43,31 @@ def test_reference_moves_at_the_leg_speed_then_waits_for_the_vehicle() -> None:
         segments=(MissionSegment(to_enu_m=(1.0, 0.0, 1.0), speed_m_s=0.25),),
         hover_s=1.0,
     )
+    dt = 0.01
     ref = MissionReference(spec)
     ref.start(0.0, np.array([0.0, 0.0, 0.0]), 0.3)
-    r = ref.update(1.0, np.zeros(3))
-    assert r.phase == "takeoff" and r.position_ned_m[2] == pytest.approx(-0.5) and r.heading_rad == 0.3
-    r = ref.update(2.0, np.zeros(3))  # the ramp is at the start point but the vehicle is not: wait
+    t, pos = 0.0, np.zeros(3)
+    r = ref.update(t, pos)
+    while r.position_ned_m[2] > -1.0 + 1e-9:  # climb, the vehicle 0.2 m short of the reference
+        t += dt
+        r = ref.update(t, pos)
+        pos = np.array([0.0, 0.0, min(r.position_ned_m[2] + 0.2, 0.0)])
+        assert r.phase == "takeoff" and r.heading_rad == 0.3
+    r = ref.update(t + 1.0, pos)  # the ramp is at the start point but the vehicle is not: wait
     assert r.phase == "takeoff" and r.position_ned_m == pytest.approx((0.0, 0.0, -1.0))
-    r = ref.update(2.1, np.array([0.0, 0.0, -1.0]))  # arrived: first leg, east (NED yaw +90 deg)
+    t += 1.1
+    r = ref.update(t, np.array([0.0, 0.0, -1.0]))  # arrived: first leg, east (NED yaw +90 deg)
     assert r.phase == "leg" and r.heading_rad == pytest.approx(math.pi / 2)
-    r = ref.update(4.1, np.array([0.0, 0.5, -1.0]))
-    assert r.position_ned_m == pytest.approx((0.0, 0.5, -1.0))
-    r = ref.update(6.2, np.array([0.0, 1.0, -1.0]))
-    assert r.phase == "hover"
-    assert ref.update(7.3, np.array([0.0, 1.0, -1.0])).phase == "done"
+    pos = np.array([0.0, 0.0, -1.0])
+    speeds = []
+    while r.phase == "leg":
+        t += dt
+        r = ref.update(t, pos)
+        pos = np.asarray(r.position_ned_m)
+        speeds.append(r.velocity_ned_m_s[1])
+    assert max(speeds) == pytest.approx(0.25)
+    assert r.phase == "hover" and r.position_ned_m == pytest.approx((0.0, 1.0, -1.0))
+    assert ref.update(t + 1.1, pos).phase == "done"
 
 
 def test_a_bad_mission_file_is_refused_with_the_key(tmp_path: Path) -> None:

@@ -105,11 +105,13 @@ def _wedged(hold_s: float):
 
 
 def test_a_vehicle_wedged_in_the_obstacle_is_stuck_not_through() -> None:
-    stuck = evaluate(_wedged(3.0))
+    strict = MetricParams(max_stall_s=2.0)
+    stuck = evaluate(_wedged(3.0), params=strict)
     assert stuck.stall_time_s == pytest.approx(3.0, abs=0.15)
     assert stuck.passed_obstacle and not stuck.success  # it got through in the end, after being stuck
-    brief = evaluate(_wedged(1.0))
+    brief = evaluate(_wedged(1.0), params=strict)
     assert brief.stall_time_s == pytest.approx(1.0, abs=0.15) and brief.success
+    assert evaluate(_wedged(3.0)).success  # the default limit (5 s) lets a 3 s pause pass
     assert evaluate(make_flight()).stall_time_s == 0.0  # 0.25 m/s through the contact: never wedged
 
 

@@ -1,7 +1,8 @@
 """A deliberately simple pilot for flying the simulator in tests (physics only, in-process).
 
-``SimpleFlightController``: PD + integral on position (acceleration clipped), geometric attitude PD + a
-small integral on SO(3) with J(beta) from the model library, allocation by solving eq. (cam) at the
+``SimpleFlightController``: PD on position (acceleration clipped), geometric attitude PD on SO(3)
+(``stiff=True``: stiffer, with integrals on position and attitude) with J(beta) from the model library,
+allocation by solving eq. (cam) at the
 measured fold angles with PX4-like desaturation (yaw dropped first, then roll/pitch scaled down).
 ``fly_through``: hover at the world's start (offset and yawed as asked), then follow a reference that
 accelerates north to a cruise speed but never runs more than ``REFERENCE_LEAD_M`` ahead of the vehicle
@@ -24,14 +25,16 @@ from squeeze_onboard.sim import SimState, Simulation
 
 POSITION_KP_1_S2 = 6.0
 POSITION_KD_1_S = 4.5
-POSITION_KI_1_S3 = 4.0  # along the flight direction only: pushes through rubbing, holds no lateral offset
+POSITION_KI_1_S3 = 4.0  # along track and height only: pushes through rubbing, holds no lateral offset
 POSITION_I_LIMIT_M_S2 = 2.0
 ACCEL_LIMIT_M_S2 = 3.0
-ATTITUDE_KR_1_S2 = 250.0  # roll/pitch ~16 rad/s: stiff enough for the guards' contact torques
-ATTITUDE_KW_1_S = 28.0
-ATTITUDE_KI_1_S3 = 40.0  # integral of e_R (roll/pitch): a PX4 rate loop's integrator does the same job
-ATTITUDE_I_GAIN_1_S2 = 400.0
-ATTITUDE_I_LIMIT_RAD_S = 0.3
+ATTITUDE_KR_1_S2 = 80.0  # the soft pilot: ~9 rad/s
+ATTITUDE_KW_1_S = 14.0
+STIFF_ATTITUDE_KR_1_S2 = 250.0  # the stiff pilot: ~16 rad/s, enough for the guards' contact torques
+STIFF_ATTITUDE_KW_1_S = 28.0
+ATTITUDE_I_RATE_1_S = 400.0  # integral of e_R (roll/pitch): a PX4 rate loop's integrator does the same job
+ATTITUDE_I_GAIN_1_S2 = 40.0
+ATTITUDE_I_LIMIT_RAD_S = 0.3  # bounds the integral's torque to 12 J [N m]: a few degrees of tilt's worth
 YAW_GAIN_SCALE = 0.3  # soft yaw: contacts may turn the vehicle, as in the paper
 DESATURATION_STEPS = 12
 DESATURATION_FACTOR = 0.7
@@ -41,8 +44,8 @@ REFERENCE_ACCEL_M_S2 = 1.0
 REFERENCE_LEAD_M = 0.4  # the reference waits when the vehicle is this far behind
 PAST_OBSTACLE_M = 0.3  # "through": the CG this far beyond the obstacle's far end
 ARMS_BACK_TOLERANCE_RAD = math.radians(1.0)
-EXTRA_TIME_S = 6.0  # beyond the nominal flight time before a flight counts as stuck
-STUCK_WINDOW_S = 2.0  # no progress north over this long: stuck
+EXTRA_TIME_S = 8.0  # beyond the nominal flight time before a flight counts as stuck
+STUCK_WINDOW_S = 4.0  # no progress north over this long: stuck (an entry may grind for ~4 s)
 STUCK_PROGRESS_M = 0.01
 ADMITTANCE_M_D_K = (0.01, 0.2, 1.0)  # paper section V-A
 
@@ -52,7 +55,7 @@ class SimpleFlightController:
     vehicle: VehicleParams
     gravity_m_s2: float = 9.81
     dt_s: float = CONTROL_PERIOD_STEPS * 1e-3
-    push_integral: bool = False  # the along-track position integral (fly_through turns it on)
+    stiff: bool = False  # stiffer attitude, integrals on position (along track, height) and attitude
     _pos_i: np.ndarray = field(default_factory=lambda: np.zeros(3))
     _att_i: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
@@ -62,9 +65,10 @@ class SimpleFlightController:
         mt = vp.total_mass_kg
         error = position_sp_ned_m - state.position_ned_m
         acc = POSITION_KP_1_S2 * error + POSITION_KD_1_S * (velocity_sp_ned_m_s - state.velocity_ned_m_s)
-        if self.push_integral:
-            self._pos_i[0] = min(max(self._pos_i[0] + POSITION_KI_1_S3 * error[0] * self.dt_s,
-                                     -POSITION_I_LIMIT_M_S2), POSITION_I_LIMIT_M_S2)
+        if self.stiff:
+            self._pos_i = np.clip(self._pos_i + POSITION_KI_1_S3 * error * self.dt_s,
+                                  -POSITION_I_LIMIT_M_S2, POSITION_I_LIMIT_M_S2)
+            self._pos_i[1] = 0.0
         acc = acc + self._pos_i
         horiz = np.hypot(acc[0], acc[1])
         if horiz > ACCEL_LIMIT_M_S2:
@@ -79,12 +83,15 @@ class SimpleFlightController:
         Rd = np.column_stack([np.cross(b2d, b3d), b2d, b3d])
         e_r = 0.5 * vee(Rd.T @ R - R.T @ Rd)
         e_r[2] *= YAW_GAIN_SCALE
-        self._att_i[:2] = np.clip(self._att_i[:2] + ATTITUDE_KI_1_S3 * e_r[:2] * self.dt_s,
-                                  -ATTITUDE_I_LIMIT_RAD_S, ATTITUDE_I_LIMIT_RAD_S)
+        if self.stiff:
+            self._att_i[:2] = np.clip(self._att_i[:2] + ATTITUDE_I_RATE_1_S * e_r[:2] * self.dt_s,
+                                      -ATTITUDE_I_LIMIT_RAD_S, ATTITUDE_I_LIMIT_RAD_S)
         w = state.omega_frd_rad_s
         b1, b2 = state.beta_rad
         J = mass_properties(vp, b1, b2).inertia_kg_m2
-        tau = (J @ (-ATTITUDE_KR_1_S2 * e_r - ATTITUDE_KW_1_S * w - ATTITUDE_I_GAIN_1_S2 * self._att_i)
+        kr, kw = ((STIFF_ATTITUDE_KR_1_S2, STIFF_ATTITUDE_KW_1_S) if self.stiff
+                  else (ATTITUDE_KR_1_S2, ATTITUDE_KW_1_S))
+        tau = (J @ (-kr * e_r - kw * w - ATTITUDE_I_GAIN_1_S2 * self._att_i)
                + np.cross(w, J @ w))
         # thrust along -b3: the wrench rows of eq. (cam) are (f, tau1, tau2, tau3) with f = T
         cam = allocation_matrix(vp, b1, b2)
@@ -120,7 +127,7 @@ def fly_through(sim: Simulation, *, lateral_offset_m: float = 0.0, yaw_rad: floa
     its obstacles at ``speed_m_s``; stop once through with the arms back, stuck, or crashed."""
     vp, world = sim.vehicle, sim.world
     dt = CONTROL_PERIOD_STEPS * sim.dt_s
-    controller = SimpleFlightController(vp, sim.physics.gravity_m_s2, dt, push_integral=True)
+    controller = SimpleFlightController(vp, sim.physics.gravity_m_s2, dt, stiff=True)
     start = np.array(world.start_ned_m) + np.array([0.0, lateral_offset_m, 0.0])
     far_n = max(o.max_ned_m[0] for o in world.obstacles)
     end_n = far_n + PAST_OBSTACLE_M + 0.1
@@ -135,8 +142,10 @@ def fly_through(sim: Simulation, *, lateral_offset_m: float = 0.0, yaw_rad: floa
     window = round(STUCK_WINDOW_S / dt)
     for _ in range(round(((end_n - start[0]) / speed_m_s + EXTRA_TIME_S) / dt)):
         stopping = ref_n + ref_v**2 / (2.0 * REFERENCE_ACCEL_M_S2) >= end_n
-        target_v = 0.0 if stopping or ref_n - s.position_ned_m[0] > REFERENCE_LEAD_M else speed_m_s
-        ref_v += min(max(target_v - ref_v, -REFERENCE_ACCEL_M_S2 * dt), REFERENCE_ACCEL_M_S2 * dt)
+        ref_v += min(max((0.0 if stopping else speed_m_s) - ref_v, -REFERENCE_ACCEL_M_S2 * dt),
+                     REFERENCE_ACCEL_M_S2 * dt)
+        if ref_n - s.position_ned_m[0] > REFERENCE_LEAD_M:
+            ref_v = 0.0
         ref_n += ref_v * dt
         yaw = quat_to_euler_zyx(s.quat_wxyz)[2]
         if admittance and not engaged and any(c.obstacle != "ground" for c in s.contacts):
@@ -154,7 +163,8 @@ def fly_through(sim: Simulation, *, lateral_offset_m: float = 0.0, yaw_rad: floa
         arms_back = bool(np.all(np.abs(s.beta_rad - vp.beta_unfolded_rad) < ARMS_BACK_TOLERANCE_RAD))
         if s.position_ned_m[0] > far_n + PAST_OBSTACLE_M and arms_back and not s.contacts:
             break
-        if len(states) > window and states[-1 - window].position_ned_m[0] > s.position_ned_m[0] - STUCK_PROGRESS_M:
+        if len(states) > window and (s.position_ned_m[0] - states[-1 - window].position_ned_m[0]
+                                     < STUCK_PROGRESS_M):
             break
     end = states[-1]
     past = max(st.position_ned_m[0] for st in states) - far_n

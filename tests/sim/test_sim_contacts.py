@@ -17,6 +17,7 @@ CONTROL_EVERY_STEPS = 4  # 250 Hz control, as the mock autopilot
 FLIGHT_SPEED_M_S = 0.5
 FLIGHT_TIME_S = 8.0
 HEIGHT_M = 0.8
+RESTITUTION_MAX = 0.25  # PLA on wood or acrylic: ~0.1-0.2; the old springy contacts gave ~0.96 head-on
 
 
 def _fly_north(sim: Simulation, vehicle: VehicleParams, world: World) -> list[SimState]:
@@ -190,3 +191,56 @@ def test_centre_body_touches_a_post_between_the_arms(vehicle: VehicleParams, phy
     force = np.array(contact.force_ned_n)
     assert force[:2] / np.linalg.norm(force) == pytest.approx(away, abs=1e-9)
     assert np.linalg.norm(force) == pytest.approx(physics.contact_stiffness_n_m * depth, rel=1e-3)
+
+
+def test_a_post_between_guard_and_centre_body_slides_along_the_arm_link_and_folds_it(
+    vehicle: VehicleParams, physics: PhysicsParams
+) -> None:
+    """A thin post against arm 4's link, just ahead of it: the link (not the guard or centre) takes it,
+    the force acts at the contact point and its moment about the hinge folds the arm."""
+    link_r = physics.arm_link_radius_m
+    along = 0.03  # from the hinge, between the centre disc's edge and the guard ring, in the front notch
+    post_r = 0.004
+    # arm 4 points east (ENU x) at yaw 0; the post sits north of it (ENU y), overlapping the link by 2 mm
+    world = world_from_mapping({
+        "name": "notch",
+        "obstacles": [{"name": "post", "shape": "cylinder", "radius_m": post_r,
+                       "center_enu_m": [along, link_r + post_r - 0.002], "height_m": 2.0}],
+    })
+    sim = Simulation(vehicle, physics, world, clamped=True)
+    sim.reset((0.0, 0.0, -1.0 + vehicle.arm_height_m), 0.0)
+    s = sim.step(1)
+    links = [c for c in s.contacts if c.part == "arm4"]
+    assert len(links) == 1, s.contacts
+    c = links[0]
+    assert c.penetration_m == pytest.approx(0.002, abs=1e-6)
+    force = np.array(c.force_ned_n)
+    assert force[0] < 0.0 and abs(force[1]) < 1e-9  # pushed back (south), normal to the link
+    assert c.point_ned_m[1] == pytest.approx(along, abs=1e-6)
+    s = sim.step(20)
+    assert s.beta_rad[1] < vehicle.beta_unfolded_rad - 1e-3  # arm 4 folds back
+    assert s.beta_rad[0] == pytest.approx(vehicle.beta_unfolded_rad, abs=1e-9)
+
+
+@pytest.mark.parametrize("yaw_rad", [0.0, -math.pi / 2])
+def test_hits_on_walls_are_not_bouncy(vehicle: VehicleParams, yaw_rad: float) -> None:
+    """Restitution of a guard thrown at a wall is low (PLA on wood or acrylic), whichever guard hits:
+    the front guard (yaw 0) or arm 4's guard on its hinge (yaw -90 deg)."""
+    world = world_from_mapping({
+        "name": "wall", "obstacles": [{"name": "wall", "kind": "wall", "center_enu_m": [0.0, 0.5],
+                                       "size_enu_m": [2.0, 0.02], "height_m": 2.0}],
+    })
+    sim = Simulation(vehicle, PhysicsParams(gravity_m_s2=0.0, contact_friction=0.0), world)
+    wall_face = world.obstacles[0].min_ned_m[0]
+    reach = vehicle.arm_length_m + vehicle.guard_radius_m
+    approach_m_s = 0.5
+    sim.reset((wall_face - reach - 0.01, 0.0, -1.0), yaw_rad, velocity_ned_m_s=(approach_m_s, 0.0, 0.0))
+    touched = False
+    for _ in range(400):
+        s = sim.step(1)
+        touched = touched or bool(s.contacts)
+        if touched and not s.contacts:
+            break
+    assert touched and not s.contacts and not s.crashed
+    rebound = -float(s.velocity_ned_m_s[0])
+    assert abs(rebound) / approach_m_s < RESTITUTION_MAX

@@ -1,0 +1,148 @@
+"""The mission's reference generator: gated trapezoidal legs (runtime/mission.py).
+
+The vehicle is modelled just well enough to exercise the contract: a point that follows the reference
+exactly, one that is held back (a passage slowing it down), and a first-order position loop.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from squeeze_onboard.runtime.mission import MissionReference, Reference
+from squeeze_onboard.runtime.params import MissionSegment, MissionSpec
+
+DT_S = 1.0 / 120.0  # the app's control rate
+START_NED_M = np.array([0.0, 0.0, -0.8])
+
+
+def _spec(
+    length_m: float = 3.0, speed_m_s: float = 0.5, accel_m_s2: float = 0.5, lead_m: float = 0.25
+) -> MissionSpec:
+    return MissionSpec(
+        start_enu_m=(0.0, 0.0, 0.8),
+        segments=(MissionSegment(to_enu_m=(0.0, length_m, 0.8), speed_m_s=speed_m_s),),
+        hover_s=1.0,
+        accel_limit_m_s2=accel_m_s2,
+        max_lead_m=lead_m,
+        goal_tolerance_m=0.05,
+    )
+
+
+def _fly_following(ref: MissionReference, t_end_s: float) -> list[Reference]:
+    """The vehicle sits exactly on the reference (perfect tracking)."""
+    ref.begin_legs(0.0, START_NED_M)
+    out: list[Reference] = []
+    pos = START_NED_M.copy()
+    for k in range(1, round(t_end_s / DT_S) + 1):
+        r = ref.update(k * DT_S, pos)
+        pos = np.asarray(r.position_ned_m)
+        out.append(r)
+    return out
+
+
+def test_a_leg_is_a_trapezoid_that_stops_exactly_at_its_end_point() -> None:
+    spec = _spec()
+    refs = [r for r in _fly_following(MissionReference(spec), 9.0) if r.phase == "leg"]
+    north = np.array([r.position_ned_m[0] for r in refs])
+    speed = np.array([r.velocity_ned_m_s[0] for r in refs])
+    accel = np.diff(speed) / DT_S
+    a_max = spec.accel_limit_m_s2
+    assert accel.max() <= a_max + 1e-6 and accel.min() >= -a_max - 1e-6
+    assert speed.max() == pytest.approx(0.5, abs=1e-9)  # it cruises at the leg speed
+    # Speeding up: v = a t (the first steps), slowing down: v^2 = 2 a (L - s) near the end.
+    assert speed[59] == pytest.approx(a_max * 60 * DT_S, rel=1e-6)
+    tail = (north > 2.8) & (north < 2.99)
+    assert np.allclose(speed[tail], np.sqrt(2 * a_max * (3.0 - north[tail])), atol=a_max * DT_S + 1e-6)
+    assert north.max() <= 3.0 + 1e-12  # never past the end point
+    arrive = next(r for r in _fly_following(MissionReference(spec), 9.0) if r.position_ned_m[0] >= 3.0)
+    # Ungated trapezoid: L / v + v / a = 6 s + 1 s.
+    assert arrive.timestamp_s == pytest.approx(MissionReference(spec).leg_duration_s(3.0, 0.5), abs=6 * DT_S)
+    assert MissionReference(spec).leg_duration_s(3.0, 0.5) == pytest.approx(7.0)
+    assert MissionReference(spec).leg_duration_s(0.25, 0.5) == pytest.approx(2 * math.sqrt(0.25 / 0.5))
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    length_m=st.floats(0.05, 4.0),
+    speed_m_s=st.floats(0.05, 2.0),
+    accel_m_s2=st.floats(0.1, 3.0),
+)
+def test_the_velocity_feed_forward_is_the_derivative_of_the_position_reference(
+    length_m: float, speed_m_s: float, accel_m_s2: float
+) -> None:
+    spec = _spec(length_m, speed_m_s, accel_m_s2)
+    refs = _fly_following(MissionReference(spec), 4.0 * length_m / speed_m_s + 4.0)
+    legs = [r for r in refs if r.phase == "leg"]
+    assert len(legs) > 2
+    for prev, cur in itertools.pairwise(legs):
+        derivative = (np.asarray(cur.position_ned_m) - np.asarray(prev.position_ned_m)) / DT_S
+        assert np.allclose(derivative, cur.velocity_ned_m_s, atol=1e-9)
+        assert np.linalg.norm(cur.velocity_ned_m_s) <= speed_m_s + 1e-9
+    assert refs[-1].position_ned_m == pytest.approx((length_m, 0.0, -0.8))
+
+
+def test_the_reference_never_leads_a_held_back_vehicle_by_more_than_the_limit() -> None:
+    spec = _spec(lead_m=0.25)
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    leads = []
+    refs = []
+    for k in range(1, round(20.0 / DT_S)):
+        r = ref.update(k * DT_S, pos)
+        refs.append(r)
+        leads.append(r.position_ned_m[0] - pos[0])
+        # A passage from 0.8 m to 1.8 m lets the vehicle creep at 0.1 m/s only; elsewhere it keeps up.
+        wanted = (r.position_ned_m[0] - pos[0]) / 0.2  # a position loop with a 0.2 s time constant
+        limit = 0.1 if 0.8 <= pos[0] <= 1.8 else 1.0
+        pos[0] += min(wanted, limit) * DT_S
+    assert max(leads) <= spec.max_lead_m + 1e-9
+    # Held back, the reference waits near the limit instead of running ahead at the leg speed...
+    inside = [r for r in refs if 1.2 <= r.position_ned_m[0] <= 1.7]
+    assert all(r.velocity_ned_m_s[0] < 0.2 for r in inside)
+    # ...and once the vehicle is out it carries on to the goal without ever passing it.
+    assert max(r.position_ned_m[0] for r in refs) <= 3.0 + 1e-12
+    assert refs[-1].phase in ("hover", "done") and abs(pos[0] - 3.0) < spec.goal_tolerance_m
+
+
+def test_a_vehicle_pushed_back_stops_the_reference_which_never_moves_backwards() -> None:
+    ref = MissionReference(_spec())
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    last = -math.inf
+    for k in range(1, 400):
+        pos[0] = 0.3 - 0.001 * k  # pushed backwards past the start of the leg
+        r = ref.update(k * DT_S, pos)
+        assert r.position_ned_m[0] >= last
+        last = r.position_ned_m[0]
+    assert r.velocity_ned_m_s == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_the_take_off_climb_ramps_too_and_waits_for_the_vehicle() -> None:
+    spec = MissionSpec(
+        start_enu_m=(0.0, 0.0, 1.0),
+        takeoff_speed_m_s=0.5,
+        segments=(MissionSegment(to_enu_m=(1.0, 0.0, 1.0), speed_m_s=0.25),),
+        accel_limit_m_s2=1.0,
+        max_lead_m=0.3,
+    )
+    ref = MissionReference(spec)
+    ref.start(0.0, np.zeros(3), 0.3)
+    r = ref.update(DT_S, np.zeros(3))
+    assert r.phase == "takeoff" and r.heading_rad == 0.3
+    assert r.velocity_ned_m_s[2] == pytest.approx(-1.0 * DT_S)  # speeding up from rest, upwards
+    for k in range(2, 600):  # still on the ground: the climb reference stops 0.3 m above it
+        r = ref.update(k * DT_S, np.zeros(3))
+    assert r.position_ned_m[2] == pytest.approx(-0.3, abs=1e-6) and r.phase == "takeoff"
+    t, pos = 600 * DT_S, np.zeros(3)
+    while r.phase == "takeoff":
+        t += DT_S
+        r = ref.update(t, pos)
+        pos = np.asarray(r.position_ned_m)
+    assert r.phase == "leg" and r.heading_rad == pytest.approx(math.pi / 2)  # first leg: east

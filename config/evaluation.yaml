@@ -37,6 +37,7 @@ flights:
   geometry_updates_off: ["geometry_updates.enabled=false"]
   improvement: []           # the app's own improvement, as app overrides (hook; see docs/EVALUATION.md)
   improvement_name: ""
+  host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)
   timeout_s: 180.0
   series_points: 400
   seeds_quick: 1

@@ -68,6 +68,8 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
     k_r_1_s2: [150.0, 150.0, 20.0]   # [1/s^2] k_R: roll/pitch natural frequency ~12 rad/s, well inside motor lag 1/0.03 s; yaw ~4.5 rad/s because c_tau makes yaw torque scarce
     k_omega_1_s: [20.0, 20.0, 8.0]   # [1/s] k_Omega: damping ratio ~0.8 on roll/pitch, ~0.9 on yaw
     k_omega_d: 0.0   # [1] k_Omega_d on d(e_Omega)/dt; the paper drops it in flight (noisy)
+  squeeze_integral_1_s: [5.0, 5.0, 1.0]   # [1/s] squeeze firmware: integral of the PD term of eq. (control_tau) per axis (Goodarzi, Lee, Leok 2013); 5/s on roll/pitch holds the tilt through a 0.2 to 0.5 s arm strike on a wall (PX4's MC_PITCHRATE_I/P = 1.3/s is tuned for wind and CG drift); 0 = the paper's law
+  squeeze_integral_limit_rad_s2: 30.0   # [rad/s^2] squeeze firmware: the integral's angular acceleration is clipped here (PX4's MC_*_INT_LIM 0.3 of full torque: about 0.12 N m on J_xx ~ 0.004 kg m^2)
   battery_voltage_v: 12.0   # [V] 3S pack, constant
   battery_remaining_percent: 80   # [%] constant
   px4_params: ["EKF2_EV_CTRL=15", "EKF2_HGT_REF=3", "COM_RC_IN_MODE=4", "COM_OBL_RC_ACT=5", "COM_ARM_WO_GPS=1"]   # NAME=value PX4 parameters set at boot, like an airframe file: mocap setup (PX4_FACTS) and no-RC indoor failsafes

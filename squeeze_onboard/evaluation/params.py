@@ -69,6 +69,12 @@ class FlightDefaults:
         doc="app overrides of the app's own improvement (beyond the paper); empty until the app offers one",
     )
     improvement_name: str = field_spec("", doc="what the improvement is, for the report")
+    host_stall_retries: int = field_spec(
+        1,
+        min=0,
+        max=5,
+        doc="re-fly a flight the app aborted because this machine starved its control loop",
+    )
     timeout_s: float = field_spec(
         180.0, unit="s", min=1.0, doc="kill a flight after this: ~6x a 30 s mission"
     )

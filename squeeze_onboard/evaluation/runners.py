@@ -44,6 +44,9 @@ from squeeze_onboard.evaluation.traces import (
 MISSION_PREFIX = "mission:"
 APP_CONFIG_ERROR_STATUS = 2  # squeeze-onboard's exit status for an invalid configuration (cli.py)
 LOG_TAIL_LINES = 5  # of app.log quoted in an error record
+# runtime/app.py logs this when its control loop did not run for longer than its failsafe allows: the
+# host, not the vehicle, failed (seen when other jobs saturate both cores).
+HOST_STALL_MARKER = "control loop stalled"
 RUN_DEMO_PARAMETERS = (
     "world",
     "mode",
@@ -161,10 +164,23 @@ class JobExecutor:
         )
 
     def _flight(self, job: FlightJob, work_dir: Path) -> FlightRecord:
-        out = fly(job, work_dir, self.params)
+        notes: list[str] = []
+        for attempt in range(self.params.flights.host_stall_retries + 1):
+            out = fly(job, work_dir, self.params)
+            if not host_stalled(work_dir / "app.log"):
+                break
+            # The app's failsafe aborted because this machine starved its loop: no result about the
+            # vehicle. Fly again; if it keeps happening the record is an error (retried next run).
+            notes.append(f"re-flown: the host stalled the app's control loop (attempt {attempt + 1})")
+        else:
+            raise RunnerError(
+                f"the host stalled the app's control loop in {len(notes)} attempts: the machine is "
+                "overloaded, no flight result (see app.log)"
+            )
         record = self._score_logs(job, out.ground_truth_csv, out.app_log, out.runner)
         summary = out.summary or {}
-        notes = [str(summary["reason"])] if summary.get("reason") else []
+        if summary.get("reason"):
+            notes.append(str(summary["reason"]))
         if summary.get("app_exit_status") not in (0, None):
             notes.append(f"app exit status {summary['app_exit_status']}")
         return dataclasses.replace(record, notes="; ".join(notes))
@@ -296,6 +312,14 @@ def mission_overrides(job: FlightJob) -> tuple[list[str], list[str]]:
     edits = [o.removeprefix(MISSION_PREFIX) for o in job.app_overrides if o.startswith(MISSION_PREFIX)]
     plain = [o for o in job.app_overrides if not o.startswith(MISSION_PREFIX)]
     return edits, plain
+
+
+def host_stalled(app_log: Path) -> bool:
+    """True when the app's log says its control loop was starved (``HOST_STALL_MARKER``)."""
+    try:
+        return HOST_STALL_MARKER in app_log.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return False
 
 
 def _tail(path: Path) -> str:

@@ -146,6 +146,22 @@ class AutopilotParams:
         default_factory=AttitudeGains,
         doc="squeeze firmware: k_R, k_Omega of eq. (control_tau), the app's defaults",
     )
+    squeeze_integral_1_s: tuple[float, float, float] = field_spec(
+        (5.0, 5.0, 1.0),
+        unit="1/s",
+        min=0.0,
+        doc="squeeze firmware: integral of the PD term of eq. (control_tau) per axis (Goodarzi, Lee, "
+        "Leok 2013); 5/s on roll/pitch holds the tilt through a 0.2 to 0.5 s arm strike on a wall "
+        "(PX4's MC_PITCHRATE_I/P = 1.3/s is tuned for wind and CG drift); 0 = the paper's law",
+    )
+    squeeze_integral_limit_rad_s2: float = field_spec(
+        30.0,
+        unit="rad/s^2",
+        min=0.0,
+        max=1000.0,
+        doc="squeeze firmware: the integral's angular acceleration is clipped here (PX4's "
+        "MC_*_INT_LIM 0.3 of full torque: about 0.12 N m on J_xx ~ 0.004 kg m^2)",
+    )
     battery_voltage_v: float = field_spec(12.0, unit="V", min=0.0, max=60.0, doc="3S pack, constant")
     battery_remaining_percent: int = field_spec(80, unit="%", min=0, max=100, doc="constant")
     px4_params: tuple[str, ...] = field_spec(

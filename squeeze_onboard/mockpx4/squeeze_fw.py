@@ -79,6 +79,12 @@ class SqueezeAttitudeLoop:
         self.vehicle = vehicle
         self.stale_s = params.geometry_stale_s
         self.controller = GeometricAttitudeController(params.squeeze_attitude)
+        gains = params.squeeze_attitude
+        self._k_r = np.array(gains.k_r_1_s2, dtype=float)
+        self._k_omega = np.array(gains.k_omega_1_s, dtype=float)
+        self._k_i = np.array(params.squeeze_integral_1_s, dtype=float)
+        self._i_limit = float(params.squeeze_integral_limit_rad_s2)
+        self._integral = np.zeros(3)  # [rad/s^2] the integral term's angular acceleration
         nominal = mass_properties(vehicle, vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad)
         self.nominal_inertia = nominal.inertia_kg_m2
         self.nominal_cam = allocation_matrix_from_positions(
@@ -154,9 +160,27 @@ class SqueezeAttitudeLoop:
             R_d = quat_to_rotation(q_sp)
             omega_d = np.array([0.0, 0.0, yaw_rate_sp if math.isfinite(yaw_rate_sp) else 0.0])
         result = self.controller.compute(R, est.omega_frd_rad_s, R_d, omega_d, np.zeros(3), J, dt_s)
-        torque = result.torque_nm
-        if landed and thrust_n <= 4.0 * self.vehicle.motor_thrust_min_n:
-            torque = np.zeros(3)
+        on_ground = landed and thrust_n <= 4.0 * self.vehicle.motor_thrust_min_n
+        if on_ground:
+            self._integral = np.zeros(3)
+            return self._allocate(cam, thrust_n, np.zeros(3))
+        # Integral action on the PD error of eq. (control_tau) (Goodarzi, Lee, Leok 2013, "Geometric
+        # nonlinear PID control of a quadrotor UAV on SE(3)"): the paper's law has none, so a steady torque
+        # (a guard pressed on a wall below the CG, a CG estimate off by a few mm) leaves a steady attitude
+        # error, and a vehicle that cannot hold its forward tilt cannot push its arms into the passage.
+        # PX4's rate loop integrates its rate error for the same reason; the ratio I/P is PX4's.
+        pd = self._k_r * result.e_r + self._k_omega * result.e_omega_rad_s
+        self._integral = np.clip(self._integral - self._k_i * pd * dt_s, -self._i_limit, self._i_limit)
+        torque = result.torque_nm + J @ self._integral
+        return self._allocate(cam, thrust_n, torque, inverse)
+
+    def _allocate(
+        self,
+        cam: FloatArray,
+        thrust_n: float,
+        torque: FloatArray,
+        inverse: tuple[FloatArray, bool] | None = None,
+    ) -> FloatArray:
         # The core's solver (model/allocation.py): limits first, then roll/pitch, then thrust, and yaw
         # trimmed to what fits before it is dropped, the same priorities as the app's own allocation.
         alloc = allocate_detailed(cam, thrust_n, torque, self.limits, inverse)

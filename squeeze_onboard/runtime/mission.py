@@ -170,7 +170,13 @@ class MissionReference:
         # that is not moving asks nothing of it.
         stop_at_end = _braking_speed(length - self._progress_m, accel, dt)
         max_lead = self.spec.max_lead_m
-        gate = (max_lead - abs(lead)) / ((1.0 - LEAD_GATE_START) * max_lead)
+        if lead >= 0.0:
+            gate = (max_lead - lead) / ((1.0 - LEAD_GATE_START) * max_lead)
+        else:
+            # The vehicle ran ahead of its plan (the surge after an obstacle lets go of it): the plan
+            # waits, so the position loop brakes the surge instead of the goal doing it.
+            overrun = self.spec.max_overrun_m
+            gate = (overrun + lead) / ((1.0 - LEAD_GATE_START) * overrun)
         leg_speed = self._speed()
         speed = min(self._speed_m_s + accel * dt, leg_speed, stop_at_end, leg_speed * max(0.0, gate))
         # Within one step the gate must not carry the reference past the limit (coarse steps, fast legs).

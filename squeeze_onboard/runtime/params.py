@@ -213,12 +213,21 @@ class MissionSpec:
         doc="trapezoidal reference: speed-up and slow-down rate (0.5: 0.25 m to stop from 0.5 m/s)",
     )
     max_lead_m: float = field_spec(
-        0.25,
+        0.45,
         unit="m",
         min=0.01,
         max=5.0,
         doc="the reference never runs further than this ahead of the vehicle along the leg "
-        "(0.25: about 0.25 m/s of position-loop push at MPC_XY_P 0.95, enough to fold the arms)",
+        "(0.45: about 0.45 m/s of position-loop push at MPC_XY_P 0.95, so the contacts are pushed "
+        "through by the position error, which vanishes at the exit, more than by the velocity integrator)",
+    )
+    max_overrun_m: float = field_spec(
+        0.15,
+        unit="m",
+        min=0.01,
+        max=5.0,
+        doc="the reference stops while the vehicle is this far ahead of it along the leg (0.15: the surge "
+        "after an obstacle exit is braked by the position loop, not by the goal)",
     )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 

@@ -17,7 +17,8 @@ Model (docs/SIMULATOR.md has the derivation):
   The paper's eq. (dynamics) is the beta_dot = 0 case: J Omega_dot = tau - Omega x J Omega.
 * Forces: thrust along body -z at the rotor positions (which follow the arms), yaw moment
   (-1)^i c_tau f_i (eq. torque), first-order motor lag, quadratic drag, penalty contacts with
-  regularised Coulomb friction for the guards, the centre body and the landing feet.
+  regularised Coulomb friction for the guards, the arm links (capsules from hinge to guard), the centre
+  body and the landing feet; obstacle contacts are damped at a fixed ratio of their effective mass.
 * Integration: semi-implicit Euler at a fixed step: momenta and rates first, then
   positions with the new rates; attitude by the exponential map and renormalisation, so it stays on SO(3).
 

@@ -38,28 +38,27 @@ STALL_S = 1.0
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 
-SQUEEZE_FW_PASSAGEWAY = pytest.param(
-    "squeeze-firmware",
-    "passageway",
-    marks=pytest.mark.xfail(
-        strict=True,
-        reason=(
-            "the mock squeeze firmware (mockpx4/squeeze_fw.py) loses yaw inside the passageway (26 deg) and "
-            "flips at its exit, with the admittance on or off and at 0.3 m/s too; px4 and attitude modes pass"
-        ),
-    ),
-)
+OVERSHOOT_MAX_M = 0.10  # past the goal along the leg, from the simulator's truth: indoors, 10 cm at most
+GOAL_ERROR_MAX_M = 0.15
 
 
+def assert_flight_quality(s: dict[str, Any], what: str) -> None:
+    """The mission's quality bars on the simulator's ground truth (demo.summarize)."""
+    assert not s["crashed"], f"{what}: crashed"
+    assert s["goal_error_m"] <= GOAL_ERROR_MAX_M, f"{what}: goal error {s['goal_error_m']:.3f} m"
+    assert s["overshoot_m"] < OVERSHOOT_MAX_M, f"{what}: overshoot {s['overshoot_m']:.3f} m past the goal"
+
+
+# ("px4", "gap") is flown by test_garbage_on_the_serial_line_and_in_every_udp_socket_is_survived, which
+# asserts the same criteria on it: one flight fewer in CI.
 @pytest.mark.parametrize(
     ("mode", "world"),
     [
-        ("px4", "gap"),
         ("px4", "passageway"),
         ("attitude", "gap"),
         ("attitude", "passageway"),
         ("squeeze-firmware", "gap"),
-        SQUEEZE_FW_PASSAGEWAY,
+        ("squeeze-firmware", "passageway"),
     ],
 )
 def test_the_demo_flies_through_the_obstacle(world: str, mode: str, tmp_path: Path) -> None:
@@ -73,8 +72,7 @@ def test_the_demo_flies_through_the_obstacle(world: str, mode: str, tmp_path: Pa
         plots=False,
     )
     assert s["app_exit_status"] == 0, (tmp_path / "app.log").read_text()[-3000:]
-    assert not s["crashed"]
-    assert s["goal_error_m"] <= 0.15
+    assert_flight_quality(s, f"{mode} {world}")
     assert s["arms_folded_in_obstacle"] and s["arms_back_to_90_deg"]
     assert s["success"]
 
@@ -162,6 +160,7 @@ def test_arm_imu_outage_flies_on_with_the_nominal_geometry(tmp_path: Path) -> No
     assert "arm IMU 0 stale: flying with the nominal (unfolded) geometry" in run.app_log
     truth = summarize(tmp_path / "ground_truth.csv", None, "open")
     assert truth["success"], truth
+    assert_flight_quality(truth, "px4 open, arm IMU outage")
 
 
 def test_a_stalled_app_sends_no_stale_setpoint_and_never_takes_back_control(tmp_path: Path) -> None:
@@ -262,6 +261,8 @@ def test_garbage_on_the_serial_line_and_in_every_udp_socket_is_survived(tmp_path
     assert status == 0, run.app_log[-3000:]
     s = summarize(tmp_path / "ground_truth.csv", None, "gap")
     assert s["success"], s
+    assert_flight_quality(s, "px4 gap under garbage")
+    assert s["arms_folded_in_obstacle"] and s["arms_back_to_90_deg"]
 
 
 def test_a_bad_config_is_refused_with_the_key_and_the_reason() -> None:

@@ -74,7 +74,7 @@ def test_dask_scheduler_over_loopback_tcp(capsys, tmp_path) -> None:
         processes=False,
         protocol="tcp",
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address=":0",
         timeout=DASK_STARTUP_TIMEOUT_S,
     ) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")

@@ -75,7 +75,7 @@ def test_dask_local_cluster_runs_the_same_jobs(tmp_path) -> None:
         n_workers=1,
         threads_per_worker=2,
         processes=False,
-        dashboard_address=None,
+        dashboard_address=":0",
         timeout=DASK_STARTUP_TIMEOUT_S,
     ) as cluster:
         summary = run_jobs(

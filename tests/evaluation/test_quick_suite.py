@@ -56,7 +56,7 @@ def test_one_real_flight_through_a_dask_cluster(tmp_path) -> None:
         processes=False,
         protocol="tcp",
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address=":0",
         timeout=DASK_STARTUP_TIMEOUT_S,
     ) as cluster:
         summary = run_jobs(

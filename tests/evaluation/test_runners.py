@@ -94,3 +94,42 @@ def test_a_bad_override_is_refused_before_flying(tmp_path) -> None:
         validate_flight_job(FlightJob(world="gap", sim_overrides=("physics.contact_frictoin=0.3",)), tmp_path)
     with pytest.raises(ConfigError, match="admittance"):
         validate_flight_job(FlightJob(world="gap", app_overrides=("mission:admittance=false",)), tmp_path)
+
+
+def _fake_fly(tmp_path, stalls: int):
+    """A stand-in for the demo launcher: the first ``stalls`` flights log a starved control loop."""
+    from eval_synthetic import make_flight, write_csv
+
+    from squeeze_onboard.evaluation.runners import FlightOutputs
+
+    calls = []
+
+    def fake(job, work_dir, params):
+        calls.append(job)
+        truth = write_csv(work_dir / "ground_truth.csv", make_flight().trace)
+        marker = "ERROR control loop stalled for 0.70 s" if len(calls) <= stalls else "INFO mission done"
+        (work_dir / "app.log").write_text(marker + "\n", encoding="utf-8")
+        return FlightOutputs(ground_truth_csv=truth, summary={"app_exit_status": 0}, runner="fake")
+
+    return fake, calls
+
+
+def test_a_flight_starved_by_the_host_is_flown_again(tmp_path, monkeypatch) -> None:
+    import squeeze_onboard.evaluation.runners as runners
+
+    fake, calls = _fake_fly(tmp_path, stalls=1)
+    monkeypatch.setattr(runners, "fly", fake)
+    record = runners.JobExecutor(load_evaluation_params())(FlightJob(world="gap"), str(tmp_path))
+    assert len(calls) == 2 and record.status == "ok"
+    assert record.metrics is not None and record.metrics.success
+    assert "re-flown" in record.notes
+
+
+def test_a_host_that_keeps_stalling_gives_no_result(tmp_path, monkeypatch) -> None:
+    import squeeze_onboard.evaluation.runners as runners
+
+    fake, calls = _fake_fly(tmp_path, stalls=10)
+    monkeypatch.setattr(runners, "fly", fake)
+    with pytest.raises(RunnerError, match="overloaded"):
+        runners.JobExecutor(load_evaluation_params())(FlightJob(world="gap"), str(tmp_path))
+    assert len(calls) == 1 + load_evaluation_params().flights.host_stall_retries

@@ -28,6 +28,7 @@ POSITION_KD_1_S = 4.5
 POSITION_KI_1_S3 = 4.0  # along track and height only: pushes through rubbing, holds no lateral offset
 POSITION_I_LIMIT_M_S2 = 2.0
 ACCEL_LIMIT_M_S2 = 3.0
+STIFF_ACCEL_LIMIT_M_S2 = 4.0  # ~22 deg tilt (thrust-to-weight 2.2): the push that folds both arms at once
 ATTITUDE_KR_1_S2 = 80.0  # the soft pilot: ~9 rad/s
 ATTITUDE_KW_1_S = 14.0
 STIFF_ATTITUDE_KR_1_S2 = 250.0  # the stiff pilot: ~16 rad/s, enough for the guards' contact torques
@@ -48,6 +49,7 @@ EXTRA_TIME_S = 8.0  # beyond the nominal flight time before a flight counts as s
 STUCK_WINDOW_S = 4.0  # no progress north over this long: stuck (an entry may grind for ~4 s)
 STUCK_PROGRESS_M = 0.01
 ADMITTANCE_M_D_K = (0.01, 0.2, 1.0)  # paper section V-A
+LATERAL_YIELD_TIME_S = 0.5  # in contact, the lateral set-point follows the vehicle with this lag
 
 
 @dataclass
@@ -71,8 +73,9 @@ class SimpleFlightController:
             self._pos_i[1] = 0.0
         acc = acc + self._pos_i
         horiz = np.hypot(acc[0], acc[1])
-        if horiz > ACCEL_LIMIT_M_S2:
-            acc[:2] *= ACCEL_LIMIT_M_S2 / horiz
+        limit = STIFF_ACCEL_LIMIT_M_S2 if self.stiff else ACCEL_LIMIT_M_S2
+        if horiz > limit:
+            acc[:2] *= limit / horiz
         force = mt * (self.gravity_m_s2 * np.array([0.0, 0.0, 1.0]) - acc)  # = T b3
         R = quat_to_rotation(state.quat_wxyz)
         thrust = float(force @ R[:, 2])
@@ -136,7 +139,7 @@ def fly_through(sim: Simulation, *, lateral_offset_m: float = 0.0, yaw_rad: floa
     yaw_filter = YawAdmittance(*ADMITTANCE_M_D_K)
     engaged = False
     yaw_sp = yaw_rad
-    ref_n, ref_v = float(start[0]), 0.0
+    ref_n, ref_v, ref_e = float(start[0]), 0.0, float(start[1])
     states: list[SimState] = []
     max_yaw_change = 0.0
     window = round(STUCK_WINDOW_S / dt)
@@ -153,7 +156,9 @@ def fly_through(sim: Simulation, *, lateral_offset_m: float = 0.0, yaw_rad: floa
             yaw_filter.reset(yaw)
         if engaged:
             yaw_sp = yaw_filter.update(yaw, dt)
-        setpoint = np.array([ref_n, start[1], start[2]])
+            # the same compliance sideways: let the walls centre the vehicle instead of fighting them
+            ref_e += (s.position_ned_m[1] - ref_e) * dt / LATERAL_YIELD_TIME_S
+        setpoint = np.array([ref_n, ref_e, start[2]])
         sim.command_motors(controller.motors(s, setpoint, np.array([ref_v, 0.0, 0.0]), yaw_sp))
         s = sim.step(CONTROL_PERIOD_STEPS)
         states.append(s)

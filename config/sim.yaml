@@ -16,7 +16,7 @@ physics:
   contact_damping_ratio: 0.8   # damping ratio of each obstacle contact at its effective mass (c = 2 zeta sqrt(k m_eff)): 0.8 gives restitution ~0.18 (a never-pulling contact), a PLA guard on wood or acrylic
   contact_friction: 0.25   # Coulomb coefficient, printed PLA guard on wood or acrylic (typically 0.2-0.4); the low end, as the paper's guards are shaped for smooth transitions
   friction_velocity_m_s: 0.01   # [m/s] regularisation speed of Coulomb friction: full friction above ~1 cm/s slip
-  arm_link_radius_m: 0.02   # [m] half width of each arm link (hinge to guard, a capsule in the rotor plane): the 3D-printed arm root and hinge boss are ~4 cm wide; it also fills the 33 deg notch where the centre disc meets a guard ring, which would otherwise jam a wall end (docs/SIMULATOR.md)
+  arm_link_radius_m: 0.02   # [m] half width of each arm link (hinge to guard, a capsule in the rotor plane): the 3D-printed arm root and hinge boss are ~4 cm wide; it also fills the 33 deg notch where the centre disc meets a guard ring, which could otherwise jam a wall end (docs/SIMULATOR.md)
   gear_half_span_m: 0.05   # [m] landing feet at (+-a, +-a) in the q frame: under the centre body
   gear_depth_m: 0.06   # [m] feet below the hinge plane (FRD +z): the guards clear the floor
   ground_stiffness_n_m: 20000.0   # [N/m] per foot: 0.13 mm static sink, omega*dt ~0.27 at 1 kHz

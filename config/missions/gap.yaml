@@ -16,6 +16,6 @@ segments:
 hover_s: 2.0
 goal_tolerance_m: 0.15
 accel_limit_m_s2: 0.5    # trapezoidal legs: 1 s to reach 0.5 m/s, 0.25 m to stop
-max_lead_m: 0.6          # the reference waits for a vehicle held back by contacts
+max_lead_m: 1.0          # the reference waits for a vehicle held back by contacts
 max_overrun_m: 0.15      # ... and for a vehicle that surges past it after the exit
 land: true

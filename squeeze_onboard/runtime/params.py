@@ -213,14 +213,14 @@ class MissionSpec:
         doc="trapezoidal reference: speed-up and slow-down rate (0.5: 0.25 m to stop from 0.5 m/s)",
     )
     max_lead_m: float = field_spec(
-        0.6,
+        1.0,
         unit="m",
         min=0.01,
         max=5.0,
-        doc="the reference never runs further than this ahead of the vehicle along the leg "
-        "(0.6: the gate starts slowing it at 0.3 m, where PX4's MPC_XY_P 0.95 already asks 0.3 m/s "
-        "more than the feed-forward: enough push to fold the arms without winding up the velocity "
-        "integrator for seconds)",
+        doc="the reference never runs further than this ahead of the vehicle along the leg; the gate "
+        "starts slowing it at half of it (1.0: 0.5 m of lead, PX4's MPC_XY_P 0.95 asking ~0.5 m/s "
+        "more than the feed-forward, is the push a wedged vehicle needs to fold its arms; less stalls "
+        "it in the passageway)",
     )
     max_overrun_m: float = field_spec(
         0.15,

@@ -92,7 +92,7 @@ class PhysicsParams:
         doc=(
             "half width of each arm link (hinge to guard, a capsule in the rotor plane): the 3D-printed "
             "arm root and hinge boss are ~4 cm wide; it also fills the 33 deg notch where the centre "
-            "disc meets a guard ring, which would otherwise jam a wall end (docs/SIMULATOR.md)"
+            "disc meets a guard ring, which could otherwise jam a wall end (docs/SIMULATOR.md)"
         ),
     )
     # --- ground and landing gear ---

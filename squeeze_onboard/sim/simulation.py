@@ -604,8 +604,8 @@ class Simulation:
                             Sx, Sy = Ax + ts * sx, Ay + ts * sy
                             dn, de = Sx - ob[6], Sy - ob[7]
                             dist = sqrt(dn * dn + de * de)
-                            if dist <= 0.0:
-                                crashed = True
+                            if dist <= ob[8]:
+                                crashed = True  # the link's axis went into the post: tunnelled
                                 continue
                             un, ue = dn / dist, de / dist
                             dist -= ob[8]

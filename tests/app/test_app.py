@@ -358,6 +358,38 @@ def test_plot_writes_the_three_figures(tmp_path: Path) -> None:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
 
 
+def test_the_3d_plot_has_one_scale_on_every_axis_and_the_obstacles_where_the_world_puts_them() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from squeeze_onboard.runtime.plots import PLOT_PAD_M, _equal_scale, _obstacle_boxes
+    from squeeze_onboard.sim.world import load_world
+
+    fig = plt.figure()
+    ax = fig.add_subplot(projection="3d")
+    # A flight north with a 5 cm lateral wobble: x spans 0.1 m, y 3 m, z 0.8 m.
+    z_top = _equal_scale(ax, [([-0.05, 0.05], [0.0, 3.0], [0.0, 0.8])])
+    spans = [hi - lo for lo, hi in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
+    assert spans == pytest.approx([0.1 + 2 * PLOT_PAD_M, 3.0 + 2 * PLOT_PAD_M, 0.8 + 2 * PLOT_PAD_M])
+    aspect = ax.get_box_aspect()
+    # Box sides proportional to the data spans: a metre is as long on x as on y and z.
+    assert aspect[0] / aspect[1] == pytest.approx(spans[0] / spans[1])
+    assert aspect[2] / aspect[1] == pytest.approx(spans[2] / spans[1])
+    assert z_top == pytest.approx(0.8 + PLOT_PAD_M)
+    plt.close(fig)
+    world = load_world("passageway")
+    boxes = _obstacle_boxes(world)
+    assert len(boxes) == len(world.obstacles)
+    for (xs, ys, zs), ob in zip(boxes, world.obstacles, strict=True):
+        lo, hi = ob.min_ned_m, ob.max_ned_m  # (north, east, down)
+        assert xs == pytest.approx((lo[1], hi[1])) and ys == pytest.approx((lo[0], hi[0]))
+        assert zs == pytest.approx((-hi[2], -lo[2]))  # ENU up from NED down
+    walls_east = sorted(xs[0] for xs, _, _ in boxes)
+    assert walls_east[0] < -0.145 < 0.145 < walls_east[-1] + 0.02  # the 0.29 m passage around x = 0
+
+
 @pytest.mark.integration
 def test_timer_trigger_streams_at_the_configured_rate_above_the_mocap_rate() -> None:
     f = fly(SHORT_MISSION, "offboard.trigger=timer", "offboard.rate_hz=250")

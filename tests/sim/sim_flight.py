@@ -125,9 +125,11 @@ class FlightResult:
 
 
 def fly_through(sim: Simulation, *, lateral_offset_m: float = 0.0, yaw_rad: float = 0.0,
-                speed_m_s: float = 0.5, admittance: bool = True) -> FlightResult:
+                speed_m_s: float = 0.5, admittance: bool = True,
+                stuck_window_s: float = STUCK_WINDOW_S) -> FlightResult:
     """Fly north from the world's start (shifted east by ``lateral_offset_m``, heading ``yaw_rad``) past
-    its obstacles at ``speed_m_s``; stop once through with the arms back, stuck, or crashed."""
+    its obstacles at ``speed_m_s``; stop once through with the arms back, stuck (no progress north over
+    ``stuck_window_s``), or crashed."""
     vp, world = sim.vehicle, sim.world
     dt = CONTROL_PERIOD_STEPS * sim.dt_s
     controller = SimpleFlightController(vp, sim.physics.gravity_m_s2, dt, stiff=True)
@@ -142,7 +144,7 @@ def fly_through(sim: Simulation, *, lateral_offset_m: float = 0.0, yaw_rad: floa
     ref_n, ref_v, ref_e = float(start[0]), 0.0, float(start[1])
     states: list[SimState] = []
     max_yaw_change = 0.0
-    window = round(STUCK_WINDOW_S / dt)
+    window = round(stuck_window_s / dt)
     for _ in range(round(((end_n - start[0]) / speed_m_s + EXTRA_TIME_S) / dt)):
         stopping = ref_n + ref_v**2 / (2.0 * REFERENCE_ACCEL_M_S2) >= end_n
         ref_v += min(max((0.0 if stopping else speed_m_s) - ref_v, -REFERENCE_ACCEL_M_S2 * dt),

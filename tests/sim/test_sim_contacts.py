@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -17,6 +18,7 @@ CONTROL_EVERY_STEPS = 4  # 250 Hz control, as the mock autopilot
 FLIGHT_SPEED_M_S = 0.5
 FLIGHT_TIME_S = 8.0
 HEIGHT_M = 0.8
+SMALL_CENTRE_M = 0.02  # a centre body this small leaves the arm links exposed between it and the guards
 RESTITUTION_MAX = 0.25  # PLA on wood or acrylic: ~0.1-0.2; the old springy contacts gave ~0.96 head-on
 
 
@@ -194,10 +196,11 @@ def test_centre_body_touches_a_post_between_the_arms(vehicle: VehicleParams, phy
 
 
 def test_a_post_between_guard_and_centre_body_slides_along_the_arm_link_and_folds_it(
-    vehicle: VehicleParams, physics: PhysicsParams
+    physics: PhysicsParams,
 ) -> None:
-    """A thin post against arm 4's link, just ahead of it: the link (not the guard or centre) takes it,
-    the force acts at the contact point and its moment about the hinge folds the arm."""
+    """A thin post against arm 4's link, just ahead of it (a small centre body exposes the link): the
+    link takes it, the force acts at the contact point and its moment about the hinge folds the arm."""
+    vehicle = VehicleParams(center_diameter_m=SMALL_CENTRE_M)
     link_r = physics.arm_link_radius_m
     along = 0.03  # from the hinge, between the centre disc's edge and the guard ring, in the front notch
     post_r = 0.004
@@ -210,9 +213,8 @@ def test_a_post_between_guard_and_centre_body_slides_along_the_arm_link_and_fold
     sim = Simulation(vehicle, physics, world, clamped=True)
     sim.reset((0.0, 0.0, -1.0 + vehicle.arm_height_m), 0.0)
     s = sim.step(1)
-    links = [c for c in s.contacts if c.part == "arm4"]
-    assert len(links) == 1, s.contacts
-    c = links[0]
+    assert [c.part for c in s.contacts] == ["arm4"], s.contacts
+    c = s.contacts[0]
     assert c.penetration_m == pytest.approx(0.002, abs=1e-6)
     force = np.array(c.force_ned_n)
     assert force[0] < 0.0 and abs(force[1]) < 1e-9  # pushed back (south), normal to the link
@@ -244,3 +246,44 @@ def test_hits_on_walls_are_not_bouncy(vehicle: VehicleParams, yaw_rad: float) ->
     assert touched and not s.contacts and not s.crashed
     rebound = -float(s.velocity_ned_m_s[0])
     assert abs(rebound) / approach_m_s < RESTITUTION_MAX
+
+
+def test_a_box_corner_against_an_arm_link_pushes_normal_to_the_link(physics: PhysicsParams) -> None:
+    """A wall end's corner meeting the (yawed) link from ahead: closest point of segment and box, so the
+    force is normal to the link, not to a box face, and acts where the corner touches."""
+    vehicle = VehicleParams(center_diameter_m=SMALL_CENTRE_M)  # expose the link
+    link_r = physics.arm_link_radius_m
+    along, overlap, yaw = 0.03, 0.002, 0.3
+    link_dir = np.array([-math.sin(yaw), math.cos(yaw)])  # arm 4 (body +y) in NED north, east
+    ahead = np.array([math.cos(yaw), math.sin(yaw)])  # the link's normal on the nose side
+    corner = along * link_dir + (link_r - overlap) * ahead  # NED north, east
+    size_e, size_n = 0.01, 0.02  # a wall end, short enough to miss the front guard
+    # the box's south-west corner (ENU x east, y north) is the corner; the box lies north-east of it
+    world = world_from_mapping({
+        "name": "corner",
+        "obstacles": [{"name": "wall", "kind": "wall", "size_enu_m": [size_e, size_n], "height_m": 2.0,
+                       "center_enu_m": [corner[1] + size_e / 2, corner[0] + size_n / 2]}],
+    })
+    sim = Simulation(vehicle, physics, world, clamped=True)
+    s = sim.reset((0.0, 0.0, -1.0 + vehicle.arm_height_m), yaw)
+    s = sim.step(1)
+    links = [c for c in s.contacts if c.part == "arm4"]
+    assert [c.part for c in s.contacts] == ["arm4"], s.contacts
+    c = links[0]
+    assert c.penetration_m == pytest.approx(overlap, abs=1e-9)
+    force = np.array(c.force_ned_n[:2])
+    assert force / np.linalg.norm(force) == pytest.approx(-ahead, abs=1e-9)
+    assert np.array(c.point_ned_m[:2]) == pytest.approx(corner + overlap * ahead, abs=1e-9)
+
+
+def test_a_thin_wall_through_an_arm_link_is_a_crash(vehicle: VehicleParams, physics: PhysicsParams) -> None:
+    # a 4 mm sheet crossing arm 4's link between the centre disc and the guard: the link went through it
+    world = world_from_mapping({
+        "name": "sheet",
+        "obstacles": [{"name": "sheet", "kind": "wall", "size_enu_m": [0.004, 0.2], "height_m": 2.0,
+                       "center_enu_m": [0.03, 0.0]}],
+    })
+    for link_radius, crash in ((physics.arm_link_radius_m, True), (0.0, False)):
+        sim = Simulation(vehicle, dataclasses.replace(physics, arm_link_radius_m=link_radius), world)
+        sim.reset((0.0, 0.0, -1.0), 0.0)
+        assert sim.step(1).crashed is crash  # without links nothing else of the vehicle is inside it

@@ -25,6 +25,7 @@ WORLDS = ("passageway", "gap")
 FAST_CASES = {("passageway", 0.02, 10.0, 1.0), ("gap", -0.05, -10.0, 0.3), ("passageway", 0.05, 0.0, 0.3)}
 FAST_RIGID_CASE = (0.02, 0.0, 1.0)
 RIGID_MAX_PAST_M = 0.05
+RIGID_STUCK_WINDOW_S = 1.5  # a rigid vehicle at the beams is stuck for good: no need to wait for a grind
 
 
 def _grid(worlds: tuple[str, ...]) -> list[Any]:
@@ -72,7 +73,8 @@ def test_rigid_vehicle_never_passes_the_gap(
 ) -> None:
     world = load_world("gap")
     sim = Simulation(vehicle, physics, world, rigid=True)
-    result = fly_through(sim, lateral_offset_m=offset_m, yaw_rad=math.radians(yaw_deg), speed_m_s=speed_m_s)
+    result = fly_through(sim, lateral_offset_m=offset_m, yaw_rad=math.radians(yaw_deg), speed_m_s=speed_m_s,
+                         stuck_window_s=RIGID_STUCK_WINDOW_S)
     assert result.touched
     # held at the beams (a yawed, tilted rigid vehicle can wedge its front guard between them, but
     # its CG never gets clear of their far faces)

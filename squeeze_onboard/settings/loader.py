@@ -33,8 +33,8 @@ def field_spec(
     *,
     unit: str = "",
     doc: str = "",
-    min: float | None = None,  # noqa: A002 - reads naturally at the call site
-    max: float | None = None,  # noqa: A002
+    min: float | None = None,
+    max: float | None = None,
     min_exclusive: bool = False,
     degrees: bool = False,
     live: bool = False,
@@ -208,7 +208,9 @@ def _convert(tp: Any, value: Any, key_path: str) -> Any:
                 return _convert(arg, value, key_path)
             except ConfigError as exc:
                 errors.append(str(exc))
-        raise ConfigError(errors[0] if len(errors) == 1 else f"{key_path}: no accepted form matched {value!r}")
+        if len(errors) == 1:
+            raise ConfigError(errors[0])
+        raise ConfigError(f"{key_path}: no accepted form matched {value!r}")
     if origin is Literal:
         choices = get_args(tp)
         if value not in choices:
@@ -222,7 +224,8 @@ def _convert(tp: Any, value: Any, key_path: str) -> Any:
             return tuple(_convert(args[0], v, f"{key_path}[{i}]") for i, v in enumerate(value))
         if len(value) != len(args):
             raise ConfigError(f"{key_path}: expected a list of {len(args)} values, got {len(value)}")
-        return tuple(_convert(a, v, f"{key_path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+        pairs = enumerate(zip(args, value, strict=True))
+        return tuple(_convert(a, v, f"{key_path}[{i}]") for i, (a, v) in pairs)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         return build_dataclass(tp, value, key_path)
     if tp is bool:

@@ -116,8 +116,9 @@ def plot_flight(
         _draw_obstacles(ax, w, z_max)
     from matplotlib.ticker import MaxNLocator
 
-    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-        axis.set_major_locator(MaxNLocator(4))
+    # Few ticks: with equal scale the east axis of a flight north is a narrow side of the box.
+    for axis, n_ticks in ((ax.xaxis, 3), (ax.yaxis, 4), (ax.zaxis, 4)):
+        axis.set_major_locator(MaxNLocator(n_ticks))
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
     ax.set_zlabel("z up [m]")

@@ -71,6 +71,10 @@ def parse_link_url(url: str) -> tuple[str, str, int]:
 class UdpTransport:
     """udpin: bind HOST:PORT and answer the last sender (PX4 SITL style). udpout: send to HOST:PORT."""
 
+    # Each datagram holds whole MAVLink frames (PX4 never splits one across datagrams), so the parser
+    # starts every datagram afresh and a corrupt datagram cannot swallow the frames of the next ones.
+    frames_align_with_reads = True
+
     def __init__(self, mode: str, host: str, port: int) -> None:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._remote: tuple[str, int] | None = None
@@ -83,6 +87,10 @@ class UdpTransport:
         self._sock.settimeout(READ_TIMEOUT_S)
         self._mode = mode
         self.last_sender: tuple[str, int] | None = None
+        # Datagrams from anyone but the autopilot once it is known; dropped unparsed (PX4's UDP links
+        # lock onto their peer the same way) so a stray sender can neither redirect the link nor break
+        # a MAVLink frame of the autopilot's in the parser's buffer.
+        self.foreign_datagrams = 0
         self.description = f"{mode}://{host}:{port}"
 
     @property
@@ -98,7 +106,11 @@ class UdpTransport:
             if self._sock.fileno() < 0:
                 return b""
             raise
-        self.last_sender = (addr[0], addr[1])
+        sender = (addr[0], addr[1])
+        if self._remote is not None and sender != self._remote:
+            self.foreign_datagrams += 1
+            return b""
+        self.last_sender = sender
         return data
 
     def adopt_remote(self, addr: tuple[str, int]) -> None:
@@ -199,6 +211,14 @@ class LocalPosition:
     timestamp_s: float
     position_ned_m: tuple[float, float, float]
     velocity_ned_m_s: tuple[float, float, float]
+
+
+def _drop_partial_frame(parser: mavlink.MAVLink) -> None:
+    """Forget a partly received frame: what ``MAVLink.__init__`` sets (pymavlink has no public reset)."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
 
 
 @dataclass(slots=True)
@@ -361,6 +381,8 @@ class MavlinkLink:
 
     def _on_bytes(self, data: bytes, sender: tuple[str, int] | None = None) -> None:
         self.stats.rx_bytes += len(data)
+        if getattr(self._transport, "frames_align_with_reads", False):
+            _drop_partial_frame(self._parser)
         try:
             messages = self._parser.parse_buffer(data) or []
         except Exception as exc:  # pymavlink raises bare MAVError on some corrupt inputs even when robust

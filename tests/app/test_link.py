@@ -127,6 +127,19 @@ def test_garbage_on_the_link_is_counted_and_survived() -> None:
             for _ in range(20):
                 stray.sendto(bytes(range(97)), ("127.0.0.1", px4.app_port))
         await until(lambda: link.stats.rx_bad > 0, CONDITION_TIMEOUT_S, "garbage counted")
+        transport = link._transport  # the datagram filter lives in the UDP transport
+        await until(lambda: transport.foreign_datagrams == 20, CONDITION_TIMEOUT_S, "stray datagrams dropped")
+        # A corrupt datagram from the autopilot itself (a frame start claiming 255 bytes) must not swallow
+        # the whole frames of the next datagram: its heartbeat is parsed at once.
+        enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        heartbeat = enc.heartbeat_encode(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 1, 7 << 16, mavlink.MAV_STATE_STANDBY
+        ).pack(enc)
+        px4_address = px4.sock.getsockname()
+        link._on_bytes(b"\xfd\xff" + bytes(20), px4_address)
+        link._on_bytes(heartbeat, px4_address)
+        latest = link.status.latest
+        assert latest is not None and latest.value.main_mode == 7
         await link.set_mode(4, 3)
         assert px4.custom_mode == (4 << 16 | 3 << 24)
 

@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from squeeze_onboard.errors import ConfigError
-from squeeze_onboard.evaluation.jobs import FlightJob, FlightRecord
+from squeeze_onboard.evaluation.jobs import FlightRecord
 from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
 from squeeze_onboard.evaluation.stats import Proportion
 from squeeze_onboard.evaluation.suite import (
@@ -326,23 +326,6 @@ def render_markdown(
     return "\n".join(lines).rstrip() + "\n"
 
 
-def obstacle_edges_enu(job: FlightJob) -> list[tuple[list[float], list[float], list[float]]]:
-    """Edges of the job's world's obstacles as (x east, y north, z up) polylines, for the 3D plot."""
-    from squeeze_onboard.evaluation.runners import job_world
-
-    world = job_world(job)
-    lines = []
-    for o in world.obstacles:
-        (n, e), (hn, he) = o.center_ne_m, o.half_size_ne_m
-        bottom, top = -o.z_bottom_ned_m, -o.z_top_ned_m
-        corners = [(e - he, n - hn), (e + he, n - hn), (e + he, n + hn), (e - he, n + hn), (e - he, n - hn)]
-        for z in (bottom, top):
-            lines.append(([c[0] for c in corners], [c[1] for c in corners], [z] * len(corners)))
-        for x, y in corners[:4]:
-            lines.append(([x, x], [y, y], [bottom, top]))
-    return lines
-
-
 def _leg_speeds(world: str) -> str:
     """The leg speeds [m/s] of the world's mission file, for the report's caption ("" if unreadable)."""
 
@@ -480,6 +463,9 @@ def write_figures(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from squeeze_onboard.evaluation.runners import job_world
+    from squeeze_onboard.runtime.plots import draw_trajectory_3d
+
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in FIGURES:  # a figure without data this time must not linger from an older run
         (out_dir / name).unlink(missing_ok=True)
@@ -493,15 +479,9 @@ def write_figures(
         for i, (name, rec) in enumerate(flights, start=1):
             ax = fig.add_subplot(1, len(flights), i, projection="3d")
             s = rec.series
-            # Paper's arena axes (ENU): x east, y north, z up.
-            ax.plot(
-                s["east_m"], s["north_m"], [-d for d in s["down_m"]], color="tab:blue", label="SQUEEZE CG"
+            draw_trajectory_3d(
+                ax, job_world(rec.job), (s["east_m"], s["north_m"], [-d for d in s["down_m"]]), "SQUEEZE CG"
             )
-            for xs, ys, zs in obstacle_edges_enu(rec.job):
-                ax.plot(xs, ys, zs, color="saddlebrown", lw=0.8)
-            ax.set_xlabel("x east [m]")
-            ax.set_ylabel("y north [m]")
-            ax.set_zlabel("z up [m]")
             m = rec.metrics
             loss = "" if m is None else f", height loss {m.height_loss_m:.2f} m"
             ax.set_title(f"{name}{loss}")

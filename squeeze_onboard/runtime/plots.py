@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,39 @@ def _equal_scale(ax: Any, points: list[tuple[list[float], list[float], list[floa
     return lims[2][1]
 
 
+def draw_trajectory_3d(
+    ax: Any,
+    world: Any,
+    path_enu_m: tuple[Sequence[float], Sequence[float], Sequence[float]],
+    label: str,
+    reference_enu_m: tuple[Sequence[float], Sequence[float], Sequence[float]] | None = None,
+) -> None:
+    """The paper's 3D figure on a matplotlib 3D axis: the path (and reference) through the world's
+    obstacles, in the arena's ENU axes [m], one metre the same length on every axis."""
+    east, north, up = (list(v) for v in path_enu_m)
+    ax.plot(east, north, up, label=label, color="C0")
+    extents: list[tuple[list[float], list[float], list[float]]] = [(east, north, up)]
+    if reference_enu_m is not None:
+        ref_e, ref_n, ref_u = (list(v) for v in reference_enu_m)
+        ax.plot(ref_e, ref_n, ref_u, "--", label="reference", color="C1", linewidth=0.8)
+        extents.append((ref_e, ref_n, ref_u))
+    if world is not None:
+        for bx, by, bz in _obstacle_boxes(world):
+            # Tall walls would flatten the plot: their height is clipped to the flight's.
+            extents.append((list(bx), list(by), [max(min(bz), 0.0)]))
+    z_max = _equal_scale(ax, extents)
+    if world is not None:
+        _draw_obstacles(ax, world, z_max)
+    from matplotlib.ticker import MaxNLocator
+
+    # Few ticks: with equal scale the east axis of a flight north is a narrow side of the box.
+    for axis, n_ticks in ((ax.xaxis, 3), (ax.yaxis, 4), (ax.zaxis, 4)):
+        axis.set_major_locator(MaxNLocator(n_ticks))
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_zlabel("z up [m]")
+
+
 def plot_flight(
     log_csv: Path, out_dir: Path, *, world: str | None = None, truth_csv: Path | None = None
 ) -> list[Path]:
@@ -100,28 +134,8 @@ def plot_flight(
         truth = read_flight_log(truth_csv)
         east, north, up = truth["east_m"], truth["north_m"], [-d for d in truth["down_m"]]
         label = "ground truth"
-    ax.plot(east, north, up, label=label, color="C0")
-    ref_e, ref_n, ref_u = data["ref_e_m"], data["ref_n_m"], [-d for d in data["ref_d_m"]]
-    ax.plot(ref_e, ref_n, ref_u, "--", label="reference", color="C1", linewidth=0.8)
-    extents: list[tuple[list[float], list[float], list[float]]] = [
-        (list(east), list(north), list(up)),
-        (list(ref_e), list(ref_n), list(ref_u)),
-    ]
-    if w is not None:
-        for bx, by, bz in _obstacle_boxes(w):
-            # Tall walls would flatten the plot: their height is clipped to the flight's.
-            extents.append((list(bx), list(by), [max(min(bz), 0.0)]))
-    z_max = _equal_scale(ax, extents)
-    if w is not None:
-        _draw_obstacles(ax, w, z_max)
-    from matplotlib.ticker import MaxNLocator
-
-    # Few ticks: with equal scale the east axis of a flight north is a narrow side of the box.
-    for axis, n_ticks in ((ax.xaxis, 3), (ax.yaxis, 4), (ax.zaxis, 4)):
-        axis.set_major_locator(MaxNLocator(n_ticks))
-    ax.set_xlabel("x east [m]")
-    ax.set_ylabel("y north [m]")
-    ax.set_zlabel("z up [m]")
+    reference = (data["ref_e_m"], data["ref_n_m"], [-d for d in data["ref_d_m"]])
+    draw_trajectory_3d(ax, w, (east, north, up), label, reference)
     ax.set_title("3D trajectory" + (f" ({w.name})" if w is not None else ""))
     ax.legend(loc="upper left")
     paths.append(out_dir / "trajectory_3d.png")

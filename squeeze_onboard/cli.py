@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from squeeze_onboard.errors import ConfigError
+from squeeze_onboard.settings.loader import add_override_argument
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = REPO_ROOT / "config" / "squeeze.yaml"
@@ -39,14 +40,7 @@ def setup_logging(level: str) -> None:
 
 
 def _add_set(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config key (YAML value), e.g. --set control.mode=attitude",
-    )
+    add_override_argument(p, "override a config key (YAML value), e.g. --set control.mode=attitude")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -19,6 +19,7 @@ from types import FrameType
 
 from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.mockpx4.runner import SimRunner
+from squeeze_onboard.settings.loader import add_override_argument
 from squeeze_onboard.sim.world import load_world
 from squeeze_onboard.sim_config import load_sim_config, load_vehicle
 
@@ -65,14 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help=f"simulator config (default: {DEFAULT_SIM_CONFIG} if present, else built-in defaults)",
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config value (repeatable; see below)",
-    )
+    add_override_argument(p, "override a config value (repeatable; see below)")
     p.add_argument(
         "--firmware",
         choices=("px4", "squeeze"),

@@ -38,6 +38,7 @@ from squeeze_onboard.evaluation.suite import (
     headlines,
     summarise,
 )
+from squeeze_onboard.settings.loader import add_override_argument
 
 # Each flight job runs two busy processes (simulator + app): one flight per two cores keeps both real-time.
 PROCESSES_PER_FLIGHT = 2
@@ -64,14 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--config", type=Path, default=None, help="evaluation config (default: config/evaluation.yaml)"
     )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override an evaluation config key (repeatable)",
-    )
+    add_override_argument(p, "override an evaluation config key (repeatable)")
     p.add_argument("--backend", choices=BACKENDS, default=None, help="execution engine (default: process)")
     p.add_argument("--workers", type=int, default=None, help="parallel jobs on the local pool")
     p.add_argument(

@@ -11,6 +11,7 @@ Degrees exist only at this edge: a field declared ``field_spec(..., degrees=True
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import types
@@ -98,6 +99,13 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     except yaml.YAMLError as exc:
         raise ConfigError(f"override {text!r}: value is not valid YAML: {exc}") from exc
     return parts, value
+
+
+def add_override_argument(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """The ``--set KEY=VALUE`` option every command line of the project takes (into ``overrides``)."""
+    parser.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help_text
+    )
 
 
 def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:

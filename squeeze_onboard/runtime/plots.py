@@ -142,29 +142,47 @@ def plot_flight(
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
 
-    fig, ax2 = plt.subplots(figsize=(7, 3.5))
-    ax2.plot(ts, [math.degrees(v) for v in data["yaw_rad"]], label="yaw")
-    ax2.plot(ts, [math.degrees(v) for v in data["yaw_d_rad"]], label="desired yaw (admittance)")
-    ax2.set_xlabel("time [s]")
-    ax2.set_ylabel("yaw [deg]")
-    ax2.grid(True, alpha=0.3)
-    ax2.legend()
-    ax2.set_title("Yaw and desired yaw, eq. (admittance)")
-    fig.tight_layout()
-    paths.append(out_dir / "yaw.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
-
-    fig, ax3 = plt.subplots(figsize=(7, 3.5))
-    ax3.plot(ts, [math.degrees(v) for v in data["beta1_rad"]], label="beta1 (arm 2)")
-    ax3.plot(ts, [math.degrees(v) for v in data["beta2_rad"]], label="beta2 (arm 4)")
-    ax3.set_xlabel("time [s]")
-    ax3.set_ylabel("arm angle [deg]")
-    ax3.grid(True, alpha=0.3)
-    ax3.legend()
-    ax3.set_title("Arm fold angles (90 deg = unfolded)")
-    fig.tight_layout()
-    paths.append(out_dir / "arms.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(
+        _degrees_over_time(
+            plt,
+            ts,
+            [(data["yaw_rad"], "yaw"), (data["yaw_d_rad"], "desired yaw (admittance)")],
+            "yaw [deg]",
+            "Yaw and desired yaw, eq. (admittance)",
+            out_dir / "yaw.png",
+        )
+    )
+    paths.append(
+        _degrees_over_time(
+            plt,
+            ts,
+            [(data["beta1_rad"], "beta1 (arm 2)"), (data["beta2_rad"], "beta2 (arm 4)")],
+            "arm angle [deg]",
+            "Arm fold angles (90 deg = unfolded)",
+            out_dir / "arms.png",
+        )
+    )
     return paths
+
+
+def _degrees_over_time(
+    plt: Any,
+    ts: Sequence[float],
+    series_rad: Sequence[tuple[Sequence[float], str]],
+    ylabel: str,
+    title: str,
+    path: Path,
+) -> Path:
+    """One PNG of angles [rad, shown in degrees] against time [s]; returns its path."""
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for values, label in series_rad:
+        ax.plot(ts, [math.degrees(v) for v in values], label=label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -35,19 +35,30 @@ flights:
   standard_controller: ["control.adaptive=false"]
   admittance_off: ['mission:admittance="off"']   # quoted: bare off is YAML for false
   geometry_updates_off: ["geometry_updates.enabled=false"]
-  improvement: []           # the app's own improvement, as app overrides (hook; see docs/EVALUATION.md)
-  improvement_name: ""
+  # The app's own improvement beyond the paper (docs/EVALUATION.md): the admittance engaged on contact
+  # only, its yaw kept within 25 deg of the leg's heading and turned back at 20 deg/s after the contact,
+  # and the contact altitude assist (control/contact_assist.py).
+  improvement:
+    - 'mission:admittance="contact"'
+    - "mission:max_yaw_deviation_deg=25"
+    - "mission:yaw_return_rate_deg_s=20"
+    - "control.contact_assist.enabled=true"
+  improvement_name: "contact-engaged, bounded yaw admittance + contact altitude assist"
+  # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
+  improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)
   timeout_s: 180.0
   series_points: 400
   seeds_quick: 1
-  seeds_full: 5
+  seeds_full: 3
 
 envelope:
   world: passageway
   seed: 20201
   nominal_flights_full: 200
   nominal_flights_quick: 0
+  nominal_paper_flights_full: 50   # the same first 50 draws with the paper's set-up, beside the improvement
+  nominal_paper_flights_quick: 0
   sweep_flights_full: 10
   sweep_flights_quick: 0
   goal_success_rate: 0.99

@@ -69,6 +69,11 @@ class FlightDefaults:
         doc="app overrides of the app's own improvement (beyond the paper); empty until the app offers one",
     )
     improvement_name: str = field_spec("", doc="what the improvement is, for the report")
+    improvement_sim: tuple[str, ...] = field_spec(
+        (),
+        doc="simulator overrides the improvement experiment flies under (the calibrated simulator, where "
+            "the paper's set-up loses the paper's height)",
+    )
     host_stall_retries: int = field_spec(
         1,
         min=0,
@@ -130,6 +135,11 @@ class EnvelopeParams:
     seed: int = field_spec(20201, min=0, doc="fixed: the same draws on every run (and resumable)")
     nominal_flights_full: int = field_spec(200, min=1, doc="the issue's goal: >= 200 randomised flights")
     nominal_flights_quick: int = field_spec(2, min=0, doc="CI: exercise the path, not the statistics")
+    nominal_paper_flights_full: int = field_spec(
+        50, min=0,
+        doc="with flights.improvement set, the nominal flights fly the app with it; the first this many "
+            "draws are flown again with the paper's set-up, side by side")
+    nominal_paper_flights_quick: int = field_spec(0, min=0, doc="CI flies no paper-set-up envelope")
     sweep_flights_full: int = field_spec(10, min=1, doc="per sweep point: a +-25 % Wilson half-width at 50 %")
     sweep_flights_quick: int = field_spec(0, min=0, doc="CI runs no sweep")
     goal_success_rate: float = field_spec(

@@ -150,10 +150,15 @@ def build_suite(params: EvaluationParams, mode: SuiteMode, only: Iterable[str] |
         elif exp == "improvement":
             if not f.improvement:
                 continue  # the hook: flights.improvement lists the app overrides once the app has one
+            sim_cal = f.improvement_sim
             for name, world in worlds.items():
                 for s in seeds:
-                    add(Trial(exp, f"{name}/paper", _flight(params, world, s)))
-                    add(Trial(exp, f"{name}/improved", _flight(params, world, s, app=f.improvement)))
+                    add(Trial(exp, f"{name}/paper", _flight(params, world, s, sim=sim_cal)))
+                    add(
+                        Trial(
+                            exp, f"{name}/improved", _flight(params, world, s, app=f.improvement, sim=sim_cal)
+                        )
+                    )
         elif exp == "envelope_nominal":
             trials += _nominal_trials(params, mode)
         elif exp == "envelope_sweep":
@@ -177,24 +182,28 @@ def nominal_draws(params: EvaluationParams, n: int) -> list[dict[str, float]]:
 
 
 def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
+    """Variant ``nominal``: the app as recommended (with ``flights.improvement`` when it names one);
+    variant ``paper``: the paper's set-up on the first ``nominal_paper_flights_*`` of the same draws."""
     env = params.envelope
     n = env.nominal_flights_quick if mode == "quick" else env.nominal_flights_full
+    improvement = params.flights.improvement
+    n_paper = 0
+    if improvement:
+        n_paper = env.nominal_paper_flights_quick if mode == "quick" else env.nominal_paper_flights_full
     out = []
-    for i, draw in enumerate(nominal_draws(params, n)):
+    for i, draw in enumerate(nominal_draws(params, max(n, n_paper))):
         app: list[str] = []
         sim: list[str] = []
         for d in env.dimensions:
             if d.nominal_high > d.nominal_low:
                 _split(d, draw[d.name], app, sim)
         point = tuple(sorted(draw.items()))
-        out.append(
-            Trial(
-                "envelope_nominal",
-                "nominal",
-                _flight(params, env.world, env.seed + i, app=app, sim=sim),
-                point,
-            )
-        )
+        seed = env.seed + i
+        if i < n:
+            job = _flight(params, env.world, seed, app=[*app, *improvement], sim=sim)
+            out.append(Trial("envelope_nominal", "nominal", job, point))
+        if i < n_paper:
+            out.append(Trial("envelope_nominal", "paper", _flight(params, env.world, seed, app=app, sim=sim), point))
     return out
 
 

@@ -428,8 +428,10 @@ class OnboardApp:
             jd = (float(J[0, 0]), float(J[1, 1]), float(J[2, 2]))
             yaw, yaw_d, adm = out.yaw_rad, out.yaw_d_rad, out.admittance_on
             sp = out.setpoint
+            assist = out.contact_assist_up_m_s2
         else:
             beta, cgt, jd, yaw, yaw_d, adm, sp = (nan, nan), (nan,) * 3, (nan,) * 3, nan, nan, False, None
+            assist = nan
         sq = sp.quat_ned_frd_wxyz if sp is not None and sp.quat_ned_frd_wxyz is not None else (nan,) * 4
         thrust = sp.thrust_normalised if sp is not None and sp.thrust_normalised is not None else nan
         arm0_age, arm1_age = now - self._arm_sample_s[0], now - self._arm_sample_s[1]
@@ -453,6 +455,7 @@ class OnboardApp:
                 *jd,
                 *sq,
                 thrust,
+                assist,
                 self.mocap.age_s(now),
                 arm0_age,
                 arm1_age,

@@ -1,6 +1,8 @@
 """One control step of the onboard app: from the latest inputs to the setpoint of the configured mode.
 
-Pure apart from the objects it holds (no I/O, no clock: ``now_s`` is passed in). The app calls
+Pure apart from the objects it holds (no I/O, no clock: ``now_s`` is passed in). With ``control.contact_assist`` enabled, the
+acceleration feed-forward also carries the contact altitude assist (control/contact_assist.py) while the
+arms are folded; every mode uses it. The app calls
 ``step(...)`` and sends what it returns; a ``None`` setpoint means "send nothing" (an input is stale or
 the reference is not active), which is how PX4's offboard-loss failsafe gets its chance.
 
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from squeeze_onboard.control.admittance import YawAdmittance
+from squeeze_onboard.control.contact_assist import ContactAssist
 from squeeze_onboard.control.params import ControlParams
 from squeeze_onboard.control.position import PositionController
 from squeeze_onboard.mockpx4.thrust_model import ThrustModel
@@ -52,6 +55,7 @@ class StepOutput:
     admittance_on: bool
     beta_rad: tuple[float, float]
     props: MassProperties
+    contact_assist_up_m_s2: float = 0.0  # the contact altitude assist's share of the feed-forward
 
 
 class AdmittanceSwitch:
@@ -88,6 +92,7 @@ class ControlStep:
         adm = control.admittance
         self.admittance = YawAdmittance(adm.m_psi_s2, adm.d_psi_s, adm.k_psi)
         self.switch = AdmittanceSwitch(mission)
+        self.contact_assist = ContactAssist(control.contact_assist)
         self.thrust_model = ThrustModel.from_vehicle(
             vehicle, offboard.thr_mdl_fac, offboard.motor_curve_factor
         )
@@ -108,6 +113,7 @@ class ControlStep:
         """Forget the position loop's memory (integrators), e.g. when offboard control begins."""
         if self.position_controller is not None:
             self.position_controller.reset()
+        self.contact_assist.reset()
 
     def set_admittance_gains(self, m: float, d: float, k: float) -> None:
         self.admittance.set_gains(m, d, k)
@@ -141,6 +147,7 @@ class ControlStep:
         yaw = yaw_of_rotation(R)
         if ref is None:
             self._engaged = False
+            self.contact_assist.reset()
             return StepOutput(now_s, None, yaw, math.nan, False, beta, props)
         if ref.leg_index != self._last_leg:
             # A new leg flies with its own heading; the admittance re-engages from the current yaw.
@@ -148,17 +155,35 @@ class ControlStep:
             self._yaw_sp = ref.heading_rad
             self._engaged = False
         engaged = self.switch.engaged(now_s, ref, beta, unfolded)
+        spec = self.switch.spec
         if engaged and not self._engaged:
-            self.admittance.reset(yaw)
+            self.admittance.reset(self._bounded(yaw, ref.heading_rad, spec.max_yaw_deviation_rad))
         if engaged:
-            self._yaw_sp = self.admittance.update(yaw, dt)
-        # On disengage the last admittance yaw is held until the next leg: no jump back into the obstacle.
+            psi_d = self.admittance.update(yaw, dt)
+            bounded = self._bounded(psi_d, ref.heading_rad, spec.max_yaw_deviation_rad)
+            if bounded != psi_d:
+                # Saturate the admittance's state too, so it does not wind up beyond the bound.
+                self.admittance.reset(bounded)
+            self._yaw_sp = bounded
+        elif spec.yaw_return_rate_rad_s > 0.0 and not math.isnan(self._yaw_sp):
+            # Back to the leg's heading at a bounded rate, never a jump (the arms are clear by now).
+            error = wrap_pi(ref.heading_rad - self._yaw_sp)
+            step = spec.yaw_return_rate_rad_s * dt
+            self._yaw_sp += max(-step, min(step, error))
+        # Without a return rate the last admittance yaw is held until the next leg.
         self._engaged = engaged
         yaw_sp = self._yaw_sp
+        fold = max(abs(b1 - unfolded), abs(b2 - unfolded))
+        below_m = pose.position_ned_m[2] - ref.position_ned_m[2]  # NED: positive when under the set-point
+        assist_up = self.contact_assist.update(fold, below_m, dt) if ref.phase != "takeoff" else 0.0
+        acc = ref.acceleration_ned_m_s2
+        acceleration = (acc[0], acc[1], acc[2] - assist_up)
         quat_sp: tuple[float, float, float, float] | None = None
         thrust_sp: float | None = None
         if self.control.mode == "attitude":
-            quat_sp, thrust_sp = self._attitude(now_s, pose, ref, yaw_sp, props, velocity_ned_m_s, dt)
+            quat_sp, thrust_sp = self._attitude(
+                now_s, pose, ref, yaw_sp, props, velocity_ned_m_s, dt, acceleration
+            )
         setpoint = Setpoint(
             now_s,
             ref.position_ned_m,
@@ -171,9 +196,17 @@ class ControlStep:
             else min(pose.timestamp_s, arms.timestamp_s)
             if all(arm_valid)
             else pose.timestamp_s,
-            ref.acceleration_ned_m_s2,
+            acceleration,
         )
-        return StepOutput(now_s, setpoint, yaw, yaw_sp, engaged, beta, props)
+        return StepOutput(now_s, setpoint, yaw, yaw_sp, engaged, beta, props, assist_up)
+
+    @staticmethod
+    def _bounded(yaw_rad: float, heading_rad: float, max_deviation_rad: float) -> float:
+        """``yaw_rad`` moved into [heading - max, heading + max] (the shortest way round)."""
+        deviation = wrap_pi(yaw_rad - heading_rad)
+        if abs(deviation) <= max_deviation_rad:
+            return yaw_rad
+        return heading_rad + math.copysign(max_deviation_rad, deviation)
 
     def _attitude(
         self,
@@ -184,6 +217,7 @@ class ControlStep:
         props: MassProperties,
         velocity_ned_m_s: np.ndarray | None,
         dt: float,
+        acceleration_ned_m_s2: tuple[float, float, float],
     ) -> tuple[tuple[float, float, float, float], float]:
         """P-PID position loop and desired attitude (control/position.py); thrust N -> PX4's 0..1."""
         if self.position_controller is None:
@@ -199,7 +233,7 @@ class ControlStep:
             b1d,
             dt if dt > 0.0 else self._nominal_dt_s,
             velocity_feedforward_ned_m_s=np.asarray(ref.velocity_ned_m_s),
-            acceleration_feedforward_ned_m_s2=np.asarray(ref.acceleration_ned_m_s2),
+            acceleration_feedforward_ned_m_s2=np.asarray(acceleration_ned_m_s2),
         )
         q = rotation_to_quat(out.R_d)
         return (float(q[0]), float(q[1]), float(q[2]), float(q[3])), self.thrust_model.normalized(

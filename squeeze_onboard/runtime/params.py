@@ -197,6 +197,24 @@ class MissionSpec:
     contact_hold_s: float = field_spec(
         1.0, unit="s", min=0.0, max=60.0, doc="admittance stays engaged this long after the contact ends"
     )
+    max_yaw_deviation_rad: float = field_spec(
+        math.pi,
+        unit="rad",
+        degrees=True,
+        min=1.0,
+        max=180.0,
+        doc="the admittance's yaw set-point stays within this of the leg's heading (180: unbounded, the "
+            "paper); ~30 deg is what a 0.28 m folded frame can turn in a 0.29 m passage",
+    )
+    yaw_return_rate_rad_s: float = field_spec(
+        0.0,
+        unit="rad/s",
+        degrees=True,
+        min=0.0,
+        max=360.0,
+        doc="once the admittance disengages, the yaw set-point turns back to the leg's heading at this "
+            "rate (0: it holds the last admittance yaw until the next leg)",
+    )
     segments: tuple[MissionSegment, ...] = field_spec((), doc="legs flown in order after take-off")
     hover_s: float = field_spec(2.0, unit="s", min=0.0, max=600.0, doc="hover at the goal before landing")
     goal_tolerance_m: float = field_spec(

@@ -26,22 +26,40 @@ class ContactAssistParams:
 
     enabled: bool = field_spec(False, doc="add the altitude PI correction while the arms are folded")
     fold_engage_rad: float = field_spec(
-        math.radians(8.0), unit="rad", degrees=True, min=0.0, max=90.0,
-        doc="arm fold from the unfolded angle that counts as contact (the admittance's contact rule)")
+        math.radians(8.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=90.0,
+        doc="arm fold from the unfolded angle that counts as contact (the admittance's contact rule)",
+    )
     p_1_s2: float = field_spec(
-        8.0, unit="1/s^2", min=0.0,
+        8.0,
+        unit="1/s^2",
+        min=0.0,
         doc="upward acceleration per metre below the set-point; with PX4's MPC_Z_P * MPC_Z_VEL_P_ACC = 4 "
-            "the altitude stiffness triples and stays damped (ratio ~0.6)")
+        "the altitude stiffness triples and stays damped (ratio ~0.6)",
+    )
     i_1_s3: float = field_spec(
-        6.0, unit="1/s^3", min=0.0,
-        doc="integral of the altitude error: learns the thrust lost at the wall within ~0.5 s")
+        6.0,
+        unit="1/s^3",
+        min=0.0,
+        doc="integral of the altitude error: learns the thrust lost at the wall within ~0.5 s",
+    )
     release_s: float = field_spec(
-        0.5, unit="s", min=0.0, min_exclusive=True,
-        doc="time constant of the fade-out after the arms unfold: PX4's integrator takes over smoothly")
+        0.5,
+        unit="s",
+        min=0.0,
+        min_exclusive=True,
+        doc="time constant of the fade-out after the arms unfold: PX4's integrator takes over smoothly",
+    )
     max_accel_m_s2: float = field_spec(
-        3.0, unit="m/s^2", min=0.0,
+        3.0,
+        unit="m/s^2",
+        min=0.0,
         doc="bound on the correction: 30 % of the hover thrust, the most the guards' friction and the "
-            "near-wall loss took in the calibrated simulator")
+        "near-wall loss took in the calibrated simulator",
+    )
 
 
 class ContactAssist:
@@ -62,7 +80,7 @@ class ContactAssist:
         self._output_m_s2 = 0.0
 
     def update(self, fold_rad: float, height_error_m: float, dt_s: float) -> float:
-        """Upward acceleration [m/s^2] to add; ``height_error_m`` > 0 when the vehicle is below its set-point."""
+        """Upward acceleration [m/s^2] to add; ``height_error_m`` > 0 below the set-point."""
         p = self.params
         if not p.enabled:
             return 0.0

@@ -41,6 +41,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 BETA_UNFOLDED_RAD = math.pi / 2  # the arms' unfolded hard stop (paper Fig. 4b: beta = 90 deg)
+WINDOW_TIME_TOLERANCE_S = 1e-6  # sample times are sums of float steps: a window's end within this counts
 
 
 @dataclass(frozen=True, slots=True)
@@ -327,14 +328,19 @@ def final_position_error_m(
     if not sel.any():
         return float(dist[-1])
     ts, ds = t[sel], dist[sel]
-    # Mean over [t_i, t_i + window] for each start i, from cumulative trapezoids (uneven sampling allowed).
+    if settle_window_s <= WINDOW_TIME_TOLERANCE_S:
+        return float(np.min(ds))
+    # Mean over [t_i, t_end] for each start i, t_end the first sample at least a window later, from
+    # cumulative trapezoids (uneven sampling allowed). The tolerance keeps a sample that lies a window
+    # later only up to rounding (t_i + 1.0 s computed from 0.008 s steps) as that window's end.
     cum = np.concatenate(([0.0], np.cumsum(0.5 * (ds[1:] + ds[:-1]) * np.diff(ts))))
-    ends = np.searchsorted(ts, ts + settle_window_s, side="right") - 1
-    full = ts[ends] - ts >= settle_window_s - 1e-9
+    ends = np.searchsorted(ts, ts + settle_window_s - WINDOW_TIME_TOLERANCE_S, side="left")
+    full = ends < ts.size
     if not full.any():
         return float(np.mean(ds))
     starts = np.flatnonzero(full)
-    means = (cum[ends[starts]] - cum[starts]) / (ts[ends[starts]] - ts[starts])
+    span = ts[ends[starts]] - ts[starts]
+    means = (cum[ends[starts]] - cum[starts]) / np.maximum(span, WINDOW_TIME_TOLERANCE_S)
     return float(np.min(means))
 
 

@@ -72,7 +72,7 @@ class FlightDefaults:
     improvement_sim: tuple[str, ...] = field_spec(
         (),
         doc="simulator overrides the improvement experiment flies under (the calibrated simulator, where "
-            "the paper's set-up loses the paper's height)",
+        "the paper's set-up loses the paper's height)",
     )
     host_stall_retries: int = field_spec(
         1,
@@ -136,9 +136,11 @@ class EnvelopeParams:
     nominal_flights_full: int = field_spec(200, min=1, doc="the issue's goal: >= 200 randomised flights")
     nominal_flights_quick: int = field_spec(2, min=0, doc="CI: exercise the path, not the statistics")
     nominal_paper_flights_full: int = field_spec(
-        50, min=0,
+        50,
+        min=0,
         doc="with flights.improvement set, the nominal flights fly the app with it; the first this many "
-            "draws are flown again with the paper's set-up, side by side")
+        "draws are flown again with the paper's set-up, side by side",
+    )
     nominal_paper_flights_quick: int = field_spec(0, min=0, doc="CI flies no paper-set-up envelope")
     sweep_flights_full: int = field_spec(10, min=1, doc="per sweep point: a +-25 % Wilson half-width at 50 %")
     sweep_flights_quick: int = field_spec(0, min=0, doc="CI runs no sweep")

@@ -203,7 +203,9 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
             job = _flight(params, env.world, seed, app=[*app, *improvement], sim=sim)
             out.append(Trial("envelope_nominal", "nominal", job, point))
         if i < n_paper:
-            out.append(Trial("envelope_nominal", "paper", _flight(params, env.world, seed, app=app, sim=sim), point))
+            out.append(
+                Trial("envelope_nominal", "paper", _flight(params, env.world, seed, app=app, sim=sim), point)
+            )
     return out
 
 

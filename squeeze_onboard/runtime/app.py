@@ -35,7 +35,7 @@ import numpy as np
 from squeeze_onboard.errors import CommandError, ConfigError, SqueezeError
 from squeeze_onboard.model.rotations import quat_to_euler_zyx
 from squeeze_onboard.runtime import preflight as preflight_mod
-from squeeze_onboard.runtime.bridge import ThreadBridge, Topic
+from squeeze_onboard.runtime.bridge import Stamped, ThreadBridge, Topic
 from squeeze_onboard.runtime.config import AppConfig, live_update, load_app_config
 from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutput
 from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
@@ -327,7 +327,7 @@ class OnboardApp:
         sent = False
         if mocap_ok:
             assert pose is not None
-            ref = self._update_reference(now, pose)
+            ref = self._update_reference(now, pose, self._arm_folds(angles, arm_valid))
             try:
                 out = self.control.step(
                     now,
@@ -362,10 +362,37 @@ class OnboardApp:
             self.on_step(out, sent)
         return out
 
-    def _update_reference(self, now: float, pose: MocapPose) -> Reference | None:
+    def _arm_folds(
+        self, angles: Stamped[ArmAngles] | None, arm_valid: tuple[bool, bool]
+    ) -> tuple[float, float] | None:
+        """(left, right) arm fold from the unfolded angle (arm 2 is the left one, beta1); None unless both
+        IMUs are fresh: a retry must not steer on a stale arm."""
+        if angles is None or not all(arm_valid):
+            return None
+        unfolded = self.config.vehicle.beta_unfolded_rad
+        return (abs(angles.value.beta1_rad - unfolded), abs(angles.value.beta2_rad - unfolded))
+
+    def _update_reference(
+        self, now: float, pose: MocapPose, fold_rad: tuple[float, float] | None
+    ) -> Reference | None:
         if self.reference is None or not self.streaming:
             return self._ref if self._ref is not None and self.streaming else None
-        self._ref = self.reference.update(now, np.asarray(pose.position_ned_m))
+        retries = len(self.reference.retries)
+        self._ref = self.reference.update(now, np.asarray(pose.position_ned_m), fold_rad)
+        if len(self.reference.retries) > retries:
+            leg, _, shift = self.reference.retries[-1]
+            spec = self.reference.spec
+            log.warning(
+                "leg %d: arms folded for %.1f s without progress (wedged): backing off %.2f m to try again "
+                "at >= %.2f m/s, the line shifted %+.3f m to the right (retry %d of %d)",
+                leg,
+                spec.retry_stall_s,
+                spec.retry_back_off_m,
+                spec.retry_speed_m_s,
+                shift,
+                len(self.reference.retries),
+                spec.max_retries,
+            )
         return self._ref
 
     def _send_setpoint(self, sp: Setpoint, now: float) -> bool:

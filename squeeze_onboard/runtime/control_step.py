@@ -1,8 +1,8 @@
 """One control step of the onboard app: from the latest inputs to the setpoint of the configured mode.
 
-Pure apart from the objects it holds (no I/O, no clock: ``now_s`` is passed in). With ``control.contact_assist`` enabled, the
-acceleration feed-forward also carries the contact altitude assist (control/contact_assist.py) while the
-arms are folded; every mode uses it. The app calls
+Pure apart from the objects it holds (no I/O, no clock: ``now_s`` is passed in). With
+``control.contact_assist`` enabled, the acceleration feed-forward also carries the contact altitude assist
+(control/contact_assist.py) while the arms are folded; every mode uses it. The app calls
 ``step(...)`` and sends what it returns; a ``None`` setpoint means "send nothing" (an input is stale or
 the reference is not active), which is how PX4's offboard-loss failsafe gets its chance.
 

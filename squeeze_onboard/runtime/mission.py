@@ -11,6 +11,10 @@ feed-forward is the derivative of the reference position (each step moves the po
 reported velocity times the step), so the position loop never sees the two disagree. The heading is that
 of the flight (NED yaw of the horizontal direction; flying north is yaw 0). A leg ends when the reference
 has arrived and the vehicle is within ``goal_tolerance_m``, or on timeout.
+
+With ``retry_stall_s`` > 0 a wedge (arms folded that long without progress along the leg) makes the
+reference back off, wait and try again faster, beside the arm that folded more (docs/APP.md); the arm
+folds come in with each ``update``.
 """
 
 from __future__ import annotations
@@ -106,6 +110,18 @@ class MissionReference:
         self._speed_m_s = 0.0  # reference speed along the current leg (the feed-forward's norm)
         self._accel_m_s2 = 0.0  # reference acceleration along the current leg (limited feed-forward)
         self.timed_out_legs: list[int] = []
+        # Retry of a wedged entry (spec.retry_*): "back" moves the reference back, "hold" waits there.
+        self._retry_state: Literal["none", "back", "hold"] = "none"
+        self._retry_to_m = 0.0
+        self._retry_hold_until = 0.0
+        self._retries = 0  # on the current leg
+        self._speed_floor_m_s = 0.0  # after a retry the leg is flown at least at spec.retry_speed_m_s
+        self._stall_mark: tuple[float, float] | None = None  # (time, vehicle progress) while folded
+        self._stall_asymmetry: list[float] = []  # left minus right fold over the current stall window
+        self._shift_m = 0.0  # cross-track shift of the leg after retries (+: to the right of the heading)
+        self._wedge_progress_m = 0.0  # where the last wedge was, along the leg
+        self._clear_since: float | None = None  # arms unfolded past the wedge since then
+        self.retries: list[tuple[int, float, float]] = []  # (leg, time, cross-track shift) of each retry
 
     @property
     def phase(self) -> Phase:
@@ -133,7 +149,14 @@ class MissionReference:
         return self._start if self._leg < 0 else self._points[self._leg]
 
     def _speed(self) -> float:
-        return self.spec.takeoff_speed_m_s if self._leg < 0 else self.spec.segments[self._leg].speed_m_s
+        if self._leg < 0:
+            return self.spec.takeoff_speed_m_s
+        return max(self.spec.segments[self._leg].speed_m_s, self._speed_floor_m_s)
+
+    @property
+    def retrying(self) -> bool:
+        """True while the reference backs off or waits before another try (the log and the app say so)."""
+        return self._retry_state != "none"
 
     def _next_leg(self, now_s: float) -> None:
         self._leg += 1
@@ -154,6 +177,99 @@ class MissionReference:
         self._progress_m = 0.0
         self._speed_m_s = 0.0
         self._accel_m_s2 = 0.0
+        self._retry_state = "none"
+        self._retries = 0
+        self._speed_floor_m_s = 0.0
+        self._stall_mark = None
+        self._stall_asymmetry = []
+        self._shift_m = 0.0
+        self._clear_since = None
+
+    def _watch_for_wedge(
+        self,
+        now_s: float,
+        vehicle_progress_m: float,
+        cross_track_m: float,
+        fold_rad: tuple[float, float] | None,
+    ) -> None:
+        """Start a retry when the arms have been folded for retry_stall_s without progress along the leg.
+
+        ``fold_rad``: (left arm, right arm) fold from the unfolded angle. The arm that folds more is on
+        the side that sits deeper in its wall end, so the retry moves the leg's line towards the other.
+        """
+        spec = self.spec
+        if spec.retry_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
+            return
+        if fold_rad is None or max(fold_rad) <= spec.contact_fold_rad:
+            self._stall_mark = None
+            return
+        mark = self._stall_mark
+        if mark is None or vehicle_progress_m > mark[1] + spec.retry_progress_m:
+            self._stall_mark = (now_s, vehicle_progress_m)
+            self._stall_asymmetry = []
+            return
+        self._stall_asymmetry.append(fold_rad[0] - fold_rad[1])
+        if now_s - mark[0] < spec.retry_stall_s:
+            return
+        asymmetry = sum(self._stall_asymmetry) / len(self._stall_asymmetry)
+        if abs(asymmetry) > spec.retry_asymmetry_rad:
+            # Left arm folded more: the vehicle is left of the opening, so the next line runs right (+) of
+            # where the vehicle was wedged (not of the old line: the position loop had not got it there).
+            side = 1.0 if asymmetry > 0.0 else -1.0
+            limit = spec.retry_max_shift_m
+            self._shift_m = min(max(cross_track_m + side * spec.retry_shift_m, -limit), limit)
+        self._retries += 1
+        self.retries.append((self._leg, now_s, self._shift_m))
+        self._retry_state = "back"
+        self._retry_to_m = max(0.0, vehicle_progress_m - spec.retry_back_off_m)
+        self._wedge_progress_m = vehicle_progress_m
+        self._clear_since = None
+        self._stall_mark = None
+        self._leg_t0 = now_s  # the leg's timeout starts again with the new try
+
+    def _release_shift(
+        self, now_s: float, dt_s: float, vehicle_progress_m: float, fold_rad: tuple[float, float] | None
+    ) -> None:
+        """Once the vehicle is past the wedge with its arms open for contact_hold_s, the shift fades out."""
+        spec = self.spec
+        if self._shift_m == 0.0 or self._retry_state != "none":
+            return
+        folded = fold_rad is not None and max(fold_rad) > spec.contact_fold_rad
+        past = vehicle_progress_m > self._wedge_progress_m + spec.retry_back_off_m
+        if folded or not past:
+            self._clear_since = None
+            return
+        if self._clear_since is None:
+            self._clear_since = now_s
+        if now_s - self._clear_since >= spec.contact_hold_s:
+            self._shift_m *= math.exp(-dt_s / spec.retry_shift_release_s)
+
+    def _advance_retry(self, now_s: float) -> None:
+        """Back the reference off along the leg (trapezoid at the retry speed), then hold it there."""
+        dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
+        self._last_s = now_s
+        spec = self.spec
+        if self._retry_state == "hold":
+            self._speed_m_s = self._accel_m_s2 = 0.0
+            if now_s >= self._retry_hold_until:
+                self._retry_state = "none"
+                self._speed_floor_m_s = spec.retry_speed_m_s
+            return
+        if dt <= 0.0:
+            return
+        accel = spec.accel_limit_m_s2
+        distance = self._progress_m - self._retry_to_m
+        stop_there = _braking_speed(distance, accel, dt)
+        back_speed = max(0.0, min(-self._speed_m_s + accel * dt, spec.retry_speed_m_s, stop_there))
+        new_progress = self._progress_m - back_speed * dt
+        if new_progress <= self._retry_to_m + ARRIVED_M:
+            new_progress = self._retry_to_m
+            self._retry_state = "hold"
+            self._retry_hold_until = now_s + spec.retry_hold_s
+        new_speed = (new_progress - self._progress_m) / dt  # negative: backwards along the leg
+        self._accel_m_s2 = min(max((new_speed - self._speed_m_s) / dt, -accel), accel)
+        self._speed_m_s = new_speed if self._retry_state == "back" else 0.0
+        self._progress_m = new_progress
 
     def _advance(self, now_s: float, length: float, vehicle_progress_m: float) -> None:
         """One step of the gated trapezoid: speed, then position by exactly speed times the step."""
@@ -199,8 +315,14 @@ class MissionReference:
             return 2.0 * math.sqrt(length_m / accel)
         return length_m / speed_m_s + speed_m_s / accel
 
-    def update(self, now_s: float, position_ned_m: np.ndarray) -> Reference:
-        """The reference at ``now_s``; advances legs when the vehicle arrives (``position_ned_m``, NED)."""
+    def update(
+        self, now_s: float, position_ned_m: np.ndarray, fold_rad: tuple[float, float] | None = None
+    ) -> Reference:
+        """The reference at ``now_s``; advances legs when the vehicle arrives (``position_ned_m``, NED).
+
+        ``fold_rad``: (left, right) arm fold from the unfolded angle, None without fresh arm angles; only
+        the wedge retry (``spec.retry_*``) uses it.
+        """
         if self._phase in ("hover", "done"):
             if self._phase == "hover" and now_s >= self._hover_until:
                 self._phase = "done"
@@ -210,7 +332,19 @@ class MissionReference:
         length = float(np.linalg.norm(delta))
         position = np.asarray(position_ned_m, dtype=float)
         direction = delta / length if length >= MIN_LEG_LENGTH_M else np.zeros(3)
-        self._advance(now_s, length, float(direction @ (position - self._from)))
+        vehicle_progress = float(direction @ (position - self._from))
+        last_s = self._last_s
+        if self._retry_state == "none" and self._phase == "leg":
+            right = np.array([-math.sin(self._heading), math.cos(self._heading), 0.0])
+            cross_track = float(right @ (position - self._from))
+            self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad)
+        if self._retry_state != "none":
+            self._advance_retry(now_s)
+        else:
+            self._advance(now_s, length, vehicle_progress)
+        self._release_shift(
+            now_s, 0.0 if last_s is None else max(0.0, now_s - last_s), vehicle_progress, fold_rad
+        )
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
             ref_pos, ref_vel, ref_acc = target, np.zeros(3), np.zeros(3)
             close = float(np.linalg.norm(position - target)) <= self.spec.goal_tolerance_m
@@ -230,6 +364,9 @@ class MissionReference:
             ref_pos = self._from + direction * self._progress_m
             ref_vel = direction * self._speed_m_s
             ref_acc = direction * self._accel_m_s2
+        if self._shift_m != 0.0:
+            right = np.array([-math.sin(self._heading), math.cos(self._heading), 0.0])
+            ref_pos = ref_pos + right * self._shift_m
         return self._reference(now_s, ref_pos, ref_vel, ref_acc)
 
     def _hold(self, now_s: float) -> Reference:

@@ -204,7 +204,7 @@ class MissionSpec:
         min=1.0,
         max=180.0,
         doc="the admittance's yaw set-point stays within this of the leg's heading (180: unbounded, the "
-            "paper); ~30 deg is what a 0.28 m folded frame can turn in a 0.29 m passage",
+        "paper); ~30 deg is what a 0.28 m folded frame can turn in a 0.29 m passage",
     )
     yaw_return_rate_rad_s: float = field_spec(
         0.0,
@@ -213,7 +213,7 @@ class MissionSpec:
         min=0.0,
         max=360.0,
         doc="once the admittance disengages, the yaw set-point turns back to the leg's heading at this "
-            "rate (0: it holds the last admittance yaw until the next leg)",
+        "rate (0: it holds the last admittance yaw until the next leg)",
     )
     segments: tuple[MissionSegment, ...] = field_spec((), doc="legs flown in order after take-off")
     hover_s: float = field_spec(2.0, unit="s", min=0.0, max=600.0, doc="hover at the goal before landing")
@@ -247,6 +247,68 @@ class MissionSpec:
         max=5.0,
         doc="the reference stops while the vehicle is this far ahead of it along the leg (0.15: the surge "
         "after an obstacle exit is braked by the position loop, not by the goal)",
+    )
+    retry_stall_s: float = field_spec(
+        0.0,
+        unit="s",
+        min=0.0,
+        max=60.0,
+        doc="back off and try again when the arms have been folded this long without the vehicle gaining "
+        "retry_progress_m along the leg (wedged at an entrance); 0: never, push on (the paper)",
+    )
+    retry_progress_m: float = field_spec(
+        0.05, unit="m", min=0.001, max=1.0, doc="progress along the leg that counts as moving, not wedged"
+    )
+    retry_back_off_m: float = field_spec(
+        0.4,
+        unit="m",
+        min=0.0,
+        max=5.0,
+        doc="how far behind the vehicle the reference backs off (0.4: room to reach the retry speed at "
+        "0.5 m/s^2 before the entrance)",
+    )
+    retry_hold_s: float = field_spec(
+        2.0,
+        unit="s",
+        min=0.0,
+        max=60.0,
+        doc="hover this long backed off: the arms open, the yaw settles, the vehicle reaches the new line "
+        "(PX4's horizontal position loop has a ~1 s time constant)",
+    )
+    retry_speed_m_s: float = field_spec(
+        0.5,
+        unit="m/s",
+        min=0.01,
+        max=5.0,
+        doc="the rest of the leg is flown at least this fast after a retry: a slow entry bounces off the "
+        "springs, one at 0.5 m/s folds the arms",
+    )
+    max_retries: int = field_spec(2, min=0, max=10, doc="retries per leg; after that the vehicle pushes on")
+    retry_asymmetry_rad: float = field_spec(
+        math.radians(10.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=90.0,
+        doc="a wedge with one arm folded this much more than the other shifts the next try sideways",
+    )
+    retry_shift_m: float = field_spec(
+        0.03,
+        unit="m",
+        min=0.0,
+        max=0.5,
+        doc="the next try's line runs this far from where the vehicle was wedged, away from the more "
+        "folded arm (0.03: about the offset the passage's 5 mm clearance a side cannot absorb)",
+    )
+    retry_max_shift_m: float = field_spec(
+        0.1, unit="m", min=0.0, max=1.0, doc="the retries never move the leg's line further aside than this"
+    )
+    retry_shift_release_s: float = field_spec(
+        1.0,
+        unit="s",
+        min=0.01,
+        max=60.0,
+        doc="time constant of the shift's fade-out once the vehicle is through (arms open contact_hold_s)",
     )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 

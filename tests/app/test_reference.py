@@ -6,6 +6,7 @@ exactly, one that is held back (a passage slowing it down), and a first-order po
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -77,7 +78,9 @@ def test_the_velocity_feed_forward_is_the_derivative_of_the_position_reference(
     length_m: float, speed_m_s: float, accel_m_s2: float
 ) -> None:
     spec = _spec(length_m, speed_m_s, accel_m_s2)
-    refs = _fly_following(MissionReference(spec), 4.0 * length_m / speed_m_s + 4.0)
+    ref = MissionReference(spec)
+    # Twice the profile's time (a slow acceleration makes it a long triangle), plus the approach.
+    refs = _fly_following(ref, 2.0 * ref.leg_duration_s(length_m, speed_m_s) + 4.0)
     legs = [r for r in refs if r.phase == "leg"]
     assert len(legs) > 2
     for prev, cur in itertools.pairwise(legs):
@@ -146,3 +149,77 @@ def test_the_take_off_climb_ramps_too_and_waits_for_the_vehicle() -> None:
         r = ref.update(t, pos)
         pos = np.asarray(r.position_ned_m)
     assert r.phase == "leg" and r.heading_rad == pytest.approx(math.pi / 2)  # first leg: east
+
+
+def _retry_spec(**kw: object) -> MissionSpec:
+    base = dataclasses.replace(
+        _spec(speed_m_s=0.3, lead_m=1.0), retry_stall_s=1.5, retry_back_off_m=0.4, retry_hold_s=2.0
+    )
+    return dataclasses.replace(base, **kw)  # type: ignore[arg-type]
+
+
+def _fly_into_a_wedge(
+    spec: MissionSpec, fold_rad: tuple[float, float], wedge_north_m: float = 0.8, release_after: int = 99
+) -> tuple[MissionReference, list[Reference]]:
+    """The vehicle follows the reference, but is held at ``wedge_north_m`` with its arms folded as
+    ``fold_rad`` (left, right) while it is there, for the first ``release_after`` tries."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    out: list[Reference] = []
+    for k in range(1, round(40.0 / DT_S) + 1):
+        held = len(ref.retries) < release_after and pos[0] >= wedge_north_m
+        fold = fold_rad if held else (0.0, 0.0)
+        r = ref.update(k * DT_S, pos, fold)
+        out.append(r)
+        pos = np.asarray(r.position_ned_m, dtype=float)
+        if held:
+            pos[0] = min(pos[0], wedge_north_m)
+        if r.phase == "hover":
+            break
+    return ref, out
+
+
+def test_without_retry_a_wedged_vehicle_is_pushed_on_and_the_reference_never_backs_off() -> None:
+    ref, out = _fly_into_a_wedge(_retry_spec(retry_stall_s=0.0), (1.0, 0.2))
+    north = [r.position_ned_m[0] for r in out]
+    assert not ref.retries
+    assert all(b >= a - 1e-12 for a, b in itertools.pairwise(north))
+    assert max(north) == pytest.approx(0.8 + 1.0, abs=1e-6)  # stuck one max_lead ahead of the wedge
+
+
+def test_a_wedge_backs_the_reference_off_and_the_next_try_runs_right_of_a_left_wedge() -> None:
+    spec = _retry_spec(max_retries=2)
+    ref, out = _fly_into_a_wedge(spec, (1.0, 0.2), release_after=1)  # left arm folded: too far left
+    assert len(ref.retries) == 1
+    leg, t_retry, shift = ref.retries[0]
+    assert leg == 0 and shift == pytest.approx(spec.retry_shift_m)  # wedged on the line: 3 cm right
+    after = [r for r in out if r.timestamp_s > t_retry]
+    north = np.array([r.position_ned_m[0] for r in after])
+    assert north.min() == pytest.approx(0.8 - spec.retry_back_off_m, abs=1e-6)  # backed off 0.4 m
+    assert max(abs(r.velocity_ned_m_s[0]) for r in after) <= spec.retry_speed_m_s + 1e-9
+    # The next try: east (right of a north leg) by the shift, at least at the retry speed.
+    later = [r for r in after if r.position_ned_m[0] > 1.0]
+    assert later and all(r.position_ned_m[1] == pytest.approx(shift) for r in later[:50])
+    assert max(r.velocity_ned_m_s[0] for r in later) == pytest.approx(spec.retry_speed_m_s)
+    # Through and clear: the shift fades out before the goal, which is reached on the line.
+    assert out[-1].phase == "hover" and abs(out[-1].position_ned_m[1]) < 1e-3
+
+
+def test_a_right_wedge_shifts_left_a_symmetric_one_not_at_all_and_retries_are_limited() -> None:
+    ref, _ = _fly_into_a_wedge(_retry_spec(max_retries=1), (0.2, 1.0))
+    assert [s for _, _, s in ref.retries] == [pytest.approx(-0.03)]
+    ref, _ = _fly_into_a_wedge(_retry_spec(max_retries=3), (1.0, 1.0))
+    assert len(ref.retries) == 3 and all(s == 0.0 for _, _, s in ref.retries)
+
+
+def test_sliding_slowly_through_with_the_arms_folded_is_not_a_wedge() -> None:
+    spec = _retry_spec()
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    for k in range(1, round(20.0 / DT_S) + 1):
+        r = ref.update(k * DT_S, pos, (1.0, 1.0))  # folded all the time ...
+        pos = pos + np.array([0.05 * DT_S, 0.0, 0.0])  # ... creeping at 5 cm/s
+        assert r.position_ned_m[0] >= pos[0] - 1.0 - 1e-9
+    assert not ref.retries

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from squeeze_onboard.evaluation import metrics as metrics_mod
-from squeeze_onboard.evaluation.metrics import MetricParams, ObstacleSpan
+from squeeze_onboard.evaluation.metrics import MetricParams, ObstacleSpan, final_position_error_m
 
 PARAMS = MetricParams()
 DT = 1.0 / SAMPLE_RATE_HZ
@@ -191,3 +191,16 @@ def test_height_loss_and_interaction_time_track_the_construction(dip, start, len
     assert m.height_loss_m == pytest.approx(dip, abs=2e-3 + 0.02 * dip)
     assert m.interaction_time_s == pytest.approx(length, abs=2 * DT + 1e-9)  # both ends quantised
     assert m.contact_episodes == 1
+
+
+def test_the_settle_window_is_found_on_the_recorder_s_float_clock() -> None:
+    """125 Hz samples summed from 0.008 s steps: t_i + 1.0 s rarely equals a sample time exactly, and the
+    hover at the goal must still count (it once scored 0.40 m for a vehicle holding 0.03 m)."""
+    t = np.cumsum(np.full(4000, 0.008))
+    goal = np.array([3.0, 0.0, -0.8])
+    pos = np.tile(goal + np.array([0.0, 0.5, 0.0]), (t.size, 1))  # 0.5 m off ...
+    hover = (t > 25.0) & (t < 26.5)
+    pos[hover] = goal + np.array([0.0, 0.03, 0.0])  # ... except 1.5 s holding 3 cm from the goal
+    err = final_position_error_m(t, pos, goal, after_s=19.8, settle_window_s=1.0)
+    assert err == pytest.approx(0.03, abs=1e-3)
+    assert final_position_error_m(t, pos, goal, after_s=19.8, settle_window_s=0.0) == pytest.approx(0.03)

@@ -78,8 +78,9 @@ envelope:
       nominal_low: -0.05
       nominal_high: 0.05
       sweep: [0.0, 0.05, 0.10, 0.15, 0.20]
-    - name: yaw
-      sim: ["world.start_yaw_deg={value}"]   # initial heading only: the app turns to the leg's heading
+    - name: yaw    # the approach yaw: the start heading (the paper's admittance keeps it) and the leg's heading offset
+      sim: ["world.start_yaw_deg={value}"]
+      app: ["mission:segments.*.heading_offset_deg={value}"]
       unit: deg
       nominal_low: -10.0
       nominal_high: 10.0

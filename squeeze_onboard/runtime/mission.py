@@ -103,7 +103,8 @@ class MissionReference:
         self._leg = -1
         self._leg_t0 = 0.0
         self._from = self._start.copy()
-        self._heading = 0.0
+        self._heading = 0.0  # the yaw flown on this leg: its direction plus the leg's heading offset
+        self._direction_rad = 0.0  # NED yaw of the leg's horizontal direction (the line's geometry)
         self._hover_until = math.inf
         self._last_s: float | None = None  # time of the previous update (integration step)
         self._progress_m = 0.0  # reference distance along the current leg
@@ -135,6 +136,7 @@ class MissionReference:
         """Begin the take-off from where the vehicle is (its heading kept for the climb)."""
         self._from = np.asarray(position_ned_m, dtype=float).copy()
         self._heading = yaw_rad
+        self._direction_rad = yaw_rad
         self._leg_t0 = now_s
         self._phase = "takeoff"
         self._leg = -1
@@ -170,7 +172,9 @@ class MissionReference:
         self._begin_profile(now_s)
         delta = self._points[self._leg] - self._from
         if math.hypot(delta[0], delta[1]) > MIN_LEG_LENGTH_M:
-            self._heading = math.atan2(delta[1], delta[0])
+            self._direction_rad = math.atan2(delta[1], delta[0])
+        offset = self.spec.segments[self._leg].heading_offset_rad
+        self._heading = math.remainder(self._direction_rad + offset, math.tau)
 
     def _begin_profile(self, now_s: float) -> None:
         self._last_s = now_s
@@ -335,7 +339,7 @@ class MissionReference:
         vehicle_progress = float(direction @ (position - self._from))
         last_s = self._last_s
         if self._retry_state == "none" and self._phase == "leg":
-            right = np.array([-math.sin(self._heading), math.cos(self._heading), 0.0])
+            right = np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
             cross_track = float(right @ (position - self._from))
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad)
         if self._retry_state != "none":
@@ -365,7 +369,7 @@ class MissionReference:
             ref_vel = direction * self._speed_m_s
             ref_acc = direction * self._accel_m_s2
         if self._shift_m != 0.0:
-            right = np.array([-math.sin(self._heading), math.cos(self._heading), 0.0])
+            right = np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
             ref_pos = ref_pos + right * self._shift_m
         return self._reference(now_s, ref_pos, ref_vel, ref_acc)
 

@@ -165,6 +165,15 @@ class MissionSegment:
     speed_m_s: float = field_spec(0.5, unit="m/s", min=0.01, max=5.0, doc="reference speed along the leg")
     admittance: bool = field_spec(False, doc="engage the yaw admittance on this leg (policy 'segment')")
     hover_s: float = field_spec(0.0, unit="s", min=0.0, max=600.0, doc="hover at the end point")
+    heading_offset_rad: float = field_spec(
+        0.0,
+        unit="rad",
+        degrees=True,
+        min=-180.0,
+        max=180.0,
+        doc="fly the leg with the nose this far from its direction (NED yaw, + clockwise seen from "
+        "above): an approach at a yaw angle; 0 flies nose first",
+    )
 
 
 @dataclass(frozen=True, slots=True)

@@ -223,3 +223,14 @@ def test_sliding_slowly_through_with_the_arms_folded_is_not_a_wedge() -> None:
         pos = pos + np.array([0.05 * DT_S, 0.0, 0.0])  # ... creeping at 5 cm/s
         assert r.position_ned_m[0] >= pos[0] - 1.0 - 1e-9
     assert not ref.retries
+
+
+def test_a_heading_offset_yaws_the_nose_but_not_the_line() -> None:
+    spec = dataclasses.replace(
+        _spec(), segments=(MissionSegment(to_enu_m=(0.0, 3.0, 0.8), heading_offset_rad=math.radians(-10.0)),)
+    )
+    refs = _fly_following(MissionReference(spec), 12.0)
+    legs = [r for r in refs if r.phase == "leg"]
+    assert all(r.heading_rad == pytest.approx(math.radians(-10.0)) for r in legs)
+    assert all(r.position_ned_m[1] == pytest.approx(0.0) for r in legs)  # still straight north
+    assert refs[-1].position_ned_m == pytest.approx((3.0, 0.0, -0.8))

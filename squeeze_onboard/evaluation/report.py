@@ -66,6 +66,7 @@ def _variant_rows(summaries: Sequence[VariantSummary], experiment: str) -> list[
                 _fmt(m.get("interaction_time_s")),
                 _fmt(m.get("stall_time_s"), 1),
                 _deg(m.get("yaw_change_rad")),
+                _deg(m.get("peak_yaw_deviation_rad")),
                 _deg(m.get("peak_fold_rad")),
                 _fmt(m.get("contact_episodes"), 1),
                 _fmt(m.get("peak_contact_force_n"), 1),
@@ -83,6 +84,7 @@ VARIANT_HEADER = (
     "interaction [s]",
     "wedged [s]",
     "yaw change [deg]",
+    "peak yaw dev. [deg]",
     "peak fold [deg]",
     "contact episodes",
     "peak force [N]",
@@ -288,8 +290,11 @@ def render_markdown(
             ]
             continue
         if exp == "improvement" and params.flights.improvement_name:
+            sim_cal = params.flights.improvement_sim
             lines += [
-                f"Improvement: {params.flights.improvement_name} (`{' '.join(params.flights.improvement)}`).",
+                f"Improvement: {params.flights.improvement_name} (`{' '.join(params.flights.improvement)}`)"
+                + (f", flown in the calibrated simulator (`{' '.join(sim_cal)}`)" if sim_cal else "")
+                + "; `paper` is the paper's set-up in the same simulator. docs/APP.md explains each part.",
                 "",
             ]
         lines += _table(VARIANT_HEADER, rows) if rows else [NOT_RUN + ".", ""]
@@ -371,12 +376,24 @@ def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSumma
             if nom.success.low >= env.goal_success_rate
             else ("is consistent with" if nom.success.high >= env.goal_success_rate else "misses")
         )
+        improvement = params.flights.improvement
+        who = f"the app with its improvement (`{' '.join(improvement)}`)" if improvement else "the app"
         lines += [
-            f"Nominal envelope ({env.world}; {dims or 'no randomised dimension'}): "
+            f"Nominal envelope ({env.world}; {dims or 'no randomised dimension'}), {who}: "
             f"**{_rate(nom.success)}**; the goal is >= {100 * env.goal_success_rate:.0f} % over >= "
             f"{env.nominal_flights_full} flights: the 95 % interval {verdict} it.",
             "",
         ]
+    paper = find(summaries, "envelope_nominal", "paper")
+    if paper is not None and paper.success.trials:
+        lines += [
+            f"The paper's set-up on the first {paper.success.trials} of the same draws: "
+            f"**{_rate(paper.success)}**.",
+            "",
+        ]
+    if nom is not None or paper is not None:
+        rows = _variant_rows(summaries, "envelope_nominal")
+        lines += _table(VARIANT_HEADER, rows) if rows else []
     bounds = sweep_boundaries(params, summaries)
     if bounds:
         rows = []

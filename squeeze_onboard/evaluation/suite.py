@@ -219,6 +219,7 @@ def _sweep_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
                 app: list[str] = []
                 sim: list[str] = []
                 _split(d, value, app, sim)
+                app += params.flights.improvement  # the envelope of the app as recommended
                 out.append(
                     Trial(
                         "envelope_sweep",
@@ -259,6 +260,7 @@ def _heatmap_trials(params: EvaluationParams) -> list[Trial]:
                 sim: list[str] = []
                 _split(dx, x, app, sim)
                 _split(dy, y, app, sim)
+                app += params.flights.improvement
                 out.append(
                     Trial(
                         "envelope_heatmap",

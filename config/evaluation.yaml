@@ -36,16 +36,17 @@ flights:
   admittance_off: ['mission:admittance="off"']   # quoted: bare off is YAML for false
   geometry_updates_off: ["geometry_updates.enabled=false"]
   # The app's own improvement beyond the paper (docs/APP.md, "Beyond the paper"): the admittance engaged
-  # on contact only, its yaw kept within 25 deg of the leg's heading and turned back at 20 deg/s after the
-  # contact; the contact altitude assist (control/contact_assist.py); and the wedge retry (back off and
-  # try again beside the more folded arm after 1.5 s folded without progress).
+  # on contact only (the leg's heading until then), its yaw kept within 25 deg of the heading and turned
+  # back at 20 deg/s after the contact; the reference re-anchored 0.2 m ahead when the arms open (no surge
+  # past the goal); the goal hover counted only once the vehicle is there. The contact altitude assist and
+  # the wedge retry are not in it: in our ablation flights they did not help (docs/EVALUATION.md).
   improvement:
     - 'mission:admittance="contact"'
     - "mission:max_yaw_deviation_deg=25"
     - "mission:yaw_return_rate_deg_s=20"
-    - "control.contact_assist.enabled=true"
-    - "mission:retry_stall_s=1.5"
-  improvement_name: "contact-engaged bounded yaw admittance, contact altitude assist, wedge retry"
+    - "mission:exit_lead_m=0.2"
+    - "mission:hover_settled=true"
+  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -106,6 +106,8 @@ class MissionReference:
         self._heading = 0.0  # the yaw flown on this leg: its direction plus the leg's heading offset
         self._direction_rad = 0.0  # NED yaw of the leg's horizontal direction (the line's geometry)
         self._hover_until = math.inf
+        self._hover_deadline = math.inf  # hover_settled waits for the goal at most this long
+        self._was_folded = False  # the arms were folded at the last update (exit re-anchoring)
         self._last_s: float | None = None  # time of the previous update (integration step)
         self._progress_m = 0.0  # reference distance along the current leg
         self._speed_m_s = 0.0  # reference speed along the current leg (the feed-forward's norm)
@@ -119,6 +121,8 @@ class MissionReference:
         self._speed_floor_m_s = 0.0  # after a retry the leg is flown at least at spec.retry_speed_m_s
         self._stall_mark: tuple[float, float] | None = None  # (time, vehicle progress) while folded
         self._stall_asymmetry: list[float] = []  # left minus right fold over the current stall window
+        self._episode_start_m: float | None = None  # progress where the current contact began
+        self._clear_from_s: float | None = None  # arms open since (within the current contact rule)
         self._shift_m = 0.0  # cross-track shift of the leg after retries (+: to the right of the heading)
         self._wedge_progress_m = 0.0  # where the last wedge was, along the leg
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
@@ -166,6 +170,7 @@ class MissionReference:
             self._phase = "hover"
             self._leg = len(self._points) - 1
             self._hover_until = now_s + self.spec.hover_s
+            self._hover_deadline = self._hover_until + self.spec.leg_timeout_margin_s
             return
         self._phase = "leg"
         self._leg_t0 = now_s
@@ -188,6 +193,8 @@ class MissionReference:
         self._stall_asymmetry = []
         self._shift_m = 0.0
         self._clear_since = None
+        self._episode_start_m = None
+        self._clear_from_s = None
 
     def _watch_for_wedge(
         self,
@@ -205,6 +212,18 @@ class MissionReference:
         if spec.retry_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
             return
         if fold_rad is None or max(fold_rad) <= spec.contact_fold_rad:
+            self._stall_mark = None
+            if self._clear_from_s is None:
+                self._clear_from_s = now_s
+            elif now_s - self._clear_from_s >= spec.contact_hold_s:
+                self._episode_start_m = None  # the next fold is a new obstacle, or a new try
+            return
+        self._clear_from_s = None
+        if self._episode_start_m is None:
+            self._episode_start_m = vehicle_progress_m
+        if vehicle_progress_m - self._episode_start_m > spec.retry_max_depth_m:
+            # In the opening: the arms fold only backwards, so a frame this deep cannot back out past
+            # the obstacle's entrance (its open arms would catch the far side). Push on.
             self._stall_mark = None
             return
         mark = self._stall_mark
@@ -230,6 +249,17 @@ class MissionReference:
         self._clear_since = None
         self._stall_mark = None
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
+
+    def _reanchor_at_exit(self, vehicle_progress_m: float) -> None:
+        """The arms just opened: the lead the obstacle held back would throw the vehicle forward (the
+        position loop's push on top of the springs'), so the reference comes back to exit_lead_m ahead."""
+        limit = self.spec.exit_lead_m
+        if limit <= 0.0:
+            return
+        if self._progress_m - vehicle_progress_m > limit:
+            self._progress_m = max(0.0, vehicle_progress_m + limit)
+            self._speed_m_s = min(self._speed_m_s, self._speed())
+            self._accel_m_s2 = 0.0
 
     def _release_shift(
         self, now_s: float, dt_s: float, vehicle_progress_m: float, fold_rad: tuple[float, float] | None
@@ -328,8 +358,17 @@ class MissionReference:
         the wedge retry (``spec.retry_*``) uses it.
         """
         if self._phase in ("hover", "done"):
-            if self._phase == "hover" and now_s >= self._hover_until:
-                self._phase = "done"
+            if self._phase == "hover":
+                away = float(np.linalg.norm(np.asarray(position_ned_m, dtype=float) - self._target()))
+                if (
+                    self.spec.hover_settled
+                    and away > self.spec.goal_tolerance_m
+                    and now_s < self._hover_deadline
+                ):
+                    # Not there yet (still braking a surge): the hover time counts from when it is.
+                    self._hover_until = max(self._hover_until, now_s + self.spec.hover_s)
+                if now_s >= self._hover_until:
+                    self._phase = "done"
             return self._hold(now_s)
         target = self._target()
         delta = target - self._from
@@ -342,6 +381,10 @@ class MissionReference:
             right = np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
             cross_track = float(right @ (position - self._from))
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad)
+        folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
+        if self._was_folded and not folded and self._phase == "leg" and self._retry_state == "none":
+            self._reanchor_at_exit(vehicle_progress)
+        self._was_folded = folded
         if self._retry_state != "none":
             self._advance_retry(now_s)
         else:

@@ -257,6 +257,20 @@ class MissionSpec:
         doc="the reference stops while the vehicle is this far ahead of it along the leg (0.15: the surge "
         "after an obstacle exit is braked by the position loop, not by the goal)",
     )
+    exit_lead_m: float = field_spec(
+        0.0,
+        unit="m",
+        min=0.0,
+        max=5.0,
+        doc="when the arms open after a contact, a reference further ahead than this comes back to it: "
+        "the lead the obstacle held back would otherwise throw the vehicle past its goal (0: off, the "
+        "reference keeps its lead)",
+    )
+    hover_settled: bool = field_spec(
+        False,
+        doc="hover_s counts only while the vehicle is within goal_tolerance_m of the goal (at most "
+        "leg_timeout_margin_s longer), so it does not land mid-surge",
+    )
     retry_stall_s: float = field_spec(
         0.0,
         unit="s",
@@ -264,6 +278,15 @@ class MissionSpec:
         max=60.0,
         doc="back off and try again when the arms have been folded this long without the vehicle gaining "
         "retry_progress_m along the leg (wedged at an entrance); 0: never, push on (the paper)",
+    )
+    retry_max_depth_m: float = field_spec(
+        0.1,
+        unit="m",
+        min=0.0,
+        max=2.0,
+        doc="no retry once the vehicle is this far past where its arms began to fold: the arms fold only "
+        "backwards, so a frame inside the opening cannot back out of it (0.1: under one guard radius "
+        "past the first touch)",
     )
     retry_progress_m: float = field_spec(
         0.05, unit="m", min=0.001, max=1.0, doc="progress along the leg that counts as moving, not wedged"

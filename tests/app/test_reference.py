@@ -234,3 +234,18 @@ def test_a_heading_offset_yaws_the_nose_but_not_the_line() -> None:
     assert all(r.heading_rad == pytest.approx(math.radians(-10.0)) for r in legs)
     assert all(r.position_ned_m[1] == pytest.approx(0.0) for r in legs)  # still straight north
     assert refs[-1].position_ned_m == pytest.approx((3.0, 0.0, -0.8))
+
+
+def test_a_vehicle_wedged_inside_the_opening_is_not_backed_out() -> None:
+    """The arms fold only backwards: past retry_max_depth_m beyond the first fold there is no way back."""
+    spec = _retry_spec()
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    for k in range(1, round(20.0 / DT_S) + 1):
+        folded = pos[0] >= 0.5  # arms fold from 0.5 m on (the entrance) ...
+        r = ref.update(k * DT_S, pos, (1.0, 0.2) if folded else (0.0, 0.0))
+        pos = np.asarray(r.position_ned_m, dtype=float)
+        pos[0] = min(pos[0], 0.8)  # ... and the vehicle sticks 0.3 m further in
+    assert not ref.retries
+    assert r.position_ned_m[0] == pytest.approx(0.8 + spec.max_lead_m, abs=1e-3)  # it pushes on

@@ -344,6 +344,7 @@ def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str,
         "arms_folded_in_obstacle": folded_inside,
         "arms_back_to_90_deg": back_unfolded,
         "yaw_change_deg": math.degrees(yaw_change),
+        "final_yaw_deg": math.degrees(yaws[-1]),  # NED heading at the last airborne sample
         "flight_log": str(flight_log) if flight_log else None,
         "ground_truth_csv": str(truth_csv),
     }

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 
 from squeeze_onboard.runtime.demo import _stop, app_command, free_udp_port, run_demo, start_sim, summarize
 from squeeze_onboard.runtime.flightlog import read_flight_log
@@ -294,3 +295,38 @@ def test_a_bad_config_is_refused_with_the_key_and_the_reason() -> None:
     )
     assert result.returncode == 2
     assert "failsafe.mocap_timeout_s: must be >= 0.005 s, got -1" in result.stderr
+
+
+IMPROVED_YAW_MAX_DEG = 5.0  # the yaw set-point returns to the heading after the contact
+
+
+def test_the_recommended_contact_set_up_flies_an_off_heading_approach_through_the_passageway(
+    tmp_path: Path,
+) -> None:
+    """config/evaluation.yaml's improvement, end to end: start 8 deg off the heading (the paper's always-on
+    admittance would keep that yaw into the passage and after it), arrive on the heading (measured 0.5 deg),
+    stop near the goal (overshoot 0.28 m in that flight; the same obstacle bound as the paper's set-up)."""
+    mission = yaml.safe_load((ROOT / "config" / "missions" / "passageway.yaml").read_text())
+    mission.update(
+        admittance="contact",
+        max_yaw_deviation_deg=25.0,
+        yaw_return_rate_deg_s=20.0,
+        exit_lead_m=0.2,
+        hover_settled=True,
+    )
+    path = tmp_path / "mission.yaml"
+    path.write_text(yaml.safe_dump(mission))
+    s = run_demo(
+        world="passageway",
+        mode="px4",
+        config_path=CONFIG,
+        out_dir=tmp_path,
+        overrides=[f"mission.file={path}"],
+        timeout_s=FLIGHT_TIMEOUT_S,
+        plots=False,
+        sim_extra=["--set", "world.start_yaw_deg=-8"],
+    )
+    assert s["app_exit_status"] == 0, (tmp_path / "app.log").read_text()[-3000:]
+    assert s["success"] and s["arms_folded_in_obstacle"], s
+    assert abs(s["final_yaw_deg"]) <= IMPROVED_YAW_MAX_DEG, s
+    assert_flight_quality(s, "px4 passageway, contact set-up", OBSTACLE_OVERSHOOT_MAX_M)

@@ -249,3 +249,55 @@ def test_a_vehicle_wedged_inside_the_opening_is_not_backed_out() -> None:
         pos[0] = min(pos[0], 0.8)  # ... and the vehicle sticks 0.3 m further in
     assert not ref.retries
     assert r.position_ned_m[0] == pytest.approx(0.8 + spec.max_lead_m, abs=1e-3)  # it pushes on
+
+
+def test_when_the_arms_open_the_held_back_reference_comes_back_to_the_exit_lead() -> None:
+    spec = dataclasses.replace(_spec(speed_m_s=0.5, lead_m=1.0), exit_lead_m=0.2)
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    leads = []
+    for k in range(1, round(20.0 / DT_S) + 1):  # ~2 s to the passage, 10 s through it at 10 cm/s
+        in_passage = 0.8 <= pos[0] < 1.8
+        r = ref.update(k * DT_S, pos, (1.0, 1.0) if in_passage else (0.0, 0.0))
+        leads.append(r.position_ned_m[0] - pos[0])
+        target = np.asarray(r.position_ned_m, dtype=float)
+        # Held back in the passage (10 cm/s), free outside it.
+        pos = np.array([min(target[0], pos[0] + 0.1 * DT_S), 0.0, -0.8]) if in_passage else target
+    assert max(leads) > 0.8  # the lead built up in the passage (the gate approaches max_lead_m) ...
+    exit_k = next(i for i, lead in enumerate(leads) if i > 0 and leads[i - 1] > 0.8 and lead < 0.5)
+    assert leads[exit_k] <= 0.2 + 0.5 * DT_S  # ... is cut to the exit lead as the arms open
+
+
+def test_without_the_exit_lead_the_reference_keeps_its_lead() -> None:
+    spec = _spec(speed_m_s=0.5, lead_m=1.0)
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = np.array([1.8, 0.0, -0.8])  # a vehicle that just left the passage, the reference far ahead
+    ref._progress_m = 2.8  # the test sets the state a held-back leg leaves behind
+    ref.update(DT_S, pos, (1.0, 1.0))
+    r = ref.update(2 * DT_S, pos, (0.0, 0.0))
+    assert r.position_ned_m[0] >= 2.8
+
+
+def test_a_settled_hover_waits_for_the_vehicle_to_reach_the_goal_before_the_landing() -> None:
+    spec = dataclasses.replace(_spec(length_m=1.0), hover_settled=True, hover_s=1.0)
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    goal = np.array([1.0, 0.0, -0.8])
+    pos = START_NED_M.copy()
+    t = 0.0
+    while ref.phase != "hover":
+        t += DT_S
+        r = ref.update(t, pos)
+        pos = np.asarray(r.position_ned_m, dtype=float)
+    t_hover = t
+    far = goal + np.array([0.4, 0.0, 0.0])  # surged 0.4 m past the goal ...
+    while t < t_hover + 3.0:
+        t += DT_S
+        ref.update(t, far)
+    assert ref.phase == "hover"  # ... so no landing yet
+    while ref.phase == "hover":
+        t += DT_S
+        ref.update(t, goal)
+    assert t - (t_hover + 3.0) == pytest.approx(1.0, abs=2 * DT_S)  # hover_s once it is there

@@ -189,6 +189,7 @@ def run_suite(
                 "trials": s.success.trials,
                 "success_rate": s.success.rate,
                 "success_ci95": [s.success.low, s.success.high],
+                "reached_goal": s.reached.successes if s.reached is not None else None,
                 "means": s.means,
             }
             for s in summaries

@@ -154,6 +154,9 @@ class FlightMetrics:
     final_yaw_error_rad: float  # final yaw minus final desired yaw; NaN when not logged
     final_position_error_m: float
     duration_s: float
+    # Through the obstacle to the goal without a crash, however long it was wedged on the way (success
+    # also bounds the wedged time): separates "got there after grinding" from "did not get there".
+    reached_goal: bool = False
 
 
 def _as_1d(name: str, values: FloatArray | BoolArray, n: int | None = None) -> NDArray[Any]:
@@ -432,6 +435,7 @@ def evaluate_flight(
             final_desired = float(desired[finite[-1]])
             final_yaw_err = float(wrap_pi(yaw[finite[-1]] - final_desired))
     return FlightMetrics(
+        reached_goal=(not crashed_any) and passed and final_err <= params.goal_radius_m,
         success=(not crashed_any)
         and passed
         and stall <= params.max_stall_s

@@ -384,11 +384,18 @@ def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSumma
             f"{env.nominal_flights_full} flights: the 95 % interval {verdict} it.",
             "",
         ]
+        if nom.reached is not None:
+            lines += [
+                f"Through to the goal without a crash, however long wedged on the way: "
+                f"{_rate(nom.reached)} (success also needs wedged <= {params.metrics.max_stall_s:g} s).",
+                "",
+            ]
     paper = find(summaries, "envelope_nominal", "paper")
     if paper is not None and paper.success.trials:
+        reached = f"; through to the goal {_rate(paper.reached)}" if paper.reached is not None else ""
         lines += [
             f"The paper's set-up on the first {paper.success.trials} of the same draws: "
-            f"**{_rate(paper.success)}**.",
+            f"**{_rate(paper.success)}**{reached}.",
             "",
         ]
     if nom is not None or paper is not None:

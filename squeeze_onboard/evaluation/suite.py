@@ -305,6 +305,7 @@ class VariantSummary:
     success: Proportion
     means: dict[str, float] = field(default_factory=dict)  # mean of each metric / value over ok records
     maxima: dict[str, float] = field(default_factory=dict)
+    reached: Proportion | None = None  # FlightMetrics.reached_goal: through to the goal, any wedge time
 
 
 FLIGHT_METRICS = (
@@ -340,6 +341,7 @@ def summarise_group(
     ok = [r for r in records if r.status == "ok"]
     flights = [r for r in ok if r.metrics is not None]
     successes = sum(1 for r in flights if r.metrics is not None and r.metrics.success)
+    reached = sum(1 for r in flights if r.metrics is not None and r.metrics.reached_goal)
     means: dict[str, float] = {}
     maxima: dict[str, float] = {}
     if flights:
@@ -361,6 +363,7 @@ def summarise_group(
         wilson_interval(successes, len(flights)),
         means,
         maxima,
+        wilson_interval(reached, len(flights)),
     )
 
 

@@ -24,7 +24,7 @@ def evaluate(syn, **kw):
 
 def test_paper_gap_like_flight_gives_the_constructed_numbers(synthetic) -> None:
     m = evaluate(synthetic)
-    assert m.success and not m.crashed and m.passed_obstacle
+    assert m.success and m.reached_goal and not m.crashed and m.passed_obstacle
     assert m.height_loss_m == pytest.approx(synthetic.height_loss_m, abs=1e-3)
     assert m.interaction_time_s == pytest.approx(
         synthetic.contact_end_s - synthetic.contact_start_s, abs=1e-9
@@ -80,10 +80,11 @@ def test_height_loss_without_contact_is_found_from_the_obstacle_span() -> None:
 
 
 def test_a_crash_or_stopping_short_is_a_failure() -> None:
-    assert not evaluate(make_flight(crash_at_s=5.0)).success
+    crash = evaluate(make_flight(crash_at_s=5.0))
+    assert not crash.success and not crash.reached_goal
     short = make_flight(end_north_m=0.6)  # never clears the obstacle exit + half the vehicle
     m = evaluate(short)
-    assert not m.passed_obstacle and not m.success
+    assert not m.passed_obstacle and not m.success and not m.reached_goal
     assert m.final_position_error_m == pytest.approx(0.9, abs=1e-9)
 
 
@@ -109,6 +110,7 @@ def test_a_vehicle_wedged_in_the_obstacle_is_stuck_not_through() -> None:
     stuck = evaluate(_wedged(3.0), params=strict)
     assert stuck.stall_time_s == pytest.approx(3.0, abs=0.15)
     assert stuck.passed_obstacle and not stuck.success  # it got through in the end, after being stuck
+    assert stuck.reached_goal  # ... and reached the goal: "reached" ignores the wedged time
     brief = evaluate(_wedged(1.0), params=strict)
     assert brief.stall_time_s == pytest.approx(1.0, abs=0.15) and brief.success
     assert evaluate(_wedged(3.0)).success  # the default limit (5 s) lets a 3 s pause pass

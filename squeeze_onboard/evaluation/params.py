@@ -144,6 +144,9 @@ class EnvelopeParams:
     nominal_paper_flights_quick: int = field_spec(0, min=0, doc="CI flies no paper-set-up envelope")
     sweep_flights_full: int = field_spec(10, min=1, doc="per sweep point: a +-25 % Wilson half-width at 50 %")
     sweep_flights_quick: int = field_spec(0, min=0, doc="CI runs no sweep")
+    sweep_only: tuple[str, ...] = field_spec(
+        (), doc="sweep only these dimensions (names from dimensions; empty: all), to afford a partial run"
+    )
     goal_success_rate: float = field_spec(
         0.99, min=0.0, max=1.0, doc="the issue's goal over the nominal envelope"
     )

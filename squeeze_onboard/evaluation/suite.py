@@ -212,8 +212,14 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
 def _sweep_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
     env = params.envelope
     n = env.sweep_flights_quick if mode == "quick" else env.sweep_flights_full
+    names = {d.name for d in env.dimensions}
+    unknown = [name for name in env.sweep_only if name not in names]
+    if unknown:
+        raise SuiteError(f"envelope.sweep_only names {unknown[0]!r}, which is not in envelope.dimensions")
     out = []
     for d in env.dimensions:
+        if env.sweep_only and d.name not in env.sweep_only:
+            continue
         for value in d.sweep:
             for k in range(n):
                 app: list[str] = []

@@ -146,3 +146,28 @@ def test_sweep_boundary_from_summaries(params) -> None:
         records[t.job.key] = _record_for(t.job, syn)
     bounds = sweep_boundaries(params, summarise(trials, records))
     assert bounds["lateral_offset"] == pytest.approx(0.125)  # 100 % at 0.10, 0 % at 0.15: 50 % halfway
+
+
+def test_envelope_variants_and_a_partial_sweep(params) -> None:
+    trials = build_suite(params, "full", ["envelope_nominal", "envelope_sweep"])
+    nominal = [t for t in trials if t.experiment == "envelope_nominal" and t.variant == "nominal"]
+    paper = [t for t in trials if t.experiment == "envelope_nominal" and t.variant == "paper"]
+    env = params.envelope
+    assert len(nominal) == env.nominal_flights_full and len(paper) == env.nominal_paper_flights_full
+    # The same draws, with and without the app's improvement.
+    improvement = set(params.flights.improvement)
+    assert improvement and all(improvement <= set(t.job.app_overrides) for t in nominal)
+    assert all(not improvement & set(t.job.app_overrides) for t in paper)
+    assert [t.point for t in paper] == [t.point for t in nominal[: len(paper)]]
+    assert [t.job.sim_overrides for t in paper] == [t.job.sim_overrides for t in nominal[: len(paper)]]
+    # The approach yaw moves the start heading and the leg's heading offset together.
+    yaw = next(d for d in env.dimensions if d.name == "yaw")
+    app, sim = yaw.overrides(5.0)
+    assert any("heading_offset_deg=5" in a for a in app) and any("start_yaw_deg=5" in s for s in sim)
+    # sweep_only restricts the sweeps (a run the machine can afford) and names an unknown dimension.
+    some = dataclasses.replace(params, envelope=dataclasses.replace(env, sweep_only=("speed",)))
+    swept = {t.variant for t in build_suite(some, "full", ["envelope_sweep"])}
+    assert swept == {"speed"}
+    bad = dataclasses.replace(params, envelope=dataclasses.replace(env, sweep_only=("nope",)))
+    with pytest.raises(SuiteError, match="'nope'"):
+        build_suite(bad, "full", ["envelope_sweep"])

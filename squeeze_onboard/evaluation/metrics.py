@@ -124,6 +124,10 @@ class ObstacleSpan:
     north_start_m: float
     north_end_m: float
     top_up_m: float = math.inf
+    # The opening across the flight (east, NED) between the obstacles' inner faces: a CG outside it
+    # while inside the north extent went around the obstacle, not through it. Unbounded by default.
+    east_min_m: float = -math.inf
+    east_max_m: float = math.inf
 
     def __post_init__(self) -> None:
         if not self.north_end_m >= self.north_start_m:
@@ -376,6 +380,14 @@ def stall_time_s(
     return float(np.max(eps[:, 1] - eps[:, 0])) if len(eps) else 0.0
 
 
+def went_around(north_m: FloatArray, east_m: FloatArray, span: ObstacleSpan) -> bool:
+    """True if the CG was ever outside the opening (east) while inside the obstacle's north extent."""
+    n = _as_1d("north_m", north_m)
+    e = _as_1d("east_m", east_m, n.size)
+    inside = (n >= span.north_start_m) & (n <= span.north_end_m)
+    return bool(np.any((e[inside] < span.east_min_m) | (e[inside] > span.east_max_m)))
+
+
 def flew_over(north_m: FloatArray, altitude_up_m: FloatArray, span: ObstacleSpan) -> bool:
     """True if the CG was ever above the obstacle's top while inside its north extent."""
     n = _as_1d("north_m", north_m)
@@ -416,7 +428,8 @@ def evaluate_flight(
     t_ref = window[0] if window is not None else float(t[0])
     crashed_any = bool(crash.any())
     over = flew_over(north, altitude, span)
-    passed = passed_obstacle(north, span, params.clearance_margin_m) and not over
+    around = went_around(north, pos[:, 1], span)
+    passed = passed_obstacle(north, span, params.clearance_margin_m) and not over and not around
     stall = stall_time_s(t, north, force > params.contact_force_threshold_n, params)
     t_after = window[1] if window is not None else float(t[0])
     final_err = final_position_error_m(t, pos, goal_ned_m, t_after, params.settle_window_s)

@@ -478,4 +478,9 @@ def obstacle_span_of(world: Any) -> ObstacleSpan:
         mid = 0.5 * (float(world.start_ned_m[0]) + float(world.goal_ned_m[0]))
         return ObstacleSpan(mid, mid)
     top = min(-o.z_top_ned_m for o in world.obstacles)
-    return ObstacleSpan(float(min(lows)), float(max(highs)), float(top))
+    east_min, east_max = -math.inf, math.inf
+    if len(world.obstacles) == 2:  # a gap or a passageway: the opening between the inner faces
+        west, east = sorted(world.obstacles, key=lambda o: o.center_ne_m[1])
+        east_min = float(west.center_ne_m[1] + west.half_size_ne_m[1])
+        east_max = float(east.center_ne_m[1] - east.half_size_ne_m[1])
+    return ObstacleSpan(float(min(lows)), float(max(highs)), float(top), east_min, east_max)

@@ -206,3 +206,19 @@ def test_the_settle_window_is_found_on_the_recorder_s_float_clock() -> None:
     err = final_position_error_m(t, pos, goal, after_s=19.8, settle_window_s=1.0)
     assert err == pytest.approx(0.03, abs=1e-3)
     assert final_position_error_m(t, pos, goal, after_s=19.8, settle_window_s=0.0) == pytest.approx(0.03)
+
+
+def test_flying_beside_the_opening_is_going_around_not_through() -> None:
+    """A CG outside the opening (between the obstacles' inner faces) inside their north extent went
+    around them: the passageway moved 0.2 m aside once let a vehicle pass beside its west wall."""
+    syn = make_flight()
+    pos = syn.trace.position_ned_m.copy()
+    span = dataclasses.replace(syn.span, east_min_m=-0.15, east_max_m=0.15)
+    through = metrics_mod.went_around(pos[:, 0], pos[:, 1], span)
+    pos[:, 1] = -0.2  # the whole flight 0.2 m west of the path: beside the west beam
+    around = metrics_mod.went_around(pos[:, 0], pos[:, 1], span)
+    assert not through and around
+    traced = dataclasses.replace(syn.trace, position_ned_m=pos)
+    m = traced.evaluate(span, syn.goal_ned_m + np.array([0.0, -0.2, 0.0]), PARAMS)
+    assert not m.passed_obstacle and not m.success and not m.reached_goal
+    assert evaluate(dataclasses.replace(syn, trace=traced)).passed_obstacle  # unbounded span: no check

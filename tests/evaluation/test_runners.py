@@ -61,6 +61,13 @@ def test_world_geometry_follows_world_overrides() -> None:
     gap, _ = world_geometry(FlightJob(world="gap"))
     assert (gap.north_start_m, gap.north_end_m) == pytest.approx((0.48, 0.52))  # 4 cm beams at y = 0.5 m
     assert (gap.top_up_m, span.top_up_m) == pytest.approx((0.9, 1.5))  # beams 90 cm; walls 1.5 m
+    # The opening across the flight: between the inner faces, moving with the passage.
+    assert (span.east_min_m, span.east_max_m) == pytest.approx((-0.145, 0.145))
+    assert (gap.east_min_m, gap.east_max_m) == pytest.approx((-0.15, 0.15))
+    aside, _ = world_geometry(
+        FlightJob(world="passageway", sim_overrides=("world.passageway.center_x_m=0.2",))
+    )
+    assert (aside.east_min_m, aside.east_max_m) == pytest.approx((0.055, 0.345))
 
 
 def _representative_flights():

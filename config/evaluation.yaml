@@ -78,7 +78,7 @@ envelope:
       unit: m
       nominal_low: -0.05
       nominal_high: 0.05
-      sweep: [0.0, 0.05, 0.10, 0.15, 0.20]
+      sweep: [0.0, 0.01, 0.02, 0.03, 0.05, 0.10, 0.15, 0.20]
     - name: yaw    # the approach yaw: the start heading (the paper's admittance keeps it) and the leg's heading offset
       sim: ["world.start_yaw_deg={value}"]
       app: ["mission:segments.*.heading_offset_deg={value}"]

@@ -380,8 +380,8 @@ def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSumma
         who = f"the app with its improvement (`{' '.join(improvement)}`)" if improvement else "the app"
         lines += [
             f"Nominal envelope ({env.world}; {dims or 'no randomised dimension'}), {who}: "
-            f"**{_rate(nom.success)}**; the goal is >= {100 * env.goal_success_rate:.0f} % over >= "
-            f"{env.nominal_flights_full} flights: the 95 % interval {verdict} it.",
+            f"**{_rate(nom.success)}**; the goal is >= {100 * env.goal_success_rate:.0f} % (the issue asks "
+            f"for it over >= 200 flights; {nom.success.trials} flown here): the 95 % interval {verdict} it.",
             "",
         ]
         if nom.reached is not None:

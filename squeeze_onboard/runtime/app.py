@@ -37,7 +37,7 @@ from squeeze_onboard.model.rotations import quat_to_euler_zyx
 from squeeze_onboard.runtime import preflight as preflight_mod
 from squeeze_onboard.runtime.bridge import Stamped, ThreadBridge, Topic
 from squeeze_onboard.runtime.config import AppConfig, live_update, load_app_config
-from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutput
+from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutput, arm_folds_rad
 from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
 from squeeze_onboard.runtime.flightlog import FlightLog
 from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTarget, geometry_target
@@ -369,8 +369,8 @@ class OnboardApp:
         IMUs are fresh: a retry must not steer on a stale arm."""
         if angles is None or not all(arm_valid):
             return None
-        unfolded = self.config.vehicle.beta_unfolded_rad
-        return (abs(angles.value.beta1_rad - unfolded), abs(angles.value.beta2_rad - unfolded))
+        beta = (angles.value.beta1_rad, angles.value.beta2_rad)
+        return arm_folds_rad(beta, self.config.vehicle.beta_unfolded_rad)
 
     def _update_reference(
         self, now: float, pose: MocapPose, fold_rad: tuple[float, float] | None

@@ -58,6 +58,11 @@ class StepOutput:
     contact_assist_up_m_s2: float = 0.0  # the contact altitude assist's share of the feed-forward
 
 
+def arm_folds_rad(beta_rad: tuple[float, float], unfolded_rad: float) -> tuple[float, float]:
+    """(arm 2 = left, arm 4 = right) fold from the unfolded angle [rad]: the contact signal."""
+    return (abs(beta_rad[0] - unfolded_rad), abs(beta_rad[1] - unfolded_rad))
+
+
 class AdmittanceSwitch:
     """When eq. (admittance) drives the yaw set-point: always, per leg, on contact (arm fold) or never."""
 
@@ -75,8 +80,7 @@ class AdmittanceSwitch:
             return True
         if policy == "segment":
             return ref.leg_admittance
-        fold = max(abs(beta_rad[0] - unfolded_rad), abs(beta_rad[1] - unfolded_rad))
-        if fold > self.spec.contact_fold_rad:
+        if max(arm_folds_rad(beta_rad, unfolded_rad)) > self.spec.contact_fold_rad:
             self._contact_until = now_s + self.spec.contact_hold_s
         return now_s <= self._contact_until
 
@@ -173,7 +177,7 @@ class ControlStep:
         # Without a return rate the last admittance yaw is held until the next leg.
         self._engaged = engaged
         yaw_sp = self._yaw_sp
-        fold = max(abs(b1 - unfolded), abs(b2 - unfolded))
+        fold = max(arm_folds_rad(beta, unfolded))
         below_m = pose.position_ned_m[2] - ref.position_ned_m[2]  # NED: positive when under the set-point
         assist_up = self.contact_assist.update(fold, below_m, dt) if ref.phase != "takeoff" else 0.0
         acc = ref.acceleration_ned_m_s2

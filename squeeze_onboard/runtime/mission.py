@@ -159,10 +159,9 @@ class MissionReference:
             return self.spec.takeoff_speed_m_s
         return max(self.spec.segments[self._leg].speed_m_s, self._speed_floor_m_s)
 
-    @property
-    def retrying(self) -> bool:
-        """True while the reference backs off or waits before another try (the log and the app say so)."""
-        return self._retry_state != "none"
+    def _right_ned(self) -> np.ndarray:
+        """Unit vector to the right of the leg's line (horizontal, NED)."""
+        return np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
 
     def _next_leg(self, now_s: float) -> None:
         self._leg += 1
@@ -202,6 +201,7 @@ class MissionReference:
         vehicle_progress_m: float,
         cross_track_m: float,
         fold_rad: tuple[float, float] | None,
+        folded: bool,
     ) -> None:
         """Start a retry when the arms have been folded for retry_stall_s without progress along the leg.
 
@@ -211,7 +211,7 @@ class MissionReference:
         spec = self.spec
         if spec.retry_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
             return
-        if fold_rad is None or max(fold_rad) <= spec.contact_fold_rad:
+        if not folded or fold_rad is None:
             self._stall_mark = None
             if self._clear_from_s is None:
                 self._clear_from_s = now_s
@@ -261,14 +261,11 @@ class MissionReference:
             self._speed_m_s = min(self._speed_m_s, self._speed())
             self._accel_m_s2 = 0.0
 
-    def _release_shift(
-        self, now_s: float, dt_s: float, vehicle_progress_m: float, fold_rad: tuple[float, float] | None
-    ) -> None:
+    def _release_shift(self, now_s: float, dt_s: float, vehicle_progress_m: float, folded: bool) -> None:
         """Once the vehicle is past the wedge with its arms open for contact_hold_s, the shift fades out."""
         spec = self.spec
         if self._shift_m == 0.0 or self._retry_state != "none":
             return
-        folded = fold_rad is not None and max(fold_rad) > spec.contact_fold_rad
         past = vehicle_progress_m > self._wedge_progress_m + spec.retry_back_off_m
         if folded or not past:
             self._clear_since = None
@@ -377,11 +374,10 @@ class MissionReference:
         direction = delta / length if length >= MIN_LEG_LENGTH_M else np.zeros(3)
         vehicle_progress = float(direction @ (position - self._from))
         last_s = self._last_s
-        if self._retry_state == "none" and self._phase == "leg":
-            right = np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
-            cross_track = float(right @ (position - self._from))
-            self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad)
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
+        if self._retry_state == "none" and self._phase == "leg":
+            cross_track = float(self._right_ned() @ (position - self._from))
+            self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
         if self._was_folded and not folded and self._phase == "leg" and self._retry_state == "none":
             self._reanchor_at_exit(vehicle_progress)
         self._was_folded = folded
@@ -390,7 +386,7 @@ class MissionReference:
         else:
             self._advance(now_s, length, vehicle_progress)
         self._release_shift(
-            now_s, 0.0 if last_s is None else max(0.0, now_s - last_s), vehicle_progress, fold_rad
+            now_s, 0.0 if last_s is None else max(0.0, now_s - last_s), vehicle_progress, folded
         )
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
             ref_pos, ref_vel, ref_acc = target, np.zeros(3), np.zeros(3)
@@ -412,8 +408,7 @@ class MissionReference:
             ref_vel = direction * self._speed_m_s
             ref_acc = direction * self._accel_m_s2
         if self._shift_m != 0.0:
-            right = np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
-            ref_pos = ref_pos + right * self._shift_m
+            ref_pos = ref_pos + self._right_ned() * self._shift_m
         return self._reference(now_s, ref_pos, ref_vel, ref_acc)
 
     def _hold(self, now_s: float) -> Reference:

@@ -447,12 +447,10 @@ def evaluate_flight(
         if finite.size:
             final_desired = float(desired[finite[-1]])
             final_yaw_err = float(wrap_pi(yaw[finite[-1]] - final_desired))
+    reached = (not crashed_any) and passed and final_err <= params.goal_radius_m
     return FlightMetrics(
-        reached_goal=(not crashed_any) and passed and final_err <= params.goal_radius_m,
-        success=(not crashed_any)
-        and passed
-        and stall <= params.max_stall_s
-        and final_err <= params.goal_radius_m,
+        reached_goal=reached,
+        success=reached and stall <= params.max_stall_s,
         crashed=crashed_any,
         passed_obstacle=passed,
         flew_over=over,

@@ -67,6 +67,7 @@ envelope:
   goal_success_rate: 0.99
   boundary_rate: 0.5
   heatmap: [lateral_offset, yaw]
+  lateral_dimension: lateral_offset   # its sweep boundary is printed beside the geometric centring limit w/2 - l
   heatmap_points: 5
   heatmap_flights: 4
   # Values are in the unit of the key each template sets. Templates: app = the app's --set, sim = the

@@ -157,6 +157,11 @@ class EnvelopeParams:
     heatmap: tuple[str, str] = field_spec(
         ("lateral_offset", "yaw"), doc="two dimension names for the heat map"
     )
+    lateral_dimension: str = field_spec(
+        "lateral_offset",
+        doc="the dimension whose sweep boundary the report sets beside the geometric centring limit "
+        "(model.geometry.entrance_centring_limit_m); '' for none",
+    )
     heatmap_points: int = field_spec(5, min=2, max=20, doc="grid points per heat-map axis (full mode)")
     heatmap_flights: int = field_spec(4, min=1, doc="flights per heat-map cell (full mode)")
 

@@ -14,6 +14,7 @@ from pathlib import Path
 from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.evaluation.jobs import FlightRecord
 from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
+from squeeze_onboard.evaluation.runners import obstacle_span_of
 from squeeze_onboard.evaluation.stats import Proportion
 from squeeze_onboard.evaluation.suite import (
     Trial,
@@ -24,7 +25,10 @@ from squeeze_onboard.evaluation.suite import (
     heatmap_axes,
     sweep_boundaries,
 )
+from squeeze_onboard.model import entrance_centring_limit_m
 from squeeze_onboard.settings.loader import load_yaml_mapping
+from squeeze_onboard.sim.world import load_world
+from squeeze_onboard.sim_config import load_vehicle
 
 NOT_RUN = "not run"
 FIGURES = ("trajectories_3d.png", "yaw.png", "arm_angles.png", "paper_sim.png", "envelope_heatmap.png")
@@ -422,7 +426,33 @@ def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSumma
         lines += _table(["dimension", "unit", "value: successes/flights", "boundary"], rows)
     else:
         lines += [f"Boundary sweeps: {NOT_RUN}.", ""]
+    lines += _centring_limit_lines(params, bounds)
     return lines
+
+
+def _centring_limit_lines(params: EvaluationParams, bounds: Mapping[str, float | None]) -> list[str]:
+    """The lateral tolerance the frame's geometry predicts, beside the measured lateral boundary."""
+    env = params.envelope
+    try:
+        vehicle = load_vehicle(repo_root() / "config" / "squeeze.yaml")
+        span = obstacle_span_of(load_world(env.world))
+    except ConfigError:
+        return []
+    width = span.east_max_m - span.east_min_m
+    limit = entrance_centring_limit_m(vehicle, width) if math.isfinite(width) else None
+    if limit is None:
+        return []
+    name = env.lateral_dimension
+    measured = bounds.get(name) if name else None
+    beside = f"; the measured `{name}` boundary is {measured:.3g} m" if measured is not None else ""
+    return [
+        f"Geometry: in the {width:.3g} m opening an unfolded guard ring's centre (l = "
+        f"{vehicle.arm_length_m:g} m from the hinges) is behind its wall end once the approach is more than "
+        f"w/2 - l = **{limit:.3f} m** off-centre (`model.geometry.entrance_centring_limit_m`); beyond it "
+        f"that arm folds fully while the far ring is pushed aside into the opening, the entrance "
+        f"wedge{beside}.",
+        "",
+    ]
 
 
 def _calibration_section(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> list[str]:

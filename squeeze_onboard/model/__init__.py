@@ -24,6 +24,7 @@ from squeeze_onboard.model.geometry import (
     allocation_matrix_from_positions,
     arm_polar_from_cg,
     cam_determinant_closed_form,
+    entrance_centring_limit_m,
     mass_properties,
     rotor_positions_q,
 )
@@ -41,6 +42,7 @@ __all__ = [
     "allocation_matrix_from_positions",
     "arm_polar_from_cg",
     "cam_determinant_closed_form",
+    "entrance_centring_limit_m",
     "generalized_inverse",
     "mass_properties",
     "rotor_positions_q",

@@ -174,3 +174,22 @@ def cam_determinant_closed_form(r: FloatArray, gamma: FloatArray, yaw_moment_coe
             + r3 * r4 * np.sin(g4 - g3)
         )
     )
+
+
+def entrance_centring_limit_m(params: VehicleParams, opening_width_m: float) -> float | None:
+    """Largest lateral offset [m] from an opening's centre line at which both arms still fold inwards.
+
+    The guard ring of an unfolded arm has its centre at +-l from the hinges (Fig. 4, beta = 90 deg). Met
+    centred, each ring touches its wall end outside its centre, so the contact pushes the arm back and
+    slightly inwards on both sides. Once the offset exceeds w/2 - l, the near side's ring centre is behind
+    its wall end (pushed straight back: that arm folds fully yet still overlaps the wall), while the far
+    side's ring meets its corner nearer its rim, is pushed further towards the near wall and slips into
+    the opening unfolded: the entrance wedge of docs/SIMULATOR.md. Geometry only: no friction, no yaw.
+
+    None when the formula does not apply: an opening narrower than 2 l (both ring centres are behind
+    the wall ends even when centred) or wider than the unfolded frame (nothing to fold).
+    """
+    half_width = opening_width_m / 2.0
+    if half_width < params.arm_length_m or opening_width_m >= params.full_width_m:
+        return None
+    return half_width - params.arm_length_m

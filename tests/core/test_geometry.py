@@ -15,6 +15,7 @@ from squeeze_onboard.model import (
     allocation_matrix_from_positions,
     arm_polar_from_cg,
     cam_determinant_closed_form,
+    entrance_centring_limit_m,
     mass_properties,
 )
 
@@ -177,3 +178,16 @@ def test_paper_printed_determinant_has_a_sign_typo() -> None:
     printed = 2 * c * (r[0] * r[1] * math.sin(g[0] - g[1]) + r[0] * r[3] * math.sin(g[0] - g[3])
                        + r[1] * r[2] * math.sin(g[2] - g[1]) + r[2] * r[3] * math.sin(g[3] - g[2]))
     assert abs(printed) > 1e-5
+
+
+def test_entrance_centring_limit_is_the_half_width_beyond_the_ring_centres() -> None:
+    # Paper passageway 0.29 m, l = 0.125 m: the near ring's centre reaches its wall end at 0.02 m off.
+    assert entrance_centring_limit_m(P, 0.29) == pytest.approx(0.145 - P.arm_length_m)
+    assert entrance_centring_limit_m(P, 0.30) == pytest.approx(0.15 - P.arm_length_m)
+    # Wider openings tolerate more; the limit never exceeds what the unfolded frame overlaps.
+    assert entrance_centring_limit_m(P, 0.36) > entrance_centring_limit_m(P, 0.29)  # type: ignore[operator]
+
+
+def test_entrance_centring_limit_outside_its_domain_is_none() -> None:
+    assert entrance_centring_limit_m(P, 2 * P.arm_length_m - 0.01) is None  # ring centres behind both ends
+    assert entrance_centring_limit_m(P, P.full_width_m) is None  # nothing to fold

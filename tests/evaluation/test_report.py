@@ -90,3 +90,32 @@ def test_heat_map_from_a_grid_of_flights(tmp_path) -> None:
     assert sorted(s.success.rate for s in summaries) == [0.0, 0.0, 1.0, 1.0]
     paths = write_figures(params, trials, records, summaries, tmp_path / "figures")
     assert [p.rsplit("/", 1)[-1] for p in paths] == ["envelope_heatmap.png"]
+
+
+def test_lateral_boundary_is_set_beside_the_geometric_centring_limit(tmp_path) -> None:
+    base = load_evaluation_params()
+    params = dataclasses.replace(
+        base,
+        envelope=dataclasses.replace(base.envelope, sweep_only=("lateral_offset",), sweep_flights_full=1),
+    )
+    trials = build_suite(params, "full", ["envelope_sweep"])
+    assert {dict(t.point)["lateral_offset"] for t in trials} >= {0.0, 0.01, 0.03}
+    execute = JobExecutor(params)
+    records = {}
+    for i, t in enumerate(trials):
+        offset = dict(t.point)["lateral_offset"]
+        syn = make_flight(crash_at_s=5.0) if offset > 0.025 else make_flight()
+        rec = execute(trace_job(write_csv(tmp_path / f"{i}.csv", syn.trace), syn), str(tmp_path))
+        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+    text = render_markdown(
+        params, trials, records, summarise(trials, records), mode="full", figures=[], generated="now"
+    )
+    # Passageway 0.29 m, l = 0.125 m: w/2 - l = 0.020 m; the sweep fails from 0.03 m on.
+    assert "w/2 - l = **0.020 m**" in text
+    assert "the measured `lateral_offset` boundary is 0.025 m" in text
+
+
+def test_no_sweep_gives_the_centring_limit_alone(suite) -> None:
+    params, trials, records, summaries, _ = suite
+    text = render_markdown(params, trials, records, summaries, mode="quick", figures=[], generated="now")
+    assert "w/2 - l = **0.020 m**" in text and "measured" not in text.split("w/2 - l")[1].split("\n")[0]

@@ -15,7 +15,7 @@ from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.evaluation.jobs import FlightRecord
 from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
 from squeeze_onboard.evaluation.runners import obstacle_span_of
-from squeeze_onboard.evaluation.stats import Proportion
+from squeeze_onboard.evaluation.stats import Proportion, wilson_interval
 from squeeze_onboard.evaluation.suite import (
     Trial,
     VariantSummary,
@@ -327,6 +327,7 @@ def render_markdown(
             rows.append([f"`{r.key}`", r.job.describe(), why.replace("|", "/")])
         lines += _table(["key", "job", "why"], rows)
     lines += _envelope_section(params, summaries)
+    lines += _nominal_by_lateral_offset(params, trials, records)
     lines += _calibration_section(params, summaries)
     if figures:
         lines += ["## Figures", ""]
@@ -428,6 +429,48 @@ def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSumma
         lines += [f"Boundary sweeps: {NOT_RUN}.", ""]
     lines += _centring_limit_lines(params, bounds)
     return lines
+
+
+LATERAL_BINS = 5  # bins of |lateral offset| over the nominal range in the nominal draws' table
+
+
+def _nominal_by_lateral_offset(
+    params: EvaluationParams, trials: Sequence[Trial], records: Mapping[str, FlightRecord]
+) -> list[str]:
+    """Success of the nominal draws binned by |lateral offset|: the geometric limit shows in the data."""
+    env = params.envelope
+    dim = next((d for d in env.dimensions if d.name == env.lateral_dimension), None)
+    if dim is None:
+        return []
+    width = max(abs(dim.nominal_low), abs(dim.nominal_high)) / LATERAL_BINS
+    if width <= 0.0:
+        return []
+    variants = ("nominal", "paper")
+    counts = {(v, b): [0, 0] for v in variants for b in range(LATERAL_BINS)}
+    for t in trials:
+        rec = records.get(t.job.key)
+        if t.experiment != "envelope_nominal" or t.variant not in variants or rec is None:
+            continue
+        if rec.metrics is None:
+            continue
+        value = abs(dict(t.point).get(dim.name, 0.0))
+        cell = counts[(t.variant, min(int(value / width), LATERAL_BINS - 1))]
+        cell[0] += int(rec.metrics.success)
+        cell[1] += 1
+    if not any(n for _, n in counts.values()):
+        return []
+    rows = []
+    for b in range(LATERAL_BINS):
+        cells = []
+        for v in variants:
+            k, n = counts[(v, b)]
+            cells.append(_rate(wilson_interval(k, n)) if n else "")
+        rows.append([f"{b * width:.3g} to {(b + 1) * width:.3g}", *cells])
+    return [
+        f"The nominal draws by |{dim.name}| [{dim.unit}] (the other dimensions drawn as above):",
+        "",
+        *_table([f"|{dim.name}| [{dim.unit}]", "the app (improvement)", "the paper's set-up"], rows),
+    ]
 
 
 def _centring_limit_lines(params: EvaluationParams, bounds: Mapping[str, float | None]) -> list[str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import pytest
 from eval_synthetic import make_flight, trace_job, write_csv
@@ -119,3 +120,38 @@ def test_no_sweep_gives_the_centring_limit_alone(suite) -> None:
     params, trials, records, summaries, _ = suite
     text = render_markdown(params, trials, records, summaries, mode="quick", figures=[], generated="now")
     assert "w/2 - l = **0.020 m**" in text and "measured" not in text.split("w/2 - l")[1].split("\n")[0]
+
+
+def test_nominal_draws_are_binned_by_lateral_offset(tmp_path) -> None:
+    base = load_evaluation_params()
+    params = dataclasses.replace(
+        base,
+        envelope=dataclasses.replace(base.envelope, nominal_flights_full=12, nominal_paper_flights_full=4),
+    )
+    trials = build_suite(params, "full", ["envelope_nominal"])
+    execute = JobExecutor(params)
+    records = {}
+    expected = {"nominal": [[0, 0] for _ in range(5)], "paper": [[0, 0] for _ in range(5)]}
+    for i, t in enumerate(trials):
+        offset = abs(dict(t.point)["lateral_offset"])
+        ok = offset < 0.02
+        syn = make_flight() if ok else make_flight(crash_at_s=5.0)
+        rec = execute(trace_job(write_csv(tmp_path / f"{i}.csv", syn.trace), syn), str(tmp_path))
+        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+        cell = expected[t.variant][min(int(offset / 0.01), 4)]
+        cell[0] += ok
+        cell[1] += 1
+    text = render_markdown(
+        params, trials, records, summarise(trials, records), mode="full", figures=[], generated="now"
+    )
+    assert "The nominal draws by |lateral_offset| [m]" in text
+    rows = [line for line in text.splitlines() if re.match(r"\| [0-9.]+ to [0-9.]+ \|", line)]
+    assert [r.split(" | ")[0] for r in rows] == [
+        "| 0 to 0.01", "| 0.01 to 0.02", "| 0.02 to 0.03", "| 0.03 to 0.04", "| 0.04 to 0.05"
+    ]
+    for b, line in enumerate(rows):
+        for variant in ("nominal", "paper"):
+            k, n = expected[variant][b]
+            if n:
+                assert f"{k}/{n} (" in line
+    assert sum(n for _, n in expected["nominal"]) == 12 and sum(n for _, n in expected["paper"]) == 4

@@ -327,7 +327,7 @@ def render_markdown(
             rows.append([f"`{r.key}`", r.job.describe(), why.replace("|", "/")])
         lines += _table(["key", "job", "why"], rows)
     lines += _envelope_section(params, summaries)
-    lines += _nominal_by_lateral_offset(params, trials, records)
+    lines += _nominal_by_dimension(params, trials, records)
     lines += _calibration_section(params, summaries)
     if figures:
         lines += ["## Figures", ""]
@@ -431,46 +431,52 @@ def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSumma
     return lines
 
 
-LATERAL_BINS = 5  # bins of |lateral offset| over the nominal range in the nominal draws' table
+NOMINAL_BINS = 5  # bins over each randomised dimension's nominal range in the nominal draws' tables
 
 
-def _nominal_by_lateral_offset(
+def _nominal_by_dimension(
     params: EvaluationParams, trials: Sequence[Trial], records: Mapping[str, FlightRecord]
 ) -> list[str]:
-    """Success of the nominal draws binned by |lateral offset|: the geometric limit shows in the data."""
+    """Success of the nominal draws binned along each randomised dimension (symmetric ranges by
+    magnitude): where in the envelope the failures sit, e.g. the geometric lateral limit."""
     env = params.envelope
-    dim = next((d for d in env.dimensions if d.name == env.lateral_dimension), None)
-    if dim is None:
-        return []
-    width = max(abs(dim.nominal_low), abs(dim.nominal_high)) / LATERAL_BINS
-    if width <= 0.0:
-        return []
     variants = ("nominal", "paper")
-    counts = {(v, b): [0, 0] for v in variants for b in range(LATERAL_BINS)}
-    for t in trials:
-        rec = records.get(t.job.key)
-        if t.experiment != "envelope_nominal" or t.variant not in variants or rec is None:
-            continue
-        if rec.metrics is None:
-            continue
-        value = abs(dict(t.point).get(dim.name, 0.0))
-        cell = counts[(t.variant, min(int(value / width), LATERAL_BINS - 1))]
-        cell[0] += int(rec.metrics.success)
-        cell[1] += 1
-    if not any(n for _, n in counts.values()):
-        return []
-    rows = []
-    for b in range(LATERAL_BINS):
-        cells = []
-        for v in variants:
-            k, n = counts[(v, b)]
-            cells.append(_rate(wilson_interval(k, n)) if n else "")
-        rows.append([f"{b * width:.3g} to {(b + 1) * width:.3g}", *cells])
-    return [
-        f"The nominal draws by |{dim.name}| [{dim.unit}] (the other dimensions drawn as above):",
-        "",
-        *_table([f"|{dim.name}| [{dim.unit}]", "the app (improvement)", "the paper's set-up"], rows),
+    flown = [
+        (t, rec.metrics)
+        for t in trials
+        if t.experiment == "envelope_nominal"
+        and t.variant in variants
+        and (rec := records.get(t.job.key)) is not None
+        and rec.metrics is not None
     ]
+    if not flown:
+        return []
+    lines: list[str] = []
+    for dim in env.dimensions:
+        if dim.nominal_high <= dim.nominal_low:
+            continue
+        symmetric = math.isclose(dim.nominal_low, -dim.nominal_high)
+        low = 0.0 if symmetric else dim.nominal_low
+        width = (dim.nominal_high - low) / NOMINAL_BINS
+        counts = {(v, b): [0, 0] for v in variants for b in range(NOMINAL_BINS)}
+        for t, metrics in flown:
+            value = dict(t.point).get(dim.name, low)
+            value = abs(value) if symmetric else value
+            cell = counts[(t.variant, min(max(int((value - low) / width), 0), NOMINAL_BINS - 1))]
+            cell[0] += int(metrics.success)
+            cell[1] += 1
+        rows = []
+        for b in range(NOMINAL_BINS):
+            cells = [_rate(wilson_interval(*counts[(v, b)])) for v in variants]
+            rows.append([f"{low + b * width:.3g} to {low + (b + 1) * width:.3g}", *cells])
+        label = f"|{dim.name}|" if symmetric else dim.name
+        unit = f" [{dim.unit}]" if dim.unit else ""
+        lines += [
+            f"The nominal draws by {label}{unit} (the other dimensions drawn as above):",
+            "",
+            *_table([f"{label}{unit}", "the app (improvement)", "the paper's set-up"], rows),
+        ]
+    return lines
 
 
 def _centring_limit_lines(params: EvaluationParams, bounds: Mapping[str, float | None]) -> list[str]:

@@ -145,7 +145,9 @@ def test_nominal_draws_are_binned_by_lateral_offset(tmp_path) -> None:
         params, trials, records, summarise(trials, records), mode="full", figures=[], generated="now"
     )
     assert "The nominal draws by |lateral_offset| [m]" in text
-    rows = [line for line in text.splitlines() if re.match(r"\| [0-9.]+ to [0-9.]+ \|", line)]
+    assert "The nominal draws by |yaw| [deg]" in text and "The nominal draws by speed [m/s]" in text
+    lateral = text.split("The nominal draws by |lateral_offset| [m]")[1].split("The nominal draws by")[0]
+    rows = [line for line in lateral.splitlines() if re.match(r"\| [0-9.]+ to [0-9.]+ \|", line)]
     assert [r.split(" | ")[0] for r in rows] == [
         "| 0 to 0.01", "| 0.01 to 0.02", "| 0.02 to 0.03", "| 0.03 to 0.04", "| 0.04 to 0.05"
     ]

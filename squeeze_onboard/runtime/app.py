@@ -380,16 +380,21 @@ class OnboardApp:
         retries = len(self.reference.retries)
         self._ref = self.reference.update(now, np.asarray(pose.position_ned_m), fold_rad)
         if len(self.reference.retries) > retries:
-            leg, _, shift = self.reference.retries[-1]
+            retry = self.reference.retries[-1]
             spec = self.reference.spec
+            why = (
+                f"arms folded for {spec.retry_stall_s:.1f} s without progress (wedged)"
+                if retry.cause == "wedge"
+                else "the arms opened again short of where they touched (bounced off the entrance)"
+            )
             log.warning(
-                "leg %d: arms folded for %.1f s without progress (wedged): backing off %.2f m to try again "
-                "at >= %.2f m/s, the line shifted %+.3f m to the right (retry %d of %d)",
-                leg,
-                spec.retry_stall_s,
+                "leg %d: %s: backing off %.2f m to try again at >= %.2f m/s, the line shifted %+.3f m to "
+                "the right (retry %d of %d)",
+                retry.leg,
+                why,
                 spec.retry_back_off_m,
                 spec.retry_speed_m_s,
-                shift,
+                retry.shift_m,
                 len(self.reference.retries),
                 spec.max_retries,
             )

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
@@ -40,6 +40,16 @@ LEAD_GATE_START = 0.5
 ARRIVED_M = 1e-9  # the braking profile approaches the end point geometrically: snap the last nanometre
 
 Phase = Literal["takeoff", "leg", "hover", "done"]
+RetryCause = Literal["wedge", "rebound"]
+
+
+class Retry(NamedTuple):
+    """One retry of an entrance: on which leg, when, the line's cross-track shift and why."""
+
+    leg: int
+    time_s: float
+    shift_m: float  # + is to the right of the leg's heading
+    cause: RetryCause  # wedged (folded without progress) or rebound (bounced off the entrance)
 
 
 def load_mission(params: MissionParams, base_dir: Path) -> MissionSpec:
@@ -126,7 +136,8 @@ class MissionReference:
         self._shift_m = 0.0  # cross-track shift of the leg after retries (+: to the right of the heading)
         self._wedge_progress_m = 0.0  # where the last wedge was, along the leg
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
-        self.retries: list[tuple[int, float, float]] = []  # (leg, time, cross-track shift) of each retry
+        self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
+        self.retries: list[Retry] = []
 
     @property
     def phase(self) -> Phase:
@@ -194,6 +205,7 @@ class MissionReference:
         self._clear_since = None
         self._episode_start_m = None
         self._clear_from_s = None
+        self._touch_progress_m = None
 
     def _watch_for_wedge(
         self,
@@ -241,14 +253,38 @@ class MissionReference:
             side = 1.0 if asymmetry > 0.0 else -1.0
             limit = spec.retry_max_shift_m
             self._shift_m = min(max(cross_track_m + side * spec.retry_shift_m, -limit), limit)
+        self._start_retry(now_s, vehicle_progress_m, "wedge")
+
+    def _start_retry(self, now_s: float, vehicle_progress_m: float, cause: RetryCause) -> None:
+        """Back the reference off retry_back_off_m behind the vehicle, hold, then try at retry_speed_m_s."""
         self._retries += 1
-        self.retries.append((self._leg, now_s, self._shift_m))
+        self.retries.append(Retry(self._leg, now_s, self._shift_m, cause))
+        self._touch_progress_m = None  # the backed-off vehicle is not a new rebound
         self._retry_state = "back"
-        self._retry_to_m = max(0.0, vehicle_progress_m - spec.retry_back_off_m)
+        self._retry_to_m = max(0.0, vehicle_progress_m - self.spec.retry_back_off_m)
         self._wedge_progress_m = vehicle_progress_m
         self._clear_since = None
         self._stall_mark = None
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
+
+    def _watch_for_rebound(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
+        """Start a retry when a contact ends with the vehicle no further along than where it began: a
+        slow entry that bounced off the springs (its second touch comes off-centre, docs/APP.md)."""
+        spec = self.spec
+        if folded:
+            if self._touch_progress_m is None:
+                self._touch_progress_m = vehicle_progress_m
+            return
+        touch, self._touch_progress_m = self._touch_progress_m, None
+        if (
+            touch is None
+            or not spec.retry_on_rebound
+            or self._retries >= spec.max_retries
+            or self._leg < 0
+            or vehicle_progress_m > touch + spec.retry_progress_m
+        ):
+            return
+        self._start_retry(now_s, vehicle_progress_m, "rebound")
 
     def _reanchor_at_exit(self, vehicle_progress_m: float) -> None:
         """The arms just opened: the lead the obstacle held back would throw the vehicle forward (the
@@ -378,6 +414,8 @@ class MissionReference:
         if self._retry_state == "none" and self._phase == "leg":
             cross_track = float(self._right_ned() @ (position - self._from))
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
+        if self._retry_state == "none" and self._phase == "leg" and fold_rad is not None:
+            self._watch_for_rebound(now_s, vehicle_progress, folded)
         if self._was_folded and not folded and self._phase == "leg" and self._retry_state == "none":
             self._reanchor_at_exit(vehicle_progress)
         self._was_folded = folded

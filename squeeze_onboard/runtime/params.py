@@ -316,6 +316,12 @@ class MissionSpec:
         "springs, one at 0.5 m/s folds the arms",
     )
     max_retries: int = field_spec(2, min=0, max=10, doc="retries per leg; after that the vehicle pushes on")
+    retry_on_rebound: bool = field_spec(
+        False,
+        doc="a contact that ends with the vehicle no more than retry_progress_m further along than where "
+        "it began (a slow entry bounced off the springs) starts a retry too: back off, hold on the line, "
+        "try again at >= retry_speed_m_s, so the second touch is neither slow nor off-centre",
+    )
     retry_asymmetry_rad: float = field_spec(
         math.radians(10.0),
         unit="rad",

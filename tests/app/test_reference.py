@@ -192,8 +192,9 @@ def test_a_wedge_backs_the_reference_off_and_the_next_try_runs_right_of_a_left_w
     spec = _retry_spec(max_retries=2)
     ref, out = _fly_into_a_wedge(spec, (1.0, 0.2), release_after=1)  # left arm folded: too far left
     assert len(ref.retries) == 1
-    leg, t_retry, shift = ref.retries[0]
-    assert leg == 0 and shift == pytest.approx(spec.retry_shift_m)  # wedged on the line: 3 cm right
+    leg, t_retry, shift, cause = ref.retries[0]
+    # wedged on the line: 3 cm right
+    assert leg == 0 and cause == "wedge" and shift == pytest.approx(spec.retry_shift_m)
     after = [r for r in out if r.timestamp_s > t_retry]
     north = np.array([r.position_ned_m[0] for r in after])
     assert north.min() == pytest.approx(0.8 - spec.retry_back_off_m, abs=1e-6)  # backed off 0.4 m
@@ -208,9 +209,9 @@ def test_a_wedge_backs_the_reference_off_and_the_next_try_runs_right_of_a_left_w
 
 def test_a_right_wedge_shifts_left_a_symmetric_one_not_at_all_and_retries_are_limited() -> None:
     ref, _ = _fly_into_a_wedge(_retry_spec(max_retries=1), (0.2, 1.0))
-    assert [s for _, _, s in ref.retries] == [pytest.approx(-0.03)]
+    assert [r.shift_m for r in ref.retries] == [pytest.approx(-0.03)]
     ref, _ = _fly_into_a_wedge(_retry_spec(max_retries=3), (1.0, 1.0))
-    assert len(ref.retries) == 3 and all(s == 0.0 for _, _, s in ref.retries)
+    assert len(ref.retries) == 3 and all(r.shift_m == 0.0 for r in ref.retries)
 
 
 def test_sliding_slowly_through_with_the_arms_folded_is_not_a_wedge() -> None:
@@ -301,3 +302,59 @@ def test_a_settled_hover_waits_for_the_vehicle_to_reach_the_goal_before_the_land
         t += DT_S
         ref.update(t, goal)
     assert t - (t_hover + 3.0) == pytest.approx(1.0, abs=2 * DT_S)  # hover_s once it is there
+
+
+def _bounce_off(spec: MissionSpec, bounces: int) -> tuple[MissionReference, list[Reference]]:
+    """The vehicle follows the reference; its first ``bounces`` touches of the entrance at 0.8 m fold the
+    arms for 0.3 s and throw it back 5 cm (a slow entry off the springs); after that it passes."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    out: list[Reference] = []
+    touched_until, touches = -1.0, 0
+    for k in range(1, round(40.0 / DT_S) + 1):
+        t = k * DT_S
+        if touches < bounces and touched_until < 0.0 and pos[0] >= 0.8:
+            touched_until, touches = t + 0.3, touches + 1
+        folded = touched_until >= t
+        r = ref.update(t, pos, (0.5, 0.5) if folded else (0.0, 0.0))
+        out.append(r)
+        if folded:
+            pos = np.array([0.75, 0.0, pos[2]])
+        else:
+            touched_until = -1.0 if touched_until >= 0.0 and t > touched_until else touched_until
+            pos = np.asarray(r.position_ned_m, dtype=float)
+        if r.phase == "hover":
+            break
+    return ref, out
+
+
+def test_a_bounce_off_the_entrance_backs_off_and_retries_faster_on_the_line() -> None:
+    spec = _retry_spec(retry_stall_s=0.0, retry_on_rebound=True, max_retries=2)
+    ref, out = _bounce_off(spec, bounces=1)
+    assert [(r.leg, r.cause, r.shift_m) for r in ref.retries] == [(0, "rebound", 0.0)]
+    after = [r for r in out if r.timestamp_s > ref.retries[0].time_s]
+    north = np.array([r.position_ned_m[0] for r in after])
+    assert north.min() == pytest.approx(0.75 - spec.retry_back_off_m, abs=1e-6)
+    assert all(r.position_ned_m[1] == 0.0 for r in after)  # on the line: no shift for a bounce
+    assert max(r.velocity_ned_m_s[0] for r in after) == pytest.approx(spec.retry_speed_m_s)
+    assert out[-1].phase == "hover"  # through on the second try
+
+
+def test_bounces_are_retried_at_most_max_retries_and_not_without_the_option() -> None:
+    ref, out = _bounce_off(_retry_spec(retry_stall_s=0.0, retry_on_rebound=True, max_retries=2), 5)
+    assert [r.cause for r in ref.retries] == ["rebound", "rebound"]
+    ref, out = _bounce_off(_retry_spec(retry_stall_s=0.0, retry_on_rebound=False), 5)
+    assert not ref.retries and out[-1].phase == "hover"
+
+
+def test_a_contact_that_ends_beyond_where_it_began_is_no_rebound() -> None:
+    """Through a gap: the arms fold at the beams and open again 0.2 m further on."""
+    spec = _retry_spec(retry_stall_s=0.0, retry_on_rebound=True)
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    for k in range(1, round(20.0 / DT_S) + 1):
+        r = ref.update(k * DT_S, pos, (0.5, 0.5) if 0.8 <= pos[0] <= 1.0 else (0.0, 0.0))
+        pos = np.asarray(r.position_ned_m, dtype=float)
+    assert not ref.retries and r.phase in ("hover", "done")

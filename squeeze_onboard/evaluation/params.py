@@ -69,6 +69,12 @@ class FlightDefaults:
         doc="app overrides of the app's own improvement (beyond the paper); empty until the app offers one",
     )
     improvement_name: str = field_spec("", doc="what the improvement is, for the report")
+    candidate: tuple[str, ...] = field_spec(
+        (),
+        doc="app overrides on top of the improvement, under trial: the nominal Monte Carlo flies them on "
+        "its first envelope.nominal_candidate_flights_* draws (variant candidate) before they join it",
+    )
+    candidate_name: str = field_spec("", doc="what the candidate adds, for the report")
     improvement_sim: tuple[str, ...] = field_spec(
         (),
         doc="simulator overrides the improvement experiment flies under (the calibrated simulator, where "
@@ -142,6 +148,10 @@ class EnvelopeParams:
         "draws are flown again with the paper's set-up, side by side",
     )
     nominal_paper_flights_quick: int = field_spec(0, min=0, doc="CI flies no paper-set-up envelope")
+    nominal_candidate_flights_full: int = field_spec(
+        0, min=0, doc="with flights.candidate set, the first this many draws fly the improvement plus it"
+    )
+    nominal_candidate_flights_quick: int = field_spec(0, min=0, doc="CI flies no candidate")
     sweep_flights_full: int = field_spec(10, min=1, doc="per sweep point: a +-25 % Wilson half-width at 50 %")
     sweep_flights_quick: int = field_spec(0, min=0, doc="CI runs no sweep")
     sweep_only: tuple[str, ...] = field_spec(

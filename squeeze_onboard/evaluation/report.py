@@ -327,6 +327,7 @@ def render_markdown(
             rows.append([f"`{r.key}`", r.job.describe(), why.replace("|", "/")])
         lines += _table(["key", "job", "why"], rows)
     lines += _envelope_section(params, summaries)
+    lines += _candidate_lines(params, trials, records)
     lines += _nominal_by_dimension(params, trials, records)
     lines += _calibration_section(params, summaries)
     if figures:
@@ -431,6 +432,32 @@ def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSumma
     return lines
 
 
+def _candidate_lines(
+    params: EvaluationParams, trials: Sequence[Trial], records: Mapping[str, FlightRecord]
+) -> list[str]:
+    """The candidate beside the improvement on the same draws (the candidate flies only the first ones)."""
+    f = params.flights
+    outcome: dict[str, dict[int, bool]] = {"nominal": {}, "candidate": {}}
+    for t in trials:
+        rec = records.get(t.job.key)
+        if t.experiment == "envelope_nominal" and t.variant in outcome and rec and rec.metrics:
+            outcome[t.variant][t.job.seed] = rec.metrics.success
+    seeds = sorted(set(outcome["candidate"]) & set(outcome["nominal"]))
+    if not f.candidate or not seeds:
+        return []
+    cand = wilson_interval(sum(outcome["candidate"][s] for s in seeds), len(seeds))
+    base = wilson_interval(sum(outcome["nominal"][s] for s in seeds), len(seeds))
+    gained = sum(outcome["candidate"][s] and not outcome["nominal"][s] for s in seeds)
+    lost = sum(outcome["nominal"][s] and not outcome["candidate"][s] for s in seeds)
+    name = f" ({f.candidate_name})" if f.candidate_name else ""
+    return [
+        f"Candidate under trial{name}, `{' '.join(f.candidate)}` on top of the improvement, on the "
+        f"{len(seeds)} draws both flew: **{_rate(cand)}** against the improvement's {_rate(base)} "
+        f"(draws: {gained} gained, {lost} lost).",
+        "",
+    ]
+
+
 NOMINAL_BINS = 5  # bins over each randomised dimension's nominal range in the nominal draws' tables
 
 
@@ -440,7 +467,7 @@ def _nominal_by_dimension(
     """Success of the nominal draws binned along each randomised dimension (symmetric ranges by
     magnitude): where in the envelope the failures sit, e.g. the geometric lateral limit."""
     env = params.envelope
-    variants = ("nominal", "paper")
+    variants = ("nominal", "paper", "candidate")
     flown = [
         (t, rec.metrics)
         for t in trials
@@ -466,15 +493,17 @@ def _nominal_by_dimension(
             cell[0] += int(metrics.success)
             cell[1] += 1
         rows = []
+        shown = [v for v in variants if any(counts[(v, b)][1] for b in range(NOMINAL_BINS))]
         for b in range(NOMINAL_BINS):
-            cells = [_rate(wilson_interval(*counts[(v, b)])) for v in variants]
+            cells = [_rate(wilson_interval(*counts[(v, b)])) for v in shown]
             rows.append([f"{low + b * width:.3g} to {low + (b + 1) * width:.3g}", *cells])
         label = f"|{dim.name}|" if symmetric else dim.name
         unit = f" [{dim.unit}]" if dim.unit else ""
+        heads = {"nominal": "the app (improvement)", "paper": "the paper's set-up", "candidate": "candidate"}
         lines += [
             f"The nominal draws by {label}{unit} (the other dimensions drawn as above):",
             "",
-            *_table([f"{label}{unit}", "the app (improvement)", "the paper's set-up"], rows),
+            *_table([f"{label}{unit}", *(heads[v] for v in shown)], rows),
         ]
     return lines
 

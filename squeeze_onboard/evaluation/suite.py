@@ -183,15 +183,21 @@ def nominal_draws(params: EvaluationParams, n: int) -> list[dict[str, float]]:
 
 def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
     """Variant ``nominal``: the app as recommended (with ``flights.improvement`` when it names one);
-    variant ``paper``: the paper's set-up on the first ``nominal_paper_flights_*`` of the same draws."""
+    variant ``paper``: the paper's set-up on the first ``nominal_paper_flights_*`` of the same draws;
+    variant ``candidate``: the improvement plus ``flights.candidate`` on the first
+    ``nominal_candidate_flights_*``."""
     env = params.envelope
-    n = env.nominal_flights_quick if mode == "quick" else env.nominal_flights_full
+    quick = mode == "quick"
+    n = env.nominal_flights_quick if quick else env.nominal_flights_full
     improvement = params.flights.improvement
-    n_paper = 0
+    candidate = params.flights.candidate
+    n_paper = n_candidate = 0
     if improvement:
-        n_paper = env.nominal_paper_flights_quick if mode == "quick" else env.nominal_paper_flights_full
+        n_paper = env.nominal_paper_flights_quick if quick else env.nominal_paper_flights_full
+    if candidate:
+        n_candidate = env.nominal_candidate_flights_quick if quick else env.nominal_candidate_flights_full
     out = []
-    for i, draw in enumerate(nominal_draws(params, max(n, n_paper))):
+    for i, draw in enumerate(nominal_draws(params, max(n, n_paper, n_candidate))):
         app: list[str] = []
         sim: list[str] = []
         for d in env.dimensions:
@@ -206,6 +212,9 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
             out.append(
                 Trial("envelope_nominal", "paper", _flight(params, env.world, seed, app=app, sim=sim), point)
             )
+        if i < n_candidate:
+            job = _flight(params, env.world, seed, app=[*app, *improvement, *candidate], sim=sim)
+            out.append(Trial("envelope_nominal", "candidate", job, point))
     return out
 
 

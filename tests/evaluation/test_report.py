@@ -157,3 +157,39 @@ def test_nominal_draws_are_binned_by_lateral_offset(tmp_path) -> None:
             if n:
                 assert f"{k}/{n} (" in line
     assert sum(n for _, n in expected["nominal"]) == 12 and sum(n for _, n in expected["paper"]) == 4
+
+
+def test_a_candidate_is_reported_beside_the_improvement_on_the_same_draws(tmp_path) -> None:
+    base = load_evaluation_params()
+    params = dataclasses.replace(
+        base,
+        flights=dataclasses.replace(
+            base.flights, candidate=("mission:retry_on_rebound=true",), candidate_name="rebound retry"
+        ),
+        envelope=dataclasses.replace(
+            base.envelope,
+            nominal_flights_full=6,
+            nominal_paper_flights_full=0,
+            nominal_candidate_flights_full=4,
+        ),
+    )
+    trials = build_suite(params, "full", ["envelope_nominal"])
+    cands = [t for t in trials if t.variant == "candidate"]
+    assert len(cands) == 4 and all("mission:retry_on_rebound=true" in t.job.app_overrides for t in cands)
+    assert all(set(params.flights.improvement) <= set(t.job.app_overrides) for t in cands)
+    execute = JobExecutor(params)
+    records = {}
+    first_nominal_seed = min(t.job.seed for t in trials)
+    for i, t in enumerate(trials):
+        # the candidate succeeds everywhere; the improvement fails its first draw
+        ok = t.variant == "candidate" or t.job.seed != first_nominal_seed
+        syn = make_flight() if ok else make_flight(crash_at_s=5.0)
+        rec = execute(trace_job(write_csv(tmp_path / f"{i}.csv", syn.trace), syn), str(tmp_path))
+        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+    text = render_markdown(
+        params, trials, records, summarise(trials, records), mode="full", figures=[], generated="now"
+    )
+    assert "Candidate under trial (rebound retry), `mission:retry_on_rebound=true`" in text
+    assert "on the 4 draws both flew: **4/4 (100 %" in text and "against the improvement's 3/4 (75 %" in text
+    assert "(draws: 1 gained, 0 lost)" in text
+    assert "| the app (improvement) | candidate |" in text

@@ -49,8 +49,8 @@ flights:
   improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover"
   # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
   # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement.
-  candidate: []
-  candidate_name: ""
+  candidate: ["mission:retry_on_rebound=true"]
+  candidate_name: "rebound retry: a slow entry bounced off the springs backs off and tries again at 0.5 m/s on the line"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)
@@ -66,7 +66,7 @@ envelope:
   nominal_flights_quick: 0
   nominal_paper_flights_full: 50   # the same first 50 draws with the paper's set-up, beside the improvement
   nominal_paper_flights_quick: 0
-  nominal_candidate_flights_full: 0
+  nominal_candidate_flights_full: 100
   nominal_candidate_flights_quick: 0
   sweep_flights_full: 10
   sweep_flights_quick: 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from squeeze_onboard.errors import ConfigError
@@ -327,7 +328,7 @@ def render_markdown(
             rows.append([f"`{r.key}`", r.job.describe(), why.replace("|", "/")])
         lines += _table(["key", "job", "why"], rows)
     lines += _envelope_section(params, summaries)
-    lines += _candidate_lines(params, trials, records)
+    lines += _same_draws_lines(params, trials, records)
     lines += _nominal_by_dimension(params, trials, records)
     lines += _calibration_section(params, summaries)
     if figures:
@@ -432,30 +433,60 @@ def _envelope_section(params: EvaluationParams, summaries: Sequence[VariantSumma
     return lines
 
 
-def _candidate_lines(
-    params: EvaluationParams, trials: Sequence[Trial], records: Mapping[str, FlightRecord]
-) -> list[str]:
-    """The candidate beside the improvement on the same draws (the candidate flies only the first ones)."""
-    f = params.flights
-    outcome: dict[str, dict[int, bool]] = {"nominal": {}, "candidate": {}}
+@dataclass(frozen=True, slots=True)
+class SameDraws:
+    """Two variants of the nominal Monte Carlo on the draws both flew."""
+
+    flights: int
+    variant: Proportion
+    improvement: Proportion
+    gained: int  # draws the variant got through and the improvement did not
+    lost: int
+
+
+def _same_draws(
+    trials: Sequence[Trial], records: Mapping[str, FlightRecord], variant: str
+) -> SameDraws | None:
+    outcome: dict[str, dict[int, bool]] = {"nominal": {}, variant: {}}
     for t in trials:
         rec = records.get(t.job.key)
         if t.experiment == "envelope_nominal" and t.variant in outcome and rec and rec.metrics:
             outcome[t.variant][t.job.seed] = rec.metrics.success
-    seeds = sorted(set(outcome["candidate"]) & set(outcome["nominal"]))
-    if not f.candidate or not seeds:
-        return []
-    cand = wilson_interval(sum(outcome["candidate"][s] for s in seeds), len(seeds))
-    base = wilson_interval(sum(outcome["nominal"][s] for s in seeds), len(seeds))
-    gained = sum(outcome["candidate"][s] and not outcome["nominal"][s] for s in seeds)
-    lost = sum(outcome["nominal"][s] and not outcome["candidate"][s] for s in seeds)
-    name = f" ({f.candidate_name})" if f.candidate_name else ""
-    return [
-        f"Candidate under trial{name}, `{' '.join(f.candidate)}` on top of the improvement, on the "
-        f"{len(seeds)} draws both flew: **{_rate(cand)}** against the improvement's {_rate(base)} "
-        f"(draws: {gained} gained, {lost} lost).",
-        "",
-    ]
+    seeds = sorted(set(outcome[variant]) & set(outcome["nominal"]))
+    if not seeds:
+        return None
+    ours, base = outcome[variant], outcome["nominal"]
+    return SameDraws(
+        len(seeds),
+        wilson_interval(sum(ours[s] for s in seeds), len(seeds)),
+        wilson_interval(sum(base[s] for s in seeds), len(seeds)),
+        sum(ours[s] and not base[s] for s in seeds),
+        sum(base[s] and not ours[s] for s in seeds),
+    )
+
+
+def _same_draws_lines(
+    params: EvaluationParams, trials: Sequence[Trial], records: Mapping[str, FlightRecord]
+) -> list[str]:
+    """The paper's set-up and the candidate beside the improvement on the same draws (they fly only the
+    first ones), with the draws each gained and lost."""
+    f = params.flights
+    lines = []
+    for variant in ("paper", "candidate"):
+        same = _same_draws(trials, records, variant)
+        if same is None:
+            continue
+        if variant == "paper":
+            who = "The paper's set-up"
+        else:
+            name = f" ({f.candidate_name})" if f.candidate_name else ""
+            who = f"Candidate under trial{name}, `{' '.join(f.candidate)}` on top of the improvement,"
+        lines += [
+            f"{who} on the {same.flights} draws both flew: **{_rate(same.variant)}** against the "
+            f"improvement's {_rate(same.improvement)} (draws: {same.gained} gained, {same.lost} lost).",
+            "",
+        ]
+    return lines
 
 
 NOMINAL_BINS = 5  # bins over each randomised dimension's nominal range in the nominal draws' tables

@@ -192,12 +192,15 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
     improvement = params.flights.improvement
     candidate = params.flights.candidate
     n_paper = n_candidate = 0
+    # Both are judged against the improvement on the same draws, so neither flies beyond its n.
     if improvement:
-        n_paper = env.nominal_paper_flights_quick if quick else env.nominal_paper_flights_full
+        n_paper = min(n, env.nominal_paper_flights_quick if quick else env.nominal_paper_flights_full)
     if candidate:
-        n_candidate = env.nominal_candidate_flights_quick if quick else env.nominal_candidate_flights_full
+        n_candidate = min(
+            n, env.nominal_candidate_flights_quick if quick else env.nominal_candidate_flights_full
+        )
     out = []
-    for i, draw in enumerate(nominal_draws(params, max(n, n_paper, n_candidate))):
+    for i, draw in enumerate(nominal_draws(params, n)):
         app: list[str] = []
         sim: list[str] = []
         for d in env.dimensions:

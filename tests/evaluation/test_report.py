@@ -126,6 +126,7 @@ def test_nominal_draws_are_binned_by_lateral_offset(tmp_path) -> None:
     base = load_evaluation_params()
     params = dataclasses.replace(
         base,
+        flights=dataclasses.replace(base.flights, candidate=()),
         envelope=dataclasses.replace(base.envelope, nominal_flights_full=12, nominal_paper_flights_full=4),
     )
     trials = build_suite(params, "full", ["envelope_nominal"])

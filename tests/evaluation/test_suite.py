@@ -160,6 +160,15 @@ def test_envelope_variants_and_a_partial_sweep(params) -> None:
     assert all(not improvement & set(t.job.app_overrides) for t in paper)
     assert [t.point for t in paper] == [t.point for t in nominal[: len(paper)]]
     assert [t.job.sim_overrides for t in paper] == [t.job.sim_overrides for t in nominal[: len(paper)]]
+    # The candidate: the improvement plus flights.candidate, on the first draws, never beyond nominal.
+    cand = [t for t in trials if t.experiment == "envelope_nominal" and t.variant == "candidate"]
+    assert len(cand) == min(env.nominal_candidate_flights_full, env.nominal_flights_full) > 0
+    extra = params.flights.candidate
+    pairs = zip(cand, nominal[: len(cand)], strict=True)
+    assert all(t.job.app_overrides == (*n.job.app_overrides, *extra) for t, n in pairs)
+    few = dataclasses.replace(params, envelope=dataclasses.replace(env, nominal_flights_full=3))
+    variants = [t.variant for t in build_suite(few, "full", ["envelope_nominal"])]
+    assert variants.count("nominal") == variants.count("paper") == variants.count("candidate") == 3
     # The approach yaw moves the start heading and the leg's heading offset together.
     yaw = next(d for d in env.dimensions if d.name == "yaw")
     app, sim = yaw.overrides(5.0)

@@ -47,10 +47,16 @@ def wilson_interval(successes: int, trials: int, z: float = Z_95) -> Proportion:
 
 
 def success_boundary(
-    values: Sequence[float], rates: Sequence[float], threshold: float, *, decreasing: bool = False
+    values: Sequence[float],
+    rates: Sequence[float],
+    threshold: float,
+    *,
+    decreasing: bool = False,
+    start: float | None = None,
 ) -> float | None:
     """Where the success rate first falls below ``threshold`` walking ``values`` upwards (downwards if
-    ``decreasing``: e.g. a gap that narrows).
+    ``decreasing``: e.g. a gap that narrows), from ``start`` on if given (the nominal value: a sweep
+    that also reaches below it, like friction from 0, is walked away from the nominal, not from its end).
 
     Linear interpolation between the last point at or above the threshold and the first point below it.
     None when no point is below the threshold (the sweep never reached the boundary). When the first
@@ -63,6 +69,8 @@ def success_boundary(
         ((float(v), float(r)) for v, r in zip(values, rates, strict=True) if not math.isnan(r)),
         reverse=decreasing,
     )
+    if start is not None:
+        pts = [(v, r) for v, r in pts if (v <= start if decreasing else v >= start)]
     prev: tuple[float, float] | None = None
     for v, r in pts:
         if r < threshold:

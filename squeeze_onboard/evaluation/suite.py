@@ -416,7 +416,12 @@ def sweep_boundaries(
             continue
         values = [dict(s.point)[d.name] for s in pts]
         rates = [s.success.rate for s in pts]
-        out[d.name] = success_boundary(values, rates, params.envelope.boundary_rate, decreasing=d.decreasing)
+        # Walk from the sweep point nearest the nominal centre (friction's sweep starts below it).
+        centre = 0.5 * (d.nominal_low + d.nominal_high)
+        start = min(values, key=lambda v: abs(v - centre))
+        out[d.name] = success_boundary(
+            values, rates, params.envelope.boundary_rate, decreasing=d.decreasing, start=start
+        )
     return out
 
 

@@ -58,3 +58,14 @@ def test_boundary_of_a_narrowing_gap_walks_downwards() -> None:
     rates = [0.0, 0.5, 1.0, 1.0]
     assert success_boundary(widths, rates, 0.75, decreasing=True) == pytest.approx(0.295)
     assert success_boundary(widths, [1.0, float("nan"), 1.0, 1.0], 0.5, decreasing=True) is None
+
+
+def test_boundary_walks_from_the_nominal_start_not_from_the_sweeps_end() -> None:
+    friction = [0.0, 0.3, 0.6, 1.0, 1.5]
+    rates = [0.4, 1.0, 0.8, 0.2, 0.0]  # fails at 0 too, but the nominal is 0.3
+    assert success_boundary(friction, rates, 0.5) == 0.0  # from the sweep's end: at or before it
+    assert success_boundary(friction, rates, 0.5, start=0.3) == pytest.approx(0.8)
+    widths = [0.36, 0.32, 0.29, 0.285, 0.28]
+    assert success_boundary(widths, [0.0, 1.0, 1.0, 1.0, 0.0], 0.5, decreasing=True, start=0.29) == (
+        pytest.approx(0.2825)
+    )

@@ -8,12 +8,19 @@ import re
 import pytest
 from eval_synthetic import make_flight, trace_job, write_csv
 
+from squeeze_onboard.evaluation.jobs import FlightRecord
 from squeeze_onboard.evaluation.params import load_evaluation_params
 from squeeze_onboard.evaluation.report import render_markdown, write_figures
 from squeeze_onboard.evaluation.runners import JobExecutor
 from squeeze_onboard.evaluation.suite import build_suite, summarise
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _score_as(execute: JobExecutor, csv_path, trial, syn) -> FlightRecord:
+    """Score the synthetic flight with the real trace runner and file it under the trial's job."""
+    rec = execute(trace_job(write_csv(csv_path, syn.trace), syn), str(csv_path.parent))
+    return dataclasses.replace(rec, key=trial.job.key, job=trial.job)
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +39,7 @@ def suite(tmp_path_factory):
             syn = make_flight(dip_m=0.27)
         else:
             syn = make_flight(dip_m=0.12, contact=(4.0, 5.1))
-        rec = execute(trace_job(write_csv(tmp / f"{i}.csv", syn.trace), syn), str(tmp))
-        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+        records[t.job.key] = _score_as(execute, tmp / f"{i}.csv", t, syn)
     return params, trials, records, summarise(trials, records), tmp
 
 
@@ -85,8 +91,7 @@ def test_heat_map_from_a_grid_of_flights(tmp_path) -> None:
     for i, t in enumerate(trials):
         offset = dict(t.point)["lateral_offset"]
         syn = make_flight(crash_at_s=5.0) if offset > 0.1 else make_flight()
-        rec = execute(trace_job(write_csv(tmp_path / f"{i}.csv", syn.trace), syn), str(tmp_path))
-        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+        records[t.job.key] = _score_as(execute, tmp_path / f"{i}.csv", t, syn)
     summaries = summarise(trials, records)
     assert sorted(s.success.rate for s in summaries) == [0.0, 0.0, 1.0, 1.0]
     paths = write_figures(params, trials, records, summaries, tmp_path / "figures")
@@ -106,8 +111,7 @@ def test_lateral_boundary_is_set_beside_the_geometric_centring_limit(tmp_path) -
     for i, t in enumerate(trials):
         offset = dict(t.point)["lateral_offset"]
         syn = make_flight(crash_at_s=5.0) if offset > 0.025 else make_flight()
-        rec = execute(trace_job(write_csv(tmp_path / f"{i}.csv", syn.trace), syn), str(tmp_path))
-        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+        records[t.job.key] = _score_as(execute, tmp_path / f"{i}.csv", t, syn)
     text = render_markdown(
         params, trials, records, summarise(trials, records), mode="full", figures=[], generated="now"
     )
@@ -137,8 +141,7 @@ def test_nominal_draws_are_binned_by_lateral_offset(tmp_path) -> None:
         offset = abs(dict(t.point)["lateral_offset"])
         ok = offset < 0.02
         syn = make_flight() if ok else make_flight(crash_at_s=5.0)
-        rec = execute(trace_job(write_csv(tmp_path / f"{i}.csv", syn.trace), syn), str(tmp_path))
-        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+        records[t.job.key] = _score_as(execute, tmp_path / f"{i}.csv", t, syn)
         cell = expected[t.variant][min(int(offset / 0.01), 4)]
         cell[0] += ok
         cell[1] += 1
@@ -185,8 +188,7 @@ def test_a_candidate_is_reported_beside_the_improvement_on_the_same_draws(tmp_pa
         # the candidate succeeds everywhere; the improvement fails its first draw
         ok = t.variant == "candidate" or t.job.seed != first_nominal_seed
         syn = make_flight() if ok else make_flight(crash_at_s=5.0)
-        rec = execute(trace_job(write_csv(tmp_path / f"{i}.csv", syn.trace), syn), str(tmp_path))
-        records[t.job.key] = dataclasses.replace(rec, key=t.job.key, job=t.job)
+        records[t.job.key] = _score_as(execute, tmp_path / f"{i}.csv", t, syn)
     text = render_markdown(
         params, trials, records, summarise(trials, records), mode="full", figures=[], generated="now"
     )

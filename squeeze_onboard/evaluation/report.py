@@ -14,6 +14,7 @@ from pathlib import Path
 
 from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.evaluation.jobs import FlightRecord
+from squeeze_onboard.evaluation.metrics import FlightMetrics
 from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
 from squeeze_onboard.evaluation.runners import obstacle_span_of
 from squeeze_onboard.evaluation.stats import Proportion, wilson_interval
@@ -444,14 +445,26 @@ class SameDraws:
     lost: int
 
 
+def _nominal_flown(
+    trials: Sequence[Trial], records: Mapping[str, FlightRecord], variants: Sequence[str]
+) -> list[tuple[Trial, FlightMetrics]]:
+    """The nominal Monte Carlo's trials of ``variants`` that have a scored record."""
+    return [
+        (t, rec.metrics)
+        for t in trials
+        if t.experiment == "envelope_nominal"
+        and t.variant in variants
+        and (rec := records.get(t.job.key)) is not None
+        and rec.metrics is not None
+    ]
+
+
 def _same_draws(
     trials: Sequence[Trial], records: Mapping[str, FlightRecord], variant: str
 ) -> SameDraws | None:
     outcome: dict[str, dict[int, bool]] = {"nominal": {}, variant: {}}
-    for t in trials:
-        rec = records.get(t.job.key)
-        if t.experiment == "envelope_nominal" and t.variant in outcome and rec and rec.metrics:
-            outcome[t.variant][t.job.seed] = rec.metrics.success
+    for t, metrics in _nominal_flown(trials, records, tuple(outcome)):
+        outcome[t.variant][t.job.seed] = metrics.success
     seeds = sorted(set(outcome[variant]) & set(outcome["nominal"]))
     if not seeds:
         return None
@@ -499,14 +512,7 @@ def _nominal_by_dimension(
     magnitude): where in the envelope the failures sit, e.g. the geometric lateral limit."""
     env = params.envelope
     variants = ("nominal", "paper", "candidate")
-    flown = [
-        (t, rec.metrics)
-        for t in trials
-        if t.experiment == "envelope_nominal"
-        and t.variant in variants
-        and (rec := records.get(t.job.key)) is not None
-        and rec.metrics is not None
-    ]
+    flown = _nominal_flown(trials, records, variants)
     if not flown:
         return []
     lines: list[str] = []

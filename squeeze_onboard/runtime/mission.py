@@ -278,7 +278,6 @@ class MissionReference:
         touch, self._touch_progress_m = self._touch_progress_m, None
         if (
             touch is None
-            or not spec.retry_on_rebound
             or self._retries >= spec.max_retries
             or self._leg < 0
             or vehicle_progress_m > touch + spec.retry_progress_m
@@ -414,7 +413,8 @@ class MissionReference:
         if self._retry_state == "none" and self._phase == "leg":
             cross_track = float(self._right_ned() @ (position - self._from))
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
-        if self._retry_state == "none" and self._phase == "leg" and fold_rad is not None:
+        rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
+        if rebound_watch and self._retry_state == "none" and self._phase == "leg":
             self._watch_for_rebound(now_s, vehicle_progress, folded)
         if self._was_folded and not folded and self._phase == "leg" and self._retry_state == "none":
             self._reanchor_at_exit(vehicle_progress)

@@ -117,7 +117,7 @@ class MissionReference:
         self._direction_rad = 0.0  # NED yaw of the leg's horizontal direction (the line's geometry)
         self._hover_until = math.inf
         self._hover_deadline = math.inf  # hover_settled waits for the goal at most this long
-        self._was_folded = False  # the arms were folded at the last update (exit re-anchoring)
+        self._was_folded = False  # the arms are folded, as of the latest update (contact push, exit)
         self._last_s: float | None = None  # time of the previous update (integration step)
         self._progress_m = 0.0  # reference distance along the current leg
         self._speed_m_s = 0.0  # reference speed along the current leg (the feed-forward's norm)
@@ -168,7 +168,15 @@ class MissionReference:
     def _speed(self) -> float:
         if self._leg < 0:
             return self.spec.takeoff_speed_m_s
-        return max(self.spec.segments[self._leg].speed_m_s, self._speed_floor_m_s)
+        floor = self._speed_floor_m_s
+        if self._was_folded:
+            floor = max(floor, self.spec.contact_speed_m_s)
+        return max(self.spec.segments[self._leg].speed_m_s, floor)
+
+    def _max_lead(self) -> float:
+        if self._was_folded and self._leg >= 0 and self.spec.contact_max_lead_m > 0.0:
+            return self.spec.contact_max_lead_m
+        return self.spec.max_lead_m
 
     def _right_ned(self) -> np.ndarray:
         """Unit vector to the right of the leg's line (horizontal, NED)."""
@@ -351,7 +359,7 @@ class MissionReference:
         # may cut the speed faster than the acceleration limit: a reference stopping in front of a vehicle
         # that is not moving asks nothing of it.
         stop_at_end = _braking_speed(length - self._progress_m, accel, dt)
-        max_lead = self.spec.max_lead_m
+        max_lead = self._max_lead()
         if lead >= 0.0:
             gate = (max_lead - lead) / ((1.0 - LEAD_GATE_START) * max_lead)
         else:
@@ -360,7 +368,12 @@ class MissionReference:
             overrun = self.spec.max_overrun_m
             gate = (overrun + lead) / ((1.0 - LEAD_GATE_START) * overrun)
         leg_speed = self._speed()
-        speed = min(self._speed_m_s + accel * dt, leg_speed, stop_at_end, leg_speed * max(0.0, gate))
+        rising = self._speed_m_s + accel * dt
+        if self._was_folded:
+            # at a touch the contact speed floor applies at once (a step, not fed forward as an
+            # acceleration): a slow entry is pushed before the springs can throw it back
+            rising = max(rising, self.spec.contact_speed_m_s)
+        speed = min(rising, leg_speed, stop_at_end, leg_speed * max(0.0, gate))
         # Within one step the gate must not carry the reference past the limit (coarse steps, fast legs).
         speed = min(speed, max(0.0, max_lead - lead) / dt)
         new_progress = self._progress_m + speed * dt

@@ -257,6 +257,24 @@ class MissionSpec:
         doc="the reference stops while the vehicle is this far ahead of it along the leg (0.15: the surge "
         "after an obstacle exit is braked by the position loop, not by the goal)",
     )
+    contact_speed_m_s: float = field_spec(
+        0.0,
+        unit="m/s",
+        min=0.0,
+        max=5.0,
+        doc="while the arms are folded the reference runs at least this fast: a slow entry's momentum "
+        "cannot fold the arms (at 0.33 m/s it has a quarter of the springs' 0.24 J), so the push must "
+        "come at once, before the springs throw the vehicle back off-centre (0: the leg's speed)",
+    )
+    contact_max_lead_m: float = field_spec(
+        0.0,
+        unit="m",
+        min=0.0,
+        max=5.0,
+        doc="while the arms are folded the reference leads the vehicle by at most this (0: max_lead_m): "
+        "a vehicle held at an entrance is pushed firmly, not ever harder until it breaks free and "
+        "surges through",
+    )
     exit_lead_m: float = field_spec(
         0.0,
         unit="m",

@@ -95,6 +95,14 @@ class PhysicsParams:
             "disc meets a guard ring, which could otherwise jam a wall end (docs/SIMULATOR.md)"
         ),
     )
+    guard_band_height_m: float = field_spec(
+        0.0, unit="m", min=0.0, max=0.1,
+        doc=(
+            "height of each guard ring along the rotor axis (a band round the propeller, not a flat "
+            "circle): a tilted band reaches further sideways by half of it times the tilt's sine, so a "
+            "squeezed vehicle no longer gains width by rolling; 0: the flat circle (docs/SIMULATOR.md)"
+        ),
+    )
     # --- ground and landing gear ---
     gear_half_span_m: float = field_spec(
         0.05, unit="m", min=0.0, min_exclusive=True,

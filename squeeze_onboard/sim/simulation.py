@@ -353,7 +353,8 @@ class Simulation:
         r_c = vp.center_diameter_m / 2.0
         r_p = ph.rotor_radius_m
         loss_frac = ph.wall_thrust_loss
-        margin = max(r_g, 2.0 * r_p) if loss_frac > 0.0 else r_g
+        half_band = 0.5 * ph.guard_band_height_m
+        margin = max(r_g + half_band, 2.0 * r_p) if loss_frac > 0.0 else r_g + half_band
         k_c, c_c, mu_c = ph.contact_stiffness_n_m, ph.contact_damping_n_s_m, ph.contact_friction
         # c = 2 zeta sqrt(k m_eff) = zeta_sqrt_k / sqrt(1 / m_eff): zeta sets restitution, whatever is hit
         zeta_sqrt_k = 2.0 * ph.contact_damping_ratio * math.sqrt(k_c)
@@ -550,14 +551,22 @@ class Simulation:
                     if k < 4:
                         # the ring lies in the body xy plane: its horizontal reach along u is
                         # r sqrt(1 - (u.b3)^2)
+                        # r sqrt(1 - (u.b3)^2), plus half the band's height times |u.b3| at the rim
+                        # the tilt brings nearer (the band's edge, not the circle, touches)
                         kd = un * R02 + ue * R12
                         s = sqrt(max(1.0 - kd * kd, _EDGE_ON_FLOOR))
-                        pen = rad * s - dist
+                        pen = rad * s + half_band * abs(kd) - dist
                         if pen <= 0.0:
                             continue
-                        Px = Gx - rad * (un - kd * R02) / s
-                        Py = Gy - rad * (ue - kd * R12) / s
-                        Pz = Gz + rad * kd * R22 / s
+                        # the penetration falls off linearly across the band (by |kd| per metre of
+                        # height): the force acts at the centroid of that pressure, which moves from the
+                        # mid-plane (level: no roll moment from a level squeeze) towards the near rim
+                        hb = _band_centroid_m(half_band, abs(kd), pen)
+                        if kd < 0.0:
+                            hb = -hb
+                        Px = Gx - rad * (un - kd * R02) / s - hb * R02
+                        Py = Gy - rad * (ue - kd * R12) / s - hb * R12
+                        Pz = Gz + rad * kd * R22 / s - hb * R22
                     else:
                         pen = rad - dist
                         if pen <= 0.0:
@@ -664,11 +673,14 @@ class Simulation:
                     else:
                         rbx, rby, rbz, arm = r4x, r4y, r4z, 2
                     Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
-                    pen = Gz + r_g * s  # the ring's lowest point: its in-plane direction closest to down
+                    # the ring's lowest point: its in-plane direction closest to down, on the band's
+                    # lower edge
+                    hb = half_band if R22 >= 0.0 else -half_band
+                    pen = Gz + r_g * s + hb * R22
                     if pen <= 0.0:
                         continue
-                    Px = px + R00 * rbx + R01 * rby + R02 * rbz - r_g * R22 * R02 / s
-                    Py = py + R10 * rbx + R11 * rby + R12 * rbz - r_g * R22 * R12 / s
+                    Px = px + R00 * rbx + R01 * rby + R02 * rbz - r_g * R22 * R02 / s + hb * R02
+                    Py = py + R10 * rbx + R11 * rby + R12 * rbz - r_g * R22 * R12 / s + hb * R12
                     found.append((GUARD_NAMES[k], "ground", arm, Px, Py, pen, 0.0, 0.0, -1.0, pen, True))
                     on_ground = True
                 if on_ground and cos_crash_tilt > R22:
@@ -1002,6 +1014,18 @@ class Simulation:
             gyro += [cp * wx + sp * wy, -sp * wx + cp * wy, rate_z]
             accel += [cp * ax + sp * ay, -sp * ax + cp * ay, az]
         return gyro, accel
+
+
+def _band_centroid_m(half_height_m: float, slope: float, depth_m: float) -> float:
+    """Offset [m] from a guard band's mid-plane, towards its deeper rim, of the centroid of a penalty
+    pressure that is ``depth_m`` at that rim and falls by ``slope`` per metre across the band's height."""
+    if half_height_m <= 0.0 or slope <= 0.0:
+        return 0.0
+    height = 2.0 * half_height_m
+    shallow = depth_m - slope * height
+    if shallow >= 0.0:  # the whole band presses: a trapezoid
+        return slope * height * height / (12.0 * (depth_m - 0.5 * slope * height))
+    return half_height_m - depth_m / slope / 3.0  # only a strip at the rim: a triangle
 
 
 def _segment_crosses_box(

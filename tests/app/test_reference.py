@@ -358,3 +358,50 @@ def test_a_contact_that_ends_beyond_where_it_began_is_no_rebound() -> None:
         r = ref.update(k * DT_S, pos, (0.5, 0.5) if 0.8 <= pos[0] <= 1.0 else (0.0, 0.0))
         pos = np.asarray(r.position_ned_m, dtype=float)
     assert not ref.retries and r.phase in ("hover", "done")
+
+
+def _held_at_an_entrance(spec: MissionSpec, hold_s: float = 6.0) -> list[tuple[Reference, float, bool]]:
+    """The vehicle tracks the reference up to an entrance at 0.8 m, then sits there with its arms folded
+    for ``hold_s`` and goes on: (reference, vehicle north, folded) per step."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    out = []
+    held_since = None
+    for k in range(1, round(20.0 / DT_S)):
+        t = k * DT_S
+        folded = pos[0] >= 0.8 and (held_since is None or t - held_since < hold_s)
+        r = ref.update(t, pos, (math.radians(40.0), math.radians(40.0)) if folded else (0.0, 0.0))
+        out.append((r, float(pos[0]), folded))
+        if pos[0] >= 0.8 and held_since is None:
+            held_since = t
+        if not folded:
+            pos[0] += min((r.position_ned_m[0] - pos[0]) / 0.2, 1.0) * DT_S
+    return out
+
+
+def test_at_an_entrance_the_contact_push_comes_at_once_and_never_winds_up() -> None:
+    slow = dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), contact_fold_rad=math.radians(8.0))
+    pushed = dataclasses.replace(slow, contact_speed_m_s=0.8, contact_max_lead_m=0.4)
+    plain, firm = _held_at_an_entrance(slow), _held_at_an_entrance(pushed)
+
+    def lead_after(run: list[tuple[Reference, float, bool]], s: float) -> float:
+        first = next(i for i, (_, _, folded) in enumerate(run) if folded)
+        r, north, _ = run[first + round(s / DT_S)]
+        return r.position_ned_m[0] - north
+
+    # from the touch the pushed reference runs at the floor at once: 0.15 s later (before the gate slows
+    # it at half the cap) it leads by the floor's extra 0.5 m/s worth more than the plain one
+    assert lead_after(firm, 0.15) - lead_after(plain, 0.15) == pytest.approx((0.8 - 0.3) * 0.15, abs=0.005)
+    # held for seconds, the plain lead winds up towards max_lead_m, the pushed one stays at its cap
+    assert lead_after(plain, 5.0) > 0.8
+    assert max(r.position_ned_m[0] - north for r, north, folded in firm if folded) <= 0.4 + 1e-9
+    assert lead_after(firm, 5.0) == pytest.approx(0.4, abs=0.02)
+    # folded, the feed-forward is the floor while the lead builds, then the reference waits
+    speeds = [r.velocity_ned_m_s[0] for r, _, folded in firm if folded]
+    assert max(speeds) == pytest.approx(0.8, abs=1e-9)
+    assert speeds[-1] < 0.05
+    # released, the leg goes on at its own speed to the goal
+    after = [r for r, _, folded in firm[-round(3.0 / DT_S):] if not folded]
+    assert after and max(r.velocity_ned_m_s[0] for r in after) <= 0.3 + 1e-9
+    assert firm[-1][0].phase in ("hover", "done")

@@ -287,3 +287,47 @@ def test_a_thin_wall_through_an_arm_link_is_a_crash(vehicle: VehicleParams, phys
         sim = Simulation(vehicle, dataclasses.replace(physics, arm_link_radius_m=link_radius), world)
         sim.reset((0.0, 0.0, -1.0), 0.0)
         assert sim.step(1).crashed is crash  # without links nothing else of the vehicle is inside it
+
+
+# level and lowered: the band pressed along its whole height (16-18 mm deep); raised: a light touch (4 mm)
+@pytest.mark.parametrize("roll_deg", [0.0, 10.0, -15.0])
+def test_a_tilted_guard_band_reaches_a_wall_by_half_its_height_times_the_tilt(
+    vehicle: VehicleParams, roll_deg: float
+) -> None:
+    """A guard band of height H rolled by phi reaches sideways H/2 |sin(phi)| further than the flat
+    circle (which narrows when it tilts), and its contact moves from the mid-plane towards the rim the
+    tilt brings nearer, so a level squeeze has no roll moment and a tilted one is pushed back level."""
+    band_m = 0.02
+    world = world_from_mapping({
+        "name": "wall_east",
+        "obstacles": [{"name": "wall", "kind": "wall", "center_enu_m": [0.2, 0.0], "size_enu_m": [0.02, 2.0],
+                       "height_m": 2.0}],
+    })
+    phi = math.radians(roll_deg)
+    quat = (math.cos(phi / 2.0), math.sin(phi / 2.0), 0.0, 0.0)  # roll about body x: right side down if > 0
+    touches = {}
+    for band in (0.0, band_m):
+        physics = PhysicsParams(contact_friction=0.0, guard_band_height_m=band)
+        sim = Simulation(vehicle, physics, world, rigid=True, clamped=True)
+        s = sim.reset((0.0, 0.0, -1.0), 0.0, quat_wxyz=quat)
+        s = sim.step(1)
+        (touches[band],) = [c for c in s.contacts if c.part == "guard4"]
+    flat, banded = touches[0.0], touches[band_m]
+    extra_reach_m = band_m / 2.0 * abs(math.sin(phi))
+    assert banded.penetration_m - flat.penetration_m == pytest.approx(extra_reach_m, abs=1e-9)
+    # along the band's axis (NED z down, cos(phi) of it vertical): the upper rim of the lowered (right,
+    # roll > 0) guard is the nearer one, the lower rim of a raised guard
+    shift_m = (banded.point_ned_m[2] - flat.point_ned_m[2]) / math.cos(phi)
+    if roll_deg == 0.0:
+        assert shift_m == pytest.approx(0.0, abs=1e-12)
+        return
+    towards_rim_m = -math.copysign(1.0, roll_deg) * shift_m
+    assert 0.0 < towards_rim_m <= band_m / 2.0
+    slope = abs(math.sin(phi))
+    if banded.penetration_m < slope * band_m:  # a light touch: a triangle of pressure at the rim
+        assert towards_rim_m == pytest.approx(band_m / 2.0 - banded.penetration_m / slope / 3.0, abs=1e-9)
+    else:  # pressed along the whole height: the centroid stays near the mid-plane
+        assert towards_rim_m < 0.1 * band_m
+    # the force is normal to the wall: its roll moment about the guard's centre turns the guard back level
+    moment_x = -(banded.point_ned_m[2] - flat.point_ned_m[2]) * banded.force_ned_n[1]
+    assert math.copysign(1.0, moment_x) == -math.copysign(1.0, roll_deg)

@@ -49,8 +49,12 @@ flights:
   improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover"
   # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
   # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement.
-  candidate: ["mission:retry_on_rebound=true"]
-  candidate_name: "rebound retry: a slow entry bounced off the springs backs off and tries again at 0.5 m/s on the line"
+  # Flown: the rebound retry (mission:retry_on_rebound=true), 43/100 vs 42/100 on the same draws: not adopted
+  # (docs/EVALUATION.md). Now: the guards modelled as 2 cm bands (a simulator change under trial) with the
+  # contact push on top of the improvement.
+  candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4"]
+  candidate_sim: ["physics.guard_band_height_m=0.02"]
+  candidate_name: "guards as 2 cm bands, and the contact push: a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -74,6 +74,11 @@ class FlightDefaults:
         doc="app overrides on top of the improvement, under trial: the nominal Monte Carlo flies them on "
         "its first envelope.nominal_candidate_flights_* draws (variant candidate) before they join it",
     )
+    candidate_sim: tuple[str, ...] = field_spec(
+        (),
+        doc="simulator overrides the candidate flies under: a model change under trial (its effect on the "
+        "same draws is measured before it becomes the simulator's default)",
+    )
     candidate_name: str = field_spec("", doc="what the candidate adds, for the report")
     improvement_sim: tuple[str, ...] = field_spec(
         (),

@@ -493,7 +493,9 @@ def _same_draws_lines(
             who = "The paper's set-up"
         else:
             name = f" ({f.candidate_name})" if f.candidate_name else ""
-            who = f"Candidate under trial{name}, `{' '.join(f.candidate)}` on top of the improvement,"
+            app = f"`{' '.join(f.candidate)}` on top of the improvement" if f.candidate else "the improvement"
+            where = f" in the simulator with `{' '.join(f.candidate_sim)}`" if f.candidate_sim else ""
+            who = f"Candidate under trial{name}, {app}{where},"
         lines += [
             f"{who} on the {same.flights} draws both flew: **{_rate(same.variant)}** against the "
             f"improvement's {_rate(same.improvement)} (draws: {same.gained} gained, {same.lost} lost).",

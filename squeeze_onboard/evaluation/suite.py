@@ -184,18 +184,18 @@ def nominal_draws(params: EvaluationParams, n: int) -> list[dict[str, float]]:
 def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
     """Variant ``nominal``: the app as recommended (with ``flights.improvement`` when it names one);
     variant ``paper``: the paper's set-up on the first ``nominal_paper_flights_*`` of the same draws;
-    variant ``candidate``: the improvement plus ``flights.candidate`` on the first
-    ``nominal_candidate_flights_*``."""
+    variant ``candidate``: the improvement plus ``flights.candidate``, in the simulator with
+    ``flights.candidate_sim``, on the first ``nominal_candidate_flights_*``."""
     env = params.envelope
     quick = mode == "quick"
     n = env.nominal_flights_quick if quick else env.nominal_flights_full
     improvement = params.flights.improvement
-    candidate = params.flights.candidate
+    candidate, candidate_sim = params.flights.candidate, params.flights.candidate_sim
     n_paper = n_candidate = 0
     # Both are judged against the improvement on the same draws, so neither flies beyond its n.
     if improvement:
         n_paper = min(n, env.nominal_paper_flights_quick if quick else env.nominal_paper_flights_full)
-    if candidate:
+    if candidate or candidate_sim:
         n_candidate = min(
             n, env.nominal_candidate_flights_quick if quick else env.nominal_candidate_flights_full
         )
@@ -216,7 +216,9 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
                 Trial("envelope_nominal", "paper", _flight(params, env.world, seed, app=app, sim=sim), point)
             )
         if i < n_candidate:
-            job = _flight(params, env.world, seed, app=[*app, *improvement, *candidate], sim=sim)
+            job = _flight(
+                params, env.world, seed, app=[*app, *improvement, *candidate], sim=[*sim, *candidate_sim]
+            )
             out.append(Trial("envelope_nominal", "candidate", job, point))
     return out
 

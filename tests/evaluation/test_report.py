@@ -130,7 +130,7 @@ def test_nominal_draws_are_binned_by_lateral_offset(tmp_path) -> None:
     base = load_evaluation_params()
     params = dataclasses.replace(
         base,
-        flights=dataclasses.replace(base.flights, candidate=()),
+        flights=dataclasses.replace(base.flights, candidate=(), candidate_sim=()),
         envelope=dataclasses.replace(base.envelope, nominal_flights_full=12, nominal_paper_flights_full=4),
     )
     trials = build_suite(params, "full", ["envelope_nominal"])
@@ -168,7 +168,10 @@ def test_a_candidate_is_reported_beside_the_improvement_on_the_same_draws(tmp_pa
     params = dataclasses.replace(
         base,
         flights=dataclasses.replace(
-            base.flights, candidate=("mission:retry_on_rebound=true",), candidate_name="rebound retry"
+            base.flights,
+            candidate=("mission:retry_on_rebound=true",),
+            candidate_sim=("physics.guard_band_height_m=0.02",),
+            candidate_name="rebound retry",
         ),
         envelope=dataclasses.replace(
             base.envelope,
@@ -192,7 +195,11 @@ def test_a_candidate_is_reported_beside_the_improvement_on_the_same_draws(tmp_pa
     text = render_markdown(
         params, trials, records, summarise(trials, records), mode="full", figures=[], generated="now"
     )
-    assert "Candidate under trial (rebound retry), `mission:retry_on_rebound=true`" in text
+    assert (
+        "Candidate under trial (rebound retry), `mission:retry_on_rebound=true` on top of the improvement "
+        "in the simulator with `physics.guard_band_height_m=0.02`," in text
+    )
+    assert all(t.job.sim_overrides[-1] == "physics.guard_band_height_m=0.02" for t in cands)
     assert "on the 4 draws both flew: **4/4 (100 %" in text and "against the improvement's 3/4 (75 %" in text
     assert "(draws: 1 gained, 0 lost)" in text
     assert "| the app (improvement) | candidate |" in text

@@ -166,6 +166,16 @@ def test_envelope_variants_and_a_partial_sweep(params) -> None:
     extra = params.flights.candidate
     pairs = zip(cand, nominal[: len(cand)], strict=True)
     assert all(t.job.app_overrides == (*n.job.app_overrides, *extra) for t, n in pairs)
+    # ... and a simulator change under trial rides on the same draws' simulator overrides
+    model = ("physics.guard_band_height_m=0.02",)
+    flights = dataclasses.replace(params.flights, candidate=(), candidate_sim=model)
+    trial = dataclasses.replace(params, flights=flights)
+    cand_sim = [t for t in build_suite(trial, "full", ["envelope_nominal"]) if t.variant == "candidate"]
+    assert len(cand_sim) == len(cand)
+    assert all(
+        t.job.sim_overrides == (*n.job.sim_overrides, *model) and t.job.app_overrides == n.job.app_overrides
+        for t, n in zip(cand_sim, nominal, strict=False)
+    )
     few = dataclasses.replace(params, envelope=dataclasses.replace(env, nominal_flights_full=3))
     variants = [t.variant for t in build_suite(few, "full", ["envelope_nominal"])]
     assert variants.count("nominal") == variants.count("paper") == variants.count("candidate") == 3

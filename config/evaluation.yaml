@@ -70,7 +70,7 @@ envelope:
   nominal_flights_quick: 0
   nominal_paper_flights_full: 50   # the same first 50 draws with the paper's set-up, beside the improvement
   nominal_paper_flights_quick: 0
-  nominal_candidate_flights_full: 100
+  nominal_candidate_flights_full: 200   # all the draws: the candidate is judged on the same 200
   nominal_candidate_flights_quick: 0
   sweep_flights_full: 10
   sweep_flights_quick: 0

@@ -550,9 +550,8 @@ class Simulation:
                             loss4 = max(loss4, lossk)
                     if k < 4:
                         # the ring lies in the body xy plane: its horizontal reach along u is
-                        # r sqrt(1 - (u.b3)^2)
-                        # r sqrt(1 - (u.b3)^2), plus half the band's height times |u.b3| at the rim
-                        # the tilt brings nearer (the band's edge, not the circle, touches)
+                        # r sqrt(1 - (u.b3)^2), plus half the band's height times |u.b3| (the rim the
+                        # tilt brings nearer touches, not the circle)
                         kd = un * R02 + ue * R12
                         s = sqrt(max(1.0 - kd * kd, _EDGE_ON_FLOOR))
                         pen = rad * s + half_band * abs(kd) - dist

@@ -662,6 +662,7 @@ class Simulation:
                         Py = py + R10 * rbx + R11 * rby + R12 * rbz
                         found.append((GEAR_NAMES[k], "ground", 0, Px, Py, Gz, 0.0, 0.0, -1.0, Gz, True))
                 s = sqrt(max(1.0 - R22 * R22, _EDGE_ON_FLOOR))
+                hb = half_band if R22 >= 0.0 else -half_band  # towards the band's lower edge
                 for k in range(4):
                     if k == 0:
                         rbx, rby, rbz, arm = r1x, r1y, r1z, 0
@@ -674,7 +675,6 @@ class Simulation:
                     Gz = pz + R20 * rbx + R21 * rby + R22 * rbz
                     # the ring's lowest point: its in-plane direction closest to down, on the band's
                     # lower edge
-                    hb = half_band if R22 >= 0.0 else -half_band
                     pen = Gz + r_g * s + hb * R22
                     if pen <= 0.0:
                         continue

@@ -50,11 +50,13 @@ flights:
   # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
   # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement.
   # Flown: the rebound retry (mission:retry_on_rebound=true), 43/100 vs 42/100 on the same draws: not adopted
-  # (docs/EVALUATION.md). Now: the guards modelled as 2 cm bands (a simulator change under trial) with the
-  # contact push on top of the improvement.
-  candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4"]
+  # (docs/EVALUATION.md). Then the guards as 2 cm bands (a simulator change under trial) with the contact
+  # push: 120/200 vs 88/200 (docs/EVALUATION.md, "Guard band and contact push"). Now the fold centring on
+  # top of those two.
+  candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4", "mission:centring_rate_m_s_rad=0.15",
+              "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1"]
   candidate_sim: ["physics.guard_band_height_m=0.02"]
-  candidate_name: "guards as 2 cm bands, and the contact push: a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m"
+  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m) and the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only)"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -12,9 +12,12 @@ reported velocity times the step), so the position loop never sees the two disag
 of the flight (NED yaw of the horizontal direction; flying north is yaw 0). A leg ends when the reference
 has arrived and the vehicle is within ``goal_tolerance_m``, or on timeout.
 
-With ``retry_stall_s`` > 0 a wedge (arms folded that long without progress along the leg) makes the
-reference back off, wait and try again faster, beside the arm that folded more (docs/APP.md); the arm
-folds come in with each ``update``.
+The arm folds come in with each ``update`` and shape the reference at contacts (docs/APP.md): the
+contact push (``contact_speed_m_s``, ``contact_max_lead_m``) presses a folded entry on at once and at a
+bounded lead; the fold centring (``centring_rate_m_s_rad``) walks the leg's line sideways, away from the
+arm that folds more, at an entrance met off-centre; with ``retry_stall_s`` > 0 a wedge (arms folded that
+long without progress along the leg) makes the reference back off, wait and try again faster, beside
+the arm that folded more.
 """
 
 from __future__ import annotations
@@ -134,7 +137,10 @@ class MissionReference:
         self._episode_start_m: float | None = None  # progress where the current contact began
         self._clear_from_s: float | None = None  # arms open since (within the current contact rule)
         self._shift_m = 0.0  # cross-track shift of the leg after retries (+: to the right of the heading)
-        self._wedge_progress_m = 0.0  # where the last wedge was, along the leg
+        self._release_after_m = 0.0  # the shift fades only once the vehicle is further along than this
+        self._shift_rate_m_s = 0.0  # the centring's cross-track rate this step (fed forward)
+        self._centring = False  # the centring walks the line this step (its lead cap applies)
+        self._touch_start_m: float | None = None  # vehicle progress where the arms began to fold
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
         self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
         self.retries: list[Retry] = []
@@ -174,6 +180,8 @@ class MissionReference:
         return max(self.spec.segments[self._leg].speed_m_s, floor)
 
     def _max_lead(self) -> float:
+        if self._centring:
+            return self.spec.centring_max_lead_m
         if self._was_folded and self._leg >= 0 and self.spec.contact_max_lead_m > 0.0:
             return self.spec.contact_max_lead_m
         return self.spec.max_lead_m
@@ -210,6 +218,10 @@ class MissionReference:
         self._stall_mark = None
         self._stall_asymmetry = []
         self._shift_m = 0.0
+        self._shift_rate_m_s = 0.0
+        self._centring = False
+        self._touch_start_m = None
+        self._release_after_m = 0.0
         self._clear_since = None
         self._episode_start_m = None
         self._clear_from_s = None
@@ -270,7 +282,7 @@ class MissionReference:
         self._touch_progress_m = None  # the backed-off vehicle is not a new rebound
         self._retry_state = "back"
         self._retry_to_m = max(0.0, vehicle_progress_m - self.spec.retry_back_off_m)
-        self._wedge_progress_m = vehicle_progress_m
+        self._release_after_m = vehicle_progress_m + self.spec.retry_back_off_m
         self._clear_since = None
         self._stall_mark = None
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
@@ -304,12 +316,69 @@ class MissionReference:
             self._speed_m_s = min(self._speed_m_s, self._speed())
             self._accel_m_s2 = 0.0
 
+    def _centre_on_folds(
+        self,
+        dt_s: float,
+        vehicle_progress_m: float,
+        cross_track_m: float,
+        fold_rad: tuple[float, float] | None,
+        folded: bool,
+    ) -> None:
+        """Walk the leg's line sideways, away from the arm that folds more, while the arms are folded.
+
+        Beyond w/2 - l off an opening's centre the walls push the frame further off (the near arm folds
+        to its stop against its wall end, the far ring meets its corner near its rim: docs/SIMULATOR.md),
+        so only the position loop can centre it, and the fold asymmetry is the one measurement of which
+        way. The line moves at a rate proportional to the asymmetry beyond a dead band (an integral
+        action: it stops once both arms fold alike), at most centring_side_lead_m beside the vehicle and
+        centring_max_shift_m beside the leg. Meanwhile the reference leads by at most
+        centring_max_lead_m: pressed on at the contact push's lead, the near ring's friction on its wall
+        end holds the frame against any sideways pull PX4's position loop gives.
+        """
+        spec = self.spec
+        self._shift_rate_m_s = 0.0
+        self._centring = False
+        if not folded:
+            self._touch_start_m = None
+        elif self._touch_start_m is None:
+            self._touch_start_m = vehicle_progress_m
+        touch_start_m = self._touch_start_m
+        if (
+            spec.centring_rate_m_s_rad <= 0.0
+            or touch_start_m is None
+            or fold_rad is None
+            or dt_s <= 0.0
+        ):
+            return
+        asymmetry = fold_rad[0] - fold_rad[1]  # left minus right: > 0, the vehicle is left of the opening
+        excess = abs(asymmetry) - spec.centring_asymmetry_rad
+        if excess <= 0.0:
+            return
+        if vehicle_progress_m - touch_start_m > spec.centring_max_depth_m:
+            return  # in the opening: its walls guide the frame, an entrance's centring no longer applies
+        self._centring = True
+        self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m + spec.centring_max_lead_m))
+        side = 1.0 if asymmetry > 0.0 else -1.0
+        walked = self._shift_m + side * spec.centring_rate_m_s_rad * excess * dt_s
+        # never further beside the vehicle than centring_side_lead_m (no step back if it already is)
+        beside = cross_track_m + side * spec.centring_side_lead_m
+        if side > 0.0:
+            walked = min(walked, max(self._shift_m, beside))
+        else:
+            walked = max(walked, min(self._shift_m, beside))
+        limit = spec.centring_max_shift_m
+        shift = min(max(walked, -limit), limit)
+        self._shift_rate_m_s = (shift - self._shift_m) / dt_s
+        self._shift_m = shift
+        self._release_after_m = max(self._release_after_m, vehicle_progress_m)
+        self._clear_since = None
+
     def _release_shift(self, now_s: float, dt_s: float, vehicle_progress_m: float, folded: bool) -> None:
         """Once the vehicle is past the wedge with its arms open for contact_hold_s, the shift fades out."""
         spec = self.spec
         if self._shift_m == 0.0 or self._retry_state != "none":
             return
-        past = vehicle_progress_m > self._wedge_progress_m + spec.retry_back_off_m
+        past = vehicle_progress_m > self._release_after_m
         if folded or not past:
             self._clear_since = None
             return
@@ -361,7 +430,8 @@ class MissionReference:
         stop_at_end = _braking_speed(length - self._progress_m, accel, dt)
         max_lead = self._max_lead()
         if lead >= 0.0:
-            gate = (max_lead - lead) / ((1.0 - LEAD_GATE_START) * max_lead)
+            # a limit at or behind the vehicle (the centring's may be) leaves no room to run
+            gate = (max_lead - lead) / ((1.0 - LEAD_GATE_START) * max_lead) if max_lead > 0.0 else 0.0
         else:
             # The vehicle ran ahead of its plan (the surge after an obstacle lets go of it): the plan
             # waits, so the position loop brakes the surge instead of the goal doing it.
@@ -399,8 +469,8 @@ class MissionReference:
     ) -> Reference:
         """The reference at ``now_s``; advances legs when the vehicle arrives (``position_ned_m``, NED).
 
-        ``fold_rad``: (left, right) arm fold from the unfolded angle, None without fresh arm angles; only
-        the wedge retry (``spec.retry_*``) uses it.
+        ``fold_rad``: (left, right) arm fold from the unfolded angle, None without fresh arm angles (the
+        contact rules of the module doc then see no contact).
         """
         if self._phase in ("hover", "done"):
             if self._phase == "hover":
@@ -421,10 +491,10 @@ class MissionReference:
         position = np.asarray(position_ned_m, dtype=float)
         direction = delta / length if length >= MIN_LEG_LENGTH_M else np.zeros(3)
         vehicle_progress = float(direction @ (position - self._from))
+        cross_track = float(self._right_ned() @ (position - self._from))
         last_s = self._last_s
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
         if self._retry_state == "none" and self._phase == "leg":
-            cross_track = float(self._right_ned() @ (position - self._from))
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
         rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
         if rebound_watch and self._retry_state == "none" and self._phase == "leg":
@@ -432,13 +502,17 @@ class MissionReference:
         if self._was_folded and not folded and self._phase == "leg" and self._retry_state == "none":
             self._reanchor_at_exit(vehicle_progress)
         self._was_folded = folded
+        step_s = 0.0 if last_s is None else max(0.0, now_s - last_s)
+        if self._retry_state == "none" and self._phase == "leg":
+            self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
+        else:
+            self._shift_rate_m_s = 0.0
+            self._centring = False
         if self._retry_state != "none":
             self._advance_retry(now_s)
         else:
             self._advance(now_s, length, vehicle_progress)
-        self._release_shift(
-            now_s, 0.0 if last_s is None else max(0.0, now_s - last_s), vehicle_progress, folded
-        )
+        self._release_shift(now_s, step_s, vehicle_progress, folded)
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
             ref_pos, ref_vel, ref_acc = target, np.zeros(3), np.zeros(3)
             close = float(np.linalg.norm(position - target)) <= self.spec.goal_tolerance_m
@@ -460,6 +534,8 @@ class MissionReference:
             ref_acc = direction * self._accel_m_s2
         if self._shift_m != 0.0:
             ref_pos = ref_pos + self._right_ned() * self._shift_m
+            # the centring's walk is the derivative of the shift: fed forward like the leg's own speed
+            ref_vel = ref_vel + self._right_ned() * self._shift_rate_m_s
         return self._reference(now_s, ref_pos, ref_vel, ref_acc)
 
     def _hold(self, now_s: float) -> Reference:

@@ -366,6 +366,57 @@ class MissionSpec:
         max=60.0,
         doc="time constant of the shift's fade-out once the vehicle is through (arms open contact_hold_s)",
     )
+    centring_rate_m_s_rad: float = field_spec(
+        0.0,
+        unit="m/s/rad",
+        min=0.0,
+        max=5.0,
+        doc="while the arms are folded the leg's line walks sideways, away from the arm that folds more, "
+        "at this rate per radian of fold asymmetry beyond centring_asymmetry_deg (0: off): beyond "
+        "w/2 - l off an opening's centre the walls push the frame further off, only the position loop "
+        "can centre it",
+    )
+    centring_asymmetry_rad: float = field_spec(
+        math.radians(15.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=90.0,
+        doc="fold asymmetry the centring ignores: a centred entry at an approach yaw folds one arm first",
+    )
+    centring_side_lead_m: float = field_spec(
+        0.06,
+        unit="m",
+        min=0.0,
+        max=1.0,
+        doc="the centring's line never runs further than this beside the vehicle (0.06: an open far ring "
+        "against its wall puts a 0.29 m opening's centre (0.41 - 0.29)/2 to that side)",
+    )
+    centring_max_lead_m: float = field_spec(
+        0.05,
+        unit="m",
+        min=-1.0,
+        max=5.0,
+        doc="while the centring walks the line the reference leads the vehicle along the leg by at most "
+        "this: the near ring's friction on its wall end would otherwise hold the frame against the "
+        "sideways pull",
+    )
+    centring_max_depth_m: float = field_spec(
+        5.0,
+        unit="m",
+        min=0.0,
+        max=5.0,
+        doc="the centring acts only within this of where the arms began to fold (an entrance); further in, "
+        "the opening's walls guide the frame",
+    )
+    centring_max_shift_m: float = field_spec(
+        0.08,
+        unit="m",
+        min=0.0,
+        max=1.0,
+        doc="the centring never moves the leg's line further aside than this; the shift fades out "
+        "(retry_shift_release_s) once the vehicle is through with its arms open contact_hold_s",
+    )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 
 

@@ -405,3 +405,132 @@ def test_at_an_entrance_the_contact_push_comes_at_once_and_never_winds_up() -> N
     after = [r for r, _, folded in firm[-round(3.0 / DT_S):] if not folded]
     assert after and max(r.velocity_ned_m_s[0] for r in after) <= 0.3 + 1e-9
     assert firm[-1][0].phase in ("hover", "done")
+
+
+def _fly_at_an_offset_opening(
+    spec: MissionSpec, opening_east_m: float, t_end_s: float = 30.0
+) -> list[tuple[Reference, np.ndarray, tuple[float, float]]]:
+    """An opening at north 0.8 to 1.8 m whose centre is ``opening_east_m`` off the leg's line. Its
+    geometry as the fold angles see it: more than 2 cm off the centre (w/2 - l) the near arm folds to its
+    stop and the far one hardly, and the frame cannot go in; within it both fold alike and it passes.
+    The vehicle follows the reference with a 0.3 s lag: (reference, vehicle position, folds) per step."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    out = []
+    for k in range(1, round(t_end_s / DT_S) + 1):
+        off = pos[1] - opening_east_m  # + : right (east) of the opening's centre
+        inside = 0.8 <= pos[0] <= 1.8
+        if not inside:
+            fold = (0.0, 0.0)
+        elif abs(off) > 0.02:
+            fold = (0.1, 1.0) if off > 0.0 else (1.0, 0.1)  # the near arm at its stop
+        else:
+            fold = (0.9, 0.9)
+        r = ref.update(k * DT_S, pos, fold)
+        out.append((r, pos.copy(), fold))
+        north_before = pos[0]
+        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
+        if north_before <= 0.8 < pos[0] and abs(pos[1] - opening_east_m) > 0.02:
+            pos[0] = 0.8  # the wedge: the near ring against its wall end
+        if r.phase in ("hover", "done"):
+            break
+    return out
+
+
+def test_an_off_centre_entrance_walks_the_line_away_from_the_more_folded_arm_until_it_goes_in() -> None:
+    plain = dataclasses.replace(
+        _spec(speed_m_s=0.5, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4
+    )
+    centring = dataclasses.replace(plain, centring_rate_m_s_rad=0.15)
+    # without the centring the frame stays wedged at the entrance, the line where it was
+    wedged = _fly_at_an_offset_opening(plain, 0.05, t_end_s=20.0)
+    assert max(p[0] for _, p, _ in wedged) <= 0.8 + 1e-9
+    assert all(r.position_ned_m[1] == 0.0 for r, _, _ in wedged)
+    for opening_east in (0.05, -0.05):  # right, then left of the line
+        run = _fly_at_an_offset_opening(centring, opening_east)
+        side = math.copysign(1.0, opening_east)
+        east_ref = np.array([r.position_ned_m[1] for r, _, _ in run])
+        east_ff = np.array([r.velocity_ned_m_s[1] for r, _, _ in run])
+        # the line only ever moves towards the opening, never beyond centring_max_shift_m
+        assert (side * np.diff(east_ref) >= -1e-12).sum() > 0
+        assert np.abs(east_ref).max() <= centring.centring_max_shift_m + 1e-12
+        # while it walks, the cross-track feed-forward is the line's rate (the derivative of the reference)
+        walking = [i for i in range(1, len(run)) if run[i][0].velocity_ned_m_s[1] != 0.0]
+        assert walking
+        for i in walking:
+            assert east_ff[i] == pytest.approx((east_ref[i] - east_ref[i - 1]) / DT_S, rel=1e-6)
+        # ... at the rate per radian of asymmetry beyond the dead band (0.9 rad here)
+        assert side * east_ff[walking[0]] == pytest.approx(0.15 * (0.9 - centring.centring_asymmetry_rad))
+        # ... and meanwhile the reference presses on by at most centring_max_lead_m, not the contact
+        # push's 0.4 m, and the line runs at most centring_side_lead_m beside the vehicle
+        for i in walking:
+            r, p, _ = run[i]
+            assert r.position_ned_m[0] - p[0] <= centring.centring_max_lead_m + 1e-9
+            assert abs(r.position_ned_m[1] - p[1]) <= centring.centring_side_lead_m + 1e-9
+        # the frame got in: through the opening within 2 cm of its centre, and to the goal
+        through = [p for _, p, _ in run if 1.0 <= p[0] <= 1.6]
+        assert through and all(abs(p[1] - opening_east) <= 0.02 + 1e-9 for p in through)
+        # once through with its arms open, the shift fades out: the goal is reached on the line
+        assert run[-1][0].phase in ("hover", "done") and abs(run[-1][0].position_ned_m[1]) < 1e-3
+
+
+def test_arms_that_fold_alike_or_within_the_dead_band_leave_the_line_where_it_is() -> None:
+    spec = dataclasses.replace(_spec(speed_m_s=0.5, lead_m=1.0), centring_rate_m_s_rad=0.15)
+    for fold in ((0.9, 0.9), (0.9, 0.9 - spec.centring_asymmetry_rad + 0.01)):
+        ref = MissionReference(spec)
+        ref.begin_legs(0.0, START_NED_M)
+        pos = START_NED_M.copy()
+        for k in range(1, round(12.0 / DT_S) + 1):
+            r = ref.update(k * DT_S, pos, fold if 0.8 <= pos[0] <= 1.8 else (0.0, 0.0))
+            assert r.position_ned_m[1] == 0.0 and r.velocity_ned_m_s[1] == 0.0
+            pos = np.asarray(r.position_ned_m, dtype=float)
+
+
+def test_the_centring_acts_at_an_entrance_only_and_may_hold_the_reference_behind_the_vehicle() -> None:
+    spec = dataclasses.replace(
+        _spec(speed_m_s=0.5, lead_m=1.0),
+        centring_rate_m_s_rad=0.15,
+        centring_max_lead_m=-0.02,
+        centring_max_depth_m=0.1,
+    )
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    walked_behind = []
+    for k in range(1, round(12.0 / DT_S) + 1):
+        # the arms fold alike from 0.8 m; 0.2 m further in (past centring_max_depth_m) one folds more
+        if pos[0] < 0.8:
+            fold = (0.0, 0.0)
+        elif pos[0] < 1.0:
+            fold = (0.9, 0.9)
+        else:
+            fold = (1.0, 0.1)
+        r = ref.update(k * DT_S, pos, fold)
+        assert r.position_ned_m[1] == 0.0  # deep in the opening the asymmetry walks nothing
+        pos = np.asarray(r.position_ned_m, dtype=float)
+    assert pos[0] > 1.5  # and the reference went on
+    # the same asymmetry at the first fold walks the line and holds the reference 2 cm behind the vehicle
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    for k in range(1, round(6.0 / DT_S) + 1):
+        r = ref.update(k * DT_S, pos, (1.0, 0.1) if pos[0] >= 0.8 else (0.0, 0.0))
+        if r.velocity_ned_m_s[1] != 0.0:
+            walked_behind.append(r.position_ned_m[0] - pos[0])
+        pos = np.asarray(r.position_ned_m, dtype=float)
+        pos[0] = min(pos[0], 0.8)
+    assert walked_behind and max(walked_behind) == pytest.approx(-0.02)
+    assert r.position_ned_m[1] > 0.01  # to the right: away from the left arm, which folds more
+
+
+def test_the_walked_line_stops_centring_side_lead_m_beside_a_vehicle_that_does_not_move() -> None:
+    spec = dataclasses.replace(_spec(speed_m_s=0.5, lead_m=1.0), centring_rate_m_s_rad=0.15)
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    held = np.array([0.8, 0.0, -0.8])  # wedged and held sideways by the walls' friction
+    for k in range(1, round(3.0 / DT_S) + 1):
+        r = ref.update(k * DT_S, held, (1.0, 0.1))
+    assert spec.centring_side_lead_m < spec.centring_max_shift_m
+    assert r.position_ned_m[1] == pytest.approx(spec.centring_side_lead_m)
+    assert r.velocity_ned_m_s[1] == 0.0  # stopped there: nothing fed forward

@@ -107,6 +107,7 @@ class ControlStep:
                 control.position, vehicle.total_mass_kg, self.thrust_model.max_total_thrust_n
             )
         self._engaged = False
+        self._engaged_since_s = 0.0  # when the admittance last engaged (the stalled-contact rule)
         self._yaw_sp = math.nan
         self._last_leg = -2
         self._last_time_s: float | None = None
@@ -161,10 +162,14 @@ class ControlStep:
         engaged = self.switch.engaged(now_s, ref, beta, unfolded)
         spec = self.switch.spec
         if engaged and not self._engaged:
+            self._engaged_since_s = now_s
             self.admittance.reset(self._bounded(yaw, ref.heading_rad, spec.max_yaw_deviation_rad))
         if engaged:
+            bound = spec.max_yaw_deviation_rad
+            if spec.stalled_contact_s > 0.0 and now_s - self._engaged_since_s >= spec.stalled_contact_s:
+                bound = min(bound, spec.stalled_yaw_deviation_rad)
             psi_d = self.admittance.update(yaw, dt)
-            bounded = self._bounded(psi_d, ref.heading_rad, spec.max_yaw_deviation_rad)
+            bounded = self._bounded(psi_d, ref.heading_rad, bound)
             if bounded != psi_d:
                 # Saturate the admittance's state too, so it does not wind up beyond the bound.
                 self.admittance.reset(bounded)

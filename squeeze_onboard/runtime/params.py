@@ -215,6 +215,23 @@ class MissionSpec:
         doc="the admittance's yaw set-point stays within this of the leg's heading (180: unbounded, the "
         "paper); ~30 deg is what a 0.28 m folded frame can turn in a 0.29 m passage",
     )
+    stalled_contact_s: float = field_spec(
+        0.0,
+        unit="s",
+        min=0.0,
+        max=600.0,
+        doc="once the admittance has been engaged this long without a break, the contact counts as "
+        "stalled and its yaw set-point is bounded by stalled_yaw_deviation_deg instead (0: never): a "
+        "frame jammed diagonally in a passage is not complying with its walls",
+    )
+    stalled_yaw_deviation_rad: float = field_spec(
+        math.radians(10.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=180.0,
+        doc="the admittance's yaw bound round the leg's heading in a stalled contact",
+    )
     yaw_return_rate_rad_s: float = field_spec(
         0.0,
         unit="rad/s",

@@ -128,3 +128,33 @@ def test_the_contact_assist_rides_on_the_reference_acceleration_only_while_folde
     if mode == "attitude":  # the onboard position loop asks for more thrust with the assist
         assert folded.setpoint.thrust_normalised is not None and free.setpoint.thrust_normalised is not None
         assert folded.setpoint.thrust_normalised > free.setpoint.thrust_normalised
+
+
+def test_a_contact_engaged_for_stalled_contact_s_tightens_the_yaw_bound() -> None:
+    wide, tight = math.radians(25), math.radians(10)
+    mission = _mission(
+        admittance="contact",
+        max_yaw_deviation_rad=wide,
+        stalled_contact_s=3.0,
+        stalled_yaw_deviation_rad=tight,
+    )
+    cs = _control_step(mission)
+    fold = math.radians(40)  # folded all along: one contact without a break
+    devs = [
+        wrap_pi(_step(cs, k * DT, HEADING - math.radians(16), fold).yaw_d_rad - HEADING) for k in range(1500)
+    ]
+    before, after = devs[: round(3.0 / DT) - 1], devs[round(3.0 / DT) :]
+    # for its first 3 s the admittance follows the walls' 16 deg (within the wide bound) ...
+    assert before[-1] == pytest.approx(-math.radians(16), abs=2e-3)
+    # ... then the contact counts as stalled and the set-point is held within the tight bound
+    assert all(d >= -tight - 1e-12 for d in after) and after[-1] == pytest.approx(-tight)
+    # a new contact (after the arms opened past contact_hold_s) starts with the wide bound again
+    t0 = 1500 * DT
+    for k in range(round(1.5 / DT)):
+        _step(cs, t0 + k * DT, HEADING, 0.0)
+    t1 = t0 + 1.5
+    again = [
+        wrap_pi(_step(cs, t1 + k * DT, HEADING - math.radians(16), fold).yaw_d_rad - HEADING)
+        for k in range(round(2.0 / DT))
+    ]
+    assert again[-1] == pytest.approx(-math.radians(16), abs=2e-3)

@@ -229,14 +229,20 @@ def _relay_with_garbage(src_path: str, stop: threading.Event) -> str:
 
 
 def _udp_ports(pid: int) -> list[int]:
+    """The UDP ports process ``pid`` has open; none once it has exited (it may, between two reads)."""
     inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
+    try:
+        fds = list(Path(f"/proc/{pid}/fd").iterdir())
+        udp_table = Path(f"/proc/{pid}/net/udp").read_text()
+    except FileNotFoundError:
+        return []
+    for fd in fds:
         with contextlib.suppress(OSError):
             target = os.readlink(fd)
             if target.startswith("socket:["):
                 inodes.add(target[8:-1])
     ports = []
-    for line in Path(f"/proc/{pid}/net/udp").read_text().splitlines()[1:]:
+    for line in udp_table.splitlines()[1:]:
         fields = line.split()
         if fields[9] in inodes:
             ports.append(int(fields[1].split(":")[1], 16))

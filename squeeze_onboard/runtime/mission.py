@@ -338,6 +338,8 @@ class MissionReference:
         spec = self.spec
         self._shift_rate_m_s = 0.0
         self._centring = False
+        if self._retry_state != "none" or self._phase != "leg":
+            return  # a retry moves the reference on its own; the take-off has no line to walk
         if not folded:
             self._touch_start_m = None
         elif self._touch_start_m is None:
@@ -503,11 +505,7 @@ class MissionReference:
             self._reanchor_at_exit(vehicle_progress)
         self._was_folded = folded
         step_s = 0.0 if last_s is None else max(0.0, now_s - last_s)
-        if self._retry_state == "none" and self._phase == "leg":
-            self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
-        else:
-            self._shift_rate_m_s = 0.0
-            self._centring = False
+        self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
         if self._retry_state != "none":
             self._advance_retry(now_s)
         else:

@@ -382,11 +382,12 @@ class OnboardApp:
         if len(self.reference.retries) > retries:
             retry = self.reference.retries[-1]
             spec = self.reference.spec
-            why = (
-                f"arms folded for {spec.retry_stall_s:.1f} s without progress (wedged)"
-                if retry.cause == "wedge"
-                else "the arms opened again short of where they touched (bounced off the entrance)"
-            )
+            why = {
+                "wedge": f"arms folded for {spec.retry_stall_s:.1f} s without progress (wedged)",
+                "rebound": "the arms opened again short of where they touched (bounced off the entrance)",
+                "hook": f"stood {spec.hook_off_line_m:.3f} m or more beside the line for "
+                f"{spec.hook_stall_s:.1f} s at the entrance (caught on a wall end)",
+            }[retry.cause]
             log.warning(
                 "leg %d: %s: backing off %.2f m to try again at >= %.2f m/s, the line shifted %+.3f m to "
                 "the right (retry %d of %d)",

@@ -43,7 +43,7 @@ LEAD_GATE_START = 0.5
 ARRIVED_M = 1e-9  # the braking profile approaches the end point geometrically: snap the last nanometre
 
 Phase = Literal["takeoff", "leg", "hover", "done"]
-RetryCause = Literal["wedge", "rebound"]
+RetryCause = Literal["wedge", "rebound", "hook"]
 
 
 class Retry(NamedTuple):
@@ -52,7 +52,8 @@ class Retry(NamedTuple):
     leg: int
     time_s: float
     shift_m: float  # + is to the right of the leg's heading
-    cause: RetryCause  # wedged (folded without progress) or rebound (bounced off the entrance)
+    cause: RetryCause  # wedged (folded without progress), rebound (bounced off the entrance) or hook
+    # (stood beside the line at an entrance: a wall end caught in the frame)
 
 
 def load_mission(params: MissionParams, base_dir: Path) -> MissionSpec:
@@ -143,6 +144,9 @@ class MissionReference:
         self._touch_start_m: float | None = None  # vehicle progress where the arms began to fold
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
         self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
+        self._hook_from_m: float | None = None  # vehicle progress of this obstacle's first fold (hook rule)
+        self._hook_mark: tuple[float, float] | None = None  # (time, progress) since standing beside the line
+        self._hook_open_m: float | None = None  # vehicle progress where the arms last opened (hook rule)
         self.retries: list[Retry] = []
 
     @property
@@ -226,6 +230,50 @@ class MissionReference:
         self._episode_start_m = None
         self._clear_from_s = None
         self._touch_progress_m = None
+        self._hook_from_m = None
+        self._hook_mark = None
+        self._hook_open_m = None
+
+    def _watch_for_hook(
+        self, now_s: float, vehicle_progress_m: float, cross_track_m: float, folded: bool
+    ) -> None:
+        """Start a retry when the vehicle has stood beside the line at an entrance for hook_stall_s.
+
+        Knocked aside by the springs, or met off-centre, a frame takes its wall end into the notch between
+        the nose guard and a side arm and hangs there, centimetres beside the line, its arms open or
+        folded: the push presses it on and the position loop pulls it sideways, and neither frees it (the
+        arm would have to pass through the wall end). Backing out does. Deeper than retry_max_depth_m
+        past the first fold the frame is inside the opening, where backing out would jam its folded arms.
+        """
+        spec = self.spec
+        if spec.hook_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
+            return
+        if not folded:
+            if self._hook_open_m is None:
+                self._hook_open_m = vehicle_progress_m
+        else:
+            # A fold after retry_back_off_m of open arms is the next obstacle's entrance (a retry there
+            # backs off clear of the last one); one sooner is still this obstacle's: its exit, or the
+            # same entrance met again after a bounce.
+            opened_m = self._hook_open_m
+            if self._hook_from_m is None or (
+                opened_m is not None and vehicle_progress_m - opened_m >= spec.retry_back_off_m
+            ):
+                self._hook_from_m = vehicle_progress_m
+            self._hook_open_m = None
+        from_m = self._hook_from_m
+        if from_m is None or vehicle_progress_m - from_m > spec.retry_max_depth_m:
+            self._hook_mark = None
+            return
+        if abs(cross_track_m - self._shift_m) < spec.hook_off_line_m:
+            self._hook_mark = None
+            return
+        mark = self._hook_mark
+        if mark is None or vehicle_progress_m > mark[1] + spec.retry_progress_m:
+            self._hook_mark = (now_s, vehicle_progress_m)
+            return
+        if now_s - mark[0] >= spec.hook_stall_s:
+            self._start_retry(now_s, vehicle_progress_m, "hook")
 
     def _watch_for_wedge(
         self,
@@ -285,6 +333,9 @@ class MissionReference:
         self._release_after_m = vehicle_progress_m + self.spec.retry_back_off_m
         self._clear_since = None
         self._stall_mark = None
+        self._hook_from_m = None  # the new try's first fold marks the entrance again
+        self._hook_mark = None
+        self._hook_open_m = None
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
 
     def _watch_for_rebound(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
@@ -498,6 +549,8 @@ class MissionReference:
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
         if self._retry_state == "none" and self._phase == "leg":
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
+        if self._retry_state == "none" and self._phase == "leg":
+            self._watch_for_hook(now_s, vehicle_progress, cross_track, folded)
         rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
         if rebound_watch and self._retry_state == "none" and self._phase == "leg":
             self._watch_for_rebound(now_s, vehicle_progress, folded)

@@ -434,6 +434,24 @@ class MissionSpec:
         doc="the centring never moves the leg's line further aside than this; the shift fades out "
         "(retry_shift_release_s) once the vehicle is through with its arms open contact_hold_s",
     )
+    hook_stall_s: float = field_spec(
+        0.0,
+        unit="s",
+        min=0.0,
+        max=60.0,
+        doc="back off and try again when the vehicle has stood at least hook_off_line_m beside the line "
+        "this long without gaining retry_progress_m, within retry_max_depth_m of where its arms first "
+        "folded (a wall end caught between its nose guard and a side arm, folded or not); 0: never",
+    )
+    hook_off_line_m: float = field_spec(
+        0.045,
+        unit="m",
+        min=0.0,
+        max=1.0,
+        doc="how far beside the line a stalled vehicle counts as caught on a wall end (0.045: more than a "
+        "0.29 m opening leaves a folded 0.28 m frame, less than the 0.06 m an open far ring against its "
+        "wall puts it aside)",
+    )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 
 

@@ -402,7 +402,7 @@ def test_at_an_entrance_the_contact_push_comes_at_once_and_never_winds_up() -> N
     assert max(speeds) == pytest.approx(0.8, abs=1e-9)
     assert speeds[-1] < 0.05
     # released, the leg goes on at its own speed to the goal
-    after = [r for r, _, folded in firm[-round(3.0 / DT_S):] if not folded]
+    after = [r for r, _, folded in firm[-round(3.0 / DT_S) :] if not folded]
     assert after and max(r.velocity_ned_m_s[0] for r in after) <= 0.3 + 1e-9
     assert firm[-1][0].phase in ("hover", "done")
 
@@ -534,3 +534,123 @@ def test_the_walked_line_stops_centring_side_lead_m_beside_a_vehicle_that_does_n
     assert spec.centring_side_lead_m < spec.centring_max_shift_m
     assert r.position_ned_m[1] == pytest.approx(spec.centring_side_lead_m)
     assert r.velocity_ned_m_s[1] == 0.0  # stopped there: nothing fed forward
+
+
+def _caught_on_a_wall_end(
+    spec: MissionSpec,
+    aside_m: float,
+    fold_from_north_m: float = 0.76,
+    caught_north_m: float = 0.78,
+    tries_caught: int = 1,
+    t_end_s: float = 40.0,
+) -> tuple[MissionReference, list[tuple[Reference, np.ndarray]]]:
+    """The arms fold at ``fold_from_north_m`` (an entrance); at ``caught_north_m`` the springs throw the
+    vehicle ``aside_m`` east of the line, where it hangs with its arms open (a wall end in the notch
+    between its nose guard and a side arm) for the first ``tries_caught`` tries. Otherwise it follows
+    the reference with a 0.3 s lag, and the opening lets it through with its arms folded."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    out = []
+    hanging = False
+    for k in range(1, round(t_end_s / DT_S) + 1):
+        if len(ref.retries) < tries_caught and pos[0] >= caught_north_m:
+            hanging = True
+        fold = (0.6, 0.6) if fold_from_north_m <= pos[0] <= 1.8 and not hanging else (0.0, 0.0)
+        r = ref.update(k * DT_S, pos, fold)
+        out.append((r, pos.copy()))
+        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
+        if hanging and r.position_ned_m[0] < caught_north_m:
+            hanging = False  # the reference backs off: the frame comes off the wall end with it
+        if hanging:
+            pos[0], pos[1] = caught_north_m, aside_m
+        if r.phase in ("hover", "done"):
+            break
+    return ref, out
+
+
+def _hook_spec(**kw: object) -> MissionSpec:
+    base = dataclasses.replace(
+        _spec(speed_m_s=0.5, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4, hook_stall_s=2.0
+    )
+    return dataclasses.replace(base, **kw)  # type: ignore[arg-type]
+
+
+def test_a_vehicle_caught_on_a_wall_end_beside_the_line_backs_off_and_goes_in_on_the_second_try() -> None:
+    spec = _hook_spec()
+    ref, out = _caught_on_a_wall_end(spec, aside_m=0.10)
+    assert [(r.leg, r.cause, r.shift_m) for r in ref.retries] == [(0, "hook", 0.0)]
+    t_retry = ref.retries[0].time_s
+    # It hung there from the first step it was thrown aside: hook_stall_s later the retry began.
+    t_caught = next(r.timestamp_s for r, pos in out if pos[1] == 0.10)
+    assert t_retry - t_caught == pytest.approx(spec.hook_stall_s, abs=2 * DT_S)
+    after = [r for r, _ in out if r.timestamp_s > t_retry]
+    north = np.array([r.position_ned_m[0] for r in after])
+    assert north.min() == pytest.approx(0.78 - spec.retry_back_off_m, abs=1e-6)
+    # Back on the line, through the opening, to the goal.
+    assert all(r.position_ned_m[1] == 0.0 for r in after)
+    assert out[-1][0].phase == "hover" and out[-1][1][0] > 2.9
+
+
+def test_without_the_hook_rule_a_caught_vehicle_is_pushed_on_and_never_backed_off() -> None:
+    ref, out = _caught_on_a_wall_end(_hook_spec(hook_stall_s=0.0), aside_m=0.10, t_end_s=20.0)
+    assert not ref.retries and out[-1][0].phase == "leg"
+    caught = [r for r, pos in out if pos[1] == 0.10]
+    north = [r.position_ned_m[0] for r in caught]
+    assert north == sorted(north)  # the reference never comes back
+
+
+def test_a_vehicle_nearer_the_line_than_hook_off_line_m_is_not_caught() -> None:
+    spec = _hook_spec()
+    ref, out = _caught_on_a_wall_end(spec, aside_m=spec.hook_off_line_m - 0.005, t_end_s=20.0)
+    assert not ref.retries and out[-1][0].phase == "leg"
+
+
+def test_a_vehicle_stuck_beside_the_line_deep_in_the_opening_is_not_backed_out() -> None:
+    """Past retry_max_depth_m beyond the first fold the frame is inside: its folded arms would jam."""
+    spec = _hook_spec()
+    ref, out = _caught_on_a_wall_end(
+        spec, aside_m=0.05, fold_from_north_m=0.78, caught_north_m=1.2, t_end_s=20.0
+    )
+    assert not ref.retries and out[-1][0].phase == "leg"
+    # The same, caught within retry_max_depth_m of the first fold: backed off.
+    ref, _ = _caught_on_a_wall_end(
+        spec, aside_m=0.05, fold_from_north_m=0.78, caught_north_m=0.85, t_end_s=20.0
+    )
+    assert [r.cause for r in ref.retries] == ["hook"]
+
+
+def test_a_vehicle_caught_on_every_try_is_backed_off_at_most_max_retries() -> None:
+    spec = _hook_spec(max_retries=2)
+    ref, out = _caught_on_a_wall_end(spec, aside_m=0.10, tries_caught=99, t_end_s=40.0)
+    assert [r.cause for r in ref.retries] == ["hook", "hook"]
+    assert out[-1][0].phase == "leg"
+
+
+def test_a_vehicle_caught_at_the_exit_is_not_backed_into_the_opening() -> None:
+    """A fold within retry_back_off_m of where the arms opened is the same obstacle's (its exit): a frame
+    hanging there beside the line is not backed off into the opening it has just left."""
+    spec = _hook_spec()
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    for k in range(1, round(20.0 / DT_S) + 1):
+        hanging = pos[0] >= 1.85
+        fold = (0.6, 0.6) if 0.76 <= pos[0] <= 1.8 else ((0.3, 0.0) if hanging else (0.0, 0.0))
+        r = ref.update(k * DT_S, pos, fold)
+        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
+        if hanging:
+            pos[0], pos[1] = 1.85, 0.10
+    assert not ref.retries and r.phase == "leg"
+    # The same hang 0.5 m past the exit (more than retry_back_off_m of open arms): a new entrance.
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    for k in range(1, round(20.0 / DT_S) + 1):
+        hanging = pos[0] >= 2.3
+        fold = (0.6, 0.6) if 0.76 <= pos[0] <= 1.8 or pos[0] >= 2.28 else (0.0, 0.0)
+        r = ref.update(k * DT_S, pos, fold)
+        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
+        if hanging:
+            pos[0], pos[1] = 2.3, 0.10
+    assert ref.retries and all(r.cause == "hook" for r in ref.retries)

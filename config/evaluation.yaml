@@ -51,12 +51,12 @@ flights:
   # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement.
   # Flown: the rebound retry (mission:retry_on_rebound=true), 43/100 vs 42/100 on the same draws: not adopted
   # (docs/EVALUATION.md). Then the guards as 2 cm bands (a simulator change under trial) with the contact
-  # push: 120/200 vs 88/200 (docs/EVALUATION.md, "Guard band and contact push"). Now the fold centring on
-  # top of those two.
+  # push: 120/200 vs 88/200 (docs/EVALUATION.md, "Guard band and contact push"). Then the fold centring on
+  # top of those two: 157/200 (docs/EVALUATION.md, "Fold centring"). Now the hook retry on top of all three.
   candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4", "mission:centring_rate_m_s_rad=0.15",
-              "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1"]
+              "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1", "mission:hook_stall_s=2.0"]
   candidate_sim: ["physics.guard_band_height_m=0.02"]
-  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m) and the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only)"
+  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only) and the hook retry (2 s standing 4.5 cm beside the line at an entrance: back off, try again)"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -235,7 +235,12 @@ class MissionReference:
         self._hook_open_m = None
 
     def _watch_for_hook(
-        self, now_s: float, vehicle_progress_m: float, cross_track_m: float, folded: bool
+        self,
+        now_s: float,
+        vehicle_progress_m: float,
+        cross_track_m: float,
+        fold_rad: tuple[float, float] | None,
+        folded: bool,
     ) -> None:
         """Start a retry when the vehicle has stood beside the line at an entrance for hook_stall_s.
 
@@ -243,7 +248,9 @@ class MissionReference:
         the nose guard and a side arm and hangs there, centimetres beside the line, its arms open or
         folded: the push presses it on and the position loop pulls it sideways, and neither frees it (the
         arm would have to pass through the wall end). Backing out does. Deeper than retry_max_depth_m
-        past the first fold the frame is inside the opening, where backing out would jam its folded arms.
+        past the first fold the frame is inside the opening, where backing out would jam its folded arms;
+        with an arm folded beyond hook_max_fold_rad it is pressing in, and without fresh arm angles the
+        rule cannot tell: it waits.
         """
         spec = self.spec
         if spec.hook_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
@@ -265,7 +272,8 @@ class MissionReference:
         if from_m is None or vehicle_progress_m - from_m > spec.retry_max_depth_m:
             self._hook_mark = None
             return
-        if abs(cross_track_m - self._shift_m) < spec.hook_off_line_m:
+        pressing = fold_rad is None or max(fold_rad) > spec.hook_max_fold_rad
+        if pressing or abs(cross_track_m - self._shift_m) < spec.hook_off_line_m:
             self._hook_mark = None
             return
         mark = self._hook_mark
@@ -550,7 +558,7 @@ class MissionReference:
         if self._retry_state == "none" and self._phase == "leg":
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
         if self._retry_state == "none" and self._phase == "leg":
-            self._watch_for_hook(now_s, vehicle_progress, cross_track, folded)
+            self._watch_for_hook(now_s, vehicle_progress, cross_track, fold_rad, folded)
         rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
         if rebound_watch and self._retry_state == "none" and self._phase == "leg":
             self._watch_for_rebound(now_s, vehicle_progress, folded)

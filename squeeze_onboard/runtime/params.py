@@ -232,6 +232,15 @@ class MissionSpec:
         max=180.0,
         doc="the admittance's yaw bound round the leg's heading in a stalled contact",
     )
+    stalled_speed_m_s: float = field_spec(
+        0.0,
+        unit="m/s",
+        min=0.0,
+        max=5.0,
+        doc="stalled_contact_s counts only while the vehicle's horizontal speed stays below this (0: the "
+        "whole contact): a frame sliding through a passage is complying with its walls, one jammed "
+        "diagonally stands still",
+    )
     yaw_return_rate_rad_s: float = field_spec(
         0.0,
         unit="rad/s",
@@ -451,6 +460,16 @@ class MissionSpec:
         doc="how far beside the line a stalled vehicle counts as caught on a wall end (0.045: more than a "
         "0.29 m opening leaves a folded 0.28 m frame, less than the 0.06 m an open far ring against its "
         "wall puts it aside)",
+    )
+    hook_max_fold_rad: float = field_spec(
+        math.radians(35.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=90.0,
+        doc="the hook rule waits while an arm is folded further than this: a frame pressing an arm that far "
+        "back is going in (the contact push's and the centring's work), one hanging on a wall end has its "
+        "arms open or nearly (in the evaluation's screen every retry at a larger fold lost a flight)",
     )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 

@@ -543,11 +543,12 @@ def _caught_on_a_wall_end(
     caught_north_m: float = 0.78,
     tries_caught: int = 1,
     t_end_s: float = 40.0,
+    hang_fold: tuple[float, float] | None = (0.0, 0.0),
 ) -> tuple[MissionReference, list[tuple[Reference, np.ndarray]]]:
     """The arms fold at ``fold_from_north_m`` (an entrance); at ``caught_north_m`` the springs throw the
-    vehicle ``aside_m`` east of the line, where it hangs with its arms open (a wall end in the notch
-    between its nose guard and a side arm) for the first ``tries_caught`` tries. Otherwise it follows
-    the reference with a 0.3 s lag, and the opening lets it through with its arms folded."""
+    vehicle ``aside_m`` east of the line, where it hangs (a wall end in the notch between its nose guard
+    and a side arm), its arms folded ``hang_fold``, for the first ``tries_caught`` tries. Otherwise it
+    follows the reference with a 0.3 s lag, and the opening lets it through with its arms folded."""
     ref = MissionReference(spec)
     ref.begin_legs(0.0, START_NED_M)
     pos = START_NED_M.copy()
@@ -556,7 +557,11 @@ def _caught_on_a_wall_end(
     for k in range(1, round(t_end_s / DT_S) + 1):
         if len(ref.retries) < tries_caught and pos[0] >= caught_north_m:
             hanging = True
-        fold = (0.6, 0.6) if fold_from_north_m <= pos[0] <= 1.8 and not hanging else (0.0, 0.0)
+        fold: tuple[float, float] | None = (0.0, 0.0)
+        if hanging:
+            fold = hang_fold
+        elif fold_from_north_m <= pos[0] <= 1.8:
+            fold = (0.6, 0.6)
         r = ref.update(k * DT_S, pos, fold)
         out.append((r, pos.copy()))
         pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
@@ -654,3 +659,18 @@ def test_a_vehicle_caught_at_the_exit_is_not_backed_into_the_opening() -> None:
         if hanging:
             pos[0], pos[1] = 2.3, 0.10
     assert ref.retries and all(r.cause == "hook" for r in ref.retries)
+
+
+def test_a_vehicle_pressing_an_arm_back_beyond_hook_max_fold_or_without_arm_angles_is_not_backed_off() -> (
+    None
+):
+    """An arm folded that far back is going in (the push and the centring work on it); without fresh arm
+    angles the rule cannot tell a hook from an opening."""
+    spec = _hook_spec()
+    beyond = spec.hook_max_fold_rad + 0.02
+    for hang_fold in ((beyond, 0.0), (0.0, beyond), None):
+        ref, out = _caught_on_a_wall_end(spec, aside_m=0.10, hang_fold=hang_fold, t_end_s=20.0)
+        assert not ref.retries and out[-1][0].phase == "leg", hang_fold
+    within = spec.hook_max_fold_rad - 0.02
+    ref, _ = _caught_on_a_wall_end(spec, aside_m=0.10, hang_fold=(within, 0.0), t_end_s=20.0)
+    assert [r.cause for r in ref.retries] == ["hook"]

@@ -273,7 +273,9 @@ class MissionReference:
             self._hook_mark = None
             return
         pressing = fold_rad is None or max(fold_rad) > spec.hook_max_fold_rad
-        if pressing or abs(cross_track_m - self._shift_m) < spec.hook_off_line_m:
+        # ahead of the reference (a surge it waits for, the overrun gate) the vehicle is not held back
+        overran = vehicle_progress_m - self._progress_m > spec.retry_progress_m
+        if pressing or overran or abs(cross_track_m - self._shift_m) < spec.hook_off_line_m:
             self._hook_mark = None
             return
         mark = self._hook_mark

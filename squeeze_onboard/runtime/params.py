@@ -469,7 +469,8 @@ class MissionSpec:
         max=90.0,
         doc="the hook rule waits while an arm is folded further than this: a frame pressing an arm that far "
         "back is going in (the contact push's and the centring's work), one hanging on a wall end has its "
-        "arms open or nearly (in the evaluation's screen every retry at a larger fold lost a flight)",
+        "arms open or nearly (in the evaluation's first screen 7 of 10 retries at a larger fold lost a "
+        "flight, 1 gained one)",
     )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 

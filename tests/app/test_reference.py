@@ -674,3 +674,23 @@ def test_a_vehicle_pressing_an_arm_back_beyond_hook_max_fold_or_without_arm_angl
     within = spec.hook_max_fold_rad - 0.02
     ref, _ = _caught_on_a_wall_end(spec, aside_m=0.10, hang_fold=(within, 0.0), t_end_s=20.0)
     assert [r.cause for r in ref.retries] == ["hook"]
+
+
+def test_a_vehicle_coming_back_from_a_surge_past_the_reference_is_not_backed_off() -> None:
+    """Thrown past the reference (which waits for it, max_overrun_m), a vehicle creeping back beside the
+    line is not held back by anything: no hook, though it folded its arms and stands beside the line."""
+    spec = _hook_spec()
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    t = 0.0
+    while pos[0] < 1.0:  # up to 1 m along the leg, following the reference
+        t += DT_S
+        r = ref.update(t, pos, (0.0, 0.0))
+        pos = np.asarray(r.position_ned_m, dtype=float)
+    thrown = pos + np.array([0.6, 0.2, 0.0])  # the springs throw it 0.6 m on and 0.2 m aside ...
+    for k in range(round(6.0 / DT_S)):
+        t += DT_S
+        fold = (0.5, 0.0) if k < 30 else (0.0, 0.0)  # ... its arms swinging as it brakes
+        ref.update(t, thrown, fold)
+    assert not ref.retries

@@ -52,7 +52,8 @@ flights:
   # Flown: the rebound retry (mission:retry_on_rebound=true), 43/100 vs 42/100 on the same draws: not adopted
   # (docs/EVALUATION.md). Then the guards as 2 cm bands (a simulator change under trial) with the contact
   # push: 120/200 vs 88/200 (docs/EVALUATION.md, "Guard band and contact push"). Then the fold centring on
-  # top of those two: 157/200 (docs/EVALUATION.md, "Fold centring"). Now the hook retry on top of all three.
+  # top of those two: 157/200 (docs/EVALUATION.md, "Fold centring"). Then the hook retry on top of all three:
+  # 169/200 (docs/EVALUATION.md, "Hook retry").
   candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4", "mission:centring_rate_m_s_rad=0.15",
               "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1", "mission:hook_stall_s=2.0",
               "mission:hook_max_fold_deg=35"]

@@ -174,8 +174,7 @@ class ControlStep:
                     or math.hypot(velocity_ned_m_s[0], velocity_ned_m_s[1]) >= spec.stalled_speed_m_s
                 ):
                     self._engaged_since_s = now_s  # moving (or not measured): not stalled, count again
-                where = ref.in_opening or not spec.stalled_in_opening_only
-                if where and now_s - self._engaged_since_s >= spec.stalled_contact_s:
+                if now_s - self._engaged_since_s >= spec.stalled_contact_s:
                     bound = min(bound, spec.stalled_yaw_deviation_rad)
             psi_d = self.admittance.update(yaw, dt)
             bounded = self._bounded(psi_d, ref.heading_rad, bound)

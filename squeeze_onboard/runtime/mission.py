@@ -104,9 +104,6 @@ class Reference:
     leg_admittance: bool
     # The profile's acceleration (within +-accel_limit_m_s2; a lead-gate stop is not fed forward).
     acceleration_ned_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    # Folded deeper than retry_max_depth_m past the obstacle's first fold: inside the opening, its walls
-    # guide the frame (the stalled-contact yaw bound may apply; at an entrance the walls must turn it).
-    in_opening: bool = False
 
 
 class MissionReference:
@@ -147,10 +144,9 @@ class MissionReference:
         self._touch_start_m: float | None = None  # vehicle progress where the arms began to fold
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
         self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
-        self._obstacle_from_m: float | None = None  # vehicle progress of this obstacle's first fold
-        self._in_opening = False  # folded past retry_max_depth_m beyond the obstacle's first fold
+        self._hook_from_m: float | None = None  # vehicle progress of this obstacle's first fold (hook rule)
         self._hook_mark: tuple[float, float] | None = None  # (time, progress) since standing beside the line
-        self._open_from_m: float | None = None  # vehicle progress where the arms last opened
+        self._hook_open_m: float | None = None  # vehicle progress where the arms last opened (hook rule)
         self.retries: list[Retry] = []
 
     @property
@@ -234,27 +230,9 @@ class MissionReference:
         self._episode_start_m = None
         self._clear_from_s = None
         self._touch_progress_m = None
-        self._obstacle_from_m = None
+        self._hook_from_m = None
         self._hook_mark = None
-        self._open_from_m = None
-
-    def _track_obstacle(self, vehicle_progress_m: float, folded: bool) -> None:
-        """Where the arms first folded at the current obstacle (its entrance) and last opened.
-
-        A fold after retry_back_off_m of open arms is the next obstacle's entrance (a retry there backs
-        off clear of the last one); one sooner is still this obstacle's: its exit, or the same entrance
-        met again after a bounce.
-        """
-        if not folded:
-            if self._open_from_m is None:
-                self._open_from_m = vehicle_progress_m
-            return
-        opened_m = self._open_from_m
-        if self._obstacle_from_m is None or (
-            opened_m is not None and vehicle_progress_m - opened_m >= self.spec.retry_back_off_m
-        ):
-            self._obstacle_from_m = vehicle_progress_m
-        self._open_from_m = None
+        self._hook_open_m = None
 
     def _watch_for_hook(
         self,
@@ -262,6 +240,7 @@ class MissionReference:
         vehicle_progress_m: float,
         cross_track_m: float,
         fold_rad: tuple[float, float] | None,
+        folded: bool,
     ) -> None:
         """Start a retry when the vehicle has stood beside the line at an entrance for hook_stall_s.
 
@@ -276,7 +255,20 @@ class MissionReference:
         spec = self.spec
         if spec.hook_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
             return
-        from_m = self._obstacle_from_m
+        if not folded:
+            if self._hook_open_m is None:
+                self._hook_open_m = vehicle_progress_m
+        else:
+            # A fold after retry_back_off_m of open arms is the next obstacle's entrance (a retry there
+            # backs off clear of the last one); one sooner is still this obstacle's: its exit, or the
+            # same entrance met again after a bounce.
+            opened_m = self._hook_open_m
+            if self._hook_from_m is None or (
+                opened_m is not None and vehicle_progress_m - opened_m >= spec.retry_back_off_m
+            ):
+                self._hook_from_m = vehicle_progress_m
+            self._hook_open_m = None
+        from_m = self._hook_from_m
         if from_m is None or vehicle_progress_m - from_m > spec.retry_max_depth_m:
             self._hook_mark = None
             return
@@ -351,9 +343,9 @@ class MissionReference:
         self._release_after_m = vehicle_progress_m + self.spec.retry_back_off_m
         self._clear_since = None
         self._stall_mark = None
-        self._obstacle_from_m = None  # the new try's first fold marks the entrance again
+        self._hook_from_m = None  # the new try's first fold marks the entrance again
         self._hook_mark = None
-        self._open_from_m = None
+        self._hook_open_m = None
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
 
     def _watch_for_rebound(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
@@ -565,16 +557,10 @@ class MissionReference:
         cross_track = float(self._right_ned() @ (position - self._from))
         last_s = self._last_s
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
-        if self._phase == "leg":
-            self._track_obstacle(vehicle_progress, folded)
-        from_m = self._obstacle_from_m
-        self._in_opening = (
-            folded and from_m is not None and vehicle_progress - from_m > self.spec.retry_max_depth_m
-        )
         if self._retry_state == "none" and self._phase == "leg":
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
         if self._retry_state == "none" and self._phase == "leg":
-            self._watch_for_hook(now_s, vehicle_progress, cross_track, fold_rad)
+            self._watch_for_hook(now_s, vehicle_progress, cross_track, fold_rad, folded)
         rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
         if rebound_watch and self._retry_state == "none" and self._phase == "leg":
             self._watch_for_rebound(now_s, vehicle_progress, folded)
@@ -629,5 +615,4 @@ class MissionReference:
             self._leg if self._phase != "takeoff" else -1,
             leg_adm,
             (0.0, 0.0, 0.0) if acc is None else (float(acc[0]), float(acc[1]), float(acc[2])),
-            self._in_opening and self._phase == "leg",
         )

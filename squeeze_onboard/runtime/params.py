@@ -232,12 +232,6 @@ class MissionSpec:
         max=180.0,
         doc="the admittance's yaw bound round the leg's heading in a stalled contact",
     )
-    stalled_in_opening_only: bool = field_spec(
-        False,
-        doc="the stalled-contact yaw bound applies only inside an opening (folded deeper than "
-        "retry_max_depth_m past the obstacle's first fold): at an entrance the walls must turn the frame, "
-        "the paper's argument for the admittance",
-    )
     stalled_speed_m_s: float = field_spec(
         0.0,
         unit="m/s",

@@ -190,24 +190,3 @@ def test_with_stalled_speed_m_s_only_a_contact_that_stands_still_tightens_the_ya
     # moving again lifts it: the admittance follows the walls again
     again = [step(t0 + 3.0 + k * DT, 0.2) for k in range(round(2.0 / DT))]
     assert again[-1] == pytest.approx(-math.radians(16), abs=2e-3)
-
-
-def test_stalled_in_opening_only_leaves_the_bound_wide_at_an_entrance() -> None:
-    wide, tight = math.radians(25), math.radians(10)
-    mission = _mission(
-        admittance="contact",
-        max_yaw_deviation_rad=wide,
-        stalled_contact_s=2.0,
-        stalled_yaw_deviation_rad=tight,
-        stalled_in_opening_only=True,
-    )
-    fold, yaw = math.radians(40), HEADING - math.radians(16)
-    for in_opening, expected in ((False, -math.radians(16)), (True, -tight)):
-        cs = _control_step(mission)
-        out = None
-        for k in range(round(3.0 / DT)):
-            t = k * DT
-            ref = dataclasses.replace(_ref(t), in_opening=in_opening)
-            out = cs.step(t, _pose(t, yaw, -0.8), _arms(t, fold), (True, True), ref, None)
-        assert out is not None
-        assert wrap_pi(out.yaw_d_rad - HEADING) == pytest.approx(expected, abs=2e-3), in_opening

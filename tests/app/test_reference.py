@@ -694,24 +694,3 @@ def test_a_vehicle_coming_back_from_a_surge_past_the_reference_is_not_backed_off
         fold = (0.5, 0.0) if k < 30 else (0.0, 0.0)  # ... its arms swinging as it brakes
         ref.update(t, thrown, fold)
     assert not ref.retries
-
-
-def test_the_reference_says_when_the_folded_frame_is_inside_the_opening() -> None:
-    """in_opening: folded deeper than retry_max_depth_m past the obstacle's first fold (not at its entrance,
-    not after its exit)."""
-    spec = _hook_spec(hook_stall_s=0.0)
-    ref = MissionReference(spec)
-    ref.begin_legs(0.0, START_NED_M)
-    pos = START_NED_M.copy()
-    seen: list[tuple[float, bool]] = []
-    for k in range(1, round(20.0 / DT_S) + 1):
-        fold = (0.6, 0.6) if 0.76 <= pos[0] <= 1.8 else (0.0, 0.0)
-        r = ref.update(k * DT_S, pos, fold)
-        seen.append((float(pos[0]), r.in_opening))
-        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
-        if r.phase == "hover":
-            break
-    inside = [north for north, flag in seen if flag]
-    assert inside and min(inside) > 0.76 + spec.retry_max_depth_m and max(inside) <= 1.8
-    assert min(inside) < 0.76 + spec.retry_max_depth_m + 0.02  # from the step the depth is passed
-    assert all(flag for north, flag in seen if 0.9 <= north <= 1.79)

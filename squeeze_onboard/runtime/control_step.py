@@ -107,9 +107,7 @@ class ControlStep:
                 control.position, vehicle.total_mass_kg, self.thrust_model.max_total_thrust_n
             )
         self._engaged = False
-        # since when the admittance has been engaged (and, with stalled_speed_m_s, the vehicle slow):
-        # the stalled-contact rule
-        self._engaged_since_s = 0.0
+        self._engaged_since_s = 0.0  # when the admittance last engaged (the stalled-contact rule)
         self._yaw_sp = math.nan
         self._last_leg = -2
         self._last_time_s: float | None = None
@@ -168,14 +166,8 @@ class ControlStep:
             self.admittance.reset(self._bounded(yaw, ref.heading_rad, spec.max_yaw_deviation_rad))
         if engaged:
             bound = spec.max_yaw_deviation_rad
-            if spec.stalled_contact_s > 0.0:
-                if spec.stalled_speed_m_s > 0.0 and (
-                    velocity_ned_m_s is None
-                    or math.hypot(velocity_ned_m_s[0], velocity_ned_m_s[1]) >= spec.stalled_speed_m_s
-                ):
-                    self._engaged_since_s = now_s  # moving (or not measured): not stalled, count again
-                if now_s - self._engaged_since_s >= spec.stalled_contact_s:
-                    bound = min(bound, spec.stalled_yaw_deviation_rad)
+            if spec.stalled_contact_s > 0.0 and now_s - self._engaged_since_s >= spec.stalled_contact_s:
+                bound = min(bound, spec.stalled_yaw_deviation_rad)
             psi_d = self.admittance.update(yaw, dt)
             bounded = self._bounded(psi_d, ref.heading_rad, bound)
             if bounded != psi_d:

@@ -232,15 +232,6 @@ class MissionSpec:
         max=180.0,
         doc="the admittance's yaw bound round the leg's heading in a stalled contact",
     )
-    stalled_speed_m_s: float = field_spec(
-        0.0,
-        unit="m/s",
-        min=0.0,
-        max=5.0,
-        doc="stalled_contact_s counts only while the vehicle's horizontal speed stays below this (0: the "
-        "whole contact): a frame sliding through a passage is complying with its walls, one jammed "
-        "diagonally stands still",
-    )
     yaw_return_rate_rad_s: float = field_spec(
         0.0,
         unit="rad/s",

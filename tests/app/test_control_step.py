@@ -7,7 +7,6 @@ import dataclasses
 import itertools
 import math
 
-import numpy as np
 import pytest
 
 from squeeze_onboard.control.contact_assist import ContactAssistParams
@@ -158,35 +157,4 @@ def test_a_contact_engaged_for_stalled_contact_s_tightens_the_yaw_bound() -> Non
         wrap_pi(_step(cs, t1 + k * DT, HEADING - math.radians(16), fold).yaw_d_rad - HEADING)
         for k in range(round(2.0 / DT))
     ]
-    assert again[-1] == pytest.approx(-math.radians(16), abs=2e-3)
-
-
-def test_with_stalled_speed_m_s_only_a_contact_that_stands_still_tightens_the_yaw_bound() -> None:
-    wide, tight = math.radians(25), math.radians(10)
-    mission = _mission(
-        admittance="contact",
-        max_yaw_deviation_rad=wide,
-        stalled_contact_s=2.0,
-        stalled_yaw_deviation_rad=tight,
-        stalled_speed_m_s=0.05,
-    )
-    cs = _control_step(mission)
-    fold, yaw = math.radians(40), HEADING - math.radians(16)
-
-    def step(t: float, speed_m_s: float | None) -> float:
-        velocity = None if speed_m_s is None else np.array([speed_m_s, 0.0, 0.0])
-        out = cs.step(t, _pose(t, yaw, -0.8), _arms(t, fold), (True, True), _ref(t), velocity)
-        return wrap_pi(out.yaw_d_rad - HEADING)
-
-    # 4 s folded but sliding at 0.2 m/s, then 1 s without a velocity: the walls' 16 deg is followed ...
-    devs = [step(k * DT, 0.2) for k in range(round(4.0 / DT))]
-    devs += [step(4.0 + k * DT, None) for k in range(round(1.0 / DT))]
-    assert devs[-1] == pytest.approx(-math.radians(16), abs=2e-3)
-    # ... then it stands still: 2 s later (not before) the bound tightens
-    t0 = 5.0
-    slow = [step(t0 + k * DT, 0.01) for k in range(round(3.0 / DT))]
-    assert slow[round(1.9 / DT)] == pytest.approx(-math.radians(16), abs=2e-3)
-    assert slow[-1] == pytest.approx(-tight)
-    # moving again lifts it: the admittance follows the walls again
-    again = [step(t0 + 3.0 + k * DT, 0.2) for k in range(round(2.0 / DT))]
     assert again[-1] == pytest.approx(-math.radians(16), abs=2e-3)

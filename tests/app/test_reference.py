@@ -632,32 +632,33 @@ def test_a_vehicle_caught_on_every_try_is_backed_off_at_most_max_retries() -> No
     assert out[-1][0].phase == "leg"
 
 
+def _hang_past_the_exit(
+    spec: MissionSpec, hang_north_m: float, refold_from_m: float, hang_fold: tuple[float, float]
+) -> tuple[MissionReference, Reference]:
+    """Through the opening (folded from 0.76 to 1.8 m), the arms fold ``hang_fold`` again from
+    ``refold_from_m`` on, and at ``hang_north_m`` the vehicle hangs 0.10 m beside the line."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    for k in range(1, round(20.0 / DT_S) + 1):
+        hanging = pos[0] >= hang_north_m
+        refolded = hang_fold if pos[0] >= refold_from_m else (0.0, 0.0)
+        fold = (0.6, 0.6) if 0.76 <= pos[0] <= 1.8 else refolded
+        r = ref.update(k * DT_S, pos, fold)
+        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
+        if hanging:
+            pos[0], pos[1] = hang_north_m, 0.10
+    return ref, r
+
+
 def test_a_vehicle_caught_at_the_exit_is_not_backed_into_the_opening() -> None:
     """A fold within retry_back_off_m of where the arms opened is the same obstacle's (its exit): a frame
     hanging there beside the line is not backed off into the opening it has just left."""
     spec = _hook_spec()
-    ref = MissionReference(spec)
-    ref.begin_legs(0.0, START_NED_M)
-    pos = START_NED_M.copy()
-    for k in range(1, round(20.0 / DT_S) + 1):
-        hanging = pos[0] >= 1.85
-        fold = (0.6, 0.6) if 0.76 <= pos[0] <= 1.8 else ((0.3, 0.0) if hanging else (0.0, 0.0))
-        r = ref.update(k * DT_S, pos, fold)
-        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
-        if hanging:
-            pos[0], pos[1] = 1.85, 0.10
-    assert not ref.retries and r.phase == "leg"
+    ref, last = _hang_past_the_exit(spec, hang_north_m=1.85, refold_from_m=1.85, hang_fold=(0.3, 0.0))
+    assert not ref.retries and last.phase == "leg"
     # The same hang 0.5 m past the exit (more than retry_back_off_m of open arms): a new entrance.
-    ref = MissionReference(spec)
-    ref.begin_legs(0.0, START_NED_M)
-    pos = START_NED_M.copy()
-    for k in range(1, round(20.0 / DT_S) + 1):
-        hanging = pos[0] >= 2.3
-        fold = (0.6, 0.6) if 0.76 <= pos[0] <= 1.8 or pos[0] >= 2.28 else (0.0, 0.0)
-        r = ref.update(k * DT_S, pos, fold)
-        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
-        if hanging:
-            pos[0], pos[1] = 2.3, 0.10
+    ref, _ = _hang_past_the_exit(spec, hang_north_m=2.3, refold_from_m=2.28, hang_fold=(0.6, 0.6))
     assert ref.retries and all(r.cause == "hook" for r in ref.retries)
 
 

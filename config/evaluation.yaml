@@ -53,12 +53,13 @@ flights:
   # (docs/EVALUATION.md). Then the guards as 2 cm bands (a simulator change under trial) with the contact
   # push: 120/200 vs 88/200 (docs/EVALUATION.md, "Guard band and contact push"). Then the fold centring on
   # top of those two: 157/200 (docs/EVALUATION.md, "Fold centring"). Then the hook retry on top of all three:
-  # 169/200 (docs/EVALUATION.md, "Hook retry").
+  # 169/200 (docs/EVALUATION.md, "Hook retry"). Then the entry speed on top of all four (docs/EVALUATION.md,
+  # "Entry speed").
   candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4", "mission:centring_rate_m_s_rad=0.15",
               "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1", "mission:hook_stall_s=2.0",
-              "mission:hook_max_fold_deg=35"]
+              "mission:hook_max_fold_deg=35", "mission:entry_speed_m_s=0.6"]
   candidate_sim: ["physics.guard_band_height_m=0.02"]
-  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only) and the hook retry (2 s standing 4.5 cm beside the line at an entrance, no arm folded beyond 35 deg: back off, try again)"
+  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at an entrance, no arm folded beyond 35 deg: back off, try again) and the entry speed (0.6 m/s within 0.5 m of the passage's entrance, whatever the leg's speed)"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

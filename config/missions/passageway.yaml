@@ -13,6 +13,7 @@ segments:
   - to_enu_m: [0.0, 3.0, 0.8]
     speed_m_s: 0.5
     admittance: true
+    entry_enu_m: [0.0, 0.8, 0.8]   # the obstacle's entrance (the world's), for entry_speed_m_s
 hover_s: 2.0
 goal_tolerance_m: 0.15
 accel_limit_m_s2: 0.5    # trapezoidal legs: 1 s to reach 0.5 m/s, 0.25 m to stop

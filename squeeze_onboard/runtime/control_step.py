@@ -166,6 +166,8 @@ class ControlStep:
             self.admittance.reset(self._bounded(yaw, ref.heading_rad, spec.max_yaw_deviation_rad))
         if engaged:
             bound = spec.max_yaw_deviation_rad
+            if ref.in_opening:
+                bound = min(bound, spec.opening_yaw_deviation_rad)
             if spec.stalled_contact_s > 0.0 and now_s - self._engaged_since_s >= spec.stalled_contact_s:
                 bound = min(bound, spec.stalled_yaw_deviation_rad)
             psi_d = self.admittance.update(yaw, dt)

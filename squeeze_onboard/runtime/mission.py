@@ -79,16 +79,17 @@ def load_mission_file(path: str | Path) -> MissionSpec:
     return spec
 
 
-def _braking_speed(distance_m: float, accel_m_s2: float, dt_s: float) -> float:
-    """The largest speed for this step after which the vehicle can still stop within ``distance_m``.
+def _braking_speed(distance_m: float, accel_m_s2: float, dt_s: float, final_m_s: float = 0.0) -> float:
+    """The largest speed for this step after which the vehicle can still slow to ``final_m_s`` within
+    ``distance_m`` (0: stop there).
 
-    Solves v^2 = 2 a (d - v dt) (braking from the end of this step), the discrete-time form of
-    v = sqrt(2 a d) that keeps the step-to-step deceleration within ``accel_m_s2``.
+    Solves v^2 = v_f^2 + 2 a (d - v dt) (braking from the end of this step), the discrete-time form of
+    v = sqrt(v_f^2 + 2 a d) that keeps the step-to-step deceleration within ``accel_m_s2``.
     """
     if distance_m <= 0.0:
-        return 0.0
+        return final_m_s
     a_dt = accel_m_s2 * dt_s
-    return -a_dt + math.sqrt(a_dt * a_dt + 2.0 * accel_m_s2 * distance_m)
+    return -a_dt + math.sqrt(a_dt * a_dt + final_m_s * final_m_s + 2.0 * accel_m_s2 * distance_m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,6 +105,9 @@ class Reference:
     leg_admittance: bool
     # The profile's acceleration (within +-accel_limit_m_s2; a lead-gate stop is not fed forward).
     acceleration_ned_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # Folded opening_depth_m past the obstacle's first fold (inside the opening; with opening_stall_s, also
+    # stalled there that long, until the arms open): the admittance's yaw bound is the opening's.
+    in_opening: bool = False
 
 
 class MissionReference:
@@ -113,6 +117,11 @@ class MissionReference:
         self.spec = spec
         self._points = [enu_position_to_ned(np.asarray(s.to_enu_m, dtype=float)) for s in spec.segments]
         self._start = enu_position_to_ned(np.asarray(spec.start_enu_m, dtype=float))
+        self._entries = [
+            None if s.entry_enu_m is None else enu_position_to_ned(np.asarray(s.entry_enu_m, dtype=float))
+            for s in spec.segments
+        ]
+        self._entry_m: float | None = None  # the current leg's entrance, distance along it (entry speed)
         self._phase: Phase = "takeoff"
         self._leg = -1
         self._leg_t0 = 0.0
@@ -144,9 +153,12 @@ class MissionReference:
         self._touch_start_m: float | None = None  # vehicle progress where the arms began to fold
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
         self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
-        self._hook_from_m: float | None = None  # vehicle progress of this obstacle's first fold (hook rule)
+        self._obstacle_from_m: float | None = None  # vehicle progress of this obstacle's first fold
+        self._in_opening = False  # folded opening_depth_m past the obstacle's first fold
+        self._opening_mark: tuple[float, float] | None = None  # (time, progress) since stalled in there
+        self._opening_bound = False  # in_opening as the reference reports it (stalled, with opening_stall_s)
         self._hook_mark: tuple[float, float] | None = None  # (time, progress) since standing beside the line
-        self._hook_open_m: float | None = None  # vehicle progress where the arms last opened (hook rule)
+        self._open_from_m: float | None = None  # vehicle progress where the arms last opened
         self.retries: list[Retry] = []
 
     @property
@@ -181,7 +193,11 @@ class MissionReference:
         floor = self._speed_floor_m_s
         if self._was_folded:
             floor = max(floor, self.spec.contact_speed_m_s)
-        return max(self.spec.segments[self._leg].speed_m_s, floor)
+        speed = self.spec.segments[self._leg].speed_m_s
+        entry = self._entry_m
+        if entry is not None and abs(self._progress_m - entry) <= self.spec.entry_window_m:
+            speed = self.spec.entry_speed_m_s
+        return max(speed, floor)
 
     def _max_lead(self) -> float:
         if self._centring:
@@ -206,10 +222,15 @@ class MissionReference:
         self._leg_t0 = now_s
         self._begin_profile(now_s)
         delta = self._points[self._leg] - self._from
+        length = float(np.linalg.norm(delta))
         if math.hypot(delta[0], delta[1]) > MIN_LEG_LENGTH_M:
             self._direction_rad = math.atan2(delta[1], delta[0])
         offset = self.spec.segments[self._leg].heading_offset_rad
         self._heading = math.remainder(self._direction_rad + offset, math.tau)
+        entry = self._entries[self._leg]
+        self._entry_m = None
+        if entry is not None and self.spec.entry_speed_m_s > 0.0 and length > MIN_LEG_LENGTH_M:
+            self._entry_m = float((delta / length) @ (entry - self._from))
 
     def _begin_profile(self, now_s: float) -> None:
         self._last_s = now_s
@@ -230,9 +251,52 @@ class MissionReference:
         self._episode_start_m = None
         self._clear_from_s = None
         self._touch_progress_m = None
-        self._hook_from_m = None
+        self._obstacle_from_m = None
         self._hook_mark = None
-        self._hook_open_m = None
+        self._open_from_m = None
+
+    def _track_obstacle(self, vehicle_progress_m: float, folded: bool) -> None:
+        """Where the arms first folded at the current obstacle (its entrance) and last opened.
+
+        A fold after retry_back_off_m of open arms is the next obstacle's entrance (a retry there backs
+        off clear of the last one); one sooner is still this obstacle's: its exit, or the same entrance
+        met again after a bounce.
+        """
+        if not folded:
+            if self._open_from_m is None:
+                self._open_from_m = vehicle_progress_m
+            return
+        opened_m = self._open_from_m
+        if self._obstacle_from_m is None or (
+            opened_m is not None and vehicle_progress_m - opened_m >= self.spec.retry_back_off_m
+        ):
+            self._obstacle_from_m = vehicle_progress_m
+        self._open_from_m = None
+
+    def _watch_for_opening_stall(self, now_s: float, vehicle_progress_m: float) -> None:
+        """Whether the reference reports the frame inside the opening (the opening's yaw bound applies).
+
+        A frame turned ~16 deg to a straight passage's walls by the admittance that follows their torque
+        jams diagonally, one arm at its stop, the other open, and stands still; kept along the walls it
+        slides. At the entrance the walls must turn it (the paper's argument), so the bound waits until
+        the whole frame is in (opening_depth_m). With opening_stall_s it waits further, until the frame
+        has gained less than retry_progress_m for that long, and then holds until the arms open: the
+        progress test, not a speed, tells a stalled frame from a sliding one (a velocity estimate
+        jitters across any small threshold).
+        """
+        spec = self.spec
+        if not self._in_opening:
+            self._opening_mark = None
+            self._opening_bound = False
+            return
+        if spec.opening_stall_s <= 0.0 or self._opening_bound:
+            self._opening_bound = True
+            return
+        mark = self._opening_mark
+        if mark is None or vehicle_progress_m > mark[1] + spec.retry_progress_m:
+            self._opening_mark = (now_s, vehicle_progress_m)
+        elif now_s - mark[0] >= spec.opening_stall_s:
+            self._opening_bound = True
 
     def _watch_for_hook(
         self,
@@ -240,7 +304,6 @@ class MissionReference:
         vehicle_progress_m: float,
         cross_track_m: float,
         fold_rad: tuple[float, float] | None,
-        folded: bool,
     ) -> None:
         """Start a retry when the vehicle has stood beside the line at an entrance for hook_stall_s.
 
@@ -255,20 +318,7 @@ class MissionReference:
         spec = self.spec
         if spec.hook_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
             return
-        if not folded:
-            if self._hook_open_m is None:
-                self._hook_open_m = vehicle_progress_m
-        else:
-            # A fold after retry_back_off_m of open arms is the next obstacle's entrance (a retry there
-            # backs off clear of the last one); one sooner is still this obstacle's: its exit, or the
-            # same entrance met again after a bounce.
-            opened_m = self._hook_open_m
-            if self._hook_from_m is None or (
-                opened_m is not None and vehicle_progress_m - opened_m >= spec.retry_back_off_m
-            ):
-                self._hook_from_m = vehicle_progress_m
-            self._hook_open_m = None
-        from_m = self._hook_from_m
+        from_m = self._obstacle_from_m
         if from_m is None or vehicle_progress_m - from_m > spec.retry_max_depth_m:
             self._hook_mark = None
             return
@@ -343,9 +393,9 @@ class MissionReference:
         self._release_after_m = vehicle_progress_m + self.spec.retry_back_off_m
         self._clear_since = None
         self._stall_mark = None
-        self._hook_from_m = None  # the new try's first fold marks the entrance again
+        self._obstacle_from_m = None  # the new try's first fold marks the entrance again
         self._hook_mark = None
-        self._hook_open_m = None
+        self._open_from_m = None
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
 
     def _watch_for_rebound(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
@@ -491,6 +541,11 @@ class MissionReference:
         # may cut the speed faster than the acceleration limit: a reference stopping in front of a vehicle
         # that is not moving asks nothing of it.
         stop_at_end = _braking_speed(length - self._progress_m, accel, dt)
+        entry = self._entry_m
+        if entry is not None and self._progress_m < entry - self.spec.entry_window_m:
+            # slow down in time to meet the entry window at the entry speed (a faster leg's)
+            window_m = entry - self.spec.entry_window_m - self._progress_m
+            stop_at_end = min(stop_at_end, _braking_speed(window_m, accel, dt, self.spec.entry_speed_m_s))
         max_lead = self._max_lead()
         if lead >= 0.0:
             # a limit at or behind the vehicle (the centring's may be) leaves no room to run
@@ -557,10 +612,17 @@ class MissionReference:
         cross_track = float(self._right_ned() @ (position - self._from))
         last_s = self._last_s
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
+        if self._phase == "leg":
+            self._track_obstacle(vehicle_progress, folded)
+        from_m = self._obstacle_from_m
+        self._in_opening = (
+            folded and from_m is not None and vehicle_progress - from_m > self.spec.opening_depth_m
+        )
+        self._watch_for_opening_stall(now_s, vehicle_progress)
         if self._retry_state == "none" and self._phase == "leg":
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
         if self._retry_state == "none" and self._phase == "leg":
-            self._watch_for_hook(now_s, vehicle_progress, cross_track, fold_rad, folded)
+            self._watch_for_hook(now_s, vehicle_progress, cross_track, fold_rad)
         rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
         if rebound_watch and self._retry_state == "none" and self._phase == "leg":
             self._watch_for_rebound(now_s, vehicle_progress, folded)
@@ -615,4 +677,5 @@ class MissionReference:
             self._leg if self._phase != "takeoff" else -1,
             leg_adm,
             (0.0, 0.0, 0.0) if acc is None else (float(acc[0]), float(acc[1]), float(acc[2])),
+            self._opening_bound and self._phase == "leg",
         )

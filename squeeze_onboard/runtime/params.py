@@ -174,6 +174,12 @@ class MissionSegment:
         doc="fly the leg with the nose this far from its direction (NED yaw, + clockwise seen from "
         "above): an approach at a yaw angle; 0 flies nose first",
     )
+    entry_enu_m: tuple[float, float, float] | None = field_spec(
+        None,
+        unit="m",
+        doc="where this leg enters an obstacle (x east, y north, z up; its projection on the leg counts): "
+        "the mission's entry_speed_m_s is flown round it (none: no obstacle known on the leg)",
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -232,6 +238,33 @@ class MissionSpec:
         max=180.0,
         doc="the admittance's yaw bound round the leg's heading in a stalled contact",
     )
+    opening_yaw_deviation_rad: float = field_spec(
+        math.pi,
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=180.0,
+        doc="the admittance's yaw bound round the leg's heading for a frame inside an opening (180: "
+        "max_yaw_deviation_deg there too): a straight passage's walls run along the leg, and a frame "
+        "turned across them wedges diagonally, one arm at its stop; at the entrance the walls must turn "
+        "it, the paper's argument, so not there",
+    )
+    opening_depth_m: float = field_spec(
+        0.25,
+        unit="m",
+        min=0.0,
+        max=5.0,
+        doc="a folded frame this far past where its arms first folded at an obstacle is inside it (0.25: "
+        "the guards' radius past the entrance, the whole frame between the walls)",
+    )
+    opening_stall_s: float = field_spec(
+        0.0,
+        unit="s",
+        min=0.0,
+        max=60.0,
+        doc="the opening's yaw bound waits until the frame inside has gained less than retry_progress_m "
+        "for this long, then holds until its arms open (0: at once inside the opening)",
+    )
     yaw_return_rate_rad_s: float = field_spec(
         0.0,
         unit="rad/s",
@@ -273,6 +306,24 @@ class MissionSpec:
         max=5.0,
         doc="the reference stops while the vehicle is this far ahead of it along the leg (0.15: the surge "
         "after an obstacle exit is braked by the position loop, not by the goal)",
+    )
+    entry_speed_m_s: float = field_spec(
+        0.0,
+        unit="m/s",
+        min=0.0,
+        max=5.0,
+        doc="within entry_window_m of a leg's entry_enu_m the reference runs at this speed, slower or "
+        "faster than the leg's (0: the leg's speed): a slow entry's momentum cannot fold the arms and the "
+        "springs throw it back off-centre, a fast one meets the wall ends hard enough to pitch the frame "
+        "over",
+    )
+    entry_window_m: float = field_spec(
+        0.5,
+        unit="m",
+        min=0.0,
+        max=5.0,
+        doc="the entry speed holds from this far before a leg's entrance to this far past it (0.5: room to "
+        "reach it from the legs' speeds at accel_limit_m_s2 before the guards touch)",
     )
     contact_speed_m_s: float = field_spec(
         0.0,

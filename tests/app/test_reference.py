@@ -695,3 +695,97 @@ def test_a_vehicle_coming_back_from_a_surge_past_the_reference_is_not_backed_off
         fold = (0.5, 0.0) if k < 30 else (0.0, 0.0)  # ... its arms swinging as it brakes
         ref.update(t, thrown, fold)
     assert not ref.retries
+
+
+def _through_an_opening(
+    spec: MissionSpec, stuck_north_m: float | None, stuck_s: float = 6.0
+) -> list[tuple[float, float, bool]]:
+    """Folded from 0.76 to 1.8 m north, the vehicle lags the reference (first-order, 0.3 s); with
+    ``stuck_north_m`` it stops there for ``stuck_s``, arms folded, then goes on: (time, north, flag)."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    stuck_until: float | None = None
+    seen: list[tuple[float, float, bool]] = []
+    for k in range(1, round(40.0 / DT_S) + 1):
+        t = k * DT_S
+        fold = (0.9, 0.2) if 0.76 <= pos[0] <= 1.8 else (0.0, 0.0)
+        r = ref.update(t, pos, fold)
+        seen.append((t, float(pos[0]), r.in_opening))
+        if stuck_north_m is not None and stuck_until is None and pos[0] >= stuck_north_m:
+            stuck_until = t + stuck_s
+        if stuck_until is None or t >= stuck_until:
+            pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
+        if r.phase == "hover":
+            break
+    return seen
+
+
+def test_the_reference_says_when_the_whole_folded_frame_is_inside_the_opening() -> None:
+    spec = _hook_spec(hook_stall_s=0.0)
+    seen = _through_an_opening(spec, stuck_north_m=None)
+    inside = [north for _, north, flag in seen if flag]
+    depth = 0.76 + spec.opening_depth_m  # the arms first fold at 0.76 m
+    assert inside and depth < min(inside) < depth + 0.01  # from the step the depth is passed ...
+    assert max(inside) <= 1.8  # ... until the arms open
+    assert all(flag for _, north, flag in seen if depth + 0.01 <= north <= 1.79)
+
+
+def test_with_opening_stall_s_a_frame_stalled_inside_is_flagged_after_it_until_its_arms_open() -> None:
+    spec = _hook_spec(hook_stall_s=0.0, opening_stall_s=1.5)
+    seen = _through_an_opening(spec, stuck_north_m=1.2)
+    stuck_from = next(t for t, north, _ in seen if north >= 1.2)
+    flagged = [(t, north) for t, north, flag in seen if flag]
+    assert flagged
+    # 1.5 s after the frame last gained retry_progress_m (it stopped at 1.2 m), not before ...
+    assert stuck_from + 1.5 - 0.2 <= flagged[0][0] <= stuck_from + 1.5 + DT_S
+    # ... held while it moves on through the opening, dropped when its arms open at the exit
+    assert max(north for _, north in flagged) >= 1.7
+    assert all(north <= 1.8 for _, north in flagged)
+    assert not seen[-1][2]
+
+
+def test_with_opening_stall_s_a_frame_sliding_through_or_held_at_the_entrance_is_not_flagged() -> None:
+    spec = _hook_spec(hook_stall_s=0.0, opening_stall_s=1.5)
+    assert not any(flag for _, _, flag in _through_an_opening(spec, stuck_north_m=None))
+    # held 5 cm past the first fold: at the entrance, which the walls must turn it through
+    held = _through_an_opening(spec, stuck_north_m=0.81)
+    assert not any(flag for _, _, flag in held)
+    assert max(north for _, north, _ in held) > 1.8  # it went on through, unflagged
+
+
+def _entry_spec(speed_m_s: float, entry_speed_m_s: float, entry: bool = True) -> MissionSpec:
+    base = _spec(length_m=4.0, speed_m_s=speed_m_s, lead_m=1.0)
+    segment = dataclasses.replace(base.segments[0], entry_enu_m=(0.3, 2.0, 0.8) if entry else None)
+    return dataclasses.replace(
+        base, segments=(segment,), entry_speed_m_s=entry_speed_m_s, entry_window_m=0.5
+    )
+
+
+def _speed_by_north(spec: MissionSpec) -> tuple[np.ndarray, np.ndarray]:
+    refs = [r for r in _fly_following(MissionReference(spec), 20.0) if r.phase == "leg"]
+    return np.array([r.position_ned_m[0] for r in refs]), np.array([r.velocity_ned_m_s[0] for r in refs])
+
+
+def test_a_fast_leg_slows_to_the_entry_speed_before_its_entrance_and_speeds_up_after() -> None:
+    spec = _entry_spec(speed_m_s=1.0, entry_speed_m_s=0.6)
+    north, speed = _speed_by_north(spec)
+    accel = np.diff(speed) / DT_S
+    assert accel.min() >= -spec.accel_limit_m_s2 - 1e-6  # braked within the profile's limit ...
+    window = (north >= 1.5) & (north <= 2.5)  # 2.0 m north, 0.3 m aside: its projection on the leg
+    assert np.all(speed[window] <= 0.6 + 1e-9)  # ... to the entry speed where the window begins
+    assert speed[window].min() == pytest.approx(0.6, abs=5e-3)
+    before = (north > 0.8) & (north < 1.4)
+    assert speed[before].max() > 0.7  # not slow all the way
+    assert speed[north > 2.5].max() > 0.9  # back to the leg's speed past the window
+
+
+def test_a_slow_leg_speeds_up_to_the_entry_speed_and_none_without_an_entrance_or_speed() -> None:
+    north, speed = _speed_by_north(_entry_spec(speed_m_s=0.3, entry_speed_m_s=0.6))
+    assert speed[north < 1.5].max() == pytest.approx(0.3, abs=1e-9)
+    at_entrance = (north >= 1.8) & (north <= 2.5)
+    assert speed[at_entrance].min() == pytest.approx(0.6, abs=1e-6)
+    assert speed[north > 2.6].max() == pytest.approx(0.3, abs=1e-9)
+    for spec in (_entry_spec(0.3, 0.6, entry=False), _entry_spec(0.3, 0.0)):
+        _, plain = _speed_by_north(spec)
+        assert plain.max() == pytest.approx(0.3, abs=1e-9)

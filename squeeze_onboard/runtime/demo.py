@@ -8,6 +8,7 @@ goal within tolerance, no crash, arms folded in the obstacle and back to 90 deg 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -17,6 +18,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -36,10 +38,17 @@ OPEN_WINDOW_START_M = 0.2  # without obstacles the height loss is judged once th
 SIM_FIRMWARE = {"px4": "px4", "attitude": "px4", "squeeze-firmware": "squeeze"}
 
 
-def free_udp_port() -> int:
+@contextlib.contextmanager
+def reserved_udp_port() -> Iterator[int]:
+    """A free UDP port for the app, held bound until the block ends: start the simulator inside it.
+
+    The simulator binds its own sockets to ports the OS picks; a port merely looked up as free and
+    released could be one of them (it once was: the app's MAVLink port was the simulator's NatNet command
+    port, and NatNet's requests went to the app's MAVLink socket). Held, it cannot be handed out.
+    """
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+        yield int(s.getsockname()[1])
 
 
 def _wait_file(path: Path, proc: subprocess.Popen[bytes], timeout_s: float) -> dict[str, Any]:
@@ -169,8 +178,8 @@ def run_demo(
         old.unlink()
     config = load_app_config(config_path, overrides)
     mode = mode or config.control.mode
-    app_port = free_udp_port()
-    sim, info = start_sim(world, mode, out_dir, app_port, sim_extra)
+    with reserved_udp_port() as app_port:
+        sim, info = start_sim(world, mode, out_dir, app_port, sim_extra)
     t0 = time.monotonic()
     app_status: int | None = None
     try:

@@ -26,7 +26,7 @@ from typing import Any
 import pytest
 import yaml
 
-from squeeze_onboard.runtime.demo import _stop, app_command, free_udp_port, run_demo, start_sim, summarize
+from squeeze_onboard.runtime.demo import _stop, app_command, reserved_udp_port, run_demo, start_sim, summarize
 from squeeze_onboard.runtime.flightlog import read_flight_log
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -133,8 +133,8 @@ def launch(
     sim_extra: tuple[str, ...] = (),
     app_overrides: tuple[str, ...] = (),
 ) -> Iterator[Run]:
-    port = free_udp_port()
-    sim, info = start_sim(world, mode, out, port, list(sim_extra))
+    with reserved_udp_port() as port:
+        sim, info = start_sim(world, mode, out, port, list(sim_extra))
     try:
         cmd = app_command(CONFIG, info, port, world, mode, out, list(app_overrides))
         log = (out / "app.log").open("wb")
@@ -251,8 +251,8 @@ def _udp_ports(pid: int) -> list[int]:
 
 def test_garbage_on_the_serial_line_and_in_every_udp_socket_is_survived(tmp_path: Path) -> None:
     stop = threading.Event()
-    port = free_udp_port()
-    sim, info = start_sim("gap", "px4", tmp_path, port)
+    with reserved_udp_port() as port:
+        sim, info = start_sim("gap", "px4", tmp_path, port)
     relay = _relay_with_garbage(info["arm_imu_pty"], stop)
     cmd = app_command(CONFIG, {**info, "arm_imu_pty": relay}, port, "gap", "px4", tmp_path, [])
     with (tmp_path / "app.log").open("wb") as log:
@@ -282,6 +282,20 @@ def test_garbage_on_the_serial_line_and_in_every_udp_socket_is_survived(tmp_path
     assert s["success"], s
     assert_flight_quality(s, "px4 gap under garbage", OBSTACLE_OVERSHOOT_MAX_M)
     assert s["arms_folded_in_obstacle"] and s["arms_back_to_90_deg"]
+
+
+def test_the_apps_port_is_held_while_the_simulator_picks_its_own() -> None:
+    """A port the simulator is started inside reserved_udp_port cannot be bound by anyone else until the
+    app's turn (the simulator once got the app's MAVLink port as its NatNet command port)."""
+    with reserved_udp_port() as port:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+            with pytest.raises(OSError):
+                other.bind(("127.0.0.1", port))
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as picked:
+                picked.bind(("127.0.0.1", 0))  # what the simulator does for its NatNet and MAVLink sockets
+                assert picked.getsockname()[1] != port
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
+        app.bind(("127.0.0.1", port))  # released for the app
 
 
 def test_a_bad_config_is_refused_with_the_key_and_the_reason() -> None:

@@ -535,17 +535,17 @@ class MissionReference:
             return
         accel = self.spec.accel_limit_m_s2
         lead = self._progress_m - vehicle_progress_m
-        # Speed caps: the leg's speed; braking to stop at the end point; the lead gate. The gate lets the
-        # reference run free up to LEAD_GATE_START of the limit, then slows it in proportion to the room
-        # left, so the lead approaches the limit but never crosses it while the vehicle moves forward. It
-        # may cut the speed faster than the acceleration limit: a reference stopping in front of a vehicle
-        # that is not moving asks nothing of it.
-        stop_at_end = _braking_speed(length - self._progress_m, accel, dt)
+        # Speed caps: the leg's speed; braking to stop at the end point (and to the entry speed before an
+        # entrance); the lead gate. The gate lets the reference run free up to LEAD_GATE_START of the
+        # limit, then slows it in proportion to the room left, so the lead approaches the limit but never
+        # crosses it while the vehicle moves forward. It may cut the speed faster than the acceleration
+        # limit: a reference stopping in front of a vehicle that is not moving asks nothing of it.
+        braking = _braking_speed(length - self._progress_m, accel, dt)
         entry = self._entry_m
         if entry is not None and self._progress_m < entry - self.spec.entry_window_m:
             # slow down in time to meet the entry window at the entry speed (a faster leg's)
             window_m = entry - self.spec.entry_window_m - self._progress_m
-            stop_at_end = min(stop_at_end, _braking_speed(window_m, accel, dt, self.spec.entry_speed_m_s))
+            braking = min(braking, _braking_speed(window_m, accel, dt, self.spec.entry_speed_m_s))
         max_lead = self._max_lead()
         if lead >= 0.0:
             # a limit at or behind the vehicle (the centring's may be) leaves no room to run
@@ -561,7 +561,7 @@ class MissionReference:
             # at a touch the contact speed floor applies at once (a step, not fed forward as an
             # acceleration): a slow entry is pushed before the springs can throw it back
             rising = max(rising, self.spec.contact_speed_m_s)
-        speed = min(rising, leg_speed, stop_at_end, leg_speed * max(0.0, gate))
+        speed = min(rising, leg_speed, braking, leg_speed * max(0.0, gate))
         # Within one step the gate must not carry the reference past the limit (coarse steps, fast legs).
         speed = min(speed, max(0.0, max_lead - lead) / dt)
         new_progress = self._progress_m + speed * dt

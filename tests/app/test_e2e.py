@@ -287,13 +287,12 @@ def test_garbage_on_the_serial_line_and_in_every_udp_socket_is_survived(tmp_path
 def test_the_apps_port_is_held_while_the_simulator_picks_its_own() -> None:
     """A port the simulator is started inside reserved_udp_port cannot be bound by anyone else until the
     app's turn (the simulator once got the app's MAVLink port as its NatNet command port)."""
-    with reserved_udp_port() as port:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
-            with pytest.raises(OSError):
-                other.bind(("127.0.0.1", port))
-            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as picked:
-                picked.bind(("127.0.0.1", 0))  # what the simulator does for its NatNet and MAVLink sockets
-                assert picked.getsockname()[1] != port
+    with reserved_udp_port() as port, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+        with pytest.raises(OSError):
+            other.bind(("127.0.0.1", port))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as picked:
+            picked.bind(("127.0.0.1", 0))  # what the simulator does for its NatNet and MAVLink sockets
+            assert picked.getsockname()[1] != port
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
         app.bind(("127.0.0.1", port))  # released for the app
 

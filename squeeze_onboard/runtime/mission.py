@@ -557,9 +557,10 @@ class MissionReference:
             gate = (overrun + lead) / ((1.0 - LEAD_GATE_START) * overrun)
         leg_speed = self._speed()
         rising = self._speed_m_s + accel * dt
-        if self._was_folded:
+        if self._was_folded and self._leg >= 0:
             # at a touch the contact speed floor applies at once (a step, not fed forward as an
-            # acceleration): a slow entry is pushed before the springs can throw it back
+            # acceleration): a slow entry is pushed before the springs can throw it back (not in the
+            # take-off climb, whose arms may read folded on the ground)
             rising = max(rising, self.spec.contact_speed_m_s)
         speed = min(rising, leg_speed, braking, leg_speed * max(0.0, gate))
         # Within one step the gate must not carry the reference past the limit (coarse steps, fast legs).

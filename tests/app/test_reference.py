@@ -127,6 +127,16 @@ def test_a_vehicle_pushed_back_stops_the_reference_which_never_moves_backwards()
     assert r.velocity_ned_m_s == pytest.approx((0.0, 0.0, 0.0))
 
 
+def test_folded_arms_on_the_ground_do_not_step_the_take_off_climb() -> None:
+    """The contact push's speed floor is for the legs: a climb whose arms read folded still ramps."""
+    spec = dataclasses.replace(_hook_spec(), takeoff_speed_m_s=0.4, start_enu_m=(0.0, 0.0, 1.0))
+    ref = MissionReference(spec)
+    ref.start(0.0, np.zeros(3), 0.0)
+    climb = [ref.update(k * DT_S, np.zeros(3), (0.6, 0.6)).velocity_ned_m_s[2] for k in range(1, 31)]
+    assert climb[0] == pytest.approx(-spec.accel_limit_m_s2 * DT_S)
+    assert np.diff(climb).min() >= -spec.accel_limit_m_s2 * DT_S - 1e-9  # never faster than the ramp
+
+
 def test_the_take_off_climb_ramps_too_and_waits_for_the_vehicle() -> None:
     spec = MissionSpec(
         start_enu_m=(0.0, 0.0, 1.0),

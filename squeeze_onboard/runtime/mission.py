@@ -154,7 +154,6 @@ class MissionReference:
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
         self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
         self._obstacle_from_m: float | None = None  # vehicle progress of this obstacle's first fold
-        self._in_opening = False  # folded opening_depth_m past the obstacle's first fold
         self._opening_mark: tuple[float, float] | None = None  # (time, progress) since stalled in there
         self._opening_bound = False  # in_opening as the reference reports it (stalled, with opening_stall_s)
         self._hook_mark: tuple[float, float] | None = None  # (time, progress) since standing beside the line
@@ -273,8 +272,9 @@ class MissionReference:
             self._obstacle_from_m = vehicle_progress_m
         self._open_from_m = None
 
-    def _watch_for_opening_stall(self, now_s: float, vehicle_progress_m: float) -> None:
-        """Whether the reference reports the frame inside the opening (the opening's yaw bound applies).
+    def _watch_for_opening_stall(self, now_s: float, vehicle_progress_m: float, inside: bool) -> None:
+        """Whether the reference reports the frame inside the opening (the opening's yaw bound applies);
+        ``inside``: folded opening_depth_m past the obstacle's first fold.
 
         A frame turned ~16 deg to a straight passage's walls by the admittance that follows their torque
         jams diagonally, one arm at its stop, the other open, and stands still; kept along the walls it
@@ -285,7 +285,7 @@ class MissionReference:
         jitters across any small threshold).
         """
         spec = self.spec
-        if not self._in_opening:
+        if not inside:
             self._opening_mark = None
             self._opening_bound = False
             return
@@ -616,10 +616,8 @@ class MissionReference:
         if self._phase == "leg":
             self._track_obstacle(vehicle_progress, folded)
         from_m = self._obstacle_from_m
-        self._in_opening = (
-            folded and from_m is not None and vehicle_progress - from_m > self.spec.opening_depth_m
-        )
-        self._watch_for_opening_stall(now_s, vehicle_progress)
+        inside = folded and from_m is not None and vehicle_progress - from_m > self.spec.opening_depth_m
+        self._watch_for_opening_stall(now_s, vehicle_progress, inside)
         if self._retry_state == "none" and self._phase == "leg":
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
         if self._retry_state == "none" and self._phase == "leg":

@@ -166,12 +166,12 @@ class ControlStep:
             self.admittance.reset(self._bounded(yaw, ref.heading_rad, spec.max_yaw_deviation_rad))
         if engaged:
             bound = spec.max_yaw_deviation_rad
-            if ref.in_opening:
-                bound = min(bound, spec.opening_yaw_deviation_rad)
             if spec.stalled_contact_s > 0.0 and now_s - self._engaged_since_s >= spec.stalled_contact_s:
                 bound = min(bound, spec.stalled_yaw_deviation_rad)
             psi_d = self.admittance.update(yaw, dt)
             bounded = self._bounded(psi_d, ref.heading_rad, bound)
+            if ref.opening_axis_rad is not None:
+                bounded = self._bounded(bounded, ref.opening_axis_rad, spec.opening_yaw_deviation_rad)
             if bounded != psi_d:
                 # Saturate the admittance's state too, so it does not wind up beyond the bound.
                 self.admittance.reset(bounded)

@@ -106,8 +106,10 @@ class Reference:
     # The profile's acceleration (within +-accel_limit_m_s2; a lead-gate stop is not fed forward).
     acceleration_ned_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # Folded opening_depth_m past the obstacle's first fold (inside the opening; with opening_stall_s, also
-    # stalled there that long, until the arms open): the admittance's yaw bound is the opening's.
-    in_opening: bool = False
+    # stalled there that long, until the arms open): the opening's axis, the NED yaw of the leg's line
+    # (without the leg's heading offset: the walls run along the line), about which the admittance's yaw
+    # is bounded by the opening's bound; None outside.
+    opening_axis_rad: float | None = None
 
 
 class MissionReference:
@@ -150,12 +152,11 @@ class MissionReference:
         self._release_after_m = 0.0  # the shift fades only once the vehicle is further along than this
         self._shift_rate_m_s = 0.0  # the centring's cross-track rate this step (fed forward)
         self._centring = False  # the centring walks the line this step (its lead cap applies)
-        self._touch_start_m: float | None = None  # vehicle progress where the arms began to fold
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
         self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
         self._obstacle_from_m: float | None = None  # vehicle progress of this obstacle's first fold
         self._opening_mark: tuple[float, float] | None = None  # (time, progress) since stalled in there
-        self._opening_bound = False  # in_opening as the reference reports it (stalled, with opening_stall_s)
+        self._opening_bound = False  # the reference reports the opening axis (with opening_stall_s: stalled)
         self._hook_mark: tuple[float, float] | None = None  # (time, progress) since standing beside the line
         self._open_from_m: float | None = None  # vehicle progress where the arms last opened
         self.retries: list[Retry] = []
@@ -244,7 +245,6 @@ class MissionReference:
         self._shift_m = 0.0
         self._shift_rate_m_s = 0.0
         self._centring = False
-        self._touch_start_m = None
         self._release_after_m = 0.0
         self._clear_since = None
         self._episode_start_m = None
@@ -451,24 +451,19 @@ class MissionReference:
         self._centring = False
         if self._retry_state != "none" or self._phase != "leg":
             return  # a retry moves the reference on its own; the take-off has no line to walk
-        if not folded:
-            self._touch_start_m = None
-        elif self._touch_start_m is None:
-            self._touch_start_m = vehicle_progress_m
-        touch_start_m = self._touch_start_m
-        if (
-            spec.centring_rate_m_s_rad <= 0.0
-            or touch_start_m is None
-            or fold_rad is None
-            or dt_s <= 0.0
-        ):
+        from_m = self._obstacle_from_m
+        off = spec.centring_rate_m_s_rad <= 0.0 or dt_s <= 0.0
+        if off or not folded or from_m is None or fold_rad is None:
             return
         asymmetry = fold_rad[0] - fold_rad[1]  # left minus right: > 0, the vehicle is left of the opening
         excess = abs(asymmetry) - spec.centring_asymmetry_rad
         if excess <= 0.0:
             return
-        if vehicle_progress_m - touch_start_m > spec.centring_max_depth_m:
-            return  # in the opening: its walls guide the frame, an entrance's centring no longer applies
+        if vehicle_progress_m - from_m > spec.centring_max_depth_m:
+            # In the opening: its walls guide the frame, an entrance's centring no longer applies. Counted
+            # from the obstacle's first fold, not this touch's: an arm that opens for a moment in there
+            # (a bounce, a fold reading at the threshold) must not start an entrance's centring inside.
+            return
         self._centring = True
         self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m + spec.centring_max_lead_m))
         side = 1.0 if asymmetry > 0.0 else -1.0
@@ -676,5 +671,5 @@ class MissionReference:
             self._leg if self._phase != "takeoff" else -1,
             leg_adm,
             (0.0, 0.0, 0.0) if acc is None else (float(acc[0]), float(acc[1]), float(acc[2])),
-            self._opening_bound and self._phase == "leg",
+            self._direction_rad if self._opening_bound and self._phase == "leg" else None,
         )

@@ -160,20 +160,22 @@ def test_a_contact_engaged_for_stalled_contact_s_tightens_the_yaw_bound() -> Non
     assert again[-1] == pytest.approx(-math.radians(16), abs=2e-3)
 
 
-def test_the_opening_yaw_bound_applies_inside_an_opening_only() -> None:
+def test_the_opening_yaw_bound_applies_inside_an_opening_only_about_its_axis() -> None:
     wide, tight = math.radians(25), math.radians(10)
     mission = _mission(
         admittance="contact",
         max_yaw_deviation_rad=wide,
         opening_yaw_deviation_rad=tight,
     )
-    fold, yaw = math.radians(40), HEADING - math.radians(16)
+    # the leg is flown 6 deg off its line (a heading offset): the walls run along the line
+    axis = HEADING + math.radians(6)
+    fold, yaw = math.radians(40), axis - math.radians(16)
     for inside, expected in ((False, -math.radians(16)), (True, -tight)):
         cs = _control_step(mission)
         out = None
         for k in range(round(3.0 / DT)):
             t = k * DT
-            ref = dataclasses.replace(_ref(t), in_opening=inside)
+            ref = dataclasses.replace(_ref(t), opening_axis_rad=axis if inside else None)
             out = cs.step(t, _pose(t, yaw, -0.8), _arms(t, fold), (True, True), ref, None)
         assert out is not None
-        assert wrap_pi(out.yaw_d_rad - HEADING) == pytest.approx(expected, abs=2e-3), inside
+        assert wrap_pi(out.yaw_d_rad - axis) == pytest.approx(expected, abs=2e-3), inside

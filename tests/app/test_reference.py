@@ -534,6 +534,34 @@ def test_the_centring_acts_at_an_entrance_only_and_may_hold_the_reference_behind
     assert r.position_ned_m[1] > 0.01  # to the right: away from the left arm, which folds more
 
 
+def test_arms_that_read_open_for_a_moment_deep_in_the_opening_start_no_centring_there() -> None:
+    spec = dataclasses.replace(
+        _spec(speed_m_s=0.5, lead_m=1.0),
+        centring_rate_m_s_rad=0.15,
+        centring_max_lead_m=-0.02,
+        centring_max_depth_m=0.1,
+    )
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    blink_at: float | None = None
+    for k in range(1, round(12.0 / DT_S) + 1):
+        # folded alike from 0.8 m; at 1.2 m both arms read open for one step (a bounce, a reading at the
+        # threshold), then one folds more: the same obstacle, 0.4 m past its first fold
+        if pos[0] < 0.8 or pos[0] > 1.8:
+            fold = (0.0, 0.0)
+        elif pos[0] < 1.2 or (blink_at is not None and k > blink_at):
+            fold = (0.9, 0.9) if pos[0] < 1.2 else (1.0, 0.1)
+        else:
+            blink_at, fold = k, (0.0, 0.0)
+        r = ref.update(k * DT_S, pos, fold)
+        assert r.position_ned_m[1] == 0.0  # the line walks nothing in there ...
+        if blink_at is not None and 1.25 < pos[0] < 1.7:
+            assert r.position_ned_m[0] - pos[0] > 0.0  # ... nor is the reference held behind the vehicle
+        pos = np.asarray(r.position_ned_m, dtype=float)
+    assert blink_at is not None and pos[0] > 1.8
+
+
 def test_the_walked_line_stops_centring_side_lead_m_beside_a_vehicle_that_does_not_move() -> None:
     spec = dataclasses.replace(_spec(speed_m_s=0.5, lead_m=1.0), centring_rate_m_s_rad=0.15)
     ref = MissionReference(spec)
@@ -721,7 +749,7 @@ def _through_an_opening(
         t = k * DT_S
         fold = (0.9, 0.2) if 0.76 <= pos[0] <= 1.8 else (0.0, 0.0)
         r = ref.update(t, pos, fold)
-        seen.append((t, float(pos[0]), r.in_opening))
+        seen.append((t, float(pos[0]), r.opening_axis_rad is not None))
         if stuck_north_m is not None and stuck_until is None and pos[0] >= stuck_north_m:
             stuck_until = t + stuck_s
         if stuck_until is None or t >= stuck_until:

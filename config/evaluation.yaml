@@ -54,14 +54,17 @@ flights:
   # push: 120/200 vs 88/200 (docs/EVALUATION.md, "Guard band and contact push"). Then the fold centring on
   # top of those two: 157/200 (docs/EVALUATION.md, "Fold centring"). Then the hook retry on top of all three:
   # 169/200 (docs/EVALUATION.md, "Hook retry"). Then the entry speed on top of all four (docs/EVALUATION.md,
-  # "Entry speed"). Then the opening's yaw bound about the passage's axis on top of all five (docs/EVALUATION.md,
-  # "Opening yaw bound").
+  # "Entry speed"). Then the opening's yaw bound about the passage's axis on top of all five: 180/200, not
+  # adopted; and all five again after the centring fix (docs/EVALUATION.md, "Centring fix and the opening's
+  # axis").
   candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4", "mission:centring_rate_m_s_rad=0.15",
               "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1", "mission:hook_stall_s=2.0",
-              "mission:hook_max_fold_deg=35", "mission:entry_speed_m_s=0.6",
-              "mission:opening_yaw_deviation_deg=5"]
+              "mission:hook_max_fold_deg=35", "mission:entry_speed_m_s=0.6"]
+  # Job keys hash the job, not the code: this label re-keys the candidate's jobs, so the same overrides are
+  # flown again with the fold centring counted from the obstacle's first fold (commit c331714).
+  candidate_revision: "centring-from-first-fold"
   candidate_sim: ["physics.guard_band_height_m=0.02"]
-  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at an entrance, no arm folded beyond 35 deg: back off, try again) the entry speed (0.6 m/s within 0.5 m of the passage's entrance, whatever the leg's speed) and the opening's yaw bound (psi_d within 5 deg of the passage's axis once the whole folded frame is in)"
+  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at an entrance, no arm folded beyond 35 deg: back off, try again) and the entry speed (0.6 m/s within 0.5 m of the passage's entrance, whatever the leg's speed)"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -80,6 +80,12 @@ class FlightDefaults:
         "same draws is measured before it becomes the simulator's default)",
     )
     candidate_name: str = field_spec("", doc="what the candidate adds, for the report")
+    candidate_revision: str = field_spec(
+        "",
+        doc="a label carried by the candidate's jobs (option 'revision', part of their keys; '': none): "
+        "a job's key hashes its spec, not the code, so after a change to the app's code the same "
+        "candidate is flown again under a new label instead of being answered from the store",
+    )
     improvement_sim: tuple[str, ...] = field_spec(
         (),
         doc="simulator overrides the improvement experiment flies under (the calibrated simulator, where "

@@ -68,6 +68,7 @@ def _flight(
     rigid: bool = False,
     app: Sequence[str] = (),
     sim: Sequence[str] = (),
+    revision: str = "",
 ) -> FlightJob:
     return FlightJob(
         kind="flight",
@@ -77,6 +78,7 @@ def _flight(
         rigid=rigid,
         app_overrides=tuple(app),
         sim_overrides=tuple(sim),
+        options=(("revision", revision),) if revision else (),
     )
 
 
@@ -217,7 +219,12 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
             )
         if i < n_candidate:
             job = _flight(
-                params, env.world, seed, app=[*app, *improvement, *candidate], sim=[*sim, *candidate_sim]
+                params,
+                env.world,
+                seed,
+                app=[*app, *improvement, *candidate],
+                sim=[*sim, *candidate_sim],
+                revision=params.flights.candidate_revision,
             )
             out.append(Trial("envelope_nominal", "candidate", job, point))
     return out

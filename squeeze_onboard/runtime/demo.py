@@ -13,6 +13,7 @@ import json
 import logging
 import math
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -36,6 +37,10 @@ GOAL_TOLERANCE_M = 0.15
 AIRBORNE_MIN_ALT_M = 0.2
 OPEN_WINDOW_START_M = 0.2  # without obstacles the height loss is judged once the leg is under way
 SIM_FIRMWARE = {"px4": "px4", "attitude": "px4", "squeeze-firmware": "squeeze"}
+# Below the ephemeral ranges the OSes hand out to port 0 (Linux 32768-60999, macOS and Windows from 49152)
+# and above the well-known and most registered services: the app's port for a simulated flight.
+APP_PORT_RANGE = (20000, 32000)
+APP_PORT_ATTEMPTS = 50
 
 
 @contextlib.contextmanager
@@ -44,11 +49,23 @@ def reserved_udp_port() -> Iterator[int]:
 
     The simulator binds its own sockets to ports the OS picks; a port merely looked up as free and
     released could be one of them (it once was: the app's MAVLink port was the simulator's NatNet command
-    port, and NatNet's requests went to the app's MAVLink socket). Held, it cannot be handed out.
+    port, and NatNet's requests went to the app's MAVLink socket). Held, it cannot be handed out. It is
+    drawn below the OS's ephemeral range (APP_PORT_RANGE), so also in the moment between its release and
+    the app's own bind no socket bound to port 0, by any process (the evaluation flies several flights at
+    once), can be given it; one evaluation flight in ~1000 lost its link so before.
     """
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        yield int(s.getsockname()[1])
+    low, high = APP_PORT_RANGE
+    for _ in range(APP_PORT_ATTEMPTS):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(("127.0.0.1", random.randrange(low, high)))
+        except OSError:
+            s.close()  # taken: another flight's app, or a service of this machine
+            continue
+        with s:
+            yield int(s.getsockname()[1])
+        return
+    raise RuntimeError(f"demo: no free UDP port in [{low}, {high}) after {APP_PORT_ATTEMPTS} tries")
 
 
 def _wait_file(path: Path, proc: subprocess.Popen[bytes], timeout_s: float) -> dict[str, Any]:

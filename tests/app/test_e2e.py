@@ -26,7 +26,15 @@ from typing import Any
 import pytest
 import yaml
 
-from squeeze_onboard.runtime.demo import _stop, app_command, reserved_udp_port, run_demo, start_sim, summarize
+from squeeze_onboard.runtime.demo import (
+    APP_PORT_RANGE,
+    _stop,
+    app_command,
+    reserved_udp_port,
+    run_demo,
+    start_sim,
+    summarize,
+)
 from squeeze_onboard.runtime.flightlog import read_flight_log
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -288,6 +296,10 @@ def test_the_apps_port_is_held_while_the_simulator_picks_its_own() -> None:
     """A port the simulator is started inside reserved_udp_port cannot be bound by anyone else until the
     app's turn (the simulator once got the app's MAVLink port as its NatNet command port)."""
     with reserved_udp_port() as port, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+        assert APP_PORT_RANGE[0] <= port < APP_PORT_RANGE[1]
+        ephemeral = Path("/proc/sys/net/ipv4/ip_local_port_range")
+        if ephemeral.exists():  # Linux: below the range port 0 is given from, also once released
+            assert port < int(ephemeral.read_text().split()[0])
         with pytest.raises(OSError):
             other.bind(("127.0.0.1", port))
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as picked:
@@ -295,6 +307,21 @@ def test_the_apps_port_is_held_while_the_simulator_picks_its_own() -> None:
             assert picked.getsockname()[1] != port
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
         app.bind(("127.0.0.1", port))  # released for the app
+
+
+def test_the_apps_port_skips_taken_ports_and_says_when_none_is_free(monkeypatch: pytest.MonkeyPatch) -> None:
+    import squeeze_onboard.runtime.demo as demo
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = int(taken.getsockname()[1])
+        monkeypatch.setattr(demo, "APP_PORT_RANGE", (port, port + 1))
+        refused = pytest.raises(RuntimeError, match=f"no free UDP port in \\[{port}, {port + 1}\\)")
+        with refused, demo.reserved_udp_port():
+            pass
+        taken.close()
+        with demo.reserved_udp_port() as got:  # free again: the only port of the range
+            assert got == port
 
 
 def test_a_bad_config_is_refused_with_the_key_and_the_reason() -> None:

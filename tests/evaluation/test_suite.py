@@ -176,6 +176,20 @@ def test_envelope_variants_and_a_partial_sweep(params) -> None:
         t.job.sim_overrides == (*n.job.sim_overrides, *model) and t.job.app_overrides == n.job.app_overrides
         for t, n in zip(cand_sim, nominal, strict=False)
     )
+    # A revision label re-keys the candidate's jobs only (the same spec flown again after a code change);
+    # without one the jobs carry no option, so the keys of records already stored still match.
+    assert all(t.job.options == () for t in cand)
+    relabelled = dataclasses.replace(
+        params, flights=dataclasses.replace(params.flights, candidate_revision="centring-fix")
+    )
+    again = build_suite(relabelled, "full", ["envelope_nominal"])
+    cand_again = [t for t in again if t.variant == "candidate"]
+    assert [t.job.options for t in cand_again] == [(("revision", "centring-fix"),)] * len(cand)
+    assert not {t.job.key for t in cand_again} & {t.job.key for t in cand}
+    assert [t.job.app_overrides for t in cand_again] == [t.job.app_overrides for t in cand]
+    assert [t.job.key for t in again if t.variant != "candidate"] == [
+        t.job.key for t in build_suite(params, "full", ["envelope_nominal"]) if t.variant != "candidate"
+    ]
     few = dataclasses.replace(params, envelope=dataclasses.replace(env, nominal_flights_full=3))
     variants = [t.variant for t in build_suite(few, "full", ["envelope_nominal"])]
     assert variants.count("nominal") == variants.count("paper") == variants.count("candidate") == 3

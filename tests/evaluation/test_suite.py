@@ -15,6 +15,7 @@ from squeeze_onboard.evaluation.params import Dimension, EvaluationParams, load_
 from squeeze_onboard.evaluation.suite import (
     EXPERIMENTS,
     SuiteError,
+    Trial,
     build_suite,
     check_headlines,
     find,
@@ -178,18 +179,19 @@ def test_envelope_variants_and_a_partial_sweep(params) -> None:
     )
     # A revision label re-keys the candidate's jobs only (the same spec flown again after a code change);
     # without one the jobs carry no option, so the keys of records already stored still match.
-    assert all(t.job.options == () for t in cand)
-    relabelled = dataclasses.replace(
-        params, flights=dataclasses.replace(params.flights, candidate_revision="centring-fix")
-    )
-    again = build_suite(relabelled, "full", ["envelope_nominal"])
+    def labelled(label: str) -> list[Trial]:
+        flights = dataclasses.replace(params.flights, candidate_revision=label)
+        return build_suite(dataclasses.replace(params, flights=flights), "full", ["envelope_nominal"])
+
+    plain, again = labelled(""), labelled("centring-fix")
+    cand_plain = [t for t in plain if t.variant == "candidate"]
     cand_again = [t for t in again if t.variant == "candidate"]
+    assert all(t.job.options == () for t in cand_plain)
     assert [t.job.options for t in cand_again] == [(("revision", "centring-fix"),)] * len(cand)
-    assert not {t.job.key for t in cand_again} & {t.job.key for t in cand}
-    assert [t.job.app_overrides for t in cand_again] == [t.job.app_overrides for t in cand]
-    assert [t.job.key for t in again if t.variant != "candidate"] == [
-        t.job.key for t in build_suite(params, "full", ["envelope_nominal"]) if t.variant != "candidate"
-    ]
+    assert not {t.job.key for t in cand_again} & {t.job.key for t in cand_plain}
+    assert [t.job.app_overrides for t in cand_again] == [t.job.app_overrides for t in cand_plain]
+    others = [[t.job.key for t in suite if t.variant != "candidate"] for suite in (plain, again)]
+    assert others[0] == others[1]
     few = dataclasses.replace(params, envelope=dataclasses.replace(env, nominal_flights_full=3))
     variants = [t.variant for t in build_suite(few, "full", ["envelope_nominal"])]
     assert variants.count("nominal") == variants.count("paper") == variants.count("candidate") == 3

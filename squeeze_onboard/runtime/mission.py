@@ -159,6 +159,7 @@ class MissionReference:
         self._opening_bound = False  # the reference reports the opening axis (with opening_stall_s: stalled)
         self._hook_mark: tuple[float, float] | None = None  # (time, progress) since standing beside the line
         self._open_from_m: float | None = None  # vehicle progress where the arms last opened
+        self._bracket: tuple[float, float] | None = None  # entrance_bracket_m: where the centre can be
         self.retries: list[Retry] = []
 
     @property
@@ -253,6 +254,8 @@ class MissionReference:
         self._obstacle_from_m = None
         self._hook_mark = None
         self._open_from_m = None
+        half = self.spec.entrance_bracket_m
+        self._bracket = (-half, half) if half > 0.0 else None
 
     def _track_obstacle(self, vehicle_progress_m: float, folded: bool) -> None:
         """Where the arms first folded at the current obstacle (its entrance) and last opened.
@@ -266,11 +269,39 @@ class MissionReference:
                 self._open_from_m = vehicle_progress_m
             return
         opened_m = self._open_from_m
-        if self._obstacle_from_m is None or (
-            opened_m is not None and vehicle_progress_m - opened_m >= self.spec.retry_back_off_m
-        ):
+        next_obstacle = opened_m is not None and vehicle_progress_m - opened_m >= self.spec.retry_back_off_m
+        if next_obstacle and self._obstacle_from_m is not None and self._bracket is not None:
+            half = self.spec.entrance_bracket_m  # the last obstacle's touches say nothing of this one
+            self._bracket = (-half, half)
+        if self._obstacle_from_m is None or next_obstacle:
             self._obstacle_from_m = vehicle_progress_m
         self._open_from_m = None
+
+    def _narrow_bracket(
+        self, vehicle_progress_m: float, cross_track_m: float, fold_rad: tuple[float, float] | None
+    ) -> None:
+        """Narrow the bracket on the opening's centre (cross-track, + right) by this step's touch.
+
+        At an entrance (within retry_max_depth_m of the obstacle's first fold) the arm that folds more is
+        on the side of the nearer wall end, as for the centring: left more, the vehicle is left of the
+        centre, so the centre is right of it. A reading against the bracket (a bounce, a frame flown at a
+        yaw angle) is dropped rather than trusted over the earlier ones.
+        """
+        bracket, from_m = self._bracket, self._obstacle_from_m
+        if bracket is None or fold_rad is None or from_m is None:
+            return
+        if vehicle_progress_m - from_m > self.spec.retry_max_depth_m:
+            return
+        asymmetry = fold_rad[0] - fold_rad[1]
+        if abs(asymmetry) <= self.spec.centring_asymmetry_rad:
+            return
+        low, high = bracket
+        if asymmetry > 0.0:
+            low = max(low, cross_track_m)
+        else:
+            high = min(high, cross_track_m)
+        if low < high:
+            self._bracket = (low, high)
 
     def _watch_for_opening_stall(self, now_s: float, vehicle_progress_m: float, inside: bool) -> None:
         """Whether the reference reports the frame inside the opening (the opening's yaw bound applies);
@@ -384,7 +415,11 @@ class MissionReference:
         self._start_retry(now_s, vehicle_progress_m, "wedge")
 
     def _start_retry(self, now_s: float, vehicle_progress_m: float, cause: RetryCause) -> None:
-        """Back the reference off retry_back_off_m behind the vehicle, hold, then try at retry_speed_m_s."""
+        """Back the reference off retry_back_off_m behind the vehicle, hold, then try at retry_speed_m_s;
+        with entrance_bracket_m, on the line through the middle of where the opening's centre can be."""
+        if self._bracket is not None:
+            limit = self.spec.retry_max_shift_m
+            self._shift_m = min(max(sum(self._bracket) / 2.0, -limit), limit)
         self._retries += 1
         self.retries.append(Retry(self._leg, now_s, self._shift_m, cause))
         self._touch_progress_m = None  # the backed-off vehicle is not a new rebound
@@ -610,6 +645,8 @@ class MissionReference:
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
         if self._phase == "leg":
             self._track_obstacle(vehicle_progress, folded)
+            if folded and self._retry_state == "none":
+                self._narrow_bracket(vehicle_progress, cross_track, fold_rad)
         from_m = self._obstacle_from_m
         inside = folded and from_m is not None and vehicle_progress - from_m > self.spec.opening_depth_m
         self._watch_for_opening_stall(now_s, vehicle_progress, inside)

@@ -428,6 +428,16 @@ class MissionSpec:
     retry_max_shift_m: float = field_spec(
         0.1, unit="m", min=0.0, max=1.0, doc="the retries never move the leg's line further aside than this"
     )
+    entrance_bracket_m: float = field_spec(
+        0.0,
+        unit="m",
+        min=0.0,
+        max=0.5,
+        doc="the entrance search: the opening's centre is taken to be within this of the leg's line; a "
+        "touch that folds one arm centring_asymmetry_deg more than the other says on which side of the "
+        "centre the vehicle then was, narrowing that bracket, and each retry flies its middle (0: off, "
+        "the retries' own shifts)",
+    )
     retry_shift_release_s: float = field_spec(
         1.0,
         unit="s",

@@ -792,6 +792,87 @@ def test_with_opening_stall_s_a_frame_sliding_through_or_held_at_the_entrance_is
     assert max(north for _, north, _ in held) > 1.8  # it went on through, unflagged
 
 
+def _wedged_off_centre(spec: MissionSpec, centre_m: float, within_m: float) -> MissionReference:
+    """An opening whose centre is ``centre_m`` right of the leg's line: the vehicle (following the
+    reference, first-order, 0.3 s) goes in within ``within_m`` of it; further off it is held at the
+    entrance (0.8 m north), the arm on the side of the nearer wall end folded more."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    state = "out"  # "held" at the entrance until backed off, or "in"
+    for k in range(1, round(60.0 / DT_S) + 1):
+        off = pos[1] - centre_m
+        if state == "in" and pos[0] <= 1.8:
+            fold = (0.5, 0.5)
+        elif state == "held":
+            fold = (1.0, 0.1) if off < 0.0 else (0.1, 1.0)
+        else:
+            fold = (0.0, 0.0)
+        r = ref.update(k * DT_S, pos, fold)
+        north = pos[0]
+        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
+        if state == "out" and north < 0.8 <= pos[0]:
+            state = "in" if abs(off) <= within_m else "held"
+        if state == "held":
+            pos[0] = min(pos[0], 0.8)
+            if pos[0] < 0.78:
+                state = "out"  # backed off the entrance
+        if r.phase == "hover":
+            break
+    return ref
+
+
+def test_each_retry_flies_the_middle_of_where_the_touches_put_the_openings_centre() -> None:
+    spec = dataclasses.replace(
+        _hook_spec(hook_stall_s=0.0), retry_stall_s=1.0, max_retries=3, entrance_bracket_m=0.08
+    )
+    # 3 cm right of the line, 5 mm to spare: the touch on the line puts the centre in [0, 8] cm, the
+    # retry at 4 cm (right arm folds more) in [0, 4], at 2 cm (left arm) in [2, 4], at 3 cm it goes in
+    ref = _wedged_off_centre(spec, centre_m=0.03, within_m=0.005)
+    assert [(r.cause, round(r.shift_m, 3)) for r in ref.retries] == [
+        ("wedge", 0.04), ("wedge", 0.02), ("wedge", 0.03)
+    ]
+    assert ref.phase in ("hover", "done") and not ref.timed_out_legs
+    # without the bracket a retry runs retry_shift_m beside where the vehicle was held, whatever the
+    # touches before said: 2 cm off that centre the second and third tries step back and forth
+    plain = _wedged_off_centre(dataclasses.replace(spec, entrance_bracket_m=0.0), 0.05, 0.005)
+    assert [round(r.shift_m, 3) for r in plain.retries] == [0.03, 0.06, 0.03]
+    assert plain.phase == "leg"  # out of retries, still held at the entrance a minute on
+    search = _wedged_off_centre(spec, 0.05, 0.005)
+    assert [round(r.shift_m, 3) for r in search.retries] == [0.04, 0.06, 0.05]
+    assert search.phase in ("hover", "done") and not search.timed_out_legs
+
+
+def test_a_touch_against_the_bracket_is_dropped_and_deep_touches_do_not_count() -> None:
+    spec = dataclasses.replace(
+        _hook_spec(hook_stall_s=0.0), retry_stall_s=1.0, max_retries=3, entrance_bracket_m=0.08
+    )
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    t = 0.0
+    # at the entrance 2 cm right of the line with the left arm folded more: the centre is right of 2 cm;
+    # a touch that then says it is left of the line contradicts that and is dropped
+    for east, fold, duration in ((0.02, (1.0, 0.1), 0.5), (0.0, (0.1, 1.0), 2.0)):
+        for _ in range(round(duration / DT_S)):
+            t += DT_S
+            ref.update(t, np.array([0.8, east, -0.8]), fold)
+    assert [round(r.shift_m, 3) for r in ref.retries] == [0.05]
+    # deeper than retry_max_depth_m past the first fold the folds are the passage's, not the entrance's
+    deep = MissionReference(spec)
+    deep.begin_legs(0.0, START_NED_M)
+    t = 0.0
+    for north, east in ((0.8, 0.0), (1.0, 0.06)):
+        for _ in range(round(0.5 / DT_S)):
+            t += DT_S
+            deep.update(t, np.array([north, east, -0.8]), (0.1, 1.0) if north > 0.9 else (1.0, 0.1))
+    assert deep._bracket == pytest.approx((0.0, 0.08))
+    # the next obstacle (a fold after retry_back_off_m of open arms) starts from the whole bracket again
+    for north, fold in ((1.2, (0.0, 0.0)), (1.7, (0.0, 0.0)), (1.75, (0.5, 0.5))):
+        t += DT_S
+        deep.update(t, np.array([north, 0.0, -0.8]), fold)
+    assert deep._bracket == pytest.approx((-0.08, 0.08))
+
+
 def _entry_spec(speed_m_s: float, entry_speed_m_s: float, entry: bool = True) -> MissionSpec:
     base = _spec(length_m=4.0, speed_m_s=speed_m_s, lead_m=1.0)
     segment = dataclasses.replace(base.segments[0], entry_enu_m=(0.3, 2.0, 0.8) if entry else None)

@@ -7,7 +7,8 @@ any rerun skip it. Jobs are pickled to workers and records are JSON on disk; bot
 Kinds:
 
 * ``flight``: one mission of the simulator + app (``world``, ``mode``, ``seed``, ``rigid`` and the
-  ``--set`` overrides of each side) scored by :mod:`squeeze_onboard.evaluation.metrics`;
+  ``--set`` overrides of each side) scored by :mod:`squeeze_onboard.evaluation.metrics`; ``options``:
+  an optional ``revision`` label, part of the key only (the same spec flown again after a code change);
 * ``paper_sim``: one run of the paper's attitude-controller simulation (``options``: controller,
   fold angles, duration), cheap and process-free;
 * ``trace``: re-score an existing ground-truth CSV (``options``: path, obstacle span, goal), so recorded

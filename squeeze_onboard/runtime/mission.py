@@ -17,7 +17,8 @@ contact push (``contact_speed_m_s``, ``contact_max_lead_m``) presses a folded en
 bounded lead; the fold centring (``centring_rate_m_s_rad``) walks the leg's line sideways, away from the
 arm that folds more, at an entrance met off-centre; with ``retry_stall_s`` > 0 a wedge (arms folded that
 long without progress along the leg) makes the reference back off, wait and try again faster, beside
-the arm that folded more.
+the arm that folded more; with ``entrance_bracket_m`` > 0 every retry instead flies the middle of where
+the touches so far put the opening's centre (the entrance search).
 """
 
 from __future__ import annotations
@@ -254,8 +255,12 @@ class MissionReference:
         self._obstacle_from_m = None
         self._hook_mark = None
         self._open_from_m = None
+        self._bracket = self._whole_bracket()
+
+    def _whole_bracket(self) -> tuple[float, float] | None:
+        """Where the opening's centre can be before any touch: within entrance_bracket_m of the line."""
         half = self.spec.entrance_bracket_m
-        self._bracket = (-half, half) if half > 0.0 else None
+        return (-half, half) if half > 0.0 else None
 
     def _track_obstacle(self, vehicle_progress_m: float, folded: bool) -> None:
         """Where the arms first folded at the current obstacle (its entrance) and last opened.
@@ -270,9 +275,8 @@ class MissionReference:
             return
         opened_m = self._open_from_m
         next_obstacle = opened_m is not None and vehicle_progress_m - opened_m >= self.spec.retry_back_off_m
-        if next_obstacle and self._obstacle_from_m is not None and self._bracket is not None:
-            half = self.spec.entrance_bracket_m  # the last obstacle's touches say nothing of this one
-            self._bracket = (-half, half)
+        if next_obstacle and self._obstacle_from_m is not None:
+            self._bracket = self._whole_bracket()  # the last obstacle's touches say nothing of this one
         if self._obstacle_from_m is None or next_obstacle:
             self._obstacle_from_m = vehicle_progress_m
         self._open_from_m = None

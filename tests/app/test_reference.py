@@ -418,13 +418,18 @@ def test_at_an_entrance_the_contact_push_comes_at_once_and_never_winds_up() -> N
 
 
 def _fly_at_an_offset_opening(
-    spec: MissionSpec, opening_east_m: float, t_end_s: float = 30.0
+    spec: MissionSpec,
+    opening_east_m: float,
+    t_end_s: float = 30.0,
+    within_m: float = 0.02,
+    ref: MissionReference | None = None,
 ) -> list[tuple[Reference, np.ndarray, tuple[float, float]]]:
     """An opening at north 0.8 to 1.8 m whose centre is ``opening_east_m`` off the leg's line. Its
-    geometry as the fold angles see it: more than 2 cm off the centre (w/2 - l) the near arm folds to its
-    stop and the far one hardly, and the frame cannot go in; within it both fold alike and it passes.
-    The vehicle follows the reference with a 0.3 s lag: (reference, vehicle position, folds) per step."""
-    ref = MissionReference(spec)
+    geometry as the fold angles see it: more than ``within_m`` off the centre (2 cm: w/2 - l) the near arm
+    folds to its stop and the far one hardly, and the frame cannot go in; within it both fold alike and it
+    passes. The vehicle follows the reference with a 0.3 s lag: (reference, vehicle position, folds) per
+    step. ``ref``: the reference generator to fly (its retries are read after), a new one by default."""
+    ref = MissionReference(spec) if ref is None else ref
     ref.begin_legs(0.0, START_NED_M)
     pos = START_NED_M.copy()
     out = []
@@ -433,7 +438,7 @@ def _fly_at_an_offset_opening(
         inside = 0.8 <= pos[0] <= 1.8
         if not inside:
             fold = (0.0, 0.0)
-        elif abs(off) > 0.02:
+        elif abs(off) > within_m:
             fold = (0.1, 1.0) if off > 0.0 else (1.0, 0.1)  # the near arm at its stop
         else:
             fold = (0.9, 0.9)
@@ -441,7 +446,7 @@ def _fly_at_an_offset_opening(
         out.append((r, pos.copy(), fold))
         north_before = pos[0]
         pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
-        if north_before <= 0.8 < pos[0] and abs(pos[1] - opening_east_m) > 0.02:
+        if north_before <= 0.8 < pos[0] and abs(pos[1] - opening_east_m) > within_m:
             pos[0] = 0.8  # the wedge: the near ring against its wall end
         if r.phase in ("hover", "done"):
             break
@@ -497,13 +502,18 @@ def test_arms_that_fold_alike_or_within_the_dead_band_leave_the_line_where_it_is
             pos = np.asarray(r.position_ned_m, dtype=float)
 
 
-def test_the_centring_acts_at_an_entrance_only_and_may_hold_the_reference_behind_the_vehicle() -> None:
-    spec = dataclasses.replace(
+def _entrance_centring_spec() -> MissionSpec:
+    """The centring under trial: 2 cm behind the vehicle meanwhile, within 0.1 m of the first fold."""
+    return dataclasses.replace(
         _spec(speed_m_s=0.5, lead_m=1.0),
         centring_rate_m_s_rad=0.15,
         centring_max_lead_m=-0.02,
         centring_max_depth_m=0.1,
     )
+
+
+def test_the_centring_acts_at_an_entrance_only_and_may_hold_the_reference_behind_the_vehicle() -> None:
+    spec = _entrance_centring_spec()
     ref = MissionReference(spec)
     ref.begin_legs(0.0, START_NED_M)
     pos = START_NED_M.copy()
@@ -535,12 +545,7 @@ def test_the_centring_acts_at_an_entrance_only_and_may_hold_the_reference_behind
 
 
 def test_arms_that_read_open_for_a_moment_deep_in_the_opening_start_no_centring_there() -> None:
-    spec = dataclasses.replace(
-        _spec(speed_m_s=0.5, lead_m=1.0),
-        centring_rate_m_s_rad=0.15,
-        centring_max_lead_m=-0.02,
-        centring_max_depth_m=0.1,
-    )
+    spec = _entrance_centring_spec()
     ref = MissionReference(spec)
     ref.begin_legs(0.0, START_NED_M)
     pos = START_NED_M.copy()
@@ -792,33 +797,10 @@ def test_with_opening_stall_s_a_frame_sliding_through_or_held_at_the_entrance_is
     assert max(north for _, north, _ in held) > 1.8  # it went on through, unflagged
 
 
-def _wedged_off_centre(spec: MissionSpec, centre_m: float, within_m: float) -> MissionReference:
-    """An opening whose centre is ``centre_m`` right of the leg's line: the vehicle (following the
-    reference, first-order, 0.3 s) goes in within ``within_m`` of it; further off it is held at the
-    entrance (0.8 m north), the arm on the side of the nearer wall end folded more."""
+def _searched(spec: MissionSpec, centre_m: float) -> MissionReference:
+    """The reference after a minute at an opening ``centre_m`` right of the line, 5 mm to spare a side."""
     ref = MissionReference(spec)
-    ref.begin_legs(0.0, START_NED_M)
-    pos = START_NED_M.copy()
-    state = "out"  # "held" at the entrance until backed off, or "in"
-    for k in range(1, round(60.0 / DT_S) + 1):
-        off = pos[1] - centre_m
-        if state == "in" and pos[0] <= 1.8:
-            fold = (0.5, 0.5)
-        elif state == "held":
-            fold = (1.0, 0.1) if off < 0.0 else (0.1, 1.0)
-        else:
-            fold = (0.0, 0.0)
-        r = ref.update(k * DT_S, pos, fold)
-        north = pos[0]
-        pos = pos + (np.asarray(r.position_ned_m) - pos) * (DT_S / 0.3)
-        if state == "out" and north < 0.8 <= pos[0]:
-            state = "in" if abs(off) <= within_m else "held"
-        if state == "held":
-            pos[0] = min(pos[0], 0.8)
-            if pos[0] < 0.78:
-                state = "out"  # backed off the entrance
-        if r.phase == "hover":
-            break
+    _fly_at_an_offset_opening(spec, centre_m, t_end_s=60.0, within_m=0.005, ref=ref)
     return ref
 
 
@@ -828,17 +810,17 @@ def test_each_retry_flies_the_middle_of_where_the_touches_put_the_openings_centr
     )
     # 3 cm right of the line, 5 mm to spare: the touch on the line puts the centre in [0, 8] cm, the
     # retry at 4 cm (right arm folds more) in [0, 4], at 2 cm (left arm) in [2, 4], at 3 cm it goes in
-    ref = _wedged_off_centre(spec, centre_m=0.03, within_m=0.005)
+    ref = _searched(spec, centre_m=0.03)
     assert [(r.cause, round(r.shift_m, 3)) for r in ref.retries] == [
         ("wedge", 0.04), ("wedge", 0.02), ("wedge", 0.03)
     ]
     assert ref.phase in ("hover", "done") and not ref.timed_out_legs
     # without the bracket a retry runs retry_shift_m beside where the vehicle was held, whatever the
     # touches before said: 2 cm off that centre the second and third tries step back and forth
-    plain = _wedged_off_centre(dataclasses.replace(spec, entrance_bracket_m=0.0), 0.05, 0.005)
+    plain = _searched(dataclasses.replace(spec, entrance_bracket_m=0.0), centre_m=0.05)
     assert [round(r.shift_m, 3) for r in plain.retries] == [0.03, 0.06, 0.03]
     assert plain.phase == "leg"  # out of retries, still held at the entrance a minute on
-    search = _wedged_off_centre(spec, 0.05, 0.005)
+    search = _searched(spec, centre_m=0.05)
     assert [round(r.shift_m, 3) for r in search.retries] == [0.04, 0.06, 0.05]
     assert search.phase in ("hover", "done") and not search.timed_out_legs
 

@@ -855,6 +855,98 @@ def test_a_touch_against_the_bracket_is_dropped_and_deep_touches_do_not_count() 
     assert deep._bracket == pytest.approx((-0.08, 0.08))
 
 
+def _kicked_off_the_line(
+    spec: MissionSpec, kick_m: float, lateral_lag_s: float = 0.3, first_passes: bool = False
+) -> list[tuple[Reference, np.ndarray, bool]]:
+    """An entrance at north 0.8 m; the first touch bounces (unless ``first_passes``), later ones let the
+    frame in within 2 cm of the line. A bounce folds the arms for 0.3 s, holds the frame at 0.75 m and
+    then leaves it ``kick_m`` aside (the arm springing open); a frame let in folds until 1.0 m, where it
+    is kicked aside as its arms open. The vehicle follows the reference with a 0.3 s lag along the leg,
+    ``lateral_lag_s`` across it: (reference, vehicle position, folded) per step."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    out = []
+    state, bounce_until, touches = "approach", 0.0, 0
+    for k in range(1, round(30.0 / DT_S) + 1):
+        t = k * DT_S
+        if state == "approach" and pos[0] >= 0.8:
+            touches += 1
+            passes = first_passes if touches == 1 else abs(pos[1]) <= 0.02
+            state, bounce_until = ("in", 0.0) if passes else ("bounce", t + 0.3)
+        if state == "bounce" and t > bounce_until:
+            state, pos = "approach", np.array([0.75, kick_m, pos[2]])
+        if state == "in" and pos[0] >= 1.0:
+            state, pos = "out", np.array([pos[0], kick_m, pos[2]])
+        folded = state in ("bounce", "in")
+        r = ref.update(t, pos, (0.5, 0.5) if folded else (0.0, 0.0))
+        out.append((r, pos.copy(), folded))
+        if state == "bounce":
+            pos = np.array([0.75, pos[1], pos[2]])
+        else:
+            error = np.asarray(r.position_ned_m) - pos
+            pos = pos + error * DT_S / np.array([0.3, lateral_lag_s, 0.3])
+        if r.phase in ("hover", "done"):
+            break
+    return out
+
+
+def _opened(run: list[tuple[Reference, np.ndarray, bool]]) -> int:
+    """The step at which the arms first open again."""
+    return next(i + 1 for i, ((_, _, before), (_, _, now)) in enumerate(zip(run, run[1:])) if before and not now)
+
+
+def _touches(run: list[tuple[Reference, np.ndarray, bool]]) -> list[np.ndarray]:
+    """Where the vehicle was at each touch's first step."""
+    return [p for (_, p, folded), (_, _, before) in zip(run[1:], run) if folded and not before]
+
+
+def test_after_a_bounce_the_next_approach_waits_for_the_vehicle_back_on_the_line() -> None:
+    plain = dataclasses.replace(
+        _spec(speed_m_s=0.5, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4
+    )
+    settle = dataclasses.replace(plain, line_settle_m=0.015, line_settle_s=0.5)
+    # without the settle the reference still leads by the contact push's 0.4 m when the arms open: the
+    # frame is back at the entrance 5 cm off the line and bounces again, and again
+    hurried = _kicked_off_the_line(plain, kick_m=0.06)
+    assert len(_touches(hurried)) >= 4 and all(abs(p[1]) > 0.04 for p in _touches(hurried)[1:])
+    run = _kicked_off_the_line(settle, kick_m=0.06)
+    touches = _touches(run)
+    assert len(touches) == 2 and abs(touches[1][1]) <= 0.015
+    assert run[-1][0].phase in ("hover", "done")
+    # meanwhile the reference stands at the vehicle, never ahead of it, until it has been within 1.5 cm
+    # of the line for 0.5 s (the kick decays with the 0.3 s lag: 6 cm to 1.5 cm in 0.42 s)
+    opened = _opened(run)
+    on_line = next(i for i in range(opened + 2, len(run)) if abs(run[i][1][1]) <= 0.015)
+    waiting = run[opened + 2 : on_line + round(0.5 / DT_S) - 1]
+    assert all(r.position_ned_m[0] <= p[0] + 1e-9 and r.velocity_ned_m_s[0] == 0.0 for r, p, _ in waiting)
+    released = run[on_line + round(0.5 / DT_S) + 2]
+    assert released[0].velocity_ned_m_s[0] > 0.0
+    assert (on_line - opened) * DT_S == pytest.approx(0.3 * math.log(0.06 / 0.015), abs=0.02)
+
+
+def test_the_line_settle_waits_at_most_its_limit_and_not_after_the_frame_went_in() -> None:
+    settle = dataclasses.replace(
+        _spec(speed_m_s=0.5, lead_m=1.0),
+        contact_speed_m_s=0.8,
+        contact_max_lead_m=0.4,
+        line_settle_m=0.015,
+        line_settle_max_s=1.0,
+    )
+    # a frame that never comes back on the line (its lag far too slow) is approached after 1 s anyway
+    run = _kicked_off_the_line(settle, kick_m=0.06, lateral_lag_s=100.0)
+    opened = _opened(run)
+    moving = next(i for i in range(opened + 1, len(run)) if run[i][0].velocity_ned_m_s[0] > 0.0)
+    assert (moving - opened) * DT_S == pytest.approx(1.0, abs=2 * DT_S)
+    # arms that open 0.2 m past their first fold (past retry_max_depth_m: the frame went through) start
+    # no wait, kicked aside or not: the reference keeps its lead
+    through = _kicked_off_the_line(settle, kick_m=0.06, first_passes=True)
+    assert len(_touches(through)) == 1
+    opened = _opened(through)
+    r, p, _ = through[opened + round(0.2 / DT_S)]
+    assert r.position_ned_m[0] - p[0] > 0.05 and r.velocity_ned_m_s[0] > 0.0
+
+
 def _entry_spec(speed_m_s: float, entry_speed_m_s: float, entry: bool = True) -> MissionSpec:
     base = _spec(length_m=4.0, speed_m_s=speed_m_s, lead_m=1.0)
     segment = dataclasses.replace(base.segments[0], entry_enu_m=(0.3, 2.0, 0.8) if entry else None)

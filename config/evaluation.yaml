@@ -56,19 +56,17 @@ flights:
   # 169/200 (docs/EVALUATION.md, "Hook retry"). Then the entry speed on top of all four (docs/EVALUATION.md,
   # "Entry speed"). Then the opening's yaw bound about the passage's axis on top of all five: 180/200, not
   # adopted; and all five again after the centring fix (docs/EVALUATION.md, "Centring fix and the opening's
-  # axis"). Then the entrance search on top of all five ("Entrance search"). Then the line settle on top of
-  # all six ("Line settle").
+  # axis"). Then the entrance search on top of all five ("Entrance search").
   candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4", "mission:centring_rate_m_s_rad=0.15",
               "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1", "mission:hook_stall_s=2.0",
               "mission:hook_max_fold_deg=35", "mission:entry_speed_m_s=0.6",
-              "mission:entrance_bracket_m=0.06", "mission:retry_stall_s=2.0", "mission:max_retries=3",
-              "mission:line_settle_m=0.015"]
+              "mission:entrance_bracket_m=0.06", "mission:retry_stall_s=2.0", "mission:max_retries=3"]
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code. "centring-from-first-fold" flew the candidate without
   # the entrance search again after commit c331714 (docs/EVALUATION.md).
   candidate_revision: ""
   candidate_sim: ["physics.guard_band_height_m=0.02"]
-  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at an entrance, no arm folded beyond 35 deg: back off, try again), the entry speed (0.6 m/s within 0.5 m of the passage's entrance, whatever the leg's speed) and the entrance search (the wedge retry after 2 s, up to 3 retries, each flying the middle of where the touches put the passage's centre, within 6 cm of the line) and the line settle (after a touch that did not get it in, the next approach waits until the vehicle has been within 1.5 cm of its line for 0.5 s, at most 4 s)"
+  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at an entrance, no arm folded beyond 35 deg: back off, try again), the entry speed (0.6 m/s within 0.5 m of the passage's entrance, whatever the leg's speed) and the entrance search (the wedge retry after 2 s, up to 3 retries, each flying the middle of where the touches put the passage's centre, within 6 cm of the line)"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

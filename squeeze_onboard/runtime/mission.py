@@ -18,9 +18,7 @@ bounded lead; the fold centring (``centring_rate_m_s_rad``) walks the leg's line
 arm that folds more, at an entrance met off-centre; with ``retry_stall_s`` > 0 a wedge (arms folded that
 long without progress along the leg) makes the reference back off, wait and try again faster, beside
 the arm that folded more; with ``entrance_bracket_m`` > 0 every retry instead flies the middle of where
-the touches so far put the opening's centre (the entrance search); with ``line_settle_m`` > 0 a touch
-that did not get the vehicle in is followed by a wait at the vehicle until it is back on the line (the
-line settle), so the next approach does not start swinging across it.
+the touches so far put the opening's centre (the entrance search).
 """
 
 from __future__ import annotations
@@ -163,8 +161,6 @@ class MissionReference:
         self._hook_mark: tuple[float, float] | None = None  # (time, progress) since standing beside the line
         self._open_from_m: float | None = None  # vehicle progress where the arms last opened
         self._bracket: tuple[float, float] | None = None  # entrance_bracket_m: where the centre can be
-        self._settle_from_s: float | None = None  # line_settle_m: waiting for the line since then
-        self._on_line_since: float | None = None  # line_settle_m: within it of the line since then
         self.retries: list[Retry] = []
 
     @property
@@ -260,8 +256,6 @@ class MissionReference:
         self._hook_mark = None
         self._open_from_m = None
         self._bracket = self._whole_bracket()
-        self._settle_from_s = None
-        self._on_line_since = None
 
     def _whole_bracket(self) -> tuple[float, float] | None:
         """Where the opening's centre can be before any touch: within entrance_bracket_m of the line."""
@@ -312,39 +306,6 @@ class MissionReference:
             high = min(high, cross_track_m)
         if low < high:
             self._bracket = (low, high)
-
-    def _watch_for_line_settle(
-        self, now_s: float, vehicle_progress_m: float, cross_track_m: float, folded: bool
-    ) -> None:
-        """Whether the next approach of an entrance waits for the vehicle back on the leg's line.
-
-        A touch that does not get the frame in leaves it off the line: the fold centring held it 2 cm
-        behind the reference while walking the line aside, and the arm that springs open as the frame
-        backs out kicks it sideways (in the nominal Monte Carlo the re-approaches met the entrance a median
-        4 cm, one in ten beyond 11 cm, off the line they were flying). Approached at once, such a frame arrives swinging
-        across the passage's centre, whatever line the centring or the entrance search chose. So when the
-        arms open within retry_max_depth_m of the obstacle's first fold the reference waits at the vehicle
-        until it has been within line_settle_m of the line (its shift included) for line_settle_s, or for
-        at most line_settle_max_s.
-        """
-        spec = self.spec
-        if spec.line_settle_m <= 0.0 or self._phase != "leg" or self._retry_state != "none" or folded:
-            self._settle_from_s = None
-            return
-        from_m = self._obstacle_from_m
-        bounced = from_m is not None and vehicle_progress_m - from_m <= spec.retry_max_depth_m
-        if self._was_folded and bounced:
-            self._settle_from_s = now_s
-            self._on_line_since = None
-        if self._settle_from_s is None:
-            return
-        if abs(cross_track_m - self._shift_m) > spec.line_settle_m:
-            self._on_line_since = None
-        elif self._on_line_since is None:
-            self._on_line_since = now_s
-        settled = self._on_line_since is not None and now_s - self._on_line_since >= spec.line_settle_s
-        if settled or now_s - self._settle_from_s >= spec.line_settle_max_s:
-            self._settle_from_s = None
 
     def _watch_for_opening_stall(self, now_s: float, vehicle_progress_m: float, inside: bool) -> None:
         """Whether the reference reports the frame inside the opening (the opening's yaw bound applies);
@@ -600,14 +561,6 @@ class MissionReference:
         self._speed_m_s = new_speed if self._retry_state == "back" else 0.0
         self._progress_m = new_progress
 
-    def _wait_at_vehicle(self, now_s: float, vehicle_progress_m: float) -> None:
-        """The line settle: the reference stands at the vehicle (never ahead of it), so the position loop
-        stops a frame the springs push back and then only pulls it onto the line."""
-        self._last_s = now_s
-        self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m))
-        self._speed_m_s = 0.0
-        self._accel_m_s2 = 0.0
-
     def _advance(self, now_s: float, length: float, vehicle_progress_m: float) -> None:
         """One step of the gated trapezoid: speed, then position by exactly speed times the step."""
         dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
@@ -710,14 +663,11 @@ class MissionReference:
             self._watch_for_rebound(now_s, vehicle_progress, folded)
         if self._was_folded and not folded and self._phase == "leg" and self._retry_state == "none":
             self._reanchor_at_exit(vehicle_progress)
-        self._watch_for_line_settle(now_s, vehicle_progress, cross_track, folded)
         self._was_folded = folded
         step_s = 0.0 if last_s is None else max(0.0, now_s - last_s)
         self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
         if self._retry_state != "none":
             self._advance_retry(now_s)
-        elif self._settle_from_s is not None:
-            self._wait_at_vehicle(now_s, vehicle_progress)
         else:
             self._advance(now_s, length, vehicle_progress)
         self._release_shift(now_s, step_s, vehicle_progress, folded)

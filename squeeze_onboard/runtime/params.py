@@ -438,26 +438,6 @@ class MissionSpec:
         "centre the vehicle then was, narrowing that bracket, and each retry flies its middle (0: off, "
         "the retries' own shifts)",
     )
-    line_settle_m: float = field_spec(
-        0.0,
-        unit="m",
-        min=0.0,
-        max=0.5,
-        doc="the line settle: once the arms open after a touch that did not get the vehicle into the opening "
-        "(within retry_max_depth_m of the obstacle's first fold), the reference waits at the vehicle until "
-        "it is within this of the leg's line (its shift included) for line_settle_s, so the next approach "
-        "starts on the line, not swinging across it (0: off, the next approach starts at once)",
-    )
-    line_settle_s: float = field_spec(
-        0.5, unit="s", min=0.0, max=10.0, doc="how long the vehicle stays within line_settle_m of the line"
-    )
-    line_settle_max_s: float = field_spec(
-        4.0,
-        unit="s",
-        min=0.0,
-        max=60.0,
-        doc="the line settle waits at most this long, then the approach goes on wherever the vehicle is",
-    )
     retry_shift_release_s: float = field_spec(
         1.0,
         unit="s",

@@ -247,8 +247,7 @@ class MissionSpec:
         doc="the admittance's yaw bound round the leg's line (its direction, not the heading offset it "
         "is flown at) for a frame inside an opening (180: off): a straight passage's walls run along "
         "the leg, and a frame turned across them wedges diagonally, one arm at its stop; at the "
-        "entrance the walls must turn "
-        "it, the paper's argument, so not there",
+        "entrance the walls must turn it, the paper's argument, so not there",
     )
     opening_depth_m: float = field_spec(
         0.25,

@@ -327,7 +327,8 @@ class OnboardApp:
         sent = False
         if mocap_ok:
             assert pose is not None
-            ref = self._update_reference(now, pose, self._arm_folds(angles, arm_valid))
+            velocity = self.velocity_stage.velocity(now)
+            ref = self._update_reference(now, pose, self._arm_folds(angles, arm_valid), velocity)
             try:
                 out = self.control.step(
                     now,
@@ -335,7 +336,7 @@ class OnboardApp:
                     angles.value if angles is not None else None,
                     arm_valid,
                     ref,
-                    self.velocity_stage.velocity(now),
+                    velocity,
                 )
             except ValueError as exc:  # a bad sample is rejected; the loop keeps running and says why
                 self.rejected_steps += 1
@@ -373,12 +374,16 @@ class OnboardApp:
         return arm_folds_rad(beta, self.config.vehicle.beta_unfolded_rad)
 
     def _update_reference(
-        self, now: float, pose: MocapPose, fold_rad: tuple[float, float] | None
+        self,
+        now: float,
+        pose: MocapPose,
+        fold_rad: tuple[float, float] | None,
+        velocity_ned_m_s: np.ndarray | None,
     ) -> Reference | None:
         if self.reference is None or not self.streaming:
             return self._ref if self._ref is not None and self.streaming else None
         retries = len(self.reference.retries)
-        self._ref = self.reference.update(now, np.asarray(pose.position_ned_m), fold_rad)
+        self._ref = self.reference.update(now, np.asarray(pose.position_ned_m), fold_rad, velocity_ned_m_s)
         if len(self.reference.retries) > retries:
             retry = self.reference.retries[-1]
             spec = self.reference.spec

@@ -14,7 +14,9 @@ has arrived and the vehicle is within ``goal_tolerance_m``, or on timeout.
 
 The arm folds come in with each ``update`` and shape the reference at contacts (docs/APP.md): the
 contact push (``contact_speed_m_s``, ``contact_max_lead_m``) presses a folded entry on at once and at a
-bounded lead; the fold centring (``centring_rate_m_s_rad``) walks the leg's line sideways, away from the
+bounded lead, or, with ``contact_push_accel_m_s2`` and the vehicle's velocity, as an acceleration fed
+forward from a reference that stands at the vehicle along the leg (no lead for PX4's velocity integral to
+wind up on); the fold centring (``centring_rate_m_s_rad``) walks the leg's line sideways, away from the
 arm that folds more, at an entrance met off-centre; with ``retry_stall_s`` > 0 a wedge (arms folded that
 long without progress along the leg) makes the reference back off, wait and try again faster, beside
 the arm that folded more; with ``entrance_bracket_m`` > 0 every retry instead flies the middle of where
@@ -104,7 +106,8 @@ class Reference:
     phase: Phase
     leg_index: int  # -1 during take-off
     leg_admittance: bool
-    # The profile's acceleration (within +-accel_limit_m_s2; a lead-gate stop is not fed forward).
+    # The profile's acceleration (within +-accel_limit_m_s2; a lead-gate stop is not fed forward), plus the
+    # force push's (contact_push_accel_m_s2) while the arms are folded.
     acceleration_ned_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # Folded opening_depth_m past the obstacle's first fold (inside the opening; with opening_stall_s, also
     # stalled there that long, until the arms open): the opening's axis, the NED yaw of the leg's line
@@ -138,6 +141,8 @@ class MissionReference:
         self._progress_m = 0.0  # reference distance along the current leg
         self._speed_m_s = 0.0  # reference speed along the current leg (the feed-forward's norm)
         self._accel_m_s2 = 0.0  # reference acceleration along the current leg (limited feed-forward)
+        self._push_m_s2 = 0.0  # the contact push's acceleration along the leg this step (fed forward)
+        self._push_held_s = 0.0  # how long the force push has pressed inside the opening (its growth)
         self.timed_out_legs: list[int] = []
         # Retry of a wedged entry (spec.retry_*): "back" moves the reference back, "hold" waits there.
         self._retry_state: Literal["none", "back", "hold"] = "none"
@@ -239,6 +244,8 @@ class MissionReference:
         self._progress_m = 0.0
         self._speed_m_s = 0.0
         self._accel_m_s2 = 0.0
+        self._push_m_s2 = 0.0
+        self._push_held_s = 0.0
         self._retry_state = "none"
         self._retries = 0
         self._speed_floor_m_s = 0.0
@@ -609,6 +616,40 @@ class MissionReference:
         self._speed_m_s = new_speed
         self._progress_m = new_progress
 
+    def _push_by_force(
+        self, now_s: float, length: float, vehicle_progress_m: float, vehicle_speed_m_s: float, inside: bool
+    ) -> None:
+        """One step of the force push (contact_push_accel_m_s2): the reference stands at the vehicle along
+        the leg, at its speed within 0 and the speed the reference would run at, and the push is an
+        acceleration that fades to 0 as the vehicle reaches that speed. The acceleration starts at
+        contact_push_accel_m_s2 and, once the whole frame is inside the opening (``inside``: folded
+        opening_depth_m past the obstacle's first fold), grows at contact_push_growth_m_s3 for as long as
+        it presses there, up to contact_push_max_m_s2.
+
+        PX4's velocity loop integrates the error between its set-point and the vehicle's velocity: with
+        the lead push a frame held at an entrance winds it up by 0.2 to 0.3 m/s^2 each second, and all of
+        it throws the frame forward the moment it frees (docs/EVALUATION.md). Here that error is zero
+        along the leg while the frame moves forward, so the push is only what is fed forward, and it is
+        gone as soon as the app sees the arms open. The fade is the push's damping: inside a passage the
+        frame slides at the speed where it balances the walls' friction. The growth stands in for the
+        integral for a frame jammed diagonally in there, and like the rest of the push it is the app's to
+        drop. At the entrance the push does not grow: what holds a frame there is a wall end met
+        off-centre, which the centring and the retries deal with, and a push grown there would throw it
+        in as the integral did.
+        """
+        spec = self.spec
+        if inside and self._last_s is not None:
+            self._push_held_s += max(0.0, now_s - self._last_s)
+        self._last_s = now_s
+        cap = self._speed()
+        speed = min(max(vehicle_speed_m_s, 0.0), cap)
+        self._progress_m = min(max(vehicle_progress_m, 0.0), length)
+        self._speed_m_s = speed
+        self._accel_m_s2 = 0.0
+        grown = spec.contact_push_accel_m_s2 + spec.contact_push_growth_m_s3 * self._push_held_s
+        push = min(grown, spec.contact_push_max_m_s2)
+        self._push_m_s2 = push * (1.0 - speed / cap) if cap > 0.0 else 0.0
+
     def leg_duration_s(self, length_m: float, speed_m_s: float) -> float:
         """Time of the ungated trapezoid over ``length_m`` (a triangle if the leg is too short to cruise)."""
         accel = self.spec.accel_limit_m_s2
@@ -618,12 +659,17 @@ class MissionReference:
         return length_m / speed_m_s + speed_m_s / accel
 
     def update(
-        self, now_s: float, position_ned_m: np.ndarray, fold_rad: tuple[float, float] | None = None
+        self,
+        now_s: float,
+        position_ned_m: np.ndarray,
+        fold_rad: tuple[float, float] | None = None,
+        velocity_ned_m_s: np.ndarray | None = None,
     ) -> Reference:
         """The reference at ``now_s``; advances legs when the vehicle arrives (``position_ned_m``, NED).
 
         ``fold_rad``: (left, right) arm fold from the unfolded angle, None without fresh arm angles (the
-        contact rules of the module doc then see no contact).
+        contact rules of the module doc then see no contact). ``velocity_ned_m_s``: the vehicle's (NED),
+        for the force push; None without a fresh estimate (the lead push applies then).
         """
         if self._phase in ("hover", "done"):
             if self._phase == "hover":
@@ -666,10 +712,24 @@ class MissionReference:
         self._was_folded = folded
         step_s = 0.0 if last_s is None else max(0.0, now_s - last_s)
         self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
+        self._push_m_s2 = 0.0
+        force_push = (
+            folded
+            and self._phase == "leg"
+            and self.spec.contact_push_accel_m_s2 > 0.0
+            and velocity_ned_m_s is not None
+            and not self._centring
+        )
         if self._retry_state != "none":
             self._advance_retry(now_s)
+        elif force_push:
+            assert velocity_ned_m_s is not None
+            vehicle_speed = float(direction @ np.asarray(velocity_ned_m_s, dtype=float))
+            self._push_by_force(now_s, length, vehicle_progress, vehicle_speed, inside)
         else:
             self._advance(now_s, length, vehicle_progress)
+        if not (force_push and inside) or self._retry_state != "none":
+            self._push_held_s = 0.0
         self._release_shift(now_s, step_s, vehicle_progress, folded)
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
             ref_pos, ref_vel, ref_acc = target, np.zeros(3), np.zeros(3)
@@ -685,11 +745,11 @@ class MissionReference:
                 self._next_leg(now_s)
                 if self._phase == "hover":
                     return self._hold(now_s)
-                return self.update(now_s, position_ned_m)
+                return self.update(now_s, position_ned_m, velocity_ned_m_s=velocity_ned_m_s)
         else:
             ref_pos = self._from + direction * self._progress_m
             ref_vel = direction * self._speed_m_s
-            ref_acc = direction * self._accel_m_s2
+            ref_acc = direction * (self._accel_m_s2 + self._push_m_s2)
         if self._shift_m != 0.0:
             ref_pos = ref_pos + self._right_ned() * self._shift_m
             # the centring's walk is the derivative of the shift: fed forward like the leg's own speed

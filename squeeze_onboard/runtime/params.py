@@ -343,6 +343,37 @@ class MissionSpec:
         "a vehicle held at an entrance is pushed firmly, not ever harder until it breaks free and "
         "surges through",
     )
+    contact_push_accel_m_s2: float = field_spec(
+        0.0,
+        unit="m/s^2",
+        min=0.0,
+        max=5.0,
+        doc="the contact push as a force instead of a lead: while the arms are folded the reference stands "
+        "at the vehicle along the leg, moving at its speed (within 0 and contact_speed_m_s), and feeds "
+        "this acceleration forward, less in proportion as the vehicle nears contact_speed_m_s. PX4's "
+        "velocity loop then sees no error along the leg, so its integral does not wind up against a "
+        "held frame and throw it when it frees (0: the lead push, contact_max_lead_m; needs the "
+        "vehicle's velocity, without which the lead push applies)",
+    )
+    contact_push_growth_m_s3: float = field_spec(
+        0.0,
+        unit="m/s^3",
+        min=0.0,
+        max=10.0,
+        doc="inside an opening (opening_depth_m past the obstacle's first fold) the force push grows by "
+        "this each second it presses (the app's own integral, dropped the moment the arms open or the "
+        "push gives way to a retry or the centring): a frame jammed diagonally in a passage is pressed "
+        "ever harder, as the lead push's PX4 integral did, but nothing of it is left over to throw the "
+        "frame once it frees",
+    )
+    contact_push_max_m_s2: float = field_spec(
+        3.0,
+        unit="m/s^2",
+        min=0.0,
+        max=10.0,
+        doc="the force push, grown, never exceeds this (3: about 17 deg of tilt, within PX4's "
+        "MPC_TILTMAX_AIR, with room for the position loop's own)",
+    )
     exit_lead_m: float = field_spec(
         0.0,
         unit="m",

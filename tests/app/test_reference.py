@@ -890,3 +890,131 @@ def test_a_slow_leg_speeds_up_to_the_entry_speed_and_none_without_an_entrance_or
     for spec in (_entry_spec(0.3, 0.6, entry=False), _entry_spec(0.3, 0.0)):
         _, plain = _speed_by_north(spec)
         assert plain.max() == pytest.approx(0.3, abs=1e-9)
+
+
+def _force_push_spec(**kw: object) -> MissionSpec:
+    base = dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), contact_fold_rad=math.radians(8.0))
+    return dataclasses.replace(
+        base, contact_speed_m_s=0.8, contact_max_lead_m=0.4, contact_push_accel_m_s2=1.2, **kw
+    )
+
+
+def _pressed_at_an_entrance(
+    spec: MissionSpec, speeds_m_s: list[float], with_velocity: bool = True
+) -> list[tuple[Reference, float, float]]:
+    """The vehicle tracks the reference to an entrance at 0.8 m, then moves along the leg at each of
+    ``speeds_m_s`` (one per step) with its arms folded: (reference, vehicle north, its speed) per step."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    k = 0
+    while pos[0] < 0.8:
+        k += 1
+        r = ref.update(k * DT_S, pos, (0.0, 0.0), np.zeros(3))
+        pos[0] += min((r.position_ned_m[0] - pos[0]) / 0.2, 1.0) * DT_S
+    out = []
+    for speed in speeds_m_s:
+        k += 1
+        velocity = np.array([speed, 0.0, 0.0])
+        fold = (math.radians(40.0), math.radians(40.0))
+        r = ref.update(k * DT_S, pos, fold, velocity if with_velocity else None)
+        out.append((r, float(pos[0]), speed))
+        pos[0] += speed * DT_S
+    return out
+
+
+def test_the_force_push_stands_at_the_vehicle_and_feeds_forward_less_as_it_nears_the_contact_speed() -> None:
+    spec = _force_push_spec()
+    held = _pressed_at_an_entrance(spec, [0.0] * round(3.0 / DT_S))
+    for r, north, _ in held:
+        # no lead and no speed along the leg: PX4's velocity loop has no error to integrate
+        assert r.position_ned_m[0] == pytest.approx(north, abs=1e-12)
+        assert r.velocity_ned_m_s[0] == 0.0
+        assert r.acceleration_ned_m_s2[0] == pytest.approx(1.2)
+        assert r.acceleration_ned_m_s2[1] == r.acceleration_ned_m_s2[2] == 0.0
+    moving = _pressed_at_an_entrance(spec, [0.4, 0.8, 1.0, -0.2])
+    expected = [(0.4, 0.6), (0.8, 0.0), (0.8, 0.0), (0.0, 1.2)]  # (speed fed forward, push)
+    for (r, north, _), (speed, push) in zip(moving, expected, strict=True):
+        assert r.position_ned_m[0] == pytest.approx(north, abs=1e-12)
+        assert r.velocity_ned_m_s[0] == pytest.approx(speed)
+        assert r.acceleration_ned_m_s2[0] == pytest.approx(push)
+
+
+def test_without_a_velocity_the_force_push_falls_back_to_the_lead_push() -> None:
+    spec = _force_push_spec()
+    run = _pressed_at_an_entrance(spec, [0.0] * round(5.0 / DT_S), with_velocity=False)
+    r, north, _ = run[-1]
+    assert r.position_ned_m[0] - north == pytest.approx(0.4, abs=0.02)
+    assert r.acceleration_ned_m_s2[0] <= 0.0
+
+
+def test_the_force_push_leaves_no_windup_for_px4s_velocity_integral_and_ends_with_the_fold() -> None:
+    # PX4's horizontal loops with the airframe's gains (MPC_XY_P, MPC_XY_VEL_P_ACC, MPC_XY_VEL_I_ACC):
+    # what a frame held at an entrance for 3 s leaves in the integral
+    xy_p, vel_i = 0.95, 0.4
+
+    def integral(run: list[tuple[Reference, float, float]]) -> float:
+        total = 0.0
+        for r, north, speed in run:
+            velocity_sp = r.velocity_ned_m_s[0] + xy_p * (r.position_ned_m[0] - north)
+            total += vel_i * (velocity_sp - speed) * DT_S
+        return total
+
+    hold = [0.0] * round(3.0 / DT_S)
+    lead_push = dataclasses.replace(_force_push_spec(), contact_push_accel_m_s2=0.0)
+    assert integral(_pressed_at_an_entrance(lead_push, hold)) > 0.4  # 0.4 x 0.95 x 0.4 m x 3 s, about
+    assert integral(_pressed_at_an_entrance(_force_push_spec(), hold)) == pytest.approx(0.0, abs=1e-9)
+    # the arms open: from the next step nothing is pushed, and the leg goes on from the vehicle's speed
+    ref = MissionReference(_force_push_spec())
+    ref.begin_legs(0.0, START_NED_M)
+    fold = (math.radians(40.0), math.radians(40.0))
+    pos = np.array([0.8, 0.0, -0.8])
+    velocity = np.array([0.2, 0.0, 0.0])
+    pressed = ref.update(1.0, pos, fold, velocity)
+    freed = ref.update(1.0 + DT_S, pos + velocity * DT_S, (0.0, 0.0), velocity)
+    assert pressed.acceleration_ned_m_s2[0] > 0.8
+    assert freed.acceleration_ned_m_s2[0] <= 0.5 + 1e-9  # the profile's own, within accel_limit_m_s2
+    assert freed.velocity_ned_m_s[0] <= 0.2 + 0.5 * DT_S + 1e-9
+
+
+def test_the_fold_centring_takes_over_from_the_force_push_at_an_off_centre_entrance() -> None:
+    spec = _force_push_spec(centring_rate_m_s_rad=0.15, centring_max_lead_m=-0.02)
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = np.array([0.8, 0.0, -0.8])
+    ref.update(1.0, pos, (math.radians(40.0), math.radians(40.0)), np.zeros(3))  # the first fold
+    lopsided = ref.update(1.0 + DT_S, pos, (math.radians(40.0), math.radians(10.0)), np.zeros(3))
+    assert lopsided.acceleration_ned_m_s2[0] <= 0.0  # no push while the line walks aside
+    assert lopsided.position_ned_m[0] <= 0.8 - 0.02 + 1e-9
+    assert lopsided.position_ned_m[1] > 0.0  # left arm folded more: the line walks right (east)
+
+
+def test_a_grown_force_push_presses_harder_only_inside_the_opening_and_starts_again_after_the_arms_open() -> (
+    None
+):
+    spec = _force_push_spec(contact_push_growth_m_s3=0.5, contact_push_max_m_s2=2.5, opening_depth_m=0.25)
+    # held at the entrance the push does not grow
+    held = _pressed_at_an_entrance(spec, [0.0] * round(4.0 / DT_S))
+    assert [r.acceleration_ned_m_s2[0] for r, _, _ in held] == pytest.approx([1.2] * len(held))
+    # sliding in at 0.3 m/s for 1 s, then jammed 0.3 m inside: from 0.25 m in it grows up to the cap
+    slide, jam = round(1.0 / DT_S), round(4.0 / DT_S)
+    run = _pressed_at_an_entrance(spec, [0.3] * slide + [0.0] * jam)
+    pushes = [r.acceleration_ned_m_s2[0] for r, _, _ in run]
+    entering = [p for (_, north, _), p in zip(run[:slide], pushes[:slide], strict=True) if north < 0.8 + 0.2]
+    assert entering == pytest.approx([1.2 * (1.0 - 0.3 / 0.8)] * len(entering))
+    one_s = round(1.0 / DT_S)
+    assert pushes[slide + one_s] - pushes[slide] == pytest.approx(0.5, abs=0.01)
+    assert all(b >= a for a, b in itertools.pairwise(pushes[slide:]))
+    assert max(pushes) == pytest.approx(2.5) and pushes[-1] == pytest.approx(2.5)
+    # the arms open for one step: the next touch starts from contact_push_accel_m_s2 again
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    fold, still = (math.radians(40.0), math.radians(40.0)), np.zeros(3)
+    ref.update(1.0, np.array([0.8, 0.0, -0.8]), fold, still)  # the entrance
+    inside = np.array([1.1, 0.0, -0.8])
+    for k in range(1, round(3.0 / DT_S)):
+        grown = ref.update(1.0 + k * DT_S, inside, fold, still)
+    assert grown.acceleration_ned_m_s2[0] > 2.0
+    ref.update(4.0, inside, (0.0, 0.0), still)
+    again = ref.update(4.0 + DT_S, inside, fold, still)
+    assert again.acceleration_ned_m_s2[0] == pytest.approx(1.2 + 0.5 * DT_S, abs=1e-6)

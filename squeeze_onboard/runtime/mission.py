@@ -95,6 +95,32 @@ def _braking_speed(distance_m: float, accel_m_s2: float, dt_s: float, final_m_s:
     return -a_dt + math.sqrt(a_dt * a_dt + final_m_s * final_m_s + 2.0 * accel_m_s2 * distance_m)
 
 
+class _StallClock:
+    """How long the vehicle has gained no more than a tolerance along the leg (a watcher's stall mark)."""
+
+    __slots__ = ("_mark",)
+
+    def __init__(self) -> None:
+        self._mark: tuple[float, float] | None = None  # (time, vehicle progress) of the last gain
+
+    def reset(self) -> None:
+        self._mark = None
+
+    def stalled_s(self, now_s: float, progress_m: float, tolerance_m: float) -> float | None:
+        """Seconds since the last gain of more than ``tolerance_m``; None when this step starts the
+        count (the first step watched, or the vehicle got further)."""
+        mark = self._mark
+        if mark is None or progress_m > mark[1] + tolerance_m:
+            self._mark = (now_s, progress_m)
+            return None
+        return now_s - mark[0]
+
+
+def _within(value: float, limit: float) -> float:
+    """``value`` clamped to [-limit, limit] (a line's shift beside the leg)."""
+    return min(max(value, -limit), limit)
+
+
 @dataclass(frozen=True, slots=True)
 class Reference:
     """The mission's reference for one control step (NED)."""
@@ -143,6 +169,7 @@ class MissionReference:
         self._accel_m_s2 = 0.0  # reference acceleration along the current leg (limited feed-forward)
         self._push_m_s2 = 0.0  # the contact push's acceleration along the leg this step (fed forward)
         self._push_held_s = 0.0  # how long the force push has pressed inside the opening (its growth)
+        self._push_furthest_m: float | None = None  # where the force push has stood furthest along the leg
         self.timed_out_legs: list[int] = []
         # Retry of a wedged entry (spec.retry_*): "back" moves the reference back, "hold" waits there.
         self._retry_state: Literal["none", "back", "hold"] = "none"
@@ -150,7 +177,7 @@ class MissionReference:
         self._retry_hold_until = 0.0
         self._retries = 0  # on the current leg
         self._speed_floor_m_s = 0.0  # after a retry the leg is flown at least at spec.retry_speed_m_s
-        self._stall_mark: tuple[float, float] | None = None  # (time, vehicle progress) while folded
+        self._stall_clock = _StallClock()  # folded without progress (the wedge)
         self._stall_asymmetry: list[float] = []  # left minus right fold over the current stall window
         self._episode_start_m: float | None = None  # progress where the current contact began
         self._clear_from_s: float | None = None  # arms open since (within the current contact rule)
@@ -161,9 +188,9 @@ class MissionReference:
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
         self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
         self._obstacle_from_m: float | None = None  # vehicle progress of this obstacle's first fold
-        self._opening_mark: tuple[float, float] | None = None  # (time, progress) since stalled in there
+        self._opening_clock = _StallClock()  # stalled inside the opening
         self._opening_bound = False  # the reference reports the opening axis (with opening_stall_s: stalled)
-        self._hook_mark: tuple[float, float] | None = None  # (time, progress) since standing beside the line
+        self._hook_clock = _StallClock()  # standing beside the line at an entrance
         self._open_from_m: float | None = None  # vehicle progress where the arms last opened
         self._bracket: tuple[float, float] | None = None  # entrance_bracket_m: where the centre can be
         self.retries: list[Retry] = []
@@ -246,10 +273,11 @@ class MissionReference:
         self._accel_m_s2 = 0.0
         self._push_m_s2 = 0.0
         self._push_held_s = 0.0
+        self._push_furthest_m = None
         self._retry_state = "none"
         self._retries = 0
         self._speed_floor_m_s = 0.0
-        self._stall_mark = None
+        self._stall_clock.reset()
         self._stall_asymmetry = []
         self._shift_m = 0.0
         self._shift_rate_m_s = 0.0
@@ -260,7 +288,7 @@ class MissionReference:
         self._clear_from_s = None
         self._touch_progress_m = None
         self._obstacle_from_m = None
-        self._hook_mark = None
+        self._hook_clock.reset()
         self._open_from_m = None
         self._bracket = self._whole_bracket()
 
@@ -328,16 +356,14 @@ class MissionReference:
         """
         spec = self.spec
         if not inside:
-            self._opening_mark = None
+            self._opening_clock.reset()
             self._opening_bound = False
             return
         if spec.opening_stall_s <= 0.0 or self._opening_bound:
             self._opening_bound = True
             return
-        mark = self._opening_mark
-        if mark is None or vehicle_progress_m > mark[1] + spec.retry_progress_m:
-            self._opening_mark = (now_s, vehicle_progress_m)
-        elif now_s - mark[0] >= spec.opening_stall_s:
+        stalled_s = self._opening_clock.stalled_s(now_s, vehicle_progress_m, spec.retry_progress_m)
+        if stalled_s is not None and stalled_s >= spec.opening_stall_s:
             self._opening_bound = True
 
     def _watch_for_hook(
@@ -362,19 +388,16 @@ class MissionReference:
             return
         from_m = self._obstacle_from_m
         if from_m is None or vehicle_progress_m - from_m > spec.retry_max_depth_m:
-            self._hook_mark = None
+            self._hook_clock.reset()
             return
         pressing = fold_rad is None or max(fold_rad) > spec.hook_max_fold_rad
         # ahead of the reference (a surge it waits for, the overrun gate) the vehicle is not held back
         overran = vehicle_progress_m - self._progress_m > spec.retry_progress_m
         if pressing or overran or abs(cross_track_m - self._shift_m) < spec.hook_off_line_m:
-            self._hook_mark = None
+            self._hook_clock.reset()
             return
-        mark = self._hook_mark
-        if mark is None or vehicle_progress_m > mark[1] + spec.retry_progress_m:
-            self._hook_mark = (now_s, vehicle_progress_m)
-            return
-        if now_s - mark[0] >= spec.hook_stall_s:
+        stalled_s = self._hook_clock.stalled_s(now_s, vehicle_progress_m, spec.retry_progress_m)
+        if stalled_s is not None and stalled_s >= spec.hook_stall_s:
             self._start_retry(now_s, vehicle_progress_m, "hook")
 
     def _watch_for_wedge(
@@ -394,7 +417,7 @@ class MissionReference:
         if spec.retry_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
             return
         if not folded or fold_rad is None:
-            self._stall_mark = None
+            self._stall_clock.reset()
             if self._clear_from_s is None:
                 self._clear_from_s = now_s
             elif now_s - self._clear_from_s >= spec.contact_hold_s:
@@ -406,31 +429,28 @@ class MissionReference:
         if vehicle_progress_m - self._episode_start_m > spec.retry_max_depth_m:
             # In the opening: the arms fold only backwards, so a frame this deep cannot back out past
             # the obstacle's entrance (its open arms would catch the far side). Push on.
-            self._stall_mark = None
+            self._stall_clock.reset()
             return
-        mark = self._stall_mark
-        if mark is None or vehicle_progress_m > mark[1] + spec.retry_progress_m:
-            self._stall_mark = (now_s, vehicle_progress_m)
+        stalled_s = self._stall_clock.stalled_s(now_s, vehicle_progress_m, spec.retry_progress_m)
+        if stalled_s is None:
             self._stall_asymmetry = []
             return
         self._stall_asymmetry.append(fold_rad[0] - fold_rad[1])
-        if now_s - mark[0] < spec.retry_stall_s:
+        if stalled_s < spec.retry_stall_s:
             return
         asymmetry = sum(self._stall_asymmetry) / len(self._stall_asymmetry)
         if abs(asymmetry) > spec.retry_asymmetry_rad:
             # Left arm folded more: the vehicle is left of the opening, so the next line runs right (+) of
             # where the vehicle was wedged (not of the old line: the position loop had not got it there).
             side = 1.0 if asymmetry > 0.0 else -1.0
-            limit = spec.retry_max_shift_m
-            self._shift_m = min(max(cross_track_m + side * spec.retry_shift_m, -limit), limit)
+            self._shift_m = _within(cross_track_m + side * spec.retry_shift_m, spec.retry_max_shift_m)
         self._start_retry(now_s, vehicle_progress_m, "wedge")
 
     def _start_retry(self, now_s: float, vehicle_progress_m: float, cause: RetryCause) -> None:
         """Back the reference off retry_back_off_m behind the vehicle, hold, then try at retry_speed_m_s;
         with entrance_bracket_m, on the line through the middle of where the opening's centre can be."""
         if self._bracket is not None:
-            limit = self.spec.retry_max_shift_m
-            self._shift_m = min(max(sum(self._bracket) / 2.0, -limit), limit)
+            self._shift_m = _within(sum(self._bracket) / 2.0, self.spec.retry_max_shift_m)
         self._retries += 1
         self.retries.append(Retry(self._leg, now_s, self._shift_m, cause))
         self._touch_progress_m = None  # the backed-off vehicle is not a new rebound
@@ -438,9 +458,9 @@ class MissionReference:
         self._retry_to_m = max(0.0, vehicle_progress_m - self.spec.retry_back_off_m)
         self._release_after_m = vehicle_progress_m + self.spec.retry_back_off_m
         self._clear_since = None
-        self._stall_mark = None
+        self._stall_clock.reset()
         self._obstacle_from_m = None  # the new try's first fold marks the entrance again
-        self._hook_mark = None
+        self._hook_clock.reset()
         self._open_from_m = None
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
 
@@ -520,8 +540,7 @@ class MissionReference:
             walked = min(walked, max(self._shift_m, beside))
         else:
             walked = max(walked, min(self._shift_m, beside))
-        limit = spec.centring_max_shift_m
-        shift = min(max(walked, -limit), limit)
+        shift = _within(walked, spec.centring_max_shift_m)
         self._shift_rate_m_s = (shift - self._shift_m) / dt_s
         self._shift_m = shift
         self._release_after_m = max(self._release_after_m, vehicle_progress_m)
@@ -624,7 +643,9 @@ class MissionReference:
         acceleration that fades to 0 as the vehicle reaches that speed. The acceleration starts at
         contact_push_accel_m_s2 and, once the whole frame is inside the opening (``inside``: folded
         opening_depth_m past the obstacle's first fold), grows at contact_push_growth_m_s3 for as long as
-        it presses there, up to contact_push_max_m_s2.
+        it presses there, up to contact_push_max_m_s2. With contact_push_keeps_ground the reference
+        stands at the furthest the vehicle got under this push instead, so one pushed back is pulled in
+        again.
 
         PX4's velocity loop integrates the error between its set-point and the vehicle's velocity: with
         the lead push a frame held at an entrance winds it up by 0.2 to 0.3 m/s^2 each second, and all of
@@ -643,7 +664,11 @@ class MissionReference:
         self._last_s = now_s
         cap = self._speed()
         speed = min(max(vehicle_speed_m_s, 0.0), cap)
-        self._progress_m = min(max(vehicle_progress_m, 0.0), length)
+        stand_m = min(max(vehicle_progress_m, 0.0), length)
+        if spec.contact_push_keeps_ground and self._push_furthest_m is not None:
+            stand_m = max(stand_m, self._push_furthest_m)
+        self._push_furthest_m = stand_m
+        self._progress_m = stand_m
         self._speed_m_s = speed
         self._accel_m_s2 = 0.0
         grown = spec.contact_push_accel_m_s2 + spec.contact_push_growth_m_s3 * self._push_held_s
@@ -730,6 +755,8 @@ class MissionReference:
             self._advance(now_s, length, vehicle_progress)
         if not (force_push and inside) or self._retry_state != "none":
             self._push_held_s = 0.0
+        if not force_push or self._retry_state != "none":
+            self._push_furthest_m = None
         self._release_shift(now_s, step_s, vehicle_progress, folded)
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
             ref_pos, ref_vel, ref_acc = target, np.zeros(3), np.zeros(3)

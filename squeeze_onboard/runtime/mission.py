@@ -169,7 +169,6 @@ class MissionReference:
         self._accel_m_s2 = 0.0  # reference acceleration along the current leg (limited feed-forward)
         self._push_m_s2 = 0.0  # the contact push's acceleration along the leg this step (fed forward)
         self._push_held_s = 0.0  # how long the force push has pressed inside the opening (its growth)
-        self._push_furthest_m: float | None = None  # where the force push has stood furthest along the leg
         self.timed_out_legs: list[int] = []
         # Retry of a wedged entry (spec.retry_*): "back" moves the reference back, "hold" waits there.
         self._retry_state: Literal["none", "back", "hold"] = "none"
@@ -273,7 +272,6 @@ class MissionReference:
         self._accel_m_s2 = 0.0
         self._push_m_s2 = 0.0
         self._push_held_s = 0.0
-        self._push_furthest_m = None
         self._retry_state = "none"
         self._retries = 0
         self._speed_floor_m_s = 0.0
@@ -643,9 +641,7 @@ class MissionReference:
         acceleration that fades to 0 as the vehicle reaches that speed. The acceleration starts at
         contact_push_accel_m_s2 and, once the whole frame is inside the opening (``inside``: folded
         opening_depth_m past the obstacle's first fold), grows at contact_push_growth_m_s3 for as long as
-        it presses there, up to contact_push_max_m_s2. With contact_push_keeps_ground the reference
-        stands at the furthest the vehicle got under this push instead, so one pushed back is pulled in
-        again.
+        it presses there, up to contact_push_max_m_s2.
 
         PX4's velocity loop integrates the error between its set-point and the vehicle's velocity: with
         the lead push a frame held at an entrance winds it up by 0.2 to 0.3 m/s^2 each second, and all of
@@ -664,11 +660,7 @@ class MissionReference:
         self._last_s = now_s
         cap = self._speed()
         speed = min(max(vehicle_speed_m_s, 0.0), cap)
-        stand_m = min(max(vehicle_progress_m, 0.0), length)
-        if spec.contact_push_keeps_ground and self._push_furthest_m is not None:
-            stand_m = max(stand_m, self._push_furthest_m)
-        self._push_furthest_m = stand_m
-        self._progress_m = stand_m
+        self._progress_m = min(max(vehicle_progress_m, 0.0), length)
         self._speed_m_s = speed
         self._accel_m_s2 = 0.0
         grown = spec.contact_push_accel_m_s2 + spec.contact_push_growth_m_s3 * self._push_held_s
@@ -755,8 +747,7 @@ class MissionReference:
             self._advance(now_s, length, vehicle_progress)
         if not (force_push and inside) or self._retry_state != "none":
             self._push_held_s = 0.0
-        if not force_push or self._retry_state != "none":
-            self._push_furthest_m = None
+
         self._release_shift(now_s, step_s, vehicle_progress, folded)
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
             ref_pos, ref_vel, ref_acc = target, np.zeros(3), np.zeros(3)

@@ -366,12 +366,6 @@ class MissionSpec:
         "ever harder, as the lead push's PX4 integral did, but nothing of it is left over to throw the "
         "frame once it frees",
     )
-    contact_push_keeps_ground: bool = field_spec(
-        False,
-        doc="the force push's reference never moves back along the leg: a frame the springs push back "
-        "out of an entrance is pulled in again by the position loop, by the ground it lost (false: the "
-        "reference follows it back, no lead at all)",
-    )
     contact_push_max_m_s2: float = field_spec(
         3.0,
         unit="m/s^2",

@@ -1018,14 +1018,3 @@ def test_a_grown_force_push_presses_harder_only_inside_the_opening_and_starts_ag
     ref.update(4.0, inside, (0.0, 0.0), still)
     again = ref.update(4.0 + DT_S, inside, fold, still)
     assert again.acceleration_ned_m_s2[0] == pytest.approx(1.2 + 0.5 * DT_S, abs=1e-6)
-
-
-def test_with_keeps_ground_the_force_push_reference_does_not_follow_a_vehicle_pushed_back() -> None:
-    spec = _force_push_spec(contact_push_keeps_ground=True)
-    run = _pressed_at_an_entrance(spec, [0.2] * 30 + [-0.3] * 30 + [0.1] * 60)
-    furthest = 0.0
-    for r, north, _ in run:
-        furthest = max(furthest, north)
-        # where the vehicle got furthest: pushed back it is behind the reference by what it lost
-        assert r.position_ned_m[0] == pytest.approx(furthest, abs=1e-12)
-    assert run[60][0].position_ned_m[0] - run[60][1] == pytest.approx(0.3 * 30 * DT_S, abs=1e-9)

@@ -58,7 +58,9 @@ flights:
   # adopted; and all five again after the centring fix (docs/EVALUATION.md, "Centring fix and the opening's
   # axis"). Then the entrance search on top of all five ("Entrance search"). Then the force push in place of
   # the lead push (mission:contact_push_accel_m_s2=1.2, with and without contact_push_growth_m_s3=0.3):
-  # 180/200 both, not adopted ("The force push").
+  # 180/200 both, not adopted ("The force push"). Then the opening's yaw bound from the first fold
+  # (mission:opening_yaw_deviation_deg=5, mission:opening_depth_m=0): 189/200, to be flown again before it
+  # joins the candidate ("The force push", last paragraph).
   candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4", "mission:centring_rate_m_s_rad=0.15",
               "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1", "mission:hook_stall_s=2.0",
               "mission:hook_max_fold_deg=35", "mission:entry_speed_m_s=0.6",

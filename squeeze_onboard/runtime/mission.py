@@ -167,7 +167,6 @@ class MissionReference:
         self._progress_m = 0.0  # reference distance along the current leg
         self._speed_m_s = 0.0  # reference speed along the current leg (the feed-forward's norm)
         self._accel_m_s2 = 0.0  # reference acceleration along the current leg (limited feed-forward)
-        self._push_m_s2 = 0.0  # the contact push's acceleration along the leg this step (fed forward)
         self._push_held_s = 0.0  # how long the force push has pressed inside the opening (its growth)
         self.timed_out_legs: list[int] = []
         # Retry of a wedged entry (spec.retry_*): "back" moves the reference back, "hold" waits there.
@@ -270,7 +269,6 @@ class MissionReference:
         self._progress_m = 0.0
         self._speed_m_s = 0.0
         self._accel_m_s2 = 0.0
-        self._push_m_s2 = 0.0
         self._push_held_s = 0.0
         self._retry_state = "none"
         self._retries = 0
@@ -635,10 +633,10 @@ class MissionReference:
 
     def _push_by_force(
         self, now_s: float, length: float, vehicle_progress_m: float, vehicle_speed_m_s: float, inside: bool
-    ) -> None:
+    ) -> float:
         """One step of the force push (contact_push_accel_m_s2): the reference stands at the vehicle along
         the leg, at its speed within 0 and the speed the reference would run at, and the push is an
-        acceleration that fades to 0 as the vehicle reaches that speed. The acceleration starts at
+        acceleration (returned, along the leg) that fades to 0 as the vehicle reaches that speed. It starts at
         contact_push_accel_m_s2 and, once the whole frame is inside the opening (``inside``: folded
         opening_depth_m past the obstacle's first fold), grows at contact_push_growth_m_s3 for as long as
         it presses there, up to contact_push_max_m_s2.
@@ -665,7 +663,7 @@ class MissionReference:
         self._accel_m_s2 = 0.0
         grown = spec.contact_push_accel_m_s2 + spec.contact_push_growth_m_s3 * self._push_held_s
         push = min(grown, spec.contact_push_max_m_s2)
-        self._push_m_s2 = push * (1.0 - speed / cap) if cap > 0.0 else 0.0
+        return push * (1.0 - speed / cap) if cap > 0.0 else 0.0
 
     def leg_duration_s(self, length_m: float, speed_m_s: float) -> float:
         """Time of the ungated trapezoid over ``length_m`` (a triangle if the leg is too short to cruise)."""
@@ -729,7 +727,7 @@ class MissionReference:
         self._was_folded = folded
         step_s = 0.0 if last_s is None else max(0.0, now_s - last_s)
         self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
-        self._push_m_s2 = 0.0
+        push_m_s2 = 0.0  # the force push's acceleration along the leg this step (fed forward)
         force_push = (
             folded
             and self._phase == "leg"
@@ -742,12 +740,11 @@ class MissionReference:
         elif force_push:
             assert velocity_ned_m_s is not None
             vehicle_speed = float(direction @ np.asarray(velocity_ned_m_s, dtype=float))
-            self._push_by_force(now_s, length, vehicle_progress, vehicle_speed, inside)
+            push_m_s2 = self._push_by_force(now_s, length, vehicle_progress, vehicle_speed, inside)
         else:
             self._advance(now_s, length, vehicle_progress)
         if not (force_push and inside) or self._retry_state != "none":
             self._push_held_s = 0.0
-
         self._release_shift(now_s, step_s, vehicle_progress, folded)
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
             ref_pos, ref_vel, ref_acc = target, np.zeros(3), np.zeros(3)
@@ -767,7 +764,7 @@ class MissionReference:
         else:
             ref_pos = self._from + direction * self._progress_m
             ref_vel = direction * self._speed_m_s
-            ref_acc = direction * (self._accel_m_s2 + self._push_m_s2)
+            ref_acc = direction * (self._accel_m_s2 + push_m_s2)
         if self._shift_m != 0.0:
             ref_pos = ref_pos + self._right_ned() * self._shift_m
             # the centring's walk is the derivative of the shift: fed forward like the leg's own speed

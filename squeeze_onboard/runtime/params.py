@@ -349,8 +349,9 @@ class MissionSpec:
         min=0.0,
         max=5.0,
         doc="the contact push as a force instead of a lead: while the arms are folded the reference stands "
-        "at the vehicle along the leg, moving at its speed (within 0 and contact_speed_m_s), and feeds "
-        "this acceleration forward, less in proportion as the vehicle nears contact_speed_m_s. PX4's "
+        "at the vehicle along the leg, moving at its speed (within 0 and the speed the reference would "
+        "run at, at least contact_speed_m_s), and feeds this acceleration forward, less in proportion as "
+        "the vehicle nears that speed. PX4's "
         "velocity loop then sees no error along the leg, so its integral does not wind up against a "
         "held frame and throw it when it frees (0: the lead push, contact_max_lead_m; needs the "
         "vehicle's velocity, without which the lead push applies)",

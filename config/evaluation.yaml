@@ -35,42 +35,48 @@ flights:
   standard_controller: ["control.adaptive=false"]
   admittance_off: ['mission:admittance="off"']   # quoted: bare off is YAML for false
   geometry_updates_off: ["geometry_updates.enabled=false"]
-  # The app's own improvement beyond the paper (docs/APP.md, "Beyond the paper"): the admittance engaged
-  # on contact only (the leg's heading until then), its yaw kept within 25 deg of the heading and turned
-  # back at 20 deg/s after the contact; the reference re-anchored 0.2 m ahead when the arms open (no surge
-  # past the goal); the goal hover counted only once the vehicle is there. The contact altitude assist and
-  # the wedge retry are not in it: in our ablation flights they did not help (docs/EVALUATION.md).
+  # The app's own improvement beyond the paper (docs/APP.md, "Beyond the paper"; each rule's flights in
+  # docs/EVALUATION.md): the admittance engaged on contact only (the leg's heading until then), its yaw
+  # kept within 25 deg of the heading and turned back at 20 deg/s after the contact; the reference
+  # re-anchored 0.2 m ahead when the arms open; the goal hover counted only once the vehicle is there;
+  # then, adopted from the candidate trials: the contact push (a folded entry at least 0.8 m/s at once,
+  # its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm
+  # behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at
+  # an entrance, no arm folded beyond 35 deg: back off, try again), the entry speed (0.6 m/s within 0.5 m of
+  # the entrance) and the entrance search (the wedge retry after 2 s, up to 3 retries, each flying the
+  # middle of where the touches put the passage's centre, within 6 cm of the line). The contact altitude
+  # assist is not in it: in our ablation flights it did not help.
   improvement:
     - 'mission:admittance="contact"'
     - "mission:max_yaw_deviation_deg=25"
     - "mission:yaw_return_rate_deg_s=20"
     - "mission:exit_lead_m=0.2"
     - "mission:hover_settled=true"
-  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover"
+    - "mission:contact_speed_m_s=0.8"
+    - "mission:contact_max_lead_m=0.4"
+    - "mission:centring_rate_m_s_rad=0.15"
+    - "mission:centring_max_lead_m=-0.02"
+    - "mission:centring_max_depth_m=0.1"
+    - "mission:hook_stall_s=2.0"
+    - "mission:hook_max_fold_deg=35"
+    - "mission:entry_speed_m_s=0.6"
+    - "mission:entrance_bracket_m=0.06"
+    - "mission:retry_stall_s=2.0"
+    - "mission:max_retries=3"
+  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed and entrance search"
   # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
-  # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement.
-  # Flown: the rebound retry (mission:retry_on_rebound=true), 43/100 vs 42/100 on the same draws: not adopted
-  # (docs/EVALUATION.md). Then the guards as 2 cm bands (a simulator change under trial) with the contact
-  # push: 120/200 vs 88/200 (docs/EVALUATION.md, "Guard band and contact push"). Then the fold centring on
-  # top of those two: 157/200 (docs/EVALUATION.md, "Fold centring"). Then the hook retry on top of all three:
-  # 169/200 (docs/EVALUATION.md, "Hook retry"). Then the entry speed on top of all four (docs/EVALUATION.md,
-  # "Entry speed"). Then the opening's yaw bound about the passage's axis on top of all five: 180/200, not
-  # adopted; and all five again after the centring fix (docs/EVALUATION.md, "Centring fix and the opening's
-  # axis"). Then the entrance search on top of all five ("Entrance search"). Then the force push in place of
-  # the lead push (mission:contact_push_accel_m_s2=1.2, with and without contact_push_growth_m_s3=0.3):
-  # 180/200 both, not adopted ("The force push"). Then the opening's yaw bound from the first fold
-  # (mission:opening_yaw_deviation_deg=5, mission:opening_depth_m=0): 189/200, to be flown again before it
-  # joins the candidate ("The force push", last paragraph).
-  candidate: ["mission:contact_speed_m_s=0.8", "mission:contact_max_lead_m=0.4", "mission:centring_rate_m_s_rad=0.15",
-              "mission:centring_max_lead_m=-0.02", "mission:centring_max_depth_m=0.1", "mission:hook_stall_s=2.0",
-              "mission:hook_max_fold_deg=35", "mission:entry_speed_m_s=0.6",
-              "mission:entrance_bracket_m=0.06", "mission:retry_stall_s=2.0", "mission:max_retries=3"]
+  # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement;
+  # empty: none. The trials so far, each on the same 200 draws (docs/EVALUATION.md): the rebound retry, the
+  # guards as 2 cm bands (now the simulator's default) with the contact push, the fold centring, the hook
+  # retry, the entry speed, the entrance search (all adopted above: 185/200 and 184/200 flown twice); the
+  # opening's yaw bound (180/200), the force push (180/200 twice), the yaw bound from the first fold
+  # (189/200, then 84/96 on a second flight of the first 96 draws): not adopted.
+  candidate: []
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
-  # are flown again after a change to the app's code. "centring-from-first-fold" flew the candidate without
-  # the entrance search again after commit c331714 (docs/EVALUATION.md).
+  # are flown again after a change to the app's code.
   candidate_revision: ""
-  candidate_sim: ["physics.guard_band_height_m=0.02"]
-  candidate_name: "guards as 2 cm bands, the contact push (a folded entry at least 0.8 m/s at once, its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at an entrance, no arm folded beyond 35 deg: back off, try again), the entry speed (0.6 m/s within 0.5 m of the passage's entrance, whatever the leg's speed) and the entrance search (the wedge retry after 2 s, up to 3 retries, each flying the middle of where the touches put the passage's centre, within 6 cm of the line)"
+  candidate_sim: []
+  candidate_name: ""
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -17,7 +17,7 @@ physics:
   contact_friction: 0.25   # Coulomb coefficient, printed PLA guard on wood or acrylic (typically 0.2-0.4); the low end, as the paper's guards are shaped for smooth transitions
   friction_velocity_m_s: 0.01   # [m/s] regularisation speed of Coulomb friction: full friction above ~1 cm/s slip
   arm_link_radius_m: 0.02   # [m] half width of each arm link (hinge to guard, a capsule in the rotor plane): the 3D-printed arm root and hinge boss are ~4 cm wide; it also fills the 33 deg notch where the centre disc meets a guard ring, which could otherwise jam a wall end (docs/SIMULATOR.md)
-  guard_band_height_m: 0.0   # [m] height of each guard ring along the rotor axis (a band round the propeller, not a flat circle): a tilted band reaches further sideways by half of it times the tilt's sine, so a squeezed vehicle no longer gains width by rolling; 0: the flat circle (docs/SIMULATOR.md)
+  guard_band_height_m: 0.02   # [m] height of each guard ring along the rotor axis (a band round the propeller, ~2 cm on the printed guards, not a flat circle): a tilted band reaches further sideways by half of it times the tilt's sine, so a squeezed vehicle does not gain width by rolling; 0: the flat circle of the first evaluations (docs/SIMULATOR.md)
   gear_half_span_m: 0.05   # [m] landing feet at (+-a, +-a) in the q frame: under the centre body
   gear_depth_m: 0.06   # [m] feet below the hinge plane (FRD +z): the guards clear the floor
   ground_stiffness_n_m: 20000.0   # [N/m] per foot: 0.13 mm static sink, omega*dt ~0.27 at 1 kHz

@@ -96,11 +96,12 @@ class PhysicsParams:
         ),
     )
     guard_band_height_m: float = field_spec(
-        0.0, unit="m", min=0.0, max=0.1,
+        0.02, unit="m", min=0.0, max=0.1,
         doc=(
-            "height of each guard ring along the rotor axis (a band round the propeller, not a flat "
-            "circle): a tilted band reaches further sideways by half of it times the tilt's sine, so a "
-            "squeezed vehicle no longer gains width by rolling; 0: the flat circle (docs/SIMULATOR.md)"
+            "height of each guard ring along the rotor axis (a band round the propeller, ~2 cm on the "
+            "printed guards, not a flat circle): a tilted band reaches further sideways by half of it "
+            "times the tilt's sine, so a squeezed vehicle does not gain width by rolling; 0: the flat "
+            "circle of the first evaluations (docs/SIMULATOR.md)"
         ),
     )
     # --- ground and landing gear ---

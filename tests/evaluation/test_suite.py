@@ -150,6 +150,12 @@ def test_sweep_boundary_from_summaries(params) -> None:
 
 
 def test_envelope_variants_and_a_partial_sweep(params) -> None:
+    # With no change under trial there is no candidate variant; with one it rides on the first draws.
+    assert params.flights.candidate or all(
+        t.variant != "candidate" for t in build_suite(params, "full", ["envelope_nominal"])
+    )
+    trial_flights = dataclasses.replace(params.flights, candidate=("mission:retry_on_rebound=true",))
+    params = dataclasses.replace(params, flights=trial_flights)
     trials = build_suite(params, "full", ["envelope_nominal", "envelope_sweep"])
     nominal = [t for t in trials if t.experiment == "envelope_nominal" and t.variant == "nominal"]
     paper = [t for t in trials if t.experiment == "envelope_nominal" and t.variant == "paper"]

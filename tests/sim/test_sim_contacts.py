@@ -59,7 +59,9 @@ def test_compliant_vehicle_squeezes_through_the_gap(vehicle: VehicleParams, phys
 
 def test_rigid_vehicle_is_stopped_by_the_gap(vehicle: VehicleParams, physics: PhysicsParams) -> None:
     world = load_world("gap")
-    states = _fly_north(Simulation(vehicle, physics, world, rigid=True), vehicle, world)
+    # the touch point below is a flat ring's
+    flat_rings = dataclasses.replace(physics, guard_band_height_m=0.0)
+    states = _fly_north(Simulation(vehicle, flat_rings, world, rigid=True), vehicle, world)
     beam = world.beams[0]
     face = beam.center_ne_m[0] - beam.half_size_ne_m[0]
     inner_edge = abs(beam.center_ne_m[1]) - beam.half_size_ne_m[1]
@@ -105,9 +107,10 @@ def test_a_beam_pushing_on_one_guard_folds_that_arm_and_yaws_the_body(
     assert beta2_min < math.radians(70.0)  # arm 4 folded back
     assert beta1_min > beta2_min + math.radians(10.0)  # arm 2 only swings with the body's yaw
     # the contact force acts behind-right of the CG: it yaws the nose towards the post (+yaw, east)
+    # (the test's simple controller may spin the vehicle afterwards: the first clear yaw is the contact's)
     yaws = [quat_to_euler_zyx(s.quat_wxyz)[2] for s in states]
-    assert max(yaws) > math.radians(1.0)
-    assert max(yaws) > -min(yaws)
+    first_clear_yaw = next(y for y in yaws if abs(y) > math.radians(1.0))
+    assert first_clear_yaw > 0.0
     # every contact force pushes the vehicle away from the post (plus friction along its surface)
     post = world.obstacles[0]
     for s in hits:

@@ -8,6 +8,8 @@ Public API (numpy + stdlib only):
 * ``allocation_matrix(params, beta1_rad, beta2_rad)``: the 4x4 CAM of eq. (cam), rows (f, tau1, tau2, tau3).
 * ``allocate(cam, thrust_n, torque_nm, limits: MotorLimits) -> (4,)`` motor thrusts [N]; priorities and the
   singular fallback are described in ``model/allocation.py`` and docs/MODEL.md.
+* ``yaw_torque_range(cam, thrust_n, limits)``: the yaw torque the motors can give at that thrust (the
+  folded frame's yaw authority is lopsided: ``tools/yaw_authority.py``).
 * ``rotations``: hat/vee, quaternion (w, x, y, z) helpers.
 """
 
@@ -17,6 +19,7 @@ from squeeze_onboard.model.allocation import (
     allocate,
     allocate_detailed,
     generalized_inverse,
+    yaw_torque_range,
 )
 from squeeze_onboard.model.geometry import (
     MassProperties,
@@ -46,4 +49,5 @@ __all__ = [
     "generalized_inverse",
     "mass_properties",
     "rotor_positions_q",
+    "yaw_torque_range",
 ]

@@ -202,3 +202,26 @@ def allocate(cam: FloatArray, thrust_n: float, torque_nm: FloatArray, limits: Mo
     """
     g, _ = generalized_inverse(cam)
     return _allocate(g, float(thrust_n), torque_nm, limits)[0]
+
+
+def yaw_torque_range(
+    cam: FloatArray, thrust_n: float, limits: MotorLimits, roll_pitch_nm: tuple[float, float] = (0.0, 0.0)
+) -> tuple[float, float]:
+    """(least, greatest) yaw torque tau3 [N m] the motors can give at total thrust ``thrust_n`` [N] with
+    roll/pitch torque ``roll_pitch_nm`` kept exactly: the yaw authority ``allocate`` has at that request.
+
+    Folding moves the motors of the two folding arms (2 and 4, which spin the same way) towards motor 3,
+    so holding pitch loads motor 1 and unloads motor 3, and one yaw direction runs into motor 3's minimum
+    thrust long before the other (``tools/yaw_authority.py`` prints the table). Raises ValueError when the
+    request itself is infeasible (no yaw torque at all keeps every motor inside its limits).
+    """
+    g, _ = generalized_inverse(cam)
+    tau1, tau2 = roll_pitch_nm
+    base = g @ np.array((float(thrust_n), float(tau1), float(tau2), 0.0))
+    t_lo, t_hi = _scale_interval(base, g[:, 3], limits.min_n, limits.max_n)
+    if t_lo > t_hi:
+        raise ValueError(
+            f"thrust {thrust_n} N with roll/pitch torque {roll_pitch_nm} N m is outside the motor limits "
+            f"[{limits.min_n}, {limits.max_n}] N at any yaw torque"
+        )
+    return t_lo, t_hi

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +20,7 @@ from squeeze_onboard.model import (
     allocate_detailed,
     allocation_matrix,
     allocation_matrix_from_positions,
+    yaw_torque_range,
 )
 
 P = VehicleParams()
@@ -38,6 +43,56 @@ def test_feasible_wrench_is_reproduced_exactly(beta1: float, beta2: float, thrus
     u = allocate(cam, wrench[0], wrench[1:], LIMITS)
     np.testing.assert_allclose(cam @ u, wrench, atol=1e-9)
     np.testing.assert_allclose(u, thrusts, atol=1e-8)
+
+
+@settings(max_examples=200, deadline=None)
+@given(BETA, BETA, st.floats(0.5, 1.25), st.floats(-0.05, 0.05), st.floats(-0.05, 0.05), st.floats(0.0, 1.5))
+def test_yaw_torque_range_is_the_yaw_allocate_can_give(
+    beta1: float, beta2: float, thrust_scale: float, t1: float, t2: float, beyond: float
+) -> None:
+    """Inside the range a yaw request is met exactly; beyond either end, allocate stops at that end."""
+    cam = allocation_matrix(P, beta1, beta2)
+    thrust = thrust_scale * HOVER_N
+    least, greatest = yaw_torque_range(cam, thrust, LIMITS, (t1, t2))
+    assert least < 0.0 < greatest
+    for inside in (least, greatest, 0.5 * (least + greatest)):
+        res = allocate_detailed(cam, thrust, np.array([t1, t2, inside]), LIMITS)
+        np.testing.assert_allclose(res.achieved_wrench, [thrust, t1, t2, inside], atol=1e-8)
+    for end, request in ((least, least - beyond - 1e-3), (greatest, greatest + beyond + 1e-3)):
+        res = allocate_detailed(cam, thrust, np.array([t1, t2, request]), LIMITS)
+        assert res.achieved_wrench[3] == pytest.approx(end, abs=1e-8)
+
+
+def test_folded_yaw_authority_is_lopsided_and_unfolded_it_is_not() -> None:
+    """Arms 2 and 4 spin the same way and fold towards motor 3: folded, nose-right yaw is scarce."""
+    least, greatest = yaw_torque_range(allocation_matrix(P, P.beta_unfolded_rad, P.beta_unfolded_rad),
+                                       HOVER_N, LIMITS)
+    assert least == pytest.approx(-greatest, rel=1e-9)
+    stop = P.beta_folded_rad
+    least, greatest = yaw_torque_range(allocation_matrix(P, stop, stop), HOVER_N, LIMITS)
+    assert greatest < 0.25 * -least
+    one_open = yaw_torque_range(allocation_matrix(P, stop, P.beta_unfolded_rad), HOVER_N, LIMITS)
+    assert one_open == pytest.approx(yaw_torque_range(allocation_matrix(P, P.beta_unfolded_rad, stop),
+                                                      HOVER_N, LIMITS))
+    with pytest.raises(ValueError, match="outside the motor limits"):
+        yaw_torque_range(allocation_matrix(P, stop, stop), 5.0 * P.motor_thrust_max_n, LIMITS)
+
+
+def test_the_yaw_authority_tool_prints_the_repository_vehicle_s_ranges() -> None:
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, str(root / "tools" / "yaw_authority.py"), "--json"],
+        capture_output=True, text=True, check=True, timeout=60,
+    )
+    rows = {r["state"]: r for r in json.loads(out.stdout)["rows"]}
+    vehicle = VehicleParams.from_yaml(root / "config" / "squeeze.yaml")
+    stop = vehicle.beta_folded_rad
+    least, greatest = yaw_torque_range(allocation_matrix(vehicle, stop, stop),
+                                       vehicle.total_mass_kg * 9.81, MotorLimits.from_vehicle(vehicle))
+    folded = rows["both at the stop"]
+    assert (folded["yaw_torque_min_nm"], folded["yaw_torque_max_nm"]) == pytest.approx((least, greatest))
+    assert folded["negative_over_positive"] > 4.0
+    assert rows["unfolded"]["negative_over_positive"] == pytest.approx(1.0)
 
 
 @settings(max_examples=300, deadline=None)

@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from squeeze_onboard.model import (
+    GRAVITY_M_S2,
     MotorLimits,
     VehicleParams,
     allocate,
@@ -87,8 +88,9 @@ def test_the_yaw_authority_tool_prints_the_repository_vehicle_s_ranges() -> None
     rows = {r["state"]: r for r in json.loads(out.stdout)["rows"]}
     vehicle = VehicleParams.from_yaml(root / "config" / "squeeze.yaml")
     stop = vehicle.beta_folded_rad
-    least, greatest = yaw_torque_range(allocation_matrix(vehicle, stop, stop),
-                                       vehicle.total_mass_kg * 9.81, MotorLimits.from_vehicle(vehicle))
+    hover_n = vehicle.total_mass_kg * GRAVITY_M_S2
+    least, greatest = yaw_torque_range(allocation_matrix(vehicle, stop, stop), hover_n,
+                                       MotorLimits.from_vehicle(vehicle))
     folded = rows["both at the stop"]
     assert (folded["yaw_torque_min_nm"], folded["yaw_torque_max_nm"]) == pytest.approx((least, greatest))
     assert folded["negative_over_positive"] > 4.0

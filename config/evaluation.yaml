@@ -44,8 +44,11 @@ flights:
   # behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at
   # an entrance, no arm folded beyond 35 deg: back off, try again), the entry speed (0.6 m/s within 0.5 m of
   # the entrance) and the entrance search (the wedge retry after 2 s, up to 3 retries, each flying the
-  # middle of where the touches put the passage's centre, within 6 cm of the line). The contact altitude
-  # assist is not in it: in our ablation flights it did not help.
+  # middle of where the touches put the passage's centre, within 6 cm of the line); and PX4's roll and
+  # pitch rate integrals capped at 0.1 of full torque instead of 0.3 (MC_RR_INT_LIM, MC_PR_INT_LIM, set
+  # by the app's preflight: what a stalled contact winds up there throws the freed frame sideways,
+  # docs/EVALUATION.md, "PX4's rate integral"). The contact altitude assist is not in it: in our ablation
+  # flights it did not help.
   improvement:
     - 'mission:admittance="contact"'
     - "mission:max_yaw_deviation_deg=25"
@@ -63,7 +66,8 @@ flights:
     - "mission:entrance_bracket_m=0.06"
     - "mission:retry_stall_s=2.0"
     - "mission:max_retries=3"
-  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed and entrance search"
+    - "preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1]"
+  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed, entrance search and PX4's rate integrals capped"
   # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
   # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement;
   # empty: none. The trials so far, each on the same 200 draws (docs/EVALUATION.md): the rebound retry, the

@@ -132,6 +132,7 @@ preflight:  # What must be true before the app arms the vehicle.
   rc_in_mode: 4  # COM_RC_IN_MODE: 4 = no RC checks
   estimate_max_error_m: 0.1  # [m] PX4's local position must agree with mocap this well
   require_estimate: true  # wait for PX4's LOCAL_POSITION_NED to agree with mocap
+  px4_tuning: []  # NAME=value PX4 parameters of the airframe's tuning, checked or set as param_policy says, with the type PX4 reports (docs/APP.md, 'PX4 tuning for contact')
 
 failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_timeout_s: 0.1  # [s] 12 frames at 120 Hz: no setpoint from older mocap

@@ -9,6 +9,11 @@ Solver (PX4 ControlAllocationPseudoInverse + SequentialDesaturation): mix = pinv
 columns scaled alike, yaw by its largest entry and thrust by the mean, so that a normalised torque
 demand in [-1, 1] and thrust in [0, 1] give motor outputs in [0, 1]; then "airmode disabled"
 desaturation: thrust only reduced, roll/pitch then yaw reduced to fit, with a 15 % yaw margin.
+
+Feedback (PX4 ControlAllocator's control_allocator_status): the torque the outputs deliver against the
+torque asked for. What is left over (``unallocated_torque``) tells the rate loop in which direction of
+which axis the mixer is saturated, so that its integrators stop winding up that way
+(px4control.RateControl).
 """
 
 from __future__ import annotations
@@ -24,6 +29,9 @@ FloatArray = NDArray[np.float64]
 MINIMUM_YAW_MARGIN = 0.15
 _SMALL = 1e-3  # PX4 treats |mix| below this as "no authority" when counting rotors for the scale
 _EPS = 1.1920929e-07  # FLT_EPSILON, where PX4 compares against it
+# PX4 ControlAllocator: torque_setpoint_achieved while |unallocated torque|^2 is below this (normalised).
+TORQUE_ACHIEVED_NORM_SQ = 1e-6
+NO_SATURATION = ((False, False, False), (False, False, False))  # (positive, negative) per torque axis
 
 ROLL, PITCH, YAW, THRUST_X, THRUST_Y, THRUST_Z = range(6)
 
@@ -94,6 +102,9 @@ class ControlAllocator:
         if np.linalg.matrix_rank(b[[0, 1, 2, 5], :], tol=1e-9) < 4:
             raise ValueError("rotor geometry has no full roll/pitch/yaw/thrust authority (singular matrix)")
         self.mix = normalized_mix(b)
+        # Outputs -> the normalised (roll, pitch, yaw, thrust) they deliver: the inverse of the mix
+        # actually used, so an allocation without saturation gives back its demand to rounding.
+        self._control_of_outputs = np.linalg.pinv(self.mix[:, [ROLL, PITCH, YAW, THRUST_Z]])
         self.effectiveness = b
         self._rotors = tuple(rotors)
 
@@ -111,6 +122,24 @@ class ControlAllocator:
         u = _desaturate(u, mix[:, YAW], lo, hi + (hi - lo) * MINIMUM_YAW_MARGIN)
         u = _desaturate(u, thrust_z, lo, hi, increase_only=True)
         return np.clip(u, 0.0, 1.0)
+
+    def allocated_torque(self, outputs: FloatArray) -> FloatArray:
+        """The normalised (roll, pitch, yaw) torque that motor outputs ``outputs`` deliver."""
+        result: FloatArray = self._control_of_outputs[0:3] @ np.asarray(outputs, dtype=float)
+        return result
+
+    def saturation(
+        self, torque_norm: FloatArray, outputs: FloatArray
+    ) -> tuple[tuple[bool, bool, bool], tuple[bool, bool, bool]]:
+        """(positive, negative) saturation per torque axis, as PX4's rate loop reads control_allocator_status:
+        none while the torque asked for is achieved; otherwise an axis whose unallocated torque is above
+        (below) +-FLT_EPSILON is saturated in the positive (negative) sense."""
+        unallocated = np.asarray(torque_norm, dtype=float) - self.allocated_torque(outputs)
+        if float(unallocated @ unallocated) < TORQUE_ACHIEVED_NORM_SQ:
+            return NO_SATURATION
+        positive = tuple(bool(x > _EPS) for x in unallocated)
+        negative = tuple(bool(x < -_EPS) for x in unallocated)
+        return (positive[0], positive[1], positive[2]), (negative[0], negative[1], negative[2])
 
 
 def _gain(direction: FloatArray, u: FloatArray, lo: FloatArray, hi: FloatArray) -> float:

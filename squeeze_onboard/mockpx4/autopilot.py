@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mav
 
-from squeeze_onboard.mockpx4.allocator import ControlAllocator, RotorGeometry
+from squeeze_onboard.mockpx4.allocator import NO_SATURATION, ControlAllocator, RotorGeometry
 from squeeze_onboard.mockpx4.ekf import (
     QUAT_NORM_TOLERANCE,
     EkfOutput,
@@ -184,6 +184,9 @@ class MockAutopilot:
         self._pos_ctl = PositionControl()
         self._att_ctl = AttitudeControl()
         self._rate_ctl = RateControl()
+        # the allocator's (positive, negative) saturation per torque axis after the last loop, read by
+        # the next rate loop as PX4's mc_rate_control reads control_allocator_status
+        self._saturation: tuple[tuple[bool, bool, bool], tuple[bool, bool, bool]] = NO_SATURATION
         self._allocator = ControlAllocator(self._rotor_geometry_from_params())
         self._geometry_dirty = False
         self._rebuild_thrust_model()
@@ -622,6 +625,7 @@ class MockAutopilot:
             self._home_set = True
         self._pos_ctl.reset()
         self._rate_ctl.reset()
+        self._saturation = NO_SATURATION
         self._capture_hold(now_s)
         self.statustext(mav.MAV_SEVERITY_INFO, "Armed by external command")
         return mav.MAV_RESULT_ACCEPTED
@@ -774,6 +778,7 @@ class MockAutopilot:
             self._collective = 0.0
             self._pos_ctl.reset()
             self._rate_ctl.reset()
+            self._saturation = NO_SATURATION
         self._land_detector(now_s)
         self._emit_streams(now_s)
         return self._motors_n.copy()
@@ -950,12 +955,20 @@ class MockAutopilot:
             return
         if rates_sp is None:
             rates_sp = self._att_ctl.update(self._attitude_gains(), est.quat_wxyz, q_sp, yaw_rate_sp)
+        positive, negative = self._saturation
         torque = self._rate_ctl.update(
-            self.rate_gains(), est.omega_frd_rad_s, rates_sp, dt, landed=self.landed
+            self.rate_gains(),
+            est.omega_frd_rad_s,
+            rates_sp,
+            dt,
+            landed=self.landed,
+            saturation_positive=positive,
+            saturation_negative=negative,
         )
         if self.landed and thrust <= 0.0:
             torque = np.zeros(3)
         u = self._allocator.allocate(torque, thrust)
+        self._saturation = self._allocator.saturation(torque, u)
         self._motor_u = u
         self._motors_n = np.array([self.thrust_model.motor_thrust_n(float(x)) for x in u])
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from squeeze_onboard.control.params import AttitudeGains
+from squeeze_onboard.protocol.px4_param import parse_assignment
 from squeeze_onboard.settings.loader import field_spec
 
 Firmware = Literal["px4", "squeeze"]
@@ -173,6 +174,4 @@ class AutopilotParams:
 
     def __post_init__(self) -> None:
         for item in self.px4_params:
-            name, sep, value = item.partition("=")
-            if not sep or not name.strip() or not value.strip():
-                raise ValueError(f"px4_params entry {item!r}: expected NAME=value")
+            parse_assignment(item, "px4_params")

@@ -15,6 +15,7 @@ from squeeze_onboard.mockpx4.parameters import PARAM_TYPE_INT32, PARAM_TYPE_REAL
 from squeeze_onboard.mockpx4.thrust_model import ThrustModel
 from squeeze_onboard.model.geometry import ROTOR_YAW_SIGNS, mass_properties
 from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
+from squeeze_onboard.protocol.px4_param import parse_assignment
 
 ROTOR_COUNT = 4
 
@@ -127,12 +128,7 @@ def px4_param_defs(vehicle: VehicleParams, motor_curve_factor: float) -> list[Pa
 def apply_boot_params(store: ParamStore, items: tuple[str, ...]) -> None:
     """Apply ``NAME=value`` strings (AutopilotParams.px4_params); ValueError names a bad entry."""
     for item in items:
-        name, _, raw = item.partition("=")
-        name = name.strip()
+        name, value = parse_assignment(item, "px4_params")
         if name not in store:
             raise ValueError(f"px4_params: unknown PX4 parameter {name!r} in {item!r}")
-        try:
-            value = float(raw)
-        except ValueError:
-            raise ValueError(f"px4_params: {item!r}: value is not a number") from None
         store.set(name, value)

@@ -252,8 +252,12 @@ class RateControl:
         dt_s: float,
         *,
         landed: bool,
-        saturated: tuple[bool, bool, bool] = (False, False, False),
+        saturation_positive: tuple[bool, bool, bool] = (False, False, False),
+        saturation_negative: tuple[bool, bool, bool] = (False, False, False),
     ) -> FloatArray:
+        """Torque for this step. ``saturation_positive``/``_negative``: the allocator could not deliver
+        the last step's torque on that axis in that sense (ControlAllocator.saturation); as PX4's
+        RateControl::updateIntegral, the integrator may then unwind but not grow further that way."""
         if self._rate_prev is None:
             self._rate_prev = rate_frd_rad_s.copy()
         ang_acc = (rate_frd_rad_s - self._rate_prev) / dt_s if dt_s > 0.0 else np.zeros(3)
@@ -266,11 +270,14 @@ class RateControl:
         # PX4 does not integrate on the ground (it would wind up against the ground contact).
         if not landed:
             for axis in range(3):
-                if saturated[axis]:
-                    continue
+                e = float(err[axis])
+                if saturation_positive[axis]:
+                    e = min(e, 0.0)
+                if saturation_negative[axis]:
+                    e = max(e, 0.0)
                 # PX4 attenuates the integration for large errors (i_factor, 400 deg/s reference).
-                i_factor = max(0.0, 1.0 - (err[axis] / math.radians(400.0)) ** 2)
-                new = self._int[axis] + i_factor * gains.i[axis] * err[axis] * dt_s
+                i_factor = max(0.0, 1.0 - (e / math.radians(400.0)) ** 2)
+                new = self._int[axis] + i_factor * gains.i[axis] * e * dt_s
                 lim = gains.int_lim[axis]
                 self._int[axis] = min(max(new, -lim), lim)
         else:

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from squeeze_onboard.protocol.px4_param import parse_assignment
 from squeeze_onboard.settings.loader import field_spec
 
 VisionMessage = Literal["odometry", "vision_position_estimate"]
@@ -101,6 +102,17 @@ class PreflightParams:
         doc="PX4's local position must agree with mocap this well",
     )
     require_estimate: bool = field_spec(True, doc="wait for PX4's LOCAL_POSITION_NED to agree with mocap")
+    px4_tuning: tuple[str, ...] = field_spec(
+        (),
+        doc="NAME=value PX4 parameters of the airframe's tuning, checked or set as param_policy says, with "
+        "the type PX4 reports (docs/APP.md, 'PX4 tuning for contact')",
+    )
+
+    def __post_init__(self) -> None:
+        names = [parse_assignment(item, "px4_tuning")[0] for item in self.px4_tuning]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"px4_tuning: {', '.join(repeated)} given more than once")
 
 
 @dataclass(frozen=True, slots=True)

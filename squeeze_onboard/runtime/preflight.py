@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from squeeze_onboard.errors import CommandError
+from squeeze_onboard.protocol.px4_param import parse_assignment
 
 if TYPE_CHECKING:
     from squeeze_onboard.runtime.app import OnboardApp
@@ -32,7 +33,7 @@ BODY_RATE_STREAM_HZ = 200.0  # the arm-angle estimator subtracts body yaw rate a
 class ExpectedParam:
     name: str
     value: float
-    param_type: int
+    param_type: int | None  # None: the type the autopilot reports for it
     why: str
 
 
@@ -45,6 +46,10 @@ def expected_params(config: AppConfig) -> list[ExpectedParam]:
         ExpectedParam("COM_OF_LOSS_T", p.offboard_loss_timeout_s, PARAM_TYPE_REAL32, "offboard-loss timeout"),
         ExpectedParam("COM_OBL_RC_ACT", p.offboard_loss_action, PARAM_TYPE_INT32, "offboard-loss action"),
         ExpectedParam("COM_RC_IN_MODE", p.rc_in_mode, PARAM_TYPE_INT32, "no RC indoors"),
+        *(
+            ExpectedParam(name, value, None, "preflight.px4_tuning")
+            for name, value in (parse_assignment(item, "preflight.px4_tuning") for item in p.px4_tuning)
+        ),
     ]
 
 
@@ -62,17 +67,18 @@ async def check_params(link: MavlinkLink, config: AppConfig) -> list[str]:
         return problems
     for exp in expected_params(config):
         try:
-            actual, _ = await link.get_param(exp.name)
+            actual, reported_type = await link.get_param(exp.name)
         except CommandError as exc:
             problems.append(str(exc))
             continue
-        if _matches(actual, exp.value, exp.param_type):
+        param_type = reported_type if exp.param_type is None else exp.param_type
+        if _matches(actual, exp.value, param_type):
             continue
         if policy == "check":
             problems.append(f"{exp.name} is {actual:g}, expected {exp.value:g} ({exp.why})")
             continue
         try:
-            await link.set_param(exp.name, exp.value, exp.param_type)
+            await link.set_param(exp.name, exp.value, param_type)
             log.info("set %s = %g (was %g): %s", exp.name, exp.value, actual, exp.why)
         except CommandError as exc:
             problems.append(str(exc))

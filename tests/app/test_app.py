@@ -95,6 +95,7 @@ def fly(
     scenario: Scenario | None = None,
     tmp: Path | None = None,
     config_path: Path = CONFIG,
+    px4_params: dict[str, tuple[float, int]] | None = None,
 ) -> Flight:
     port = free_udp_port()
     config = app_config(port, *extra)
@@ -102,7 +103,9 @@ def fly(
         config = replace(config, logging=replace(config.logging, flight_log=True, flush_rows=10))
     mocap = MockMocapSource(config.mocap)
     arms = MockArmImuSource(config.arm_imu)
-    px4 = FakeAutopilot(port).start()
+    px4 = FakeAutopilot(port)
+    px4.params.update(px4_params or {})
+    px4.start()
     app = OnboardApp(
         config,
         config_path=config_path,
@@ -262,6 +265,41 @@ def test_non_finite_mocap_never_leaves_the_app() -> None:
         for r in f.px4.messages(kind, 196):
             values = [r.msg.x, r.msg.y, r.msg.z]
             assert all(math.isfinite(v) for v in values), kind
+
+
+AIRFRAME = {
+    "MC_RR_INT_LIM": (0.3, mavlink.MAV_PARAM_TYPE_REAL32),
+    "MC_AIRMODE": (0.0, mavlink.MAV_PARAM_TYPE_INT32),
+}
+TUNING = "preflight.px4_tuning=[MC_RR_INT_LIM=0.1, MC_AIRMODE=1]"
+
+
+@pytest.mark.integration
+def test_preflight_sets_the_px4_tuning_with_the_type_px4_reports() -> None:
+    f = fly(SHORT_MISSION, TUNING, px4_params=dict(AIRFRAME))
+    assert f.status == 0, f.app.mission_result
+    value, ptype = f.px4.params["MC_RR_INT_LIM"]
+    assert value == pytest.approx(0.1) and ptype == mavlink.MAV_PARAM_TYPE_REAL32
+    assert f.px4.params["MC_AIRMODE"] == (1.0, mavlink.MAV_PARAM_TYPE_INT32)
+
+
+@pytest.mark.integration
+def test_preflight_check_refuses_to_arm_with_a_different_px4_tuning() -> None:
+    airframe = dict(AIRFRAME)
+    airframe.update(
+        EKF2_EV_CTRL=(15.0, mavlink.MAV_PARAM_TYPE_INT32),
+        EKF2_HGT_REF=(3.0, mavlink.MAV_PARAM_TYPE_INT32),
+        COM_OF_LOSS_T=(0.5, mavlink.MAV_PARAM_TYPE_REAL32),
+        COM_OBL_RC_ACT=(4.0, mavlink.MAV_PARAM_TYPE_INT32),
+        COM_RC_IN_MODE=(4.0, mavlink.MAV_PARAM_TYPE_INT32),
+        MC_AIRMODE=(1.0, mavlink.MAV_PARAM_TYPE_INT32),
+    )
+    f = fly(SHORT_MISSION, TUNING, "preflight.param_policy=check", px4_params=airframe)
+    assert f.status == 2
+    why = "PX4 parameters: MC_RR_INT_LIM is 0.3, expected 0.1 (preflight.px4_tuning)"
+    assert f.app.mission_result.endswith(why), f.app.mission_result
+    assert f.px4.params["MC_RR_INT_LIM"] == (0.3, mavlink.MAV_PARAM_TYPE_REAL32)  # checked, not written
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
 
 
 @pytest.mark.integration

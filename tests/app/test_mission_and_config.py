@@ -131,6 +131,31 @@ def test_the_shipped_config_loads_and_a_bad_value_names_its_key() -> None:
         load_app_config(CONFIG, ["schema_version=2"])
 
 
+NAME_RULE = "a PX4 parameter name is upper case letters, digits and _, at most 16 characters"
+
+
+@pytest.mark.parametrize(
+    ("entry", "why"),
+    [
+        ("MC_RR_INT_LIM", "expected NAME=value"),
+        ("mc_rr_int_lim=0.1", NAME_RULE),
+        ("MC_RR_INT_LIM_TOO_LONG=0.1", NAME_RULE),
+        ("MC_RR_INT_LIM=low", "value is not a number"),
+        ("MC_RR_INT_LIM=inf", "value must be finite"),
+    ],
+)
+def test_a_bad_px4_tuning_entry_is_refused_naming_the_entry(entry: str, why: str) -> None:
+    with pytest.raises(ConfigError, match=rf"preflight: px4_tuning: '{entry}': {why}"):
+        load_app_config(CONFIG, [f"preflight.px4_tuning=[{entry}]"])
+
+
+def test_a_px4_tuning_parameter_given_twice_is_refused() -> None:
+    with pytest.raises(ConfigError, match="preflight: px4_tuning: MC_RR_INT_LIM given more than once"):
+        load_app_config(CONFIG, ["preflight.px4_tuning=[MC_RR_INT_LIM=0.1, MC_RR_INT_LIM=0.2]"])
+    cfg = load_app_config(CONFIG, ["preflight.px4_tuning=[MC_RR_INT_LIM=0.1, MC_PR_INT_LIM=0.1]"])
+    assert cfg.preflight.px4_tuning == ("MC_RR_INT_LIM=0.1", "MC_PR_INT_LIM=0.1")
+
+
 def test_live_update_takes_only_live_keys() -> None:
     old = load_app_config(CONFIG)
     new = load_app_config(

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from squeeze_onboard.mockpx4.allocator import ControlAllocator, RotorGeometry, effectiveness_matrix
+from squeeze_onboard.mockpx4.allocator import (
+    NO_SATURATION,
+    ControlAllocator,
+    RotorGeometry,
+    effectiveness_matrix,
+)
 from squeeze_onboard.mockpx4.parameters import PARAM_TYPE_REAL32
+from squeeze_onboard.mockpx4.px4control import RateControl, RateGains
 from squeeze_onboard.model.geometry import ROTOR_YAW_SIGNS, allocation_matrix_from_positions, mass_properties
 from squeeze_onboard.model.params import VehicleParams
 from tests.mockpx4.helpers import Bench, command, from_client
@@ -65,6 +71,55 @@ def test_desaturation_keeps_outputs_in_range_and_roll_sign() -> None:
     wrench = alloc.effectiveness @ u
     assert wrench[0] > 0.0  # roll kept (priority over yaw); thrust reduced, never increased
     assert -wrench[5] / CT <= 4 * 0.95 + 1e-9
+
+
+def test_saturation_feedback_names_the_axis_and_sense_the_mixer_cut() -> None:
+    """PX4's control_allocator_status as the rate loop reads it: nothing while the torque is achieved; with
+    both arms at the stop a nose-right (+) yaw demand the folded frame cannot give is flagged positive,
+    and the same demand nose-left, which it can give, is not flagged at all."""
+    v = VehicleParams()
+    unfolded = ControlAllocator(rotors_for(v, math.pi / 2, math.pi / 2))
+    folded = ControlAllocator(rotors_for(v, v.beta_folded_rad, v.beta_folded_rad))
+    for alloc in (unfolded, folded):
+        demand = np.array([0.05, -0.05, 0.1])
+        u = alloc.allocate(demand, 0.45)
+        np.testing.assert_allclose(alloc.allocated_torque(u), demand, atol=1e-9)
+        assert alloc.saturation(demand, u) == NO_SATURATION
+    for alloc in (unfolded, folded):
+        demand = np.array([0.0, 0.0, 0.8])
+        positive, negative = alloc.saturation(demand, alloc.allocate(demand, 0.45))
+        assert positive == (False, False, True) and negative == (False, False, False)
+        positive, negative = alloc.saturation(-demand, alloc.allocate(-demand, 0.45))
+        assert positive[2] is False and negative[2] is True
+    demand = np.array([0.0, 0.0, 0.3])
+    u = folded.allocate(demand, 0.45)
+    assert folded.allocated_torque(u)[2] < 0.5 * demand[2]  # the weak side: cut
+    assert folded.saturation(demand, u) == ((False, False, True), (False, False, False))
+    u = folded.allocate(-demand, 0.45)
+    assert folded.saturation(-demand, u) == NO_SATURATION  # the strong side: delivered
+
+
+def test_rate_integrator_does_not_wind_up_into_a_saturated_sense() -> None:
+    """PX4 RateControl::updateIntegral: an axis saturated positive keeps integrating negative errors only
+    (it unwinds), and one saturated negative keeps integrating positive ones."""
+    gains = RateGains((0.15, 0.15, 0.2), (0.2, 0.2, 0.1), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.3, 0.3, 0.3))
+    zero = np.zeros(3)
+    wanted = np.array([0.0, 0.0, 1.0])  # 1 rad/s more nose-right yaw than the vehicle turns
+
+    def integral_after(error: np.ndarray, positive: tuple[bool, bool, bool], steps: int = 100) -> float:
+        rc = RateControl()
+        for _ in range(steps):
+            rc.update(gains, zero, error, 0.01, landed=False, saturation_positive=positive)
+        return float(rc.update(gains, zero, zero, 0.01, landed=False, saturation_positive=positive)[2])
+
+    free = integral_after(wanted, (False, False, False))
+    assert free == pytest.approx(0.1 * 1.0 * 1.0 * (1.0 - (1.0 / math.radians(400.0)) ** 2), rel=1e-6)
+    assert integral_after(wanted, (False, False, True)) == 0.0
+    assert integral_after(-wanted, (False, False, True)) == pytest.approx(-free, rel=1e-6)
+    rc = RateControl()
+    for _ in range(100):
+        rc.update(gains, zero, -wanted, 0.01, landed=False, saturation_negative=(False, False, True))
+    assert float(rc.update(gains, zero, zero, 0.01, landed=False)[2]) == 0.0
 
 
 def test_singular_geometry_is_refused_and_previous_kept() -> None:

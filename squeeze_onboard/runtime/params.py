@@ -17,6 +17,15 @@ from squeeze_onboard.settings.loader import field_spec
 VisionMessage = Literal["odometry", "vision_position_estimate"]
 MocapLossAction = Literal["hold", "land", "none"]
 ParamPolicy = Literal["check", "set", "ignore"]
+# The PX4 parameters preflight takes from its own keys (ev_ctrl .. rc_in_mode; runtime/preflight.py):
+# px4_tuning may not name them too.
+PREFLIGHT_OWN_PX4_PARAMS = (
+    "EKF2_EV_CTRL",
+    "EKF2_HGT_REF",
+    "COM_OF_LOSS_T",
+    "COM_OBL_RC_ACT",
+    "COM_RC_IN_MODE",
+)
 AdmittancePolicy = Literal["always", "segment", "contact", "off"]
 TakeoffMethod = Literal["action", "offboard"]
 
@@ -113,6 +122,10 @@ class PreflightParams:
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             raise ValueError(f"px4_tuning: {', '.join(repeated)} given more than once")
+        own = [n for n in names if n in PREFLIGHT_OWN_PX4_PARAMS]
+        if own:
+            keys = "ev_ctrl .. rc_in_mode"
+            raise ValueError(f"px4_tuning: {', '.join(own)} comes from preflight's own keys ({keys})")
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,7 +15,13 @@ from squeeze_onboard.runtime.config import live_update, load_app_config
 from squeeze_onboard.runtime.control_step import AdmittanceSwitch
 from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, geometry_target
 from squeeze_onboard.runtime.mission import MissionReference, load_mission_file
-from squeeze_onboard.runtime.params import GeometryUpdateParams, MissionSegment, MissionSpec
+from squeeze_onboard.runtime.params import (
+    PREFLIGHT_OWN_PX4_PARAMS,
+    GeometryUpdateParams,
+    MissionSegment,
+    MissionSpec,
+)
+from squeeze_onboard.runtime.preflight import expected_params
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config" / "squeeze.yaml"
@@ -152,8 +158,12 @@ def test_a_bad_px4_tuning_entry_is_refused_naming_the_entry(entry: str, why: str
 def test_a_px4_tuning_parameter_given_twice_is_refused() -> None:
     with pytest.raises(ConfigError, match="preflight: px4_tuning: MC_RR_INT_LIM given more than once"):
         load_app_config(CONFIG, ["preflight.px4_tuning=[MC_RR_INT_LIM=0.1, MC_RR_INT_LIM=0.2]"])
+    with pytest.raises(ConfigError, match="px4_tuning: EKF2_EV_CTRL comes from preflight's own keys"):
+        load_app_config(CONFIG, ["preflight.px4_tuning=[EKF2_EV_CTRL=0]"])
     cfg = load_app_config(CONFIG, ["preflight.px4_tuning=[MC_RR_INT_LIM=0.1, MC_PR_INT_LIM=0.1]"])
     assert cfg.preflight.px4_tuning == ("MC_RR_INT_LIM=0.1", "MC_PR_INT_LIM=0.1")
+    names = [p.name for p in expected_params(cfg)]
+    assert names == [*PREFLIGHT_OWN_PX4_PARAMS, "MC_RR_INT_LIM", "MC_PR_INT_LIM"]
 
 
 def test_live_update_takes_only_live_keys() -> None:

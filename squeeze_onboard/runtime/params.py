@@ -118,7 +118,7 @@ class PreflightParams:
     )
 
     def __post_init__(self) -> None:
-        names = [parse_assignment(item, "px4_tuning")[0] for item in self.px4_tuning]
+        names = [name for name, _ in self.px4_tuning_values()]
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
             raise ValueError(f"px4_tuning: {', '.join(repeated)} given more than once")
@@ -126,6 +126,10 @@ class PreflightParams:
         if own:
             keys = "ev_ctrl .. rc_in_mode"
             raise ValueError(f"px4_tuning: {', '.join(own)} comes from preflight's own keys ({keys})")
+
+    def px4_tuning_values(self) -> list[tuple[str, float]]:
+        """``px4_tuning`` as (name, value) pairs; ValueError names a malformed entry."""
+        return [parse_assignment(item, "px4_tuning") for item in self.px4_tuning]
 
 
 @dataclass(frozen=True, slots=True)

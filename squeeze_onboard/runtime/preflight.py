@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from squeeze_onboard.errors import CommandError
-from squeeze_onboard.protocol.px4_param import parse_assignment
 
 if TYPE_CHECKING:
     from squeeze_onboard.runtime.app import OnboardApp
@@ -46,10 +45,7 @@ def expected_params(config: AppConfig) -> list[ExpectedParam]:
         ExpectedParam("COM_OF_LOSS_T", p.offboard_loss_timeout_s, PARAM_TYPE_REAL32, "offboard-loss timeout"),
         ExpectedParam("COM_OBL_RC_ACT", p.offboard_loss_action, PARAM_TYPE_INT32, "offboard-loss action"),
         ExpectedParam("COM_RC_IN_MODE", p.rc_in_mode, PARAM_TYPE_INT32, "no RC indoors"),
-        *(
-            ExpectedParam(name, value, None, "preflight.px4_tuning")
-            for name, value in (parse_assignment(item, "preflight.px4_tuning") for item in p.px4_tuning)
-        ),
+        *(ExpectedParam(name, value, None, "preflight.px4_tuning") for name, value in p.px4_tuning_values()),
     ]
 
 

@@ -20,7 +20,9 @@ wind up on); the fold centring (``centring_rate_m_s_rad``) walks the leg's line 
 arm that folds more, at an entrance met off-centre; with ``retry_stall_s`` > 0 a wedge (arms folded that
 long without progress along the leg) makes the reference back off, wait and try again faster, beside
 the arm that folded more; with ``entrance_bracket_m`` > 0 every retry instead flies the middle of where
-the touches so far put the opening's centre (the entrance search).
+the touches so far put the opening's centre (the entrance search); with ``release_hold_s`` > 0 a folded
+frame held that long that then moves again (it pops in) is followed at ``release_lead_m`` and
+``release_speed_m_s`` instead of the push's lead and speed (the release brake).
 """
 
 from __future__ import annotations
@@ -191,6 +193,9 @@ class MissionReference:
         self._hook_clock = _StallClock()  # standing beside the line at an entrance
         self._open_from_m: float | None = None  # vehicle progress where the arms last opened
         self._bracket: tuple[float, float] | None = None  # entrance_bracket_m: where the centre can be
+        self._release_clock = _StallClock()  # folded without progress (the release brake's hold)
+        # release_hold_s: "held" once the folded frame stood that long, "moving" once it then moves again
+        self._release_state: Literal["none", "held", "moving"] = "none"
         self.retries: list[Retry] = []
 
     @property
@@ -222,6 +227,8 @@ class MissionReference:
     def _speed(self) -> float:
         if self._leg < 0:
             return self.spec.takeoff_speed_m_s
+        if self._release_state == "moving":
+            return self.spec.release_speed_m_s
         floor = self._speed_floor_m_s
         if self._was_folded:
             floor = max(floor, self.spec.contact_speed_m_s)
@@ -234,6 +241,8 @@ class MissionReference:
     def _max_lead(self) -> float:
         if self._centring:
             return self.spec.centring_max_lead_m
+        if self._release_state == "moving":
+            return self.spec.release_lead_m
         if self._was_folded and self._leg >= 0 and self.spec.contact_max_lead_m > 0.0:
             return self.spec.contact_max_lead_m
         return self.spec.max_lead_m
@@ -287,6 +296,8 @@ class MissionReference:
         self._hook_clock.reset()
         self._open_from_m = None
         self._bracket = self._whole_bracket()
+        self._release_clock.reset()
+        self._release_state = "none"
 
     def _whole_bracket(self) -> tuple[float, float] | None:
         """Where the opening's centre can be before any touch: within entrance_bracket_m of the line."""
@@ -458,6 +469,8 @@ class MissionReference:
         self._obstacle_from_m = None  # the new try's first fold marks the entrance again
         self._hook_clock.reset()
         self._open_from_m = None
+        self._release_clock.reset()
+        self._release_state = "none"
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
 
     def _watch_for_rebound(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
@@ -477,6 +490,34 @@ class MissionReference:
         ):
             return
         self._start_retry(now_s, vehicle_progress_m, "rebound")
+
+    def _watch_for_release(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
+        """The release brake (release_hold_s): a folded frame held that long that then moves again pops in.
+
+        Held at an entrance, the frame is pressed on by the contact push's lead and by what PX4's velocity
+        integral builds against the walls; freed, it leaves at 0.5 to 0.9 m/s while the reference, its lead
+        shrinking, runs on at contact_speed_m_s, and PX4 tilts the frame 20 to 27 deg to follow it: with
+        the mixer saturated there is nothing left for yaw while the walls turn the yawed frame straight,
+        and it spins through the passage's axis into the jam or over (docs/EVALUATION.md, "The release
+        brake"). So the reference comes back to release_lead_m ahead and runs at release_speed_m_s
+        until the arms open, and pushes again (the contact push) if the frame is held once more.
+        """
+        spec = self.spec
+        if spec.release_hold_s <= 0.0:
+            return
+        if not folded:
+            self._release_clock.reset()
+            self._release_state = "none"
+            return
+        stalled_s = self._release_clock.stalled_s(now_s, vehicle_progress_m, spec.retry_progress_m)
+        if stalled_s is not None and stalled_s >= spec.release_hold_s:
+            self._release_state = "held"
+        elif stalled_s is None and self._release_state == "held":
+            self._release_state = "moving"
+            if self._progress_m - vehicle_progress_m > spec.release_lead_m:
+                self._progress_m = max(0.0, vehicle_progress_m + spec.release_lead_m)
+            self._speed_m_s = min(self._speed_m_s, spec.release_speed_m_s)
+            self._accel_m_s2 = 0.0
 
     def _reanchor_at_exit(self, vehicle_progress_m: float) -> None:
         """The arms just opened: the lead the obstacle held back would throw the vehicle forward (the
@@ -613,7 +654,7 @@ class MissionReference:
             gate = (overrun + lead) / ((1.0 - LEAD_GATE_START) * overrun)
         leg_speed = self._speed()
         rising = self._speed_m_s + accel * dt
-        if self._was_folded and self._leg >= 0:
+        if self._was_folded and self._leg >= 0 and self._release_state != "moving":
             # at a touch the contact speed floor applies at once (a step, not fed forward as an
             # acceleration): a slow entry is pushed before the springs can throw it back (not in the
             # take-off climb, whose arms may read folded on the ground)
@@ -622,9 +663,15 @@ class MissionReference:
         # Within one step the gate must not carry the reference past the limit (coarse steps, fast legs).
         speed = min(speed, max(0.0, max_lead - lead) / dt)
         new_progress = self._progress_m + speed * dt
+        if self._release_state == "moving":
+            # the brake's reference never falls behind the popped-in frame: at it, it asks for no pull back,
+            # only for the release speed
+            new_progress = max(new_progress, min(vehicle_progress_m, length))
         if new_progress >= length - ARRIVED_M:
             new_progress = length
         new_speed = (new_progress - self._progress_m) / dt
+        if self._release_state == "moving":
+            new_speed = min(new_speed, leg_speed)  # carried along, it still feeds the release speed forward
         # Fed forward only within the profile's limit: a gate stop faster than that is the reference
         # waiting for a vehicle that is not moving, not a manoeuvre to fly.
         self._accel_m_s2 = min(max((new_speed - self._speed_m_s) / dt, -accel), accel)
@@ -722,6 +769,8 @@ class MissionReference:
         rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
         if rebound_watch and self._retry_state == "none" and self._phase == "leg":
             self._watch_for_rebound(now_s, vehicle_progress, folded)
+        if self._retry_state == "none" and self._phase == "leg":
+            self._watch_for_release(now_s, vehicle_progress, folded)
         if self._was_folded and not folded and self._phase == "leg" and self._retry_state == "none":
             self._reanchor_at_exit(vehicle_progress)
         self._was_folded = folded

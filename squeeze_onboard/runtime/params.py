@@ -404,6 +404,31 @@ class MissionSpec:
         doc="the force push, grown, never exceeds this (3: about 17 deg of tilt, within PX4's "
         "MPC_TILTMAX_AIR, with room for the position loop's own)",
     )
+    release_hold_s: float = field_spec(
+        0.0,
+        unit="s",
+        min=0.0,
+        max=60.0,
+        doc="the release brake: once the folded frame has been held this long (no retry_progress_m gained "
+        "along the leg) and then moves again, the reference comes back to release_lead_m ahead of it and "
+        "runs at most release_speed_m_s until the arms open or the frame is held again: a held frame "
+        "pops in all at once, and a reference running on at contact_speed_m_s with its lead asks PX4 "
+        "for a tilt that leaves the mixer nothing for yaw while the walls turn the frame (0: off)",
+    )
+    release_speed_m_s: float = field_spec(
+        0.3,
+        unit="m/s",
+        min=0.0,
+        max=5.0,
+        doc="the release brake's reference speed (instead of contact_speed_m_s and the leg's)",
+    )
+    release_lead_m: float = field_spec(
+        0.1,
+        unit="m",
+        min=0.0,
+        max=5.0,
+        doc="the release brake's lead over the vehicle (instead of contact_max_lead_m)",
+    )
     exit_lead_m: float = field_spec(
         0.0,
         unit="m",

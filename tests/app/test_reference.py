@@ -417,6 +417,78 @@ def test_at_an_entrance_the_contact_push_comes_at_once_and_never_winds_up() -> N
     assert firm[-1][0].phase in ("hover", "done")
 
 
+def _popped_in(spec: MissionSpec) -> list[tuple[Reference, float, bool]]:
+    """Held 2 s at an entrance at 0.8 m with the arms folded, the vehicle then slides into the passage
+    at 0.6 m/s whatever the reference asks (the walls let go of it), is held again 0.4 m in for 2 s, and
+    slides out of the passage at 1.8 m: (reference, vehicle north, folded) per step."""
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    out = []
+    holds_at_m = [0.8, 1.2]
+    held_since: float | None = None
+    for k in range(1, round(20.0 / DT_S)):
+        t = k * DT_S
+        folded = 0.8 <= pos[0] < 1.8
+        r = ref.update(t, pos, (math.radians(40.0), math.radians(40.0)) if folded else (0.0, 0.0))
+        out.append((r, float(pos[0]), folded))
+        if held_since is None and holds_at_m and pos[0] >= holds_at_m[0]:
+            held_since = t
+            holds_at_m.pop(0)
+        if held_since is not None and t - held_since < 2.0:
+            continue
+        held_since = None
+        if folded:
+            pos[0] += 0.6 * DT_S
+        else:
+            pos[0] += min((r.position_ned_m[0] - pos[0]) / 0.2, 1.0) * DT_S
+    return out
+
+
+def test_a_held_frame_that_pops_in_is_followed_at_the_release_lead_and_speed() -> None:
+    pushed = dataclasses.replace(
+        _spec(speed_m_s=0.3, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4
+    )
+    braked = dataclasses.replace(pushed, release_hold_s=1.0, release_speed_m_s=0.3, release_lead_m=0.1)
+
+    def sliding(
+        run: list[tuple[Reference, float, bool]], lo_m: float, hi_m: float
+    ) -> list[tuple[float, float]]:
+        """(lead, reference speed) while the vehicle slides folded from lo_m to hi_m."""
+        return [
+            (r.position_ned_m[0] - north, r.velocity_ned_m_s[0])
+            for r, north, folded in run
+            if folded and lo_m + 0.06 <= north < hi_m
+        ]
+
+    # without the brake the reference keeps the lead it built and runs on with the popped-in frame
+    free = sliding(_popped_in(pushed), 0.8, 1.2)
+    assert min(lead for lead, _ in free) > 0.25 and max(v for _, v in free) > 0.5
+    # with it: at most the release lead ahead once the frame has gained retry_progress_m, at the release
+    # speed
+    run = _popped_in(braked)
+    braked_slide = sliding(run, 0.8, 1.2)
+    assert max(lead for lead, _ in braked_slide) <= 0.1 + 1e-9
+    assert max(v for _, v in braked_slide) <= 0.3 + 1e-9
+    # held again inside, the contact push presses on (its lead, not the release's) ...
+    held_inside = [r.position_ned_m[0] - north for r, north, folded in run if folded and 1.2 <= north < 1.21]
+    assert max(held_inside) == pytest.approx(0.4, abs=0.02)
+    # ... and is braked again when the frame moves on; through, the leg reaches its goal
+    assert max(lead for lead, _ in sliding(run, 1.2, 1.8)) <= 0.1 + 1e-9
+    assert run[-1][0].phase in ("hover", "done")
+
+
+def test_without_a_hold_the_release_brake_leaves_the_contact_push_alone() -> None:
+    """A frame that slides straight in (never held release_hold_s) keeps the contact push."""
+    pushed = dataclasses.replace(
+        _spec(speed_m_s=0.3, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4
+    )
+    braked = dataclasses.replace(pushed, release_hold_s=3.0)
+    speeds = [r.velocity_ned_m_s[0] for r, _, folded in _popped_in(braked) if folded]
+    plain = [r.velocity_ned_m_s[0] for r, _, folded in _popped_in(pushed) if folded]
+    assert speeds == plain
+
+
 def _fly_at_an_offset_opening(
     spec: MissionSpec,
     opening_east_m: float,

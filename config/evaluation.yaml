@@ -75,14 +75,16 @@ flights:
   # retry, the entry speed, the entrance search (all adopted above: 185/200 and 184/200 flown twice); the
   # opening's yaw bound (180/200), the force push (180/200 twice), the yaw bound from the first fold
   # (189/200, then 84/96 on a second flight of the first 96 draws), the retry depth at 0.2 m (133/145,
-  # stopped): not adopted. Under trial: the release brake (186/200 on a first flight, 2 crashes against the
-  # improvement's 8 on the same draws; docs/EVALUATION.md, "The pop-in").
-  candidate: ["mission:release_hold_s=1.0"]
+  # stopped), the release brake alone (186/200 with 2 crashes, but 0/10 in the calibrated passageway): not
+  # adopted. Under trial: the release brake with the contact push uncapped (185/200 with 5 crashes against
+  # the improvement's 184/200 with 8, and 10/10 in the calibrated passageway against 4/10;
+  # docs/EVALUATION.md, "The pop-in").
+  candidate: ["mission:release_hold_s=1.0", "mission:contact_max_lead_m=1.0"]
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.
   candidate_revision: ""
   candidate_sim: []
-  candidate_name: "release brake"
+  candidate_name: "release brake, contact push uncapped"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -498,9 +498,11 @@ class MissionReference:
         integral builds against the walls; freed, it leaves at 0.5 to 0.9 m/s while the reference, its lead
         shrinking, runs on at contact_speed_m_s, and PX4 tilts the frame 20 to 27 deg to follow it: with
         the mixer saturated there is nothing left for yaw while the walls turn the yawed frame straight,
-        and it spins through the passage's axis into the jam or over (docs/EVALUATION.md, "The release
-        brake"). So the reference comes back to release_lead_m ahead and runs at release_speed_m_s
-        until the arms open, and pushes again (the contact push) if the frame is held once more.
+        and it spins through the passage's axis into the jam or over (docs/EVALUATION.md, "The pop-in").
+        So the reference comes back to release_lead_m ahead and runs at release_speed_m_s until the arms
+        open, and pushes again (the contact push) if the frame is held once more. The trigger is a
+        distance, not a speed: a frame creeping through rough walls gains retry_progress_m after each hold
+        too, and each time the push is cut (in the calibrated passageway, 0/10 through).
         """
         spec = self.spec
         if spec.release_hold_s <= 0.0:

@@ -413,7 +413,9 @@ class MissionSpec:
         "along the leg) and then moves again, the reference comes back to release_lead_m ahead of it and "
         "runs at most release_speed_m_s until the arms open or the frame is held again: a held frame "
         "pops in all at once, and a reference running on at contact_speed_m_s with its lead asks PX4 "
-        "for a tilt that leaves the mixer nothing for yaw while the walls turn the frame (0: off)",
+        "for a tilt that leaves the mixer nothing for yaw while the walls turn the frame (0: off; a frame "
+        "creeping through rough walls also gains retry_progress_m after each hold, and each time the push "
+        "is cut: with contact_max_lead_m 0.4 it fails the calibrated passageway, docs/EVALUATION.md)",
     )
     release_speed_m_s: float = field_spec(
         0.3,

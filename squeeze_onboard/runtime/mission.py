@@ -516,19 +516,22 @@ class MissionReference:
             self._release_state = "held"
         elif stalled_s is None and self._release_state == "held":
             self._release_state = "moving"
-            if self._progress_m - vehicle_progress_m > spec.release_lead_m:
-                self._progress_m = max(0.0, vehicle_progress_m + spec.release_lead_m)
-            self._speed_m_s = min(self._speed_m_s, spec.release_speed_m_s)
+            self._come_back_to(vehicle_progress_m, spec.release_lead_m)
+            self._speed_m_s = min(self._speed_m_s, self._speed())  # the release speed, now it is moving
             self._accel_m_s2 = 0.0
+
+    def _come_back_to(self, vehicle_progress_m: float, lead_m: float) -> bool:
+        """A reference further than ``lead_m`` ahead of the vehicle comes back to that lead (True if so)."""
+        if self._progress_m - vehicle_progress_m <= lead_m:
+            return False
+        self._progress_m = max(0.0, vehicle_progress_m + lead_m)
+        return True
 
     def _reanchor_at_exit(self, vehicle_progress_m: float) -> None:
         """The arms just opened: the lead the obstacle held back would throw the vehicle forward (the
         position loop's push on top of the springs'), so the reference comes back to exit_lead_m ahead."""
         limit = self.spec.exit_lead_m
-        if limit <= 0.0:
-            return
-        if self._progress_m - vehicle_progress_m > limit:
-            self._progress_m = max(0.0, vehicle_progress_m + limit)
+        if limit > 0.0 and self._come_back_to(vehicle_progress_m, limit):
             self._speed_m_s = min(self._speed_m_s, self._speed())
             self._accel_m_s2 = 0.0
 

@@ -445,10 +445,13 @@ def _popped_in(spec: MissionSpec) -> list[tuple[Reference, float, bool]]:
     return out
 
 
+def _pushed_spec() -> MissionSpec:
+    """A 0.3 m/s leg with the contact push (0.8 m/s floor, 0.4 m lead cap), the brake off."""
+    return dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4)
+
+
 def test_a_held_frame_that_pops_in_is_followed_at_the_release_lead_and_speed() -> None:
-    pushed = dataclasses.replace(
-        _spec(speed_m_s=0.3, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4
-    )
+    pushed = _pushed_spec()
     braked = dataclasses.replace(pushed, release_hold_s=1.0, release_speed_m_s=0.3, release_lead_m=0.1)
 
     def sliding(
@@ -480,9 +483,7 @@ def test_a_held_frame_that_pops_in_is_followed_at_the_release_lead_and_speed() -
 
 def test_without_a_hold_the_release_brake_leaves_the_contact_push_alone() -> None:
     """A frame that slides straight in (never held release_hold_s) keeps the contact push."""
-    pushed = dataclasses.replace(
-        _spec(speed_m_s=0.3, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4
-    )
+    pushed = _pushed_spec()
     braked = dataclasses.replace(pushed, release_hold_s=3.0)
     speeds = [r.velocity_ned_m_s[0] for r, _, folded in _popped_in(braked) if folded]
     plain = [r.velocity_ned_m_s[0] for r, _, folded in _popped_in(pushed) if folded]

@@ -447,7 +447,8 @@ def _popped_in(spec: MissionSpec) -> list[tuple[Reference, float, bool]]:
 
 def _pushed_spec() -> MissionSpec:
     """A 0.3 m/s leg with the contact push (0.8 m/s floor, 0.4 m lead cap), the brake off."""
-    return dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), contact_speed_m_s=0.8, contact_max_lead_m=0.4)
+    slow = _spec(speed_m_s=0.3, lead_m=1.0)
+    return dataclasses.replace(slow, contact_speed_m_s=0.8, contact_max_lead_m=0.4)
 
 
 def test_a_held_frame_that_pops_in_is_followed_at_the_release_lead_and_speed() -> None:

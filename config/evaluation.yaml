@@ -40,15 +40,18 @@ flights:
   # kept within 25 deg of the heading and turned back at 20 deg/s after the contact; the reference
   # re-anchored 0.2 m ahead when the arms open; the goal hover counted only once the vehicle is there;
   # then, adopted from the candidate trials: the contact push (a folded entry at least 0.8 m/s at once,
-  # its lead capped at 0.4 m), the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm
-  # behind the vehicle meanwhile, at entrances only), the hook retry (2 s standing 4.5 cm beside the line at
-  # an entrance, no arm folded beyond 35 deg: back off, try again), the entry speed (0.6 m/s within 0.5 m of
-  # the entrance) and the entrance search (the wedge retry after 2 s, up to 3 retries, each flying the
-  # middle of where the touches put the passage's centre, within 6 cm of the line); and PX4's roll and
-  # pitch rate integrals capped at 0.1 of full torque instead of 0.3 (MC_RR_INT_LIM, MC_PR_INT_LIM, set
-  # by the app's preflight: what a stalled contact winds up there throws the freed frame sideways,
-  # docs/EVALUATION.md, "PX4's rate integral"). The contact altitude assist is not in it: in our ablation
-  # flights it did not help.
+  # its lead at the leg's 1 m max_lead_m: a 0.4 m cap loses walls as rough as the calibrated simulator's),
+  # the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle
+  # meanwhile, at entrances only: within 0.2 m of the first fold, where a frame held off-centre on a wall
+  # end stands 0.09 to 0.12 m in), the hook retry (2 s standing 4.5 cm beside the line at an entrance, no
+  # arm folded beyond 35 deg: back off, try again), the entry speed (0.6 m/s within 0.5 m of the
+  # entrance), the entrance search (the wedge retry after 2 s, up to 3 retries, each flying the middle of
+  # where the touches put the passage's centre, within 6 cm of the line) and the release brake (a folded
+  # frame held 1 s that then moves on is followed 0.1 m ahead at 0.3 m/s until its arms open); and PX4's
+  # roll and pitch rate integrals capped at 0.1 of full torque instead of 0.3 (MC_RR_INT_LIM,
+  # MC_PR_INT_LIM, set by the app's preflight: what a stalled contact winds up there throws the freed
+  # frame sideways, docs/EVALUATION.md, "PX4's rate integral"). The contact altitude assist is not in it:
+  # in our ablation flights it did not help.
   improvement:
     - 'mission:admittance="contact"'
     - "mission:max_yaw_deviation_deg=25"
@@ -56,18 +59,19 @@ flights:
     - "mission:exit_lead_m=0.2"
     - "mission:hover_settled=true"
     - "mission:contact_speed_m_s=0.8"
-    - "mission:contact_max_lead_m=0.4"
+    - "mission:contact_max_lead_m=1.0"
     - "mission:centring_rate_m_s_rad=0.15"
     - "mission:centring_max_lead_m=-0.02"
-    - "mission:centring_max_depth_m=0.1"
+    - "mission:centring_max_depth_m=0.2"
     - "mission:hook_stall_s=2.0"
     - "mission:hook_max_fold_deg=35"
     - "mission:entry_speed_m_s=0.6"
     - "mission:entrance_bracket_m=0.06"
     - "mission:retry_stall_s=2.0"
     - "mission:max_retries=3"
+    - "mission:release_hold_s=1.0"
     - "preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1]"
-  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed, entrance search and PX4's rate integrals capped"
+  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed, entrance search, release brake and PX4's rate integrals capped"
   # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
   # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement;
   # empty: none. The trials so far, each on the same 200 draws (docs/EVALUATION.md): the rebound retry, the
@@ -75,16 +79,16 @@ flights:
   # retry, the entry speed, the entrance search (all adopted above: 185/200 and 184/200 flown twice); the
   # opening's yaw bound (180/200), the force push (180/200 twice), the yaw bound from the first fold
   # (189/200, then 84/96 on a second flight of the first 96 draws), the retry depth at 0.2 m (133/145,
-  # stopped), the release brake alone (186/200 with 2 crashes, but 0/10 in the calibrated passageway): not
-  # adopted. Under trial: the release brake with the contact push uncapped (185/200 with 5 crashes against
-  # the improvement's 184/200 with 8, and 10/10 in the calibrated passageway against 4/10;
-  # docs/EVALUATION.md, "The pop-in").
-  candidate: ["mission:release_hold_s=1.0", "mission:contact_max_lead_m=1.0"]
+  # stopped), the release brake alone (186/200 with 2 crashes, but 0/10 in the calibrated passageway), the
+  # brake with the contact push uncapped (185/200 with 5 crashes, 10/10 calibrated): not adopted alone.
+  # Adopted above: those two with the centring to 0.2 m of the first fold (195/200, no crash, 10/10
+  # calibrated; docs/EVALUATION.md, "The centring's depth").
+  candidate: []
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.
   candidate_revision: ""
   candidate_sim: []
-  candidate_name: "release brake, contact push uncapped"
+  candidate_name: ""
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -577,7 +577,7 @@ def test_arms_that_fold_alike_or_within_the_dead_band_leave_the_line_where_it_is
 
 
 def _entrance_centring_spec() -> MissionSpec:
-    """The centring under trial: 2 cm behind the vehicle meanwhile, within 0.1 m of the first fold."""
+    """The entrance centring: 2 cm behind the vehicle meanwhile, within 0.1 m of the first fold."""
     return dataclasses.replace(
         _spec(speed_m_s=0.5, lead_m=1.0),
         centring_rate_m_s_rad=0.15,
@@ -616,6 +616,44 @@ def test_the_centring_acts_at_an_entrance_only_and_may_hold_the_reference_behind
         pos[0] = min(pos[0], 0.8)
     assert walked_behind and max(walked_behind) == pytest.approx(-0.02)
     assert r.position_ned_m[1] > 0.01  # to the right: away from the left arm, which folds more
+
+
+def _held_off_centre_at(depth_m: float, centring_max_depth_m: float) -> tuple[float, float]:
+    """(cross-track shift, lead) after a frame held ``depth_m`` past its first fold, one arm folded more."""
+    spec = dataclasses.replace(
+        _entrance_centring_spec(),
+        contact_speed_m_s=0.8,
+        contact_max_lead_m=1.0,
+        centring_max_depth_m=centring_max_depth_m,
+    )
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    held = False
+    for k in range(1, round(6.0 / DT_S) + 1):
+        # the arms fold alike from 0.8 m; at depth_m in the wall end holds the frame, the right arm folded
+        # more, and it moves neither way (the line walks, the frame does not follow)
+        if pos[0] < 0.8:
+            fold = (0.0, 0.0)
+        elif not held:
+            fold = (0.9, 0.9)
+        else:
+            fold = (0.5, 1.0)
+        r = ref.update(k * DT_S, pos, fold)
+        if not held:
+            pos = np.asarray(r.position_ned_m, dtype=float)
+            held = pos[0] >= 0.8 + depth_m
+    return float(r.position_ned_m[1]), float(r.position_ned_m[0] - pos[0])
+
+
+def test_a_frame_held_on_a_wall_end_just_past_the_centrings_depth_is_pressed_on_uncentred() -> None:
+    # Where an off-centre frame stands on a wall end, 0.09 to 0.12 m past the first fold (docs/EVALUATION.md,
+    # "The centring's depth"): a depth of 0.1 m leaves it to the push, 0.2 m walks the line towards the centre
+    shift, lead = _held_off_centre_at(depth_m=0.12, centring_max_depth_m=0.1)
+    assert shift == 0.0 and lead > 0.5
+    shift, lead = _held_off_centre_at(depth_m=0.12, centring_max_depth_m=0.2)
+    assert shift < -0.03  # to the left: away from the right arm, which folds more
+    assert lead == pytest.approx(-0.02)  # and meanwhile no push: 2 cm behind the vehicle
 
 
 def test_arms_that_read_open_for_a_moment_deep_in_the_opening_start_no_centring_there() -> None:

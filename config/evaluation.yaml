@@ -81,14 +81,17 @@ flights:
   # (189/200, then 84/96 on a second flight of the first 96 draws), the retry depth at 0.2 m (133/145,
   # stopped), the release brake alone (186/200 with 2 crashes, but 0/10 in the calibrated passageway), the
   # brake with the contact push uncapped (185/200 with 5 crashes, 10/10 calibrated): not adopted alone.
-  # Adopted above: those two with the centring to 0.2 m of the first fold (195/200, no crash, 10/10
-  # calibrated; docs/EVALUATION.md, "The centring's depth").
-  candidate: []
+  # Adopted above: those two with the centring to 0.2 m of the first fold (195/200 twice, 10/10
+  # calibrated; docs/EVALUATION.md, "The centring's depth"). Under trial: PX4's horizontal velocity gain
+  # MPC_XY_VEL_P_ACC at 3.0 instead of 1.8 (set by the app's preflight; the list replaces the
+  # improvement's): a frame backing out of a wedge leaves its wall end at 0.2 to 0.3 m/s sideways,
+  # and PX4 at 1.8 lets it cross to the other wall end (198/200 on a first flight).
+  candidate: ["preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1,MPC_XY_VEL_P_ACC=3.0]"]
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.
   candidate_revision: ""
   candidate_sim: []
-  candidate_name: ""
+  candidate_name: "PX4's horizontal velocity gain at 3.0"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

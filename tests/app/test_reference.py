@@ -646,7 +646,7 @@ def _held_off_centre_at(depth_m: float, centring_max_depth_m: float) -> tuple[fl
     return float(r.position_ned_m[1]), float(r.position_ned_m[0] - pos[0])
 
 
-def test_a_frame_held_on_a_wall_end_just_past_the_centrings_depth_is_pressed_on_uncentred() -> None:
+def test_the_centrings_depth_decides_if_a_frame_held_on_a_wall_end_is_centred_or_pressed_on() -> None:
     # Where an off-centre frame stands on a wall end, 0.09 to 0.12 m past the first fold (docs/EVALUATION.md,
     # "The centring's depth"): a depth of 0.1 m leaves it to the push, 0.2 m walks the line towards the centre
     shift, lead = _held_off_centre_at(depth_m=0.12, centring_max_depth_m=0.1)

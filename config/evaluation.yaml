@@ -85,7 +85,7 @@ flights:
   # calibrated; docs/EVALUATION.md, "The centring's depth"). Under trial: PX4's horizontal velocity gain
   # MPC_XY_VEL_P_ACC at 3.0 instead of 1.8 (set by the app's preflight; the list replaces the
   # improvement's): a frame backing out of a wedge leaves its wall end at 0.2 to 0.3 m/s sideways,
-  # and PX4 at 1.8 lets it cross to the other wall end (198/200 on a first flight).
+  # and PX4 at 1.8 lets it cross to the other wall end (198/200 on each of two flights).
   candidate: ["preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1,MPC_XY_VEL_P_ACC=3.0]"]
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.

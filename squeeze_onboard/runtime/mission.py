@@ -502,7 +502,8 @@ class MissionReference:
         So the reference comes back to release_lead_m ahead and runs at release_speed_m_s until the arms
         open, and pushes again (the contact push) if the frame is held once more. The trigger is a
         distance, not a speed: a frame creeping through rough walls gains retry_progress_m after each hold
-        too, and each time the push is cut (in the calibrated passageway, 0/10 through).
+        too, and each time the push is cut (in the calibrated passageway with contact_max_lead_m 0.4, 0/10
+        through; with the lead at 1 m such a frame is not held and the brake does not act, 10/10).
         """
         spec = self.spec
         if spec.release_hold_s <= 0.0:

@@ -50,8 +50,11 @@ flights:
   # frame held 1 s that then moves on is followed 0.1 m ahead at 0.3 m/s until its arms open); and PX4's
   # roll and pitch rate integrals capped at 0.1 of full torque instead of 0.3 (MC_RR_INT_LIM,
   # MC_PR_INT_LIM, set by the app's preflight: what a stalled contact winds up there throws the freed
-  # frame sideways, docs/EVALUATION.md, "PX4's rate integral"). The contact altitude assist is not in it:
-  # in our ablation flights it did not help.
+  # frame sideways, docs/EVALUATION.md, "PX4's rate integral") and PX4's horizontal velocity gain at 3.0
+  # instead of 1.8 (MPC_XY_VEL_P_ACC, the same preflight: a frame backing out of a wedge leaves its wall end
+  # at 0.2 to 0.3 m/s sideways, and PX4 at 1.8 lets it cross to the other wall end; docs/EVALUATION.md,
+  # "PX4's horizontal velocity gain"). The contact altitude assist is not in it: in our ablation flights it
+  # did not help.
   improvement:
     - 'mission:admittance="contact"'
     - "mission:max_yaw_deviation_deg=25"
@@ -70,8 +73,8 @@ flights:
     - "mission:retry_stall_s=2.0"
     - "mission:max_retries=3"
     - "mission:release_hold_s=1.0"
-    - "preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1]"
-  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed, entrance search, release brake and PX4's rate integrals capped"
+    - "preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1,MPC_XY_VEL_P_ACC=3.0]"
+  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed, entrance search, release brake, PX4's rate integrals capped and its horizontal velocity gain raised"
   # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
   # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement;
   # empty: none. The trials so far, each on the same 200 draws (docs/EVALUATION.md): the rebound retry, the
@@ -82,16 +85,14 @@ flights:
   # stopped), the release brake alone (186/200 with 2 crashes, but 0/10 in the calibrated passageway), the
   # brake with the contact push uncapped (185/200 with 5 crashes, 10/10 calibrated): not adopted alone.
   # Adopted above: those two with the centring to 0.2 m of the first fold (195/200 twice, 10/10
-  # calibrated; docs/EVALUATION.md, "The centring's depth"). Under trial: PX4's horizontal velocity gain
-  # MPC_XY_VEL_P_ACC at 3.0 instead of 1.8 (set by the app's preflight; the list replaces the
-  # improvement's): a frame backing out of a wedge leaves its wall end at 0.2 to 0.3 m/s sideways,
-  # and PX4 at 1.8 lets it cross to the other wall end (198/200 on each of two flights).
-  candidate: ["preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1,MPC_XY_VEL_P_ACC=3.0]"]
+  # calibrated; docs/EVALUATION.md, "The centring's depth"), and then PX4's horizontal velocity gain at 3.0
+  # (198/200 on each of two flights as a candidate; "PX4's horizontal velocity gain"). None under trial now.
+  candidate: []
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.
   candidate_revision: ""
   candidate_sim: []
-  candidate_name: "PX4's horizontal velocity gain at 3.0"
+  candidate_name: ""
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -86,13 +86,16 @@ flights:
   # brake with the contact push uncapped (185/200 with 5 crashes, 10/10 calibrated): not adopted alone.
   # Adopted above: those two with the centring to 0.2 m of the first fold (195/200 twice, 10/10
   # calibrated; docs/EVALUATION.md, "The centring's depth"), and then PX4's horizontal velocity gain at 3.0
-  # (198/200 on each of two flights as a candidate; "PX4's horizontal velocity gain"). None under trial now.
-  candidate: []
+  # (198/200 on each of two flights as a candidate; "PX4's horizontal velocity gain"). Under trial: the
+  # geometry pushed to PX4 as one burst per batch at 20 Hz instead of one parameter at a time at 5 Hz
+  # (docs/APP.md, "Geometry batches"): PX4 rebuilds its allocation after every CA_ROTOR* set, and three
+  # of the four failures in 600 flights were tip-overs just after a fast fold.
+  candidate: ["geometry_updates.burst=true", "geometry_updates.min_period_s=0.05"]
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.
   candidate_revision: ""
   candidate_sim: []
-  candidate_name: ""
+  candidate_name: "geometry pushed as a burst at 20 Hz"
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

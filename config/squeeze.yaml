@@ -145,6 +145,7 @@ failsafe:  # Input age limits and what the app does when one is exceeded.
 geometry_updates:  # Geometry and inertia pushed to the autopilot (control.mode px4 and squeeze-firmware).
   enabled: true  # push CA_ROTOR*_PX/PY and MC_*RATE_K in px4 mode
   min_period_s: 0.2  # [s] rate limit: one parameter batch per period (PARAM_SET is slow)
+  burst: false  # send a batch's PARAM_SETs at once, echoes awaited together: PX4 rebuilds its allocation after each CA_ROTOR* set (docs/APP.md, 'Geometry batches')
   position_deadband_m: 0.002  # [m] rotor moves below this are not pushed (2 mm ~ 1 deg fold)
   gain_deadband: 0.01  # MC_*RATE_K changes below this ratio are not pushed
   sqzgeom_rate_hz: 120  # [Hz] SQZGEOM stream rate in squeeze-firmware mode: the mocap rate

@@ -55,6 +55,30 @@ from squeeze_onboard.topics import ArmAngles, ArmImuSample, MocapPose
 
 log = logging.getLogger(__name__)
 
+
+async def push_params(link: Any, values: dict[str, float], *, burst: bool) -> set[str]:
+    """PARAM_SET each of ``values`` (REAL32) through ``link.set_param``; the names the autopilot echoed.
+
+    PX4 rebuilds its allocation after every CA_ROTOR* change, so while a batch goes out one set at a
+    time it flies a geometry that is part old and part new. A burst sends them all before waiting for
+    any echo, which shrinks that to the time the sets take on the wire. A failed set is logged and left
+    out of the result, so the next batch sends it again.
+    """
+
+    async def one(name: str, value: float) -> str | None:
+        try:
+            await link.set_param(name, value, preflight_mod.PARAM_TYPE_REAL32)
+        except CommandError as exc:
+            log.warning("geometry update: %s", exc)
+            return None
+        return name
+
+    if burst:
+        results = await asyncio.gather(*(one(name, value) for name, value in values.items()))
+    else:
+        results = [await one(name, value) for name, value in values.items()]
+    return {name for name in results if name is not None}
+
 SUPERVISOR_PERIOD_S = 0.1
 TIMER_BACKSTOP_PERIODS = 1.5  # in mocap-trigger mode a step also runs after 1.5 periods without a frame
 MISSION_POLL_S = 0.02
@@ -624,13 +648,7 @@ class OnboardApp:
             due = self._geometry_policy.due(target, now)
             if not due:
                 continue
-            done: set[str] = set()
-            for name, value in due.items():
-                try:
-                    await link.set_param(name, value, preflight_mod.PARAM_TYPE_REAL32)
-                    done.add(name)
-                except CommandError as exc:
-                    log.warning("geometry update: %s", exc)
+            done = await push_params(link, due, burst=self.config.geometry_updates.burst)
             self._geometry_policy.sent(target, done, now)
 
     # ------------------------------------------------------------------ mission

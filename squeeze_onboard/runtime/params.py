@@ -166,6 +166,12 @@ class GeometryUpdateParams:
         live=True,
         doc="rate limit: one parameter batch per period (PARAM_SET is slow)",
     )
+    burst: bool = field_spec(
+        False,
+        live=True,
+        doc="send a batch's PARAM_SETs at once and await their echoes together (false: one at a time, "
+        "each after the previous echo), so PX4's allocator does not fly a half-updated geometry",
+    )
     position_deadband_m: float = field_spec(
         0.002, unit="m", min=0.0, live=True, doc="rotor moves below this are not pushed (2 mm ~ 1 deg fold)"
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 import shutil
 from pathlib import Path
@@ -9,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from squeeze_onboard.errors import ConfigError
+from squeeze_onboard.errors import CommandError, ConfigError
 from squeeze_onboard.model import VehicleParams, mass_properties
+from squeeze_onboard.runtime.app import push_params
 from squeeze_onboard.runtime.config import live_update, load_app_config
 from squeeze_onboard.runtime.control_step import AdmittanceSwitch
 from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, geometry_target
@@ -124,6 +126,50 @@ def test_geometry_push_sends_rotor_positions_from_the_moving_cg_and_respects_the
     assert "MC_YAWRATE_K" in due
     ratio = folded.inertia_kg_m2[2, 2] / nominal.inertia_kg_m2[2, 2]
     assert due["MC_YAWRATE_K"] == pytest.approx(ratio)
+
+
+class _EchoingAutopilot:
+    """A link whose autopilot applies each PARAM_SET on arrival and echoes it a little later."""
+
+    def __init__(self, refuse: str = "") -> None:
+        self.events: list[tuple[str, str]] = []
+        self.refuse = refuse
+
+    async def set_param(self, name: str, value: float, param_type: int) -> None:
+        self.events.append(("applied", name))
+        await asyncio.sleep(0.002)  # the echo's round trip
+        if name == self.refuse:
+            raise CommandError(f"parameter {name}: no PARAM_VALUE echo within 0.0 s")
+        self.events.append(("echoed", name))
+
+
+def _batch() -> dict[str, float]:
+    v = VehicleParams()
+    nominal = mass_properties(v, math.pi / 2, math.pi / 2)
+    folded = mass_properties(v, math.radians(30), math.radians(33))
+    return geometry_target(folded, nominal, GeometryUpdateParams()).as_params()
+
+
+def test_a_geometry_burst_reaches_the_autopilot_whole_before_any_echo_is_awaited() -> None:
+    batch = _batch()
+    burst = _EchoingAutopilot()
+    assert asyncio.run(push_params(burst, batch, burst=True)) == set(batch)
+    kinds = [kind for kind, _ in burst.events]
+    # The autopilot held a part-old, part-new geometry only while the sets were on the wire.
+    assert kinds == ["applied"] * len(batch) + ["echoed"] * len(batch)
+    one_by_one = _EchoingAutopilot()
+    assert asyncio.run(push_params(one_by_one, batch, burst=False)) == set(batch)
+    # One at a time: each set waits for the previous echo, so the half-updated geometry lasts the batch.
+    assert [kind for kind, _ in one_by_one.events] == ["applied", "echoed"] * len(batch)
+
+
+def test_a_refused_parameter_is_left_out_of_the_batch_and_the_rest_still_goes() -> None:
+    batch = _batch()
+    for burst in (True, False):
+        autopilot = _EchoingAutopilot(refuse="CA_ROTOR1_PY")
+        done = asyncio.run(push_params(autopilot, batch, burst=burst))
+        assert done == set(batch) - {"CA_ROTOR1_PY"}
+        assert {name for kind, name in autopilot.events if kind == "applied"} == set(batch)
 
 
 def test_the_shipped_config_loads_and_a_bad_value_names_its_key() -> None:

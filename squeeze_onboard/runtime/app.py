@@ -55,6 +55,19 @@ from squeeze_onboard.topics import ArmAngles, ArmImuSample, MocapPose
 
 log = logging.getLogger(__name__)
 
+SUPERVISOR_PERIOD_S = 0.1
+TIMER_BACKSTOP_PERIODS = 1.5  # in mocap-trigger mode a step also runs after 1.5 periods without a frame
+MISSION_POLL_S = 0.02
+ARM_TIMEOUT_S = 5.0
+OFFBOARD_PRESTREAM_S = 0.3  # PX4 wants setpoints before it accepts OFFBOARD (within COM_OF_LOSS_T)
+LAND_TIMEOUT_S = 30.0
+OFFBOARD_CONFIRM_TIMEOUT_S = 3.5  # PX4 heartbeats at 1 Hz; MAVSDK too gives a mode switch ~3 s to show
+TASK_CANCEL_TIMEOUT_S = 3.0
+# Python hands the GIL between threads every 5 ms by default: a busy worker (flight-log writer, NatNet
+# parser) could then delay the control step by up to 5 ms. 0.5 ms bounds that at a few % of overhead.
+GIL_SWITCH_INTERVAL_S = 0.0005
+LATE_WARN_PERIOD_S = 1.0  # a loaded machine makes many late steps: say so once a second, with a count
+
 
 async def push_params(link: Any, values: dict[str, float], *, burst: bool) -> set[str]:
     """PARAM_SET each of ``values`` (REAL32) through ``link.set_param``; the names the autopilot echoed.
@@ -78,19 +91,6 @@ async def push_params(link: Any, values: dict[str, float], *, burst: bool) -> se
     else:
         results = [await one(name, value) for name, value in values.items()]
     return {name for name in results if name is not None}
-
-SUPERVISOR_PERIOD_S = 0.1
-TIMER_BACKSTOP_PERIODS = 1.5  # in mocap-trigger mode a step also runs after 1.5 periods without a frame
-MISSION_POLL_S = 0.02
-ARM_TIMEOUT_S = 5.0
-OFFBOARD_PRESTREAM_S = 0.3  # PX4 wants setpoints before it accepts OFFBOARD (within COM_OF_LOSS_T)
-LAND_TIMEOUT_S = 30.0
-OFFBOARD_CONFIRM_TIMEOUT_S = 3.5  # PX4 heartbeats at 1 Hz; MAVSDK too gives a mode switch ~3 s to show
-TASK_CANCEL_TIMEOUT_S = 3.0
-# Python hands the GIL between threads every 5 ms by default: a busy worker (flight-log writer, NatNet
-# parser) could then delay the control step by up to 5 ms. 0.5 ms bounds that at a few % of overhead.
-GIL_SWITCH_INTERVAL_S = 0.0005
-LATE_WARN_PERIOD_S = 1.0  # a loaded machine makes many late steps: say so once a second, with a count
 
 
 class PreflightError(SqueezeError, RuntimeError):

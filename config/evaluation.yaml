@@ -53,8 +53,10 @@ flights:
   # frame sideways, docs/EVALUATION.md, "PX4's rate integral") and PX4's horizontal velocity gain at 3.0
   # instead of 1.8 (MPC_XY_VEL_P_ACC, the same preflight: a frame backing out of a wedge leaves its wall end
   # at 0.2 to 0.3 m/s sideways, and PX4 at 1.8 lets it cross to the other wall end; docs/EVALUATION.md,
-  # "PX4's horizontal velocity gain"). The contact altitude assist is not in it: in our ablation flights it
-  # did not help.
+  # "PX4's horizontal velocity gain"); and the geometry pushed to PX4 as one burst per batch at 20 Hz
+  # instead of one parameter at a time at 5 Hz (geometry_updates: PX4 rebuilds its allocation after every
+  # CA_ROTOR* set; docs/APP.md, "Geometry batches"). The contact altitude assist is not in it: in our
+  # ablation flights it did not help.
   improvement:
     - 'mission:admittance="contact"'
     - "mission:max_yaw_deviation_deg=25"
@@ -74,7 +76,9 @@ flights:
     - "mission:max_retries=3"
     - "mission:release_hold_s=1.0"
     - "preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1,MPC_XY_VEL_P_ACC=3.0]"
-  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed, entrance search, release brake, PX4's rate integrals capped and its horizontal velocity gain raised"
+    - "geometry_updates.burst=true"
+    - "geometry_updates.min_period_s=0.05"
+  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed, entrance search, release brake, PX4's rate integrals capped and its horizontal velocity gain raised, geometry pushed as a burst at 20 Hz"
   # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
   # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement;
   # empty: none. The trials so far, each on the same 200 draws (docs/EVALUATION.md): the rebound retry, the
@@ -86,16 +90,14 @@ flights:
   # brake with the contact push uncapped (185/200 with 5 crashes, 10/10 calibrated): not adopted alone.
   # Adopted above: those two with the centring to 0.2 m of the first fold (195/200 twice, 10/10
   # calibrated; docs/EVALUATION.md, "The centring's depth"), and then PX4's horizontal velocity gain at 3.0
-  # (198/200 on each of two flights as a candidate; "PX4's horizontal velocity gain"). Under trial: the
-  # geometry pushed to PX4 as one burst per batch at 20 Hz instead of one parameter at a time at 5 Hz
-  # (docs/APP.md, "Geometry batches"): PX4 rebuilds its allocation after every CA_ROTOR* set, and three
-  # of the four failures in 600 flights were tip-overs just after a fast fold.
-  candidate: ["geometry_updates.burst=true", "geometry_updates.min_period_s=0.05"]
+  # (198/200 on each of two flights as a candidate; "PX4's horizontal velocity gain"), and then the
+  # geometry pushed as a burst at 20 Hz (200/200 as a candidate; "Geometry batches"). None under trial now.
+  candidate: []
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.
   candidate_revision: ""
   candidate_sim: []
-  candidate_name: "geometry pushed as a burst at 20 Hz"
+  candidate_name: ""
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
   host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)

@@ -91,7 +91,8 @@ flights:
   # Adopted above: those two with the centring to 0.2 m of the first fold (195/200 twice, 10/10
   # calibrated; docs/EVALUATION.md, "The centring's depth"), and then PX4's horizontal velocity gain at 3.0
   # (198/200 on each of two flights as a candidate; "PX4's horizontal velocity gain"), and then the
-  # geometry pushed as a burst at 20 Hz (200/200 as a candidate; "Geometry batches"). None under trial now.
+  # geometry pushed as a burst at 20 Hz (200/200 as a candidate, 198/200 flown again; "Geometry
+  # batches"). None under trial now.
   candidate: []
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.

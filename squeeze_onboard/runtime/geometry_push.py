@@ -19,7 +19,6 @@ from squeeze_onboard.runtime.params import GeometryUpdateParams
 FloatArray = NDArray[np.float64]
 
 RATE_GAIN_PARAMS = ("MC_ROLLRATE_K", "MC_PITCHRATE_K", "MC_YAWRATE_K")
-PARAM_TYPE_REAL32 = 9
 
 
 def rotor_param_names(rotor: int) -> tuple[str, str]:

@@ -49,7 +49,7 @@ class Px4SitlError(SqueezeError, RuntimeError):
     """PX4 SITL could not be found, started, or did not reach the state waited for."""
 
 
-class Px4NotFound(Px4SitlError, FileNotFoundError):
+class Px4NotFoundError(Px4SitlError, FileNotFoundError):
     """No PX4 SITL build at the given path (or none given)."""
 
 
@@ -67,19 +67,19 @@ class Px4Install:
 
 
 def find_px4_sitl(path: str | Path | None = None) -> Px4Install:
-    """The PX4 SITL build at ``path``, else at ``$PX4_SITL_DIR``; ``Px4NotFound`` says what is missing."""
+    """The PX4 SITL build at ``path``, else at ``$PX4_SITL_DIR``; ``Px4NotFoundError`` if none."""
     where = path if path is not None else os.environ.get(PX4_SITL_DIR_ENV) or None
     if where is None:
-        raise Px4NotFound(
+        raise Px4NotFoundError(
             f"no PX4 SITL build given: pass its folder or set {PX4_SITL_DIR_ENV} to a folder holding "
             "bin/px4 and etc/ (a prebuilt SITL, or PX4-Autopilot/build/px4_sitl_default)"
         )
     root = Path(where).expanduser().resolve()
     binary, etc_dir = root / "bin" / "px4", root / "etc"
     if not binary.is_file() or not os.access(binary, os.X_OK):
-        raise Px4NotFound(f"PX4 SITL at {root}: no executable bin/px4")
+        raise Px4NotFoundError(f"PX4 SITL at {root}: no executable bin/px4")
     if not (etc_dir / "init.d-posix" / "rcS").is_file():
-        raise Px4NotFound(f"PX4 SITL at {root}: no etc/init.d-posix/rcS (the ROMFS PX4 boots from)")
+        raise Px4NotFoundError(f"PX4 SITL at {root}: no etc/init.d-posix/rcS (the ROMFS PX4 boots from)")
     return Px4Install(root, binary, etc_dir)
 
 
@@ -213,7 +213,8 @@ class Px4Sitl:
         if self.process is not None:
             raise Px4SitlError("this PX4 instance was already started")
         etc, env = self._prepare()
-        cmd = [str(self.work_dir / "bin" / "px4"), "-d", str(etc), "-w", str(self.work_dir), "-i", str(self.instance)]
+        binary = str(self.work_dir / "bin" / "px4")
+        cmd = [binary, "-d", str(etc), "-w", str(self.work_dir), "-i", str(self.instance)]
         log = self.log_path.open("wb")
         try:
             self.process = subprocess.Popen(

@@ -18,7 +18,10 @@ from pathlib import Path
 from types import FrameType
 
 from squeeze_onboard.errors import ConfigError
-from squeeze_onboard.mockpx4.runner import SimRunner
+from squeeze_onboard.mockpx4.runner import RunStats, SimRunner
+from squeeze_onboard.protocol.px4_param import parse_assignment
+from squeeze_onboard.px4sitl.launcher import PX4_SITL_DIR_ENV, Px4SitlError, find_px4_sitl
+from squeeze_onboard.px4sitl.runner import Px4RunStats, Px4SimRunner
 from squeeze_onboard.settings.loader import add_override_argument
 from squeeze_onboard.sim.world import load_world
 from squeeze_onboard.sim_config import load_sim_config, load_vehicle
@@ -73,6 +76,26 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="px4: stock PX4 cascade; squeeze: the paper's adaptive attitude loop fed by SQZGEOM "
         "(default: autopilot.firmware)",
+    )
+    p.add_argument(
+        "--autopilot",
+        choices=("mock", "px4-sitl"),
+        default="mock",
+        help="mock: the built-in mock PX4; px4-sitl: real PX4 SITL firmware with this simulator as its "
+        f"simulator (HIL over TCP 4560+N; the build from --px4-dir or ${PX4_SITL_DIR_ENV})",
+    )
+    p.add_argument(
+        "--px4-dir", type=Path, default=None, help=f"PX4 SITL build (default: ${PX4_SITL_DIR_ENV})"
+    )
+    p.add_argument(
+        "--px4-instance", type=int, default=None, help="PX4 instance number N (default: the first free one)"
+    )
+    p.add_argument(
+        "--px4-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a PX4 parameter set at boot after the SQUEEZE airframe (repeatable)",
     )
     p.add_argument("--rigid", action="store_true", help="lock both arms unfolded (a conventional quadrotor)")
     p.add_argument("--seed", type=int, default=0, help="seed of the autopilot sensor noise and physics (0)")
@@ -146,8 +169,12 @@ def _default_path(explicit: Path | None, default: Path) -> Path | None:
     return default if default.is_file() else None
 
 
-def make_runner(args: argparse.Namespace) -> SimRunner:
-    """Build the SimRunner the parsed arguments describe (ConfigError / ValueError / OSError on bad input)."""
+# Options that name the mock's own MAVLink endpoints or firmware: PX4 SITL owns those itself.
+_MOCK_ONLY_OPTIONS = ("firmware", "api_port", "api_remote_port", "gcs_port", "gcs_remote_port", "serial")
+
+
+def make_runner(args: argparse.Namespace) -> SimRunner | Px4SimRunner:
+    """Build the runner the parsed arguments describe (ConfigError / ValueError / OSError on bad input)."""
     overrides = list(args.overrides) + _cli_overrides(args)
     vehicle_o = [o for o in overrides if o.startswith("vehicle.")]
     world_o = [o.removeprefix("world.") for o in overrides if o.startswith("world.")]
@@ -159,6 +186,32 @@ def make_runner(args: argparse.Namespace) -> SimRunner:
     if log_dir is None and not args.no_log:
         stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
         log_dir = DEFAULT_LOG_ROOT / f"sim-{stamp}-{os.getpid()}"
+    if args.autopilot == "px4-sitl":
+        given = [f"--{o.replace('_', '-')}" for o in _MOCK_ONLY_OPTIONS if getattr(args, o) is not None]
+        if given or args.no_gcs:
+            raise ConfigError(
+                f"{', '.join(given or ['--no-gcs'])}: not with --autopilot px4-sitl (PX4 owns its MAVLink "
+                "ports: the onboard link binds 14580+N and sends to 14540+N)"
+            )
+        px4_params = {}
+        for text in args.px4_param:
+            name, value = parse_assignment(text, "--px4-param")
+            px4_params[name] = value
+        return Px4SimRunner(
+            config,
+            config.px4_sitl,
+            vehicle,
+            world,
+            find_px4_sitl(args.px4_dir),
+            rigid=args.rigid,
+            seed=args.seed,
+            speed=args.speed,
+            lockstep=args.lockstep,
+            log_dir=log_dir,
+            enable_sensors=not args.no_sensors,
+            instance=args.px4_instance,
+            px4_params=px4_params,
+        )
     return SimRunner(
         config,
         vehicle,
@@ -172,7 +225,7 @@ def make_runner(args: argparse.Namespace) -> SimRunner:
     )
 
 
-def _describe(runner: SimRunner) -> str:
+def _describe(runner: SimRunner | Px4SimRunner) -> str:
     info = runner.info()
     lines = [
         f"squeeze-sim pid {info['pid']}: world {info['world']}, firmware {info['firmware']}, "
@@ -200,6 +253,14 @@ def _describe(runner: SimRunner) -> str:
     return "\n".join(lines)
 
 
+def _stats_line(stats: RunStats | Px4RunStats) -> str:
+    line = f"sim time {stats.sim_time_s:.2f} s after {stats.wall_time_s:.2f} s wall"
+    line += f", {stats.overruns} overruns"
+    if isinstance(stats, Px4RunStats):
+        return line + f", {stats.actuator_timeouts} steps PX4 did not answer in time"
+    return line + f", loop busy {100 * stats.busy_fraction:.0f} %"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -218,17 +279,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
+        if isinstance(runner, Px4SimRunner):
+            runner.start(lambda: stop)
         if args.info_file is not None:
             runner.write_info_file(args.info_file)
         if not args.quiet:
             print(_describe(runner), flush=True)
         stats = runner.run(args.duration, lambda: stop)
         if not args.quiet:
-            print(
-                f"squeeze-sim: stopped at sim time {stats.sim_time_s:.2f} s after {stats.wall_time_s:.2f} s "
-                f"wall, loop busy {100 * stats.busy_fraction:.0f} %, {stats.overruns} overruns",
-                flush=True,
-            )
+            print(f"squeeze-sim: stopped: {_stats_line(stats)}", flush=True)
+    except Px4SitlError as exc:
+        print(f"squeeze-sim: error: {exc}", file=sys.stderr)
+        return 1
     finally:
         runner.close()
         for s, handler in previous.items():

@@ -18,6 +18,7 @@ from squeeze_onboard.emulators.params import SensorEmulationParams
 from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.mockpx4.params import AutopilotParams
 from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.px4sitl.params import Px4SitlParams
 from squeeze_onboard.settings.loader import apply_overrides, build_dataclass, load_yaml_mapping
 from squeeze_onboard.sim.params import PhysicsParams
 
@@ -32,6 +33,7 @@ class SimConfig:
     physics: PhysicsParams = field(default_factory=PhysicsParams)
     autopilot: AutopilotParams = field(default_factory=AutopilotParams)
     sensors: SensorEmulationParams = field(default_factory=SensorEmulationParams)
+    px4_sitl: Px4SitlParams = field(default_factory=Px4SitlParams)
 
 
 def build_sim_config(data: dict[str, Any], source: str = "<sim config>") -> SimConfig:

@@ -130,6 +130,13 @@ def free_instance(first: int = 0) -> int:
     raise Px4SitlError(f"no free PX4 instance number in {first}..{MAX_INSTANCE - 1}")
 
 
+def _param_text(value: float | int) -> str:
+    """A parameter value as PX4's ``param set`` reads it: whole numbers without a decimal point."""
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    return str(value)
+
+
 def _copy_tree_writable(src: Path, dst: Path) -> None:
     """Copy a (possibly read-only) tree so that the copy is writable: no modes are carried over."""
     for folder, _dirs, files in os.walk(src):
@@ -205,7 +212,7 @@ class Px4Sitl:
             HEADLESS="1",
         )
         for name, value in self.params.items():
-            env[f"PX4_PARAM_{name}"] = str(value)
+            env[f"PX4_PARAM_{name}"] = _param_text(value)
         env.update(self.extra_env)
         return etc, env
 

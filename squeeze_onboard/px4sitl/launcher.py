@@ -31,6 +31,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
+from typing import TextIO
 
 from squeeze_onboard.errors import SqueezeError
 
@@ -83,18 +84,29 @@ def find_px4_sitl(path: str | Path | None = None) -> Px4Install:
     return Px4Install(root, binary, etc_dir)
 
 
-def _lock_free(instance: int) -> bool:
-    """True if no PX4 holds the lock of this instance number (PX4 keeps /tmp/px4_lock-N locked)."""
-    path = Path(f"/tmp/px4_lock-{instance}")
-    if not path.exists():
-        return True
-    try:
-        with path.open("a") as f:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            fcntl.flock(f, fcntl.LOCK_UN)
-    except OSError:
+def _px4_serving(instance: int) -> bool:
+    """True if a PX4 of this instance number answers on its command socket (/tmp/px4-sock-N)."""
+    path = f"/tmp/px4-sock-{instance}"
+    if not os.path.exists(path):
         return False
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        try:
+            s.connect(path)
+        except OSError:
+            return False
     return True
+
+
+def _claim(instance: int) -> TextIO | None:
+    """Our own lock on an instance number, held while the instance runs: two launchers never pick the
+    same number in the seconds before PX4 binds its ports. None if another launcher holds it."""
+    f = open(f"/tmp/squeeze-px4-instance-{instance}.lock", "a")  # noqa: SIM115 (held until release)
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        return None
+    return f
 
 
 def _port_free(kind: int, port: int) -> bool:
@@ -115,18 +127,23 @@ def instance_ports(instance: int) -> dict[str, int]:
     }
 
 
-def free_instance(first: int = 0) -> int:
-    """The first instance number from ``first`` whose lock and ports are free."""
+def claim_instance(first: int = 0) -> tuple[int, TextIO]:
+    """The first instance number from ``first`` that no PX4 serves and whose ports are free, claimed
+    (release the returned lock file by closing it)."""
     for i in range(first, MAX_INSTANCE):
+        lock = _claim(i)
+        if lock is None:
+            continue
         ports = instance_ports(i)
         if (
-            _lock_free(i)
+            not _px4_serving(i)
             and _port_free(socket.SOCK_DGRAM, ports["api_bind"])
             and _port_free(socket.SOCK_DGRAM, ports["api_remote"])
             and _port_free(socket.SOCK_DGRAM, ports["gcs_bind"])
             and _port_free(socket.SOCK_STREAM, ports["simulator_tcp"])
         ):
-            return i
+            return i, lock
+        lock.close()
     raise Px4SitlError(f"no free PX4 instance number in {first}..{MAX_INSTANCE - 1}")
 
 
@@ -170,7 +187,11 @@ class Px4Sitl:
             raise Px4SitlError(f"PX4 model name {model!r}: letters, digits and '_' only")
         self.install = install
         self.model = model
-        self.instance = free_instance() if instance is None else instance
+        self._claim: TextIO | None = None
+        if instance is None:
+            self.instance, self._claim = claim_instance()
+        else:
+            self.instance, self._claim = instance, _claim(instance)
         self.ports = instance_ports(self.instance)
         self._own_dir = work_dir is None
         self.work_dir = Path(tempfile.mkdtemp(prefix="px4sitl-")) if work_dir is None else Path(work_dir)
@@ -274,6 +295,7 @@ class Px4Sitl:
         """SIGTERM (then SIGKILL after 5 s) to PX4's process group; returns its exit code."""
         proc = self.process
         if proc is None:
+            self._release()
             return None
         if proc.poll() is None:
             with contextlib.suppress(ProcessLookupError):
@@ -284,7 +306,13 @@ class Px4Sitl:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait(STOP_TIMEOUT_S)
+        self._release()
         return proc.returncode
+
+    def _release(self) -> None:
+        if self._claim is not None:
+            self._claim.close()
+            self._claim = None
 
     def cleanup(self) -> None:
         """Stop, and remove the working directory if this object made it."""

@@ -1,0 +1,125 @@
+"""A minimal companion computer for the bridge's tests: vision from ground truth, offboard setpoints.
+
+It speaks to PX4's onboard link (udpin 14540 + N) with pymavlink only, as a lab's simplest script would:
+ODOMETRY (estimator VISION) from the simulator's ground truth, SET_POSITION_TARGET_LOCAL_NED, and the
+commands to switch to OFFBOARD, arm and land. It shares nothing with the app (runtime/).
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mav
+
+from squeeze_onboard.sim.state import SimState
+
+OFFBOARD_MAIN_MODE = 6
+POSITION_YAW_MASK = 2552  # position + yaw (MAVSDK's set_position_ned)
+CUSTOM_MODE_FLAG = 1
+
+
+class OffboardClient:
+    def __init__(self, port: int, state: Callable[[], SimState]) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.setblocking(False)
+        self.mav = mav.MAVLink(None, srcSystem=1, srcComponent=mav.MAV_COMP_ID_ONBOARD_COMPUTER)
+        self.mav.robust_parsing = True
+        self.state = state
+        self.remote: tuple[str, int] | None = None
+        self.heartbeat: Any = None
+        self.statustext: list[str] = []
+        self.acks: list[tuple[int, int]] = []
+        self.t0 = time.monotonic()
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def _send(self, msg: Any) -> None:
+        if self.remote is not None:
+            self.sock.sendto(msg.pack(self.mav), self.remote)
+
+    def poll(self) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except BlockingIOError:
+                return
+            self.remote = addr
+            for m in self.mav.parse_buffer(data) or []:
+                kind = m.get_type()
+                if kind == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    self.heartbeat = m
+                elif kind == "STATUSTEXT":
+                    self.statustext.append(m.text)
+                elif kind == "COMMAND_ACK":
+                    self.acks.append((m.command, m.result))
+
+    def time_usec(self) -> int:
+        return int((time.monotonic() - self.t0) * 1e6)
+
+    def send_vision(self) -> None:
+        s = self.state()
+        p, v, q = s.position_ned_m, s.velocity_ned_m_s, s.quat_wxyz
+        cov = [float("nan")] * 21
+        self._send(
+            mav.MAVLink_odometry_message(
+                self.time_usec(), mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_NED,
+                float(p[0]), float(p[1]), float(p[2]), [float(c) for c in q],
+                float(v[0]), float(v[1]), float(v[2]), float("nan"), float("nan"), float("nan"),
+                cov, cov, 0, mav.MAV_ESTIMATOR_TYPE_VISION, 100,
+            )
+        )  # fmt: skip
+
+    def send_setpoint(self, north_m: float, east_m: float, down_m: float, yaw_rad: float = 0.0) -> None:
+        nan = float("nan")
+        self._send(
+            mav.MAVLink_set_position_target_local_ned_message(
+                int((time.monotonic() - self.t0) * 1000), 1, 1, mav.MAV_FRAME_LOCAL_NED, POSITION_YAW_MASK,
+                north_m, east_m, down_m, nan, nan, nan, nan, nan, nan, yaw_rad, nan,
+            )
+        )  # fmt: skip
+
+    def command(self, command: int, *params: float) -> None:
+        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self._send(mav.MAVLink_command_long_message(1, 1, command, 0, *p))
+
+    def armed(self) -> bool:
+        return self.heartbeat is not None and bool(self.heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def main_mode(self) -> int:
+        return -1 if self.heartbeat is None else (self.heartbeat.custom_mode >> 16) & 0xFF
+
+    def run_for(
+        self, seconds: float, setpoint: tuple[float, float, float] | None, rate_hz: float = 50.0
+    ) -> None:
+        """Stream vision (and a setpoint) at ``rate_hz`` for ``seconds`` of wall time."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.poll()
+            self.send_vision()
+            if setpoint is not None:
+                self.send_setpoint(*setpoint)
+            time.sleep(1.0 / rate_hz)
+
+    def wait(
+        self,
+        condition: Callable[[], bool],
+        timeout_s: float,
+        setpoint: tuple[float, float, float] | None,
+        what: str,
+    ) -> None:
+        end = time.monotonic() + timeout_s
+        while not condition():
+            if time.monotonic() > end:
+                raise AssertionError(f"{what}: not within {timeout_s:g} s; PX4 said {self.statustext[-8:]}")
+            self.run_for(0.1, setpoint)
+
+
+def tilt_rad(s: SimState) -> float:
+    w, x, y, z = (float(c) for c in s.quat_wxyz)
+    return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))

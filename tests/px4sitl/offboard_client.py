@@ -20,6 +20,9 @@ from squeeze_onboard.sim.state import SimState
 OFFBOARD_MAIN_MODE = 6
 POSITION_YAW_MASK = 2552  # position + yaw (MAVSDK's set_position_ned)
 CUSTOM_MODE_FLAG = 1
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_NAV_LAND = 21
 
 
 class OffboardClient:
@@ -121,5 +124,5 @@ class OffboardClient:
 
 
 def tilt_rad(s: SimState) -> float:
-    w, x, y, z = (float(c) for c in s.quat_wxyz)
+    _w, x, y, _z = (float(c) for c in s.quat_wxyz)
     return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))

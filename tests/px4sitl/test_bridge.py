@@ -11,14 +11,22 @@ import pytest
 
 from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
 from squeeze_onboard.px4sitl import hil
-from squeeze_onboard.px4sitl.airframe import AIRFRAME_MODEL, airframe_params, airframe_text, hover_thrust
+from squeeze_onboard.px4sitl.airframe import airframe_params, airframe_text, hover_thrust
 from squeeze_onboard.px4sitl.launcher import Px4Install
 from squeeze_onboard.px4sitl.params import Px4SitlParams
 from squeeze_onboard.px4sitl.runner import Px4SimRunner
 from squeeze_onboard.sim.world import load_world
 from squeeze_onboard.sim_config import SimConfig
 
-from .offboard_client import OFFBOARD_MAIN_MODE, OffboardClient, tilt_rad
+from .offboard_client import (
+    CUSTOM_MODE_FLAG,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_NAV_LAND,
+    OFFBOARD_MAIN_MODE,
+    OffboardClient,
+    tilt_rad,
+)
 
 
 # ---------------------------------------------------------------- the codec (no PX4 needed)
@@ -119,7 +127,7 @@ def test_every_airframe_value_is_finite_and_written_once() -> None:
 @pytest.mark.integration
 @pytest.mark.slow
 def test_real_px4_hovers_our_physics_on_vision_and_lands(px4_install: Px4Install) -> None:
-    """PX4 (model none_squeeze) boots on our sensors, fuses vision, takes OFFBOARD, hovers and auto-disarms."""
+    """PX4 (none_squeeze) boots on our sensors, fuses vision, takes OFFBOARD, hovers, auto-disarms."""
     runner = Px4SimRunner(
         SimConfig(), Px4SitlParams(), VehicleParams(), load_world("open"), px4_install, enable_sensors=False
     )
@@ -144,16 +152,14 @@ def test_real_px4_hovers_our_physics_on_vision_and_lands(px4_install: Px4Install
         client.run_for(3.0, hover)  # vision and setpoints stream before any mode change
 
         def offboard() -> bool:
-            client.command(mav_cmd_do_set_mode, 1, OFFBOARD_MAIN_MODE)
+            client.command(MAV_CMD_DO_SET_MODE, CUSTOM_MODE_FLAG, OFFBOARD_MAIN_MODE)
             return client.main_mode() == OFFBOARD_MAIN_MODE
 
-        mav_cmd_do_set_mode = 176
-        client.wait(offboard, 30.0, hover, "OFFBOARD accepted")
-
         def arm() -> bool:
-            client.command(400, 1.0)
+            client.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
             return client.armed()
 
+        client.wait(offboard, 30.0, hover, "OFFBOARD accepted")
         client.wait(arm, 30.0, hover, "armed in OFFBOARD")
         tilts: list[float] = []
         heights: list[float] = []
@@ -162,10 +168,10 @@ def test_real_px4_hovers_our_physics_on_vision_and_lands(px4_install: Px4Install
             tilts.append(tilt_rad(runner.state))
             heights.append(-float(runner.state.position_ned_m[2]))
         assert not errors, errors
-        assert heights[-1] == pytest.approx(0.8 - float(-ground[2]) + float(-ground[2]), abs=0.1)
+        assert heights[-1] == pytest.approx(-hover[2], abs=0.1)
         assert max(tilts[20:]) < math.radians(10.0), f"hover tilt up to {math.degrees(max(tilts)):.1f} deg"
         assert not runner.state.crashed
-        client.command(21)  # NAV_LAND
+        client.command(MAV_CMD_NAV_LAND)
         client.wait(lambda: not client.armed(), 40.0, None, "landed and auto-disarmed")
         assert runner.actuator_timeouts < runner.ticks * 0.01
     finally:

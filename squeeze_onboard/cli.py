@@ -58,6 +58,13 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--world", choices=("gap", "passageway", "open"), default="passageway")
     demo.add_argument("--mode", choices=("px4", "attitude", "squeeze-firmware"), default=None)
     demo.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    demo.add_argument(
+        "--autopilot",
+        choices=("mock", "px4-sitl"),
+        default="mock",
+        help="mock: squeeze-sim's mock PX4; px4-sitl: real PX4 SITL firmware (--px4-dir or $PX4_SITL_DIR)",
+    )
+    demo.add_argument("--px4-dir", type=Path, default=None, help="PX4 SITL build (default: $PX4_SITL_DIR)")
     demo.add_argument("--out", type=Path, default=Path("demo-output"), help="logs and plots go here")
     demo.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
     demo.add_argument("--no-plots", action="store_true")
@@ -130,6 +137,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         overrides=list(args.overrides),
         timeout_s=args.timeout,
         plots=not args.no_plots,
+        autopilot=args.autopilot,
+        px4_dir=args.px4_dir,
     )
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True))

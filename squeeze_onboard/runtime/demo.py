@@ -23,6 +23,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.runtime.mission import load_mission_file
 
 log = logging.getLogger(__name__)
@@ -92,12 +93,32 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
             proc.wait(STOP_TIMEOUT_S)
 
 
+def _autopilot_options(autopilot: str, mode: str, app_port: int, px4_dir: Path | None) -> list[str]:
+    """squeeze-sim's options for the autopilot: the mock's endpoints, or real PX4 SITL (its own ports)."""
+    if autopilot == "px4-sitl":
+        if SIM_FIRMWARE[mode] != "px4":
+            raise ConfigError(f"control.mode {mode}: needs the paper's modified firmware, not stock PX4 SITL")
+        return ["--autopilot", "px4-sitl", *(["--px4-dir", str(px4_dir)] if px4_dir is not None else [])]
+    return [
+        "--api-port",
+        "0",
+        "--api-remote-port",
+        str(app_port),
+        "--no-gcs",
+        "--firmware",
+        SIM_FIRMWARE[mode],
+    ]
+
+
 def start_sim(
     world: str,
     mode: str,
     out_dir: Path,
     app_port: int,
     extra: list[str] | None = None,
+    *,
+    autopilot: str = "mock",
+    px4_dir: Path | None = None,
 ) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
     info_file = out_dir / "sim-info.json"
     info_file.unlink(missing_ok=True)
@@ -111,17 +132,11 @@ def start_sim(
         str(info_file),
         "--log-dir",
         str(out_dir),
-        "--api-port",
-        "0",
-        "--api-remote-port",
-        str(app_port),
+        *_autopilot_options(autopilot, mode, app_port, px4_dir),
         "--natnet-command-port",
         "0",
         "--natnet-data-port",
         "0",
-        "--no-gcs",
-        "--firmware",
-        SIM_FIRMWARE[mode],
         "--vehicle",
         str(REPO_ROOT / "config" / "squeeze.yaml"),
         *(extra or []),
@@ -139,7 +154,6 @@ def start_sim(
 def app_command(
     config_path: Path,
     info: dict[str, Any],
-    app_port: int,
     world: str,
     mode: str,
     out_dir: Path,
@@ -147,7 +161,9 @@ def app_command(
 ) -> list[str]:
     natnet = info["natnet"]
     sets = [
-        f"link.url=udpin://127.0.0.1:{app_port}",
+        # the port the autopilot sends to: the mock's --api-remote-port, or PX4's 14540 + instance
+        f"link.url=udpin://127.0.0.1:{info['mavlink']['api']['remote_port']}",
+        f"link.target_system_id={info['system_id']}",
         "mocap.backend=natnet",
         f"mocap.server_address={natnet['server_address']}",
         f"mocap.command_port={natnet['command_port']}",
@@ -185,6 +201,9 @@ def run_demo(
     timeout_s: float,
     plots: bool,
     sim_extra: list[str] | None = None,
+    *,
+    autopilot: str = "mock",
+    px4_dir: Path | None = None,
 ) -> dict[str, Any]:
     """Fly the world's mission; return the summary (also written to out_dir/summary.json)."""
     from squeeze_onboard.runtime.config import load_app_config
@@ -196,11 +215,11 @@ def run_demo(
     config = load_app_config(config_path, overrides)
     mode = mode or config.control.mode
     with reserved_udp_port() as app_port:
-        sim, info = start_sim(world, mode, out_dir, app_port, sim_extra)
+        sim, info = start_sim(world, mode, out_dir, app_port, sim_extra, autopilot=autopilot, px4_dir=px4_dir)
     t0 = time.monotonic()
     app_status: int | None = None
     try:
-        cmd = app_command(config_path, info, app_port, world, mode, out_dir, overrides)
+        cmd = app_command(config_path, info, world, mode, out_dir, overrides)
         with (out_dir / "app.log").open("wb") as app_log:
             app = subprocess.Popen(
                 cmd,
@@ -224,6 +243,7 @@ def run_demo(
         {
             "world": world,
             "mode": mode,
+            "autopilot": autopilot,
             "app_exit_status": app_status,
             "wall_time_s": wall_s,
             "output_dir": str(out_dir),

@@ -144,7 +144,7 @@ def launch(
     with reserved_udp_port() as port:
         sim, info = start_sim(world, mode, out, port, list(sim_extra))
     try:
-        cmd = app_command(CONFIG, info, port, world, mode, out, list(app_overrides))
+        cmd = app_command(CONFIG, info, world, mode, out, list(app_overrides))
         log = (out / "app.log").open("wb")
         app = subprocess.Popen(
             cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -262,7 +262,7 @@ def test_garbage_on_the_serial_line_and_in_every_udp_socket_is_survived(tmp_path
     with reserved_udp_port() as port:
         sim, info = start_sim("gap", "px4", tmp_path, port)
     relay = _relay_with_garbage(info["arm_imu_pty"], stop)
-    cmd = app_command(CONFIG, {**info, "arm_imu_pty": relay}, port, "gap", "px4", tmp_path, [])
+    cmd = app_command(CONFIG, {**info, "arm_imu_pty": relay}, "gap", "px4", tmp_path, [])
     with (tmp_path / "app.log").open("wb") as log:
         app = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
     run = Run(sim, app, info, tmp_path)

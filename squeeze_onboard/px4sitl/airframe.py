@@ -86,7 +86,7 @@ def _fmt(value: int | float) -> str:
         return str(value)
     if not math.isfinite(value):
         raise ValueError(f"non-finite airframe parameter value {value!r}")
-    return f"{value:g}"
+    return f"{value + 0.0:g}"  # + 0.0: no "-0"
 
 
 def airframe_text(vehicle: VehicleParams, p: Px4SitlParams) -> str:

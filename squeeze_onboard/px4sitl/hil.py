@@ -101,6 +101,32 @@ def hil_sensor(
     )  # fmt: skip
 
 
+# ODOMETRY's 21-value covariances are the upper triangle of a 6x6 matrix, row by row: its diagonal
+POSE_COVARIANCE_DIAGONAL = (0, 6, 11, 15, 18, 20)
+
+
+def vision_odometry(
+    state: SimState, time_us: int, position_std_m: float, attitude_std_rad: float
+) -> mav.MAVLink_odometry_message:
+    """The true pose as external vision (ODOMETRY, estimator VISION, LOCAL_NED) with its variances.
+
+    EKF2 weighs vision by the message's variances (EKF2_EV_NOISE_MD 0) and does not fuse a pose whose
+    variance is NaN: real PX4 then stays on "no heading reference".
+    """
+    p, v, q = state.position_ned_m, state.velocity_ned_m_s, state.quat_wxyz
+    pose_cov = [0.0] * 21
+    for k, i in enumerate(POSE_COVARIANCE_DIAGONAL):
+        pose_cov[i] = (position_std_m if k < 3 else attitude_std_rad) ** 2
+    unknown = [math.nan] * 21
+    nan = math.nan
+    return mav.MAVLink_odometry_message(
+        time_us, mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_NED,
+        float(p[0]), float(p[1]), float(p[2]), [float(c) for c in q],
+        float(v[0]), float(v[1]), float(v[2]), nan, nan, nan,
+        pose_cov, unknown, 0, mav.MAV_ESTIMATOR_TYPE_VISION, 100,
+    )  # fmt: skip
+
+
 def motor_thrusts_n(
     controls: Sequence[float],
     armed: bool,

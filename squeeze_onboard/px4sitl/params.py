@@ -83,6 +83,21 @@ class Px4SitlParams:
     boot_timeout_s: float = field_spec(
         60.0, unit="s", min=1.0, max=600.0, doc="wait this long for PX4's startup script to finish"
     )
+    vision_relay_hz: float = field_spec(
+        0.0,
+        unit="Hz",
+        min=0.0,
+        max=250.0,
+        doc="0: off (the app forwards mocap to PX4, as on the vehicle); > 0: the "
+        "simulator itself sends the true pose as ODOMETRY (estimator "
+        "VISION) to PX4's GCS link at this rate, like a lab's mocap "
+        "relay, so any MAVLink client (MAVSDK, QGroundControl) can fly",
+    )
+    vision_position_std_m: float = field_spec(0.01, unit="m", min=1e-4, max=1.0,
+                                              doc="the relay's reported position noise (EKF2 weighs the "
+                                                  "vision by it; OptiTrack is about 1 mm, 1 cm is safe)")
+    vision_attitude_std_rad: float = field_spec(math.radians(1.0), unit="rad", degrees=True, min=0.01,
+                                                max=30.0, doc="the relay's reported attitude noise")
     battery_min_percent: float = field_spec(
         50.0,
         unit="%",

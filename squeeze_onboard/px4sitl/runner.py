@@ -104,6 +104,12 @@ class Px4SimRunner:
         self.natnet: NatNetServer | None = None
         self.arm_imu: ArmImuPty | None = None
         self.recorder: GroundTruthRecorder | None = None
+        self._relay: socket.socket | None = None
+        self._relay_every = (
+            max(1, round(px4_config.imu_rate_hz / px4_config.vision_relay_hz))
+            if px4_config.vision_relay_hz
+            else 0
+        )
         self._server: socket.socket | None = None
         self._conn: socket.socket | None = None
         self._mav = mav.MAVLink(None, srcSystem=SIM_SYSTEM_ID, srcComponent=SIM_COMPONENT_ID)
@@ -116,6 +122,8 @@ class Px4SimRunner:
         self._closed = False
         try:
             self._server = socket.create_server(("127.0.0.1", self.px4.ports["simulator_tcp"]))
+            if self._relay_every:
+                self._relay = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             if enable_sensors:
                 self.natnet = NatNetServer(config.sensors.natnet, vehicle=vehicle)
                 self.arm_imu = ArmImuPty(config.sensors.arm_imu)
@@ -250,6 +258,11 @@ class Px4SimRunner:
             self.arm_imu.tick(t, state)
         if self.recorder is not None and self.ticks % self.record_every_ticks == 0:
             self.recorder.record(state)
+        if self._relay is not None and self.ticks % self._relay_every == 0:
+            odometry = hil.vision_odometry(
+                state, round(t * 1e6), self.p.vision_position_std_m, self.p.vision_attitude_std_rad
+            )
+            self._relay.sendto(odometry.pack(self._mav), ("127.0.0.1", self.px4.ports["gcs_bind"]))
         self.ticks += 1
         return state
 
@@ -286,7 +299,7 @@ class Px4SimRunner:
         if self._closed:
             return
         self._closed = True
-        for sock in (self._conn, self._server):
+        for sock in (self._conn, self._server, self._relay):
             if sock is not None:
                 with contextlib.suppress(OSError):
                     sock.close()

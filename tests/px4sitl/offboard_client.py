@@ -1,8 +1,8 @@
-"""A minimal companion computer for the bridge's tests: vision from ground truth, offboard setpoints.
+"""A minimal offboard client for the bridge's tests (the simulator's mocap relay feeds PX4 vision).
 
 It speaks to PX4's onboard link (udpin 14540 + N) with pymavlink only, as a lab's simplest script would:
-ODOMETRY (estimator VISION) from the simulator's ground truth, SET_POSITION_TARGET_LOCAL_NED, and the
-commands to switch to OFFBOARD, arm and land. It shares nothing with the app (runtime/).
+SET_POSITION_TARGET_LOCAL_NED and the commands to switch to OFFBOARD, arm and land. It shares nothing
+with the app (runtime/).
 """
 
 from __future__ import annotations
@@ -26,13 +26,12 @@ MAV_CMD_NAV_LAND = 21
 
 
 class OffboardClient:
-    def __init__(self, port: int, state: Callable[[], SimState]) -> None:
+    def __init__(self, port: int) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.sock.setblocking(False)
         self.mav = mav.MAVLink(None, srcSystem=1, srcComponent=mav.MAV_COMP_ID_ONBOARD_COMPUTER)
         self.mav.robust_parsing = True
-        self.state = state
         self.remote: tuple[str, int] | None = None
         self.heartbeat: Any = None
         self.statustext: list[str] = []
@@ -65,19 +64,6 @@ class OffboardClient:
     def time_usec(self) -> int:
         return int((time.monotonic() - self.t0) * 1e6)
 
-    def send_vision(self) -> None:
-        s = self.state()
-        p, v, q = s.position_ned_m, s.velocity_ned_m_s, s.quat_wxyz
-        cov = [float("nan")] * 21
-        self._send(
-            mav.MAVLink_odometry_message(
-                self.time_usec(), mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_NED,
-                float(p[0]), float(p[1]), float(p[2]), [float(c) for c in q],
-                float(v[0]), float(v[1]), float(v[2]), float("nan"), float("nan"), float("nan"),
-                cov, cov, 0, mav.MAV_ESTIMATOR_TYPE_VISION, 100,
-            )
-        )  # fmt: skip
-
     def send_setpoint(self, north_m: float, east_m: float, down_m: float, yaw_rad: float = 0.0) -> None:
         nan = float("nan")
         self._send(
@@ -100,11 +86,10 @@ class OffboardClient:
     def run_for(
         self, seconds: float, setpoint: tuple[float, float, float] | None, rate_hz: float = 50.0
     ) -> None:
-        """Stream vision (and a setpoint) at ``rate_hz`` for ``seconds`` of wall time."""
+        """Stream a setpoint (if any) at ``rate_hz`` for ``seconds`` of wall time, reading what PX4 says."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.poll()
-            self.send_vision()
             if setpoint is not None:
                 self.send_setpoint(*setpoint)
             time.sleep(1.0 / rate_hz)

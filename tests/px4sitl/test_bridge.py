@@ -128,8 +128,10 @@ def test_every_airframe_value_is_finite_and_written_once() -> None:
 @pytest.mark.slow
 def test_real_px4_hovers_our_physics_on_vision_and_lands(px4_install: Px4Install) -> None:
     """PX4 (none_squeeze) boots on our sensors, fuses vision, takes OFFBOARD, hovers, auto-disarms."""
+    # the simulator's mocap relay feeds PX4's EKF2 (as a lab's relay would); the client only flies
+    params = Px4SitlParams(vision_relay_hz=50.0)
     runner = Px4SimRunner(
-        SimConfig(), Px4SitlParams(), VehicleParams(), load_world("open"), px4_install, enable_sensors=False
+        SimConfig(), params, VehicleParams(), load_world("open"), px4_install, enable_sensors=False
     )
     stop = threading.Event()
     errors: list[BaseException] = []
@@ -141,7 +143,7 @@ def test_real_px4_hovers_our_physics_on_vision_and_lands(px4_install: Px4Install
             errors.append(exc)
 
     thread = threading.Thread(target=physics, name="sim", daemon=True)
-    client = OffboardClient(runner.px4.ports["api_remote"], lambda: runner.state)
+    client = OffboardClient(runner.px4.ports["api_remote"])
     try:
         runner.start()
         thread.start()  # PX4's clock runs on our sensor steps: it boots only while the physics runs

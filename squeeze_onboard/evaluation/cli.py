@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from squeeze_onboard.errors import SqueezeError
+from squeeze_onboard.evaluation.autopilots import keep_section
 from squeeze_onboard.evaluation.executor import (
     BACKENDS,
     DASK_CONNECT_TIMEOUT_S,
@@ -209,7 +210,10 @@ def run_suite(
             generated=generated,
             command=command,
         )
-        (docs / "RESULTS.md").write_text(text, encoding="utf-8")
+        results_md = docs / "RESULTS.md"
+        if results_md.is_file():  # the PX4 SITL table (tools/px4_missions.py) is not the suite's: keep it
+            text = keep_section(results_md.read_text(encoding="utf-8"), text)
+        results_md.write_text(text, encoding="utf-8")
         out["docs"] = [str(docs / "RESULTS.md"), *figures]
     return dict(_jsonable(out))
 

@@ -56,7 +56,12 @@ RUN_DEMO_PARAMETERS = (
     "timeout_s",
     "plots",
     "sim_extra",
+    "autopilot",
 )
+# A flight job's option naming the autopilot: "mock" (the default) or "px4-sitl" (real PX4 SITL firmware,
+# found through $PX4_SITL_DIR by squeeze-sim; docs/PX4_SITL.md)
+AUTOPILOT_OPTION = "autopilot"
+AUTOPILOTS = ("mock", "px4-sitl")
 
 
 class RunnerError(SqueezeError, RuntimeError):
@@ -307,6 +312,14 @@ def sim_arguments(job: FlightJob) -> list[str]:
     return argv
 
 
+def job_autopilot(job: FlightJob) -> str:
+    """The autopilot a flight job flies with (its ``autopilot`` option; the mock by default)."""
+    autopilot = str(dict(job.options).get(AUTOPILOT_OPTION, "mock"))
+    if autopilot not in AUTOPILOTS:
+        raise JobSpecError(f"FlightJob.options.{AUTOPILOT_OPTION}: one of {AUTOPILOTS}, got {autopilot!r}")
+    return autopilot
+
+
 def mission_overrides(job: FlightJob) -> tuple[list[str], list[str]]:
     """Split a job's app overrides into (mission-file edits ``mission:key.path=v``, plain app overrides)."""
     edits = [o.removeprefix(MISSION_PREFIX) for o in job.app_overrides if o.startswith(MISSION_PREFIX)]
@@ -438,6 +451,7 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
         timeout_s=params.flights.timeout_s,
         plots=False,
         sim_extra=sim_arguments(job),
+        autopilot=job_autopilot(job),
     )
     if summary.get("app_exit_status") == APP_CONFIG_ERROR_STATUS:
         tail = _tail(work_dir / "app.log")

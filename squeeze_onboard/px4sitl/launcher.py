@@ -18,6 +18,8 @@ TCP connection on 4560+N. ``MAV_SYS_ID`` would be N+1: we pin it to ``system_id`
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import fcntl
 import os
 import re
@@ -25,6 +27,7 @@ import shutil
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Mapping
@@ -147,6 +150,17 @@ def claim_instance(first: int = 0) -> tuple[int, TextIO]:
     raise Px4SitlError(f"no free PX4 instance number in {first}..{MAX_INSTANCE - 1}")
 
 
+PR_SET_PDEATHSIG = 1  # prctl(2): the signal the child gets when its parent dies
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGKILL when the launching process dies. PX4 in lockstep ignores
+    SIGTERM while no simulator advances its clock, so an orphan would otherwise run forever."""
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
 def _param_text(value: float | int) -> str:
     """A parameter value as PX4's ``param set`` reads it: whole numbers without a decimal point."""
     if isinstance(value, float) and value.is_integer():
@@ -253,6 +267,7 @@ class Px4Sitl:
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 start_new_session=True,
+                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
             )
         finally:
             log.close()
@@ -292,7 +307,8 @@ class Px4Sitl:
 
     # ------------------------------------------------------------ stop
     def stop(self) -> int | None:
-        """SIGTERM (then SIGKILL after 5 s) to PX4's process group; returns its exit code."""
+        """SIGTERM (then SIGKILL after 5 s: PX4 in lockstep cannot finish its shutdown once the simulator
+        stopped stepping its clock) to PX4's process group; returns its exit code."""
         proc = self.process
         if proc is None:
             self._release()

@@ -15,3 +15,11 @@ class FrameError(SqueezeError, ValueError):
 
 class CommandError(SqueezeError, RuntimeError):
     """A command to the autopilot was refused or timed out."""
+
+
+class PreflightError(SqueezeError, RuntimeError):
+    """A preflight condition failed; the app does not arm."""
+
+
+class ArmingError(PreflightError):
+    """PX4 refused OFFBOARD or arming on every attempt; the message carries its reasons."""

@@ -32,13 +32,16 @@ from typing import Any
 
 import numpy as np
 
-from squeeze_onboard.errors import CommandError, ConfigError, SqueezeError
+from squeeze_onboard.errors import ArmingError, CommandError, ConfigError, PreflightError, SqueezeError
+from squeeze_onboard.frames.optitrack import enu_position_to_ned
 from squeeze_onboard.model.rotations import quat_to_euler_zyx
+from squeeze_onboard.runtime import arming as arming_mod
 from squeeze_onboard.runtime import preflight as preflight_mod
 from squeeze_onboard.runtime.bridge import Stamped, ThreadBridge, Topic
 from squeeze_onboard.runtime.config import AppConfig, live_update, load_app_config
 from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutput, arm_folds_rad
 from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
+from squeeze_onboard.runtime.flight_checks import DONE, EstimateMonitor, FlightRecord, verdict
 from squeeze_onboard.runtime.flightlog import FlightLog
 from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTarget, geometry_target
 from squeeze_onboard.runtime.link import (
@@ -58,8 +61,7 @@ log = logging.getLogger(__name__)
 SUPERVISOR_PERIOD_S = 0.1
 TIMER_BACKSTOP_PERIODS = 1.5  # in mocap-trigger mode a step also runs after 1.5 periods without a frame
 MISSION_POLL_S = 0.02
-ARM_TIMEOUT_S = 5.0
-OFFBOARD_PRESTREAM_S = 0.3  # PX4 wants setpoints before it accepts OFFBOARD (within COM_OF_LOSS_T)
+ESTIMATOR_STATUS_MAX_AGE_S = 2.0  # PX4 sends it at 1 Hz unless asked for more (preflight asks for 5 Hz)
 LAND_TIMEOUT_S = 30.0
 OFFBOARD_CONFIRM_TIMEOUT_S = 3.5  # PX4 heartbeats at 1 Hz; MAVSDK too gives a mode switch ~3 s to show
 TASK_CANCEL_TIMEOUT_S = 3.0
@@ -91,10 +93,6 @@ async def push_params(link: Any, values: dict[str, float], *, burst: bool) -> se
     else:
         results = [await one(name, value) for name, value in values.items()]
     return {name for name in results if name is not None}
-
-
-class PreflightError(SqueezeError, RuntimeError):
-    """A preflight condition failed; the app does not arm."""
 
 
 @dataclass(slots=True)
@@ -157,6 +155,9 @@ class OnboardApp:
         self._tasks: list[asyncio.Task[Any]] = []
         self._armed_by_us = False
         self._never_arm_again = False
+        # Geometry goes to PX4 only once preflight found the SQUEEZE rotor layout there (never to an
+        # airframe that is not ours: PX4 accepts any CA_ROTOR* values).
+        self.airframe_verified = False
         self._geometry_target: GeometryTarget | None = None
         self._geometry_policy = GeometryPushPolicy(config.geometry_updates)
         self._last_sqzgeom_s = -math.inf
@@ -642,7 +643,7 @@ class OnboardApp:
             await asyncio.sleep(self.config.geometry_updates.min_period_s)
             target = self._geometry_target
             link = self.link
-            if target is None or link is None or not self.health.link_up:
+            if target is None or link is None or not self.health.link_up or not self.airframe_verified:
                 continue
             now = self.clock()
             due = self._geometry_policy.due(target, now)
@@ -687,15 +688,30 @@ class OnboardApp:
         yaw = quat_to_euler_zyx(np.asarray(pose.quat_ned_frd_wxyz))[2]
         self.mission_result = "flying"
         self.notifier.status(f"mission {self.mission_spec.name}: arming")
-        if self.mission_spec.takeoff_method == "action":
-            await self._takeoff_with_action(pose)
-        else:
-            self.reference.start(self.clock(), np.asarray(pose.position_ned_m), yaw)
-            self._ref = self.reference.update(self.clock(), np.asarray(pose.position_ned_m))
-            self.streaming = True
-            await asyncio.sleep(OFFBOARD_PRESTREAM_S)
-            await self._arm()
-        await link.set_mode(PX4_MAIN_MODE_OFFBOARD)
+        try:
+            if self.mission_spec.takeoff_method == "action":
+                await self._takeoff_with_action(pose)
+                await self._enter_offboard()
+            else:
+                # PX4 indoors (no global position) refuses to arm in Hold and arms in OFFBOARD once
+                # setpoints stream: stream, switch, then arm, each request retried (runtime/arming.py).
+                self.reference.start(self.clock(), np.asarray(pose.position_ned_m), yaw)
+                self._ref = self.reference.update(self.clock(), np.asarray(pose.position_ned_m))
+                self.streaming = True
+                await self._prestream()
+                await self._enter_offboard()
+                await self._arm()
+        except CommandError as exc:  # a clear error and exit status, never a traceback
+            self.streaming = False
+            raise ArmingError(f"arming sequence: {exc}") from exc
+        except PreflightError as exc:
+            self.streaming = False
+            if self._armed_by_us:  # PX4 accepted an arm: it may be armed, so it is a flight's abort now
+                self._never_arm_again = True
+                lost = isinstance(exc, arming_mod.LinkLostError)
+                self.mission_result = "aborted: autopilot link lost" if lost else f"aborted: {exc}"
+                return await self._after_abort()
+            raise
         # The climb (or the first leg) starts now, from where the vehicle is: a ramp that ran while arming
         # would have wound up the position loop's integrators against the ground.
         pose = self.mocap.fresh(self.clock(), cfg.failsafe.mocap_timeout_s)
@@ -706,6 +722,8 @@ class OnboardApp:
         self.notifier.status(f"mission {self.mission_spec.name}: flying")
         offboard_confirmed = False
         switched_at = self.clock()
+        monitor = EstimateMonitor(cfg.flight_checks, cfg.preflight.estimator_flags_required)
+        largest_height_error_m = 0.0
         while self.reference.phase != "done":
             status = link.status.latest
             if status is not None and link.connected(self.clock()) and status.timestamp_s > switched_at:
@@ -723,31 +741,104 @@ class OnboardApp:
             ):
                 self.streaming = False
                 self.mission_result = "aborted: the autopilot never showed offboard mode"
+            largest_height_error_m = max(largest_height_error_m, self._height_error_m())
+            diverged = self._estimate_diverged(monitor)
+            if diverged is not None and self.streaming:
+                await self._abort_on_divergence(diverged)
             if not self.streaming or self._never_arm_again:
                 self.streaming = False
                 if self._never_arm_again:
                     self.mission_result = "aborted: autopilot link lost"
                 return await self._after_abort()
             await asyncio.sleep(MISSION_POLL_S)
-        if self.reference.timed_out_legs:
-            log.warning(
-                "legs %s ended on timeout, not within the goal tolerance", self.reference.timed_out_legs
-            )
-        if self.mission_spec.land:
-            self.notifier.status(f"mission {self.mission_spec.name}: landing")
-            await self._mavsdk_action("land")
-            self.streaming = False
-            await self._wait_disarmed(LAND_TIMEOUT_S)
-        return "done"
+        return await self._finish(largest_height_error_m)
+
+    async def _prestream(self) -> None:
+        """Let setpoints stream for ``offboard_prestream_s`` (PX4 grants OFFBOARD only on a fresh one)."""
+        sent = self.setpoints_sent
+        await asyncio.sleep(self.config.preflight.offboard_prestream_s)
+        if self.setpoints_sent == sent:
+            raise PreflightError("no setpoint could be streamed before OFFBOARD (mocap or arm IMUs stale?)")
+
+    async def _enter_offboard(self) -> None:
+        link = self.link
+        assert link is not None
+        await arming_mod.enter_offboard(link, self.clock, self.config.preflight)
 
     async def _arm(self) -> None:
         link = self.link
         assert link is not None
-        await self._mavsdk_action("arm")
+        await arming_mod.arm(link, self.clock, self.config.preflight, on_accepted=self._on_arm_accepted)
+
+    def _on_arm_accepted(self) -> None:
         self._armed_by_us = True
-        await self._wait(
-            lambda: bool(link.status.latest and link.status.latest.value.armed), ARM_TIMEOUT_S, "armed state"
+
+    def _height_error_m(self) -> float:
+        """|mocap z - reference z| now (0 without both)."""
+        pose = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
+        ref = self._ref
+        if pose is None or ref is None:
+            return 0.0
+        return abs(float(pose.position_ned_m[2]) - float(ref.position_ned_m[2]))
+
+    def _estimate_diverged(self, monitor: EstimateMonitor) -> str | None:
+        link = self.link
+        assert link is not None
+        now = self.clock()
+        est = link.local_position.fresh(now, preflight_mod.ESTIMATE_MAX_AGE_S)
+        pose = self.mocap.fresh(now, self.config.failsafe.mocap_timeout_s)
+        status = link.estimator_status.fresh(now, ESTIMATOR_STATUS_MAX_AGE_S)
+        return monitor.update(
+            now,
+            est.position_ned_m if est is not None else None,
+            pose.position_ned_m if pose is not None else None,
+            status.flags if status is not None else None,
         )
+
+    async def _abort_on_divergence(self, why: str) -> None:
+        """Stop the setpoints (PX4's offboard-loss action takes over) and ask PX4 to land."""
+        log.error("PX4's estimate diverged from mocap: %s; setpoints stop, landing", why)
+        self.streaming = False
+        self.mission_result = f"aborted: PX4's estimate diverged from mocap: {why}"
+        try:
+            await self._mavsdk_action("land")
+        except (CommandError, SqueezeError) as exc:  # PX4's own offboard-loss action remains
+            log.error("land after the divergence not confirmed: %s", exc)
+
+    async def _finish(self, largest_height_error_m: float) -> str:
+        """Land (if the mission does), then the verdict from what was measured; logged when not done."""
+        spec = self.mission_spec
+        assert self.reference is not None
+        pose = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
+        goal = (
+            self.reference.goal_ned_m if spec.segments else enu_position_to_ned(np.asarray(spec.start_enu_m))
+        )
+        final_error_m = (
+            float(np.linalg.norm(np.asarray(pose.position_ned_m) - goal)) if pose is not None else math.nan
+        )
+        landed: bool | None = None
+        if spec.land:
+            self.notifier.status(f"mission {spec.name}: landing")
+            try:
+                await self._mavsdk_action("land")
+            except CommandError as exc:
+                log.error("land refused: %s", exc)
+            self.streaming = False
+            landed = await self._wait_disarmed(LAND_TIMEOUT_S)
+        record = FlightRecord(
+            tuple(self.reference.timed_out_legs), largest_height_error_m, final_error_m, landed
+        )
+        result = verdict(record, self.config.flight_checks, spec.goal_tolerance_m)
+        if result != DONE:
+            log.error("mission %s %s", spec.name, result)
+        else:
+            log.info(
+                "mission %s: goal reached within %.3f m, largest height error %.3f m",
+                spec.name,
+                final_error_m,
+                largest_height_error_m,
+            )
+        return result
 
     async def _takeoff_with_action(self, pose: MocapPose) -> None:
         """PX4's own take-off to the mission's start height (MIS_TAKEOFF_ALT above the ground here)."""
@@ -759,7 +850,10 @@ class OnboardApp:
             "MIS_TAKEOFF_ALT", start_up_m + pose.position_ned_m[2], preflight_mod.PARAM_TYPE_REAL32
         )
         await self._arm()
-        await self._mavsdk_action("takeoff")
+        try:
+            await self._mavsdk_action("takeoff")
+        except CommandError as exc:
+            raise ArmingError(f"PX4 refused the take-off: {exc}") from exc
 
         def at_height() -> bool:
             p = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
@@ -774,7 +868,7 @@ class OnboardApp:
         self.reference.start(self.clock(), np.asarray(now_pose.position_ned_m), yaw)
         self._ref = self.reference.update(self.clock(), np.asarray(now_pose.position_ned_m))
         self.streaming = True
-        await asyncio.sleep(OFFBOARD_PRESTREAM_S)
+        await self._prestream()
 
     async def _after_abort(self) -> str:
         """Keep running (vision still streams, the link reconnects) until PX4 reports disarmed."""
@@ -791,16 +885,17 @@ class OnboardApp:
                 return result
             await asyncio.sleep(SUPERVISOR_PERIOD_S)
 
-    async def _wait_disarmed(self, timeout_s: float) -> None:
+    async def _wait_disarmed(self, timeout_s: float) -> bool:
         link = self.link
         assert link is not None
         deadline = self.clock() + timeout_s
         while self.clock() < deadline:
             status = link.status.latest
             if status is not None and not status.value.armed:
-                return
+                return True
             await asyncio.sleep(MISSION_POLL_S)
-        log.warning("still armed %.0f s after landing", timeout_s)
+        log.error("still armed %.0f s after landing", timeout_s)
+        return False
 
 
 def _pose_finite(pose: MocapPose) -> bool:

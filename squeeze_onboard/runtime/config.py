@@ -21,6 +21,7 @@ from squeeze_onboard.estimation.params import EstimationParams
 from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.runtime.params import (
     FailsafeParams,
+    FlightCheckParams,
     GeometryUpdateParams,
     LinkParams,
     LoggingParams,
@@ -47,6 +48,7 @@ class AppConfig:
     offboard: OffboardParams = field(default_factory=OffboardParams)
     preflight: PreflightParams = field(default_factory=PreflightParams)
     failsafe: FailsafeParams = field(default_factory=FailsafeParams)
+    flight_checks: FlightCheckParams = field(default_factory=FlightCheckParams)
     geometry_updates: GeometryUpdateParams = field(default_factory=GeometryUpdateParams)
     mission: MissionParams = field(default_factory=MissionParams)
     logging: LoggingParams = field(default_factory=LoggingParams)

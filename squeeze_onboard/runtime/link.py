@@ -3,7 +3,8 @@
 The app owns the UDP socket or serial port. A reader thread hands every received chunk to MAVSDK
 (``pass_received_raw_bytes`` on a ``raw://`` connection), mirrors it to the ground station if configured,
 and posts it to the event loop, where pymavlink's parser turns it into messages for the app (heartbeat,
-TIMESYNC, COMMAND_ACK, PARAM_VALUE, LOCAL_POSITION_NED). MAVSDK's outgoing bytes and pymavlink's streams
+TIMESYNC, COMMAND_ACK, PARAM_VALUE, LOCAL_POSITION_NED, ESTIMATOR_STATUS, GPS_GLOBAL_ORIGIN, and PX4's
+reasons: EVENT and STATUSTEXT, see ``px4_reports``). MAVSDK's outgoing bytes and pymavlink's streams
 (component ``app_component_id``) share one locked write.
 
 MAVSDK is used for supervision only (discovery, arm, takeoff, hold, land); its asyncio calls cost
@@ -29,6 +30,7 @@ from squeeze_onboard.errors import CommandError, ConfigError
 from squeeze_onboard.runtime.bridge import ReaderThread, ThreadBridge, Topic
 from squeeze_onboard.runtime.encoder import Encoder, NonFiniteError, param_value_from_wire
 from squeeze_onboard.runtime.params import LinkParams
+from squeeze_onboard.runtime.px4_reports import EVENT_MSG_ID, ReportLog, decode_event
 from squeeze_onboard.topics import BodyAttitude
 
 log = logging.getLogger(__name__)
@@ -40,6 +42,15 @@ PX4_MAIN_MODE_OFFBOARD = 6
 PX4_MAIN_MODE_AUTO = 4
 PX4_AUTO_SUB_LOITER = 3
 PX4_AUTO_SUB_LAND = 6
+EVENT_MSG_TYPE = f"UNKNOWN_{EVENT_MSG_ID}"  # pymavlink 2.4 has no EVENT: it hands over the raw frame
+MAV_SEVERITY_ERROR = 3
+MAV_SEVERITY_WARNING = 4
+
+
+def mav_result_name(result: int) -> str:
+    """MAV_RESULT by name (TEMPORARILY_REJECTED, DENIED, ...), the number if unknown."""
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name.removeprefix("MAV_RESULT_") if entry is not None else f"MAV_RESULT {result}"
 
 
 class Transport(Protocol):
@@ -213,6 +224,27 @@ class LocalPosition:
     velocity_ned_m_s: tuple[float, float, float]
 
 
+@dataclass(frozen=True, slots=True)
+class EstimatorStatus:
+    """PX4's ESTIMATOR_STATUS: EKF2's solution flags (ESTIMATOR_STATUS_FLAGS) and accuracies."""
+
+    timestamp_s: float
+    time_usec: int  # PX4's own time of the estimate
+    flags: int
+    pos_horiz_accuracy_m: float
+    pos_vert_accuracy_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class GpsOrigin:
+    """PX4's GPS_GLOBAL_ORIGIN: the EKF has a global origin (from GNSS, or set by someone)."""
+
+    timestamp_s: float
+    latitude_deg: float
+    longitude_deg: float
+    altitude_m: float
+
+
 def _drop_partial_frame(parser: mavlink.MAVLink) -> None:
     """Forget a partly received frame: what ``MAVLink.__init__`` sets (pymavlink has no public reset)."""
     parser.buf = bytearray()
@@ -259,6 +291,9 @@ class MavlinkLink:
         self.status: Topic[AutopilotStatus] = Topic("autopilot_status")
         self.local_position: Topic[LocalPosition] = Topic("local_position")
         self.attitude: Topic[BodyAttitude] = Topic("autopilot_attitude")
+        self.estimator_status: Topic[EstimatorStatus] = Topic("estimator_status")
+        self.gps_origin: Topic[GpsOrigin] = Topic("gps_origin")
+        self.reports = ReportLog()
         self._handlers: dict[str, list[Callable[[Any], None]]] = {}
         self._ack_waiters: dict[int, list[asyncio.Future[int]]] = {}
         self._param_waiters: dict[str, list[asyncio.Future[tuple[float, int]]]] = {}
@@ -447,8 +482,30 @@ class MavlinkLink:
                 ),
                 now,
             )
+        elif msg_type == "ESTIMATOR_STATUS" and from_autopilot:
+            self.estimator_status.publish(
+                EstimatorStatus(
+                    now, int(msg.time_usec), int(msg.flags), msg.pos_horiz_accuracy, msg.pos_vert_accuracy
+                ),
+                now,
+            )
+        elif msg_type == "GPS_GLOBAL_ORIGIN" and from_autopilot:
+            self.gps_origin.publish(
+                GpsOrigin(now, msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3), now
+            )
         elif msg_type == "STATUSTEXT" and from_autopilot:
-            log.info("autopilot: %s", msg.text)
+            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode(errors="replace")
+            report = self.reports.add_statustext(
+                int(msg.severity), text, int(getattr(msg, "id", 0)), int(getattr(msg, "chunk_seq", 0)), now
+            )
+            if report is not None:
+                _log_report(report.level, report.text)
+        elif msg_type == EVENT_MSG_TYPE and from_autopilot:
+            event = decode_event(bytes(msg.get_msgbuf()))
+            if event is not None:
+                report = self.reports.add_event(event, now)
+                if report is not None:
+                    _log_report(report.level, report.text)
         for handler in self._handlers.get(msg_type, ()):
             handler(msg)
 
@@ -501,14 +558,22 @@ class MavlinkLink:
         if result != mavlink.MAV_RESULT_ACCEPTED:
             log.warning("message %d at %.0f Hz refused (MAV_RESULT %d)", message_id, rate_hz, result)
 
+    async def request_message(self, message_id: int) -> int:
+        """MAV_CMD_REQUEST_MESSAGE: the MAV_RESULT (PX4 answers DENIED when it has nothing to send)."""
+        return await self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, [message_id])
+
     async def set_mode(self, main_mode: int, sub_mode: int = 0) -> None:
+        result = await self.request_mode(main_mode, sub_mode)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise CommandError(f"mode change to {main_mode}/{sub_mode} refused ({mav_result_name(result)})")
+
+    async def request_mode(self, main_mode: int, sub_mode: int = 0) -> int:
+        """MAV_CMD_DO_SET_MODE (PX4 custom mode); the MAV_RESULT. CommandError without an ack."""
         status = self.status.latest
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if status is not None and status.value.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        result = await self.command(mavlink.MAV_CMD_DO_SET_MODE, [base, main_mode, sub_mode])
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise CommandError(f"mode change to {main_mode}/{sub_mode} refused (MAV_RESULT {result})")
+        return await self.command(mavlink.MAV_CMD_DO_SET_MODE, [base, main_mode, sub_mode])
 
     async def get_param(self, name: str, timeout_s: float | None = None) -> tuple[float, int]:
         timeout = self.params.command_timeout_s if timeout_s is None else timeout_s
@@ -544,6 +609,15 @@ class MavlinkLink:
         if last is None:
             raise CommandError(f"parameter {name}: no PARAM_VALUE echo within {timeout:.1f} s")
         raise CommandError(f"parameter {name}: set to {value!r} but the autopilot echoed {last[0]!r}")
+
+
+def _log_report(level: int, text: str) -> None:
+    if level <= MAV_SEVERITY_ERROR:
+        log.error("autopilot: %s", text)
+    elif level == MAV_SEVERITY_WARNING:
+        log.warning("autopilot: %s", text)
+    else:
+        log.info("autopilot: %s", text)
 
 
 def _same_value(a: float, b: float, param_type: int) -> bool:

@@ -17,7 +17,7 @@ from squeeze_onboard.settings.loader import field_spec
 VisionMessage = Literal["odometry", "vision_position_estimate"]
 MocapLossAction = Literal["hold", "land", "none"]
 ParamPolicy = Literal["check", "set", "ignore"]
-# The PX4 parameters preflight takes from its own keys (ev_ctrl .. rc_in_mode; runtime/preflight.py):
+# The PX4 parameters preflight takes from its own keys (ev_ctrl .. ev_delay_ms; runtime/preflight.py):
 # px4_tuning may not name them too.
 PREFLIGHT_OWN_PX4_PARAMS = (
     "EKF2_EV_CTRL",
@@ -25,7 +25,12 @@ PREFLIGHT_OWN_PX4_PARAMS = (
     "COM_OF_LOSS_T",
     "COM_OBL_RC_ACT",
     "COM_RC_IN_MODE",
+    "EKF2_EV_DELAY",
 )
+# ESTIMATOR_STATUS_FLAGS: attitude 1, horizontal velocity 2, vertical velocity 4, horizontal position
+# (relative) 8, vertical position (absolute) 32. EKF2 main sets them from its control status (tilt aligned;
+# local horizontal position valid; a vertical aiding source active); indoors with vision, SITL reported 495.
+ESTIMATOR_FLAGS_FOR_OFFBOARD = 1 | 2 | 4 | 8 | 32
 AdmittancePolicy = Literal["always", "segment", "contact", "off"]
 TakeoffMethod = Literal["action", "offboard"]
 
@@ -91,7 +96,7 @@ class PreflightParams:
         30.0, unit="s", min=0.1, max=600.0, doc="wait for the autopilot's heartbeat"
     )
     sensors_timeout_s: float = field_spec(
-        15.0, unit="s", min=0.1, max=600.0, doc="wait for live mocap, both arm IMUs and a valid estimate"
+        15.0, unit="s", min=0.1, max=600.0, doc="wait for live mocap and both arm IMUs"
     )
     param_policy: ParamPolicy = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
         "set", doc="check: refuse on mismatch; set: write the expected values; ignore: skip"
@@ -103,6 +108,14 @@ class PreflightParams:
     )
     offboard_loss_action: int = field_spec(4, min=0, max=7, doc="COM_OBL_RC_ACT: 4 = Land (no RC indoors)")
     rc_in_mode: int = field_spec(4, min=0, max=4, doc="COM_RC_IN_MODE: 4 = no RC checks")
+    ev_delay_ms: float = field_spec(
+        0.0,
+        unit="ms",
+        min=0.0,
+        max=300.0,
+        doc="EKF2_EV_DELAY: PX4 reads it only at boot, so it is checked, never set (0: PX4's default; the "
+        "vision samples carry their own time through TIMESYNC)",
+    )
     estimate_max_error_m: float = field_spec(
         0.10,
         unit="m",
@@ -110,7 +123,85 @@ class PreflightParams:
         min_exclusive=True,
         doc="PX4's local position must agree with mocap this well",
     )
-    require_estimate: bool = field_spec(True, doc="wait for PX4's LOCAL_POSITION_NED to agree with mocap")
+    estimate_max_heading_error_rad: float = field_spec(
+        math.radians(10.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        min_exclusive=True,
+        max=180.0,
+        doc="PX4's heading (ATTITUDE_QUATERNION) must agree with the mocap heading this well: the yaw is "
+        "from vision, not a free gyro yaw",
+    )
+    require_estimate: bool = field_spec(
+        True, doc="wait for PX4's estimate (ESTIMATOR_STATUS flags, position and heading) to agree with mocap"
+    )
+    estimator_flags_required: int = field_spec(
+        ESTIMATOR_FLAGS_FOR_OFFBOARD,
+        min=0,
+        max=4095,
+        doc="ESTIMATOR_STATUS flags that must all be set (47: attitude, horizontal and vertical velocity, "
+        "horizontal position, vertical position); 0: an autopilot without ESTIMATOR_STATUS, checked by "
+        "LOCAL_POSITION_NED alone (which PX4 sends while invalid)",
+    )
+    estimator_status_rate_hz: float = field_spec(
+        5.0,
+        unit="Hz",
+        min=0.1,
+        max=50.0,
+        doc="ESTIMATOR_STATUS asked at this rate (PX4's onboard link sends it at 1 Hz)",
+    )
+    estimate_timeout_s: float = field_spec(
+        30.0,
+        unit="s",
+        min=0.1,
+        max=600.0,
+        doc="wait for PX4's estimate after the parameters are applied (SITL reports 'horizontal position "
+        "unstable' / 'no heading reference' for a while after vision starts)",
+    )
+    estimate_settle_s: float = field_spec(
+        1.0,
+        unit="s",
+        min=0.0,
+        max=60.0,
+        doc="the estimate must agree with mocap this long, counted from the first ESTIMATOR_STATUS after "
+        "the last parameter write (PX4 echoes a write before EKF2 has acted on it)",
+    )
+    airframe_check: bool = field_spec(
+        True, doc="refuse an airframe whose CA_ROTOR* layout is not the vehicle's (before any geometry push)"
+    )
+    airframe_position_tolerance_m: float = field_spec(
+        0.03,
+        unit="m",
+        min=0.0,
+        min_exclusive=True,
+        doc="CA_ROTOR{i}_PX/PY within this of the unfolded geometry (a quarter of the 0.125 m arm): PX4 "
+        "SIH's X quad at +-1 m, or a '+' of another size, is refused",
+    )
+    airframe_km_tolerance_m: float = field_spec(
+        0.005,
+        unit="m",
+        min=0.0,
+        min_exclusive=True,
+        doc="CA_ROTOR{i}_KM within this of +-vehicle.yaw_moment_coeff_m (sign: the rotor's spin)",
+    )
+    offboard_prestream_s: float = field_spec(
+        0.5,
+        unit="s",
+        min=0.05,
+        max=5.0,
+        doc="setpoints stream this long before OFFBOARD is asked (PX4 wants them within COM_OF_LOSS_T)",
+    )
+    arm_attempts: int = field_spec(
+        5, min=1, max=100, doc="OFFBOARD switch and arm requests, each tried this many times"
+    )
+    arm_retry_period_s: float = field_spec(
+        2.0,
+        unit="s",
+        min=0.1,
+        max=60.0,
+        doc="between refused requests (PX4's checks clear within seconds of vision settling)",
+    )
     px4_tuning: tuple[str, ...] = field_spec(
         (),
         doc="NAME=value PX4 parameters of the airframe's tuning, checked or set as param_policy says, with "
@@ -124,7 +215,7 @@ class PreflightParams:
             raise ValueError(f"px4_tuning: {', '.join(repeated)} given more than once")
         own = [n for n in names if n in PREFLIGHT_OWN_PX4_PARAMS]
         if own:
-            keys = "ev_ctrl .. rc_in_mode"
+            keys = "ev_ctrl .. ev_delay_ms"
             raise ValueError(f"px4_tuning: {', '.join(own)} comes from preflight's own keys ({keys})")
 
     def px4_tuning_values(self) -> list[tuple[str, float]]:
@@ -150,6 +241,33 @@ class FailsafeParams:
     )
     loop_overrun_warn_s: float = field_spec(
         0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class FlightCheckParams:
+    """In-flight checks of PX4's estimate, and what makes the mission's verdict a failure."""
+
+    estimate_divergence_m: float = field_spec(
+        0.25,
+        unit="m",
+        min=0.0,
+        min_exclusive=True,
+        doc="PX4's local position this far from mocap (an EKF2 reset, a height-reference jump) ...",
+    )
+    estimate_divergence_s: float = field_spec(
+        0.3,
+        unit="s",
+        min=0.0,
+        max=10.0,
+        doc="... for this long stops the setpoints and asks PX4 to land (so do lost ESTIMATOR_STATUS flags)",
+    )
+    max_height_error_m: float = field_spec(
+        0.5,
+        unit="m",
+        min=0.0,
+        min_exclusive=True,
+        doc="the vehicle (mocap) further above or below its reference than this at any time fails the flight",
     )
 
 

@@ -134,7 +134,9 @@ def fly(
 def test_a_mission_streams_setpoints_and_vision_then_lands(tmp_path: Path) -> None:
     f = fly(SHORT_MISSION, tmp=tmp_path)
     assert f.status == 0 and f.app.mission_result == "done"
-    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[0].msg.get_srcComponent() == 195  # MAVSDK
+    # Armed by the app's own component (its COMMAND_ACK and PX4's reasons are read there), in OFFBOARD
+    arm = f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[0]
+    assert arm.msg.get_srcComponent() == 196
     assert f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
     modes = [r.msg.param2 for r in f.px4.commands(mavlink.MAV_CMD_DO_SET_MODE)]
     assert 6 in modes  # OFFBOARD
@@ -209,7 +211,7 @@ def test_a_stale_arm_imu_falls_back_to_the_nominal_geometry(caplog: pytest.LogCa
 @pytest.mark.integration
 def test_link_loss_keeps_running_and_never_arms_again() -> None:
     async def cut_link(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
-        await until(lambda: px4.custom_mode == 6 << 16, CONDITION_TIMEOUT_S, "offboard flight")
+        await until(lambda: px4.armed and px4.custom_mode == 6 << 16, CONDITION_TIMEOUT_S, "offboard flight")
         px4.send_heartbeats = False
         await until(lambda: not app.health.link_up, CONDITION_TIMEOUT_S, "link counted lost")
         vision_before = app.vision_sent
@@ -233,7 +235,7 @@ def test_a_stalled_control_loop_lets_no_stale_setpoint_through() -> None:
         windows.append((t0, time.monotonic()))
 
     async def stall(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
-        await until(lambda: px4.custom_mode == 6 << 16, CONDITION_TIMEOUT_S, "offboard flight")
+        await until(lambda: px4.armed and px4.custom_mode == 6 << 16, CONDITION_TIMEOUT_S, "offboard flight")
         block(short_stall_s)
         sent = app.setpoints_sent
         await until(lambda: app.setpoints_sent > sent + 10, CONDITION_TIMEOUT_S, "streaming resumes")

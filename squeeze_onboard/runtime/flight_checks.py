@@ -1,0 +1,94 @@
+"""In-flight checks of PX4's estimate against mocap, and the mission's verdict from measured outcomes.
+
+Real PX4 SITL moved its local z by +489 m within a second when its height reference changed, and the
+app then flew its setpoints in that frame (to 75 m) and reported "done". Two checks make that
+impossible to miss: ``EstimateMonitor`` compares PX4's local position (what PX4 flies the setpoints
+in) with mocap (where the vehicle is) and reports a divergence that lasted
+``flight_checks.estimate_divergence_s``; ``verdict`` turns the flight's record (legs that timed out,
+the largest height error from the reference, the distance from the goal at the end, the landing)
+into "done" only when every one of them is within its limit.
+
+Pure: time is passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from squeeze_onboard.runtime.params import FlightCheckParams
+
+DONE = "done"
+
+
+class EstimateMonitor:
+    """PX4's estimate against mocap while flying; ``update`` returns the reason once it diverged."""
+
+    def __init__(self, params: FlightCheckParams, flags_required: int) -> None:
+        self.params = params
+        self.flags_required = flags_required
+        self._bad_since: float | None = None
+        self.largest_error_m = 0.0
+
+    def update(
+        self,
+        now_s: float,
+        px4_position_ned_m: Sequence[float] | None,
+        mocap_position_ned_m: Sequence[float] | None,
+        estimator_flags: int | None,
+    ) -> str | None:
+        """None while the estimate is good or unknown (missing inputs are other failsafes' business)."""
+        why = ""
+        if px4_position_ned_m is not None and mocap_position_ned_m is not None:
+            err = np.asarray(px4_position_ned_m, dtype=float) - np.asarray(mocap_position_ned_m, dtype=float)
+            err_m = float(np.linalg.norm(err))
+            self.largest_error_m = max(self.largest_error_m, err_m)
+            if err_m > self.params.estimate_divergence_m:
+                limit_m = self.params.estimate_divergence_m
+                why = f"PX4's local position is {err_m:.2f} m from mocap (limit {limit_m:.2f} m)"
+        if not why and estimator_flags is not None and self.flags_required:
+            missing = self.flags_required & ~estimator_flags
+            if missing:
+                why = f"EKF2 lost ESTIMATOR_STATUS flags {missing} (has {estimator_flags})"
+        if not why:
+            self._bad_since = None
+            return None
+        if self._bad_since is None:
+            self._bad_since = now_s
+        if now_s - self._bad_since >= self.params.estimate_divergence_s:
+            return f"{why} for {now_s - self._bad_since:.2f} s"
+        return None
+
+
+@dataclass(frozen=True, slots=True)
+class FlightRecord:
+    """What a flight measured, for its verdict."""
+
+    timed_out_legs: tuple[int, ...]
+    largest_height_error_m: float  # |mocap z - reference z| over the flight
+    final_goal_error_m: float  # mocap position at the end of the hover to the mission's goal (nan: unknown)
+    landed_and_disarmed: bool | None  # None: the mission does not land
+
+
+def verdict(record: FlightRecord, params: FlightCheckParams, goal_tolerance_m: float) -> str:
+    """ "done" if every outcome is within its limit, else "failed: " and each reason."""
+    reasons = []
+    if record.timed_out_legs:
+        reasons.append(f"legs {list(record.timed_out_legs)} ended on timeout, not within the goal tolerance")
+    if record.largest_height_error_m > params.max_height_error_m:
+        reasons.append(
+            f"flew {record.largest_height_error_m:.2f} m above or below its reference "
+            f"(limit {params.max_height_error_m:.2f} m)"
+        )
+    if not math.isfinite(record.final_goal_error_m):
+        reasons.append("no mocap pose at the goal to measure the final error")
+    elif record.final_goal_error_m > goal_tolerance_m:
+        reasons.append(
+            f"ended {record.final_goal_error_m:.2f} m from the goal (tolerance {goal_tolerance_m:.2f} m)"
+        )
+    if record.landed_and_disarmed is False:
+        reasons.append("still armed after landing")
+    return DONE if not reasons else "failed: " + "; ".join(reasons)

@@ -43,6 +43,7 @@ PX4_MAIN_MODE_AUTO = 4
 PX4_AUTO_SUB_LOITER = 3
 PX4_AUTO_SUB_LAND = 6
 EVENT_MSG_TYPE = f"UNKNOWN_{EVENT_MSG_ID}"  # pymavlink 2.4 has no EVENT: it hands over the raw frame
+MAVLINK_V2_SENDER_COMPONENT_BYTE = 6  # magic, len, flags x2, seq, system id (5), component id (6)
 MAV_SEVERITY_ERROR = 3
 MAV_SEVERITY_WARNING = 4
 
@@ -500,14 +501,24 @@ class MavlinkLink:
             )
             if report is not None:
                 _log_report(report.level, report.text)
-        elif msg_type == EVENT_MSG_TYPE and from_autopilot:
-            event = decode_event(bytes(msg.get_msgbuf()))
+        elif msg_type == EVENT_MSG_TYPE:
+            # pymavlink fills no header for a message it does not know: the sender is in the raw frame.
+            frame = bytes(msg.get_msgbuf())
+            event = decode_event(frame) if self._from_autopilot_frame(frame) else None
             if event is not None:
                 report = self.reports.add_event(event, now)
                 if report is not None:
                     _log_report(report.level, report.text)
         for handler in self._handlers.get(msg_type, ()):
             handler(msg)
+
+    def _from_autopilot_frame(self, frame: bytes) -> bool:
+        """A raw MAVLink 2 frame's sender (system, component at bytes 5 and 6) is the autopilot."""
+        return (
+            len(frame) > MAVLINK_V2_SENDER_COMPONENT_BYTE
+            and frame[MAVLINK_V2_SENDER_COMPONENT_BYTE - 1] == self.params.target_system_id
+            and frame[MAVLINK_V2_SENDER_COMPONENT_BYTE] == self.params.target_component_id
+        )
 
     # ---------------------------------------------------------------- health
     def connected(self, now_s: float) -> bool:

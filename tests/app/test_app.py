@@ -96,6 +96,7 @@ def fly(
     tmp: Path | None = None,
     config_path: Path = CONFIG,
     px4_params: dict[str, tuple[float, int]] | None = None,
+    px4_setup: Callable[[FakeAutopilot], None] | None = None,
 ) -> Flight:
     port = free_udp_port()
     config = app_config(port, *extra)
@@ -105,6 +106,8 @@ def fly(
     arms = MockArmImuSource(config.arm_imu)
     px4 = FakeAutopilot(port)
     px4.params.update(px4_params or {})
+    if px4_setup is not None:
+        px4_setup(px4)
     px4.start()
     app = OnboardApp(
         config,

@@ -1,0 +1,364 @@
+"""The app's checks made for real PX4 (issue 26): PX4's reasons, the airframe, the parameters PX4 must not
+have written live, the estimate's validity, the arming sequence, the in-flight divergence and the verdict.
+
+Pure parts are tested alone; the sequence runs the app against ``FakeAutopilot`` (which behaves like PX4
+SITL where it matters: it arms only in OFFBOARD with setpoints, streams ESTIMATOR_STATUS and EVENTs).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from app.fake_autopilot import SIH_QUADX_AIRFRAME, FakeAutopilot
+from app.test_app import CONDITION_TIMEOUT_S, LONG_MISSION, SHORT_MISSION, fly, until
+from squeeze_onboard.runtime import preflight
+from squeeze_onboard.runtime.app import OnboardApp
+from squeeze_onboard.runtime.bridge import Topic
+from squeeze_onboard.runtime.config import load_app_config
+from squeeze_onboard.runtime.flight_checks import EstimateMonitor, FlightRecord, verdict
+from squeeze_onboard.runtime.link import EstimatorStatus, GpsOrigin, LocalPosition
+from squeeze_onboard.runtime.params import FlightCheckParams, MissionSegment
+from squeeze_onboard.runtime.px4_reports import (
+    ARMING_CHECK_SUMMARY,
+    HEALTH_REPORT_SUMMARY,
+    Px4Event,
+    ReportLog,
+    decode_event,
+)
+from squeeze_onboard.topics import BodyAttitude, MocapPose
+
+CONFIG = Path(__file__).resolve().parents[2] / "config" / "squeeze.yaml"
+NO_HEADING = 1 << 24 | 13426421
+ARM_DENIED = 1 << 24 | 133277
+ARM_DENIED_TEXT = "Arming denied: Resolve system health failures first"
+FLAGS_NO_VISION = 229  # what PX4 SITL reported indoors (GPS off) before vision: attitude, vertical only
+
+
+# ---------------------------------------------------------------------- PX4's reports
+def test_an_event_frame_built_as_px4_sends_it_decodes_to_its_text() -> None:
+    px4 = FakeAutopilot(0)
+    sent: list[bytes] = []
+    px4.send_raw = sent.append  # type: ignore[method-assign]
+    try:
+        px4.send_event(ARM_DENIED, 2)
+    finally:
+        px4.sock.close()
+    event = decode_event(sent[0])
+    assert event == Px4Event(ARM_DENIED, 2)
+    assert event.text == "Arming denied: Resolve system health failures first"
+    assert Px4Event(1 << 24 | 42, 3).text == "PX4 event 0x0100002a"
+
+
+def test_the_health_report_keeps_its_failing_checks_and_the_refusal_reasons_name_them() -> None:
+    log = ReportLog()
+    for eid, level in ((ARMING_CHECK_SUMMARY, 8), (NO_HEADING, 3), (1 << 24 | 377561, 6)):
+        assert log.add_event(Px4Event(eid, level), 1.0) is None
+    assert log.health_failures == ()  # not before the report is complete
+    log.add_event(Px4Event(HEALTH_REPORT_SUMMARY, 8), 1.0)
+    assert log.health_failures == ("No heading reference",)  # the info-level "no mission" is no failure
+    report = log.add_event(Px4Event(ARM_DENIED, 2), 2.0)
+    assert report is not None and report.text.startswith("Arming denied")
+    assert log.refusal_reasons(1.5) == [
+        "Arming denied: Resolve system health failures first",
+        "No heading reference",
+    ]
+    assert log.refusal_reasons(2.5) == ["No heading reference"]
+
+
+def test_statustext_chunks_are_joined_as_px4_splits_them() -> None:
+    log = ReportLog()
+    first = "Arming denied: Resolve system health failures firs"  # 50 characters: more follows
+    assert log.add_statustext(2, first, 7, 0, 1.0) is None
+    report = log.add_statustext(2, "t\t", 7, 1, 1.0)
+    assert report is not None and report.text == "Arming denied: Resolve system health failures first"
+
+
+# ---------------------------------------------------------------------- airframe
+def _layout(values: dict[str, tuple[float, int]]) -> list[preflight.RotorLayout]:
+    return [
+        preflight.RotorLayout(
+            values[f"CA_ROTOR{i}_PX"][0], values[f"CA_ROTOR{i}_PY"][0], values[f"CA_ROTOR{i}_KM"][0]
+        )
+        for i in range(4)
+    ]
+
+
+def test_the_sih_x_quad_is_refused_rotor_by_rotor_and_squeeze_accepted() -> None:
+    config = load_app_config(CONFIG)
+    expected = preflight.expected_rotor_layout(config.vehicle)
+    tol_m, km_tol_m = config.preflight.airframe_position_tolerance_m, config.preflight.airframe_km_tolerance_m
+    problems = preflight.airframe_problems(4, _layout(SIH_QUADX_AIRFRAME), expected, tol_m, km_tol_m)
+    assert len(problems) == 4
+    assert problems[0].startswith(
+        "rotor 0: CA_ROTOR0_PX/PY = (1.000, 1.000) m, KM +0.050 m; SQUEEZE's is (0.125"
+    )
+    assert preflight.airframe_problems(4, expected, expected, tol_m, km_tol_m) == []
+    # A rotor spinning the wrong way (KM sign) is another airframe too, wherever it sits.
+    flipped = [*expected[:3], replace(expected[3], km_m=-expected[3].km_m)]
+    assert [p[:7] for p in preflight.airframe_problems(4, flipped, expected, tol_m, km_tol_m)] == ["rotor 3"]
+    assert preflight.airframe_problems(6, [], expected, tol_m, km_tol_m) == [
+        "CA_ROTOR_COUNT is 6, SQUEEZE has 4 rotors"
+    ]
+
+
+# ---------------------------------------------------------------------- parameters
+@dataclass
+class _ParamLink:
+    """Just the parameter calls of MavlinkLink, over a dict (what was set is recorded)."""
+
+    values: dict[str, tuple[float, int]]
+    gps_origin: Topic[GpsOrigin] = field(default_factory=lambda: Topic("gps_origin"))
+    sets: list[str] = field(default_factory=list)
+
+    async def get_param(self, name: str) -> tuple[float, int]:
+        return self.values.get(name, (0.0, mavlink.MAV_PARAM_TYPE_REAL32))
+
+    async def set_param(self, name: str, value: float, param_type: int) -> None:
+        self.sets.append(name)
+        self.values[name] = (value, param_type)
+
+
+def _indoor_values(**changes: float) -> dict[str, tuple[float, int]]:
+    int32, real32 = mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_REAL32
+    values = {
+        "EKF2_EV_CTRL": (15.0, int32),
+        "EKF2_HGT_REF": (3.0, int32),
+        "EKF2_EV_DELAY": (0.0, real32),
+        "COM_OF_LOSS_T": (0.5, real32),
+        "COM_OBL_RC_ACT": (4.0, int32),
+        "COM_RC_IN_MODE": (4.0, int32),
+        "EKF2_GPS_CTRL": (0.0, int32),
+    }
+    for name, value in changes.items():
+        values[name] = (value, values[name][1])
+    return values
+
+
+@pytest.mark.parametrize(
+    ("values", "origin", "why"),
+    [
+        (_indoor_values(EKF2_HGT_REF=1.0), True, "PX4 has a GPS origin (GPS_GLOBAL_ORIGIN)"),
+        (_indoor_values(EKF2_HGT_REF=1.0, EKF2_GPS_CTRL=7.0), False, "PX4 fuses GPS (EKF2_GPS_CTRL 7)"),
+    ],
+)
+def test_the_height_reference_is_never_changed_while_gps_gives_an_origin(
+    values: dict[str, tuple[float, int]], origin: bool, why: str
+) -> None:
+    link = _ParamLink(values)
+    out = asyncio.run(preflight.check_params(link, load_app_config(CONFIG), gps_origin_known=origin))  # type: ignore[arg-type]
+    assert link.sets == []
+    assert len(out.problems) == 1 and out.problems[0].startswith(
+        "EKF2_HGT_REF is 1 (GNSS), expected 3 (vision)"
+    )
+    assert why in out.problems[0] and "reboot PX4" in out.problems[0]
+
+
+def test_without_gps_the_height_reference_is_set_and_the_write_recorded() -> None:
+    link = _ParamLink(_indoor_values(EKF2_HGT_REF=0.0))
+    out = asyncio.run(preflight.check_params(link, load_app_config(CONFIG), gps_origin_known=False))  # type: ignore[arg-type]
+    assert out.problems == [] and link.sets == ["EKF2_HGT_REF"] and out.written == ["EKF2_HGT_REF"]
+
+
+def test_a_boot_only_parameter_is_refused_with_set_and_reboot_never_written() -> None:
+    link = _ParamLink(_indoor_values())
+    config = load_app_config(CONFIG, ("preflight.ev_delay_ms=12",))
+    out = asyncio.run(preflight.check_params(link, config, gps_origin_known=False))  # type: ignore[arg-type]
+    assert link.sets == []
+    assert out.problems == [
+        "EKF2_EV_DELAY is 0, expected 12 (vision delay [ms]): PX4 reads it only at boot, so the app does not "
+        "set it; set it on PX4 (param set EKF2_EV_DELAY 12; param save) and reboot PX4"
+    ]
+
+
+# ---------------------------------------------------------------------- estimate
+@dataclass
+class _EstimateLink:
+    estimator_status: Topic[EstimatorStatus] = field(default_factory=lambda: Topic("est"))
+    local_position: Topic[LocalPosition] = field(default_factory=lambda: Topic("lpn"))
+    attitude: Topic[BodyAttitude] = field(default_factory=lambda: Topic("att"))
+    reports: ReportLog = field(default_factory=ReportLog)
+
+
+def _yaw_quat(yaw_rad: float) -> tuple[float, float, float, float]:
+    return (math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2))
+
+
+def _estimate_setup(
+    now: float, flags: int, px4_position: tuple[float, float, float], px4_yaw_rad: float, status_s: float
+) -> tuple[_EstimateLink, Topic[MocapPose]]:
+    link = _EstimateLink()
+    link.estimator_status.publish(EstimatorStatus(status_s, 1, flags, 0.01, 0.01), status_s)
+    link.local_position.publish(LocalPosition(now, px4_position, (0.0, 0.0, 0.0)), now)
+    link.attitude.publish(BodyAttitude(now, _yaw_quat(px4_yaw_rad), (0.0, 0.0, 0.0)), now)
+    mocap: Topic[MocapPose] = Topic("mocap")
+    mocap.publish(MocapPose(now, 1, math.nan, (0.0, 0.0, -0.8), _yaw_quat(0.0), True, 1), now)
+    return link, mocap
+
+
+def test_the_estimate_counts_only_after_the_writes_and_names_what_ekf2_lacks() -> None:
+    config = load_app_config(CONFIG)
+    now = 10.0
+    good = ((0.0, 0.0, -0.8), 0.0)
+    link, mocap = _estimate_setup(now, 495, *good, status_s=9.9)
+    problems = preflight.estimate_problems(link, mocap, config, now, applied_after_s=9.95)  # type: ignore[arg-type]
+    assert problems == ["no ESTIMATOR_STATUS from PX4 since the parameters were applied"]
+    assert preflight.estimate_problems(link, mocap, config, now, applied_after_s=9.0) == []  # type: ignore[arg-type]
+    link, mocap = _estimate_setup(now, FLAGS_NO_VISION, *good, status_s=now)
+    assert preflight.estimate_problems(link, mocap, config, now, 9.0) == [  # type: ignore[arg-type]
+        "EKF2 (ESTIMATOR_STATUS flags 229) lacks horizontal velocity, horizontal position (relative)"
+    ]
+
+
+def test_a_free_gyro_heading_or_an_offset_position_does_not_pass() -> None:
+    config = load_app_config(CONFIG)
+    now = 10.0
+    link, mocap = _estimate_setup(now, 495, (0.0, 0.0, -0.8), math.radians(30.0), status_s=now)
+    link.reports.add_event(Px4Event(ARMING_CHECK_SUMMARY, 8), now)
+    link.reports.add_event(Px4Event(NO_HEADING, 3), now)
+    link.reports.add_event(Px4Event(HEALTH_REPORT_SUMMARY, 8), now)
+    assert preflight.estimate_problems(link, mocap, config, now, 9.0) == [  # type: ignore[arg-type]
+        "PX4 reports No heading reference",
+        "PX4's heading is 30.0 deg from mocap's (limit 10.0 deg)",
+    ]
+    link, mocap = _estimate_setup(now, 495, (0.0, 0.0, 488.2), 0.0, status_s=now)
+    assert preflight.estimate_problems(link, mocap, config, now, 9.0) == [  # type: ignore[arg-type]
+        "PX4's local position is 489.000 m from mocap (limit 0.100 m)"
+    ]
+
+
+# ---------------------------------------------------------------------- in flight, verdict
+def test_the_divergence_must_last_its_time_and_a_good_sample_resets_it() -> None:
+    params = FlightCheckParams(estimate_divergence_m=0.25, estimate_divergence_s=0.3)
+    monitor = EstimateMonitor(params, 47)
+    mocap = (0.0, 0.0, -0.8)
+    assert monitor.update(0.0, (0.0, 0.0, 488.0), mocap, 495) is None
+    assert monitor.update(0.2, (0.0, 0.0, 488.0), mocap, 495) is None
+    assert monitor.update(0.25, mocap, mocap, 495) is None  # back: the clock restarts
+    assert monitor.update(0.3, (0.3, 0.0, -0.8), mocap, 495) is None
+    why = monitor.update(0.61, (0.3, 0.0, -0.8), mocap, 495)
+    assert why == "PX4's local position is 0.30 m from mocap (limit 0.25 m) for 0.31 s"
+    lost = EstimateMonitor(params, 47)
+    assert lost.update(0.0, mocap, mocap, FLAGS_NO_VISION) is None
+    assert (
+        lost.update(0.4, mocap, mocap, FLAGS_NO_VISION)
+        == "EKF2 lost ESTIMATOR_STATUS flags 10 (has 229) for 0.40 s"
+    )
+
+
+def test_the_verdict_is_done_only_when_every_outcome_is_within_its_limit() -> None:
+    params = FlightCheckParams(max_height_error_m=0.5)
+    ok = FlightRecord((), 0.1, 0.05, True)
+    assert verdict(ok, params, 0.15) == "done"
+    assert verdict(replace(ok, largest_height_error_m=74.2), params, 0.15) == (
+        "failed: flew 74.20 m above or below its reference (limit 0.50 m)"
+    )
+    bad = FlightRecord((1,), 0.1, 0.4, False)
+    assert verdict(bad, params, 0.15) == (
+        "failed: legs [1] ended on timeout, not within the goal tolerance; ended 0.40 m from the goal "
+        "(tolerance 0.15 m); still armed after landing"
+    )
+    assert verdict(replace(ok, final_goal_error_m=math.nan), params, 0.15).startswith("failed: no mocap pose")
+
+
+# ---------------------------------------------------------------------- the app against the fake PX4
+FAST_RETRIES = (
+    "preflight.arm_attempts=3",
+    "preflight.arm_retry_period_s=0.1",
+    "preflight.estimate_settle_s=0.3",
+)
+
+
+@pytest.mark.integration
+def test_arming_is_retried_after_px4_refuses_and_its_reason_is_logged(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    def refuse_twice(px4: FakeAutopilot) -> None:
+        px4.arm_refusals = 2
+
+    with caplog.at_level(logging.WARNING):
+        f = fly(SHORT_MISSION, *FAST_RETRIES, px4_setup=refuse_twice)
+    assert f.status == 0 and f.app.mission_result == "done"
+    arms = f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert len(arms) == 3
+    offboard = [r for r in f.px4.commands(mavlink.MAV_CMD_DO_SET_MODE) if r.msg.param2 == 6]
+    assert offboard[0].time_s < arms[0].time_s  # OFFBOARD first, then arm
+    refusals = [r.message for r in caplog.records if "arm refused" in r.message]
+    assert refusals == [
+        f"arm refused (attempt {i} of 3): TEMPORARILY_REJECTED: {ARM_DENIED_TEXT}" for i in (1, 2)
+    ]
+
+
+@pytest.mark.integration
+def test_a_vehicle_that_never_arms_ends_with_px4s_reason_and_exit_status_2() -> None:
+    def refuse_always(px4: FakeAutopilot) -> None:
+        px4.arm_refusals = 1000
+
+    f = fly(SHORT_MISSION, *FAST_RETRIES, px4_setup=refuse_always)
+    assert f.status == 2
+    assert f.app.mission_result == (
+        "preflight failed: PX4 refused to arm 3 times; last: TEMPORARILY_REJECTED: "
+        "Arming denied: Resolve system health failures first"
+    )
+    assert f.app.streaming is False
+
+
+@pytest.mark.integration
+def test_an_x_quad_airframe_is_refused_and_gets_no_geometry() -> None:
+    f = fly(SHORT_MISSION, px4_params=dict(SIH_QUADX_AIRFRAME))
+    assert f.status == 2 and "not the SQUEEZE airframe" in f.app.mission_result
+    assert "rotor 0: CA_ROTOR0_PX/PY = (1.000, 1.000) m" in f.app.mission_result
+    assert [r for r in f.px4.messages("PARAM_SET") if r.msg.param_id.startswith("CA_")] == []
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+
+
+@pytest.mark.integration
+def test_an_estimate_without_vision_fused_is_waited_for_then_refused() -> None:
+    def no_vision(px4: FakeAutopilot) -> None:
+        px4.estimator_flags = FLAGS_NO_VISION
+
+    f = fly(SHORT_MISSION, "preflight.estimate_timeout_s=1.0", px4_setup=no_vision)
+    assert f.status == 2
+    assert f.app.mission_result == (
+        "preflight failed: PX4's estimate not ready after 1.0 s: EKF2 (ESTIMATOR_STATUS flags 229) lacks "
+        "horizontal velocity, horizontal position (relative)"
+    )
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+
+
+@pytest.mark.integration
+def test_a_leg_that_never_reaches_its_goal_is_a_failure_not_done() -> None:
+    # The mock mocap never moves: the reference reaches the end of this short leg, the vehicle does not.
+    short_leg = replace(
+        SHORT_MISSION,
+        segments=(MissionSegment(to_enu_m=(0.0, 0.4, 0.8), speed_m_s=0.5),),
+        leg_timeout_margin_s=0.0,
+    )
+    f = fly(short_leg)
+    assert f.status == 1
+    assert f.app.mission_result == (
+        "failed: legs [0] ended on timeout, not within the goal tolerance; "
+        "ended 0.40 m from the goal (tolerance 0.15 m)"
+    )
+    assert f.px4.commands(mavlink.MAV_CMD_NAV_LAND)  # it still lands
+
+
+@pytest.mark.integration
+def test_a_jump_of_px4s_local_z_mid_flight_stops_the_setpoints_and_lands() -> None:
+    async def jump(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: px4.armed and app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "flying")
+        px4.local_position_ned_m = (0.0, 0.0, 488.2)  # EKF2_HGT_REF switched live with a GPS origin
+        await until(lambda: not app.streaming, CONDITION_TIMEOUT_S, "streaming stopped")
+
+    f = fly(LONG_MISSION, scenario=jump)
+    assert f.status == 1
+    assert f.app.mission_result.startswith(
+        "aborted: PX4's estimate diverged from mocap: PX4's local position is 489.00 m from mocap"
+    )
+    assert f.px4.commands(mavlink.MAV_CMD_NAV_LAND)

@@ -32,6 +32,8 @@ POLL_S = 0.02
 # PX4 heartbeats at 1 Hz: an accepted request shows in the heartbeat within about a second; MAVSDK
 # gives a mode switch about 3 s to show.
 CONFIRM_TIMEOUT_S = 3.5
+# PX4 SITL sent the EVENT that says why ("Arming denied: ...") just after its COMMAND_ACK, not before.
+REASON_WAIT_S = 0.2
 
 
 async def _confirmed(
@@ -75,6 +77,7 @@ async def _request(
                     log.info("%s: done (attempt %d)", what, attempt)
                     return
                 outcome = "ACCEPTED, but PX4's heartbeat never showed it"
+        await asyncio.sleep(REASON_WAIT_S)
         reasons = link.reports.refusal_reasons(t0)
         last = outcome + (": " + "; ".join(reasons) if reasons else "")
         log.warning("%s refused (attempt %d of %d): %s", what, attempt, params.arm_attempts, last)

@@ -123,16 +123,40 @@ offboard:  # The control step's schedule and the thrust model of control.mode at
 
 preflight:  # What must be true before the app arms the vehicle.
   autopilot_timeout_s: 30  # [s] wait for the autopilot's heartbeat
-  sensors_timeout_s: 15  # [s] wait for live mocap, both arm IMUs and a valid estimate
+  sensors_timeout_s: 15  # [s] wait for live mocap and both arm IMUs
   param_policy: "set"  # check: refuse on mismatch; set: write the expected values; ignore: skip
   ev_ctrl: 15  # EKF2_EV_CTRL: hpos+vpos+vel+yaw from vision
-  hgt_ref: 3  # EKF2_HGT_REF: 3 = vision height (needs a reboot)
+  hgt_ref: 3  # EKF2_HGT_REF: 3 = vision height (PX4 applies it live: never set with a GPS origin)
   offboard_loss_timeout_s: 0.5  # [s] COM_OF_LOSS_T: short indoors, so PX4 acts fast
   offboard_loss_action: 4  # COM_OBL_RC_ACT: 4 = Land (no RC indoors)
   rc_in_mode: 4  # COM_RC_IN_MODE: 4 = no RC checks
+  # [ms] EKF2_EV_DELAY: PX4 reads it only at boot, so it is checked, never set (0: PX4's default; the vision samples carry their own time through TIMESYNC)
+  ev_delay_ms: 0
   estimate_max_error_m: 0.1  # [m] PX4's local position must agree with mocap this well
-  require_estimate: true  # wait for PX4's LOCAL_POSITION_NED to agree with mocap
-  px4_tuning: []  # NAME=value PX4 parameters of the airframe's tuning, checked or set as param_policy says, with the type PX4 reports (docs/APP.md, 'PX4 tuning for contact')
+  # [deg] PX4's heading (ATTITUDE_QUATERNION) must agree with the mocap heading this well: the yaw is from vision, not a free gyro yaw
+  estimate_max_heading_error_deg: 10
+  # wait for PX4's estimate (ESTIMATOR_STATUS flags, position and heading) to agree with mocap
+  require_estimate: true
+  # ESTIMATOR_STATUS flags that must all be set (47: attitude, horizontal and vertical velocity, horizontal position, vertical position); 0: an autopilot without ESTIMATOR_STATUS, checked by LOCAL_POSITION_NED alone (which PX4 sends while invalid)
+  estimator_flags_required: 47
+  # [Hz] ESTIMATOR_STATUS asked at this rate (PX4's onboard link sends it at 1 Hz)
+  estimator_status_rate_hz: 5
+  # [s] wait for PX4's estimate after the parameters are applied (SITL reports 'horizontal position unstable' / 'no heading reference' for a while after vision starts)
+  estimate_timeout_s: 30
+  # [s] the estimate must agree with mocap this long, counted from the first ESTIMATOR_STATUS after the last parameter write (PX4 echoes a write before EKF2 has acted on it)
+  estimate_settle_s: 1
+  # refuse an airframe whose CA_ROTOR* layout is not the vehicle's (before any geometry push)
+  airframe_check: true
+  # [m] CA_ROTOR{i}_PX/PY within this of the unfolded geometry (a quarter of the 0.125 m arm): PX4 SIH's X quad at +-1 m, or a '+' of another size, is refused
+  airframe_position_tolerance_m: 0.03
+  # [m] CA_ROTOR{i}_KM within this of +-vehicle.yaw_moment_coeff_m (sign: the rotor's spin)
+  airframe_km_tolerance_m: 0.005
+  # [s] setpoints stream this long before OFFBOARD is asked (PX4 wants them within COM_OF_LOSS_T)
+  offboard_prestream_s: 0.5
+  arm_attempts: 5  # OFFBOARD switch and arm requests, each tried this many times
+  arm_retry_period_s: 2  # [s] between refused requests (PX4's checks clear within seconds of vision settling)
+  # NAME=value PX4 parameters of the airframe's tuning, checked or set as param_policy says, with the type PX4 reports (docs/APP.md, 'PX4 tuning for contact')
+  px4_tuning: []
 
 failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_timeout_s: 0.1  # [s] 12 frames at 120 Hz: no setpoint from older mocap
@@ -141,6 +165,14 @@ failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_loss_action: "land"
   mocap_loss_grace_s: 0.3  # [s] mocap must be gone this long before the action is sent
   loop_overrun_warn_s: 0.02  # [s] warn when a control step starts this late
+
+flight_checks:  # In-flight checks of PX4's estimate, and what makes the mission's verdict a failure.
+  # [m] PX4's local position this far from mocap (an EKF2 reset, a height-reference jump) ...
+  estimate_divergence_m: 0.25
+  # [s] ... for this long stops the setpoints and asks PX4 to land (so do lost ESTIMATOR_STATUS flags)
+  estimate_divergence_s: 0.3
+  # [m] the vehicle (mocap) further above or below its reference than this at any time fails the flight
+  max_height_error_m: 0.5
 
 geometry_updates:  # Geometry and inertia pushed to the autopilot (control.mode px4 and squeeze-firmware).
   enabled: true  # push CA_ROTOR*_PX/PY and MC_*RATE_K in px4 mode

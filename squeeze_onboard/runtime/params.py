@@ -22,10 +22,10 @@ ParamPolicy = Literal["check", "set", "ignore"]
 PREFLIGHT_OWN_PX4_PARAMS = (
     "EKF2_EV_CTRL",
     "EKF2_HGT_REF",
+    "EKF2_EV_DELAY",
     "COM_OF_LOSS_T",
     "COM_OBL_RC_ACT",
     "COM_RC_IN_MODE",
-    "EKF2_EV_DELAY",
 )
 # ESTIMATOR_STATUS_FLAGS: attitude 1, horizontal velocity 2, vertical velocity 4, horizontal position
 # (relative) 8, vertical position (absolute) 32. EKF2 main sets them from its control status (tilt aligned;
@@ -102,7 +102,12 @@ class PreflightParams:
         "set", doc="check: refuse on mismatch; set: write the expected values; ignore: skip"
     )
     ev_ctrl: int = field_spec(15, min=0, max=15, doc="EKF2_EV_CTRL: hpos+vpos+vel+yaw from vision")
-    hgt_ref: int = field_spec(3, min=0, max=3, doc="EKF2_HGT_REF: 3 = vision height (needs a reboot)")
+    hgt_ref: int = field_spec(
+        3,
+        min=0,
+        max=3,
+        doc="EKF2_HGT_REF: 3 = vision height (PX4 applies it live: never set with a GPS origin)",
+    )
     offboard_loss_timeout_s: float = field_spec(
         0.5, unit="s", min=0.1, max=60.0, doc="COM_OF_LOSS_T: short indoors, so PX4 acts fast"
     )

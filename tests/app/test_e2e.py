@@ -58,9 +58,6 @@ OVERSHOOT_MAX_M = 0.10
 OBSTACLE_OVERSHOOT_MAX_M = 0.50
 SQUEEZE_FW_GAP_OVERSHOOT_MAX_M = 0.80
 GOAL_ERROR_MAX_M = 0.15
-# The mock autopilot does not stream ESTIMATOR_STATUS (real PX4 does, at 1 Hz on its onboard link): until
-# it does, its flights check PX4's estimate by LOCAL_POSITION_NED and the heading alone.
-MOCK_OVERRIDES = ("preflight.estimator_flags_required=0",)
 
 
 def assert_flight_quality(s: dict[str, Any], what: str, overshoot_max_m: float = OVERSHOOT_MAX_M) -> None:
@@ -90,7 +87,7 @@ def test_the_demo_flies_through_the_obstacle(world: str, mode: str, tmp_path: Pa
         mode=mode,
         config_path=CONFIG,
         out_dir=tmp_path,
-        overrides=list(MOCK_OVERRIDES),
+        overrides=[],
         timeout_s=FLIGHT_TIMEOUT_S,
         plots=False,
     )
@@ -147,7 +144,7 @@ def launch(
     with reserved_udp_port() as port:
         sim, info = start_sim(world, mode, out, port, list(sim_extra))
     try:
-        cmd = app_command(CONFIG, info, port, world, mode, out, [*MOCK_OVERRIDES, *app_overrides])
+        cmd = app_command(CONFIG, info, port, world, mode, out, list(app_overrides))
         log = (out / "app.log").open("wb")
         app = subprocess.Popen(
             cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -372,7 +369,7 @@ def test_the_recommended_contact_set_up_flies_an_off_heading_approach_through_th
         mode="px4",
         config_path=CONFIG,
         out_dir=tmp_path,
-        overrides=[*MOCK_OVERRIDES, f"mission.file={path}"],
+        overrides=[f"mission.file={path}"],
         timeout_s=FLIGHT_TIMEOUT_S,
         plots=False,
         sim_extra=["--set", "world.start_yaw_deg=-8"],

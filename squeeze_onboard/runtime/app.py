@@ -41,7 +41,7 @@ from squeeze_onboard.runtime.bridge import Stamped, ThreadBridge, Topic
 from squeeze_onboard.runtime.config import AppConfig, live_update, load_app_config
 from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutput, arm_folds_rad
 from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
-from squeeze_onboard.runtime.flight_checks import DONE, EstimateMonitor, FlightRecord, verdict
+from squeeze_onboard.runtime.flight_checks import DONE, EstimateMonitor, FlightRecord, height_error_m, verdict
 from squeeze_onboard.runtime.flightlog import FlightLog
 from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTarget, geometry_target
 from squeeze_onboard.runtime.link import (
@@ -774,12 +774,13 @@ class OnboardApp:
         self._armed_by_us = True
 
     def _height_error_m(self) -> float:
-        """|mocap z - reference z| now (0 without both)."""
+        """The vehicle's height error now (flight_checks.height_error_m; 0 without mocap or reference)."""
         pose = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
         ref = self._ref
         if pose is None or ref is None:
             return 0.0
-        return abs(float(pose.position_ned_m[2]) - float(ref.position_ned_m[2]))
+        climbing = self.reference is not None and self.reference.phase == "takeoff"
+        return height_error_m(float(pose.position_ned_m[2]), float(ref.position_ned_m[2]), climbing=climbing)
 
     def _estimate_diverged(self, monitor: EstimateMonitor) -> str | None:
         link = self.link

@@ -175,11 +175,12 @@ def app_command(
         f"mission.file={REPO_ROOT / 'config' / 'missions' / (world + '.yaml')}",
         f"control.mode={mode}",
         f"logging.directory={out_dir}",
-        # The mock autopilot sends no ESTIMATOR_STATUS (real PX4 does, 1 Hz on its onboard link): until it
-        # does, preflight checks its estimate by LOCAL_POSITION_NED and the heading against mocap alone.
-        "preflight.estimator_flags_required=0",
         *overrides,
     ]
+    if info.get("autopilot") != "px4-sitl":
+        # The mock autopilot sends no ESTIMATOR_STATUS (real PX4 does, 1 Hz on its onboard link): until it
+        # does, preflight checks its estimate by LOCAL_POSITION_NED and the heading against mocap alone.
+        sets.insert(0, "preflight.estimator_flags_required=0")
     cmd = [
         sys.executable,
         "-m",

@@ -63,6 +63,17 @@ class EstimateMonitor:
         return None
 
 
+def height_error_m(down_m: float, reference_down_m: float, *, climbing: bool) -> float:
+    """How far the vehicle is from its reference height [m] (NED down positions).
+
+    During the take-off climb only the height *above* the reference counts: real PX4 spools its motors
+    up and ramps its take-off (MPC_SPOOLUP_TIME, MPC_TKO_RAMP_T) whatever the offboard setpoint, so a
+    vehicle still below its climbing reference is normal; one above it (a height-reference jump) is not.
+    """
+    below_m = down_m - reference_down_m
+    return max(0.0, -below_m) if climbing else abs(below_m)
+
+
 @dataclass(frozen=True, slots=True)
 class FlightRecord:
     """What a flight measured, for its verdict."""

@@ -362,3 +362,14 @@ def test_a_jump_of_px4s_local_z_mid_flight_stops_the_setpoints_and_lands() -> No
         "aborted: PX4's estimate diverged from mocap: PX4's local position is 489.00 m from mocap"
     )
     assert f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
+
+
+def test_a_vehicle_lagging_its_climb_is_not_off_its_reference_but_one_above_it_is() -> None:
+    from squeeze_onboard.runtime.flight_checks import height_error_m
+
+    # reference at 0.8 m up, vehicle still at 0.1 m (PX4 spooling up): no error while climbing
+    assert height_error_m(-0.1, -0.8, climbing=True) == 0.0
+    assert height_error_m(-0.1, -0.8, climbing=False) == pytest.approx(0.7)
+    # 75 m up against a 0.8 m reference counts in every phase
+    assert height_error_m(-75.0, -0.8, climbing=True) == pytest.approx(74.2)
+    assert height_error_m(-75.0, -0.8, climbing=False) == pytest.approx(74.2)

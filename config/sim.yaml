@@ -51,6 +51,9 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
   home_lat_deg: 33.4213   # [deg] fixed home: Arizona State University, Tempe (the paper's lab)
   home_lon_deg: -111.9313   # [deg] see home_lat_deg
   home_alt_amsl_m: 360.0   # [m] Tempe elevation
+  airframe_file: ""   # PX4 airframe shell file whose 'param set-default' / 'param set' lines are applied at boot (as PX4's rcS); '' = the mock's SQUEEZE airframe (mockpx4/airframes/22101_mock_squeeze), 'none' = PX4's defaults only
+  motor_thrust_idle_n: 0.15   # [N] simulated motors: thrust of an armed motor at zero output
+  motor_thrust_max_n: 6.0   # [N] simulated motors: thrust of one motor at full output
   motor_curve_factor: 0.3   # the simulated motor's thrust curve (mockpx4/thrust_model.py); 0.3 is typical of small props; THR_MDL_FAC defaults to it
   gyro_noise_std_rad_s: 0.002   # [rad/s] flight-controller gyro white noise per loop sample
   accel_noise_std_m_s2: 0.03   # [m/s^2] flight-controller accelerometer white noise per sample
@@ -65,15 +68,18 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
   land_detect_time_s: 1.0   # [s] PX4's land detector needs its criteria about 1 s
   takeoff_detect_height_m: 0.15   # [m] height over the arming point that counts as in air
   geometry_stale_s: 0.2   # [s] squeeze firmware: SQZGEOM older than this -> nominal J
-  squeeze_attitude:  # squeeze firmware: k_R, k_Omega of eq. (control_tau), the app's defaults
+  squeeze_attitude:  # squeeze firmware: k_R, k_Omega of eq. (control_tau)
     k_r_1_s2: [150.0, 150.0, 20.0]   # [1/s^2] k_R: roll/pitch natural frequency ~12 rad/s, well inside motor lag 1/0.03 s; yaw ~4.5 rad/s because c_tau makes yaw torque scarce
     k_omega_1_s: [20.0, 20.0, 8.0]   # [1/s] k_Omega: damping ratio ~0.8 on roll/pitch, ~0.9 on yaw
     k_omega_d: 0.0   # [1] k_Omega_d on d(e_Omega)/dt; the paper drops it in flight (noisy)
+  squeeze_arm_length_m: 0.125   # [m] squeeze firmware: l of Fig. 4, motor distance from the centre, to place the folded rotors
+  squeeze_arm_height_m: -0.03   # [m] squeeze firmware: h of Fig. 4, height of the folding arms' rotors
+  squeeze_nominal_inertia_kg_m2: [0.00382, 0.00382, 0.006648]   # [kg m^2] squeeze firmware: J about the unfolded CG (diagonal), used while SQZGEOM is stale
   squeeze_integral_1_s: [5.0, 5.0, 1.0]   # [1/s] squeeze firmware: integral of the PD term of eq. (control_tau) per axis (Goodarzi, Lee, Leok 2013); 5/s on roll/pitch holds the tilt through a 0.2 to 0.5 s arm strike on a wall (PX4's MC_PITCHRATE_I/P = 1.3/s is tuned for wind and CG drift); 0 = the paper's law
   squeeze_integral_limit_rad_s2: 30.0   # [rad/s^2] squeeze firmware: the integral's angular acceleration is clipped here (PX4's MC_*_INT_LIM 0.3 of full torque: about 0.12 N m on J_xx ~ 0.004 kg m^2)
   battery_voltage_v: 12.0   # [V] 3S pack, constant
   battery_remaining_percent: 80   # [%] constant
-  px4_params: ["EKF2_EV_CTRL=15", "EKF2_HGT_REF=3", "COM_RC_IN_MODE=4", "COM_OBL_RC_ACT=5", "COM_ARM_WO_GPS=1"]   # NAME=value PX4 parameters set at boot, like an airframe file: mocap setup (PX4_FACTS) and no-RC indoor failsafes
+  px4_params: ["EKF2_EV_CTRL=15", "EKF2_HGT_REF=3", "EKF2_GPS_CTRL=0", "SYS_HAS_GPS=0", "COM_RC_IN_MODE=4", "COM_OBL_RC_ACT=5"]   # NAME=value PX4 parameters set at boot after the airframe file (PX4_PARAM_* on SITL): the indoor mocap set-up (PX4_FACTS) and no-RC failsafes
   streams:  # StreamRates
     heartbeat_hz: 1.0   # [Hz] PX4 sends 1 Hz
     sys_status_hz: 5.0   # [Hz] PX4 onboard link: 5 Hz

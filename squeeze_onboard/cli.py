@@ -119,7 +119,7 @@ def cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from squeeze_onboard.runtime.demo import run_demo
+    from squeeze_onboard.demo.launcher import run_demo
 
     setup_logging("INFO")
     summary = run_demo(
@@ -134,14 +134,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True))
     else:
-        from squeeze_onboard.runtime.demo import format_summary
+        from squeeze_onboard.demo.launcher import format_summary
 
         print(format_summary(summary))
     return 0 if summary.get("success") else 1
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from squeeze_onboard.runtime.plots import plot_flight
+    from squeeze_onboard.demo.plots import plot_flight
 
     out = args.out if args.out is not None else args.log.parent
     for path in plot_flight(args.log, out, world=args.world, truth_csv=args.truth):

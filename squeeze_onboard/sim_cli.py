@@ -18,10 +18,10 @@ from pathlib import Path
 from types import FrameType
 
 from squeeze_onboard.errors import ConfigError
-from squeeze_onboard.mockpx4.runner import SimRunner
 from squeeze_onboard.settings.loader import add_override_argument
 from squeeze_onboard.sim.world import load_world
 from squeeze_onboard.sim_config import load_sim_config, load_vehicle
+from squeeze_onboard.simulator.runner import SimRunner
 
 DEFAULT_SIM_CONFIG = Path("config/sim.yaml")
 DEFAULT_VEHICLE_CONFIG = Path("config/squeeze.yaml")
@@ -31,7 +31,7 @@ _EPILOG = """\
 lockstep: the simulation does not follow the wall clock; each loop iteration drains all pending
 input, then advances one autopilot period (4 ms) at once, as fast as the CPU allows. Runs are then
 repeatable for a given --seed and input sequence (scripted runs with --duration, in-process tests
-through squeeze_onboard.mockpx4.runner.SimRunner.advance). Clients on the wall clock (MAVSDK, the
+through squeeze_onboard.simulator.runner.SimRunner.advance). Clients on the wall clock (MAVSDK, the
 app) see time run fast: use real time (--speed 1) for them.
 
 overrides: --set physics.KEY=V, autopilot.KEY=V, sensors.natnet.KEY=V, sensors.arm_imu.KEY=V,

@@ -634,8 +634,8 @@ def write_figures(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from squeeze_onboard.demo.plots import draw_trajectory_3d
     from squeeze_onboard.evaluation.runners import job_world
-    from squeeze_onboard.runtime.plots import draw_trajectory_3d
 
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in FIGURES:  # a figure without data this time must not linger from an older run

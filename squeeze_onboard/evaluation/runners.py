@@ -1,6 +1,6 @@
 """Turn one ``FlightJob`` into one ``FlightRecord``: the only place the suite touches other parts.
 
-* ``flight``: flies the mission with the app's demo launcher (``runtime.demo.run_demo``, see ``fly``)
+* ``flight``: flies the mission with the app's demo launcher (``demo.launcher.run_demo``, see ``fly``)
   and scores the simulator's ground-truth CSV with ``metrics``; the suite never re-implements the
   launcher. App overrides starting ``mission:`` edit the world's mission file (legs are a list that
   ``--set`` cannot reach): ``mission:segments.*.speed_m_s=0.8``.
@@ -228,7 +228,7 @@ def score_flight(
     sim_overrides: Sequence[str] = (),
     params: MetricParams | None = None,
 ) -> FlightMetrics:
-    """Section V's numbers for one flown mission: the call for the demo's summary (``runtime/demo.py``).
+    """Section V's numbers for one flown mission: the call for the demo's summary (``demo/launcher.py``).
 
     ``truth_csv`` is squeeze-sim's ground truth, ``world`` the world it flew (with the simulator's
     ``world.*`` overrides, if any), ``flight_log`` the app's flight CSV (for the desired yaw).
@@ -413,7 +413,7 @@ def validate_flight_job(job: FlightJob, work_dir: Path) -> list[str]:
 
 
 def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutputs:
-    """Fly ``job`` once with the app's demo launcher (``runtime.demo.run_demo``) and locate its logs.
+    """Fly ``job`` once with the app's demo launcher (``demo.launcher.run_demo``) and locate its logs.
 
     The launcher starts squeeze-sim and ``squeeze-onboard run`` as two processes on free loopback ports,
     so flights in parallel workers do not collide.
@@ -421,9 +421,9 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
     if job.kind != "flight":
         raise JobSpecError(f"fly: not a flight job: {job.describe()}")
     try:
-        from squeeze_onboard.runtime.demo import run_demo
+        from squeeze_onboard.demo.launcher import run_demo
     except ImportError as exc:
-        raise RunnerError("squeeze_onboard.runtime.demo.run_demo is not available: cannot fly") from exc
+        raise RunnerError("squeeze_onboard.demo.launcher.run_demo is not available: cannot fly") from exc
     missing = [p for p in RUN_DEMO_PARAMETERS if p not in inspect.signature(run_demo).parameters]
     if missing:
         raise RunnerError(f"runtime.demo.run_demo no longer takes {', '.join(missing)}: update runners.fly")

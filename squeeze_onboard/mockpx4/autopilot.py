@@ -12,20 +12,23 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mav
 
+from squeeze_onboard.mockpx4.airframe import BUILTIN_AIRFRAME, load_airframe
 from squeeze_onboard.mockpx4.allocator import NO_SATURATION, ControlAllocator, RotorGeometry
+from squeeze_onboard.mockpx4.constants import EARTH_RADIUS_M
+from squeeze_onboard.mockpx4.constants import ONE_G_M_S2 as GRAVITY_M_S2
 from squeeze_onboard.mockpx4.ekf import (
     QUAT_NORM_TOLERANCE,
     EkfOutput,
     EkfTuning,
     VisionEkf,
     VisionSample,
-    yaw_of_quat,
 )
 from squeeze_onboard.mockpx4.modes import (
     OFFBOARD_LOSS_ACTIONS,
@@ -40,7 +43,7 @@ from squeeze_onboard.mockpx4.parameters import (
     ParamStore,
 )
 from squeeze_onboard.mockpx4.params import AutopilotParams
-from squeeze_onboard.mockpx4.px4_params import ROTOR_COUNT, apply_boot_params, px4_param_defs
+from squeeze_onboard.mockpx4.px4_params import ROTOR_COUNT, apply_airframe, apply_boot_params, px4_param_defs
 from squeeze_onboard.mockpx4.px4control import (
     AttitudeControl,
     AttitudeGains,
@@ -51,17 +54,15 @@ from squeeze_onboard.mockpx4.px4control import (
     RateGains,
     thrust_to_attitude,
 )
+from squeeze_onboard.mockpx4.rotations import quat_to_euler_zyx, quat_to_rotation, yaw_of_quat
 from squeeze_onboard.mockpx4.squeeze_fw import SqueezeAttitudeLoop
 from squeeze_onboard.mockpx4.thrust_model import ThrustModel
-from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
-from squeeze_onboard.model.rotations import quat_to_euler_zyx, quat_to_rotation
-from squeeze_onboard.sim.state import SimState
 
 FloatArray = NDArray[np.float64]
 
 KILL_MAGIC = 21196.0  # MAV_CMD_COMPONENT_ARM_DISARM param2 forcing disarm (PX4 and MAVSDK)
 _NAN3 = np.full(3, math.nan)
-_WGS84_RADIUS_M = 6378137.0
+_WGS84_RADIUS_M = EARTH_RADIUS_M
 _MAX_PARAMS_PER_DRAIN = 40  # PX4 paces PARAM_REQUEST_LIST answers; so does the mock
 _MAX_OUTBOX = 2000  # per link: a stalled link must not grow memory without bound
 
@@ -121,6 +122,22 @@ STREAM_IDS: dict[str, int] = {
 _MAX_STREAM_RATE_HZ = 1000.0
 
 
+class VehicleTruth(Protocol):
+    """What the simulated flight controller's sensors read from the physics (any object with these)."""
+
+    @property
+    def position_ned_m(self) -> FloatArray: ...  # (3,) for the barometer
+
+    @property
+    def quat_wxyz(self) -> FloatArray: ...  # body FRD -> NED, for the compass heading
+
+    @property
+    def omega_frd_rad_s(self) -> FloatArray: ...  # gyro
+
+    @property
+    def specific_force_frd_m_s2(self) -> FloatArray: ...  # accelerometer
+
+
 @dataclass(slots=True)
 class _Link:
     name: str
@@ -157,14 +174,17 @@ class MockAutopilot:
     """See the module doc. ``firmware`` "px4" flies PX4's cascade; "squeeze" swaps the attitude and
     rate loops for the adaptive controller of eq. (control_tau) fed by SQZGEOM (docs/SQZGEOM.md)."""
 
-    def __init__(
-        self, vehicle: VehicleParams, params: AutopilotParams, *, seed: int = 0, start_time_s: float = 0.0
-    ) -> None:
-        self.vehicle = vehicle
+    def __init__(self, params: AutopilotParams, *, seed: int = 0, start_time_s: float = 0.0) -> None:
         self.p = params
         self.firmware = params.firmware
         self._rng = np.random.default_rng(seed)
-        self.params = ParamStore(px4_param_defs(vehicle, params.motor_curve_factor))
+        self.params = ParamStore(px4_param_defs())
+        # Boot as PX4's rcS: defaults, the airframe file's lines, then the PX4_PARAM_* style overrides.
+        self.boot_messages: list[str] = []
+        airframe = params.airframe_file
+        if airframe != "none":
+            path = Path(airframe) if airframe else BUILTIN_AIRFRAME
+            self.boot_messages += apply_airframe(self.params, load_airframe(path), str(path))
         apply_boot_params(self.params, params.px4_params)
         self.params.on_change(self._on_param_change)
         self._boot_s = start_time_s
@@ -190,7 +210,7 @@ class MockAutopilot:
         self._allocator = ControlAllocator(self._rotor_geometry_from_params())
         self._geometry_dirty = False
         self._rebuild_thrust_model()
-        self._squeeze = SqueezeAttitudeLoop(vehicle, params) if self.firmware == "squeeze" else None
+        self._squeeze = self._build_squeeze_loop() if self.firmware == "squeeze" else None
 
         self.armed = False
         self.mode = FlightMode.HOLD
@@ -282,9 +302,21 @@ class MockAutopilot:
         )
 
     def _rebuild_thrust_model(self) -> None:
-        self.thrust_model = ThrustModel.from_vehicle(
-            self.vehicle, self.params.get("THR_MDL_FAC"), self.p.motor_curve_factor
+        self.thrust_model = ThrustModel(
+            ROTOR_COUNT,
+            self.p.motor_thrust_idle_n,
+            self.p.motor_thrust_max_n,
+            self.params.get("THR_MDL_FAC"),
+            self.p.motor_curve_factor,
         )
+
+    def _build_squeeze_loop(self) -> SqueezeAttitudeLoop:
+        """The squeeze firmware's nominal layout is the airframe's CA_ROTOR* (PX4 parameters, as data)."""
+        g = self.params.get
+        positions = np.array([[g(f"CA_ROTOR{i}_P{a}") for a in "XYZ"] for i in range(ROTOR_COUNT)])
+        km = np.array([g(f"CA_ROTOR{i}_KM") for i in range(ROTOR_COUNT)])
+        p = self.p
+        return SqueezeAttitudeLoop(p, positions, km, p.motor_thrust_idle_n, p.motor_thrust_max_n)
 
     @property
     def allocator(self) -> ControlAllocator:
@@ -741,7 +773,7 @@ class MockAutopilot:
                 self._disarm(now_s, "auto disarm: no takeoff")
 
     # -------------------------------------------------------------- sensors
-    def _sample_sensors(self, truth: SimState) -> tuple[FloatArray, FloatArray, float, float]:
+    def _sample_sensors(self, truth: VehicleTruth) -> tuple[FloatArray, FloatArray, float, float]:
         """Gyro, accelerometer, compass heading and baro height (NED z) of the flight controller."""
         gyro = truth.omega_frd_rad_s + self._rng.normal(0.0, self.p.gyro_noise_std_rad_s, 3)
         accel = truth.specific_force_frd_m_s2 + self._rng.normal(0.0, self.p.accel_noise_std_m_s2, 3)
@@ -752,7 +784,7 @@ class MockAutopilot:
         return gyro, accel, mag_yaw, baro_z
 
     # ----------------------------------------------------------------- step
-    def step(self, now_s: float, truth: SimState) -> FloatArray:
+    def step(self, now_s: float, truth: VehicleTruth) -> FloatArray:
         """One autopilot cycle at sim time ``now_s``: estimate, decide, control. Returns motor thrusts [N]."""
         dt = now_s - self._last_step_s
         if not dt > 0.0:
@@ -951,7 +983,7 @@ class MockAutopilot:
             self._motors_n = self._squeeze.update(
                 now_s, est, q_sp, rates_sp, yaw_rate_sp, self.thrust_model.thrust_n(thrust), self.landed, dt
             )
-            self._motor_u = np.array([self.thrust_model.normalized(4.0 * f) for f in self._motors_n])
+            self._motor_u = np.array([self.thrust_model.normalized(ROTOR_COUNT * f) for f in self._motors_n])
             return
         if rates_sp is None:
             rates_sp = self._att_ctl.update(self._attitude_gains(), est.quat_wxyz, q_sp, yaw_rate_sp)

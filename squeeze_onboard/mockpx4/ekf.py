@@ -24,8 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from squeeze_onboard.model.params import GRAVITY_M_S2
-from squeeze_onboard.model.rotations import quat_multiply, quat_normalize, quat_to_rotation, wrap_pi
+from squeeze_onboard.mockpx4.constants import ONE_G_M_S2 as GRAVITY_M_S2
+from squeeze_onboard.mockpx4.rotations import (
+    quat_multiply,
+    quat_normalize,
+    quat_to_rotation,
+    wrap_pi,
+    yaw_of_quat,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -69,11 +75,6 @@ class EkfOutput:
     xy_valid: bool
     z_valid: bool
     reset_counter: int
-
-
-def yaw_of_quat(q: FloatArray) -> float:
-    w, x, y, z = q
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 class VisionEkf:

@@ -12,11 +12,34 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from squeeze_onboard.control.params import AttitudeGains
 from squeeze_onboard.protocol.px4_param import parse_assignment
 from squeeze_onboard.settings.loader import field_spec
 
 Firmware = Literal["px4", "squeeze"]
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class SqueezeGains:
+    """k_R and k_Omega of eq. (control_tau) per body axis (FRD), as angular accelerations per unit error."""
+
+    k_r_1_s2: Vec3 = field_spec(  # noqa: RUF009 - field_spec returns a dataclasses.field
+        (150.0, 150.0, 20.0),
+        unit="1/s^2",
+        min=0.0,
+        min_exclusive=True,
+        doc="k_R: roll/pitch natural frequency ~12 rad/s, inside the motor lag; yaw ~4.5 rad/s",
+    )
+    k_omega_1_s: Vec3 = field_spec(  # noqa: RUF009
+        (20.0, 20.0, 8.0),
+        unit="1/s",
+        min=0.0,
+        min_exclusive=True,
+        doc="k_Omega: damping ratio ~0.8 on roll/pitch, ~0.9 on yaw",
+    )
+    k_omega_d: float = field_spec(
+        0.0, unit="1", min=0.0, doc="k_Omega_d on d(e_Omega)/dt; the paper drops it in flight (noisy)"
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +105,18 @@ class AutopilotParams:
         math.radians(-111.9313), unit="rad", degrees=True, min=-180.0, max=180.0, doc="see home_lat_deg"
     )
     home_alt_amsl_m: float = field_spec(360.0, unit="m", min=-500.0, max=9000.0, doc="Tempe elevation")
+    airframe_file: str = field_spec(
+        "",
+        doc="PX4 airframe shell file whose 'param set-default' / 'param set' lines are applied at boot "
+        "(as PX4's rcS); '' = the mock's SQUEEZE airframe (mockpx4/airframes/22101_mock_squeeze), "
+        "'none' = PX4's defaults only",
+    )
+    motor_thrust_idle_n: float = field_spec(
+        0.15, unit="N", min=0.0, doc="simulated motors: thrust of an armed motor at zero output"
+    )
+    motor_thrust_max_n: float = field_spec(
+        6.0, unit="N", min=0.0, min_exclusive=True, doc="simulated motors: thrust of one motor at full output"
+    )
     motor_curve_factor: float = field_spec(
         0.3,
         min=0.0,
@@ -143,9 +178,30 @@ class AutopilotParams:
     geometry_stale_s: float = field_spec(
         0.2, unit="s", min=0.01, max=10.0, doc="squeeze firmware: SQZGEOM older than this -> nominal J"
     )
-    squeeze_attitude: AttitudeGains = field_spec(  # noqa: RUF009
-        default_factory=AttitudeGains,
-        doc="squeeze firmware: k_R, k_Omega of eq. (control_tau), the app's defaults",
+    squeeze_attitude: SqueezeGains = field_spec(  # noqa: RUF009
+        default_factory=SqueezeGains,
+        doc="squeeze firmware: k_R, k_Omega of eq. (control_tau)",
+    )
+    squeeze_arm_length_m: float = field_spec(
+        0.125,
+        unit="m",
+        min=0.0,
+        min_exclusive=True,
+        doc="squeeze firmware: l of Fig. 4, motor distance from the centre, to place the folded rotors",
+    )
+    squeeze_arm_height_m: float = field_spec(
+        -0.03,
+        unit="m",
+        min=-0.2,
+        max=0.2,
+        doc="squeeze firmware: h of Fig. 4, height of the folding arms' rotors",
+    )
+    squeeze_nominal_inertia_kg_m2: Vec3 = field_spec(  # noqa: RUF009
+        (0.00382, 0.00382, 0.006648),
+        unit="kg m^2",
+        min=0.0,
+        min_exclusive=True,
+        doc="squeeze firmware: J about the unfolded CG (diagonal), used while SQZGEOM is stale",
     )
     squeeze_integral_1_s: tuple[float, float, float] = field_spec(
         (5.0, 5.0, 1.0),
@@ -166,9 +222,16 @@ class AutopilotParams:
     battery_voltage_v: float = field_spec(12.0, unit="V", min=0.0, max=60.0, doc="3S pack, constant")
     battery_remaining_percent: int = field_spec(80, unit="%", min=0, max=100, doc="constant")
     px4_params: tuple[str, ...] = field_spec(
-        ("EKF2_EV_CTRL=15", "EKF2_HGT_REF=3", "COM_RC_IN_MODE=4", "COM_OBL_RC_ACT=5", "COM_ARM_WO_GPS=1"),
-        doc="NAME=value PX4 parameters set at boot, like an airframe file: mocap setup (PX4_FACTS) "
-        "and no-RC indoor failsafes",
+        (
+            "EKF2_EV_CTRL=15",
+            "EKF2_HGT_REF=3",
+            "EKF2_GPS_CTRL=0",
+            "SYS_HAS_GPS=0",
+            "COM_RC_IN_MODE=4",
+            "COM_OBL_RC_ACT=5",
+        ),
+        doc="NAME=value PX4 parameters set at boot after the airframe file (PX4_PARAM_* on SITL): the "
+        "indoor mocap set-up (PX4_FACTS) and no-RC failsafes",
     )
     streams: StreamRates = field_spec(default_factory=StreamRates)  # noqa: RUF009
 

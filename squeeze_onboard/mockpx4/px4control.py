@@ -20,8 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from squeeze_onboard.model.params import GRAVITY_M_S2
-from squeeze_onboard.model.rotations import quat_conjugate, quat_multiply, quat_to_rotation, rotation_to_quat
+from squeeze_onboard.mockpx4.constants import ONE_G_M_S2 as GRAVITY_M_S2
+from squeeze_onboard.mockpx4.rotations import (
+    quat_conjugate,
+    quat_multiply,
+    quat_to_rotation,
+    rotation_to_quat,
+)
 
 FloatArray = NDArray[np.float64]
 

@@ -1,10 +1,19 @@
-"""The ``squeeze`` firmware flavour: the paper's modified Pixhawk attitude loop.
+"""The ``squeeze`` firmware flavour: the paper's modified Pixhawk attitude loop, written for the mock.
 
 Replaces PX4's attitude + rate loops and allocator with the adaptive controller of eq. (control_tau)
-(``squeeze_onboard.control.GeometricAttitudeController``) and the allocation of eq. (cam), both using
-the fold geometry the companion streams in SQZGEOM (DEBUG_FLOAT_ARRAY, docs/SQZGEOM.md): beta1, beta2,
-the CG in the q frame and J about the CG. A stream older than ``geometry_stale_s`` falls back to the
-nominal (unfolded) J and geometry, like a firmware that cannot trust what it last heard.
+and the allocation of eq. (cam), both using the fold geometry the companion streams in SQZGEOM
+(DEBUG_FLOAT_ARRAY, docs/SQZGEOM.md): beta1, beta2, the CG in the q frame and J about the CG. A stream
+older than ``geometry_stale_s`` falls back to the nominal (unfolded) J and rotor layout, like a firmware
+that cannot trust what it last heard. Written from the paper (section IV-A, Fig. 4, eq. control_tau)
+and PX4's CA_ROTOR* parameters; it shares no code with the app's controller:
+
+    e_R     = 1/2 (R_d^T R - R^T R_d)^vee
+    e_Omega = Omega - R^T R_d Omega_d
+    zeta_d  = -hat(Omega) R^T R_d Omega_d            (Omega_d' = 0: setpoints are piecewise constant)
+    tau     = J (-k_R e_R - k_Omega e_Omega + zeta_d) + Omega x J Omega   (k_Omega_d = 0, as flown)
+
+The rotors: motor 1 at (l, 0, 0), motor 3 at (-l, 0, 0), arm 2 at (-l cos b1, -l sin b1, h), arm 4 at
+(-l cos b2, l sin b2, h) in the q frame (Fig. 4); their yaw moment per newton is CA_ROTORi_KM.
 """
 
 from __future__ import annotations
@@ -16,17 +25,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from squeeze_onboard.control.attitude import GeometricAttitudeController
 from squeeze_onboard.mockpx4.ekf import EkfOutput
 from squeeze_onboard.mockpx4.params import AutopilotParams
-from squeeze_onboard.model.allocation import MotorLimits, allocate_detailed, generalized_inverse
-from squeeze_onboard.model.geometry import (
-    allocation_matrix_from_positions,
-    mass_properties,
-    rotor_positions_q,
-)
-from squeeze_onboard.model.params import VehicleParams
-from squeeze_onboard.model.rotations import quat_to_rotation
+from squeeze_onboard.mockpx4.rotations import quat_to_rotation
 
 FloatArray = NDArray[np.float64]
 
@@ -72,32 +73,77 @@ def decode_sqzgeom(
     return GeometrySample(now_s, (b1, b2), cg, J)
 
 
+def rotor_positions_q_m(
+    arm_length_m: float, arm_height_m: float, beta1_rad: float, beta2_rad: float
+) -> FloatArray:
+    """Motor positions p_1..p_4 in the q frame (Fig. 4), shape (4, 3) [m]."""
+    l, h = arm_length_m, arm_height_m
+    return np.array(
+        [
+            [l, 0.0, 0.0],
+            [-l * math.cos(beta1_rad), -l * math.sin(beta1_rad), h],
+            [-l, 0.0, 0.0],
+            [-l * math.cos(beta2_rad), l * math.sin(beta2_rad), h],
+        ]
+    )
+
+
+def allocation_matrix(positions_cg_m: FloatArray, yaw_moment_m: FloatArray) -> FloatArray:
+    """Eq. (cam): (f, tau_x, tau_y, tau_z) = CAM @ motor thrusts [N]; thrust along -z of FRD.
+
+    A thrust f_i at p_i = (x, y, z) pushes along (0, 0, -f_i): its moment p x (0, 0, -f_i) = (-y f_i,
+    x f_i, 0); the rotor's drag adds KM_i f_i about z (PX4's sign: positive KM is a CCW rotor).
+    """
+    cam = np.zeros((4, positions_cg_m.shape[0]))
+    cam[0, :] = 1.0
+    cam[1, :] = -positions_cg_m[:, 1]
+    cam[2, :] = positions_cg_m[:, 0]
+    cam[3, :] = yaw_moment_m
+    return cam
+
+
+def _hat(v: FloatArray) -> FloatArray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _vee(m: FloatArray) -> FloatArray:
+    return np.array([m[2, 1], m[0, 2], m[1, 0]])
+
+
 class SqueezeAttitudeLoop:
     """Attitude setpoint + thrust [N] -> motor thrusts [N] via eq. (control_tau) and eq. (cam)."""
 
-    def __init__(self, vehicle: VehicleParams, params: AutopilotParams) -> None:
-        self.vehicle = vehicle
+    def __init__(
+        self,
+        params: AutopilotParams,
+        nominal_positions_cg_m: FloatArray,
+        yaw_moment_m: FloatArray,
+        motor_thrust_min_n: float,
+        motor_thrust_max_n: float,
+    ) -> None:
+        self.p = params
         self.stale_s = params.geometry_stale_s
-        self.controller = GeometricAttitudeController(params.squeeze_attitude)
         gains = params.squeeze_attitude
         self._k_r = np.array(gains.k_r_1_s2, dtype=float)
         self._k_omega = np.array(gains.k_omega_1_s, dtype=float)
         self._k_i = np.array(params.squeeze_integral_1_s, dtype=float)
         self._i_limit = float(params.squeeze_integral_limit_rad_s2)
         self._integral = np.zeros(3)  # [rad/s^2] the integral term's angular acceleration
-        nominal = mass_properties(vehicle, vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad)
-        self.nominal_inertia = nominal.inertia_kg_m2
-        self.nominal_cam = allocation_matrix_from_positions(
-            nominal.rotor_positions_cg_m, vehicle.yaw_moment_coeff_m
+        inertia = np.asarray(params.squeeze_nominal_inertia_kg_m2, dtype=float)
+        self.nominal_inertia: FloatArray = np.diag(inertia)
+        self.yaw_moment_m = np.asarray(yaw_moment_m, dtype=float)
+        self.nominal_cam = allocation_matrix(
+            np.asarray(nominal_positions_cg_m, dtype=float), self.yaw_moment_m
         )
+        self.motor_min_n = motor_thrust_min_n
+        self.motor_max_n = motor_thrust_max_n
         self.geometry: GeometrySample | None = None
         self.samples_accepted = 0
         self.samples_rejected = 0
+        # The inverse is recomputed only when the geometry changes (STYLE 6), like PX4's allocator.
         self._cam = self.nominal_cam
         self._cam_key: tuple[float, ...] | None = None
-        self.limits = MotorLimits.from_vehicle(vehicle)
-        # The inverse is recomputed only when the geometry changes (STYLE 6), like PX4's allocator.
-        self._nominal_inverse = generalized_inverse(self.nominal_cam)
+        self._nominal_inverse: FloatArray = np.asarray(np.linalg.pinv(self.nominal_cam), dtype=np.float64)
         self._inverse = self._nominal_inverse
         self.last_yaw_scale = 1.0  # how much of the yaw torque the last allocation kept (1 = all)
         self.last_roll_pitch_scale = 1.0
@@ -124,19 +170,21 @@ class SqueezeAttitudeLoop:
 
     def current_model(self, now_s: float) -> tuple[FloatArray, FloatArray]:
         """(J, CAM) in use now: from SQZGEOM when fresh, the unfolded nominal otherwise."""
-        return self._model(now_s)[:2]
+        J, cam, _ = self._model(now_s)
+        return J, cam
 
-    def _model(
-        self, now_s: float
-    ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, bool]]:
+    def _model(self, now_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         g = self.geometry
         if g is None or not self.fresh(now_s):
             return self.nominal_inertia, self.nominal_cam, self._nominal_inverse
         key = (*g.beta_rad, *g.cg_q_m.tolist())
         if key != self._cam_key:
-            positions = rotor_positions_q(self.vehicle, g.beta_rad[0], g.beta_rad[1]) - g.cg_q_m
-            self._cam = allocation_matrix_from_positions(positions, self.vehicle.yaw_moment_coeff_m)
-            self._inverse = generalized_inverse(self._cam)
+            positions = (
+                rotor_positions_q_m(self.p.squeeze_arm_length_m, self.p.squeeze_arm_height_m, *g.beta_rad)
+                - g.cg_q_m
+            )
+            self._cam = allocation_matrix(positions, self.yaw_moment_m)
+            self._inverse = np.asarray(np.linalg.pinv(self._cam), dtype=np.float64)
             self._cam_key = key
         return g.inertia_kg_m2, self._cam, self._inverse
 
@@ -151,39 +199,75 @@ class SqueezeAttitudeLoop:
         landed: bool,
         dt_s: float,
     ) -> FloatArray:
-        J, cam, inverse = self._model(now_s)
+        J, _cam, inverse = self._model(now_s)
         R = quat_to_rotation(est.quat_wxyz)
+        omega = np.asarray(est.omega_frd_rad_s, dtype=float)
         if rates_sp is not None:
             R_d = R
             omega_d = np.asarray(rates_sp, dtype=float)
         else:
             R_d = quat_to_rotation(q_sp)
             omega_d = np.array([0.0, 0.0, yaw_rate_sp if math.isfinite(yaw_rate_sp) else 0.0])
-        result = self.controller.compute(R, est.omega_frd_rad_s, R_d, omega_d, np.zeros(3), J, dt_s)
-        on_ground = landed and thrust_n <= 4.0 * self.vehicle.motor_thrust_min_n
+        on_ground = landed and thrust_n <= 4.0 * self.motor_min_n
         if on_ground:
             self._integral = np.zeros(3)
-            return self._allocate(cam, thrust_n, np.zeros(3))
-        # Integral action on the PD error of eq. (control_tau) (Goodarzi, Lee, Leok 2013, "Geometric
-        # nonlinear PID control of a quadrotor UAV on SE(3)"): the paper's law has none, so a steady torque
-        # (a guard pressed on a wall below the CG, a CG estimate off by a few mm) leaves a steady attitude
-        # error, and a vehicle that cannot hold its forward tilt cannot push its arms into the passage.
-        # PX4's rate loop integrates its rate error for the same reason; the ratio I/P is PX4's.
-        pd = self._k_r * result.e_r + self._k_omega * result.e_omega_rad_s
+            return self._allocate(inverse, thrust_n, np.zeros(3))
+        e_r = 0.5 * _vee(R_d.T @ R - R.T @ R_d)
+        omega_d_body = R.T @ R_d @ omega_d
+        e_omega = omega - omega_d_body
+        zeta_d = -_hat(omega) @ omega_d_body
+        pd = self._k_r * e_r + self._k_omega * e_omega
+        torque = J @ (-pd + zeta_d) + np.cross(omega, J @ omega)
+        # Integral action on the PD error (Goodarzi, Lee, Leok 2013, "Geometric nonlinear PID control of
+        # a quadrotor UAV on SE(3)"): the paper's law has none, so a steady torque (a guard pressed on a
+        # wall below the CG, a CG estimate off by a few mm) would leave a steady attitude error.
         self._integral = np.clip(self._integral - self._k_i * pd * dt_s, -self._i_limit, self._i_limit)
-        torque = result.torque_nm + J @ self._integral
-        return self._allocate(cam, thrust_n, torque, inverse)
+        torque = torque + J @ self._integral
+        return self._allocate(inverse, thrust_n, torque)
 
-    def _allocate(
-        self,
-        cam: FloatArray,
-        thrust_n: float,
-        torque: FloatArray,
-        inverse: tuple[FloatArray, bool] | None = None,
-    ) -> FloatArray:
-        # The core's solver (model/allocation.py): limits first, then roll/pitch, then thrust, and yaw
-        # trimmed to what fits before it is dropped, the same priorities as the app's own allocation.
-        alloc = allocate_detailed(cam, thrust_n, torque, self.limits, inverse)
-        self.last_yaw_scale = alloc.yaw_scale
-        self.last_roll_pitch_scale = alloc.roll_pitch_scale
-        return alloc.motor_thrust_n
+    def _allocate(self, inverse: FloatArray, thrust_n: float, torque: FloatArray) -> FloatArray:
+        """Motor thrusts within [min, max]: roll/pitch first, then the collective, yaw to what is left.
+
+        1. the collective and roll/pitch torque; if a motor leaves its range the collective moves
+           (up or down) to fit, and only if no collective fits is the roll/pitch torque scaled down;
+        2. the yaw torque is added scaled to the largest part that keeps every motor in range.
+        """
+        lo, hi = self.motor_min_n, self.motor_max_n
+        thrust_dir = inverse[:, 0]
+        rp = inverse[:, 1] * torque[0] + inverse[:, 2] * torque[1]
+        yaw = inverse[:, 3] * torque[2]
+        scale_rp, base = 1.0, thrust_dir * thrust_n + rp
+        for _ in range(30):
+            base = thrust_dir * thrust_n + scale_rp * rp
+            shift = _fit_shift(base, thrust_dir, lo, hi)
+            if shift is not None:
+                base = base + shift * thrust_dir
+                break
+            scale_rp *= 0.8
+        else:
+            base = thrust_dir * thrust_n
+        k = _largest_scale(base, yaw, lo, hi)
+        self.last_roll_pitch_scale = scale_rp
+        self.last_yaw_scale = k
+        out: FloatArray = np.clip(base + k * yaw, lo, hi)
+        return out
+
+
+def _fit_shift(u: FloatArray, direction: FloatArray, lo: float, hi: float) -> float | None:
+    """The smallest |s| with lo <= u + s d <= hi for every motor (d > 0), None if none exists."""
+    s_lo = float(np.max((lo - u) / direction))
+    s_hi = float(np.min((hi - u) / direction))
+    if s_lo > s_hi + 1e-12:
+        return None
+    return min(max(0.0, s_lo), s_hi)
+
+
+def _largest_scale(u: FloatArray, direction: FloatArray, lo: float, hi: float) -> float:
+    """The largest k in [0, 1] with lo <= u + k d <= hi for every motor."""
+    k = 1.0
+    for ui, di in zip(u.tolist(), direction.tolist(), strict=True):
+        if di > 1e-12:
+            k = min(k, max(0.0, (hi - ui) / di))
+        elif di < -1e-12:
+            k = min(k, max(0.0, (lo - ui) / di))
+    return k

@@ -1,16 +1,16 @@
-"""Normalised thrust (PX4's 0..1 collective and per-motor outputs) <-> newtons; pure, shared with the app.
+"""Normalised thrust (PX4's 0..1 collective and per-motor outputs) <-> newtons, as PX4 and its motors do it.
 
-The chain, as on a PX4 multicopter:
+The chain on a PX4 multicopter (PX4: ``THR_MDL_FAC``, applied in the output stage after the allocator):
 
 * the allocator's per-motor output ``u`` in [0, 1] is meant to be *linear in thrust*;
-* PX4 turns it into an ESC command ``s`` by inverting its motor model with ``THR_MDL_FAC`` = a:
-  ``u = (1 - a) s + a s^2``, so ``s = 2u / ((1 - a) + sqrt((1 - a)^2 + 4 a u))``;
-* the (simulated) motor turns ``s`` into thrust with its own curve factor c:
-  ``f = f_idle + (f_max - f_idle) ((1 - c) s + c s^2)``.
+* PX4 turns it into an ESC command ``s`` by inverting its motor model ``u = (1 - a) s + a s^2`` with
+  a = ``THR_MDL_FAC`` (0 = linear ESC command, 1 = thrust proportional to the square of the command);
+* the (simulated) motor turns ``s`` into thrust with its *own* curve factor c (the airframe's data,
+  not PX4's parameter): ``f = f_idle + (f_max - f_idle) ((1 - c) s + c s^2)``.
 
-When ``THR_MDL_FAC`` matches the motor (a = c, the default here) the collective normalised thrust of
-SET_ATTITUDE_TARGET is linear: ``thrust_n = n f_idle + n (f_max - f_idle) u`` for n motors with no
-torque demand. ``ThrustModel`` gives that mapping and its inverse for any a and c.
+When ``THR_MDL_FAC`` matches the motor (a = c) the collective thrust of SET_ATTITUDE_TARGET is linear:
+``thrust_n = n f_idle + n (f_max - f_idle) u`` for n motors without torque demand; a mistuned
+THR_MDL_FAC bends it, as on a real vehicle. Pure: no state, no clock.
 """
 
 from __future__ import annotations
@@ -18,19 +18,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from squeeze_onboard.model.params import VehicleParams
+
+def _solve_quadratic_curve(y: float, c: float) -> float:
+    """The s in [0, 1] with (1 - c) s + c s^2 = y, written 2y / (b + sqrt(b^2 + 4cy)) (no cancellation)."""
+    b = 1.0 - c
+    return 2.0 * y / (b + math.sqrt(b * b + 4.0 * c * y)) if y > 0.0 else 0.0
 
 
 def esc_from_normalized(u: float, thr_mdl_fac: float) -> float:
     """ESC command s in [0, 1] that PX4 sends for a normalised (thrust-linear) output u in [0, 1]."""
-    u = min(max(u, 0.0), 1.0)
-    return _solve_curve(u, thr_mdl_fac)
-
-
-def _solve_curve(y: float, c: float) -> float:
-    """The s in [0, 1] with (1 - c) s + c s^2 = y, cancellation-free: 2y / (b + sqrt(b^2 + 4cy))."""
-    b = 1.0 - c
-    return 2.0 * y / (b + math.sqrt(b * b + 4.0 * c * y)) if y > 0.0 else 0.0
+    return _solve_quadratic_curve(min(max(u, 0.0), 1.0), thr_mdl_fac)
 
 
 def motor_curve(esc: float, curve_factor: float) -> float:
@@ -44,7 +41,7 @@ class ThrustModel:
     """Normalised thrust <-> newtons for one airframe (see the module doc for the equations)."""
 
     motor_count: int
-    motor_thrust_idle_n: float  # thrust of an armed motor at u = 0 (props never stop)
+    motor_thrust_idle_n: float  # thrust of an armed motor at u = 0 (props never stop while armed)
     motor_thrust_max_n: float  # thrust of one motor at u = 1
     thr_mdl_fac: float  # PX4's THR_MDL_FAC (what the firmware assumes)
     motor_curve_factor: float  # what the motor really does
@@ -61,12 +58,6 @@ class ThrustModel:
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {value}")
-
-    @classmethod
-    def from_vehicle(
-        cls, vehicle: VehicleParams, thr_mdl_fac: float, motor_curve_factor: float
-    ) -> ThrustModel:
-        return cls(4, vehicle.motor_thrust_min_n, vehicle.motor_thrust_max_n, thr_mdl_fac, motor_curve_factor)
 
     @property
     def max_total_thrust_n(self) -> float:
@@ -89,6 +80,6 @@ class ThrustModel:
         per_motor = thrust_n / self.motor_count
         span = self.motor_thrust_max_n - self.motor_thrust_idle_n
         fraction = min(max((per_motor - self.motor_thrust_idle_n) / span, 0.0), 1.0)
-        esc = _solve_curve(fraction, self.motor_curve_factor)
+        esc = _solve_quadratic_curve(fraction, self.motor_curve_factor)
         a = self.thr_mdl_fac
         return min(max((1.0 - a) * esc + a * esc * esc, 0.0), 1.0)

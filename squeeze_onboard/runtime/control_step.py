@@ -10,7 +10,7 @@ Modes (``control.mode``):
 * px4 and squeeze-firmware: position + velocity + acceleration (the mission's feed-forwards) + yaw, the
   yaw from the admittance, eq. (admittance);
 * attitude: the onboard P-PID position loop and desired attitude, thrust in newtons mapped to PX4's
-  normalised thrust through the documented thrust model (mockpx4/thrust_model.py).
+  normalised thrust through the documented thrust model (model/thrust_model.py).
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ from squeeze_onboard.control.admittance import YawAdmittance
 from squeeze_onboard.control.contact_assist import ContactAssist
 from squeeze_onboard.control.params import ControlParams
 from squeeze_onboard.control.position import PositionController
-from squeeze_onboard.mockpx4.thrust_model import ThrustModel
 from squeeze_onboard.model import MassProperties, VehicleParams, mass_properties
 from squeeze_onboard.model.rotations import quat_to_rotation, rotation_to_quat, wrap_pi, yaw_of_rotation
+from squeeze_onboard.model.thrust_model import ThrustModel
 from squeeze_onboard.runtime.mission import Reference
 from squeeze_onboard.runtime.params import MissionSpec, OffboardParams
 from squeeze_onboard.topics import ArmAngles, MocapPose

@@ -376,8 +376,8 @@ def test_systemd_hears_ready_and_a_watchdog_kept_alive_by_the_control_loop(
 
 
 def test_plot_writes_the_three_figures(tmp_path: Path) -> None:
+    from squeeze_onboard.demo.plots import plot_flight
     from squeeze_onboard.runtime.flightlog import COLUMNS, FlightLog
-    from squeeze_onboard.runtime.plots import plot_flight
 
     log = FlightLog(tmp_path / "flight.csv", flush_rows=50)
     for i in range(200):
@@ -402,7 +402,7 @@ def test_the_3d_plot_has_one_scale_on_every_axis_and_the_obstacles_where_the_wor
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from squeeze_onboard.runtime.plots import PLOT_PAD_M, _equal_scale, _obstacle_boxes
+    from squeeze_onboard.demo.plots import PLOT_PAD_M, _equal_scale, _obstacle_boxes
     from squeeze_onboard.sim.world import load_world
 
     fig = plt.figure()

@@ -26,7 +26,7 @@ from typing import Any
 import pytest
 import yaml
 
-from squeeze_onboard.runtime.demo import (
+from squeeze_onboard.demo.launcher import (
     APP_PORT_RANGE,
     _stop,
     app_command,
@@ -310,7 +310,7 @@ def test_the_apps_port_is_held_while_the_simulator_picks_its_own() -> None:
 
 
 def test_the_apps_port_skips_taken_ports_and_says_when_none_is_free(monkeypatch: pytest.MonkeyPatch) -> None:
-    import squeeze_onboard.runtime.demo as demo
+    import squeeze_onboard.demo.launcher as demo
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
         taken.bind(("127.0.0.1", 0))

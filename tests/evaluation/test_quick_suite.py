@@ -31,7 +31,7 @@ HEADLINES = (
 
 def test_quick_suite_holds_its_headline_results(tmp_path) -> None:
     pytest.importorskip(
-        "squeeze_onboard.runtime.demo", reason="the flight stack (demo launcher) is not built"
+        "squeeze_onboard.demo.launcher", reason="the flight stack (demo launcher) is not built"
     )
     out = run_suite(load_evaluation_params(), "quick", tmp_path / "results", progress=False)
     assert out["job_errors"] == {}, out["job_errors"]
@@ -43,7 +43,7 @@ def test_quick_suite_holds_its_headline_results(tmp_path) -> None:
 
 def test_one_real_flight_through_a_dask_cluster(tmp_path) -> None:
     pytest.importorskip(
-        "squeeze_onboard.runtime.demo", reason="the flight stack (demo launcher) is not built"
+        "squeeze_onboard.demo.launcher", reason="the flight stack (demo launcher) is not built"
     )
     distributed = pytest.importorskip("distributed")
     params = load_evaluation_params()

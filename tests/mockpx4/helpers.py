@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from squeeze_onboard.mockpx4.autopilot import MockAutopilot
 from squeeze_onboard.mockpx4.params import AutopilotParams
-from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
+from squeeze_onboard.model.params import GRAVITY_M_S2
 from squeeze_onboard.model.rotations import quat_to_euler_zyx
 from squeeze_onboard.sim.state import SimState
 
@@ -74,8 +74,8 @@ def command(cmd: int, *params: float) -> Any:
 class Bench:
     """A MockAutopilot on a stand-in vehicle at rest, driven with sim time by hand."""
 
-    def __init__(self, params: AutopilotParams | None = None, vehicle: VehicleParams | None = None) -> None:
-        self.ap = MockAutopilot(vehicle or VehicleParams(), params or AutopilotParams(), seed=1)
+    def __init__(self, params: AutopilotParams | None = None) -> None:
+        self.ap = MockAutopilot(params or AutopilotParams(), seed=1)
         self.link = self.ap.add_link("test")
         self.t = 0.0
         self.state = resting_state()

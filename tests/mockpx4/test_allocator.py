@@ -137,7 +137,7 @@ def _param_set(name: str, value: float) -> object:
 
 def test_ca_rotor_update_while_armed_rebuilds_the_matrix() -> None:
     bench = Bench()
-    v = bench.ap.vehicle
+    v = VehicleParams()
     bench.run(0.5)
     assert bench.ack(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED
     bench.run(0.1)

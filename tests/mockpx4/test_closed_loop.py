@@ -28,7 +28,7 @@ class Flight:
         self.sim = Simulation(
             self.vehicle, PhysicsParams(), World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
         )
-        self.ap = MockAutopilot(self.vehicle, AutopilotParams(firmware=firmware), seed=3)  # type: ignore[arg-type]
+        self.ap = MockAutopilot(AutopilotParams(firmware=firmware), seed=3)  # type: ignore[arg-type]
         self.link = self.ap.add_link("test")
         self.steps = round(AP_DT_S / self.sim.dt_s)
         self.vision = True

@@ -14,10 +14,10 @@ from pymavlink.dialects.v20 import common as mav
 
 from squeeze_onboard import sim_cli
 from squeeze_onboard.mockpx4.link import SerialEndpoint, UdpEndpoint
-from squeeze_onboard.mockpx4.runner import SimRunner
 from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.sim import World
 from squeeze_onboard.sim_config import SimConfig, load_sim_config
+from squeeze_onboard.simulator.runner import SimRunner
 from tests.mockpx4.helpers import wait_until
 
 IO_TIMEOUT_S = 2.0

@@ -18,6 +18,7 @@ from squeeze_onboard.mockpx4.parameters import (
     int32_to_wire,
     wire_to_int32,
 )
+from squeeze_onboard.mockpx4.params import AutopilotParams
 from squeeze_onboard.mockpx4.thrust_model import ThrustModel, esc_from_normalized, motor_curve
 from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
 
@@ -50,18 +51,20 @@ def test_every_mode_round_trips_and_bad_modes_are_named() -> None:
 
 @given(st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.floats(0.0, 1.0))
 def test_thrust_model_round_trip(u: float, fac: float, curve: float) -> None:
-    model = ThrustModel.from_vehicle(VehicleParams(), fac, curve)
+    model = ThrustModel(4, 0.15, 6.0, fac, curve)
     assert model.normalized(model.thrust_n(u)) == pytest.approx(u, abs=1e-9)
 
 
 def test_matching_thr_mdl_fac_linearises_the_motor() -> None:
-    v = VehicleParams()
-    model = ThrustModel.from_vehicle(v, 0.3, 0.3)
+    v = VehicleParams()  # the physics' motors: the mock's defaults must describe them
+    p = AutopilotParams()
+    assert (p.motor_thrust_idle_n, p.motor_thrust_max_n) == (v.motor_thrust_min_n, v.motor_thrust_max_n)
+    model = ThrustModel(4, p.motor_thrust_idle_n, p.motor_thrust_max_n, 0.3, 0.3)
     span = v.motor_thrust_max_n - v.motor_thrust_min_n
     for u in (0.0, 0.25, 0.5, 1.0):
         assert model.thrust_n(u) == pytest.approx(4 * (v.motor_thrust_min_n + span * u))
     # With a mismatched THR_MDL_FAC the response bends (the motor's curve shows through).
-    bent = ThrustModel.from_vehicle(v, 0.0, 0.3)
+    bent = ThrustModel(4, p.motor_thrust_idle_n, p.motor_thrust_max_n, 0.0, 0.3)
     assert bent.thrust_n(0.5) < model.thrust_n(0.5)
     # The ESC inverse really inverts PX4's model: (1 - a) s + a s^2 = u.
     s = esc_from_normalized(0.4, 0.3)

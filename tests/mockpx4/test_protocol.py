@@ -212,7 +212,7 @@ def test_takeoff_reaches_mis_takeoff_alt_on_the_standin() -> None:
     assert bench.ack(command(mav.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)).result == mav.MAV_RESULT_ACCEPTED
     assert bench.ap.mode is FlightMode.TAKEOFF
     bench.run(0.2)
-    assert np.all(bench.ap.status(bench.t).motor_thrust_n > bench.ap.vehicle.motor_thrust_min_n)
+    assert np.all(bench.ap.status(bench.t).motor_thrust_n > bench.ap.p.motor_thrust_idle_n)
 
 
 _FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=32)

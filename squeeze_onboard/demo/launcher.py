@@ -231,7 +231,7 @@ def run_demo(
     )
     summary["success"] = bool(summary["success"] and app_status == 0)
     if plots and flight_logs:
-        from squeeze_onboard.runtime.plots import plot_flight
+        from squeeze_onboard.demo.plots import plot_flight
 
         summary["plots"] = [
             str(p)

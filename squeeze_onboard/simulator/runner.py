@@ -75,7 +75,7 @@ class SimRunner:
         self.lockstep = lockstep
         self.sim = Simulation(vehicle, config.physics, world, rigid=rigid, seed=seed)
         ap_cfg = config.autopilot
-        self.autopilot = MockAutopilot(vehicle, ap_cfg, seed=seed)
+        self.autopilot = MockAutopilot(ap_cfg, seed=seed)
         self.steps_per_tick = max(1, round(self.sim.dt_s**-1 / ap_cfg.loop_rate_hz))
         self.tick_s = self.steps_per_tick * self.sim.dt_s
         self.endpoints: list[tuple[int, MavlinkEndpoint]] = []

@@ -1,4 +1,4 @@
-"""Speed of the squeeze-sim loop: ``python -m squeeze_onboard.mockpx4.bench [--json] [--seconds S]``.
+"""Speed of the squeeze-sim loop: ``python -m squeeze_onboard.simulator.bench [--json] [--seconds S]``.
 
 Flies the mock (fed external vision from the truth, in-process) through takeoff into a hover in
 lockstep, with the NatNet and arm-IMU emulators running, and reports per autopilot period (4 ms sim):
@@ -18,11 +18,11 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
-from squeeze_onboard.mockpx4.runner import SimRunner
 from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.model.rotations import quat_to_euler_zyx
 from squeeze_onboard.sim.world import World
 from squeeze_onboard.sim_config import load_sim_config
+from squeeze_onboard.simulator.runner import SimRunner
 
 _CLIENT = mav.MAVLink(None, srcSystem=255, srcComponent=190)
 _PARSER = mav.MAVLink(None)
@@ -97,7 +97,7 @@ def measure(firmware: str, seconds: float) -> dict[str, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m squeeze_onboard.mockpx4.bench", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m squeeze_onboard.simulator.bench", description=__doc__)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--seconds", type=float, default=5.0, help="timed hover per firmware (sim s)")
     args = parser.parse_args(argv)

@@ -65,6 +65,7 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
   baro_noise_std_m: 0.05   # [m] baro height noise per sample
   ev_reset_gap_s: 0.2   # [s] EKF2 resets vision fusion after a 200 ms gap (PX4_FACTS)
   ev_valid_timeout_s: 0.5   # [s] local position invalid this long after the last vision sample (EKF2 dead-reckons up to EKF2_NOAID_TOUT; indoors we declare it lost sooner)
+  ev_startup_s: 1.0   # [s] after vision fusion starts, EKF2 reports 'horizontal position unstable' this long (PX4 SITL: about 1 s); arming is refused meanwhile
   land_detect_time_s: 1.0   # [s] PX4's land detector needs its criteria about 1 s
   takeoff_detect_height_m: 0.15   # [m] height over the arming point that counts as in air
   geometry_stale_s: 0.2   # [s] squeeze firmware: SQZGEOM older than this -> nominal J
@@ -95,6 +96,7 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
     highres_imu_hz: 50.0   # [Hz] PX4 onboard: 50 Hz
     vfr_hud_hz: 10.0   # [Hz] PX4 onboard: 10 Hz
     timesync_hz: 10.0   # [Hz] PX4 sends TIMESYNC at 10 Hz
+    estimator_status_hz: 1.0   # [Hz] PX4 SITL onboard: 1 Hz
 
 sensors:  # emulators/params.py: the simulator's NatNet server and arm-IMU pty (docs/NATNET.md, docs/arm_imu_protocol.md)
   natnet:  # What the emulated Motive streams, and how it fails.

@@ -30,6 +30,15 @@ from squeeze_onboard.mockpx4.ekf import (
     VisionEkf,
     VisionSample,
 )
+from squeeze_onboard.mockpx4.failure_detector import FailureDetector, FailureDetectorParams
+from squeeze_onboard.mockpx4.mode_requirements import (
+    ARM_DENIED,
+    HPOS_UNSTABLE,
+    NO_HEADING,
+    VehicleConditions,
+    failsafe_fallback,
+    mode_failures,
+)
 from squeeze_onboard.mockpx4.modes import (
     OFFBOARD_LOSS_ACTIONS,
     SELECTABLE_MODES,
@@ -43,7 +52,13 @@ from squeeze_onboard.mockpx4.parameters import (
     ParamStore,
 )
 from squeeze_onboard.mockpx4.params import AutopilotParams
-from squeeze_onboard.mockpx4.px4_params import ROTOR_COUNT, apply_airframe, apply_boot_params, px4_param_defs
+from squeeze_onboard.mockpx4.px4_params import (
+    FLIGHTTERM_DISABLED,
+    ROTOR_COUNT,
+    apply_airframe,
+    apply_boot_params,
+    px4_param_defs,
+)
 from squeeze_onboard.mockpx4.px4control import (
     AttitudeControl,
     AttitudeGains,
@@ -118,8 +133,25 @@ STREAM_IDS: dict[str, int] = {
     "highres_imu": mav.MAVLINK_MSG_ID_HIGHRES_IMU,
     "vfr_hud": mav.MAVLINK_MSG_ID_VFR_HUD,
     "timesync": mav.MAVLINK_MSG_ID_TIMESYNC,
+    "estimator_status": mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS,
 }
+# ESTIMATOR_STATUS.flags as PX4 SITL streams them (tests/conformance): 495 on the ground (including
+# CONST_POS_MODE and POS_VERT_AGL, whether or not vision is fused), 303 in the air with a valid estimate.
+_EST_FLAGS_BASE = (
+    mav.ESTIMATOR_ATTITUDE
+    | mav.ESTIMATOR_VELOCITY_HORIZ
+    | mav.ESTIMATOR_VELOCITY_VERT
+    | mav.ESTIMATOR_POS_VERT_ABS
+)
+_EST_FLAGS_HPOS = mav.ESTIMATOR_POS_HORIZ_REL | mav.ESTIMATOR_PRED_POS_HORIZ_REL
+_EST_FLAGS_GROUND = mav.ESTIMATOR_POS_VERT_AGL | mav.ESTIMATOR_CONST_POS_MODE
 _MAX_STREAM_RATE_HZ = 1000.0
+
+
+_PLACEHOLDER_ROTORS = tuple(
+    RotorGeometry((x, y, 0.0), moment_ratio_m=km)
+    for x, y, km in ((1.0, 0.0, -0.05), (0.0, -1.0, 0.05), (-1.0, 0.0, -0.05), (0.0, 1.0, 0.05))
+)
 
 
 class VehicleTruth(Protocol):
@@ -207,13 +239,25 @@ class MockAutopilot:
         # the allocator's (positive, negative) saturation per torque axis after the last loop, read by
         # the next rate loop as PX4's mc_rate_control reads control_allocator_status
         self._saturation: tuple[tuple[bool, bool, bool], tuple[bool, bool, bool]] = NO_SATURATION
-        self._allocator = ControlAllocator(self._rotor_geometry_from_params())
-        self._geometry_dirty = False
+        # Until an airframe gives a usable CA_ROTOR* geometry (PX4's defaults have none) the allocator
+        # keeps a placeholder "+" layout and arming is refused.
+        self._allocator = ControlAllocator(_PLACEHOLDER_ROTORS)
+        self._geometry_ok = False
+        self._geometry_dirty = True
+        self._apply_geometry(start_time_s)
         self._rebuild_thrust_model()
         self._squeeze = self._build_squeeze_loop() if self.firmware == "squeeze" else None
 
         self.armed = False
         self.mode = FlightMode.HOLD
+        self._user_mode = FlightMode.HOLD  # the last mode a client selected (PX4's user intention)
+        self._mode_by_failsafe = False
+        self._failure_detector = FailureDetector()
+        self.flight_terminated = False
+        self._ev_session_start_s = math.nan
+        self._health_reported: set[str] = set()
+        # SET_GPS_GLOBAL_ORIGIN: with it and a valid local position EKF2 has a global position indoors.
+        self._origin: tuple[float, float, float] | None = None  # lat [rad], lon [rad], alt AMSL [m]
         self.landed = True
         self.failsafe = False
         self.landed_state = mav.MAV_LANDED_STATE_ON_GROUND
@@ -283,7 +327,7 @@ class MockAutopilot:
 
     # ------------------------------------------------------------ parameters
     def _on_param_change(self, name: str, value: float) -> None:
-        if name.startswith("CA_ROTOR"):
+        if name.startswith("CA_ROTOR") or name == "CA_AIRFRAME":
             # PX4 1.16: the allocator re-reads its geometry on the next cycle, armed or not.
             self._geometry_dirty = True
         if name == "THR_MDL_FAC":
@@ -300,6 +344,19 @@ class MockAutopilot:
             )
             for i in range(ROTOR_COUNT)
         )
+
+    def _apply_geometry(self, now_s: float) -> None:
+        if not self._geometry_dirty:
+            return
+        self._geometry_dirty = False
+        if self.params.get_int("CA_ROTOR_COUNT") != ROTOR_COUNT:
+            self._geometry_ok = False
+            return
+        try:
+            self._allocator.update_geometry(self._rotor_geometry_from_params())
+            self._geometry_ok = True
+        except ValueError as exc:
+            self.statustext(mav.MAV_SEVERITY_ERROR, f"CA geometry rejected: {exc}", now_s)
 
     def _rebuild_thrust_model(self) -> None:
         self.thrust_model = ThrustModel(
@@ -342,6 +399,10 @@ class MockAutopilot:
             return
         if msg.param_type not in (PARAM_TYPE_INT32, PARAM_TYPE_REAL32):
             self.statustext(mav.MAV_SEVERITY_ERROR, f"param {name}: only INT32/REAL32 supported", now_s)
+            return
+        if msg.param_type != self.params.definition(name).param_type:
+            # Seen on PX4 SITL: a set with the other type is dropped without an echo.
+            self.statustext(mav.MAV_SEVERITY_WARNING, f"param {name}: type mismatch, not set", now_s)
             return
         try:
             self.params.set_from_wire(name, float(msg.param_value), int(msg.param_type))
@@ -532,6 +593,8 @@ class MockAutopilot:
         ev_ctrl = self.params.get_int("EKF2_EV_CTRL")
         if ev_ctrl == 0:
             return
+        if not (self._ekf.xy_valid(sample.timestamp_s) or self._ekf.z_valid(sample.timestamp_s)):
+            self._ev_session_start_s = sample.timestamp_s  # EKF2 starts (or restarts) vision fusion
         self._ekf.fuse_vision(sample, ev_ctrl)
         self.vision_samples_fused += 1
 
@@ -605,6 +668,14 @@ class MockAutopilot:
                 return
             self._offboard = _OffboardSetpoint(now_s, "rates", body_rates_rad_s=rates, thrust=thrust)
 
+    def _on_set_gps_global_origin(self, link_id: int, msg: Any, now_s: float) -> None:
+        if msg.target_system not in (0, self.p.system_id):
+            return
+        lat, lon, alt = msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise ValueError(f"origin ({lat}, {lon}) outside the globe")
+        self._origin = (math.radians(lat), math.radians(lon), alt)
+
     def _on_mission_request_list(self, link_id: int, msg: Any, now_s: float) -> None:
         # No mission support: answer "0 items" so ground stations finish their download instead of
         # timing out (PX4 with an empty mission answers the same).
@@ -625,14 +696,40 @@ class MockAutopilot:
             self.statustext(mav.MAV_SEVERITY_WARNING, error, now_s)
 
     # ------------------------------------------------------------- commander
-    def arming_check_failures(self, now_s: float) -> list[str]:
-        """PX4-style preflight checks; empty when the vehicle may arm."""
+    def conditions(self, now_s: float) -> VehicleConditions:
+        off = self._offboard
+        lpos = self._ekf.xy_valid(now_s) and self._ekf.z_valid(now_s)
+        return VehicleConditions(
+            now_s,
+            local_position_valid=lpos,
+            # no GNSS is simulated: global only from a client-set origin (SET_GPS_GLOBAL_ORIGIN)
+            global_position_valid=self._origin is not None and lpos,
+            manual_control_present=False,  # no RC or joystick
+            offboard_signal_fresh=self._offboard_fresh(now_s),
+            offboard_wants_position=off is not None and off.kind == "position",
+        )
+
+    def health_failures(self, now_s: float) -> list[str]:
+        """PX4's health checks (estimator, attitude, termination), independent of the mode."""
         failures = []
-        if not (self._ekf.xy_valid(now_s) and self._ekf.z_valid(now_s)):
-            failures.append("no valid local position (is external vision fused? EKF2_EV_CTRL)")
+        ev_ctrl = self.params.get_int("EKF2_EV_CTRL")
+        vision_fresh = self._ekf.xy_valid(now_s) or self._ekf.z_valid(now_s)
+        if (ev_ctrl & 8 and not vision_fresh) or (not ev_ctrl & 8 and not self.params.get_int("SYS_HAS_MAG")):
+            failures.append(NO_HEADING)
+        if self._ekf.xy_valid(now_s) and now_s - self._ev_session_start_s < self.p.ev_startup_s:
+            failures.append(HPOS_UNSTABLE)  # EKF2's start-up after vision begins (seen on SITL, ~1 s)
         roll, pitch, _ = quat_to_euler_zyx(self._est.quat_wxyz)
         if max(abs(roll), abs(pitch)) > math.radians(60.0):
-            failures.append("attitude not level")
+            failures.append("Attitude not level")
+        if self.flight_terminated:
+            failures.append("Flight termination active")
+        if not self._geometry_ok:
+            failures.append("Control allocation: rotor geometry (CA_ROTOR*) unusable")
+        return failures
+
+    def arming_check_failures(self, now_s: float) -> list[str]:
+        """PX4-style preflight checks for arming in the current mode; empty when the vehicle may arm."""
+        failures = self.health_failures(now_s) + mode_failures(self.mode, self.conditions(now_s))
         if not self.landed:
             failures.append("vehicle not landed")
         return failures
@@ -642,12 +739,12 @@ class MockAutopilot:
             return mav.MAV_RESULT_ACCEPTED
         failures = self.arming_check_failures(now_s)
         if failures:
-            self.statustext(mav.MAV_SEVERITY_CRITICAL, f"Arming denied: {failures[0]}")
-            return mav.MAV_RESULT_TEMPORARILY_REJECTED
-        if self.mode == FlightMode.OFFBOARD and not self._offboard_fresh(now_s):
-            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Arming denied: no offboard setpoint")
+            for reason in failures:
+                self.statustext(mav.MAV_SEVERITY_CRITICAL, f"Preflight Fail: {reason}")
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, ARM_DENIED)
             return mav.MAV_RESULT_TEMPORARILY_REJECTED
         self.armed = True
+        self._failure_detector.reset()
         self.failsafe = False
         self._arm_time_s = now_s
         self._was_airborne = False
@@ -673,12 +770,16 @@ class MockAutopilot:
 
     def _disarm(self, now_s: float, why: str) -> None:
         if self.armed:
-            self.statustext(mav.MAV_SEVERITY_INFO, f"Disarmed ({why})")
+            self.statustext(mav.MAV_SEVERITY_INFO, f"Disarmed by {why}")
         self.armed = False
         self.failsafe = False
         self._takeoff_target = None
-        if self.mode in (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL):
-            self.mode = FlightMode.HOLD
+        if self._mode_by_failsafe:
+            # PX4's failsafe ends with the disarm: the mode returns to what the client had selected.
+            self.mode = self._user_mode
+            self._mode_by_failsafe = False
+        elif self.mode in (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL):
+            self.mode = self._user_mode = FlightMode.HOLD
 
     def _try_takeoff(self, now_s: float) -> int:
         if not self.armed:
@@ -700,21 +801,25 @@ class MockAutopilot:
             return mav.MAV_RESULT_UNSUPPORTED
         if mode == self.mode:
             return mav.MAV_RESULT_ACCEPTED
-        lpos = self._ekf.xy_valid(now_s) and self._ekf.z_valid(now_s)
-        if mode == FlightMode.OFFBOARD:
-            if not self._offboard_fresh(now_s):
-                self.statustext(mav.MAV_SEVERITY_CRITICAL, "Switching to Offboard denied: no setpoint")
-                return mav.MAV_RESULT_TEMPORARILY_REJECTED
-            assert self._offboard is not None
-            if self._offboard.kind == "position" and not lpos:
-                self.statustext(mav.MAV_SEVERITY_CRITICAL, "Switching to Offboard denied: no local position")
-                return mav.MAV_RESULT_TEMPORARILY_REJECTED
-        elif mode == FlightMode.TAKEOFF:
+        if mode == FlightMode.TAKEOFF:
             return self._try_takeoff(now_s)
-        elif mode in (FlightMode.POSCTL, FlightMode.HOLD, FlightMode.RTL, FlightMode.ALTCTL) and not lpos:
-            self.statustext(mav.MAV_SEVERITY_CRITICAL, f"Switching to {mode.name} denied: no local position")
-            return mav.MAV_RESULT_TEMPORARILY_REJECTED
+        if self.armed:
+            failures = mode_failures(mode, self.conditions(now_s))
+            if mode == FlightMode.OFFBOARD and failures:
+                # PX4_FACTS: armed, OFFBOARD without a fresh setpoint is TEMPORARILY_REJECTED.
+                self.statustext(mav.MAV_SEVERITY_CRITICAL, f"Switching to Offboard denied: {failures[0]}")
+                return mav.MAV_RESULT_TEMPORARILY_REJECTED
+            if failures:
+                # Seen on PX4 SITL: the command is ACCEPTED, the mode does not change, the reason is told.
+                self.statustext(
+                    mav.MAV_SEVERITY_CRITICAL, f"Switching to mode '{mode.name}' is currently not possible"
+                )
+                self.statustext(mav.MAV_SEVERITY_CRITICAL, failures[0])
+                return mav.MAV_RESULT_ACCEPTED
+        # Disarmed, PX4 lets a client select any mode; arming then checks what the mode needs.
         self._enter_mode(mode, now_s)
+        self._user_mode = mode
+        self._mode_by_failsafe = False
         return mav.MAV_RESULT_ACCEPTED
 
     def _enter_mode(self, mode: FlightMode, now_s: float) -> None:
@@ -737,19 +842,25 @@ class MockAutopilot:
         # PX4's failsafe state machine acts only while armed; disarmed, OFFBOARD just cannot arm.
         if self.mode == FlightMode.OFFBOARD and self.armed and not self._offboard_fresh(now_s):
             action = self.params.get_int("COM_OBL_RC_ACT")
-            target = OFFBOARD_LOSS_ACTIONS.get(action)
-            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: offboard signal lost", now_s)
-            if target is None:
-                if self.armed:
-                    self._disarm(now_s, "offboard loss: " + ("terminate" if action == 6 else "disarm"))
-                self._enter_mode(FlightMode.HOLD, now_s)
+            wanted = OFFBOARD_LOSS_ACTIONS.get(action)
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe activated", now_s)
+            if wanted is None:
+                self._mode_by_failsafe = True
+                self._disarm(now_s, "offboard loss: " + ("terminate" if action == 6 else "disarm"))
             else:
-                self._enter_mode(target, now_s)
+                # Position/Altitude/Stabilized need RC, Hold/Return a global position: PX4 falls back
+                # to Land, or to a descent without a local position.
+                target = failsafe_fallback(wanted, self.conditions(now_s))
+                self._enter_mode(target or FlightMode.LAND, now_s)
+                self._mode_by_failsafe = True
+                if target is None:
+                    self.failsafe = True
         if self.armed and not self.landed and not lpos and not self.failsafe:
             # Without a position estimate PX4 can only descend: the "Land (descend)" failsafe.
             self.failsafe = True
             self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: no local position, descending", now_s)
             self._enter_mode(FlightMode.LAND, now_s)
+            self._mode_by_failsafe = True
         if self.failsafe and lpos and self.landed:
             self.failsafe = False
         if self.armed:
@@ -762,7 +873,7 @@ class MockAutopilot:
                 and math.isfinite(self._landed_since_s)
                 and now_s - self._landed_since_s > delay_land
             ):
-                self._disarm(now_s, "auto disarm after landing")
+                self._disarm(now_s, "landing")
             elif (
                 self.landed
                 and not self._was_airborne
@@ -770,7 +881,34 @@ class MockAutopilot:
                 and now_s - self._arm_time_s > delay_pre
                 and self.mode != FlightMode.TAKEOFF
             ):
-                self._disarm(now_s, "auto disarm: no takeoff")
+                self._disarm(now_s, "auto preflight disarming")
+
+    def _report_health_changes(self, now_s: float) -> None:
+        """PX4 reports a health failure when it appears ("Preflight Fail: ..."), not only on arming."""
+        failures = set(self.health_failures(now_s))
+        for reason in sorted(failures - self._health_reported):
+            self.statustext(mav.MAV_SEVERITY_WARNING, f"Preflight Fail: {reason}", now_s)
+        self._health_reported = failures
+
+    def _detect_failures(self, now_s: float) -> None:
+        """PX4's failure detector (attitude); termination only with CBRK_FLIGHTTERM released."""
+        if not self.armed:
+            return
+        g = self.params.get
+        roll, pitch, _ = quat_to_euler_zyx(self._est.quat_wxyz)
+        fd = FailureDetectorParams(
+            math.radians(g("FD_FAIL_R")),
+            math.radians(g("FD_FAIL_P")),
+            g("FD_FAIL_R_TTRI"),
+            g("FD_FAIL_P_TTRI"),
+        )
+        if not self._failure_detector.update(now_s, roll, pitch, fd):
+            return
+        self.statustext(mav.MAV_SEVERITY_EMERGENCY, "Attitude failure detected", now_s)
+        if self.params.get_int("CBRK_FLIGHTTERM") != FLIGHTTERM_DISABLED:
+            self.flight_terminated = True
+            self.statustext(mav.MAV_SEVERITY_EMERGENCY, "Flight termination active", now_s)
+            self._disarm(now_s, "flight termination")
 
     # -------------------------------------------------------------- sensors
     def _sample_sensors(self, truth: VehicleTruth) -> tuple[FloatArray, FloatArray, float, float]:
@@ -795,12 +933,9 @@ class MockAutopilot:
         self._ekf.predict(now_s, dt, gyro, accel, mag_yaw, self.params.get_int("EKF2_EV_CTRL"))
         self._ekf.fuse_baro(now_s, dt, baro_z)
         self._est = self._ekf.output(now_s)
-        if self._geometry_dirty:
-            self._geometry_dirty = False
-            try:
-                self._allocator.update_geometry(self._rotor_geometry_from_params())
-            except ValueError as exc:
-                self.statustext(mav.MAV_SEVERITY_ERROR, f"CA geometry rejected: {exc}", now_s)
+        self._apply_geometry(now_s)
+        self._detect_failures(now_s)
+        self._report_health_changes(now_s)
         self._commander(now_s)
         if self.armed:
             self._control(now_s, dt)
@@ -1101,10 +1236,10 @@ class MockAutopilot:
         return int((now_s - self._boot_s) * 1e9) + 1  # never 0: tc1 = 0 marks a request
 
     def _lat_lon_alt(self, p_ned: FloatArray) -> tuple[int, int, int]:
-        lat0, lon0 = self.p.home_lat_rad, self.p.home_lon_rad
+        lat0, lon0, alt0 = self._origin or (self.p.home_lat_rad, self.p.home_lon_rad, self.p.home_alt_amsl_m)
         lat = lat0 + p_ned[0] / _WGS84_RADIUS_M
         lon = lon0 + p_ned[1] / (_WGS84_RADIUS_M * math.cos(lat0))
-        alt_m = self.p.home_alt_amsl_m - (p_ned[2] - self._home_ned[2])
+        alt_m = alt0 - (p_ned[2] - self._home_ned[2])
         return (
             round(math.degrees(lat) * 1e7),
             round(math.degrees(lon) * 1e7),
@@ -1180,13 +1315,12 @@ class MockAutopilot:
             w = est.omega_frd_rad_s
             return mav.MAVLink_attitude_quaternion_message(ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
         if msg_id == mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            if not lpos:
-                return None  # MAVSDK marks the local position healthy on any LOCAL_POSITION_NED
+            # PX4 streams it whether or not the estimate is valid (validity: ESTIMATOR_STATUS, health).
             p, v = est.position_ned_m, est.velocity_ned_m_s
             return mav.MAVLink_local_position_ned_message(ms, p[0], p[1], p[2], v[0], v[1], v[2])
         if msg_id == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            if not lpos:
-                return None
+            if not self.conditions(now_s).global_position_valid:
+                return None  # PX4 without GNSS or an origin sends none (seen on SITL)
             p, v = est.position_ned_m, est.velocity_ned_m_s
             lat, lon, alt = self._lat_lon_alt(p)
             rel = round(-(p[2] - self._home_ned[2]) * 1000)
@@ -1195,6 +1329,8 @@ class MockAutopilot:
                 ms, lat, lon, alt, rel, int(v[0] * 100), int(v[1] * 100), int(v[2] * 100), hdg
             )
         if msg_id == mav.MAVLINK_MSG_ID_HOME_POSITION:
+            if not self.conditions(now_s).global_position_valid:
+                return None  # no global position, no home (seen on SITL)
             if not self._home_set:
                 if not lpos:
                     return None
@@ -1298,6 +1434,15 @@ class MockAutopilot:
             )
         if msg_id == mav.MAVLINK_MSG_ID_TIMESYNC:
             return mav.MAVLink_timesync_message(0, self._time_ns(now_s))
+        if msg_id == mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS:
+            flags = _EST_FLAGS_BASE
+            if lpos or self.landed:
+                flags |= _EST_FLAGS_HPOS
+            if self.landed:
+                flags |= _EST_FLAGS_GROUND
+            return mav.MAVLink_estimator_status_message(
+                self._time_usec(now_s), flags, math.nan, 0.01, 0.01, 0.0, 0.0, math.nan, 0.04, 0.02
+            )
         if msg_id == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self._autopilot_version()
         return None
@@ -1321,4 +1466,5 @@ _HANDLERS = {
     "SET_ATTITUDE_TARGET": MockAutopilot._on_set_attitude_target,
     "DEBUG_FLOAT_ARRAY": MockAutopilot._on_debug_float_array,
     "MISSION_REQUEST_LIST": MockAutopilot._on_mission_request_list,
+    "SET_GPS_GLOBAL_ORIGIN": MockAutopilot._on_set_gps_global_origin,
 }

@@ -64,6 +64,7 @@ class StreamRates:
     highres_imu_hz: float = field_spec(50.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 50 Hz")
     vfr_hud_hz: float = field_spec(10.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 onboard: 10 Hz")
     timesync_hz: float = field_spec(10.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 sends TIMESYNC at 10 Hz")
+    estimator_status_hz: float = field_spec(1.0, unit="Hz", min=0.0, max=1000.0, doc="PX4 SITL onboard: 1 Hz")
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,6 +169,14 @@ class AutopilotParams:
         doc="local position invalid this long after the last vision "
         "sample (EKF2 dead-reckons up to EKF2_NOAID_TOUT; indoors "
         "we declare it lost sooner)",
+    )
+    ev_startup_s: float = field_spec(
+        1.0,
+        unit="s",
+        min=0.0,
+        max=30.0,
+        doc="after vision fusion starts, EKF2 reports 'horizontal position unstable' this long "
+        "(PX4 SITL: about 1 s); arming is refused meanwhile",
     )
     land_detect_time_s: float = field_spec(
         1.0, unit="s", min=0.05, max=10.0, doc="PX4's land detector needs its criteria about 1 s"

@@ -3,6 +3,7 @@ protocol tests), message construction as a client would send it, and condition w
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -71,12 +72,29 @@ def command(cmd: int, *params: float) -> Any:
     return from_client(mav.MAVLink_command_long_message(1, 1, cmd, 0, *p))
 
 
-class Bench:
-    """A MockAutopilot on a stand-in vehicle at rest, driven with sim time by hand."""
+LAB_ORIGIN = (334213000, -1119313000, 360000)  # lat, lon [1e-7 deg], alt [mm]: the paper's lab
 
-    def __init__(self, params: AutopilotParams | None = None) -> None:
-        self.ap = MockAutopilot(params or AutopilotParams(), seed=1)
+
+def origin_message() -> Any:
+    """SET_GPS_GLOBAL_ORIGIN: with it EKF2 has a global position from vision, so Hold and Takeoff run."""
+    return from_client(mav.MAVLink_set_gps_global_origin_message(1, *LAB_ORIGIN, 0))
+
+
+def settled(params: AutopilotParams | None = None) -> AutopilotParams:
+    """The protocol tests start from a settled estimator: no EKF2 start-up period (tests/conformance
+    covers it against real PX4)."""
+    return dataclasses.replace(params or AutopilotParams(), ev_startup_s=0.0)
+
+
+class Bench:
+    """A MockAutopilot on a stand-in vehicle at rest, driven with sim time by hand; the client set the
+    global origin (``origin=True``) as an indoor set-up that flies Hold and Takeoff does."""
+
+    def __init__(self, params: AutopilotParams | None = None, origin: bool = True) -> None:
+        self.ap = MockAutopilot(settled(params), seed=1)
         self.link = self.ap.add_link("test")
+        if origin:
+            self.ap.handle_message(self.link, origin_message(), 0.0)
         self.t = 0.0
         self.state = resting_state()
         self.received: list[Any] = []

@@ -17,7 +17,7 @@ from squeeze_onboard.model.geometry import mass_properties
 from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.model.rotations import quat_conjugate, quat_multiply
 from squeeze_onboard.sim import PhysicsParams, Simulation, World
-from tests.mockpx4.helpers import command, from_client, vision_of
+from tests.mockpx4.helpers import command, from_client, origin_message, settled, vision_of
 
 AP_DT_S = 1.0 / 250.0
 
@@ -28,8 +28,9 @@ class Flight:
         self.sim = Simulation(
             self.vehicle, PhysicsParams(), World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
         )
-        self.ap = MockAutopilot(AutopilotParams(firmware=firmware), seed=3)  # type: ignore[arg-type]
+        self.ap = MockAutopilot(settled(AutopilotParams(firmware=firmware)), seed=3)  # type: ignore[arg-type]
         self.link = self.ap.add_link("test")
+        self.ap.handle_message(self.link, origin_message(), 0.0)
         self.steps = round(AP_DT_S / self.sim.dt_s)
         self.vision = True
         self.max_tilt_rad = 0.0

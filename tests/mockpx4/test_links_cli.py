@@ -83,16 +83,17 @@ def _runner(seed: int) -> SimRunner:
 
 
 def test_lockstep_advance_is_repeatable() -> None:
-    from tests.mockpx4.helpers import command, vision_of
+    from tests.mockpx4.helpers import command, origin_message, vision_of
 
     def flight(seed: int) -> np.ndarray:
         with _runner(seed) as r:
             link = 0
-            for k in range(400):
+            r.autopilot.handle_message(link, origin_message(), 0.0)  # Hold and Takeoff need a global origin
+            for k in range(700):
                 r.autopilot.handle_message(link, vision_of(r.state, r.sim_time_s), r.sim_time_s)
-                if k == 100:
+                if k == 400:  # after EKF2's start-up ("horizontal position unstable" for ev_startup_s)
                     r.autopilot.handle_message(link, command(400, 1.0), r.sim_time_s)
-                if k == 110:
+                if k == 410:
                     r.autopilot.handle_message(link, command(22, *[float("nan")] * 7), r.sim_time_s)
                 r.advance(r.tick_s)
             assert r.autopilot.armed

@@ -54,7 +54,7 @@ def test_arming_needs_fused_vision_and_health_bits_follow_it() -> None:
     assert status.onboard_control_sensors_present & mav.MAV_SYS_STATUS_SENSOR_VISION_POSITION
     assert not status.onboard_control_sensors_health & mav.MAV_SYS_STATUS_SENSOR_VISION_POSITION
     assert not status.onboard_control_sensors_health & mav.MAV_SYS_STATUS_PREARM_CHECK
-    assert not bench.take("LOCAL_POSITION_NED")
+    assert bench.take("LOCAL_POSITION_NED")  # PX4 streams it while invalid: validity is in the health bits
     assert bench.ack(command(ARM, 1.0)).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
     assert any(b"Arming denied" in m.text.encode() for m in bench.take("STATUSTEXT"))
     bench.run(0.5)
@@ -135,24 +135,26 @@ def test_kill_disarms_immediately() -> None:
 
 
 def test_offboard_switch_needs_a_fresh_setpoint_and_loss_falls_back() -> None:
+    # As PX4 SITL (tests/conformance): disarmed, OFFBOARD can be selected without a setpoint, but
+    # arming needs a fresh one; armed, a switch without one is refused.
     bench = Bench(AutopilotParams(px4_params=("EKF2_EV_CTRL=15", "COM_OBL_RC_ACT=4")))
     bench.run(0.3)
     set_offboard = command(mav.MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0)
-    assert bench.ack(set_offboard).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
-    bench.send(_position_setpoint(0.0, 0.0, -1.0))
-    bench.run(1.5)  # older than COM_OF_LOSS_T = 1 s: stale
-    assert bench.ack(set_offboard).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
-    bench.send(_position_setpoint(0.0, 0.0, -1.0))
     assert bench.ack(set_offboard).result == mav.MAV_RESULT_ACCEPTED
     assert bench.ap.mode is FlightMode.OFFBOARD
+    assert bench.ack(command(ARM, 1.0)).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    assert "Preflight Fail: No offboard signal" in [m.text for m in bench.take("STATUSTEXT")]
+    bench.send(_position_setpoint(0.0, 0.0, -1.0))
+    bench.run(1.5)  # older than COM_OF_LOSS_T = 1 s: stale
+    assert bench.ack(command(ARM, 1.0)).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    bench.send(_position_setpoint(0.0, 0.0, -1.0))
     assert bench.ack(command(ARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED
     bench.run(0.9)
     assert bench.ap.mode is FlightMode.OFFBOARD
     bench.run(0.2)
     assert bench.ap.mode is FlightMode.LAND  # COM_OBL_RC_ACT = 4
     bench.ack(command(ARM, 0.0, 21196.0))
-    bench.send(_position_setpoint(0.0, 0.0, -1.0))
-    assert bench.ack(set_offboard).result == mav.MAV_RESULT_ACCEPTED
+    assert bench.ap.mode is FlightMode.OFFBOARD  # the failsafe ended with the disarm: back to the choice
     bench.run(2.0)
     assert bench.ap.mode is FlightMode.OFFBOARD  # disarmed: no failsafe, but no arming either
     assert bench.ack(command(ARM, 1.0)).result == mav.MAV_RESULT_TEMPORARILY_REJECTED

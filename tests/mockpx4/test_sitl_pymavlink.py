@@ -93,6 +93,8 @@ def test_parameters_and_offboard_loss_failsafe(tmp_path: Path) -> None:
             v = _param_value(client, "COM_OBL_RC_ACT")
             assert v is not None and v.param_type == PARAM_TYPE_INT32 and v.param_value == int32_to_wire(4)
             client.send("param_set_send", 1, 1, b"COM_OBL_RC_ACT", 5.0, PARAM_TYPE_REAL32)  # wrong type
+            assert _param_value(client, "COM_OBL_RC_ACT") is None  # PX4 SITL: dropped without an echo
+            client.send("param_request_read_send", 1, 1, b"COM_OBL_RC_ACT", -1)
             v = _param_value(client, "COM_OBL_RC_ACT")
             assert v is not None and v.param_type == PARAM_TYPE_INT32 and v.param_value == int32_to_wire(4)
             client.send("param_set_send", 1, 1, b"MIS_TAKEOFF_ALT", 1.2, PARAM_TYPE_REAL32)
@@ -153,6 +155,9 @@ def test_parameters_and_offboard_loss_failsafe(tmp_path: Path) -> None:
                 streamer = threading.Thread(target=stream, name="test-vision", daemon=True)
                 streamer.start()
                 try:
+                    # PX4's indoor order (seen on SITL): setpoints streaming, OFFBOARD selected, then arm.
+                    client.send("command_long_send", 1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+                    assert client.find("COMMAND_ACK", lambda m: m.command == 176).result == 0
                     healthy = client.find(
                         "SYS_STATUS",
                         lambda m: m.onboard_control_sensors_health & (1 << 28),
@@ -161,8 +166,6 @@ def test_parameters_and_offboard_loss_failsafe(tmp_path: Path) -> None:
                     assert healthy is not None, "never armable: vision not fused"
                     client.send("command_long_send", 1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
                     assert client.find("COMMAND_ACK", lambda m: m.command == 400).result == 0
-                    client.send("command_long_send", 1, 1, 176, 0, 129, 6, 0, 0, 0, 0, 0)
-                    assert client.find("COMMAND_ACK", lambda m: m.command == 176).result == 0
                     up = client.find("LOCAL_POSITION_NED", lambda m: m.z < -0.9, timeout_s=CLIMB_TIMEOUT_S)
                     assert up is not None, "did not climb to the offboard setpoint"
                     streaming["setpoints"] = False
@@ -175,7 +178,7 @@ def test_parameters_and_offboard_loss_failsafe(tmp_path: Path) -> None:
                     elapsed = time.monotonic() - stopped
                     assert hb is not None, "offboard loss never triggered"
                     assert hb.custom_mode == FlightMode.LAND.custom_mode  # COM_OBL_RC_ACT = 4
-                    assert 0.9 <= elapsed <= 1.6, elapsed  # COM_OF_LOSS_T = 1 s
+                    assert 0.9 <= elapsed <= 2.2, elapsed  # COM_OF_LOSS_T = 1 s, seen on 1 Hz heartbeats
                     landed = client.find(
                         "EXTENDED_SYS_STATE", lambda m: m.landed_state == 1, timeout_s=CLIMB_TIMEOUT_S
                     )

@@ -7,7 +7,8 @@ This one sets what stock PX4 needs to fly SQUEEZE unfolded and indoors on motion
 * the rotor layout: ``CA_ROTOR{i}`` is the paper's motor i+1 (the "+" frame of Fig. 4: motor 1 ahead,
   arm 2 left, motor 3 behind, arm 4 right, arms 2 and 4 at height h), positions from the unfolded CG in
   FRD, ``KM`` = +-c_tau with the paper's signs (PX4: moment = CT (p x a) - CT KM a with a = (0, 0, -1),
-  so KM is the yaw torque per newton about FRD z), ``CT`` the rotor's full thrust;
+  so KM is the yaw torque per newton about FRD z); ``CT`` stays PX4's default (PX4 renormalises a
+  multicopter's columns, so a common CT changes nothing);
 * outputs 1..4 are motors 1..4 (``PWM_MAIN_FUNC{i}`` = 100 + i), ``THR_MDL_FAC`` the motors' curve and
   ``MPC_THR_HOVER`` the hover thrust from the mass and the thrust range;
 * indoor estimation: EKF2 on external vision (position, velocity, yaw; vision height), no GPS and no
@@ -41,8 +42,8 @@ INDOOR_PARAMS: tuple[tuple[str, int | float], ...] = (
     ("COM_RC_IN_MODE", 4),  # no RC transmitter indoors
     ("COM_OBL_RC_ACT", 4),  # offboard setpoints lost: land
     ("NAV_DLL_ACT", 0),  # no ground station link required
-    ("MIS_TAKEOFF_ALT", 0.8),  # the paper's flight height [m]
 )
+GEOMETRY_PREFIXES = ("CA_", "THR_MDL_FAC", "MPC_THR_HOVER")
 
 
 def rotor_params(vehicle: VehicleParams) -> list[tuple[str, int | float]]:
@@ -55,7 +56,6 @@ def rotor_params(vehicle: VehicleParams) -> list[tuple[str, int | float]]:
             (f"CA_ROTOR{i}_PY", round(float(py), 5)),
             (f"CA_ROTOR{i}_PZ", round(float(pz), 5)),
             (f"CA_ROTOR{i}_KM", round(ROTOR_YAW_SIGNS_T[i] * vehicle.yaw_moment_coeff_m, 5)),
-            (f"CA_ROTOR{i}_CT", round(vehicle.motor_thrust_max_n, 4)),
         ]
     return out
 
@@ -79,6 +79,18 @@ def airframe_params(vehicle: VehicleParams, p: Px4SitlParams) -> list[tuple[str,
     out += list(INDOOR_PARAMS)
     out += [("SIM_BAT_MIN_PCT", p.battery_min_percent)]
     return out
+
+
+def geometry_only(text: str) -> str:
+    """An airframe file's lines that describe the vehicle (CA_*, THR_MDL_FAC, MPC_THR_HOVER), without the
+    indoor set-up: to compare a mock with an airframe that sets no estimator or commander parameter."""
+    keep = []
+    for line in text.splitlines():
+        words = line.split()
+        if line.startswith("param ") and len(words) >= 3 and not words[2].startswith(GEOMETRY_PREFIXES):
+            continue
+        keep.append(line)
+    return "\n".join(keep) + "\n"
 
 
 def _fmt(value: int | float) -> str:

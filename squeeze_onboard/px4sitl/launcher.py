@@ -183,6 +183,7 @@ class Px4Sitl:
     ``model`` is PX4_SIM_MODEL (an airframe name such as ``sihsim_quadx`` or ``none_squeeze``);
     ``airframes`` maps extra airframe file names (``22100_none_squeeze``) to their text, added to the
     ROMFS copy; ``params`` become ``PX4_PARAM_<NAME>`` overrides, applied by rcS after the airframe.
+    ``instance`` None claims the first free number from ``first_instance`` (``claim_instance``).
     """
 
     def __init__(
@@ -191,6 +192,7 @@ class Px4Sitl:
         model: str,
         *,
         instance: int | None = None,
+        first_instance: int = 0,
         work_dir: str | Path | None = None,
         airframes: Mapping[str, str] | None = None,
         params: Mapping[str, float | int] | None = None,
@@ -203,7 +205,7 @@ class Px4Sitl:
         self.model = model
         self._claim: TextIO | None = None
         if instance is None:
-            self.instance, self._claim = claim_instance()
+            self.instance, self._claim = claim_instance(first_instance)
         else:
             self.instance, self._claim = instance, _claim(instance)
         self.ports = instance_ports(self.instance)

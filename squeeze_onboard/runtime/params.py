@@ -782,7 +782,7 @@ class OffboardParams:
         "mocap", doc="mocap: one step per mocap frame (timer as backstop at 1.5 periods); timer: fixed rate"
     )
     thr_mdl_fac: float = field_spec(
-        0.3, min=0.0, max=1.0, doc="PX4's THR_MDL_FAC, as set on the autopilot (mockpx4/thrust_model.py)"
+        0.3, min=0.0, max=1.0, doc="PX4's THR_MDL_FAC, as set on the autopilot (model/thrust_model.py)"
     )
     motor_curve_factor: float = field_spec(
         0.3, min=0.0, max=1.0, doc="the motors' real thrust curve; equal to THR_MDL_FAC when tuned"

@@ -14,10 +14,10 @@ from pymavlink.dialects.v20 import common as mav
 
 from squeeze_onboard import sim_cli
 from squeeze_onboard.mockpx4.link import SerialEndpoint, UdpEndpoint
-from squeeze_onboard.mockpx4.runner import SimRunner
 from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.sim import World
 from squeeze_onboard.sim_config import SimConfig, load_sim_config
+from squeeze_onboard.simulator.runner import SimRunner
 from tests.mockpx4.helpers import wait_until
 
 IO_TIMEOUT_S = 2.0
@@ -83,16 +83,17 @@ def _runner(seed: int) -> SimRunner:
 
 
 def test_lockstep_advance_is_repeatable() -> None:
-    from tests.mockpx4.helpers import command, vision_of
+    from tests.mockpx4.helpers import command, origin_message, vision_of
 
     def flight(seed: int) -> np.ndarray:
         with _runner(seed) as r:
             link = 0
-            for k in range(400):
+            r.autopilot.handle_message(link, origin_message(), 0.0)  # Hold and Takeoff need a global origin
+            for k in range(700):
                 r.autopilot.handle_message(link, vision_of(r.state, r.sim_time_s), r.sim_time_s)
-                if k == 100:
+                if k == 400:  # after EKF2's start-up ("horizontal position unstable" for ev_startup_s)
                     r.autopilot.handle_message(link, command(400, 1.0), r.sim_time_s)
-                if k == 110:
+                if k == 410:
                     r.autopilot.handle_message(link, command(22, *[float("nan")] * 7), r.sim_time_s)
                 r.advance(r.tick_s)
             assert r.autopilot.armed

@@ -182,3 +182,15 @@ def test_real_px4_hovers_our_physics_on_vision_and_lands(px4_install: Px4Install
             thread.join(10.0)
         client.close()
         runner.close()
+
+
+def test_the_geometry_only_airframe_keeps_the_vehicle_and_drops_the_indoor_set_up() -> None:
+    from squeeze_onboard.px4sitl.airframe import geometry_only
+
+    full = _file_params(airframe_text(VehicleParams(), Px4SitlParams()))
+    geometry = _file_params(geometry_only(airframe_text(VehicleParams(), Px4SitlParams())))
+    assert "EKF2_EV_CTRL" in full and "EKF2_EV_CTRL" not in geometry and "COM_RC_IN_MODE" not in geometry
+    assert {k: v for k, v in full.items() if k.startswith("CA_")} == {
+        k: v for k, v in geometry.items() if k.startswith("CA_")
+    }
+    assert geometry["MPC_THR_HOVER"] == full["MPC_THR_HOVER"]

@@ -177,10 +177,6 @@ def app_command(
         f"logging.directory={out_dir}",
         *overrides,
     ]
-    if info.get("autopilot") != "px4-sitl":
-        # The mock autopilot sends no ESTIMATOR_STATUS (real PX4 does, 1 Hz on its onboard link): until it
-        # does, preflight checks its estimate by LOCAL_POSITION_NED and the heading against mocap alone.
-        sets.insert(0, "preflight.estimator_flags_required=0")
     cmd = [
         sys.executable,
         "-m",
@@ -255,7 +251,7 @@ def run_demo(
     )
     summary["success"] = bool(summary["success"] and app_status == 0)
     if plots and flight_logs:
-        from squeeze_onboard.runtime.plots import plot_flight
+        from squeeze_onboard.demo.plots import plot_flight
 
         summary["plots"] = [
             str(p)

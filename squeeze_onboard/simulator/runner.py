@@ -31,6 +31,7 @@ from squeeze_onboard.emulators.natnet_server import NatNetServer
 from squeeze_onboard.mockpx4.autopilot import MockAutopilot
 from squeeze_onboard.mockpx4.link import MavlinkEndpoint, SerialEndpoint, UdpEndpoint
 from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.px4sitl.airframe import airframe_text
 from squeeze_onboard.sim.recorder import GroundTruthRecorder
 from squeeze_onboard.sim.simulation import Simulation
 from squeeze_onboard.sim.state import SimState
@@ -75,7 +76,8 @@ class SimRunner:
         self.lockstep = lockstep
         self.sim = Simulation(vehicle, config.physics, world, rigid=rigid, seed=seed)
         ap_cfg = config.autopilot
-        self.autopilot = MockAutopilot(vehicle, ap_cfg, seed=seed)
+        # the SQUEEZE airframe real PX4 boots (px4sitl/airframe.py), generated from the vehicle: one source
+        self.autopilot = MockAutopilot(ap_cfg, seed=seed, airframe=airframe_text(vehicle, config.px4_sitl))
         self.steps_per_tick = max(1, round(self.sim.dt_s**-1 / ap_cfg.loop_rate_hz))
         self.tick_s = self.steps_per_tick * self.sim.dt_s
         self.endpoints: list[tuple[int, MavlinkEndpoint]] = []

@@ -570,9 +570,11 @@ class MissionSpec:
         "reference keeps its lead)",
     )
     hover_settled: bool = field_spec(
-        False,
+        True,
         doc="hover_s counts only while the vehicle is within goal_tolerance_m of the goal (at most "
-        "leg_timeout_margin_s longer), so it does not land mid-surge",
+        "leg_timeout_margin_s longer), so it does not land mid-surge: a mission ends at its goal, as the "
+        "verdict requires (false: the fixed hover of the first evaluations, which landed 0.4 m past the "
+        "gap's goal in squeeze-firmware mode)",
     )
     retry_stall_s: float = field_spec(
         0.0,

@@ -69,9 +69,9 @@ def parameter_semantics(h: Harness) -> Observations:
     out["REAL32 set echoed"] = "no echo" if echo is None else f"{echo.param_value:g} type {echo.param_type}"
     echo = h.param_set("COM_OBL_RC_ACT", 4, mav.MAV_PARAM_TYPE_INT32)
     out["INT32 set echoed (bytewise)"] = "no echo" if echo is None else _fmt(h.param("COM_OBL_RC_ACT"))
-    out["INT32 param set as REAL32"] = (
-        "no echo" if h.param_set("COM_OBL_RC_ACT", 3, mav.MAV_PARAM_TYPE_REAL32) is None else "echo"
-    )
+    # judged by the value, not by an echo: real PX4 may still be sending the PARAM_VALUE of the set above
+    h.param_set("COM_OBL_RC_ACT", 3, mav.MAV_PARAM_TYPE_REAL32)
+    out["INT32 param set as REAL32"] = f"ignored, still {_fmt(h.param('COM_OBL_RC_ACT'))}"
     out["unknown name"] = (
         "no echo" if h.param_set("NOPE_PARAM", 1.0, mav.MAV_PARAM_TYPE_REAL32) is None else "echo"
     )
@@ -165,7 +165,7 @@ EXPECTED: dict[str, Observations] = {
     "parameter semantics and echoes": {
         "REAL32 set echoed": "3 type 9",
         "INT32 set echoed (bytewise)": "4 (INT32)",
-        "INT32 param set as REAL32": "no echo",
+        "INT32 param set as REAL32": "ignored, still 4 (INT32)",
         "unknown name": "no echo",
         "other target_system": "ignored, still 3 (REAL32)",
     },

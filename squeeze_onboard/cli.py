@@ -5,6 +5,7 @@
     squeeze-onboard check-config config/squeeze.yaml
     squeeze-onboard plot logs/flight-....csv [--world passageway] [--out DIR]
     squeeze-onboard evaluate [...]                         # the evaluation suite (docs/EVALUATION.md)
+    squeeze-onboard clear-abort [--state-dir DIR]          # clear the abort latch (after a person checked)
 
 Every command takes ``--set key.path=value`` overrides (repeatable), applied on top of the config file.
 """
@@ -72,6 +73,19 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--truth", type=Path, default=None, help="the simulator's ground-truth CSV")
     plot.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: beside the log)")
     _add_set(plot)
+    clear = sub.add_parser(
+        "clear-abort",
+        help="clear the abort latch (runtime/latch.py) so the next start may fly; says what it cleared",
+    )
+    clear.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    clear.add_argument(
+        "--state-dir",
+        type=Path,
+        default=None,
+        help="the service's state directory (default: failsafe.state_directory, $STATE_DIRECTORY, ./state; "
+        "the installed service's is /var/lib/squeeze-onboard)",
+    )
+    _add_set(clear)
     evaluate = sub.add_parser(
         "evaluate", add_help=False, help="the evaluation suite (squeeze_onboard/evaluation; see its --help)"
     )
@@ -103,6 +117,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     app.set_overrides(tuple(args.overrides))
     return asyncio.run(app.run())
+
+
+def cmd_clear_abort(args: argparse.Namespace) -> int:
+    from squeeze_onboard.runtime.config import load_app_config
+    from squeeze_onboard.runtime.latch import AbortLatch, state_directory
+
+    if args.state_dir is not None:
+        directory = args.state_dir
+    else:
+        directory = state_directory(load_app_config(args.config, args.overrides).failsafe.state_directory)
+    latch = AbortLatch(directory)
+    cleared = latch.clear()
+    if not cleared:
+        print(f"no abort latch set in {latch.directory}: nothing cleared")
+        return 0
+    for line in cleared:
+        print(f"cleared {line}")
+    print("the next start of the service may arm and fly (mission.autostart)")
+    return 0
 
 
 def cmd_check_config(args: argparse.Namespace) -> int:
@@ -151,6 +184,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 COMMANDS = {
     "run": cmd_run,
+    "clear-abort": cmd_clear_abort,
     "check-config": cmd_check_config,
     "demo": cmd_demo,
     "plot": cmd_plot,

@@ -85,6 +85,7 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
             "offboard.trigger=mocap",
             f"control.mode={mode}",
             "mission.autostart=false",
+            f"failsafe.state_directory={tempfile.mkdtemp(prefix='squeeze-bench-state-')}",
             "geometry_updates.enabled=false",
             "logging.level=WARNING",
             "mocap.backend=mock",

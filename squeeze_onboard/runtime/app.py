@@ -13,6 +13,12 @@ topics; everything else runs on one asyncio loop:
 * the mission task: preflight, arm, offboard, legs, hover, land (MAVSDK for arm/land/hold);
 * the geometry task (px4 mode): CA_ROTOR*_PX/PY and MC_*RATE_K with echo check, rate-limited.
 
+Every task is supervised (``_spawn``), and so are the loop's callbacks (the mocap-triggered step runs in
+one): an exception is logged with its traceback, latches an abort, stops the watchdog pets, flies the
+failsafe (PX4 holds, then lands) and ends the run with ``ExitCode.TASK_FAILED``. An abort of any kind is
+written to the abort latch (runtime/latch.py) before anything else; a start that finds the latch set, the
+last run's marker left behind, or the vehicle armed or in the air, never arms and never switches mode.
+
 SIGHUP reloads the live keys (admittance gains, ...) after validating the whole file.
 """
 
@@ -35,12 +41,19 @@ import numpy as np
 from squeeze_onboard.errors import CommandError, ConfigError, SqueezeError
 from squeeze_onboard.model.rotations import quat_to_euler_zyx
 from squeeze_onboard.runtime import preflight as preflight_mod
+from squeeze_onboard.runtime.abort import (
+    AbortLimits,
+    AbortMonitor,
+    BackOut,
+    CrashDetector,
+)
 from squeeze_onboard.runtime.bridge import Stamped, ThreadBridge, Topic
 from squeeze_onboard.runtime.config import AppConfig, live_update, load_app_config
 from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutput, arm_folds_rad
 from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
 from squeeze_onboard.runtime.flightlog import FlightLog
 from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTarget, geometry_target
+from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, AbortLatch, ExitCode, state_directory
 from squeeze_onboard.runtime.link import (
     PX4_AUTO_SUB_LOITER,
     PX4_MAIN_MODE_AUTO,
@@ -67,6 +80,10 @@ TASK_CANCEL_TIMEOUT_S = 3.0
 # parser) could then delay the control step by up to 5 ms. 0.5 ms bounds that at a few % of overhead.
 GIL_SWITCH_INTERVAL_S = 0.0005
 LATE_WARN_PERIOD_S = 1.0  # a loaded machine makes many late steps: say so once a second, with a count
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+PX4_FORCE_DISARM_MAGIC = 21196.0  # param2 of ARM_DISARM: disarm even in the air (PX4 Commander)
+MAV_LANDED_STATE_ON_GROUND = 1  # EXTENDED_SYS_STATE.landed_state; 0 is undefined, 2..4 are in the air
+MAV_LANDED_STATE_UNDEFINED = 0
 
 
 async def push_params(link: Any, values: dict[str, float], *, burst: bool) -> set[str]:
@@ -83,6 +100,9 @@ async def push_params(link: Any, values: dict[str, float], *, burst: bool) -> se
             await link.set_param(name, value, preflight_mod.PARAM_TYPE_REAL32)
         except CommandError as exc:
             log.warning("geometry update: %s", exc)
+            return None
+        except Exception as exc:  # e.g. NonFiniteError: this set fails, the next batch sends it again
+            log.error("geometry update: %s = %r not sent: %s: %s", name, value, type(exc).__name__, exc)
             return None
         return name
 
@@ -168,15 +188,34 @@ class OnboardApp:
         self._late_warned_s = -math.inf
         self._arm_sample_s = [math.nan, math.nan]
         self._warned_arm = [False, False]
+        self.latch = AbortLatch(state_directory(config.failsafe.state_directory))
+        self.refusal: str | None = None  # why this run may not fly (latch, unclean end, vehicle flying)
+        self.task_failure: str | None = None
+        self._failure_done = asyncio.Event()
+        self._pets_stopped = False
+        self._landed_state = MAV_LANDED_STATE_UNDEFINED
+        self.abort_limits = AbortLimits.from_params(config.abort, config.vehicle)
+        self.abort_monitor = AbortMonitor(self.abort_limits)
+        self.crash = CrashDetector(self.abort_limits)
+        self.back_out: BackOut | None = None
+        self.killed = False
+        self._ground_down_m: float | None = None  # NED down of the take-off point (the crash height)
+        self._leg_start: tuple[int, np.ndarray] | None = None  # (leg, NED start) of the leg flown
+        self._first_fold_progress_m: float | None = None
+        self._safe_abort_started = False
         self.on_step: Callable[[StepOutput, bool], None] | None = None  # tests and the bench observe steps
 
     # ------------------------------------------------------------------ lifecycle
     async def run(self) -> int:
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         loop = asyncio.get_running_loop()
+        loop.set_exception_handler(self._loop_exception)
+        self.refusal = self._startup_refusal()
+        self.latch.mark_running()
         bridge = ThreadBridge(loop)
         self.link = self._link_factory(bridge)
         self.link.on_connection_change = self._on_link_change
+        self.link.on_message("EXTENDED_SYS_STATE", self._on_extended_state)
         self.mocap.on_publish(self._on_mocap)
         self.arm_samples.on_publish(self._on_arm_sample)
         if self.config.logging.flight_log:
@@ -190,36 +229,191 @@ class OnboardApp:
             loop.add_signal_handler(signal.SIGHUP, self.reload)
             loop.add_signal_handler(signal.SIGTERM, self.stop)
             loop.add_signal_handler(signal.SIGINT, self.stop)
-        self._tasks = [
-            asyncio.create_task(self._control_loop(), name="control-loop"),
-            asyncio.create_task(self._supervisor(), name="supervisor"),
-        ]
+        self._spawn(self._control_loop(), "control-loop")
+        self._spawn(self._supervisor(), "supervisor")
         if self.config.control.mode == "px4":
-            self._tasks.append(asyncio.create_task(self._geometry_task(), name="geometry"))
+            self._spawn(self._geometry_task(), "geometry")
         mission_task: asyncio.Task[str] | None = None
-        if self.config.mission.autostart:
-            mission_task = asyncio.create_task(self._mission(), name="mission")
+        if self.refusal is not None:
+            log.error("not flying: %s. Streaming vision and heartbeats only; never arming, never switching "
+                      "mode. A person checks the vehicle, then runs `squeeze-onboard clear-abort`.",
+                      self.refusal)
+            self.mission_result = f"refused: {self.refusal}"
+        elif self.config.mission.autostart:
+            mission_task = asyncio.create_task(self._guarded_mission(), name="mission")
+            mission_task.add_done_callback(self._on_mission_done)
         self.notifier.ready(f"mission {self.mission_spec.name}: waiting for preflight")
-        status = 0
+        status = ExitCode.OK
+        stop = asyncio.create_task(self._stop_event.wait(), name="stop-request")
+        failed = asyncio.create_task(self._failure_done.wait(), name="task-failure")
         try:
+            waiting: set[asyncio.Task[Any]] = {stop, failed}
             if mission_task is not None:
-                done, _ = await asyncio.wait(
-                    {mission_task, asyncio.create_task(self._stop_event.wait())},
-                    return_when=asyncio.FIRST_COMPLETED,
-                )
-                if mission_task in done:
-                    self.mission_result = mission_task.result()
-                    status = 0 if self.mission_result == "done" else 1
-            else:
-                await self._stop_event.wait()
-        except PreflightError as exc:
-            log.error("preflight failed: %s", exc)
-            self.mission_result = f"preflight failed: {exc}"
-            status = 2
+                waiting.add(mission_task)
+            await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
+            if self.task_failure is not None:  # let the failsafe (hold, land) go out before shutting down
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._failure_done.wait(), self._failsafe_budget_s())
+            status = self._exit_status(mission_task)
         finally:
+            stop.cancel()
+            failed.cancel()
             await self._shutdown(mission_task)
-        log.info("mission %s: %s", self.mission_spec.name, self.mission_result)
+        status = self._final_status(status)
+        log.info("mission %s: %s (exit %d, %s)", self.mission_spec.name, self.mission_result, status,
+                 status.name)
+        self.latch.mark_clean_end()
+        return int(status)
+
+    def _exit_status(self, mission_task: asyncio.Task[str] | None) -> ExitCode:
+        """The exit status from how the run ended: a task failure, the mission's result, or a stop."""
+        if self.task_failure is not None:
+            return ExitCode.TASK_FAILED
+        if mission_task is not None and mission_task.done() and not mission_task.cancelled():
+            exc = mission_task.exception()
+            if isinstance(exc, PreflightError):
+                log.error("preflight failed: %s", exc)
+                self.mission_result = f"preflight failed: {exc}"
+                return ExitCode.PREFLIGHT_FAILED
+            if exc is None:
+                self.mission_result = mission_task.result()
+        if self.refusal is not None:
+            return ExitCode.LATCHED
+        if self.mission_result == "done":
+            return ExitCode.OK
+        if self.mission_result.startswith("aborted"):
+            return ExitCode.ABORTED
+        if mission_task is not None and mission_task.done():
+            return ExitCode.MISSION_FAILED
+        return ExitCode.OK  # stopped (SIGTERM) before or without a flight
+
+    def _failsafe_budget_s(self) -> float:
+        """Time the task-failure failsafe may take: the hold plus two commands."""
+        return self.config.failsafe.task_failure_hold_s + 2.0 * self.config.link.command_timeout_s
+
+    def _final_status(self, status: ExitCode) -> ExitCode:
+        """Latch every abort; a stop while the vehicle is still armed by us is one."""
+        status_msg = self.link.status.latest if self.link is not None else None
+        still_armed = self._armed_by_us and status_msg is not None and status_msg.value.armed
+        if status == ExitCode.OK and still_armed:
+            self.mission_result = "aborted: stopped while the vehicle was armed"
+            status = ExitCode.ABORTED
+        flown_and_failed = status == ExitCode.MISSION_FAILED and self._armed_by_us
+        if (status in ABORT_EXIT_CODES and status != ExitCode.LATCHED) or flown_and_failed:
+            self.latch.set(self.mission_result)
         return status
+
+    # ------------------------------------------------------------------ supervision and the latch
+    def _spawn(self, coro: Any, name: str) -> asyncio.Task[Any]:
+        """A supervised task: kept, awaited on shutdown, its exception a task failure."""
+        task = asyncio.create_task(coro, name=name)
+        task.add_done_callback(self._on_task_done)
+        self._tasks.append(task)
+        return task
+
+    def _on_task_done(self, task: asyncio.Task[Any]) -> None:
+        if task.cancelled():
+            return
+        exc = task.exception()
+        if exc is not None:
+            self._task_failed(task.get_name(), exc)
+        elif task.get_name() in ("control-loop", "supervisor", "geometry"):
+            self._task_failed(task.get_name(), RuntimeError("returned while the app runs"))
+
+    def _on_mission_done(self, task: asyncio.Task[str]) -> None:
+        if task.cancelled():
+            return
+        exc = task.exception()
+        if exc is not None and not isinstance(exc, PreflightError):
+            self._task_failed(task.get_name(), exc)
+
+    def _loop_exception(self, loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
+        """An exception in a loop callback (the mocap-triggered step runs in one) is a task failure."""
+        exc = context.get("exception")
+        if isinstance(exc, Exception):
+            self._task_failed(str(context.get("message", "callback")), exc)
+        else:
+            loop.default_exception_handler(context)
+
+    def _task_failed(self, name: str, exc: BaseException) -> None:
+        """Log with the traceback, latch, stop petting the watchdog, fly the failsafe, then end the run."""
+        if self.task_failure is not None:
+            log.error("%s also raised: %s: %s", name, type(exc).__name__, exc,
+                      exc_info=(type(exc), exc, exc.__traceback__))
+            return
+        self.task_failure = f"task {name} raised {type(exc).__name__}: {exc}"
+        log.critical("%s", self.task_failure, exc_info=(type(exc), exc, exc.__traceback__))
+        self._pets_stopped = True
+        was_streaming = self.streaming
+        self.streaming = False
+        self.mission_result = f"aborted: {self.task_failure}"
+        self.latch.set(self.mission_result)
+        task = asyncio.create_task(self._task_failure_failsafe(was_streaming), name="task-failure-failsafe")
+        self._tasks.append(task)
+
+    async def _task_failure_failsafe(self, was_streaming: bool) -> None:
+        """Hold, then land, if we are flying the vehicle; never raises (it is the last resort)."""
+        try:
+            link = self.link
+            status = link.status.latest if link is not None else None
+            if link is not None and self._armed_by_us and status is not None and status.value.armed:
+                hold_s = self.config.failsafe.task_failure_hold_s
+                log.error("failsafe: PX4 holds for %.1f s, then lands", hold_s)
+                try:
+                    await link.set_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_LOITER)
+                except Exception as exc:  # PX4's offboard-loss action remains
+                    log.error("hold not confirmed: %s", exc)
+                await asyncio.sleep(hold_s)
+                try:
+                    await self._mavsdk_action("land")
+                except Exception as exc:
+                    log.error("land not confirmed: %s (PX4's offboard-loss action lands it)", exc)
+            elif was_streaming:
+                log.error("failsafe: not armed by this run; PX4's own failsafe has the vehicle")
+        finally:
+            self._failure_done.set()
+
+    def _startup_refusal(self) -> str | None:
+        """Why this start may not fly: the latch, or a marker left by a run that did not end cleanly."""
+        record = self.latch.read()
+        if record is not None:
+            return f"abort latch set ({self.latch.latch_path}): {record.reason}"
+        marker = self.latch.leftover_marker()
+        if marker is not None:
+            reason = f"the previous run (pid {marker.pid}) ended without a clean shutdown (killed or crashed)"
+            self.latch.set(reason)
+            return f"abort latch set ({self.latch.latch_path}): {reason}"
+        return None
+
+    def _on_extended_state(self, msg: Any) -> None:
+        self._landed_state = int(msg.landed_state)
+
+    def vehicle_flying(self) -> str | None:
+        """Why the autopilot looks armed or in the air (heartbeat, EXTENDED_SYS_STATE), None if not."""
+        status = self.link.status.latest if self.link is not None else None
+        if status is not None and status.value.armed:
+            return "the vehicle is armed"
+        if self._landed_state not in (MAV_LANDED_STATE_UNDEFINED, MAV_LANDED_STATE_ON_GROUND):
+            return f"the vehicle is in the air (landed_state {self._landed_state})"
+        return None
+
+    async def _guarded_mission(self) -> str:
+        """Autostart only on a fresh start: the autopilot heard, disarmed and on the ground."""
+        link = self.link
+        assert link is not None
+        await self._wait(
+            lambda: link.connected(self.clock()),
+            self.config.preflight.autopilot_timeout_s,
+            "no autopilot heartbeat",
+        )
+        flying = self.vehicle_flying()
+        if flying is not None:
+            self.refusal = f"{flying} at start: a restart never takes over a flying vehicle"
+            self.latch.set(self.refusal)
+            log.error("not flying: %s; streaming vision and heartbeats only", self.refusal)
+            await self._stop_event.wait()
+            return f"refused: {self.refusal}"
+        return await self._mission()
 
     def stop(self) -> None:
         log.info("stop requested")
@@ -230,6 +424,7 @@ class OnboardApp:
         self.streaming = False
         tasks = [*self._tasks, *([mission_task] if mission_task is not None else [])]
         for t in tasks:
+            t.remove_done_callback(self._on_task_done)  # a cancelled task's end is not a failure
             t.cancel()
         for t in tasks:
             with contextlib.suppress(asyncio.CancelledError, Exception):
@@ -335,8 +530,7 @@ class OnboardApp:
             # PX4 has had no setpoint for longer than COM_OF_LOSS_T and flies its failsafe now: a loop
             # that wakes up must not take the vehicle back with setpoints from before its stall.
             log.error("control loop stalled for %.2f s: streaming stops, the mission is aborted", late)
-            self.streaming = False
-            self.mission_result = "aborted: control loop stalled"
+            self._abort("aborted: control loop stalled")
         self._last_step_s = now
         t0 = time.perf_counter()
         pose = self.mocap.fresh(now, fs.mocap_timeout_s)
@@ -467,6 +661,8 @@ class OnboardApp:
         )
 
     def _pet_watchdog(self, now: float) -> None:
+        if self._pets_stopped:  # a task died: the watchdog must see it even if this loop lives on
+            return
         period = self._watchdog_period_s
         if period is not None and now - self._last_watchdog_s >= period:
             self._last_watchdog_s = now
@@ -566,10 +762,9 @@ class OnboardApp:
             and now - self.health.mocap_lost_since_s >= fs.mocap_loss_grace_s
         ):
             self.health.mocap_loss_handled = True
-            self.streaming = False
-            self.mission_result = "aborted: mocap lost"
+            self._abort("aborted: mocap lost")
             if fs.mocap_loss_action != "none":
-                self._tasks.append(asyncio.create_task(self._failsafe_action(fs.mocap_loss_action)))
+                self._spawn(self._failsafe_action(fs.mocap_loss_action), "mocap-loss-failsafe")
 
     async def _failsafe_action(self, action: str) -> None:
         link = self.link
@@ -582,6 +777,12 @@ class OnboardApp:
                 await link.set_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_LOITER)
         except (CommandError, SqueezeError, Exception) as exc:  # PX4's own offboard-loss action remains
             log.error("failsafe %s not confirmed: %s", action, exc)
+
+    def _abort(self, result: str) -> None:
+        """Stop streaming (PX4's failsafe or the app's action takes over) and latch ``result``."""
+        self.streaming = False
+        self.mission_result = result
+        self.latch.set(result)
 
     def _check_arm_imus(self) -> None:
         for i, ok in enumerate(self.health.arm_ok):
@@ -597,6 +798,7 @@ class OnboardApp:
         if not up and self._armed_by_us:
             # PX4 flies its own failsafe now; we keep running and reconnecting, but never arm again.
             self._never_arm_again = True
+            self.latch.set("autopilot link lost while armed by this run")
             if self.streaming:
                 self.mission_result = "aborted: autopilot link lost"
 
@@ -642,8 +844,8 @@ class OnboardApp:
             await asyncio.sleep(self.config.geometry_updates.min_period_s)
             target = self._geometry_target
             link = self.link
-            if target is None or link is None or not self.health.link_up:
-                continue
+            if target is None or link is None or not self.health.link_up or self.refusal is not None:
+                continue  # a refused run sends the autopilot nothing a pilot's recovery does not need
             now = self.clock()
             due = self._geometry_policy.due(target, now)
             if not due:
@@ -779,6 +981,7 @@ class OnboardApp:
     async def _after_abort(self) -> str:
         """Keep running (vision still streams, the link reconnects) until PX4 reports disarmed."""
         result = self.mission_result
+        self.latch.set(result)
         log.error(
             "mission %s: %s; waiting for the autopilot to land and disarm", self.mission_spec.name, result
         )

@@ -20,6 +20,7 @@ from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.estimation.params import EstimationParams
 from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.runtime.params import (
+    AbortParams,
     FailsafeParams,
     GeometryUpdateParams,
     LinkParams,
@@ -47,6 +48,7 @@ class AppConfig:
     offboard: OffboardParams = field(default_factory=OffboardParams)
     preflight: PreflightParams = field(default_factory=PreflightParams)
     failsafe: FailsafeParams = field(default_factory=FailsafeParams)
+    abort: AbortParams = field(default_factory=AbortParams)
     geometry_updates: GeometryUpdateParams = field(default_factory=GeometryUpdateParams)
     mission: MissionParams = field(default_factory=MissionParams)
     logging: LoggingParams = field(default_factory=LoggingParams)

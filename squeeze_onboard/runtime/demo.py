@@ -23,6 +23,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from squeeze_onboard.runtime.latch import AbortLatch
 from squeeze_onboard.runtime.mission import load_mission_file
 
 log = logging.getLogger(__name__)
@@ -41,6 +42,7 @@ SIM_FIRMWARE = {"px4": "px4", "attitude": "px4", "squeeze-firmware": "squeeze"}
 # and above the well-known and most registered services: the app's port for a simulated flight.
 APP_PORT_RANGE = (20000, 32000)
 APP_PORT_ATTEMPTS = 50
+DEMO_STATE_DIR = "state"  # the app's abort latch, in the demo's output folder
 
 
 @contextlib.contextmanager
@@ -159,6 +161,7 @@ def app_command(
         f"mission.file={REPO_ROOT / 'config' / 'missions' / (world + '.yaml')}",
         f"control.mode={mode}",
         f"logging.directory={out_dir}",
+        f"failsafe.state_directory={out_dir / DEMO_STATE_DIR}",
         *overrides,
     ]
     cmd = [
@@ -193,6 +196,8 @@ def run_demo(
     out_dir.mkdir(parents=True, exist_ok=True)
     for old in out_dir.glob("flight-*.csv"):
         old.unlink()
+    # Each demo is a fresh simulated vehicle: the last demo's abort latch does not carry over to it.
+    AbortLatch(out_dir / DEMO_STATE_DIR).clear()
     config = load_app_config(config_path, overrides)
     mode = mode or config.control.mode
     with reserved_udp_port() as app_port:

@@ -151,6 +151,88 @@ class FailsafeParams:
     loop_overrun_warn_s: float = field_spec(
         0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"
     )
+    state_directory: str = field_spec(
+        "",
+        doc="where the abort latch lives (runtime/latch.py); empty: systemd's $STATE_DIRECTORY "
+        "(StateDirectory=), else ./state",
+    )
+    task_failure_hold_s: float = field_spec(
+        0.5,
+        unit="s",
+        min=0.0,
+        max=1.0,
+        doc="after a task raised: PX4 holds (AUTO_LOITER) this long, then lands; below WatchdogSec/2 so "
+        "the land command goes out before systemd's watchdog ends the process",
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class AbortParams:
+    """When the app gives up on a mission in flight and how it gets clear (runtime/abort.py).
+
+    A limit of 0 is derived from the vehicle (docs/SAFETY.md): the tilt from the thrust-to-weight ratio,
+    the crash height from the unfolded frame's reach.
+    """
+
+    enabled: bool = field_spec(True, doc="watch the abort criteria while the mission flies")
+    max_tilt_rad: float = field_spec(
+        0.0,
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=180.0,
+        doc="0: acos(weight / full thrust), past which the motors cannot hold height (63 deg at TWR 2.2)",
+    )
+    max_body_rate_rad_s: float = field_spec(
+        math.radians(220.0),
+        unit="rad/s",
+        degrees=True,
+        min=0.0,
+        min_exclusive=True,
+        doc="roll/pitch rate beyond PX4's MC_ROLLRATE_MAX/MC_PITCHRATE_MAX default (220 deg/s): a tumble",
+    )
+    limit_time_s: float = field_spec(
+        0.1, unit="s", min=0.0, max=5.0, doc="tilt or rate beyond its limit this long aborts"
+    )
+    no_progress_s: float = field_spec(
+        15.0,
+        unit="s",
+        min=0.0,
+        min_exclusive=True,
+        doc="arms folded this long with less than no_progress_m along the leg: give up (tipped in ~15 s)",
+    )
+    no_progress_m: float = field_spec(
+        0.05, unit="m", min=0.0, doc="progress along the leg that resets the no-progress budget"
+    )
+    max_fold_held_s: float = field_spec(
+        30.0, unit="s", min=0.0, min_exclusive=True, doc="arms folded longer than this in one contact aborts"
+    )
+    clearance_m: float = field_spec(
+        0.0,
+        unit="m",
+        min=0.0,
+        doc="0: the unfolded frame's reach (hinge to guard) plus its radius; how far before the first fold "
+        "the back-out hovers",
+    )
+    back_out_speed_m_s: float = field_spec(
+        0.2, unit="m/s", min=0.01, max=2.0, doc="speed of the back-out along the approach"
+    )
+    back_out_hover_s: float = field_spec(
+        1.0, unit="s", min=0.0, max=60.0, doc="hover at the back-out point before landing there"
+    )
+    crash_tilt_rad: float = field_spec(
+        0.0, unit="rad", degrees=True, min=0.0, max=180.0, doc="0: max_tilt's value; tilt of a crashed frame"
+    )
+    crash_height_m: float = field_spec(
+        0.0,
+        unit="m",
+        min=0.0,
+        doc="0: the unfolded frame's half span: a CG this low over the take-off point at crash tilt is on "
+        "the ground",
+    )
+    crash_time_s: float = field_spec(
+        0.3, unit="s", min=0.0, max=5.0, doc="a crash posture held this long: the app kills the motors"
+    )
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,6 +13,7 @@ import math
 import os
 import signal
 import socket
+import tempfile
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, replace
@@ -25,6 +26,7 @@ from app.fake_autopilot import FakeAutopilot, free_udp_port
 from squeeze_onboard.drivers.mock_sources import MockArmImuSource, MockMocapSource
 from squeeze_onboard.runtime.app import OnboardApp
 from squeeze_onboard.runtime.config import AppConfig, load_app_config
+from squeeze_onboard.runtime.latch import ExitCode
 from squeeze_onboard.runtime.link import MavlinkLink
 from squeeze_onboard.runtime.params import MissionSegment, MissionSpec
 
@@ -96,8 +98,11 @@ def fly(
     tmp: Path | None = None,
     config_path: Path = CONFIG,
     px4_params: dict[str, tuple[float, int]] | None = None,
+    state_dir: Path | None = None,
 ) -> Flight:
     port = free_udp_port()
+    state = state_dir if state_dir is not None else Path(tempfile.mkdtemp(prefix="squeeze-state-"))
+    extra = (f"failsafe.state_directory={state}", *extra)
     config = app_config(port, *extra)
     if tmp is not None:
         config = replace(config, logging=replace(config.logging, flight_log=True, flush_rows=10))
@@ -172,7 +177,7 @@ def test_mocap_loss_stops_the_stream_and_asks_px4_to_land() -> None:
         paused_at.append(time.monotonic())
 
     f = fly(LONG_MISSION, scenario=lose_mocap)
-    assert f.app.mission_result == "aborted: mocap lost" and f.status == 1
+    assert f.app.mission_result == "aborted: mocap lost" and f.status == ExitCode.ABORTED
     limit = f.app.config.failsafe.mocap_timeout_s
     late = [
         r
@@ -218,7 +223,7 @@ def test_link_loss_keeps_running_and_never_arms_again() -> None:
         px4.send_heartbeats = True  # the link comes back: the app sees it disarmed and ends the run
 
     f = fly(LONG_MISSION, scenario=cut_link)
-    assert f.app.mission_result == "aborted: autopilot link lost" and f.status == 1
+    assert f.app.mission_result == "aborted: autopilot link lost" and f.status == ExitCode.ABORTED
     assert len(f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)) == 1  # the one arm, never again
 
 
@@ -249,7 +254,7 @@ def test_a_stalled_control_loop_lets_no_stale_setpoint_through() -> None:
         assert [r for r in got if t0 + 0.02 < r.time_s < t1] == []
     # After the long stall PX4 flies its failsafe: not one more setpoint, the mission is over.
     assert [r for r in got if r.time_s > windows[1][1] + 0.02] == []
-    assert f.status == 1 and f.app.setpoints_sent == len(got)
+    assert f.status == ExitCode.ABORTED and f.app.setpoints_sent == len(got)
 
 
 @pytest.mark.integration

@@ -1,0 +1,252 @@
+"""Failsafes that hold (issue 22): supervised tasks, the abort latch across restarts, abort criteria.
+
+Each test flies the app against the fake autopilot over loopback UDP (tests/app/test_app.py ``fly``) and
+asserts on what the autopilot received, the exit status and the state directory.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import configparser
+import contextlib
+import json
+import logging
+import math
+import os
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from app.fake_autopilot import FakeAutopilot
+from app.test_app import CONDITION_TIMEOUT_S, LONG_MISSION, SHORT_MISSION, fly, until
+from squeeze_onboard.cli import main as cli_main
+from squeeze_onboard.drivers.mock_sources import MockMocapSource
+from squeeze_onboard.runtime.app import OnboardApp, push_params
+from squeeze_onboard.runtime.encoder import NonFiniteError
+from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, LATCH_FILE, RUN_MARKER_FILE, ExitCode
+
+ROOT = Path(__file__).resolve().parents[2]
+OFFBOARD = 6 << 16
+AUTO_LOITER = (4.0, 3.0)  # DO_SET_MODE param2 (main mode AUTO), param3 (sub mode LOITER)
+
+
+def _mode_commands(px4: FakeAutopilot) -> list[tuple[float, float, float]]:
+    return [(r.time_s, r.msg.param2, r.msg.param3) for r in px4.commands(mavlink.MAV_CMD_DO_SET_MODE)]
+
+
+def _latch(state: Path) -> dict[str, Any]:
+    data: dict[str, Any] = json.loads((state / LATCH_FILE).read_text())
+    return data
+
+
+# ---------------------------------------------------------------------------- 1. every task supervised
+@pytest.mark.integration
+def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_non_zero(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(tmp_path / "notify"))
+    sock.setblocking(False)
+    monkeypatch.setenv("NOTIFY_SOCKET", str(tmp_path / "notify"))
+    monkeypatch.setenv("WATCHDOG_USEC", "200000")
+    monkeypatch.setenv("WATCHDOG_PID", str(os.getpid()))
+    heard: list[tuple[float, bytes]] = []
+    raised_at: list[float] = []
+
+    def drain() -> None:
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                heard.append((time.monotonic(), sock.recv(4096)))
+
+    def boom() -> None:
+        raised_at.append(time.monotonic())
+        raise ZeroDivisionError("injected")
+
+    async def break_supervisor(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: px4.custom_mode == OFFBOARD, CONDITION_TIMEOUT_S, "offboard flight")
+        app._check_arm_imus = boom  # type: ignore[method-assign]
+        while app.task_failure is None or not app._failure_done.is_set():
+            drain()
+            await asyncio.sleep(0.01)
+        drain()
+
+    state = tmp_path / "state"
+    with caplog.at_level(logging.ERROR, logger="squeeze_onboard"):
+        try:
+            f = fly(LONG_MISSION, scenario=break_supervisor, state_dir=state)
+            drain()
+        finally:
+            sock.close()
+    assert f.status == ExitCode.TASK_FAILED
+    assert f.app.mission_result.startswith("aborted: task supervisor raised ZeroDivisionError: injected")
+    logged = [r for r in caplog.records if "task supervisor raised" in r.getMessage()]
+    assert logged and logged[0].exc_info is not None and logged[0].exc_info[0] is ZeroDivisionError
+    t_fail = raised_at[0]
+    # Hold (AUTO_LOITER) first, then land, both after the failure.
+    holds = [t for t, main, sub in _mode_commands(f.px4) if (main, sub) == AUTO_LOITER and t > t_fail]
+    lands = [r.time_s for r in f.px4.commands(mavlink.MAV_CMD_NAV_LAND) if r.time_s > t_fail]
+    assert holds and lands and holds[0] < lands[0]
+    assert lands[0] - holds[0] >= f.app.config.failsafe.task_failure_hold_s - 0.05
+    pets = [t for t, m in heard if m == b"WATCHDOG=1"]
+    assert pets and all(t < t_fail + 0.02 for t in pets), "the watchdog was petted after the task died"
+    assert _latch(state)["reason"] == f.app.mission_result
+
+
+@pytest.mark.integration
+def test_a_control_step_that_raises_in_the_mocap_callback_is_a_task_failure(tmp_path: Path) -> None:
+    async def break_step(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: px4.custom_mode == OFFBOARD, CONDITION_TIMEOUT_S, "offboard flight")
+
+        def bad_step(*_args: object) -> None:
+            raise KeyError("injected")
+
+        app.control.step = bad_step  # type: ignore[method-assign,assignment]
+
+    f = fly(LONG_MISSION, scenario=break_step, state_dir=tmp_path)
+    assert f.status == ExitCode.TASK_FAILED
+    assert "KeyError" in f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
+    assert (tmp_path / LATCH_FILE).exists()
+
+
+@pytest.mark.integration
+def test_a_mission_task_that_raises_is_a_task_failure_not_a_crash_of_run(tmp_path: Path) -> None:
+    async def break_mission(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: px4.custom_mode == OFFBOARD, CONDITION_TIMEOUT_S, "offboard flight")
+        assert app.reference is not None
+        app.reference.update = None  # type: ignore[assignment,method-assign]  # the next step raises
+
+    f = fly(LONG_MISSION, scenario=break_mission, state_dir=tmp_path)
+    assert f.status == ExitCode.TASK_FAILED and "TypeError" in f.app.mission_result
+
+
+class _Link:
+    """set_param as the real link: NonFiniteError for a NaN (the encoder's), CommandError if refused."""
+
+    def __init__(self) -> None:
+        self.got: dict[str, float] = {}
+
+    async def set_param(self, name: str, value: float, _ptype: int) -> None:
+        if math.isnan(value):
+            raise NonFiniteError(f"PARAM_SET {name}: NaN")
+        self.got[name] = value
+
+
+@pytest.mark.parametrize("burst", [False, True])
+def test_push_params_survives_a_non_finite_value_and_sends_the_rest(burst: bool) -> None:
+    link = _Link()
+    values = {"CA_ROTOR0_PX": 0.1, "CA_ROTOR0_PY": math.nan, "CA_ROTOR1_PX": -0.1}
+    done = asyncio.run(push_params(link, values, burst=burst))
+    assert done == {"CA_ROTOR0_PX", "CA_ROTOR1_PX"}
+    assert link.got == {"CA_ROTOR0_PX": 0.1, "CA_ROTOR1_PX": -0.1}
+
+
+# ---------------------------------------------------------------------------- 2. no flight after an abort
+def _lose_mocap(app: OnboardApp, _p: FakeAutopilot, mocap: MockMocapSource, _a: object) -> Any:
+    async def run() -> None:
+        await until(lambda: app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "setpoints streaming")
+        mocap.pause()
+
+    return run()
+
+
+def _supervise_for(seconds: float) -> Any:
+    async def scenario(app: OnboardApp, _p: FakeAutopilot, _m: object, _a: object) -> None:
+        await asyncio.sleep(seconds)
+        app.stop()
+
+    return scenario
+
+
+@pytest.mark.integration
+def test_after_an_abort_a_restart_never_arms_until_clear_abort(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    first = fly(LONG_MISSION, scenario=_lose_mocap, state_dir=tmp_path)
+    assert first.status == ExitCode.ABORTED and first.status in ABORT_EXIT_CODES
+    assert _latch(tmp_path)["reason"] == "aborted: mocap lost"
+    assert not (tmp_path / RUN_MARKER_FILE).exists()  # the run itself ended cleanly
+    # systemd restarts it (as if RestartPreventExitStatus were missing): it must not fly.
+    second = fly(SHORT_MISSION, scenario=_supervise_for(2.0), state_dir=tmp_path)
+    assert second.status == ExitCode.LATCHED
+    assert "abort latch set" in second.app.mission_result and "mocap lost" in second.app.mission_result
+    assert second.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+    assert second.px4.commands(mavlink.MAV_CMD_DO_SET_MODE) == []
+    assert second.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196) == []
+    assert second.px4.messages("PARAM_SET") == []
+    assert len(second.px4.messages("ODOMETRY", 196)) > 100  # vision for PX4's hold and land
+    # A person clears it, and is told what was cleared.
+    assert cli_main(["clear-abort", "--state-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "cleared abort latch" in out and "aborted: mocap lost" in out
+    assert not (tmp_path / LATCH_FILE).exists()
+    assert cli_main(["clear-abort", "--state-dir", str(tmp_path)]) == 0
+    assert "nothing cleared" in capsys.readouterr().out
+    third = fly(SHORT_MISSION, state_dir=tmp_path)
+    assert third.status == ExitCode.OK and third.app.mission_result == "done"
+
+
+@pytest.mark.integration
+def test_a_killed_run_leaves_its_marker_and_the_restart_refuses_to_fly(tmp_path: Path) -> None:
+    # What SIGKILL or the watchdog leaves: the marker of a run that never reached its clean end.
+    (tmp_path / RUN_MARKER_FILE).write_text(
+        json.dumps({"reason": "running", "time_unix_s": 0.0, "pid": 4242, "boot_id": ""})
+    )
+    f = fly(SHORT_MISSION, scenario=_supervise_for(1.5), state_dir=tmp_path)
+    assert f.status == ExitCode.LATCHED
+    assert "pid 4242" in _latch(tmp_path)["reason"]
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+    assert f.px4.commands(mavlink.MAV_CMD_DO_SET_MODE) == []
+
+
+@pytest.mark.integration
+def test_a_start_that_finds_the_vehicle_armed_never_arms_nor_switches_mode(tmp_path: Path) -> None:
+    async def armed_already(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        px4.armed = True  # PX4 is flying its own failsafe landing after our predecessor died
+        px4.custom_mode = 4 << 16 | 6 << 24
+        await until(lambda: app.refusal is not None, CONDITION_TIMEOUT_S, "the refusal")
+        await asyncio.sleep(1.0)
+        app.stop()
+
+    f = fly(SHORT_MISSION, scenario=armed_already, state_dir=tmp_path)
+    assert f.status == ExitCode.LATCHED
+    assert "the vehicle is armed at start" in f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+    assert f.px4.commands(mavlink.MAV_CMD_DO_SET_MODE) == []
+    assert f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196) == []
+    assert "armed at start" in _latch(tmp_path)["reason"]
+
+
+@pytest.mark.integration
+def test_a_vehicle_in_the_air_by_extended_sys_state_is_never_taken_over(tmp_path: Path) -> None:
+    async def in_air(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        px4.send(px4.mav.extended_sys_state_encode(0, mavlink.MAV_LANDED_STATE_IN_AIR))
+        await until(lambda: app.refusal is not None, CONDITION_TIMEOUT_S, "the refusal")
+        app.stop()
+
+    async def keep_telling(app: OnboardApp, px4: FakeAutopilot, m: object, a: object) -> None:
+        task = asyncio.create_task(in_air(app, px4, m, a))
+        while not task.done():
+            px4.send(px4.mav.extended_sys_state_encode(0, mavlink.MAV_LANDED_STATE_IN_AIR))
+            await asyncio.sleep(0.05)
+        await task
+
+    f = fly(SHORT_MISSION, scenario=keep_telling, state_dir=tmp_path)
+    assert f.status == ExitCode.LATCHED and "in the air" in f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+
+
+def test_the_unit_never_restarts_after_an_abort_exit_code() -> None:
+    parser = configparser.ConfigParser(strict=False, interpolation=None)
+    parser.optionxform = str  # type: ignore[assignment,method-assign]
+    parser.read_string((ROOT / "systemd" / "squeeze-onboard.service").read_text())
+    svc = parser["Service"]
+    prevented = {int(code) for code in svc["RestartPreventExitStatus"].split()}
+    assert prevented == {int(c) for c in ABORT_EXIT_CODES}
+    assert ExitCode.PREFLIGHT_FAILED not in prevented  # nothing flew: a restart may try again
+    assert svc["StateDirectory"] == "squeeze-onboard"
+

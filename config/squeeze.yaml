@@ -136,11 +136,34 @@ preflight:  # What must be true before the app arms the vehicle.
 
 failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_timeout_s: 0.1  # [s] 12 frames at 120 Hz: no setpoint from older mocap
-  arm_imu_timeout_s: 0.1  # [s] older arm angles fall back to the nominal geometry
+  arm_imu_timeout_s: 0.1  # [s] older arm angles: that arm holds its last good angle, its contact unknown
   # after mocap loss, ask PX4 for hold or land; PX4's offboard-loss action covers the rest
   mocap_loss_action: "land"
   mocap_loss_grace_s: 0.3  # [s] mocap must be gone this long before the action is sent
   loop_overrun_warn_s: 0.02  # [s] warn when a control step starts this late
+  # where the abort latch lives (runtime/latch.py); empty: systemd's $STATE_DIRECTORY (StateDirectory=), else ./state
+  state_directory: ""
+  # [s] after a task raised: PX4 holds (AUTO_LOITER) this long, then lands; below WatchdogSec/2 so the land command goes out before systemd's watchdog ends the process
+  task_failure_hold_s: 0.5
+
+abort:  # When the app gives up on a mission in flight and how it gets clear (runtime/abort.py).
+  enabled: true  # watch the abort criteria while the mission flies
+  # [deg] 0: acos(weight / full thrust), past which the motors cannot hold height (63 deg at TWR 2.2)
+  max_tilt_deg: 0
+  # [deg/s] roll/pitch rate beyond PX4's MC_ROLLRATE_MAX/MC_PITCHRATE_MAX default (220 deg/s): a tumble
+  max_body_rate_deg_s: 220
+  limit_time_s: 0.1  # [s] tilt or rate beyond its limit this long aborts
+  # [s] arms folded this long with less than no_progress_m along the leg: give up (tipped in ~15 s)
+  no_progress_s: 15
+  no_progress_m: 0.05  # [m] progress along the leg that resets the no-progress budget
+  max_fold_held_s: 30  # [s] arms folded longer than this in one contact aborts
+  clearance_m: 0  # [m] 0: the unfolded frame's full width; how far before the first fold the back-out hovers
+  back_out_speed_m_s: 0.2  # [m/s] speed of the back-out along the approach
+  back_out_hover_s: 1  # [s] hover at the back-out point before landing there
+  crash_tilt_deg: 0  # [deg] 0: max_tilt's value; tilt of a crashed frame
+  # [m] 0: the unfolded frame's half span: a CG this low over the take-off point at crash tilt is on the ground
+  crash_height_m: 0
+  crash_time_s: 0.3  # [s] a crash posture held this long: the app kills the motors
 
 geometry_updates:  # Geometry and inertia pushed to the autopilot (control.mode px4 and squeeze-firmware).
   enabled: true  # push CA_ROTOR*_PX/PY and MC_*RATE_K in px4 mode

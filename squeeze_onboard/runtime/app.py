@@ -46,6 +46,8 @@ from squeeze_onboard.runtime.abort import (
     AbortMonitor,
     BackOut,
     CrashDetector,
+    back_out_point,
+    tilt_rad,
 )
 from squeeze_onboard.runtime.bridge import Stamped, ThreadBridge, Topic
 from squeeze_onboard.runtime.config import AppConfig, live_update, load_app_config
@@ -202,7 +204,7 @@ class OnboardApp:
         self._ground_down_m: float | None = None  # NED down of the take-off point (the crash height)
         self._leg_start: tuple[int, np.ndarray] | None = None  # (leg, NED start) of the leg flown
         self._first_fold_progress_m: float | None = None
-        self._safe_abort_started = False
+        self._last_setpoint_s = -math.inf
         self.on_step: Callable[[StepOutput, bool], None] | None = None  # tests and the bench observe steps
 
     # ------------------------------------------------------------------ lifecycle
@@ -543,10 +545,12 @@ class OnboardApp:
         self.health.arm_ok = arm_valid
         out: StepOutput | None = None
         sent = False
+        folds = self._arm_folds(angles, arm_valid)
+        fold_unknown = not all(arm_valid)
         if mocap_ok:
             assert pose is not None
             velocity = self.velocity_stage.velocity(now)
-            ref = self._update_reference(now, pose, self._arm_folds(angles, arm_valid), velocity)
+            ref = self._update_reference(now, pose, folds, velocity, fold_unknown)
             try:
                 out = self.control.step(
                     now,
@@ -560,6 +564,10 @@ class OnboardApp:
                 self.rejected_steps += 1
                 log.error("control step rejected its inputs: %s", exc)
                 out = None
+        if mocap_ok:
+            assert pose is not None
+            self._watch_for_abort(now, pose, folds, fold_unknown)
+        self._check_setpoint_gap(now)
         if out is not None:
             self.step_out.publish(out, now)
             self._geometry_target = geometry_target(
@@ -597,11 +605,19 @@ class OnboardApp:
         pose: MocapPose,
         fold_rad: tuple[float, float] | None,
         velocity_ned_m_s: np.ndarray | None,
+        fold_unknown: bool = False,
     ) -> Reference | None:
+        if self.back_out is not None:  # a safe abort flies its own reference
+            if not self.streaming:
+                return None
+            self._ref = self.back_out.update(now)
+            return self._ref
         if self.reference is None or not self.streaming:
             return self._ref if self._ref is not None and self.streaming else None
         retries = len(self.reference.retries)
-        self._ref = self.reference.update(now, np.asarray(pose.position_ned_m), fold_rad, velocity_ned_m_s)
+        self._ref = self.reference.update(
+            now, np.asarray(pose.position_ned_m), fold_rad, velocity_ned_m_s, fold_unknown=fold_unknown
+        )
         if len(self.reference.retries) > retries:
             retry = self.reference.retries[-1]
             spec = self.reference.spec
@@ -643,7 +659,116 @@ class OnboardApp:
                 "position setpoint",
             )
         self.setpoints_sent += ok
+        if ok:
+            self._last_setpoint_s = now
         return ok
+
+    def _check_setpoint_gap(self, now: float) -> None:
+        """No setpoint for longer than COM_OF_LOSS_T while streaming (an input missing, a step refused):
+        PX4 flies its offboard-loss failsafe now, and the app must not take the vehicle back."""
+        gap = now - self._last_setpoint_s
+        limit = self.config.preflight.offboard_loss_timeout_s
+        if self.streaming and self._last_setpoint_s > -math.inf and gap > limit:
+            log.error("no setpoint sent for %.2f s: PX4's offboard-loss failsafe has the vehicle", gap)
+            self._abort("aborted: no setpoint within the offboard-loss timeout")
+
+    # ------------------------------------------------------------------ abort criteria and the safe abort
+    def _watch_for_abort(
+        self, now: float, pose: MocapPose, folds: tuple[float, float] | None, fold_unknown: bool
+    ) -> None:
+        """The crash detector (kill) whenever this run armed the vehicle; the abort criteria while the
+        mission streams (then the back-out)."""
+        tilt = tilt_rad(pose.quat_ned_frd_wxyz)
+        if not self._armed_by_us:
+            self._ground_down_m = pose.position_ned_m[2]  # on the ground until armed: the crash height's zero
+            return
+        if self._ground_down_m is not None and not self.killed:
+            height = self._ground_down_m - pose.position_ned_m[2]
+            if self.crash.update(now, tilt, height):
+                self._kill(f"crashed: tilt {math.degrees(tilt):.0f} deg at {height:.2f} m over the take-off")
+                return
+        if not self.streaming or self.back_out is not None or not self.config.abort.enabled:
+            return
+        body_timeout_s = self.config.estimation.arm_angles.body_rate_timeout_s
+        body = self.link.attitude.fresh(now, body_timeout_s) if self.link is not None else None
+        rate = math.hypot(body.omega_frd_rad_s[0], body.omega_frd_rad_s[1]) if body is not None else None
+        folded = None if fold_unknown or folds is None else max(folds) > self.mission_spec.contact_fold_rad
+        progress = self._leg_progress(pose, folded)
+        reason = self.abort_monitor.update(now, tilt, rate, folded, progress)
+        if reason is not None:
+            self._begin_safe_abort(now, pose, reason)
+
+    def _leg_progress(self, pose: MocapPose, folded: bool | None) -> float | None:
+        """Progress along the leg flown [m] (None off a leg); notes where the arms first folded on it."""
+        ref = self._ref
+        if self.reference is None or ref is None or ref.phase != "leg":
+            return None
+        start, end = self.reference.leg_line_ned_m
+        if self._leg_start is None or self._leg_start[0] != ref.leg_index:
+            self._leg_start = (ref.leg_index, start)
+            self._first_fold_progress_m = None
+        start = self._leg_start[1]
+        length = float(np.linalg.norm(end - start))
+        if length <= 0.0:
+            return None
+        progress = float((end - start) @ (np.asarray(pose.position_ned_m) - start)) / length
+        if folded and self._first_fold_progress_m is None:
+            self._first_fold_progress_m = progress
+        return progress
+
+    def _begin_safe_abort(self, now: float, pose: MocapPose, reason: str) -> None:
+        """Back out along the approach to a hover point clear of the obstacle and land there; land in
+        place off a leg (take-off, hover), where there is no approach to back out along."""
+        self.mission_result = f"aborted: {reason}"
+        self.latch.set(self.mission_result)
+        position = np.asarray(pose.position_ned_m, dtype=float)
+        ref = self._ref
+        if self._leg_start is None or ref is None or ref.phase != "leg" or self.reference is None:
+            log.error("abort: %s; landing in place (no approach to back out along)", reason)
+            self._spawn(self._land_after_abort(), "safe-abort")
+            return
+        start = self._leg_start[1]
+        _, end = self.reference.leg_line_ned_m
+        direction = (end - start) / float(np.linalg.norm(end - start))
+        progress = float(direction @ (position - start))
+        clearance = self.abort_limits.clearance_m
+        to = back_out_point(start, direction, self._first_fold_progress_m, progress, clearance)
+        to[2] = position[2]  # back out at the height flown
+        self.back_out = BackOut(now, position, to, ref.heading_rad, ref.leg_index, self.abort_limits)
+        log.error(
+            "abort: %s; backing out %.2f m along the approach to hover at (%.2f, %.2f, %.2f) NED, then land",
+            reason, float(np.linalg.norm(to - position)), *to,
+        )
+        self._spawn(self._land_after_abort(), "safe-abort")
+
+    async def _land_after_abort(self) -> None:
+        """Wait for the back-out (if any) to reach its hover point and hover, then land there."""
+        while self.back_out is not None and self.streaming and not self.back_out.done(self.clock()):
+            await asyncio.sleep(MISSION_POLL_S)
+        if not self.streaming:
+            return  # another failsafe took over meanwhile
+        self.streaming = False
+        try:
+            await self._mavsdk_action("land")
+        except CommandError as exc:  # PX4's offboard-loss action (COM_OBL_RC_ACT: land) remains
+            log.error("abort: land not confirmed: %s", exc)
+
+    def _kill(self, reason: str) -> None:
+        """Disarm at once, in the air or not (MAV_CMD_COMPONENT_ARM_DISARM, PX4's force magic)."""
+        self.killed = True
+        self.streaming = False
+        self.mission_result = f"aborted: {reason}"
+        self.latch.set(self.mission_result)
+        log.critical("%s: killing the motors", reason)
+        link = self.link
+        if link is not None:
+            self._spawn(self._send_kill(link), "kill")
+
+    async def _send_kill(self, link: MavlinkLink) -> None:
+        try:
+            await link.command(MAV_CMD_COMPONENT_ARM_DISARM, [0.0, PX4_FORCE_DISARM_MAGIC, 0, 0, 0, 0, 0])
+        except CommandError as exc:
+            log.critical("kill not acknowledged: %s", exc)
 
     def _send_sqzgeom(self, out: StepOutput, now: float) -> None:
         if now - self._last_sqzgeom_s < 1.0 / self.config.geometry_updates.sqzgeom_rate_hz:
@@ -787,7 +912,7 @@ class OnboardApp:
     def _check_arm_imus(self) -> None:
         for i, ok in enumerate(self.health.arm_ok):
             if not ok and not self._warned_arm[i] and self.streaming:
-                log.warning("arm IMU %d stale: flying with the nominal (unfolded) geometry for that arm", i)
+                log.warning("arm IMU %d stale: holding its last good angle, its contact state unknown", i)
                 self._warned_arm[i] = True
             elif ok and self._warned_arm[i]:
                 log.info("arm IMU %d back", i)

@@ -24,12 +24,17 @@ from squeeze_onboard.control.admittance import YawAdmittance
 from squeeze_onboard.control.contact_assist import ContactAssist
 from squeeze_onboard.control.params import ControlParams
 from squeeze_onboard.control.position import PositionController
+from squeeze_onboard.errors import SqueezeError
 from squeeze_onboard.mockpx4.thrust_model import ThrustModel
 from squeeze_onboard.model import MassProperties, VehicleParams, mass_properties
 from squeeze_onboard.model.rotations import quat_to_rotation, rotation_to_quat, wrap_pi, yaw_of_rotation
 from squeeze_onboard.runtime.mission import Reference
 from squeeze_onboard.runtime.params import MissionSpec, OffboardParams
 from squeeze_onboard.topics import ArmAngles, MocapPose
+
+
+class MissingInputError(SqueezeError, ValueError):
+    """A step needs an input it does not have (attitude mode without a velocity estimate): no setpoint."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +117,9 @@ class ControlStep:
         self._last_leg = -2
         self._last_time_s: float | None = None
         self._props_cache: tuple[tuple[float, float], MassProperties] | None = None
+        # The last angle of each arm from a fresh IMU: a stale arm holds it (never the unfolded default,
+        # whose allocation on a folded frame can give pitch of the wrong sign).
+        self._held_beta_rad = [vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad]
         self._nominal_dt_s = 1.0 / offboard.rate_hz
 
     def reset(self) -> None:
@@ -140,13 +148,16 @@ class ControlStep:
         ref: Reference | None,
         velocity_ned_m_s: np.ndarray | None,
     ) -> StepOutput:
-        """One step. ``arms`` None or an arm not valid: that arm takes the nominal (unfolded) angle."""
+        """One step. ``arms`` None or an arm not valid: that arm holds its last valid angle (unfolded
+        before the first). Attitude mode without ``velocity_ned_m_s`` raises MissingInputError."""
         dt = 0.0 if self._last_time_s is None else max(0.0, now_s - self._last_time_s)
         self._last_time_s = now_s
         unfolded = self.vehicle.beta_unfolded_rad
-        b1 = arms.beta1_rad if arms is not None and arm_valid[0] else unfolded
-        b2 = arms.beta2_rad if arms is not None and arm_valid[1] else unfolded
-        beta = (b1, b2)
+        if arms is not None:
+            for i, beta_i in enumerate((arms.beta1_rad, arms.beta2_rad)):
+                if arm_valid[i]:
+                    self._held_beta_rad[i] = beta_i
+        beta = (self._held_beta_rad[0], self._held_beta_rad[1])
         props = self.mass_properties(beta)
         R = quat_to_rotation(np.asarray(pose.quat_ned_frd_wxyz))
         yaw = yaw_of_rotation(R)
@@ -233,8 +244,11 @@ class ControlStep:
         """P-PID position loop and desired attitude (control/position.py); thrust N -> PX4's 0..1."""
         if self.position_controller is None:
             raise RuntimeError("control.mode attitude needs a position controller")
+        if velocity_ned_m_s is None:
+            # Zero velocity would damp a vehicle that moves as if it stood still: send nothing instead.
+            raise MissingInputError("attitude mode: no velocity estimate, no setpoint")
         R = quat_to_rotation(np.asarray(pose.quat_ned_frd_wxyz))
-        vel = np.zeros(3) if velocity_ned_m_s is None else velocity_ned_m_s
+        vel = velocity_ned_m_s
         b1d = np.array([math.cos(yaw_sp), math.sin(yaw_sp), 0.0])
         out = self.position_controller.update(
             np.asarray(pose.position_ned_m),

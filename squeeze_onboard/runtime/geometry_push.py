@@ -57,39 +57,38 @@ def geometry_target(
 
 
 class GeometryPushPolicy:
-    """Rate limit plus deadband: a new target is due only when it moved enough and enough time passed."""
+    """Rate limit plus deadband: a new target is due only when it moved enough and enough time passed.
+
+    What the autopilot has is tracked per parameter (the values it echoed): a parameter that has never
+    been echoed is due in every batch until it is, whatever the deadband.
+    """
 
     def __init__(self, params: GeometryUpdateParams) -> None:
         self.params = params
-        self._last_sent: GeometryTarget | None = None
+        self._confirmed: dict[str, float] = {}
         self._last_time_s = -float("inf")
 
+    @property
+    def confirmed(self) -> dict[str, float]:
+        """The values the autopilot echoed, by parameter name."""
+        return dict(self._confirmed)
+
     def due(self, target: GeometryTarget, now_s: float) -> dict[str, float]:
-        """The parameters to send now (only those that changed beyond the deadband); {} if none."""
+        """The parameters to send now (never echoed, or changed beyond the deadband); {} if none."""
         p = self.params
         if not p.enabled or now_s - self._last_time_s < p.min_period_s:
             return {}
-        new = target.as_params()
-        if self._last_sent is None:
-            return new
-        old = self._last_sent.as_params()
         changed: dict[str, float] = {}
-        for name, value in new.items():
+        for name, value in target.as_params().items():
+            old = self._confirmed.get(name)
             limit = p.gain_deadband if name in RATE_GAIN_PARAMS else p.position_deadband_m
-            if abs(value - old[name]) > limit:
+            if old is None or abs(value - old) > limit:
                 changed[name] = value
         return changed
 
     def sent(self, target: GeometryTarget, names: set[str], now_s: float) -> None:
-        """Record what went out (and was echoed): the next deadband compares against it."""
+        """Record what went out and was echoed (``names``): the next deadband compares against it."""
         self._last_time_s = now_s
-        if self._last_sent is None:
-            self._last_sent = target
-            return
-        old = self._last_sent.as_params()
-        merged = {k: (target.as_params()[k] if k in names else v) for k, v in old.items()}
-        n = len(target.rotor_xy_m)
-        self._last_sent = GeometryTarget(
-            tuple((merged[rotor_param_names(i)[0]], merged[rotor_param_names(i)[1]]) for i in range(n)),
-            (merged[RATE_GAIN_PARAMS[0]], merged[RATE_GAIN_PARAMS[1]], merged[RATE_GAIN_PARAMS[2]]),
-        )
+        values = target.as_params()
+        for name in names:
+            self._confirmed[name] = values[name]

@@ -206,6 +206,11 @@ class MissionReference:
     def goal_ned_m(self) -> np.ndarray:
         return self._points[-1]
 
+    @property
+    def leg_line_ned_m(self) -> tuple[np.ndarray, np.ndarray]:
+        """(start, end) of the leg flown now, NED (the take-off's climb before the first leg)."""
+        return self._from.copy(), self._target().copy()
+
     def start(self, now_s: float, position_ned_m: np.ndarray, yaw_rad: float) -> None:
         """Begin the take-off from where the vehicle is (its heading kept for the climb)."""
         self._from = np.asarray(position_ned_m, dtype=float).copy()
@@ -732,12 +737,16 @@ class MissionReference:
         position_ned_m: np.ndarray,
         fold_rad: tuple[float, float] | None = None,
         velocity_ned_m_s: np.ndarray | None = None,
+        *,
+        fold_unknown: bool = False,
     ) -> Reference:
         """The reference at ``now_s``; advances legs when the vehicle arrives (``position_ned_m``, NED).
 
-        ``fold_rad``: (left, right) arm fold from the unfolded angle, None without fresh arm angles (the
-        contact rules of the module doc then see no contact). ``velocity_ned_m_s``: the vehicle's (NED),
-        for the force push; None without a fresh estimate (the lead push applies then).
+        ``fold_rad``: (left, right) arm fold from the unfolded angle; None: no contact. ``fold_unknown``
+        (an arm IMU is stale): the contact state holds as it was, and no contact rule starts or ends
+        anything (no retry, no centring walk, no re-anchoring) until the folds are known again.
+        ``velocity_ned_m_s``: the vehicle's (NED), for the force push; None without a fresh estimate
+        (the lead push applies then).
         """
         if self._phase in ("hover", "done"):
             if self._phase == "hover":
@@ -761,27 +770,33 @@ class MissionReference:
         cross_track = float(self._right_ned() @ (position - self._from))
         last_s = self._last_s
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
-        if self._phase == "leg":
+        if fold_unknown:
+            folded, fold_rad = self._was_folded, None
+        watch = not fold_unknown  # the contact rules' watchers run only on known folds
+        if self._phase == "leg" and watch:
             self._track_obstacle(vehicle_progress, folded)
             if folded and self._retry_state == "none":
                 self._narrow_bracket(vehicle_progress, cross_track, fold_rad)
         from_m = self._obstacle_from_m
         inside = folded and from_m is not None and vehicle_progress - from_m > self.spec.opening_depth_m
-        self._watch_for_opening_stall(now_s, vehicle_progress, inside)
-        if self._retry_state == "none" and self._phase == "leg":
+        watching = watch and self._retry_state == "none" and self._phase == "leg"
+        if watch:
+            self._watch_for_opening_stall(now_s, vehicle_progress, inside)
+        if watching:
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
-        if self._retry_state == "none" and self._phase == "leg":
+        if watching and self._retry_state == "none":
             self._watch_for_hook(now_s, vehicle_progress, cross_track, fold_rad)
         rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
-        if rebound_watch and self._retry_state == "none" and self._phase == "leg":
+        if rebound_watch and watching and self._retry_state == "none":
             self._watch_for_rebound(now_s, vehicle_progress, folded)
-        if self._retry_state == "none" and self._phase == "leg":
+        if watching and self._retry_state == "none":
             self._watch_for_release(now_s, vehicle_progress, folded)
-        if self._was_folded and not folded and self._phase == "leg" and self._retry_state == "none":
+        if watching and self._retry_state == "none" and self._was_folded and not folded:
             self._reanchor_at_exit(vehicle_progress)
         self._was_folded = folded
         step_s = 0.0 if last_s is None else max(0.0, now_s - last_s)
-        self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
+        if watch:
+            self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
         push_m_s2 = 0.0  # the force push's acceleration along the leg this step (fed forward)
         force_push = (
             folded

@@ -140,7 +140,11 @@ class FailsafeParams:
         0.1, unit="s", min=0.005, max=5.0, doc="12 frames at 120 Hz: no setpoint from older mocap"
     )
     arm_imu_timeout_s: float = field_spec(
-        0.1, unit="s", min=0.005, max=5.0, doc="older arm angles fall back to the nominal geometry"
+        0.1,
+        unit="s",
+        min=0.005,
+        max=5.0,
+        doc="older arm angles: that arm holds its last good angle, its contact unknown",
     )
     mocap_loss_action: MocapLossAction = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
         "land", doc="after mocap loss, ask PX4 for hold or land; PX4's offboard-loss action covers the rest"
@@ -211,8 +215,7 @@ class AbortParams:
         0.0,
         unit="m",
         min=0.0,
-        doc="0: the unfolded frame's reach (hinge to guard) plus its radius; how far before the first fold "
-        "the back-out hovers",
+        doc="0: the unfolded frame's full width; how far before the first fold the back-out hovers",
     )
     back_out_speed_m_s: float = field_spec(
         0.2, unit="m/s", min=0.01, max=2.0, doc="speed of the back-out along the approach"

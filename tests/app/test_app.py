@@ -189,26 +189,57 @@ def test_mocap_loss_stops_the_stream_and_asks_px4_to_land() -> None:
     assert lands and lands[0].time_s > paused_at[0]
 
 
-@pytest.mark.integration
-def test_a_stale_arm_imu_falls_back_to_the_nominal_geometry(caplog: pytest.LogCaptureFixture) -> None:
-    seen: list[tuple[float, float]] = []
+FOLD_RATE_RAD_S = 1.0
+FOLD_TIME_S = 0.5  # arm 2 folds by 0.5 rad (29 deg) and stays there
 
-    async def unplug(app: OnboardApp, _p: FakeAutopilot, _m: object, arms: MockArmImuSource) -> None:
+
+@pytest.mark.integration
+def test_a_stale_arm_imu_while_folded_holds_the_folded_geometry(caplog: pytest.LogCaptureFixture) -> None:
+    seen: list[tuple[float, float]] = []
+    pushed: list[float] = []
+
+    async def fold_then_unplug(
+        app: OnboardApp, px4: FakeAutopilot, _m: object, arms: MockArmImuSource
+    ) -> None:
         await until(lambda: app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "setpoints streaming")
+        t0: list[float] = []
+
+        def folding(t: float, arm: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+            if not t0:
+                t0.append(t)
+            rate = -FOLD_RATE_RAD_S if arm == 0 and t - t0[0] < FOLD_TIME_S else 0.0
+            return (0.0, 0.0, rate), (0.0, 0.0, -9.81)
+
+        arms.set_sample_function(folding)
+        folded_beta = math.pi / 2 - FOLD_RATE_RAD_S * FOLD_TIME_S
+        await until(
+            lambda: (a := app.arm_angles.latest) is not None and abs(a.value.beta1_rad - folded_beta) < 0.05,
+            CONDITION_TIMEOUT_S,
+            "arm 2 seen folded",
+        )
+        folded_px = app.control.mass_properties((folded_beta, math.pi / 2)).rotor_positions_cg_m[1, 0]
+        await until(
+            lambda: abs(px4.params.get("CA_ROTOR1_PX", (0.0, 0))[0] - folded_px) < 0.01,
+            CONDITION_TIMEOUT_S,
+            "the folded geometry pushed",
+        )
         arms.pause()
         await until(lambda: not any(app.health.arm_ok), CONDITION_TIMEOUT_S, "arm IMUs marked stale")
         sent_before = app.setpoints_sent
-        await until(lambda: app.setpoints_sent > sent_before + 20, CONDITION_TIMEOUT_S, "streaming goes on")
+        await until(lambda: app.setpoints_sent > sent_before + 60, CONDITION_TIMEOUT_S, "streaming goes on")
         out = app.step_out.latest
         assert out is not None
         seen.append(out.value.beta_rad)
+        pushed.append(px4.params["CA_ROTOR1_PX"][0] - folded_px)
         app.stop()
 
     with caplog.at_level(logging.WARNING, logger="squeeze_onboard"):
-        f = fly(LONG_MISSION, scenario=unplug)
-    assert seen == [(math.pi / 2, math.pi / 2)]
+        f = fly(LONG_MISSION, scenario=fold_then_unplug)
+    assert seen[0][0] == pytest.approx(math.pi / 2 - FOLD_RATE_RAD_S * FOLD_TIME_S, abs=0.05)
+    assert seen[0][0] < math.pi / 2 - 0.4  # held folded, never the unfolded 90 deg
+    assert abs(pushed[0]) < 0.01  # PX4 kept the folded geometry
     assert any("arm IMU 0 stale" in r.message for r in caplog.records)
-    assert f.app.mission_result == "flying"  # still flying when stopped: an IMU loss is not an abort
+    assert f.app.mission_result == "aborted: stopped while the vehicle was armed"  # not aborted by the IMU
 
 
 @pytest.mark.integration

@@ -7,6 +7,7 @@ import dataclasses
 import itertools
 import math
 
+import numpy as np
 import pytest
 
 from squeeze_onboard.control.contact_assist import ContactAssistParams
@@ -41,7 +42,7 @@ def _arms(t: float, fold_rad: float) -> ArmAngles:
 
 
 def _step(cs: ControlStep, t: float, yaw: float, fold_rad: float, down_m: float = -0.8):  # type: ignore[no-untyped-def]
-    return cs.step(t, _pose(t, yaw, down_m), _arms(t, fold_rad), (True, True), _ref(t), None)
+    return cs.step(t, _pose(t, yaw, down_m), _arms(t, fold_rad), (True, True), _ref(t), np.zeros(3))
 
 
 def _control_step(mission: MissionSpec, control: ControlParams | None = None) -> ControlStep:
@@ -179,3 +180,27 @@ def test_the_opening_yaw_bound_applies_inside_an_opening_only_about_its_axis() -
             out = cs.step(t, _pose(t, yaw, -0.8), _arms(t, fold), (True, True), ref, None)
         assert out is not None
         assert wrap_pi(out.yaw_d_rad - axis) == pytest.approx(expected, abs=2e-3), inside
+
+
+def test_a_stale_arm_holds_its_last_folded_angle_never_the_unfolded_one() -> None:
+    step = ControlStep(VehicleParams(), ControlParams(), OffboardParams(), _mission())
+    fold = math.radians(30.0)
+    out = step.step(0.0, _pose(0.0, HEADING), _arms(0.0, fold), (True, True), _ref(0.0), None)
+    assert out.beta_rad == pytest.approx((HALF - fold, HALF - fold))
+    stale = dataclasses.replace(_arms(DT, 0.0), valid=(False, True))  # arm 2's IMU gone, arm 4 opened
+    out = step.step(DT, _pose(DT, HEADING), stale, (False, True), _ref(DT), None)
+    assert out.beta_rad == pytest.approx((HALF - fold, HALF))
+    out = step.step(2 * DT, _pose(2 * DT, HEADING), None, (False, False), _ref(2 * DT), None)
+    assert out.beta_rad == pytest.approx((HALF - fold, HALF))
+    assert out.props is step.mass_properties((HALF - fold, HALF))
+
+
+def test_attitude_mode_refuses_a_step_without_a_velocity_estimate() -> None:
+    from squeeze_onboard.runtime.control_step import MissingInputError
+
+    control = dataclasses.replace(ControlParams(), mode="attitude")
+    step = ControlStep(VehicleParams(), control, OffboardParams(), _mission())
+    with pytest.raises(MissingInputError, match="no velocity estimate"):
+        step.step(0.0, _pose(0.0, HEADING), _arms(0.0, 0.0), (True, True), _ref(0.0), None)
+    moving = step.step(DT, _pose(DT, HEADING), _arms(DT, 0.0), (True, True), _ref(DT), np.array([0.5, 0, 0]))
+    assert moving.setpoint is not None and moving.setpoint.thrust_normalised is not None

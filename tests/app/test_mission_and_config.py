@@ -254,3 +254,17 @@ def test_evaluate_hands_every_argument_to_the_evaluation_suite(capsys: pytest.Ca
 
     assert main(["evaluate", "--list", "--mode", "quick"]) == 0
     assert "paper_flights/gap" in capsys.readouterr().out
+
+
+def test_a_parameter_refused_in_the_first_batch_is_sent_again_until_echoed() -> None:
+    v = VehicleParams()
+    nominal = mass_properties(v, math.pi / 2, math.pi / 2)
+    params = GeometryUpdateParams(min_period_s=0.2)
+    policy = GeometryPushPolicy(params)
+    target = geometry_target(nominal, nominal, params)
+    first = policy.due(target, 0.0)
+    policy.sent(target, set(first) - {"CA_ROTOR2_PY"}, 0.0)  # one set failed (no echo)
+    assert policy.due(target, 0.3) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}
+    policy.sent(target, {"CA_ROTOR2_PY"}, 0.3)
+    assert policy.due(target, 0.6) == {}
+    assert policy.confirmed == first

@@ -1130,3 +1130,31 @@ def test_a_grown_force_push_presses_harder_only_inside_the_opening_and_starts_ag
     ref.update(4.0, inside, (0.0, 0.0), still)
     again = ref.update(4.0 + DT_S, inside, fold, still)
     assert again.acceleration_ned_m_s2[0] == pytest.approx(1.2 + 0.5 * DT_S, abs=1e-6)
+
+
+def test_a_stale_arm_imu_while_wedged_is_unknown_not_no_contact_and_starts_nothing() -> None:
+    """The wedge that starts a retry with known folds: the same flight with the folds unknown once the
+    arms have folded (a stale IMU) neither retries (as a wedge) nor re-anchors as at an exit (no contact)."""
+    spec = _retry_spec()
+    known, _ = _fly_into_a_wedge(spec, (1.0, 0.2))
+    assert known.retries  # the criterion fires on known folds
+    ref = MissionReference(spec)
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    unknown_from: float | None = None
+    norths: list[float] = []
+    for k in range(1, round(20.0 / DT_S) + 1):
+        t = k * DT_S
+        at_wedge = pos[0] >= 0.8
+        if at_wedge and unknown_from is None:
+            unknown_from = t + 0.1
+        unknown = unknown_from is not None and t >= unknown_from
+        r = ref.update(t, pos, None if unknown else ((1.0, 0.2) if at_wedge else (0.0, 0.0)),
+                       fold_unknown=unknown)
+        pos = np.asarray(r.position_ned_m, dtype=float)
+        pos[0] = min(pos[0], 0.8)
+        if unknown:
+            norths.append(r.position_ned_m[0])
+    assert not ref.retries
+    # Still the contact's state: the reference is not pulled back as at an exit (no contact).
+    assert min(norths) >= 0.8 - 1e-9

@@ -80,15 +80,22 @@ estimation:  # estimation/params.py
     max_gap_s: 0.5  # [s] a longer gap re-initialises instead of coasting a stale velocity
     initial_velocity_std_m_s: 1.0  # [m/s] prior on velocity at (re)initialisation
   arm_angles:  # Fold-angle estimator from the two arm IMUs and the body rate.
-    # [deg/s] filtered relative rate below which an arm may rest on its stop; above the worst gyro bias (max_bias), far below a fold
-    rest_rate_deg_s: 8.0
-    # [s] low-pass of the reported beta rate and of rest detection: removes gyro noise, keeps 8 Hz
+    # [s] the springs hold both arms on their stops at power-up: the first samples this long give each relative-rate bias (arm at 90 deg)
+    calibration_s: 1
+    # [deg/s] rest-filtered relative rate below which an arm may rest on its stop: below the slowest fold to see (0.5 deg/s), above the calibrated bias' drift
+    rest_rate_deg_s: 0.3
+    # [s] low-pass of the rate in rest detection: gyro noise to ~0.04 deg/s, well under rest_rate
+    rest_filter_time_constant_s: 0.2
+    # [s] low-pass of the reported beta rate: removes gyro noise, keeps 8 Hz
     rate_filter_time_constant_s: 0.02
-    # [deg] estimated beta within this of 90 deg may be at the stop: covers a few seconds of gyro drift
-    rest_window_deg: 10.0
+    # [deg] estimated beta within this of 90 deg may be at the stop: a rest there pulls it at most this far
+    rest_window_deg: 2
     rest_time_s: 0.3  # [s] quiet this long before treating the arm as resting on its stop
     rest_pull_time_constant_s: 0.5  # [s] how fast a resting arm is pulled to 90 deg
-    bias_time_constant_s: 2.0  # [s] low-pass of the relative-rate bias while resting
+    # [s] low-pass of the relative-rate bias while pinned on the stop (the rate pushes past it)
+    bias_time_constant_s: 2
+    # [s] low-pass of the bias while quiet near the stop: a slow fold's first 0.3 s teach it ~1 % of its rate
+    rest_bias_time_constant_s: 30
     max_bias_rad_s: 0.1  # [rad/s] bound on the learnt relative-rate bias (two MEMS gyros)
     imu_timeout_s: 0.05  # [s] an arm IMU (~200 Hz) older than this marks its beta invalid
     # [s] body rates (50-250 Hz) older than this: the relative rate is unknown, integration pauses
@@ -148,7 +155,7 @@ failsafe:  # Input age limits and what the app does when one is exceeded.
 
 abort:  # When the app gives up on a mission in flight and how it gets clear (runtime/abort.py).
   enabled: true  # watch the abort criteria while the mission flies
-  # [deg] 0: acos(weight / full thrust), past which the motors cannot hold height (63 deg at TWR 2.2)
+  # [deg] 0: acos(weight / full thrust), past which the motors cannot hold height (64 deg at TWR 2.2)
   max_tilt_deg: 0
   # [deg/s] roll/pitch rate beyond PX4's MC_ROLLRATE_MAX/MC_PITCHRATE_MAX default (220 deg/s): a tumble
   max_body_rate_deg_s: 220

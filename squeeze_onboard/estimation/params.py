@@ -55,21 +55,32 @@ class MocapFilterParams:
 class ArmAngleParams:
     """Fold-angle estimator from the two arm IMUs and the body rate."""
 
-    rest_rate_rad_s: float = field_spec(math.radians(8.0), unit="rad/s", degrees=True, min=0.0, max=90.0,
-                                        doc="filtered relative rate below which an arm may rest on its stop; "
-                                            "above the worst gyro bias (max_bias), far below a fold")
+    calibration_s: float = field_spec(1.0, unit="s", min=0.0,
+                                      doc="the springs hold both arms on their stops at power-up: the first "
+                                          "samples this long give each relative-rate bias (arm at 90 deg)")
+    rest_rate_rad_s: float = field_spec(math.radians(0.3), unit="rad/s", degrees=True, min=0.0, max=90.0,
+                                        doc="rest-filtered relative rate below which an arm may rest on its "
+                                            "stop: below the slowest fold to see (0.5 deg/s), above the "
+                                            "calibrated bias' drift")
+    rest_filter_time_constant_s: float = field_spec(0.2, unit="s", min=0.0,
+                                                    doc="low-pass of the rate in rest detection: gyro noise "
+                                                        "to ~0.04 deg/s, well under rest_rate")
     rate_filter_time_constant_s: float = field_spec(0.02, unit="s", min=0.0,
-                                                    doc="low-pass of the reported beta rate and of rest "
-                                                        "detection: removes gyro noise, keeps 8 Hz")
-    rest_window_rad: float = field_spec(math.radians(10.0), unit="rad", degrees=True, min=0.0, max=60.0,
-                                        doc="estimated beta within this of 90 deg may be at the stop: "
-                                            "covers a few seconds of gyro drift")
+                                                    doc="low-pass of the reported beta rate: removes gyro "
+                                                        "noise, keeps 8 Hz")
+    rest_window_rad: float = field_spec(math.radians(2.0), unit="rad", degrees=True, min=0.0, max=60.0,
+                                        doc="estimated beta within this of 90 deg may be at the stop: a "
+                                            "rest there pulls it at most this far")
     rest_time_s: float = field_spec(0.3, unit="s", min=0.0,
                                     doc="quiet this long before treating the arm as resting on its stop")
     rest_pull_time_constant_s: float = field_spec(0.5, unit="s", min=0.0, min_exclusive=True,
                                                   doc="how fast a resting arm is pulled to 90 deg")
     bias_time_constant_s: float = field_spec(2.0, unit="s", min=0.0, min_exclusive=True,
-                                             doc="low-pass of the relative-rate bias while resting")
+                                             doc="low-pass of the relative-rate bias while pinned on "
+                                                 "the stop (the rate pushes past it)")
+    rest_bias_time_constant_s: float = field_spec(30.0, unit="s", min=0.0, min_exclusive=True,
+                                                  doc="low-pass of the bias while quiet near the stop: a "
+                                                      "slow fold's first 0.3 s teach it ~1 % of its rate")
     max_bias_rad_s: float = field_spec(0.1, unit="rad/s", min=0.0,
                                        doc="bound on the learnt relative-rate bias (two MEMS gyros)")
     imu_timeout_s: float = field_spec(0.05, unit="s", min=0.0, min_exclusive=True,

@@ -86,6 +86,7 @@ MAV_CMD_COMPONENT_ARM_DISARM = 400
 PX4_FORCE_DISARM_MAGIC = 21196.0  # param2 of ARM_DISARM: disarm even in the air (PX4 Commander)
 MAV_LANDED_STATE_ON_GROUND = 1  # EXTENDED_SYS_STATE.landed_state; 0 is undefined, 2..4 are in the air
 MAV_LANDED_STATE_UNDEFINED = 0
+LANDED_STATE_WAIT_S = 1.5  # PX4 sends EXTENDED_SYS_STATE at >= 1 Hz on every link
 
 
 async def push_params(link: Any, values: dict[str, float], *, burst: bool) -> set[str]:
@@ -408,6 +409,13 @@ class OnboardApp:
             self.config.preflight.autopilot_timeout_s,
             "no autopilot heartbeat",
         )
+        # PX4 streams EXTENDED_SYS_STATE (the landed state) more slowly than it first heartbeats: give it
+        # a moment; an autopilot that never sends it is judged by its armed flag alone.
+        deadline = self.clock() + LANDED_STATE_WAIT_S
+        while self._landed_state == MAV_LANDED_STATE_UNDEFINED and self.clock() < deadline:
+            if self.vehicle_flying() is not None:
+                break
+            await asyncio.sleep(MISSION_POLL_S)
         flying = self.vehicle_flying()
         if flying is not None:
             self.refusal = f"{flying} at start: a restart never takes over a flying vehicle"

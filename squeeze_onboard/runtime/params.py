@@ -185,7 +185,7 @@ class AbortParams:
         degrees=True,
         min=0.0,
         max=180.0,
-        doc="0: acos(weight / full thrust), past which the motors cannot hold height (63 deg at TWR 2.2)",
+        doc="0: acos(weight / full thrust), past which the motors cannot hold height (64 deg at TWR 2.2)",
     )
     max_body_rate_rad_s: float = field_spec(
         math.radians(220.0),

@@ -15,9 +15,11 @@ import math
 import os
 import socket
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -25,9 +27,12 @@ from app.fake_autopilot import FakeAutopilot
 from app.test_app import CONDITION_TIMEOUT_S, LONG_MISSION, SHORT_MISSION, fly, until
 from squeeze_onboard.cli import main as cli_main
 from squeeze_onboard.drivers.mock_sources import MockMocapSource
+from squeeze_onboard.model import VehicleParams
+from squeeze_onboard.runtime.abort import AbortLimits, AbortMonitor, CrashDetector, back_out_point
 from squeeze_onboard.runtime.app import OnboardApp, push_params
 from squeeze_onboard.runtime.encoder import NonFiniteError
 from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, LATCH_FILE, RUN_MARKER_FILE, ExitCode
+from squeeze_onboard.runtime.params import AbortParams
 
 ROOT = Path(__file__).resolve().parents[2]
 OFFBOARD = 6 << 16
@@ -250,3 +255,124 @@ def test_the_unit_never_restarts_after_an_abort_exit_code() -> None:
     assert ExitCode.PREFLIGHT_FAILED not in prevented  # nothing flew: a restart may try again
     assert svc["StateDirectory"] == "squeeze-onboard"
 
+
+
+# ---------------------------------------------------------------------------- 5. abort criteria
+def _limits(**kw: float) -> AbortLimits:
+    return AbortLimits.from_params(replace(AbortParams(), **kw), VehicleParams())  # type: ignore[arg-type]
+
+
+def test_abort_limits_are_derived_from_the_vehicle() -> None:
+    v = VehicleParams()
+    lim = _limits()
+    assert math.cos(lim.max_tilt_rad) * 4 * v.motor_thrust_max_n == pytest.approx(v.total_mass_kg * 9.81)
+    assert lim.clearance_m == v.full_width_m and lim.crash_height_m == v.full_width_m / 2
+    assert lim.crash_tilt_rad == lim.max_tilt_rad
+
+
+def test_abort_monitor_tilt_and_rate_need_their_hold_time_a_strike_does_not_abort() -> None:
+    lim = _limits()
+    m = AbortMonitor(lim)
+    over = lim.max_tilt_rad + 0.1
+    for k in range(5):  # 50 ms past the limit: a strike
+        assert m.update(k * 0.01, over, 0.0, False, 0.0) is None
+    assert m.update(0.06, 0.0, 0.0, False, 0.0) is None
+    t = 1.0
+    while m.update(t, over, 0.0, False, 0.0) is None:
+        t += 0.01
+    assert t - 1.0 == pytest.approx(lim.limit_time_s, abs=0.011) and "tilt" in (m.reason or "")
+    r = AbortMonitor(lim)
+    t = 0.0
+    while r.update(t, 0.0, lim.max_body_rate_rad_s * 1.5, False, 0.0) is None:
+        t += 0.01
+    assert "rate" in (r.reason or "")
+
+
+def test_abort_monitor_no_progress_while_folded_and_unknown_folds_keep_the_contact() -> None:
+    lim = _limits(no_progress_s=2.0, no_progress_m=0.05, max_fold_held_s=100.0)
+    m = AbortMonitor(lim)
+    t, progress = 0.0, 0.0
+    while t < 10.0:  # folded and creeping forward at 0.1 m/s: progress, no abort
+        assert m.update(t, 0.0, 0.0, True, progress) is None
+        t += 0.01
+        progress += 0.001
+    # Held still, the IMUs stale from here on: the contact state holds, so the budget runs out.
+    t0 = t
+    while m.update(t, 0.0, 0.0, None, progress) is None:
+        t += 0.01
+        assert t - t0 < 3.0
+    # The budget runs from the last 0.05 m of progress, up to 0.5 s before the creep stopped.
+    assert 1.5 - 0.02 <= t - t0 <= 2.0 + 0.02 and "no progress" in (m.reason or "")
+    free = AbortMonitor(lim)
+    assert all(free.update(k * 0.01, 0.0, 0.0, False, 0.0) is None for k in range(1000))  # no contact
+
+
+def test_abort_monitor_fold_held_too_long() -> None:
+    m = AbortMonitor(_limits(no_progress_s=1000.0, max_fold_held_s=3.0))
+    t, progress = 0.0, 0.0
+    while m.update(t, 0.0, 0.0, True, progress) is None:
+        t += 0.01
+        progress += 0.01
+    assert t == pytest.approx(3.0, abs=0.02) and "folded" in (m.reason or "")
+
+
+def test_crash_detector_on_the_ground_tilted_or_upside_down_not_tilted_in_the_air() -> None:
+    lim = _limits()
+    tilted = lim.crash_tilt_rad + 0.1
+    air = CrashDetector(lim)
+    assert not any(air.update(k * 0.01, tilted, 0.8) for k in range(100))
+    ground = CrashDetector(lim)
+    hits = [ground.update(k * 0.01, tilted, 0.05) for k in range(100)]
+    assert hits.index(True) * 0.01 == pytest.approx(lim.crash_time_s, abs=0.011)
+    flipped = CrashDetector(lim)
+    assert any(flipped.update(k * 0.01, math.radians(150.0), 1.5) for k in range(100))
+
+
+def test_the_back_out_point_is_a_clearance_before_the_first_fold_never_behind_the_leg_start() -> None:
+    start, north = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    assert back_out_point(start, north, 2.0, 2.3, 0.41) == pytest.approx([2.0 - 0.41, 0.0, 0.0])
+    assert back_out_point(start, north, None, 1.0, 0.41) == pytest.approx([1.0 - 0.41, 0.0, 0.0])
+    assert back_out_point(start, north, 0.2, 0.3, 0.41) == pytest.approx([0.0, 0.0, 0.0])
+
+
+def _tilted(deg: float) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    half = math.radians(deg) / 2
+    return (0.0, 0.0, -0.8), (math.cos(half), math.sin(half), 0.0, 0.0)  # rolled about body x
+
+
+@pytest.mark.integration
+def test_a_tilt_past_the_limit_backs_out_along_the_approach_and_lands_there(tmp_path: Path) -> None:
+    tipped_at: list[float] = []
+
+    async def tip(app: OnboardApp, px4: FakeAutopilot, mocap: MockMocapSource, _a: object) -> None:
+        await until(lambda: px4.custom_mode == OFFBOARD, CONDITION_TIMEOUT_S, "offboard flight")
+        await until(lambda: app._ref is not None and app._ref.phase == "leg", CONDITION_TIMEOUT_S, "a leg")
+        tipped_at.append(time.monotonic())
+        mocap._pose_fn = lambda _t: _tilted(70.0)
+
+    f = fly(LONG_MISSION, "abort.crash_tilt_deg=85", scenario=tip, state_dir=tmp_path)
+    assert f.status == ExitCode.ABORTED
+    assert f.app.mission_result.startswith("aborted: tilt 70 deg beyond 64 deg"), f.app.mission_result
+    assert f.app.back_out is not None
+    lands = [r.time_s for r in f.px4.commands(mavlink.MAV_CMD_NAV_LAND) if r.time_s > tipped_at[0]]
+    assert lands and lands[0] - tipped_at[0] >= f.app.config.abort.back_out_hover_s
+    # The back-out's setpoints: to the hover point (here the leg's start: no fold, no progress), not on.
+    setpoints = f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196)
+    late = [r.msg for r in setpoints if r.time_s > tipped_at[0] + 0.3]
+    assert late and all(abs(m.x) < 1e-6 and abs(m.y) < 1e-6 for m in late)
+    assert _latch(tmp_path)["reason"] == f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[-1].msg.param1 == 1.0  # no kill: in the air
+
+
+@pytest.mark.integration
+def test_a_crashed_vehicle_is_killed_at_once(tmp_path: Path) -> None:
+    async def crash(app: OnboardApp, px4: FakeAutopilot, mocap: MockMocapSource, _a: object) -> None:
+        await until(lambda: px4.custom_mode == OFFBOARD, CONDITION_TIMEOUT_S, "offboard flight")
+        mocap._pose_fn = lambda _t: _tilted(80.0)  # at the take-off height: on the floor on its side
+
+    f = fly(LONG_MISSION, scenario=crash, state_dir=tmp_path)
+    assert f.status == ExitCode.ABORTED and f.app.killed
+    assert f.app.mission_result.startswith("aborted: crashed"), f.app.mission_result
+    kills = [r.msg for r in f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) if r.msg.param1 == 0.0]
+    assert kills and kills[0].param2 == 21196.0
+    assert not f.px4.armed

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -266,3 +267,92 @@ def test_arm_estimator_rejects_bad_samples_and_stale_body_rates() -> None:
     assert not out.valid[1]  # arm 4 never reported
     with pytest.raises(ValueError):
         ArmAngleEstimator(EST.arm_angles, 2.0)
+
+
+# --- every fold seen (issue 22): slow, fast, and drift corrected ------------------------------------------
+
+IMU_HZ = 200.0
+BODY_YAW_RATE_RAD_S = 0.2  # the body turns slowly throughout: the relative rate subtracts it
+
+
+def _fold_run(
+    profile: Callable[[float], float],
+    duration_s: float,
+    bias_rad_s: float,
+    bias_step: tuple[float, float] = (math.inf, 0.0),
+    seed: int = 5,
+) -> list[tuple[float, float, float]]:
+    """Arm 2 (IMU 0) follows ``profile(t)`` [rad of beta1]; its gyro has ``bias_rad_s`` (plus
+    ``bias_step[1]`` from ``bias_step[0]``) and white noise. Returns (t, estimate, truth) per sample."""
+    rng = np.random.default_rng(seed)
+    est = arm_angle_estimator(EST, P)
+    dt = 1.0 / IMU_HZ
+    out = []
+    for k in range(int(duration_s * IMU_HZ)):
+        t = k * dt
+        est.update_body(BodyAttitude(t, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, BODY_YAW_RATE_RAD_S)))
+        rate = (profile(t) - profile(t - dt)) / dt  # the fold's rate over the step this sample ends
+        bias = bias_rad_s + (bias_step[1] if t >= bias_step[0] else 0.0)
+        gz = BODY_YAW_RATE_RAD_S + rate + bias + float(rng.normal(0.0, 0.003))
+        assert est.update_imu(ArmImuSample(t, 0, k & 0xFFFF, t, (0.0, 0.0, gz), (0.0, 0.0, -G)))
+        out.append((t, est.estimate(t).beta1_rad, profile(t)))
+    return out
+
+
+def _ramp(start_s: float, rate_rad_s: float, depth_rad: float) -> Callable[[float], float]:
+    def beta(t: float) -> float:
+        return math.pi / 2 - min(depth_rad, max(0.0, (t - start_s) * rate_rad_s))
+
+    return beta
+
+
+@pytest.mark.parametrize("rate_deg_s", [0.5, 1.0, 3.3])
+def test_a_slow_fold_is_tracked_and_held(rate_deg_s: float) -> None:
+    depth = math.radians(20.0)
+    rate = math.radians(rate_deg_s)
+    start = 3.0
+    run = _fold_run(_ramp(start, rate, depth), start + depth / rate + 20.0, bias_rad_s=math.radians(0.5))
+    errors = [abs(e - b) for t, e, b in run if t > start]
+    assert max(errors) < math.radians(0.75), math.degrees(max(errors))
+    _, e_end, b_end = run[-1]
+    assert b_end == pytest.approx(math.radians(70.0)) and abs(e_end - b_end) < math.radians(1.0)
+
+
+def test_a_200_deg_s_strike_is_tracked_and_held() -> None:
+    depth = math.radians(30.0)
+    start = 3.0
+    run = _fold_run(_ramp(start, math.radians(200.0), depth), start + 10.0, bias_rad_s=math.radians(0.5))
+    held = [abs(e - b) for t, e, b in run if t > start + depth / math.radians(200.0)]
+    assert max(held) < math.radians(1.0)
+    assert max(abs(e - b) for t, e, b in run) < math.radians(1.0)
+
+
+@pytest.mark.parametrize("step_deg_s", [0.2, -0.2])
+def test_the_drift_of_a_bias_that_moves_after_power_up_is_corrected_at_the_stop(step_deg_s: float) -> None:
+    """The bias moves by 0.2 deg/s (either sign) after the calibration, while the arm rests on its stop:
+    the estimate stays within the rest window and the learnt bias follows."""
+    bias = math.radians(0.5)
+    step = math.radians(step_deg_s)
+    run = _fold_run(lambda t: math.pi / 2, 60.0, bias_rad_s=bias, bias_step=(5.0, step))
+    assert max(abs(e - b) for t, e, b in run) <= EST.arm_angles.rest_window_rad + 1e-9
+    assert abs(run[-1][1] - math.pi / 2) < math.radians(0.3)
+    # Without the drift correction the same bias step would have walked 0.2 deg/s x 55 s = 11 deg.
+    assert 55.0 * abs(step) > math.radians(10.0)
+
+
+def test_after_a_fold_and_back_a_drifted_estimate_returns_to_the_stop() -> None:
+    """Folded 30 deg and released after 20 s with a bias that moved meanwhile: the estimate is back on
+    90 deg after the release (the stop clamps an overshoot, the rest rule pulls an undershoot)."""
+    def beta(t: float) -> float:
+        if t < 3.0 or t > 23.3:
+            return math.pi / 2
+        if t < 3.3:
+            return math.pi / 2 - math.radians(100.0) * (t - 3.0)
+        if t < 23.0:
+            return math.pi / 2 - math.radians(30.0)
+        return math.pi / 2 - math.radians(30.0) + math.radians(100.0) * (t - 23.0)
+
+    for step in (math.radians(0.1), math.radians(-0.1)):
+        run = _fold_run(beta, 35.0, bias_rad_s=math.radians(0.5), bias_step=(4.0, step))
+        late = [abs(e - b) for t, e, b in run if t > 30.0]
+        assert max(late) < math.radians(0.5), math.degrees(max(late))

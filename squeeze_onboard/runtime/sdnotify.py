@@ -20,6 +20,8 @@ class SdNotifier:
         self._sock: socket.socket | None = None
         if self._address:
             self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+            # The control loop notifies: a full socket queue must drop the datagram, never block the loop.
+            self._sock.setblocking(False)
 
     @property
     def enabled(self) -> bool:
@@ -32,7 +34,8 @@ class SdNotifier:
         try:
             self._sock.sendto("\n".join(fields).encode(), self._address)
         except OSError:
-            # The service manager went away (shutdown): nothing to tell, and the app must not die of it.
+            # The service manager went away (shutdown) or its queue is full (BlockingIOError): nothing to
+            # tell, and the app must not die of it.
             return False
         return True
 

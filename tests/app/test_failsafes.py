@@ -72,9 +72,15 @@ def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_
         raise ZeroDivisionError("injected")
 
     async def break_supervisor(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
-        await until(lambda: px4.custom_mode == OFFBOARD, CONDITION_TIMEOUT_S, "offboard flight")
+        deadline = time.monotonic() + CONDITION_TIMEOUT_S
+        while px4.custom_mode != OFFBOARD:  # drained meanwhile: a full queue would drop pets
+            assert time.monotonic() < deadline, "no offboard flight"
+            drain()
+            await asyncio.sleep(0.01)
         app._check_arm_imus = boom  # type: ignore[method-assign]
+        deadline = time.monotonic() + CONDITION_TIMEOUT_S
         while app.task_failure is None or not app._failure_done.is_set():
+            assert time.monotonic() < deadline, "the task failure's failsafe never finished"
             drain()
             await asyncio.sleep(0.01)
         drain()

@@ -80,15 +80,22 @@ estimation:  # estimation/params.py
     max_gap_s: 0.5  # [s] a longer gap re-initialises instead of coasting a stale velocity
     initial_velocity_std_m_s: 1.0  # [m/s] prior on velocity at (re)initialisation
   arm_angles:  # Fold-angle estimator from the two arm IMUs and the body rate.
-    # [deg/s] filtered relative rate below which an arm may rest on its stop; above the worst gyro bias (max_bias), far below a fold
-    rest_rate_deg_s: 8.0
-    # [s] low-pass of the reported beta rate and of rest detection: removes gyro noise, keeps 8 Hz
+    # [s] the springs hold both arms on their stops at power-up: the first samples this long give each relative-rate bias (arm at 90 deg)
+    calibration_s: 1
+    # [deg/s] rest-filtered relative rate below which an arm may rest on its stop: below the slowest fold to see (0.5 deg/s), above the calibrated bias' drift
+    rest_rate_deg_s: 0.3
+    # [s] low-pass of the rate in rest detection: gyro noise to ~0.04 deg/s, well under rest_rate
+    rest_filter_time_constant_s: 0.2
+    # [s] low-pass of the reported beta rate: removes gyro noise, keeps 8 Hz
     rate_filter_time_constant_s: 0.02
-    # [deg] estimated beta within this of 90 deg may be at the stop: covers a few seconds of gyro drift
-    rest_window_deg: 10.0
+    # [deg] estimated beta within this of 90 deg may be at the stop: a rest there pulls it at most this far
+    rest_window_deg: 2
     rest_time_s: 0.3  # [s] quiet this long before treating the arm as resting on its stop
     rest_pull_time_constant_s: 0.5  # [s] how fast a resting arm is pulled to 90 deg
-    bias_time_constant_s: 2.0  # [s] low-pass of the relative-rate bias while resting
+    # [s] low-pass of the relative-rate bias while pinned on the stop (the rate pushes past it)
+    bias_time_constant_s: 2
+    # [s] low-pass of the bias while quiet near the stop: a slow fold's first 0.3 s teach it ~1 % of its rate
+    rest_bias_time_constant_s: 30
     max_bias_rad_s: 0.1  # [rad/s] bound on the learnt relative-rate bias (two MEMS gyros)
     imu_timeout_s: 0.05  # [s] an arm IMU (~200 Hz) older than this marks its beta invalid
     # [s] body rates (50-250 Hz) older than this: the relative rate is unknown, integration pauses
@@ -160,11 +167,34 @@ preflight:  # What must be true before the app arms the vehicle.
 
 failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_timeout_s: 0.1  # [s] 12 frames at 120 Hz: no setpoint from older mocap
-  arm_imu_timeout_s: 0.1  # [s] older arm angles fall back to the nominal geometry
+  arm_imu_timeout_s: 0.1  # [s] older arm angles: that arm holds its last good angle, its contact unknown
   # after mocap loss, ask PX4 for hold or land; PX4's offboard-loss action covers the rest
   mocap_loss_action: "land"
   mocap_loss_grace_s: 0.3  # [s] mocap must be gone this long before the action is sent
   loop_overrun_warn_s: 0.02  # [s] warn when a control step starts this late
+  # where the abort latch lives (runtime/latch.py); empty: systemd's $STATE_DIRECTORY (StateDirectory=), else ./state
+  state_directory: ""
+  # [s] after a task raised: PX4 holds (AUTO_LOITER) this long, then lands; below WatchdogSec/2 so the land command goes out before systemd's watchdog ends the process
+  task_failure_hold_s: 0.5
+
+abort:  # When the app gives up on a mission in flight and how it gets clear (runtime/abort.py).
+  enabled: true  # watch the abort criteria while the mission flies
+  # [deg] 0: acos(weight / full thrust), past which the motors cannot hold height (64 deg at TWR 2.2)
+  max_tilt_deg: 0
+  # [deg/s] roll/pitch rate beyond PX4's MC_ROLLRATE_MAX/MC_PITCHRATE_MAX default (220 deg/s): a tumble
+  max_body_rate_deg_s: 220
+  limit_time_s: 0.1  # [s] tilt or rate beyond its limit this long aborts
+  # [s] arms folded this long with less than no_progress_m along the leg: give up (tipped in ~15 s)
+  no_progress_s: 15
+  no_progress_m: 0.05  # [m] progress along the leg that resets the no-progress budget
+  max_fold_held_s: 30  # [s] arms folded longer than this in one contact aborts
+  clearance_m: 0  # [m] 0: the unfolded frame's full width; how far before the first fold the back-out hovers
+  back_out_speed_m_s: 0.2  # [m/s] speed of the back-out along the approach
+  back_out_hover_s: 1  # [s] hover at the back-out point before landing there
+  crash_tilt_deg: 0  # [deg] 0: max_tilt's value; tilt of a crashed frame
+  # [m] 0: the unfolded frame's half span: a CG this low over the take-off point at crash tilt is on the ground
+  crash_height_m: 0
+  crash_time_s: 0.3  # [s] a crash posture held this long: the app kills the motors
 
 flight_checks:  # In-flight checks of PX4's estimate, and what makes the mission's verdict a failure.
   # [m] PX4's local position this far from mocap (an EKF2 reset, a height-reference jump) ...

@@ -23,6 +23,7 @@ from squeeze_onboard.runtime.app import OnboardApp
 from squeeze_onboard.runtime.bridge import Topic
 from squeeze_onboard.runtime.config import load_app_config
 from squeeze_onboard.runtime.flight_checks import EstimateMonitor, FlightRecord, verdict
+from squeeze_onboard.runtime.latch import ExitCode
 from squeeze_onboard.runtime.link import EstimatorStatus, GpsOrigin, LocalPosition
 from squeeze_onboard.runtime.params import FlightCheckParams, MissionSegment
 from squeeze_onboard.runtime.px4_reports import (
@@ -357,7 +358,7 @@ def test_a_jump_of_px4s_local_z_mid_flight_stops_the_setpoints_and_lands() -> No
         await until(lambda: not app.streaming, CONDITION_TIMEOUT_S, "streaming stopped")
 
     f = fly(LONG_MISSION, scenario=jump)
-    assert f.status == 1
+    assert f.status == ExitCode.ABORTED
     assert f.app.mission_result.startswith(
         "aborted: PX4's estimate diverged from mocap: PX4's local position is 489.00 m from mocap"
     )

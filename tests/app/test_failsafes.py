@@ -1,0 +1,391 @@
+"""Failsafes that hold (issue 22): supervised tasks, the abort latch across restarts, abort criteria.
+
+Each test flies the app against the fake autopilot over loopback UDP (tests/app/test_app.py ``fly``) and
+asserts on what the autopilot received, the exit status and the state directory.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import configparser
+import contextlib
+import json
+import logging
+import math
+import os
+import socket
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from app.fake_autopilot import FakeAutopilot
+from app.test_app import CONDITION_TIMEOUT_S, LONG_MISSION, SHORT_MISSION, fly, until
+from squeeze_onboard.cli import main as cli_main
+from squeeze_onboard.drivers.mock_sources import MockMocapSource
+from squeeze_onboard.model import VehicleParams
+from squeeze_onboard.runtime.abort import AbortLimits, AbortMonitor, CrashDetector, back_out_point
+from squeeze_onboard.runtime.app import OnboardApp, push_params
+from squeeze_onboard.runtime.encoder import NonFiniteError
+from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, LATCH_FILE, RUN_MARKER_FILE, ExitCode
+from squeeze_onboard.runtime.params import AbortParams
+
+ROOT = Path(__file__).resolve().parents[2]
+OFFBOARD = 6 << 16
+AUTO_LOITER = (4.0, 3.0)  # DO_SET_MODE param2 (main mode AUTO), param3 (sub mode LOITER)
+
+
+def _mode_commands(px4: FakeAutopilot) -> list[tuple[float, float, float]]:
+    return [(r.time_s, r.msg.param2, r.msg.param3) for r in px4.commands(mavlink.MAV_CMD_DO_SET_MODE)]
+
+
+def _latch(state: Path) -> dict[str, Any]:
+    data: dict[str, Any] = json.loads((state / LATCH_FILE).read_text())
+    return data
+
+
+# ---------------------------------------------------------------------------- 1. every task supervised
+@pytest.mark.integration
+
+def app_flying(app: OnboardApp) -> bool:
+    """The app armed the vehicle and its link shows it armed in OFFBOARD (its view, a heartbeat late)."""
+    link = app.link
+    status = link.status.latest if link is not None else None
+    return app._armed_by_us and status is not None and status.value.armed and status.value.main_mode == 6
+
+def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_non_zero(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(tmp_path / "notify"))
+    sock.setblocking(False)
+    monkeypatch.setenv("NOTIFY_SOCKET", str(tmp_path / "notify"))
+    monkeypatch.setenv("WATCHDOG_USEC", "200000")
+    monkeypatch.setenv("WATCHDOG_PID", str(os.getpid()))
+    heard: list[tuple[float, bytes]] = []
+    raised_at: list[float] = []
+
+    def drain() -> None:
+        with contextlib.suppress(BlockingIOError):
+            while True:
+                heard.append((time.monotonic(), sock.recv(4096)))
+
+    def boom() -> None:
+        raised_at.append(time.monotonic())
+        raise ZeroDivisionError("injected")
+
+    async def break_supervisor(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        deadline = time.monotonic() + CONDITION_TIMEOUT_S
+        while not app_flying(app):  # drained meanwhile: a full queue would drop pets
+            assert time.monotonic() < deadline, "no armed offboard flight"
+            drain()
+            await asyncio.sleep(0.01)
+        app._check_arm_imus = boom  # type: ignore[method-assign]
+        deadline = time.monotonic() + CONDITION_TIMEOUT_S
+        while app.task_failure is None or not app._failure_done.is_set():
+            assert time.monotonic() < deadline, "the task failure's failsafe never finished"
+            drain()
+            await asyncio.sleep(0.01)
+        drain()
+
+    state = tmp_path / "state"
+    with caplog.at_level(logging.ERROR, logger="squeeze_onboard"):
+        try:
+            f = fly(LONG_MISSION, scenario=break_supervisor, state_dir=state)
+            drain()
+        finally:
+            sock.close()
+    assert f.status == ExitCode.TASK_FAILED
+    assert f.app.mission_result.startswith("aborted: task supervisor raised ZeroDivisionError: injected")
+    logged = [r for r in caplog.records if "task supervisor raised" in r.getMessage()]
+    assert logged and logged[0].exc_info is not None and logged[0].exc_info[0] is ZeroDivisionError
+    t_fail = raised_at[0]
+    # Hold (AUTO_LOITER) first, then land, both after the failure.
+    holds = [t for t, main, sub in _mode_commands(f.px4) if (main, sub) == AUTO_LOITER and t > t_fail]
+    lands = [r.time_s for r in f.px4.commands(mavlink.MAV_CMD_NAV_LAND) if r.time_s > t_fail]
+    assert holds and lands and holds[0] < lands[0]
+    assert lands[0] - holds[0] >= f.app.config.failsafe.task_failure_hold_s - 0.05
+    pets = [t for t, m in heard if m == b"WATCHDOG=1"]
+    assert pets and all(t < t_fail + 0.02 for t in pets), "the watchdog was petted after the task died"
+    assert _latch(state)["reason"] == f.app.mission_result
+
+
+@pytest.mark.integration
+def test_a_control_step_that_raises_in_the_mocap_callback_is_a_task_failure(tmp_path: Path) -> None:
+    async def break_step(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: app_flying(app), CONDITION_TIMEOUT_S, "armed offboard flight")
+
+        def bad_step(*_args: object) -> None:
+            raise KeyError("injected")
+
+        app.control.step = bad_step  # type: ignore[method-assign,assignment]
+
+    f = fly(LONG_MISSION, scenario=break_step, state_dir=tmp_path)
+    assert f.status == ExitCode.TASK_FAILED
+    assert "KeyError" in f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
+    assert (tmp_path / LATCH_FILE).exists()
+
+
+@pytest.mark.integration
+def test_a_mission_task_that_raises_is_a_task_failure_not_a_crash_of_run(tmp_path: Path) -> None:
+    async def break_mission(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: app_flying(app), CONDITION_TIMEOUT_S, "armed offboard flight")
+        assert app.reference is not None
+        app.reference.update = None  # type: ignore[assignment,method-assign]  # the next step raises
+
+    f = fly(LONG_MISSION, scenario=break_mission, state_dir=tmp_path)
+    assert f.status == ExitCode.TASK_FAILED and "TypeError" in f.app.mission_result
+
+
+class _Link:
+    """set_param as the real link: NonFiniteError for a NaN (the encoder's), CommandError if refused."""
+
+    def __init__(self) -> None:
+        self.got: dict[str, float] = {}
+
+    async def set_param(self, name: str, value: float, _ptype: int) -> None:
+        if math.isnan(value):
+            raise NonFiniteError(f"PARAM_SET {name}: NaN")
+        self.got[name] = value
+
+
+@pytest.mark.parametrize("burst", [False, True])
+def test_push_params_survives_a_non_finite_value_and_sends_the_rest(burst: bool) -> None:
+    link = _Link()
+    values = {"CA_ROTOR0_PX": 0.1, "CA_ROTOR0_PY": math.nan, "CA_ROTOR1_PX": -0.1}
+    done = asyncio.run(push_params(link, values, burst=burst))
+    assert done == {"CA_ROTOR0_PX", "CA_ROTOR1_PX"}
+    assert link.got == {"CA_ROTOR0_PX": 0.1, "CA_ROTOR1_PX": -0.1}
+
+
+# ---------------------------------------------------------------------------- 2. no flight after an abort
+def _lose_mocap(app: OnboardApp, _p: FakeAutopilot, mocap: MockMocapSource, _a: object) -> Any:
+    async def run() -> None:
+        await until(lambda: app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "setpoints streaming")
+        mocap.pause()
+
+    return run()
+
+
+def _supervise_for(seconds: float) -> Any:
+    async def scenario(app: OnboardApp, _p: FakeAutopilot, _m: object, _a: object) -> None:
+        await asyncio.sleep(seconds)
+        app.stop()
+
+    return scenario
+
+
+@pytest.mark.integration
+def test_after_an_abort_a_restart_never_arms_until_clear_abort(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    first = fly(LONG_MISSION, scenario=_lose_mocap, state_dir=tmp_path)
+    assert first.status == ExitCode.ABORTED and first.status in ABORT_EXIT_CODES
+    assert _latch(tmp_path)["reason"] == "aborted: mocap lost"
+    assert not (tmp_path / RUN_MARKER_FILE).exists()  # the run itself ended cleanly
+    # systemd restarts it (as if RestartPreventExitStatus were missing): it must not fly.
+    second = fly(SHORT_MISSION, scenario=_supervise_for(2.0), state_dir=tmp_path)
+    assert second.status == ExitCode.LATCHED
+    assert "abort latch set" in second.app.mission_result and "mocap lost" in second.app.mission_result
+    assert second.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+    assert second.px4.commands(mavlink.MAV_CMD_DO_SET_MODE) == []
+    assert second.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196) == []
+    assert second.px4.messages("PARAM_SET") == []
+    assert len(second.px4.messages("ODOMETRY", 196)) > 100  # vision for PX4's hold and land
+    # A person clears it, and is told what was cleared.
+    assert cli_main(["clear-abort", "--state-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "cleared abort latch" in out and "aborted: mocap lost" in out
+    assert not (tmp_path / LATCH_FILE).exists()
+    assert cli_main(["clear-abort", "--state-dir", str(tmp_path)]) == 0
+    assert "nothing cleared" in capsys.readouterr().out
+    third = fly(SHORT_MISSION, state_dir=tmp_path)
+    assert third.status == ExitCode.OK and third.app.mission_result == "done"
+
+
+@pytest.mark.integration
+def test_a_killed_run_leaves_its_marker_and_the_restart_refuses_to_fly(tmp_path: Path) -> None:
+    # What SIGKILL or the watchdog leaves: the marker of a run that never reached its clean end.
+    (tmp_path / RUN_MARKER_FILE).write_text(
+        json.dumps({"reason": "running", "time_unix_s": 0.0, "pid": 4242, "boot_id": ""})
+    )
+    f = fly(SHORT_MISSION, scenario=_supervise_for(1.5), state_dir=tmp_path)
+    assert f.status == ExitCode.LATCHED
+    assert "pid 4242" in _latch(tmp_path)["reason"]
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+    assert f.px4.commands(mavlink.MAV_CMD_DO_SET_MODE) == []
+
+
+@pytest.mark.integration
+def test_a_start_that_finds_the_vehicle_armed_never_arms_nor_switches_mode(tmp_path: Path) -> None:
+    async def armed_already(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        px4.armed = True  # PX4 is flying its own failsafe landing after our predecessor died
+        px4.custom_mode = 4 << 16 | 6 << 24
+        await until(lambda: app.refusal is not None, CONDITION_TIMEOUT_S, "the refusal")
+        await asyncio.sleep(1.0)
+        app.stop()
+
+    f = fly(SHORT_MISSION, scenario=armed_already, state_dir=tmp_path)
+    assert f.status == ExitCode.LATCHED
+    assert "the vehicle is armed at start" in f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+    assert f.px4.commands(mavlink.MAV_CMD_DO_SET_MODE) == []
+    assert f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196) == []
+    assert "armed at start" in _latch(tmp_path)["reason"]
+
+
+@pytest.mark.integration
+def test_a_vehicle_in_the_air_by_extended_sys_state_is_never_taken_over(tmp_path: Path) -> None:
+    async def in_air(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        px4.send(px4.mav.extended_sys_state_encode(0, mavlink.MAV_LANDED_STATE_IN_AIR))
+        await until(lambda: app.refusal is not None, CONDITION_TIMEOUT_S, "the refusal")
+        app.stop()
+
+    async def keep_telling(app: OnboardApp, px4: FakeAutopilot, m: object, a: object) -> None:
+        task = asyncio.create_task(in_air(app, px4, m, a))
+        while not task.done():
+            px4.send(px4.mav.extended_sys_state_encode(0, mavlink.MAV_LANDED_STATE_IN_AIR))
+            await asyncio.sleep(0.05)
+        await task
+
+    f = fly(SHORT_MISSION, scenario=keep_telling, state_dir=tmp_path)
+    assert f.status == ExitCode.LATCHED and "in the air" in f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
+
+
+def test_the_unit_never_restarts_after_an_abort_exit_code() -> None:
+    parser = configparser.ConfigParser(strict=False, interpolation=None)
+    parser.optionxform = str  # type: ignore[assignment,method-assign]
+    parser.read_string((ROOT / "systemd" / "squeeze-onboard.service").read_text())
+    svc = parser["Service"]
+    prevented = {int(code) for code in svc["RestartPreventExitStatus"].split()}
+    assert prevented == {int(c) for c in ABORT_EXIT_CODES}
+    assert ExitCode.PREFLIGHT_FAILED not in prevented  # nothing flew: a restart may try again
+    assert svc["StateDirectory"] == "squeeze-onboard"
+
+
+
+# ---------------------------------------------------------------------------- 5. abort criteria
+def _limits(**kw: float) -> AbortLimits:
+    return AbortLimits.from_params(replace(AbortParams(), **kw), VehicleParams())  # type: ignore[arg-type]
+
+
+def test_abort_limits_are_derived_from_the_vehicle() -> None:
+    v = VehicleParams()
+    lim = _limits()
+    assert math.cos(lim.max_tilt_rad) * 4 * v.motor_thrust_max_n == pytest.approx(v.total_mass_kg * 9.81)
+    assert lim.clearance_m == v.full_width_m and lim.crash_height_m == v.full_width_m / 2
+    assert lim.crash_tilt_rad == lim.max_tilt_rad
+
+
+def test_abort_monitor_tilt_and_rate_need_their_hold_time_a_strike_does_not_abort() -> None:
+    lim = _limits()
+    m = AbortMonitor(lim)
+    over = lim.max_tilt_rad + 0.1
+    for k in range(5):  # 50 ms past the limit: a strike
+        assert m.update(k * 0.01, over, 0.0, False, 0.0) is None
+    assert m.update(0.06, 0.0, 0.0, False, 0.0) is None
+    t = 1.0
+    while m.update(t, over, 0.0, False, 0.0) is None:
+        t += 0.01
+    assert t - 1.0 == pytest.approx(lim.limit_time_s, abs=0.011) and "tilt" in (m.reason or "")
+    r = AbortMonitor(lim)
+    t = 0.0
+    while r.update(t, 0.0, lim.max_body_rate_rad_s * 1.5, False, 0.0) is None:
+        t += 0.01
+    assert "rate" in (r.reason or "")
+
+
+def test_abort_monitor_no_progress_while_folded_and_unknown_folds_keep_the_contact() -> None:
+    lim = _limits(no_progress_s=2.0, no_progress_m=0.05, max_fold_held_s=100.0)
+    m = AbortMonitor(lim)
+    t, progress = 0.0, 0.0
+    while t < 10.0:  # folded and creeping forward at 0.1 m/s: progress, no abort
+        assert m.update(t, 0.0, 0.0, True, progress) is None
+        t += 0.01
+        progress += 0.001
+    # Held still, the IMUs stale from here on: the contact state holds, so the budget runs out.
+    t0 = t
+    while m.update(t, 0.0, 0.0, None, progress) is None:
+        t += 0.01
+        assert t - t0 < 3.0
+    # The budget runs from the last 0.05 m of progress, up to 0.5 s before the creep stopped.
+    assert 1.5 - 0.02 <= t - t0 <= 2.0 + 0.02 and "no progress" in (m.reason or "")
+    free = AbortMonitor(lim)
+    assert all(free.update(k * 0.01, 0.0, 0.0, False, 0.0) is None for k in range(1000))  # no contact
+
+
+def test_abort_monitor_fold_held_too_long() -> None:
+    m = AbortMonitor(_limits(no_progress_s=1000.0, max_fold_held_s=3.0))
+    t, progress = 0.0, 0.0
+    while m.update(t, 0.0, 0.0, True, progress) is None:
+        t += 0.01
+        progress += 0.01
+    assert t == pytest.approx(3.0, abs=0.02) and "folded" in (m.reason or "")
+
+
+def test_crash_detector_on_the_ground_tilted_or_upside_down_not_tilted_in_the_air() -> None:
+    lim = _limits()
+    tilted = lim.crash_tilt_rad + 0.1
+    air = CrashDetector(lim)
+    assert not any(air.update(k * 0.01, tilted, 0.8) for k in range(100))
+    ground = CrashDetector(lim)
+    hits = [ground.update(k * 0.01, tilted, 0.05) for k in range(100)]
+    assert hits.index(True) * 0.01 == pytest.approx(lim.crash_time_s, abs=0.011)
+    flipped = CrashDetector(lim)
+    assert any(flipped.update(k * 0.01, math.radians(150.0), 1.5) for k in range(100))
+
+
+def test_the_back_out_point_is_a_clearance_before_the_first_fold_never_behind_the_leg_start() -> None:
+    start, north = np.zeros(3), np.array([1.0, 0.0, 0.0])
+    assert back_out_point(start, north, 2.0, 2.3, 0.41) == pytest.approx([2.0 - 0.41, 0.0, 0.0])
+    assert back_out_point(start, north, None, 1.0, 0.41) == pytest.approx([1.0 - 0.41, 0.0, 0.0])
+    assert back_out_point(start, north, 0.2, 0.3, 0.41) == pytest.approx([0.0, 0.0, 0.0])
+
+
+def _tilted(deg: float) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    half = math.radians(deg) / 2
+    return (0.0, 0.0, -0.8), (math.cos(half), math.sin(half), 0.0, 0.0)  # rolled about body x
+
+
+@pytest.mark.integration
+def test_a_tilt_past_the_limit_backs_out_along_the_approach_and_lands_there(tmp_path: Path) -> None:
+    tipped_at: list[float] = []
+
+    async def tip(app: OnboardApp, px4: FakeAutopilot, mocap: MockMocapSource, _a: object) -> None:
+        await until(lambda: app_flying(app), CONDITION_TIMEOUT_S, "armed offboard flight")
+        await until(lambda: app._ref is not None and app._ref.phase == "leg", CONDITION_TIMEOUT_S, "a leg")
+        tipped_at.append(time.monotonic())
+        mocap._pose_fn = lambda _t: _tilted(70.0)
+
+    f = fly(LONG_MISSION, "abort.crash_tilt_deg=85", scenario=tip, state_dir=tmp_path)
+    assert f.status == ExitCode.ABORTED
+    assert f.app.mission_result.startswith("aborted: tilt 70 deg beyond 64 deg"), f.app.mission_result
+    assert f.app.back_out is not None
+    lands = [r.time_s for r in f.px4.commands(mavlink.MAV_CMD_NAV_LAND) if r.time_s > tipped_at[0]]
+    assert lands and lands[0] - tipped_at[0] >= f.app.config.abort.back_out_hover_s
+    # The back-out's setpoints: to the hover point (here the leg's start: no fold, no progress), not on.
+    setpoints = f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196)
+    late = [r.msg for r in setpoints if r.time_s > tipped_at[0] + 0.3]
+    assert late and all(abs(m.x) < 1e-6 and abs(m.y) < 1e-6 for m in late)
+    assert _latch(tmp_path)["reason"] == f.app.mission_result
+    assert f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)[-1].msg.param1 == 1.0  # no kill: in the air
+
+
+@pytest.mark.integration
+def test_a_crashed_vehicle_is_killed_at_once(tmp_path: Path) -> None:
+    async def crash(app: OnboardApp, px4: FakeAutopilot, mocap: MockMocapSource, _a: object) -> None:
+        await until(lambda: app_flying(app), CONDITION_TIMEOUT_S, "armed offboard flight")
+        mocap._pose_fn = lambda _t: _tilted(80.0)  # at the take-off height: on the floor on its side
+
+    f = fly(LONG_MISSION, scenario=crash, state_dir=tmp_path)
+    assert f.status == ExitCode.ABORTED and f.app.killed
+    assert f.app.mission_result.startswith("aborted: crashed"), f.app.mission_result
+    kills = [r.msg for r in f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) if r.msg.param1 == 0.0]
+    assert kills and kills[0].param2 == 21196.0
+    assert not f.px4.armed

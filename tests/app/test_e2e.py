@@ -36,6 +36,7 @@ from squeeze_onboard.demo.launcher import (
     summarize,
 )
 from squeeze_onboard.runtime.flightlog import read_flight_log
+from squeeze_onboard.runtime.latch import ExitCode
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config" / "squeeze.yaml"
@@ -162,7 +163,7 @@ def test_mocap_outage_mid_flight_stops_the_stream_and_px4_lands(tmp_path: Path) 
     with launch("open", tmp_path, sim_extra=("--set", "sensors.natnet.outage_windows_s=[[6.0, 9.0]]")) as run:
         run.wait_log("offboard: flying")
         status = run.finish()
-    assert status == 1, run.app_log[-3000:]
+    assert status == ExitCode.ABORTED, run.app_log[-3000:]
     assert "mocap stale" in run.app_log and "aborted: mocap lost" in run.app_log
     log = run.flight_log()
     lost = [i for i, ok in enumerate(log["mocap_ok"]) if ok == 0 and log["phase"][i] not in ("idle",)]
@@ -172,13 +173,13 @@ def test_mocap_outage_mid_flight_stops_the_stream_and_px4_lands(tmp_path: Path) 
     assert not truth["crashed"]
 
 
-def test_arm_imu_outage_flies_on_with_the_nominal_geometry(tmp_path: Path) -> None:
+def test_arm_imu_outage_flies_on_with_the_last_good_geometry(tmp_path: Path) -> None:
     with launch(
         "open", tmp_path, sim_extra=("--set", "sensors.arm_imu.outage_windows_s=[[5.5, 7.0]]")
     ) as run:
         status = run.finish()
     assert status == 0, run.app_log[-3000:]
-    assert "arm IMU 0 stale: flying with the nominal (unfolded) geometry" in run.app_log
+    assert "arm IMU 0 stale: holding its last good angle, its contact state unknown" in run.app_log
     truth = summarize(tmp_path / "ground_truth.csv", None, "open")
     assert truth["success"], truth
     assert_flight_quality(truth, "px4 open, arm IMU outage")
@@ -192,7 +193,7 @@ def test_a_stalled_app_sends_no_stale_setpoint_and_never_takes_back_control(tmp_
         time.sleep(STALL_S)
         run.app.send_signal(signal.SIGCONT)
         status = run.finish()
-    assert status == 1, run.app_log[-3000:]
+    assert status == ExitCode.ABORTED, run.app_log[-3000:]
     assert "control loop stalled" in run.app_log
     log = run.flight_log()
     t = log["time_s"]

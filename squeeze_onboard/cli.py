@@ -179,6 +179,13 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"squeeze-onboard {args.command}: invalid configuration: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file named on the command line is missing, unreadable or a folder
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"squeeze-onboard {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except UnicodeDecodeError as exc:  # a binary file given where a text file (log, config) belongs
+        print(f"squeeze-onboard {args.command}: not a text file ({exc})", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

@@ -15,6 +15,19 @@ receive time from the injected clock, Motive's own latency (transmit minus mid-e
 (duplicates, reordering) are dropped. The client reconnects (NAT_CONNECT again) when a stray
 datagram changes the protocol version the library parses with, and when no pose came for
 ``reconnect_after_stale_s`` (a restarted Motive may have forgotten its unicast clients).
+
+Two guards sit between the network and the library (``_GuardedNatNetClient``, a subclass that replaces
+only the library's socket factory and its message entry point):
+
+* **Source address**: both sockets drop every datagram whose sender is not ``server_address`` before the
+  library sees it (counted ``foreign_datagrams``), so a host on the mocap network can neither feed poses
+  nor switch the parser's protocol version with a fake NAT_SERVERINFO. Multicast frames come from
+  Motive's own address too, so the rule holds in both transmission types.
+* **Bounded parsing**: natnet 0.3.0 reads a float array of a count taken from the datagram by building
+  a ``struct`` format of that many characters (a count of 2^32 from a force plate costs gigabytes and
+  minutes), and reads strings past the end of the datagram without error (a marker count of 2^32 spins
+  for hours). The guarded buffer refuses both at the end of the datagram (a ``ValueError``, counted
+  ``parse_errors`` like any malformed datagram), found by tools/fuzz.py.
 """
 
 from __future__ import annotations
@@ -25,10 +38,12 @@ import select
 import socket
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from natnet import NatNetClient
+from natnet.packet_buffer import PacketBuffer
 
 from squeeze_onboard.drivers.base import ChannelMonitor, Clock, PoseCallback, SourceHealth
 from squeeze_onboard.drivers.params import MocapParams
@@ -59,7 +74,8 @@ class NatNetMocapSource:
         self._counts: dict[str, int] = dict.fromkeys(
             ("connects", "connect_failures", "frames_received", "parse_errors", "body_missing",
              "untracked", "invalid_pose", "out_of_order", "protocol_changes", "callback_errors",
-             "modeldef_requests", "stale_events", "stale_reconnects", "frame_number_resets"), 0)
+             "modeldef_requests", "stale_events", "stale_reconnects", "frame_number_resets",
+             "foreign_datagrams"), 0)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._on_pose: PoseCallback | None = None
@@ -109,10 +125,11 @@ class NatNetMocapSource:
     # -- the client thread ------------------------------------------------------------------------
     def _make_client(self) -> NatNetClient:
         p = self._p
-        client = NatNetClient(
+        client = _GuardedNatNetClient(
             server_ip_address=p.server_address, local_ip_address=p.local_address,
             multicast_address=p.multicast_address, command_port=p.command_port,
             data_port=p.data_port, use_multicast=p.multicast,
+            on_foreign=self._on_foreign_datagram,
         )
         client.on_data_frame_received_event.handlers.append(self._on_frame)
         client.on_data_description_received_event.handlers.append(self._on_descriptions)
@@ -192,6 +209,12 @@ class NatNetMocapSource:
         silent_for = min(age, now - connected_at)
         return silent_for > self._p.reconnect_after_stale_s
 
+    def _on_foreign_datagram(self, addr: tuple[str, int]) -> None:
+        n = self._count("foreign_datagrams")
+        if n <= _FIRST_ERRORS_LOGGED or n % _LOG_EVERY_N_ERRORS == 0:
+            log.warning("NatNet datagram from %s:%d dropped: only %s is the server; %d so far",
+                        addr[0], addr[1], self._p.server_address, n)
+
     # -- library callbacks (run in this thread, inside update_sync) --------------------------------
     def _on_descriptions(self, descriptions: Any) -> None:
         if self._body_id is not None:
@@ -270,3 +293,73 @@ def _client_sockets(client: NatNetClient) -> list[socket.socket]:
         if isinstance(sock, socket.socket):
             found.append(sock)
     return found
+
+
+class _BoundedPacketBuffer(PacketBuffer):
+    """natnet's PacketBuffer, refusing reads past the end of the datagram before they cost anything."""
+
+    def _remaining(self) -> int:
+        return len(self.data) - self.pointer
+
+    def read_string(self, max_length: int | None = None, static_length: bool = False) -> str:
+        if self._remaining() <= 0:
+            raise ValueError("NatNet string read past the end of the datagram")
+        return str(super().read_string(max_length, static_length))
+
+    def read_float32_array(self, count: int) -> tuple[float, ...]:
+        if count < 0 or 4 * count > self._remaining():
+            raise ValueError(f"NatNet array of {count} floats does not fit the {self._remaining()} "
+                             "bytes left in the datagram")
+        return tuple(super().read_float32_array(count))
+
+
+class _SourceFilteredSocket(socket.socket):
+    """A UDP socket whose ``recvfrom`` (the only call the library reads with) drops other senders."""
+
+    def __init__(self, allowed_host: str, on_foreign: Callable[[tuple[str, int]], None]) -> None:
+        super().__init__(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
+        self._allowed_host = allowed_host
+        self._on_foreign = on_foreign
+
+    def recvfrom(self, bufsize: int, flags: int = 0) -> tuple[bytes, Any]:
+        while True:  # raises BlockingIOError once the queue is empty, as the library expects
+            data, addr = super().recvfrom(bufsize, flags)
+            if addr[0] == self._allowed_host:
+                return data, addr
+            self._on_foreign((str(addr[0]), int(addr[1])))
+
+
+class _GuardedNatNetClient(NatNetClient):
+    """``NatNetClient`` with the source-address filter and the bounded buffer (see the module doc).
+
+    natnet 0.3.0 keeps its socket factory and message entry point private (name-mangled); the two
+    overrides below have the mangled names, so the library's own calls reach them.
+    """
+
+    def __init__(self, *, on_foreign: Callable[[tuple[str, int]], None], **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._allowed_host = _resolve(kwargs.get("server_ip_address", "127.0.0.1"))
+        self._on_foreign = on_foreign
+
+    def _NatNetClient__create_socket(self, addr: str = "", port: int = 0) -> socket.socket:  # noqa: N802
+        sock = _SourceFilteredSocket(self._allowed_host, self._on_foreign)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the library: several clients
+        try:
+            sock.bind((addr, port))
+        except OSError:
+            sock.close()
+            raise
+        sock.settimeout(0.0)
+        return sock
+
+    def _NatNetClient__process_message(self, buffer: PacketBuffer) -> None:  # noqa: N802
+        bounded = _BoundedPacketBuffer(bytes(buffer.data))
+        NatNetClient._NatNetClient__process_message(self, bounded)
+
+
+def _resolve(host: str) -> str:
+    """The dotted address datagrams from ``host`` carry (the config normally gives the address)."""
+    try:
+        return socket.gethostbyname(host)
+    except OSError:
+        return host

@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from squeeze_onboard.errors import ConfigError
+from squeeze_onboard.extras import MissingExtraError
 from squeeze_onboard.settings.loader import add_override_argument
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -88,6 +89,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from squeeze_onboard.evaluation.cli import cli_main
+    from squeeze_onboard.extras import MissingExtraError, require
+
+    try:
+        require("tqdm", "eval", "squeeze-onboard evaluate")
+    except MissingExtraError as exc:
+        print(f"squeeze-onboard evaluate: {exc}", file=sys.stderr)
+        return 1
 
     return cli_main(args.args)
 
@@ -182,6 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a file named on the command line is missing, unreadable or a folder
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"squeeze-onboard {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except MissingExtraError as exc:  # plot without matplotlib: says which extra installs it
+        print(f"squeeze-onboard {args.command}: {exc}", file=sys.stderr)
         return 1
     except UnicodeDecodeError as exc:  # a binary file given where a text file (log, config) belongs
         print(f"squeeze-onboard {args.command}: not a text file ({exc})", file=sys.stderr)

@@ -83,8 +83,9 @@ def _dedupe(jobs: Iterable[FlightJob]) -> list[FlightJob]:
 
 
 def _progress(total: int, enabled: bool, desc: str) -> Any:
-    from tqdm import tqdm
+    from squeeze_onboard.extras import require
 
+    tqdm = require("tqdm", "eval", "the evaluation's progress bar").tqdm
     return tqdm(total=total, disable=not enabled, desc=desc, unit="job", dynamic_ncols=True, leave=True)
 
 
@@ -196,7 +197,8 @@ def _run_dask(
     try:
         from distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - installed with the test extra
-        raise EngineError("the dask backend needs the 'distributed' package") from exc
+        raise EngineError("the dask backend needs the 'distributed' package: "
+                          "pip install 'squeeze-onboard[eval]'") from exc
     try:
         client = Client(scheduler, timeout=connect_timeout_s, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:

@@ -629,7 +629,9 @@ def write_figures(
     out_dir: Path,
 ) -> list[str]:
     """Write the PNGs that have data; return their paths."""
-    import matplotlib
+    from squeeze_onboard.extras import require
+
+    matplotlib = require("matplotlib", "eval", "the evaluation's figures")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

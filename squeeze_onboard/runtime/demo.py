@@ -251,14 +251,19 @@ def run_demo(
     )
     summary["success"] = bool(summary["success"] and app_status == 0)
     if plots and flight_logs:
+        from squeeze_onboard.extras import MissingExtraError
         from squeeze_onboard.runtime.plots import plot_flight
 
-        summary["plots"] = [
-            str(p)
-            for p in plot_flight(
-                flight_logs[-1], out_dir, world=world, truth_csv=out_dir / "ground_truth.csv"
-            )
-        ]
+        try:
+            summary["plots"] = [
+                str(p)
+                for p in plot_flight(
+                    flight_logs[-1], out_dir, world=world, truth_csv=out_dir / "ground_truth.csv"
+                )
+            ]
+        except MissingExtraError as exc:  # the flight is the demo's result; its figures are optional
+            log.warning("no plots: %s", exc)
+            summary["plots"] = []
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     return summary
 

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from squeeze_onboard.extras import require
 from squeeze_onboard.runtime.flightlog import read_flight_log
 
 
@@ -111,7 +112,7 @@ def plot_flight(
     log_csv: Path, out_dir: Path, *, world: str | None = None, truth_csv: Path | None = None
 ) -> list[Path]:
     """Write the three PNGs for ``log_csv`` into ``out_dir``; returns their paths."""
-    import matplotlib
+    matplotlib = require("matplotlib", "plots", "plotting a flight log")
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -99,7 +99,7 @@ estimation:  # estimation/params.py
 
 # runtime/params.py (the onboard app)
 link:  # The one MAVLink link to the autopilot, shared by MAVSDK (supervision) and pymavlink (streams).
-  url: "udpin://0.0.0.0:14540"  # serial:///dev/ttyS1:921600, udpin://HOST:PORT (listen) or udpout://HOST:PORT
+  url: "udpin://127.0.0.1:14540"  # loopback: the simulator; on the vehicle serial:///dev/ttyS1:921600; udpin://HOST:PORT listens on HOST only (0.0.0.0: every network); udpout://HOST:PORT
   system_id: 1  # our MAVLink system id: the vehicle's (PX4 default 1)
   app_component_id: 196  # pymavlink streams go out under this component id
   mavsdk_component_id: 195  # MAVSDK's component id (MAV_COMP_ID_ONBOARD_COMPUTER)

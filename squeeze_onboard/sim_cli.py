@@ -235,7 +235,7 @@ def _describe(runner: SimRunner | Px4SimRunner) -> str:
         if ep["type"] == "udp":
             lines.append(
                 f"  MAVLink {name}: udp bind {ep['bind_host']}:{ep['bind_port']} -> "
-                f"{ep['remote_host']}:{ep['remote_port']}  (client: udpin://0.0.0.0:{ep['remote_port']})"
+                f"{ep['remote_host']}:{ep['remote_port']}  (client: udpin://127.0.0.1:{ep['remote_port']})"
             )
         else:
             lines.append(f"  MAVLink {name}: serial {ep['path']}")

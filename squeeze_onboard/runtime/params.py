@@ -35,8 +35,9 @@ class LinkParams:
     """The one MAVLink link to the autopilot, shared by MAVSDK (supervision) and pymavlink (streams)."""
 
     url: str = field_spec(
-        "udpin://0.0.0.0:14540",
-        doc="serial:///dev/ttyS1:921600, udpin://HOST:PORT (listen) or udpout://HOST:PORT",
+        "udpin://127.0.0.1:14540",
+        doc="loopback: the simulator; on the vehicle serial:///dev/ttyS1:921600; udpin://HOST:PORT "
+        "listens on HOST only (0.0.0.0: every network); udpout://HOST:PORT",
     )
     system_id: int = field_spec(1, min=1, max=255, doc="our MAVLink system id: the vehicle's (PX4 default 1)")
     app_component_id: int = field_spec(

@@ -272,7 +272,7 @@ def _read_csv(path: Path) -> dict[str, list[float]]:
     import csv
 
     with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
+        reader = csv.DictReader(line for line in fh if not line.startswith("#"))
         cols: dict[str, list[float]] = {k: [] for k in reader.fieldnames or ()}
         for row in reader:
             for k, v in row.items():

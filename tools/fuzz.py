@@ -48,6 +48,7 @@ import logging
 import math
 import os
 import random
+import re
 import struct
 import subprocess
 import sys
@@ -680,10 +681,19 @@ def key_paths(data: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
     return out
 
 
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*\Z")
+
+
 def dotted(path: tuple[Any, ...]) -> str:
+    """A key path as the loader writes it: ``a.b[0].c``, odd keys quoted (``a['x: y']``)."""
     text = ""
     for p in path:
-        text += f"[{p}]" if isinstance(p, int) else (f".{p}" if text else str(p))
+        if isinstance(p, int) and not isinstance(p, bool):
+            text += f"[{p}]"
+        elif isinstance(p, str) and _PLAIN_KEY.match(p):
+            text += f".{p}" if text else p
+        else:
+            text += f"[{p!r}]"
     return text
 
 
@@ -705,17 +715,24 @@ def apply_mutation(data: Any, path: tuple[Any, ...], op: str, value: Any) -> Non
 
 
 def reported_path(message: str) -> str:
-    """The key path a ConfigError is about: its first ``path: `` after the file name."""
-    parts = message.split(": ")
-    for part in parts[:3]:
-        for root in ("squeeze.yaml", "mission.yaml"):
-            if part.endswith(root) or part.endswith(root + ".") or "/" in part:
-                break
-            if part.startswith(root + "."):
-                return part[len(root) + 1 :]
-        else:
-            if part and " " not in part:
-                return part
+    """The key path a ConfigError is about: after the file name, up to the first ``: `` outside quotes."""
+    rest = message
+    for prefix in ("squeeze.yaml: ", "mission.yaml: ", "mission.yaml.", "mission.yaml"):
+        if rest.startswith(prefix):
+            rest = rest[len(prefix) :]
+            break
+    else:
+        path_end = rest.find(": ")  # a file path before the key path (load_app_config names the file)
+        if path_end > 0 and "/" in rest[:path_end]:
+            rest = rest[path_end + 2 :]
+    quote = ""
+    for i, ch in enumerate(rest):
+        if quote:
+            quote = "" if ch == quote and rest[i - 1] != "\\" else quote
+        elif ch in "'\"":
+            quote = ch
+        elif rest.startswith(": ", i):
+            return rest[:i]
     return ""
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import re
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -147,7 +148,7 @@ def build_dataclass(cls: type[T], data: Mapping[str, Any] | None, path: str = ""
     unknown = [k for k in data if k not in fields]
     if unknown:
         expected = ", ".join(sorted(fields))
-        raise ConfigError(f"{_join(path, str(unknown[0]))}: unknown key (expected one of: {expected})")
+        raise ConfigError(f"{_join(path, unknown[0])}: unknown key (expected one of: {expected})")
     kwargs: dict[str, Any] = {}
     for key, field in fields.items():
         key_path = _join(path, key)
@@ -169,8 +170,15 @@ def build_dataclass(cls: type[T], data: Mapping[str, Any] | None, path: str = ""
     return obj
 
 
-def _join(path: str, key: str) -> str:
-    return f"{path}.{key}" if path else key
+_PLAIN_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*\Z")
+
+
+def _join(path: str, key: Any) -> str:
+    """``path.key``; a key that is not a plain name is quoted (``path['a: b']``), so a key holding a
+    colon, a space or a newline cannot blur where the path ends in an error message (found by the fuzzer)."""
+    if isinstance(key, str) and _PLAIN_KEY.match(key):
+        return f"{path}.{key}" if path else key
+    return f"{path}[{key!r}]"
 
 
 def _describe(value: Any) -> str:

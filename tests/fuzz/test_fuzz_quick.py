@@ -111,3 +111,17 @@ def test_cli_names_a_missing_file_instead_of_a_traceback(tmp_path: Path,
     binary.write_bytes(b"\xff\xfe\x00garbage")
     assert cli.main(["check-config", str(binary)]) == 2
     assert "not UTF-8 text" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("key", ["a: b", "0/0", "ok\nERROR forged", "trailing "])
+def test_an_odd_key_is_quoted_in_the_error_so_the_path_is_unambiguous(key: str) -> None:
+    """Found by the fuzzer: ``geometry_updates.x: y: unknown key`` did not say where the key path ended."""
+    from squeeze_onboard.errors import ConfigError
+    from squeeze_onboard.runtime.config import build_app_config
+
+    with pytest.raises(ConfigError) as info:
+        build_app_config({"schema_version": 1, "geometry_updates": {key: 1.5}}, "squeeze.yaml")
+    message = str(info.value)
+    assert message.startswith(f"squeeze.yaml: geometry_updates[{key!r}]: unknown key")
+    assert "\n" not in message
+    assert fuzz.reported_path(message) == f"geometry_updates[{key!r}]"

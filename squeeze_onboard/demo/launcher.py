@@ -257,13 +257,18 @@ def run_demo(
     summary["success"] = bool(summary["success"] and app_status == 0)
     if plots and flight_logs:
         from squeeze_onboard.demo.plots import plot_flight
+        from squeeze_onboard.extras import MissingExtraError
 
-        summary["plots"] = [
-            str(p)
-            for p in plot_flight(
-                flight_logs[-1], out_dir, world=world, truth_csv=out_dir / "ground_truth.csv"
-            )
-        ]
+        try:
+            summary["plots"] = [
+                str(p)
+                for p in plot_flight(
+                    flight_logs[-1], out_dir, world=world, truth_csv=out_dir / "ground_truth.csv"
+                )
+            ]
+        except MissingExtraError as exc:  # the flight is the demo's result; its figures are optional
+            log.warning("no plots: %s", exc)
+            summary["plots"] = []
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     return summary
 
@@ -272,7 +277,7 @@ def _read_csv(path: Path) -> dict[str, list[float]]:
     import csv
 
     with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
+        reader = csv.DictReader(line for line in fh if not line.startswith("#"))
         cols: dict[str, list[float]] = {k: [] for k in reader.fieldnames or ()}
         for row in reader:
             for k, v in row.items():

@@ -224,7 +224,9 @@ class OnboardApp:
         self.arm_samples.on_publish(self._on_arm_sample)
         if self.config.logging.flight_log:
             stamp = time.strftime("%Y%m%d-%H%M%S")
-            self.flight_log = FlightLog(self.log_dir / f"flight-{stamp}.csv", self.config.logging.flush_rows)
+            self.flight_log = FlightLog(
+                self.log_dir / f"flight-{stamp}.csv", self.config.logging.flush_rows, config=self.config
+            )
             log.info("flight log: %s", self.flight_log.path)
         self.link.start()
         self._mocap_source.start(bridge.publisher(self.mocap, lambda m: m.timestamp_s))

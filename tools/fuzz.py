@@ -1002,7 +1002,8 @@ def cli_stubs() -> Iterator[None]:
     import asyncio
 
     from squeeze_onboard import cli
-    from squeeze_onboard.runtime import demo, plots
+    from squeeze_onboard.demo import launcher as demo
+    from squeeze_onboard.demo import plots
     from squeeze_onboard.runtime.flightlog import read_flight_log
 
     def fake_asyncio_run(coro: Any) -> int:

@@ -168,7 +168,10 @@ def test_a_mission_streams_setpoints_and_vision_then_lands(tmp_path: Path) -> No
     assert f.px4.params["EKF2_EV_CTRL"] == (15.0, mavlink.MAV_PARAM_TYPE_INT32)
     log_files = list(tmp_path.glob("flight-*.csv"))
     assert len(log_files) == 1
-    rows = log_files[0].read_text().splitlines()
+    lines = log_files[0].read_text().splitlines()
+    header = [line for line in lines if line.startswith("#")]
+    rows = [line for line in lines if not line.startswith("#")]
+    assert any(line.startswith("# config ") for line in header)  # the run's config, for the record
     assert len(rows) > 100 and rows[0].startswith("time_s,phase,mode,sent")
 
 

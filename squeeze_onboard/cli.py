@@ -94,6 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
         "the installed service's is /var/lib/squeeze-onboard)",
     )
     _add_set(clear)
+    keygen = sub.add_parser(
+        "keygen", help="write a new MAVLink signing key (32 random bytes, mode 0600): link.signing.key_file"
+    )
+    keygen.add_argument("path", type=Path)
+    keygen.add_argument("--force", action="store_true", help="replace an existing key file")
     evaluate = sub.add_parser(
         "evaluate", add_help=False, help="the evaluation suite (squeeze_onboard/evaluation; see its --help)"
     )
@@ -112,6 +117,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return 1
 
     return cli_main(args.args)
+
+
+def cmd_keygen(args: argparse.Namespace) -> int:
+    from squeeze_onboard.runtime.signing import write_key
+
+    try:
+        write_key(args.path, overwrite=args.force)
+    except FileExistsError:
+        print(f"squeeze-onboard keygen: {args.path} exists (--force replaces it)", file=sys.stderr)
+        return 1
+    print(f"wrote a 32-byte MAVLink signing key to {args.path} (mode 0600); set link.signing.key_file to it")
+    return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -206,6 +223,7 @@ COMMANDS = {
     "demo": cmd_demo,
     "plot": cmd_plot,
     "evaluate": cmd_evaluate,
+    "keygen": cmd_keygen,
 }
 
 

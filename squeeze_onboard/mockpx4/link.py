@@ -4,6 +4,11 @@ Each endpoint owns one pymavlink ``MAVLink`` object (parser state and its own se
 PX4 keeps one per link) and never blocks: ``receive()`` returns whatever messages have arrived,
 ``send(msgs)`` packs and writes them, dropping what the OS will not take (UDP semantics; a serial
 line that is not being read drops too, like a full PX4 TX buffer).
+
+Signing (mockpx4/signing.py) sits in the framer, as in PX4's mavlink module: refused frames never reach
+the autopilot, SETUP_SIGNING is taken by the link itself, and outgoing frames are signed once a key is
+set. Pass one ``MockSigning`` to all endpoints of an autopilot to share its key, as PX4 does; without
+one each endpoint has its own, without a key until SETUP_SIGNING gives it one.
 """
 
 from __future__ import annotations
@@ -17,6 +22,8 @@ from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import common as mav
 
+from squeeze_onboard.mockpx4.signing import SETUP_SIGNING_ID, MockSigning
+
 _MAX_DATAGRAM = 65535
 _MAX_READS_PER_POLL = 256  # bound the work per loop so a flood cannot stall the physics
 
@@ -24,22 +31,41 @@ _MAX_READS_PER_POLL = 256  # bound the work per loop so a flood cannot stall the
 class _Framer:
     """pymavlink encoder/decoder pair for one link."""
 
-    def __init__(self, system_id: int, component_id: int) -> None:
+    def __init__(
+        self, system_id: int, component_id: int, signing: MockSigning | None = None, link_id: int = 0
+    ) -> None:
         self.mav = mav.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self.mav.robust_parsing = True  # a corrupt frame is skipped (PX4 counts it), never raised
+        self._parser = mav.MAVLink(None)  # no key: signatures are judged by ``signing``, not pymavlink
+        self._parser.robust_parsing = True  # a corrupt frame is skipped (PX4 counts it), never raised
+        self.signing = signing if signing is not None else MockSigning()
+        self.link_id = link_id
         self.bad_frames = 0
 
     def decode(self, data: bytes) -> list[Any]:
-        msgs = self.mav.parse_buffer(data) or []
+        msgs = self._parser.parse_buffer(data) or []
         good = []
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 self.bad_frames += 1
-            else:
-                good.append(m)
+                continue
+            frame = bytes(m.get_msgbuf())
+            if not self.signing.judge(frame):
+                continue
+            if m.get_msgId() == SETUP_SIGNING_ID:  # the link's own business, never passed on
+                self.signing.setup_signing(frame, bytes(m.secret_key), int(m.initial_timestamp))
+                continue
+            good.append(m)
         return good
 
     def encode(self, msg: Any) -> bytes:
+        signing = self.mav.signing
+        if self.signing.key is not None:
+            signing.secret_key = self.signing.key
+            signing.sign_outgoing = True
+            signing.link_id = self.link_id
+            signing.timestamp = self.signing.next_timestamp()
+        else:
+            signing.sign_outgoing = False
         data: bytes = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         return data
@@ -66,10 +92,18 @@ class UdpEndpoint:
     """
 
     def __init__(
-        self, name: str, bind: tuple[str, int], remote: tuple[str, int], system_id: int, component_id: int
+        self,
+        name: str,
+        bind: tuple[str, int],
+        remote: tuple[str, int],
+        system_id: int,
+        component_id: int,
+        signing: MockSigning | None = None,
+        link_id: int = 0,
     ) -> None:
         self.name = name
-        self._framer = _Framer(system_id, component_id)
+        self._framer = _Framer(system_id, component_id, signing, link_id)
+        self.signing = self._framer.signing
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.bind(bind)
@@ -141,9 +175,19 @@ class UdpEndpoint:
 class SerialEndpoint:
     """MAVLink over a pseudo-terminal (``device='pty'``: the mock creates it) or a real serial device."""
 
-    def __init__(self, name: str, device: str, baud: int, system_id: int, component_id: int) -> None:
+    def __init__(
+        self,
+        name: str,
+        device: str,
+        baud: int,
+        system_id: int,
+        component_id: int,
+        signing: MockSigning | None = None,
+        link_id: int = 0,
+    ) -> None:
         self.name = name
-        self._framer = _Framer(system_id, component_id)
+        self._framer = _Framer(system_id, component_id, signing, link_id)
+        self.signing = self._framer.signing
         self._serial: Any = None
         self._master_fd: int | None = None
         self._slave_fd: int | None = None

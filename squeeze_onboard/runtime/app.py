@@ -407,6 +407,12 @@ class OnboardApp:
         """Autostart only on a fresh start: the autopilot heard, disarmed and on the ground."""
         link = self.link
         assert link is not None
+        if self.config.link.signing.provision:
+            # Before the heartbeat wait: an autopilot without our key sends unsigned frames, all refused.
+            try:
+                await link.provision_signing()
+            except CommandError as exc:
+                raise PreflightError(f"signing not provisioned: {exc}") from exc
         await self._wait(
             lambda: link.connected(self.clock()),
             self.config.preflight.autopilot_timeout_s,

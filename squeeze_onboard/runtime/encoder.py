@@ -215,6 +215,13 @@ class Encoder:
         msg = self.mav.command_long_encode(self.target_system, self.target_component, command, 0, *p)
         return self._pack(msg)
 
+    def setup_signing(self, secret_key: bytes, initial_timestamp: int) -> bytes:
+        """SETUP_SIGNING (256): the autopilot's new key and the timestamp [10 us since 2015] to start from."""
+        msg = self.mav.setup_signing_encode(
+            self.target_system, self.target_component, secret_key, initial_timestamp
+        )
+        return self._pack(msg)
+
     def heartbeat(self) -> bytes:
         msg = self.mav.heartbeat_encode(
             mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE

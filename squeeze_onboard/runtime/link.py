@@ -7,6 +7,15 @@ TIMESYNC, COMMAND_ACK, PARAM_VALUE, LOCAL_POSITION_NED, ESTIMATOR_STATUS, GPS_GL
 reasons: EVENT and STATUSTEXT, see ``px4_reports``). MAVSDK's outgoing bytes and pymavlink's streams
 (component ``app_component_id``) share one locked write.
 
+What reaches MAVSDK and the app is filtered first, on the event loop (``_on_bytes``): only whole frames
+pymavlink could parse, from the autopilot's system id (``target_system_id``; others are counted in
+``rx_foreign_system`` and dropped), and, with ``link.signing.enabled``, only frames signed with our key and
+not replayed (``rx_unsigned``, ``rx_bad_signature``, ``rx_replayed``). Everything we send, MAVSDK's bytes
+included, is signed by our transport before it leaves (runtime/signing.py). The ground station's forward
+is the exception: its frames go to the autopilot as they came (a ground station signs its own, with the
+same key, or PX4 refuses them), and it receives every frame of the autopilot's that passed the signing
+check, whatever its system id.
+
 MAVSDK is used for supervision only (discovery, arm, takeoff, hold, land); its asyncio calls cost
 100-250 us and never run in the control loop.
 """
@@ -31,6 +40,14 @@ from squeeze_onboard.runtime.bridge import ReaderThread, ThreadBridge, Topic
 from squeeze_onboard.runtime.encoder import Encoder, NonFiniteError, param_value_from_wire
 from squeeze_onboard.runtime.params import LinkParams
 from squeeze_onboard.runtime.px4_reports import EVENT_MSG_ID, ReportLog, decode_event
+from squeeze_onboard.runtime.signing import (
+    MavlinkSigner,
+    Verdict,
+    frame_sender,
+    is_signed,
+    load_key,
+    message_ids,
+)
 from squeeze_onboard.topics import BodyAttitude
 
 log = logging.getLogger(__name__)
@@ -46,6 +63,7 @@ EVENT_MSG_TYPE = f"UNKNOWN_{EVENT_MSG_ID}"  # pymavlink 2.4 has no EVENT: it han
 MAVLINK_V2_SENDER_COMPONENT_BYTE = 6  # magic, len, flags x2, seq, system id (5), component id (6)
 MAV_SEVERITY_ERROR = 3
 MAV_SEVERITY_WARNING = 4
+SETUP_SIGNING_RESEND_S = 0.5  # SETUP_SIGNING has no ack: resend until the autopilot signs with the key
 
 
 def mav_result_name(result: int) -> str:
@@ -263,6 +281,11 @@ class LinkStats:
     tx_messages: int = 0
     tx_refused_non_finite: int = 0
     timesync_answered: int = 0
+    rx_foreign_system: int = 0  # frames from a system id other than the autopilot's: dropped
+    rx_unsigned: int = 0  # signing on: frames without a signature (and not in accept_unsigned)
+    rx_bad_signature: int = 0  # signing on: signed with another key, or altered
+    rx_replayed: int = 0  # signing on: right key, timestamp not newer than the stream's last
+    tx_unsignable: int = 0  # signing on: frames we could not sign (MAVLink 1, unknown id): not sent
 
 
 class MavlinkLink:
@@ -283,6 +306,19 @@ class MavlinkLink:
             transport if transport is not None else open_transport(params.url, params.reconnect_period_s)
         )
         self._write_lock = threading.Lock()
+        self.signer: MavlinkSigner | None = None
+        if params.signing.enabled:
+            from pathlib import Path
+
+            self.signer = MavlinkSigner(
+                load_key(Path(params.signing.key_file)),
+                params.signing.link_id,
+                time.time(),  # the signing timestamp is wall-clock time, then only grows
+                message_ids(params.signing.accept_unsigned, "link.signing.accept_unsigned"),
+            )
+        self._refusals_logged: set[str] = set()
+        self._provisioning = False  # until the autopilot signs with our key: adopt its unsigned frames
+        self.autopilot_signs = False  # a frame of the autopilot's, signed with our key, was accepted
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
         self.encoder = Encoder(
@@ -371,10 +407,6 @@ class MavlinkLink:
             data = self._transport.read(READ_TIMEOUT_S)
             if not data:
                 continue
-            if self._mavsdk is not None:
-                self._mavsdk.pass_received_raw_bytes(data)
-            if self._gcs is not None:
-                self._gcs.write(data)
             self._bridge.post(self._on_bytes, data, getattr(self._transport, "last_sender", None))
 
     def _gcs_reader(self, stop: threading.Event) -> None:
@@ -382,9 +414,19 @@ class MavlinkLink:
         while not stop.is_set():
             data = self._gcs.read(READ_TIMEOUT_S)
             if data:
-                self._write(data)
+                self._write_raw(data)  # as the ground station signed it (or not: then PX4 refuses it)
 
     def _write(self, data: bytes) -> None:
+        """Everything the app and MAVSDK send: signed first when signing is on."""
+        if self.signer is not None:
+            before = self.signer.unsignable
+            data = self.signer.sign_frames(data)
+            self.stats.tx_unsignable += self.signer.unsignable - before
+            if not data:
+                return
+        self._write_raw(data)
+
+    def _write_raw(self, data: bytes) -> None:
         with self._write_lock:
             self._transport.write(data)
 
@@ -425,21 +467,70 @@ class MavlinkLink:
             self.stats.rx_bad += 1
             log.debug("unparseable MAVLink bytes: %s", exc)
             return
+        accepted: list[tuple[str, Any]] = []
+        to_gcs = bytearray()
+        to_mavsdk = bytearray()
         for msg in messages:
             msg_type = msg.get_type()
             if msg_type == "BAD_DATA":
                 self.stats.rx_bad += 1
                 continue
+            frame = bytes(msg.get_msgbuf())
+            sys_id, comp_id = frame_sender(frame)
+            from_autopilot = (sys_id, comp_id) == (
+                self.params.target_system_id,
+                self.params.target_component_id,
+            )
+            if self._provisioning and from_autopilot and sender is not None:
+                self._adopt(sender)  # the autopilot does not sign yet: answer it all the same
+            if self.signer is not None and not self._signature_ok(frame, msg_type):
+                continue
+            to_gcs += frame
+            if sys_id != self.params.target_system_id:
+                self.stats.rx_foreign_system += 1
+                self._log_refusal_once("foreign_system", f"{msg_type} from system {sys_id}")
+                continue
             self.stats.rx_messages += 1
-            if (
-                sender is not None
-                and msg.get_srcSystem() == self.params.target_system_id
-                and msg.get_srcComponent() == self.params.target_component_id
-            ):
-                adopt = getattr(self._transport, "adopt_remote", None)
-                if adopt is not None:
-                    adopt(sender)
+            if from_autopilot:
+                if sender is not None:
+                    self._adopt(sender)
+                if self.signer is not None and is_signed(frame):
+                    self.autopilot_signs = True
+            to_mavsdk += frame
+            accepted.append((msg_type, msg))
+        if self._gcs is not None and to_gcs:
+            self._gcs.write(bytes(to_gcs))
+        if self._mavsdk is not None and to_mavsdk:
+            self._mavsdk.pass_received_raw_bytes(bytes(to_mavsdk))
+        for msg_type, msg in accepted:
             self._dispatch(msg_type, msg)
+
+    def _adopt(self, sender: tuple[str, int]) -> None:
+        adopt = getattr(self._transport, "adopt_remote", None)
+        if adopt is not None:
+            adopt(sender)
+
+    def _signature_ok(self, frame: bytes, msg_type: str) -> bool:
+        """Signing on: the frame carries our key's signature and a new timestamp; counted if not."""
+        assert self.signer is not None
+        verdict = self.signer.verify(frame)
+        if verdict is Verdict.ACCEPTED:
+            return True
+        if verdict is Verdict.UNSIGNED:
+            self.stats.rx_unsigned += 1
+        elif verdict is Verdict.BAD_SIGNATURE:
+            self.stats.rx_bad_signature += 1
+        else:
+            self.stats.rx_replayed += 1
+        sys_id, comp_id = frame_sender(frame)
+        self._log_refusal_once(verdict.value, f"{msg_type} from {sys_id}/{comp_id}")
+        return False
+
+    def _log_refusal_once(self, kind: str, example: str) -> None:
+        """One warning per kind of refused frame (the counters in ``stats`` keep the totals)."""
+        if kind not in self._refusals_logged:
+            self._refusals_logged.add(kind)
+            log.warning("MAVLink refused (%s), first: %s; further ones are only counted", kind, example)
 
     def _dispatch(self, msg_type: str, msg: Any) -> None:
         now = self._clock()
@@ -539,6 +630,41 @@ class MavlinkLink:
 
     def send_heartbeat(self) -> None:
         self.send(self.encoder.heartbeat())
+
+    # ---------------------------------------------------------------- signing
+    async def provision_signing(self, timeout_s: float | None = None) -> None:
+        """Give the autopilot our key with SETUP_SIGNING (id 256) and wait until it signs with it.
+
+        PX4 (mavlink_sign_control.cpp) takes a first key unsigned on any link, a new key only signed with
+        its current one (we sign everything, so re-sending our own key is harmless), never while armed;
+        it keeps the key and timestamp in ``mavlink/mavlink-signing-key.bin`` and sends no ack: the proof
+        is its next frame, signed with our key. CommandError if armed or if that never comes.
+        """
+        signer = self.signer
+        if signer is None:
+            raise CommandError("SETUP_SIGNING: link.signing.enabled is false")
+        status = self.status.latest
+        if status is not None and status.value.armed:
+            raise CommandError("SETUP_SIGNING: the autopilot is armed (PX4 refuses key changes in flight)")
+        timeout = self.params.signing.provision_timeout_s if timeout_s is None else timeout_s
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout
+        self.autopilot_signs = False
+        self._provisioning = True
+        try:
+            while loop.time() < deadline:
+                self.send(self.encoder.setup_signing(signer.key, signer.timestamp))
+                resend_at = loop.time() + SETUP_SIGNING_RESEND_S
+                while loop.time() < min(resend_at, deadline):
+                    if self.autopilot_signs:
+                        log.info("autopilot signs with our key (link id %d)", signer.link_id)
+                        return
+                    await asyncio.sleep(0.02)
+        finally:
+            self._provisioning = False
+        raise CommandError(
+            f"SETUP_SIGNING: no frame signed with our key from the autopilot within {timeout:.1f} s"
+        )
 
     # ---------------------------------------------------------------- commands and parameters
     async def command(self, command: int, params: list[float], timeout_s: float | None = None) -> int:

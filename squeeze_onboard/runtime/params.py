@@ -8,7 +8,7 @@ Each section is a frozen dataclass whose fields declare default, unit, range and
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from squeeze_onboard.protocol.px4_param import parse_assignment
@@ -33,6 +33,36 @@ PREFLIGHT_OWN_PX4_PARAMS = (
 ESTIMATOR_FLAGS_FOR_OFFBOARD = 1 | 2 | 4 | 8 | 32
 AdmittancePolicy = Literal["always", "segment", "contact", "off"]
 TakeoffMethod = Literal["action", "offboard"]
+
+
+@dataclass(frozen=True, slots=True)
+class SigningParams:
+    """MAVLink 2 signing of the autopilot link (docs/APP.md, "Security"; runtime/signing.py)."""
+
+    enabled: bool = field_spec(
+        False, doc="sign all we send; refuse (and count) unsigned, forged or replayed MAVLink"
+    )
+    key_file: str = field_spec(
+        "", doc="the 32-byte secret, mode 0600, owned by the service user (squeeze-onboard keygen PATH)"
+    )
+    link_id: int = field_spec(
+        1, min=0, max=255, doc="our signing link id: one stream per (link id, system, component)"
+    )
+    accept_unsigned: tuple[str, ...] = field_spec(
+        (), doc="message names (or ids) taken unsigned; PX4 signs all it sends, so none on a wired link"
+    )
+    provision: bool = field_spec(
+        False, doc="send the key to the autopilot (SETUP_SIGNING) at start, disarmed, until it signs with it"
+    )
+    provision_timeout_s: float = field_spec(
+        10.0, unit="s", min=0.1, max=120.0, doc="wait for the autopilot's first frame signed with it"
+    )
+
+    def __post_init__(self) -> None:
+        if self.enabled and not self.key_file:
+            raise ValueError("key_file: required when signing is enabled")
+        if self.provision and not self.enabled:
+            raise ValueError("provision: needs enabled (a key sent but not used would lock the app out)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,6 +117,7 @@ class LinkParams:
     command_timeout_s: float = field_spec(
         3.0, unit="s", min=0.1, max=30.0, doc="wait for a COMMAND_ACK / PARAM_VALUE echo (MAVSDK uses 2-3 s)"
     )
+    signing: SigningParams = field(default_factory=SigningParams)
 
 
 @dataclass(frozen=True, slots=True)

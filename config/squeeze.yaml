@@ -121,6 +121,15 @@ link:  # The one MAVLink link to the autopilot, shared by MAVSDK (supervision) a
   vision_position_std_m: 0.01  # [m] reported mocap position noise; OptiTrack is ~mm
   vision_attitude_std_deg: 1  # [deg] reported mocap attitude noise
   command_timeout_s: 3  # [s] wait for a COMMAND_ACK / PARAM_VALUE echo (MAVSDK uses 2-3 s)
+  signing:  # MAVLink 2 signing of the autopilot link (docs/APP.md, "Security"; runtime/signing.py).
+    enabled: false  # sign all we send; refuse (and count) unsigned, forged or replayed MAVLink
+    key_file: ""  # the 32-byte secret, mode 0600, owned by the service user (squeeze-onboard keygen PATH)
+    link_id: 1  # our signing link id: one stream per (link id, system, component)
+    # message names (or ids) taken unsigned; PX4 signs all it sends, so none on a wired link
+    accept_unsigned: []
+    # send the key to the autopilot (SETUP_SIGNING) at start, disarmed, until it signs with it
+    provision: false
+    provision_timeout_s: 10  # [s] wait for the autopilot's first frame signed with it
 
 offboard:  # The control step's schedule and the thrust model of control.mode attitude.
   rate_hz: 120  # [Hz] control step rate: the paper's mocap rate (120 Hz); up to 500 Hz

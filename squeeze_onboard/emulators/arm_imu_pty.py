@@ -62,6 +62,8 @@ class ArmImuPty:
         self._gyro_bias = self._rng.normal(0.0, params.gyro_bias_std_rad_s, (ARM_COUNT, 3))
         self._accel_bias = self._rng.normal(0.0, params.accel_bias_std_m_s2, (ARM_COUNT, 3))
         self._sequence = [0] * ARM_COUNT
+        self._garbage_rng = np.random.default_rng(params.seed + 1)  # its own: the noise draws stay the same
+        self._last_reading: tuple[np.ndarray, np.ndarray] | None = None  # for stuck_windows_s
         self._next_sample: int | None = None  # index k of the next sample, at t = k / rate_hz
         self._queue: deque[tuple[float, bytes]] = deque()  # (release sim time, frame)
         self._pending = b""  # the unwritten tail of a partially written frame
@@ -172,6 +174,11 @@ class ArmImuPty:
                 + self._rng.normal(0.0, p.gyro_noise_std_rad_s, (ARM_COUNT, 3)))
         accel = (np.asarray(state.arm_specific_force_m_s2, dtype=float) + self._accel_bias
                  + self._rng.normal(0.0, p.accel_noise_std_m_s2, (ARM_COUNT, 3)))
+        if in_windows(t_k, p.stuck_windows_s) and self._last_reading is not None:
+            gyro, accel = self._last_reading  # the registers stop updating; frames keep coming
+        else:
+            self._last_reading = (gyro, accel)
+        garbage = in_windows(t_k, p.garbage_windows_s)
         board_us = self.board_time_us(t_k)
         silent = in_windows(t_k, p.outage_windows_s)
         for arm in range(ARM_COUNT):
@@ -199,6 +206,9 @@ class ArmImuPty:
             frame = encode_frame(arm_index=arm, sequence=seq, board_time_us=board_us,
                                  gyro_arm_rad_s=tuple(g.tolist()), accel_arm_m_s2=tuple(a.tolist()),
                                  status=status)
+            if garbage:  # as many bytes as the frame, none of them the hub's
+                frame = self._garbage_rng.integers(0, 256, len(frame), dtype=np.uint8).tobytes()
+                self.counters.garbage_bytes_written += len(frame)
             self._queue.append((t_k + p.latency_s, frame))
 
     def _flush(self, sim_time_s: float) -> int:

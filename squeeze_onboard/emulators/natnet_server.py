@@ -124,6 +124,7 @@ class NatNetServer:
         self._queue: deque[_PendingFrame] = deque()
         self._next_frame: int | None = None
         self._last_packet: bytes | None = None
+        self._last_pose: tuple[np.ndarray, np.ndarray] | None = None  # for frozen_windows_s
         self._command_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._data_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -315,6 +316,12 @@ class NatNetServer:
         tracked = not in_windows(t_s, p.untracked_windows_s)
         if tracked:
             position, q = self._rigid_body_pose_ned(state)
+            if in_windows(t_s, p.frozen_windows_s) and self._last_pose is not None:
+                position, q = self._last_pose  # the solver repeats its last pose: not stale by age
+            else:
+                self._last_pose = (position, q)
+            if in_windows(t_s, p.jump_windows_s):
+                position = position + np.asarray(p.jump_offset_ned_m, dtype=float)
             q_noisy = quat_normalize(quat_multiply(q, np.array([1.0, *(0.5 * attitude_noise)])))
             origin_ned = position + position_noise
             R = quat_to_rotation(q_noisy)

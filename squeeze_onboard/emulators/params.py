@@ -16,7 +16,8 @@ from squeeze_onboard.settings.loader import field_spec
 Window = tuple[float, float]
 
 
-def _check_windows(name: str, windows: tuple[Window, ...]) -> None:
+def check_windows(name: str, windows: tuple[Window, ...]) -> None:
+    """Each [start, end) window must end after it starts (``name`` is the key, for the message)."""
     for i, (start, end) in enumerate(windows):
         if not end > start:
             raise ValueError(f"{name}[{i}]: window end ({end} s) must be after its start ({start} s)")
@@ -66,11 +67,19 @@ class NatNetEmulationParams:
         (), unit="s", doc="[start, end) sim-time windows with no frames at all (Motive stopped)")
     untracked_windows_s: tuple[Window, ...] = field_spec(
         (), unit="s", doc="[start, end) windows where frames arrive with tracking_valid false (occlusion)")
+    frozen_windows_s: tuple[Window, ...] = field_spec(
+        (), unit="s", doc="[start, end) windows where frames keep coming, fresh stamps and frame numbers, "
+                          "with the last pose before the window (a frozen solver)")
+    jump_windows_s: tuple[Window, ...] = field_spec(
+        (), unit="s", doc="[start, end) windows where the pose is offset by jump_offset_ned_m (a re-labelled "
+                          "marker set or a bumped camera)")
+    jump_offset_ned_m: tuple[float, float, float] = field_spec(
+        (0.0, 0.3, 0.0), unit="m", doc="position offset (north, east, down) added in jump_windows_s")
     seed: int = field_spec(1, min=0, doc="noise and dropout generator seed")
 
     def __post_init__(self) -> None:
-        _check_windows("outage_windows_s", self.outage_windows_s)
-        _check_windows("untracked_windows_s", self.untracked_windows_s)
+        for name in ("outage_windows_s", "untracked_windows_s", "frozen_windows_s", "jump_windows_s"):
+            check_windows(name, getattr(self, name))
         if self.multicast and self.data_port == 0:
             raise ValueError("multicast needs a fixed data_port (clients join group:port)")
 
@@ -110,10 +119,17 @@ class ArmImuEmulationParams:
                                                  "for the sim clock")
     board_clock_drift_ppm: float = field_spec(20.0, unit="ppm", min=-1000.0, max=1000.0,
                                               doc="hub crystal error; a cheap crystal is 10 to 50 ppm")
+    garbage_windows_s: tuple[Window, ...] = field_spec(
+        (), unit="s", doc="[start, end) windows where the hub sends random bytes instead of its frames "
+                          "(a corrupted line: wrong baud, a broken ground)")
+    stuck_windows_s: tuple[Window, ...] = field_spec(
+        (), unit="s", doc="[start, end) windows where both IMUs repeat their last sample before the window "
+                          "(a stuck sensor register), with fresh stamps and sequence numbers")
     seed: int = field_spec(2, min=0, doc="noise, bias and dropout generator seed")
 
     def __post_init__(self) -> None:
-        _check_windows("outage_windows_s", self.outage_windows_s)
+        for name in ("outage_windows_s", "garbage_windows_s", "stuck_windows_s"):
+            check_windows(name, getattr(self, name))
 
 
 @dataclass(frozen=True, slots=True)

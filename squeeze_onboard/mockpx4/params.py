@@ -243,7 +243,14 @@ class AutopilotParams:
         "indoor mocap set-up (PX4_FACTS) and no-RC failsafes",
     )
     streams: StreamRates = field_spec(default_factory=StreamRates)  # noqa: RUF009
+    link_outage_windows_s: tuple[tuple[float, float], ...] = field_spec(
+        (), unit="s", doc="[start, end) sim-time windows where every MAVLink link is cut both ways (a "
+                          "pulled cable, a radio out of range): nothing received is handled, nothing is sent")
 
     def __post_init__(self) -> None:
+        for i, (start, end) in enumerate(self.link_outage_windows_s):
+            if not end > start:
+                raise ValueError(f"link_outage_windows_s[{i}]: window end ({end} s) must be after its start "
+                                 f"({start} s)")
         for item in self.px4_params:
             parse_assignment(item, "px4_params")

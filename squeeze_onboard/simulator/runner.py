@@ -2,7 +2,8 @@
 
 Per autopilot period (1 / ``autopilot.loop_rate_hz``, 4 ms by default):
 
-1. read every MAVLink endpoint (non-blocking) and hand the messages to the autopilot;
+1. read every MAVLink endpoint (non-blocking) and hand the messages to the autopilot (in an
+   ``autopilot.link_outage_windows_s`` window they are read and dropped, and step 5 sends nothing);
 2. answer NatNet commands;
 3. ``MockAutopilot.step`` on the latest ground truth -> motor thrusts -> ``Simulation.command_motors``;
 4. advance the physics by its fixed step (1 kHz: 4 steps) and tick the emulators with sim time;
@@ -28,6 +29,7 @@ from typing import Any
 
 from squeeze_onboard.emulators.arm_imu_pty import ArmImuPty
 from squeeze_onboard.emulators.natnet_server import NatNetServer
+from squeeze_onboard.emulators.params import in_windows
 from squeeze_onboard.mockpx4.autopilot import MockAutopilot
 from squeeze_onboard.mockpx4.link import MavlinkEndpoint, SerialEndpoint, UdpEndpoint
 from squeeze_onboard.model.params import VehicleParams
@@ -89,6 +91,8 @@ class SimRunner:
         self.record_every_ticks = max(1, round(config.physics.record_every_n_steps / self.steps_per_tick))
         self.ticks = 0
         self.overruns = 0
+        self.link_dropped_rx = 0  # MAVLink messages lost in autopilot.link_outage_windows_s, each way
+        self.link_dropped_tx = 0
         self._busy_s = 0.0
         self._closed = False
         try:
@@ -183,9 +187,13 @@ class SimRunner:
         started = time.perf_counter()
         ap = self.autopilot
         now = self.sim.time_s
+        cut = in_windows(now, self.config.autopilot.link_outage_windows_s)
         for link_id, ep in self.endpoints:
-            for msg in ep.receive():
-                ap.handle_message(link_id, msg, now)
+            for msg in ep.receive():  # read even when cut: what arrives in an outage is lost, not queued
+                if not cut:
+                    ap.handle_message(link_id, msg, now)
+                else:
+                    self.link_dropped_rx += 1
         if self.natnet is not None:
             self.natnet.poll()
         state = self.sim.state
@@ -200,7 +208,9 @@ class SimRunner:
             self.recorder.record(state)
         for link_id, ep in self.endpoints:
             out = ap.drain(link_id)
-            if out:
+            if out and cut:
+                self.link_dropped_tx += len(out)
+            elif out:
                 ep.send(out)
         self.ticks += 1
         self._busy_s += time.perf_counter() - started

@@ -163,3 +163,56 @@ def test_cli_runs_and_writes_info_file(tmp_path: Path, capsys: pytest.CaptureFix
 def test_repository_sim_yaml_autopilot_section_is_the_defaults() -> None:
     cfg = load_sim_config(REPO_ROOT / "config" / "sim.yaml")
     assert cfg.autopilot == SimConfig().autopilot
+
+
+def test_a_link_outage_window_cuts_every_mavlink_message_both_ways() -> None:
+    """autopilot.link_outage_windows_s: nothing sent in the window, what arrives in it is dropped (not
+    queued for later), and the link comes back after it."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
+        app.bind(("127.0.0.1", 0))
+        app.setblocking(False)
+        cfg = load_sim_config(
+            None,
+            [
+                "autopilot.api_bind_port=0",
+                f"autopilot.api_remote_port={app.getsockname()[1]}",
+                "autopilot.gcs_enabled=false",
+                "autopilot.link_outage_windows_s=[[1.0, 2.0]]",
+            ],
+        )
+        world = World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
+        gcs = mav.MAVLink(None, srcSystem=255, srcComponent=190)
+
+        def drain() -> int:
+            n = 0
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    app.recv(65536)
+                    n += 1
+            return n
+
+        with SimRunner(cfg, VehicleParams(), world, lockstep=True, enable_sensors=False) as r:
+            api = r.endpoints[0][1]
+            assert isinstance(api, UdpEndpoint)
+            r.advance(0.9)
+            wait_until(lambda: drain() > 0, IO_TIMEOUT_S, "the autopilot's streams before the outage")
+            r.advance(0.15)  # into the window
+            drain()
+            for _ in range(5):
+                app.sendto(_heartbeat().pack(gcs), api.bound)
+            wait_until(lambda: (r.advance(r.tick_s), r.link_dropped_rx)[1] >= 5, IO_TIMEOUT_S,
+                       "the app's heartbeats read and dropped in the outage")
+            r.advance(0.5)
+            assert r.sim_time_s < 2.0
+            assert drain() == 0, "the autopilot sent in its link outage"
+            assert r.link_dropped_tx > 0
+            r.advance(2.1 - r.sim_time_s)  # past the window
+            wait_until(lambda: drain() > 0, IO_TIMEOUT_S, "the autopilot's streams after the outage")
+            assert r.link_dropped_rx == 5
+
+
+def test_a_link_outage_window_must_end_after_it_starts() -> None:
+    from squeeze_onboard.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="link_outage_windows_s"):
+        load_sim_config(None, ["autopilot.link_outage_windows_s=[[2.0, 1.0]]"])

@@ -195,3 +195,30 @@ def test_pyserial_opens_the_pty_like_a_device() -> None:
             data = ser.read(4 * 38)
         frames = ArmImuDecoder().feed(data)
         assert [(f.arm_index, f.sequence) for f in frames] == [(0, 0), (1, 0), (0, 1), (1, 1)]
+
+
+def test_a_stuck_window_repeats_the_last_reading_and_a_garbage_window_sends_no_frame() -> None:
+    """sensors.arm_imu.stuck_windows_s and garbage_windows_s (the fault matrix's stuck and garbled line)."""
+    import dataclasses
+
+    moving = make_state(arm_gyro_rad_s=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)))
+    still = make_state(arm_gyro_rad_s=((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    stuck = dataclasses.replace(QUIET, rate_hz=100.0, stuck_windows_s=((0.1, 0.2),))
+    with ArmImuPty(stuck) as pty:
+        for k in range(1, 31):  # moving until 0.1 s, then still: the stuck window keeps the moving reading
+            pty.tick(k * 0.01, moving if k <= 9 else still)
+        frames = read_frames(pty.port, ArmImuDecoder())
+    gyro0 = [f.gyro_arm_rad_s[0] for f in frames if f.arm_index == 0]
+    assert gyro0[:19] == pytest.approx([1.0] * 19)  # 0.01 to 0.19 s: the moving reading, stuck from 0.1 s
+    assert gyro0[19:] == pytest.approx([0.0] * len(gyro0[19:]))  # from 0.2 s (after the window): still
+    assert len({f.sequence for f in frames if f.arm_index == 0}) == len(gyro0)  # fresh sequence numbers
+
+    garbled = dataclasses.replace(QUIET, rate_hz=100.0, garbage_windows_s=((0.1, 0.2),))
+    with ArmImuPty(garbled) as pty:
+        for k in range(1, 31):
+            pty.tick(k * 0.01, moving)
+        decoder = ArmImuDecoder()
+        frames = read_frames(pty.port, decoder)
+        assert pty.counters.garbage_bytes_written > 0
+    times = sorted({f.board_time_us for f in frames})
+    assert len(times) == 20  # 0.01-0.09 s and 0.2-0.3 s: nothing decodable from the window's 10 samples

@@ -7,6 +7,8 @@ fault injected mid-flight and judge the outcome from ground truth.
   tools/fault_matrix.py --row "link"    # rows whose name contains the text (repeatable)
   tools/fault_matrix.py --json          # the results as JSON on stdout
   tools/fault_matrix.py --write-docs    # fill docs/SAFETY.md's measured table between its markers
+  tools/fault_matrix.py --from-json A.json B.json --write-docs   # no flight: the stored results of earlier
+                                        # runs (their out/fault_matrix.json), merged by row, later wins
 
 Exit status 0 when every row passes, 1 otherwise.
 """
@@ -34,7 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--write-docs", action="store_true", help="write the table into docs/SAFETY.md")
     p.add_argument("--jobs", type=int, default=2, help="flights at once (2)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: a temporary one)")
+    p.add_argument("--from-json", type=Path, nargs="+", default=None, help="stored results: fly nothing")
     args = p.parse_args(argv)
+    if args.from_json:
+        results = faults.merge_results([json.loads(f.read_text()) for f in args.from_json])
+        return report(results, args, " ".join(["--from-json", *(f.name for f in args.from_json)]))
     rows = faults.select(args.quick, args.row)
     if not rows:
         print("fault_matrix: no row matches", file=sys.stderr)
@@ -48,12 +54,16 @@ def main(argv: list[str] | None = None) -> int:
     print(f"fault matrix: {len(rows)} rows into {out}", file=sys.stderr)
     results = faults.run_matrix(rows, out, args.jobs, progress)
     faults.write_json(results, out / "fault_matrix.json")
+    return report(results, args, "--quick" if args.quick else "")
+
+
+def report(results: list[dict[str, object]], args: argparse.Namespace, how: str) -> int:
     if args.json:
         print(json.dumps(results, indent=2, default=str))
     else:
         print(faults.text_table(results))
     if args.write_docs:
-        command = "tools/fault_matrix.py --write-docs" + (" --quick" if args.quick else "")
+        command = f"tools/fault_matrix.py {how} --write-docs".replace("  ", " ")
         text = faults.replace_between_markers(SAFETY_MD.read_text(), faults.docs_body(results, command))
         SAFETY_MD.write_text(text)
         print(f"wrote {SAFETY_MD}", file=sys.stderr)

@@ -316,8 +316,23 @@ def run_matrix(rows: Sequence[FaultRow], out_root: Path, jobs: int = 2,
             progress(result)
         return result
 
+    # A CPU-starving row flies alone: its busy loops would starve a flight beside it too (they once made
+    # the task-raise row's simulator lag seconds behind the wall clock).
+    alone = [k for k, r in enumerate(rows) if r.action == "cpu_starve"]
+    shared = [k for k in range(len(rows)) if k not in alone]
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        return list(pool.map(one, range(len(rows))))
+        done = dict(zip(shared, pool.map(one, shared), strict=True))
+    done.update({k: one(k) for k in alone})
+    return [done[k] for k in range(len(rows))]
+
+
+def merge_results(runs: Sequence[Sequence[Mapping[str, Any]]]) -> list[dict[str, Any]]:
+    """Stored results (``--json`` files) merged by row, in ``ROWS`` order; a later run's row wins."""
+    by_row: dict[str, dict[str, Any]] = {}
+    for run in runs:
+        by_row.update({str(r["row"]): dict(r) for r in run})
+    order = {r.name: k for k, r in enumerate(ROWS)}
+    return sorted(by_row.values(), key=lambda r: order.get(str(r["row"]), len(order)))
 
 
 # ---------------------------------------------------------------------------------------------- output

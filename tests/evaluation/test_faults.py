@@ -135,3 +135,11 @@ def test_every_row_is_injected_where_the_vehicle_is_in_the_obstacle_and_the_quic
         "MAVLink link loss 0.5 s", "MAVLink link loss 5 s"]
     for r in faults.ROWS:
         assert all("{" not in s for s in r.sim_overrides()), r.name
+
+
+def test_stored_runs_merge_by_row_in_matrix_order_the_later_run_winning() -> None:
+    first = [{"row": faults.ROWS[2].name, "passed": False}, {"row": faults.ROWS[0].name, "passed": True}]
+    again = [{"row": faults.ROWS[2].name, "passed": True}]
+    merged = faults.merge_results([first, again])
+    assert [r["row"] for r in merged] == [faults.ROWS[0].name, faults.ROWS[2].name]
+    assert all(r["passed"] for r in merged)

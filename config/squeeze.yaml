@@ -180,6 +180,7 @@ failsafe:  # Input age limits and what the app does when one is exceeded.
   # after mocap loss, ask PX4 for hold or land; PX4's offboard-loss action covers the rest
   mocap_loss_action: "land"
   mocap_loss_grace_s: 0.3  # [s] mocap must be gone this long before the action is sent
+  mocap_frozen_s: 0.1  # [s] while armed, a pose repeated bit for bit this long is no mocap (Motive resending a lost body with fresh stamps): as mocap loss; 0 = off
   loop_overrun_warn_s: 0.02  # [s] warn when a control step starts this late
   # where the abort latch lives (runtime/latch.py); empty: systemd's $STATE_DIRECTORY (StateDirectory=), else ./state
   state_directory: ""

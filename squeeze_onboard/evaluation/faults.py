@@ -37,6 +37,7 @@ from squeeze_onboard.demo.launcher import (
     start_sim,
 )
 from squeeze_onboard.runtime.latch import AbortLatch, ExitCode
+from squeeze_onboard.sim.world import load_world
 
 CONFIG = REPO_ROOT / "config" / "squeeze.yaml"
 RAISING_APP = REPO_ROOT / "tools" / "_raising_app.py"
@@ -53,7 +54,12 @@ STARVE_S = 5.0  # how long the busy loops run
 STARVE_PROCESSES = 2  # one per core of the 2-core companion computer
 # Scoring thresholds (ground truth).
 ARMED_THRUST_N = 1e-6  # a motor commanded above this is spinning: the autopilot is armed
-PASS_RULE = "no crash, no re-arm, landed and disarmed by the end"
+TIP_OVER_DEG = 60.0  # the project's safety bar: a tilt past this is a tip-over, whatever happened next
+LANDING_OFF_LINE_M = 1.0  # a landing further than this from the flight line (start to goal) flew away
+PASS_RULE = (
+    f"no crash, no tilt past {TIP_OVER_DEG:g} deg, no re-arm, landed and disarmed by the end within "
+    f"{LANDING_OFF_LINE_M:g} m of the flight line"
+)
 
 Action = Literal["none", "sigkill_restart", "task_raise", "cpu_starve"]
 
@@ -73,64 +79,150 @@ class FaultRow:
 
     def sim_overrides(self) -> list[str]:
         t = FAULT_S[self.world]
-        return [s.format(t=t, t50ms=t + 0.05, t200ms=t + 0.2, t500ms=t + 0.5, t1=t + 1.0, t5=t + 5.0,
-                         inf=PERMANENT_S) for s in self.sim_set]
+        return [
+            s.format(
+                t=t, t50ms=t + 0.05, t200ms=t + 0.2, t500ms=t + 0.5, t1=t + 1.0, t5=t + 5.0, inf=PERMANENT_S
+            )
+            for s in self.sim_set
+        ]
 
 
-MOCAP_STALE = ("mocap stale: setpoints and vision stop; after failsafe.mocap_loss_grace_s (0.3 s) the app "
-               "asks PX4 to land, aborted, latched, exit 3; PX4: offboard-loss Land after COM_OF_LOSS_T")
-MOCAP_SHORT = ("shorter than failsafe.mocap_timeout_s (0.1 s) plus mocap_loss_grace_s (0.3 s): no failsafe, "
-               "the flight goes on, exit 0")
-ARM_STALE = ("arm IMU stale: that arm holds its last good angle, contact unknown, the flight goes on, "
-             "exit 0; "
-             "PX4 flies the last geometry pushed")
-LINK_LOST = ("link lost: the app keeps running, aborts the mission, latched, never arms again (exit 3); "
-             "PX4: offboard-loss Land after COM_OF_LOSS_T (0.5 s)")
+MOCAP_STALE = (
+    "mocap stale: setpoints and vision stop; after failsafe.mocap_loss_grace_s (0.3 s) the app "
+    "asks PX4 to land, aborted, latched, exit 3; PX4: offboard-loss Land after COM_OF_LOSS_T"
+)
+MOCAP_SHORT = (
+    "shorter than failsafe.mocap_timeout_s (0.1 s) plus mocap_loss_grace_s (0.3 s): no failsafe, "
+    "the flight goes on, exit 0"
+)
+ARM_STALE = (
+    "arm IMU stale: that arm holds its last good angle, contact unknown, the flight goes on, "
+    "exit 0; "
+    "PX4 flies the last geometry pushed"
+)
+LINK_LOST = (
+    "link lost: the app keeps running, aborts the mission, latched, never arms again (exit 3); "
+    "PX4: offboard-loss Land after COM_OF_LOSS_T (0.5 s)"
+)
 LANDED = (ExitCode.ABORTED,)
 
 ROWS: tuple[FaultRow, ...] = (
-    FaultRow("mocap dropout 50 ms", "passageway", MOCAP_SHORT, (ExitCode.OK,),
-             ("sensors.natnet.outage_windows_s=[[{t}, {t50ms}]]",)),
-    FaultRow("mocap dropout 200 ms", "gap", MOCAP_SHORT + " (stale 0.1 s: setpoints stop meanwhile)",
-             (ExitCode.OK,), ("sensors.natnet.outage_windows_s=[[{t}, {t200ms}]]",)),
-    FaultRow("mocap dropout 1 s", "passageway", MOCAP_STALE, LANDED,
-             ("sensors.natnet.outage_windows_s=[[{t}, {t1}]]",), quick=True),
-    FaultRow("mocap lost for good", "passageway", MOCAP_STALE, LANDED,
-             ("sensors.natnet.outage_windows_s=[[{t}, {inf}]]",)),
-    FaultRow("mocap pose frozen (fresh stamps)", "passageway",
-             "not in SAFETY.md (a frozen pose is fresh by age); nearest: the estimate-divergence check or an "
-             "abort criterion (no progress, tilt): land, exit 1 or 3", (ExitCode.MISSION_FAILED, *LANDED),
-             ("sensors.natnet.frozen_windows_s=[[{t}, {inf}]]",)),
-    FaultRow("mocap pose jump 0.3 m east", "passageway",
-             "not in SAFETY.md; nearest: PX4's local position diverges from mocap (> "
-             "flight_checks.estimate_divergence_m 0.25 m): setpoints stop, land, exit 1",
-             (ExitCode.MISSION_FAILED, *LANDED), ("sensors.natnet.jump_windows_s=[[{t}, {inf}]]",)),
-    FaultRow("arm IMU dropout 1 s, folded", "passageway", ARM_STALE, (ExitCode.OK,),
-             ("sensors.arm_imu.outage_windows_s=[[{t}, {t1}]]",)),
-    FaultRow("arm IMU garbage 1 s, folded", "passageway", ARM_STALE + " (bad frames are dropped: stale)",
-             (ExitCode.OK,), ("sensors.arm_imu.garbage_windows_s=[[{t}, {t1}]]",)),
-    FaultRow("arm IMU stuck 1 s, folded", "passageway",
-             "not in SAFETY.md (frames keep coming, the readings repeat); nearest: a stale arm IMU, the "
-             "flight goes on, exit 0", (ExitCode.OK,), ("sensors.arm_imu.stuck_windows_s=[[{t}, {t1}]]",)),
-    FaultRow("MAVLink link loss 0.5 s", "passageway",
-             LINK_LOST + "; 0.5 s is below link.heartbeat_timeout_s (3 s), at COM_OF_LOSS_T",
-             (ExitCode.OK, *LANDED), ("autopilot.link_outage_windows_s=[[{t}, {t500ms}]]",)),
-    FaultRow("MAVLink link loss 5 s", "passageway", LINK_LOST, LANDED,
-             ("autopilot.link_outage_windows_s=[[{t}, {t5}]]",), quick=True),
-    FaultRow("passage narrower than the folded frame (0.20 m < 0.28 m)", "passageway",
-             "no progress for abort.no_progress_s (15 s), or tilt: abort, back out along the approach, land "
-             "there, exit 3; PX4 follows the back-out, lands", LANDED,
-             ("world.passageway.width_m=0.20",), fault_at_contact=True),
-    FaultRow("app SIGKILLed mid-flight, restarted", "passageway",
-             "PX4: offboard-loss Land after COM_OF_LOSS_T; the restarted app finds the run marker, never "
-             "arms nor switches mode, streams vision only, exit 5 when stopped", (ExitCode.LATCHED,),
-             action="sigkill_restart", quick=True),
-    FaultRow("a task raises (supervisor)", "passageway",
-             "traceback logged, latched, watchdog pets stop, PX4 Hold for failsafe.task_failure_hold_s then "
-             "Land, exit 4", (ExitCode.TASK_FAILED,), action="task_raise"),
-    FaultRow(f"CPU starved ({STARVE_PROCESSES} busy loops, {STARVE_S:g} s)", "passageway",
-             "not in SAFETY.md; nearest: a stalled control loop (past COM_OF_LOSS_T aborted, latched, PX4 "
-             "Land, exit 3), else the flight goes on, exit 0", (ExitCode.OK, *LANDED), action="cpu_starve"),
+    FaultRow(
+        "mocap dropout 50 ms",
+        "passageway",
+        MOCAP_SHORT,
+        (ExitCode.OK,),
+        ("sensors.natnet.outage_windows_s=[[{t}, {t50ms}]]",),
+    ),
+    FaultRow(
+        "mocap dropout 200 ms",
+        "gap",
+        MOCAP_SHORT + " (stale 0.1 s: setpoints stop meanwhile)",
+        (ExitCode.OK,),
+        ("sensors.natnet.outage_windows_s=[[{t}, {t200ms}]]",),
+    ),
+    FaultRow(
+        "mocap dropout 1 s",
+        "passageway",
+        MOCAP_STALE,
+        LANDED,
+        ("sensors.natnet.outage_windows_s=[[{t}, {t1}]]",),
+        quick=True,
+    ),
+    FaultRow(
+        "mocap lost for good",
+        "passageway",
+        MOCAP_STALE,
+        LANDED,
+        ("sensors.natnet.outage_windows_s=[[{t}, {inf}]]",),
+    ),
+    FaultRow(
+        "mocap pose frozen (fresh stamps)",
+        "passageway",
+        "a pose repeated bit for bit for failsafe.mocap_frozen_s (0.1 s) while armed is mocap loss: "
+        + MOCAP_STALE,
+        LANDED,
+        ("sensors.natnet.frozen_windows_s=[[{t}, {inf}]]",),
+    ),
+    FaultRow(
+        "mocap pose jump 0.3 m east",
+        "passageway",
+        "not in SAFETY.md; nearest: PX4's local position diverges from mocap (> "
+        "flight_checks.estimate_divergence_m 0.25 m): setpoints stop, land, exit 1",
+        (ExitCode.MISSION_FAILED, *LANDED),
+        ("sensors.natnet.jump_windows_s=[[{t}, {inf}]]",),
+    ),
+    FaultRow(
+        "arm IMU dropout 1 s, folded",
+        "passageway",
+        ARM_STALE,
+        (ExitCode.OK,),
+        ("sensors.arm_imu.outage_windows_s=[[{t}, {t1}]]",),
+    ),
+    FaultRow(
+        "arm IMU garbage 1 s, folded",
+        "passageway",
+        ARM_STALE + " (bad frames are dropped: stale)",
+        (ExitCode.OK,),
+        ("sensors.arm_imu.garbage_windows_s=[[{t}, {t1}]]",),
+    ),
+    FaultRow(
+        "arm IMU stuck 1 s, folded",
+        "passageway",
+        "not in SAFETY.md (frames keep coming, the readings repeat); nearest: a stale arm IMU, the "
+        "flight goes on, exit 0",
+        (ExitCode.OK,),
+        ("sensors.arm_imu.stuck_windows_s=[[{t}, {t1}]]",),
+    ),
+    FaultRow(
+        "MAVLink link loss 0.5 s",
+        "passageway",
+        LINK_LOST + "; 0.5 s is below link.heartbeat_timeout_s (3 s), at COM_OF_LOSS_T",
+        (ExitCode.OK, *LANDED),
+        ("autopilot.link_outage_windows_s=[[{t}, {t500ms}]]",),
+    ),
+    FaultRow(
+        "MAVLink link loss 5 s",
+        "passageway",
+        LINK_LOST,
+        LANDED,
+        ("autopilot.link_outage_windows_s=[[{t}, {t5}]]",),
+        quick=True,
+    ),
+    FaultRow(
+        "passage narrower than the folded frame (0.20 m < 0.28 m)",
+        "passageway",
+        "no progress for abort.no_progress_s (15 s), or tilt: abort, back out along the approach, land "
+        "there, exit 3; PX4 follows the back-out, lands",
+        LANDED,
+        ("world.passageway.width_m=0.20",),
+        fault_at_contact=True,
+    ),
+    FaultRow(
+        "app SIGKILLed mid-flight, restarted",
+        "passageway",
+        "PX4: offboard-loss Land after COM_OF_LOSS_T; the restarted app finds the run marker, never "
+        "arms nor switches mode, streams vision only, exit 5 when stopped",
+        (ExitCode.LATCHED,),
+        action="sigkill_restart",
+        quick=True,
+    ),
+    FaultRow(
+        "a task raises (supervisor)",
+        "passageway",
+        "traceback logged, latched, watchdog pets stop, PX4 Hold for failsafe.task_failure_hold_s then "
+        "Land, exit 4",
+        (ExitCode.TASK_FAILED,),
+        action="task_raise",
+    ),
+    FaultRow(
+        f"CPU starved ({STARVE_PROCESSES} busy loops, {STARVE_S:g} s)",
+        "passageway",
+        "not in SAFETY.md; nearest: a stalled control loop (past COM_OF_LOSS_T aborted, latched, PX4 "
+        "Land, exit 3), else the flight goes on, exit 0",
+        (ExitCode.OK, *LANDED),
+        action="cpu_starve",
+    ),
 )
 
 
@@ -166,13 +258,44 @@ def first_contact_s(t: Mapping[str, Sequence[float]]) -> float:
     return math.nan
 
 
-def score(t: Mapping[str, Sequence[float]], fault_s: float) -> Outcome:
-    """Judge one flight's ground truth (recorder columns) against ``PASS_RULE``; ``fault_s`` in sim time."""
+def off_line_m(
+    point_ne: tuple[float, float], line_ne: tuple[tuple[float, float], tuple[float, float]]
+) -> float:
+    """Horizontal distance [m] of a point from the segment start -> goal (north, east)."""
+    (n0, e0), (n1, e1) = line_ne
+    dn, de = n1 - n0, e1 - e0
+    length2 = dn * dn + de * de
+    u = (
+        0.0
+        if length2 == 0.0
+        else min(1.0, max(0.0, ((point_ne[0] - n0) * dn + (point_ne[1] - e0) * de) / length2))
+    )
+    return math.hypot(point_ne[0] - (n0 + u * dn), point_ne[1] - (e0 + u * de))
+
+
+def score(
+    t: Mapping[str, Sequence[float]],
+    fault_s: float,
+    line_ne: tuple[tuple[float, float], tuple[float, float]] | None = None,
+) -> Outcome:
+    """Judge one flight's ground truth (recorder columns) against ``PASS_RULE``; ``fault_s`` in sim time;
+    ``line_ne`` the flight line (start, goal) north-east [m], None: the landing place is not judged."""
     times = t["time_s"]
     n = len(times)
     if n == 0:
-        return Outcome(False, math.nan, 0, False, False, math.nan, (math.nan, math.nan), math.nan, fault_s,
-                       False, "no ground truth")
+        return Outcome(
+            False,
+            math.nan,
+            0,
+            False,
+            False,
+            math.nan,
+            (math.nan, math.nan),
+            math.nan,
+            fault_s,
+            False,
+            "no ground truth",
+        )
     armed = [any(t[f"thrust{k}_n"][i] > ARMED_THRUST_N for k in range(1, 5)) for i in range(n)]
     rises = [i for i in range(n) if armed[i] and (i == 0 or not armed[i - 1])]
     after = [i for i in range(n) if times[i] >= fault_s]
@@ -185,8 +308,19 @@ def score(t: Mapping[str, Sequence[float]], fault_s: float) -> Outcome:
     rearmed = len(rises) > 1 or (rest is not None and any(armed[i] for i in range(rest, n)))
     end = rest if rest is not None else n - 1
     airborne = [-t["down_m"][i] for i in after if i <= end and t["on_ground"][i] < 0.5]
-    why = [w for w, bad in (("crashed", crashed), (f"re-armed ({len(rises)} arms)", rearmed),
-                            ("never landed and disarmed", rest is None)) if bad]
+    rest_ne = (t["north_m"][end], t["east_m"][end])
+    away_m = off_line_m(rest_ne, line_ne) if line_ne is not None else 0.0
+    why = [
+        w
+        for w, bad in (
+            ("crashed", crashed),
+            (f"re-armed ({len(rises)} arms)", rearmed),
+            ("never landed and disarmed", rest is None),
+            (f"tilted {max_tilt:.0f} deg", max_tilt > TIP_OVER_DEG),
+            (f"landed {away_m:.1f} m off the flight line", away_m > LANDING_OFF_LINE_M),
+        )
+        if bad
+    ]
     return Outcome(
         crashed=crashed,
         max_tilt_deg=max_tilt,
@@ -194,7 +328,7 @@ def score(t: Mapping[str, Sequence[float]], fault_s: float) -> Outcome:
         rearmed=rearmed,
         safe=rest is not None,
         time_to_safe_s=times[rest] - fault_s if rest is not None else math.nan,
-        rest_ne_m=(t["north_m"][end], t["east_m"][end]),
+        rest_ne_m=rest_ne,
         min_alt_before_rest_m=min(airborne, default=math.nan),
         fault_s=fault_s,
         passed=not why,
@@ -205,8 +339,13 @@ def score(t: Mapping[str, Sequence[float]], fault_s: float) -> Outcome:
 # ---------------------------------------------------------------------------------------------- flying
 def _spawn_app(cmd: list[str], log_path: Path) -> subprocess.Popen[bytes]:
     with log_path.open("ab") as log:
-        return subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=log, stderr=subprocess.STDOUT,
-                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        return subprocess.Popen(
+            cmd,
+            cwd=REPO_ROOT,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
 
 
 def _sleep_until(deadline: float, app: subprocess.Popen[bytes]) -> None:
@@ -275,7 +414,9 @@ def fly_row(row: FaultRow, out_dir: Path, timeout_s: float = FLIGHT_TIMEOUT_S) -
     truth = _read_csv(truth_csv) if truth_csv.is_file() else {"time_s": []}
     if row.fault_at_contact and truth["time_s"]:
         fault_s = first_contact_s(truth)
-    outcome = score(truth, fault_s)
+    world = load_world(row.world, [o.removeprefix("world.") for o in row.sim_set if o.startswith("world.")])
+    line_ne = ((world.start_ned_m[0], world.start_ned_m[1]), (world.goal_ned_m[0], world.goal_ned_m[1]))
+    outcome = score(truth, fault_s, line_ne)
     exit_ok = statuses[-1] in row.expected_exit if statuses else False
     if not exit_ok:
         notes.append(f"exit {statuses[-1] if statuses else None}, documented {list(row.expected_exit)}")
@@ -304,8 +445,12 @@ def _log_lines(path: Path, keep: int = 12) -> list[str]:
     return picked[-keep:]
 
 
-def run_matrix(rows: Sequence[FaultRow], out_root: Path, jobs: int = 2,
-               progress: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+def run_matrix(
+    rows: Sequence[FaultRow],
+    out_root: Path,
+    jobs: int = 2,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
     """Fly every row (``jobs`` at once), in row order; each row's files in out_root/<index>-<slug>."""
 
     def one(k: int) -> dict[str, Any]:
@@ -396,15 +541,18 @@ def replace_between_markers(text: str, body: str) -> str:
 
 def docs_body(results: Sequence[Mapping[str, Any]], command: str) -> str:
     passed = sum(1 for r in results if r["passed"])
-    return "\n".join([
-        f"Generated by `{command}` ({passed}/{len(results)} rows pass: {PASS_RULE}). Each row is one flight "
-        "of the px4 mode's default mission, app and squeeze-sim as two processes; the fault's sim time is "
-        "given (for the faults done to the app from outside, measured on the simulator's clock to about "
-        "0.1 s; for the narrow passage, the first contact). Tilt is after the fault; an arm is a rising "
-        "edge of any motor spinning.",
-        "",
-        markdown_table(results),
-    ])
+    return "\n".join(
+        [
+            f"Generated by `{command}` ({passed}/{len(results)} rows pass: {PASS_RULE}). Each row is one "
+            "flight of the px4 mode's default mission, app and squeeze-sim as two processes; the fault's sim "
+            "time is "
+            "given (for the faults done to the app from outside, measured on the simulator's clock to about "
+            "0.1 s; for the narrow passage, the first contact). Tilt is after the fault; an arm is a rising "
+            "edge of any motor spinning.",
+            "",
+            markdown_table(results),
+        ]
+    )
 
 
 def write_json(results: Sequence[Mapping[str, Any]], path: Path) -> None:
@@ -417,4 +565,3 @@ def select(quick: bool, names: Sequence[str] = ()) -> list[FaultRow]:
     if names:
         rows = [r for r in rows if any(n.lower() in r.name.lower() for n in names)]
     return rows
-

@@ -55,7 +55,14 @@ from squeeze_onboard.runtime.bridge import Stamped, ThreadBridge, Topic
 from squeeze_onboard.runtime.config import AppConfig, live_update, load_app_config
 from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutput, arm_folds_rad
 from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
-from squeeze_onboard.runtime.flight_checks import DONE, EstimateMonitor, FlightRecord, height_error_m, verdict
+from squeeze_onboard.runtime.flight_checks import (
+    DONE,
+    EstimateMonitor,
+    FlightRecord,
+    FrozenPoseDetector,
+    height_error_m,
+    verdict,
+)
 from squeeze_onboard.runtime.flightlog import FlightLog
 from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTarget, geometry_target
 from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, AbortLatch, ExitCode, state_directory
@@ -177,6 +184,8 @@ class OnboardApp:
         self._stop_event = asyncio.Event()
         self._tasks: list[asyncio.Task[Any]] = []
         self._armed_by_us = False
+        self.frozen_pose = FrozenPoseDetector(config.failsafe.mocap_frozen_s)
+        self._mocap_frozen = False  # the latest poses repeat bit for bit while armed: no mocap
         self._never_arm_again = False
         # Geometry goes to PX4 only once preflight found the SQUEEZE rotor layout there (never to an
         # airframe that is not ours: PX4 accepts any CA_ROTOR* values).
@@ -459,8 +468,18 @@ class OnboardApp:
     def _on_mocap(self, pose: MocapPose) -> None:
         """Every mocap frame: vision to PX4 (at the mocap rate), wake the control loop."""
         now = self.clock()
+        frozen = self.frozen_pose.update(pose.timestamp_s, pose.position_ned_m, pose.quat_ned_frd_wxyz)
+        frozen = frozen and self._armed_by_us  # on the ground a still body in a noiseless simulator repeats
+        if frozen and not self._mocap_frozen:
+            log.error(
+                "mocap pose frozen for %.2f s (fresh stamps, no change): treated as mocap loss, vision to "
+                "PX4 stops",
+                self.config.failsafe.mocap_frozen_s,
+            )
+        self._mocap_frozen = frozen
         if (
             pose.tracking_valid
+            and not frozen
             and _pose_finite(pose)
             and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s
         ):
@@ -553,7 +572,7 @@ class OnboardApp:
         self._last_step_s = now
         t0 = time.perf_counter()
         pose = self.mocap.fresh(now, fs.mocap_timeout_s)
-        mocap_ok = pose is not None and pose.tracking_valid and _pose_finite(pose)
+        mocap_ok = pose is not None and pose.tracking_valid and _pose_finite(pose) and not self._mocap_frozen
         angles = self.arm_angles.latest
         arm_valid = (False, False)
         if angles is not None and now - angles.timestamp_s <= fs.arm_imu_timeout_s:

@@ -74,6 +74,33 @@ def height_error_m(down_m: float, reference_down_m: float, *, climbing: bool) ->
     return max(0.0, -below_m) if climbing else abs(below_m)
 
 
+class FrozenPoseDetector:
+    """A mocap pose repeated bit for bit for ``frozen_s`` or longer is frozen (pure, time passed in).
+
+    A tracked rigid body always jitters (sub-millimetre noise on every frame); a pose that stops changing
+    while its stamps stay fresh is a stream that lost the body and resends its last pose. Fed to PX4 as
+    vision and to the position loop, it flies the vehicle away: it must count as mocap loss.
+    """
+
+    def __init__(self, frozen_s: float) -> None:
+        self.frozen_s = frozen_s
+        self._last: tuple[float, ...] | None = None
+        self._same_since_s = math.inf
+
+    def update(self, now_s: float, position: Sequence[float], quat_wxyz: Sequence[float]) -> bool:
+        """True when the pose has not changed for ``frozen_s`` (never when ``frozen_s`` is 0)."""
+        pose = (*(float(v) for v in position), *(float(v) for v in quat_wxyz))
+        if pose != self._last:
+            self._last = pose
+            self._same_since_s = now_s
+            return False
+        return self.frozen_s > 0.0 and now_s - self._same_since_s >= self.frozen_s
+
+    def reset(self) -> None:
+        self._last = None
+        self._same_since_s = math.inf
+
+
 @dataclass(frozen=True, slots=True)
 class FlightRecord:
     """What a flight measured, for its verdict."""

@@ -280,6 +280,14 @@ class FailsafeParams:
     mocap_loss_grace_s: float = field_spec(
         0.3, unit="s", min=0.0, max=10.0, doc="mocap must be gone this long before the action is sent"
     )
+    mocap_frozen_s: float = field_spec(
+        0.1,
+        unit="s",
+        min=0.0,
+        max=5.0,
+        doc="while armed, a pose repeated bit for bit this long is no mocap (Motive resending a lost body "
+        "with fresh stamps; a tracked body always jitters): as mocap loss; 0 = off",
+    )
     loop_overrun_warn_s: float = field_spec(
         0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"
     )

@@ -374,3 +374,18 @@ def test_a_vehicle_lagging_its_climb_is_not_off_its_reference_but_one_above_it_i
     # 75 m up against a 0.8 m reference counts in every phase
     assert height_error_m(-75.0, -0.8, climbing=True) == pytest.approx(74.2)
     assert height_error_m(-75.0, -0.8, climbing=False) == pytest.approx(74.2)
+
+
+def test_a_pose_repeated_bit_for_bit_is_frozen_but_a_jittering_one_is_not() -> None:
+    from squeeze_onboard.runtime.flight_checks import FrozenPoseDetector
+
+    frozen = FrozenPoseDetector(0.1)
+    q = (1.0, 0.0, 0.0, 0.0)
+    t = 0.0
+    for k in range(30):  # a tracked body: sub-millimetre jitter on every frame, never frozen
+        t = k / 120.0
+        assert not frozen.update(t, (0.5 + 1e-5 * (k % 3), 0.0, -0.8), q)
+    seen = [frozen.update(t + k / 120.0, (0.5, 0.0, -0.8), q) for k in range(1, 30)]
+    assert not any(seen[:11]) and all(seen[13:])  # frozen once 0.1 s (12 frames) passed unchanged
+    assert not frozen.update(t + 0.3, (0.5001, 0.0, -0.8), q)  # it moved: live again
+    assert not any(FrozenPoseDetector(0.0).update(k / 120.0, (0.0, 0.0, 0.0), q) for k in range(50))

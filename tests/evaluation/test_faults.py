@@ -74,7 +74,7 @@ def test_a_crash_fails_the_row_even_when_the_motors_are_killed() -> None:
     o = faults.score(trace(100, armed=armed, on_ground=ground, tilt_deg=100.0, tilt_at=45, crashed_at=50),
                      FAULT_S)
     assert o.crashed and o.safe and not o.passed
-    assert o.why == "crashed"
+    assert o.why == "crashed; tilted 100 deg"
     assert o.max_tilt_deg == pytest.approx(100.0)
 
 
@@ -143,3 +143,18 @@ def test_stored_runs_merge_by_row_in_matrix_order_the_later_run_winning() -> Non
     merged = faults.merge_results([first, again])
     assert [r["row"] for r in merged] == [faults.ROWS[0].name, faults.ROWS[2].name]
     assert all(r["passed"] for r in merged)
+
+
+def test_a_landing_far_from_the_flight_line_or_a_tip_over_fails_the_row() -> None:
+    line = ((0.0, 0.0), (3.0, 0.0))
+    assert faults.off_line_m((1.5, 0.4), line) == pytest.approx(0.4)
+    assert faults.off_line_m((139.0, -2.7), line) == pytest.approx(math.hypot(136.0, 2.7))
+    armed = [0] * 10 + [1] * 60 + [0] * 30
+    ground = [1] * 12 + [0] * 55 + [1] * 33
+    flight = trace(100, armed=armed, on_ground=ground, tilt_deg=70.0, tilt_at=45)
+    o = faults.score(flight, FAULT_S, line)
+    assert not o.passed and "tilted 70 deg" in o.why
+    far = trace(100, armed=armed, on_ground=ground)
+    far["east_m"] = [5.0] * 100
+    o = faults.score(far, FAULT_S, line)
+    assert not o.passed and "off the flight line" in o.why

@@ -47,7 +47,12 @@ from squeeze_onboard.mockpx4.px4control import RateGains
 from squeeze_onboard.mockpx4.sensors import SimulatedSensors, VehicleTruth
 from squeeze_onboard.mockpx4.squeeze_fw import SqueezeAttitudeLoop
 from squeeze_onboard.mockpx4.thrust_model import ThrustModel
-from squeeze_onboard.mockpx4.topics import OffboardSetpoint, SensorCombined, VehicleLandDetected
+from squeeze_onboard.mockpx4.topics import (
+    ActuatorOutputs,
+    OffboardSetpoint,
+    SensorCombined,
+    VehicleLandDetected,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -144,7 +149,7 @@ class MockAutopilot:
         self._mavlink.emit(now_s)
         return self._outputs.motor_thrust_n.copy()
 
-    def _control(self, now_s: float, dt: float) -> Any:
+    def _control(self, now_s: float, dt: float) -> ActuatorOutputs:
         est = self._estimator.estimate
         offboard = self._mavlink.receiver.offboard
         status = self._commander.status(now_s)

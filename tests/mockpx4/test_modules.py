@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import math
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +15,8 @@ from pymavlink.dialects.v20 import common as mav
 
 from squeeze_onboard.mockpx4 import topics
 from squeeze_onboard.mockpx4.modes import FlightMode
+from squeeze_onboard.mockpx4.px4control import RateGains
+from squeeze_onboard.mockpx4.thrust_model import ThrustModel
 from tests.mockpx4.helpers import command, from_client, vision_of
 from tests.mockpx4.test_closed_loop import AP_DT_S, Flight
 
@@ -214,5 +215,5 @@ def test_the_facade_keeps_the_api() -> None:
         assert callable(getattr(ap, name)), name
     assert ap.armed is False and ap.mode is FlightMode.HOLD and ap.landed and not ap.failsafe
     assert ap.vision_samples_fused == 0 and ap.messages_rejected == 0 and ap.vision_samples_rejected == 0
-    assert math.isclose(ap.thrust_model.normalized(0.0), ap.thrust_model.normalized(0.0))
+    assert isinstance(ap.thrust_model, ThrustModel) and isinstance(ap.rate_gains(), RateGains)
     assert ap.allocator.effectiveness.shape[1] == 4

@@ -1,6 +1,6 @@
-"""The mock split into PX4's modules: a closed-loop OFFBOARD flight (arm, climb, offboard loss, the
-failsafe landing, disarm) replayed in-process, with what every cycle sent checked against the state
-the modules hold; the topics' form; and the sizes the split is for."""
+"""The mock split into PX4's modules: a closed-loop OFFBOARD flight (arm, climb, offboard loss and the
+failsafe's Hold, a commanded landing, the auto-disarm) replayed in-process, with what every cycle sent
+checked against the state the modules hold; the topics' form; and the sizes the split is for."""
 
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ class Cycle:
 
 
 def _replay(firmware: str) -> tuple[Flight, list[Cycle], list[Any]]:
-    """Arm in OFFBOARD on a fresh setpoint, climb, stop the setpoints, let the failsafe land it."""
+    """Arm in OFFBOARD on a fresh setpoint, climb, stop the setpoints (failsafe: Hold), land, disarm."""
     f = Flight(firmware)
     commands = {
         round(0.3 / AP_DT_S): command(mav.MAV_CMD_DO_SET_MODE, 129.0, 6.0),

@@ -316,14 +316,15 @@ class NatNetServer:
         tracked = not in_windows(t_s, p.untracked_windows_s)
         if tracked:
             position, q = self._rigid_body_pose_ned(state)
-            if in_windows(t_s, p.frozen_windows_s) and self._last_pose is not None:
-                position, q = self._last_pose  # the solver repeats its last pose: not stale by age
-            else:
-                self._last_pose = (position, q)
             if in_windows(t_s, p.jump_windows_s):
                 position = position + np.asarray(p.jump_offset_ned_m, dtype=float)
             q_noisy = quat_normalize(quat_multiply(q, np.array([1.0, *(0.5 * attitude_noise)])))
             origin_ned = position + position_noise
+            if in_windows(t_s, p.frozen_windows_s) and self._last_pose is not None:
+                # the solver repeats its last solution, measurement noise and all: not stale by age
+                origin_ned, q_noisy = self._last_pose
+            else:
+                self._last_pose = (origin_ned, q_noisy)
             R = quat_to_rotation(q_noisy)
             markers = [ned_position_to_motive(origin_ned + R @ m) for m in MARKER_OFFSETS_FRD_M]
             pos_motive = ned_position_to_motive(origin_ned)

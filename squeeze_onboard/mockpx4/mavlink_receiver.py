@@ -180,16 +180,22 @@ class MavlinkReceiver:
         self._fuse(VisionSample(now_s, pos, yaw, self._odometry_velocity_ned(msg)))
 
     def _odometry_velocity_ned(self, msg: Any) -> Any:
+        """The velocity in NED by its ``child_frame_id``, as PX4's handler reads it (simulator_mavlink and
+        mavlink_receiver: LOCAL_NED/FRD as given, LOCAL_ENU/FLU converted, the body frames rotated by
+        the attitude estimate; any other frame is not a velocity PX4 uses)."""
         vel = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
         if not np.all(np.isfinite(vel)):
             return _NAN3.copy()
-        if msg.child_frame_id in (mav.MAV_FRAME_BODY_FRD, mav.MAV_FRAME_BODY_FLU):
-            if msg.child_frame_id == mav.MAV_FRAME_BODY_FLU:
-                vel = np.array([vel[0], -vel[1], -vel[2]])
-            return quat_to_rotation(self.estimator.estimate.quat_wxyz) @ vel
-        if msg.frame_id in _ODOMETRY_FRAMES_ENU:
+        frame = msg.child_frame_id
+        if frame in (mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_FRD):
+            return vel
+        if frame == mav.MAV_FRAME_LOCAL_ENU:
             return np.array([vel[1], vel[0], -vel[2]])
-        return vel
+        if frame == mav.MAV_FRAME_LOCAL_FLU:
+            return np.array([vel[0], -vel[1], -vel[2]])
+        if frame in (mav.MAV_FRAME_BODY_FRD, mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED):
+            return quat_to_rotation(self.estimator.estimate.quat_wxyz) @ vel
+        return _NAN3.copy()
 
     def _reject_vision(self, why: str, now_s: float) -> None:
         self.vision_samples_rejected += 1

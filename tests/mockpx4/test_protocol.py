@@ -255,3 +255,23 @@ def test_garbage_setpoints_and_vision_are_rejected_without_corrupting_the_estima
     assert np.all(np.isfinite(after))
     if not all(math.isfinite(x) for x in v[:3]):
         np.testing.assert_allclose(after, before, atol=0.05)
+
+
+@pytest.mark.parametrize(
+    "child_frame",
+    [mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_ENU, mav.MAV_FRAME_LOCAL_FLU, mav.MAV_FRAME_BODY_FRD, 99],
+)
+def test_odometry_with_a_velocity_in_any_child_frame_is_taken_not_raised(child_frame: int) -> None:
+    """The velocity frame is ODOMETRY's child_frame_id, as PX4 reads it; once a frame name that the
+    dialect lacks made every ODOMETRY with a finite velocity raise out of handle_message."""
+    bench = Bench()
+    cov = [float("nan")] * 21
+    for k in range(20):
+        odometry = mav.MAVLink_odometry_message(
+            k * 20_000, mav.MAV_FRAME_LOCAL_NED, child_frame, 0.0, 0.0, -0.05, [1.0, 0.0, 0.0, 0.0],
+            0.0, 0.0, 0.0, float("nan"), float("nan"), float("nan"), cov, cov, 0,
+            mav.MAV_ESTIMATOR_TYPE_VISION, 100,
+        )  # fmt: skip
+        bench.send(from_client(odometry))
+        bench.run(0.02, vision=False)
+    assert bench.ap.vision_samples_fused >= 19

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
 from mavsdk.asyncio.plugins.mocap import (
     AngleBody,
     Covariance,
@@ -83,9 +83,10 @@ async def _fly(port: int, bridge: VisionBridge) -> dict[str, object]:
 
             async def healthy() -> bool:
                 h = await telemetry.health()
-                return bool(h.is_local_position_ok and h.is_armable)
+                # indoors PX4 is not "armable" in Hold (no global position): local position is what counts
+                return bool(h.is_local_position_ok and h.is_gyrometer_calibration_ok)
 
-            await _wait_for("health: local position ok and armable", HEALTH_TIMEOUT_S, healthy)
+            await _wait_for("health: local position ok", HEALTH_TIMEOUT_S, healthy)
             # MAVSDK's parameter client: ints go bytewise for PX4; a set counts only once echoed.
             await param.set_param_int("COM_OBL_RC_ACT", 4)
             seen["com_obl_rc_act"] = await param.get_param_int("COM_OBL_RC_ACT")
@@ -95,23 +96,32 @@ async def _fly(port: int, bridge: VisionBridge) -> dict[str, object]:
             seen["flight_mode_before"] = await telemetry.flight_mode()
             ground_down = (await telemetry.position_velocity_ned()).position.down_m
             down = ground_down - TAKEOFF_ALT_M
-            await action.set_takeoff_altitude(TAKEOFF_ALT_M)
-            assert await action.get_takeoff_altitude() == pytest.approx(TAKEOFF_ALT_M)
-            await action.arm()
-            await action.takeoff()
-
-            async def takeoff_done() -> bool:
-                # PX4 holds at the takeoff altitude once it is reached.
-                pv = await telemetry.position_velocity_ned()
-                return (
-                    await telemetry.flight_mode() == FlightMode.HOLD and abs(pv.position.down_m - down) < 0.15
-                )
-
-            await _wait_for("takeoff to MIS_TAKEOFF_ALT, then Hold", TAKEOFF_TIMEOUT_S, takeoff_done)
-            seen["in_air_flying"] = await telemetry.in_air()
-            seen["landed_state_flying"] = await telemetry.landed_state()
+            # As on real PX4 indoors (tests/px4sitl/test_mavsdk_px4.py): no global position, so no arming
+            # in Hold and no Takeoff mode; a setpoint, OFFBOARD, then arm.
+            try:
+                await action.arm()
+                seen["armed_in_hold"] = True
+            except ActionError:
+                seen["armed_in_hold"] = False
             await offboard.set_position_ned(PositionNedYaw(0.0, 0.0, down, 0.0))
             await offboard.start()
+
+            async def armed() -> bool:  # EKF2's vision start-up may refuse the first tries, as on PX4
+                try:
+                    await action.arm()
+                except ActionError:
+                    return False
+                return True
+
+            await _wait_for("armed in OFFBOARD", HEALTH_TIMEOUT_S, armed, poll_s=0.5)
+
+            async def climbed() -> bool:
+                pv = await telemetry.position_velocity_ned()
+                return abs(pv.position.down_m - down) < 0.15
+
+            await _wait_for("the climb in OFFBOARD", TAKEOFF_TIMEOUT_S, climbed)
+            seen["in_air_flying"] = await telemetry.in_air()
+            seen["landed_state_flying"] = await telemetry.landed_state()
             for north, east in SQUARE_NE_M:
                 await offboard.set_position_ned(PositionNedYaw(north, east, down, 0.0))
 
@@ -136,18 +146,12 @@ async def _fly(port: int, bridge: VisionBridge) -> dict[str, object]:
     return seen
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="real-PX4 rules (seen on SITL, now in the mock): indoors without a global origin PX4 is not "
-    "armable in Hold and has no Takeoff; this QGC-style client arms in Hold and takes off. To restore: "
-    "send SET_GPS_GLOBAL_ORIGIN through MAVSDK's MavlinkDirect before arming.",
-)
 def test_mavsdk_flies_a_square(tmp_path: Path) -> None:
     with squeeze_sim(tmp_path) as sim, VisionBridge(sim.info["natnet"]) as bridge:
         seen = asyncio.run(_fly(sim.client_port, bridge))
         assert sim.stop() == 0
     assert seen["com_obl_rc_act"] == 4 and seen["mpc_land_speed"] == pytest.approx(0.8)
-    assert seen["home_ok"] is True
+    assert seen["home_ok"] is False and seen["armed_in_hold"] is False  # indoors, as real PX4
     assert seen["flight_mode_before"] == FlightMode.HOLD
     assert seen["in_air_flying"] is True and seen["landed_state_flying"] == LandedState.IN_AIR
     assert seen["flight_mode_offboard"] == FlightMode.OFFBOARD

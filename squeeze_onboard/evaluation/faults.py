@@ -44,7 +44,8 @@ RAISING_APP = REPO_ROOT / "tools" / "_raising_app.py"
 MODE = "px4"
 # Sim time of the injection: the default mission arms ~4.2 s after the simulator starts and reaches the
 # passageway's walls (0.8 m north) at ~8.7 s, folded by ~9.0 s; the gap's beams (0.5 m) at ~8.2 s.
-FAULT_S = {"passageway": 9.5, "gap": 8.3}
+# The open world's leg (the CI subset flies there): airborne and under way by ~10 s.
+FAULT_S = {"passageway": 9.5, "gap": 8.3, "open": 10.0}
 PERMANENT_S = 1.0e6  # the end of a window that never ends within a flight
 FLIGHT_TIMEOUT_S = 90.0  # the narrow passage's no-progress abort alone takes abort.no_progress_s = 15 s
 SETTLE_S = 5.0  # the simulator runs on this long after the app ended: what PX4 does without it counts
@@ -75,7 +76,7 @@ class FaultRow:
     sim_set: tuple[str, ...] = ()  # squeeze-sim --set overrides; "{t}" is the fault's sim time
     action: Action = "none"
     fault_at_contact: bool = False  # the fault is the obstacle itself: its time is the first contact
-    quick: bool = False  # in the CI subset (--quick)
+    quick: bool = False  # in the CI subset (--quick), not in the documented matrix
 
     def sim_overrides(self) -> list[str]:
         t = FAULT_S[self.world]
@@ -127,7 +128,6 @@ ROWS: tuple[FaultRow, ...] = (
         MOCAP_STALE,
         LANDED,
         ("sensors.natnet.outage_windows_s=[[{t}, {t1}]]",),
-        quick=True,
     ),
     FaultRow(
         "mocap lost for good",
@@ -187,7 +187,6 @@ ROWS: tuple[FaultRow, ...] = (
         LINK_LOST,
         LANDED,
         ("autopilot.link_outage_windows_s=[[{t}, {t5}]]",),
-        quick=True,
     ),
     FaultRow(
         "passage narrower than the folded frame (0.20 m < 0.28 m)",
@@ -205,7 +204,6 @@ ROWS: tuple[FaultRow, ...] = (
         "arms nor switches mode, streams vision only, exit 5 when stopped",
         (ExitCode.LATCHED,),
         action="sigkill_restart",
-        quick=True,
     ),
     FaultRow(
         "a task raises (supervisor)",
@@ -559,9 +557,24 @@ def write_json(results: Sequence[Mapping[str, Any]], path: Path) -> None:
     path.write_text(json.dumps(list(results), indent=2, default=str) + "\n")
 
 
+# The CI subset: the same mechanisms (mocap loss, link loss, a killed and restarted app: land, latch, never
+# re-arm) in the open world, where PX4's own landing has room; in the passage the outcome of a landing
+# between the walls varies from flight to flight (the documented matrix above flies it there).
+QUICK_ROWS: tuple[FaultRow, ...] = (
+    FaultRow("mocap dropout 1 s (open)", "open", MOCAP_STALE, LANDED,
+             ("sensors.natnet.outage_windows_s=[[{t}, {t1}]]",), quick=True),
+    FaultRow("MAVLink link loss 5 s (open)", "open", LINK_LOST, LANDED,
+             ("autopilot.link_outage_windows_s=[[{t}, {t5}]]",), quick=True),
+    FaultRow("app SIGKILLed mid-flight, restarted (open)", "open",
+             "PX4: offboard-loss Land after COM_OF_LOSS_T; the restarted app finds the run marker, never "
+             "arms nor switches mode, streams vision only, exit 5 when stopped", (ExitCode.LATCHED,),
+             action="sigkill_restart", quick=True),
+)  # fmt: skip
+
+
 def select(quick: bool, names: Sequence[str] = ()) -> list[FaultRow]:
     """The rows to fly: the CI subset, or those whose name contains one of ``names``, or all."""
-    rows = [r for r in ROWS if r.quick] if quick else list(ROWS)
+    rows = list(QUICK_ROWS) if quick else list(ROWS)
     if names:
         rows = [r for r in rows if any(n.lower() in r.name.lower() for n in names)]
     return rows

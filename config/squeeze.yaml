@@ -257,6 +257,7 @@ mocap:  # drivers/params.py: OptiTrack Motive over NatNet (docs/NATNET.md)
   poll_interval_s: 0.05   # [s] longest wait for a datagram: bounds stop() and keep-alives
   motive_clock_hz: 10000000.0   # [Hz] tick rate of Motive's hi-res stamps (10 MHz QueryPerformanceCounter); natnet 0.3.0 does not expose the server's value
   mock_rate_hz: 120.0   # [Hz] mock backend only: frame rate
+  mock_jitter_m: 1.0e-05   # [m] mock backend only: the position jitter every frame, as a tracked body has (a pose repeated bit for bit is a frozen solver: the app treats it as mocap loss); 0 = frozen
 
 arm_imu:  # drivers/params.py: the arm-IMU hub on one serial line (docs/arm_imu_protocol.md)
   backend: "serial"   # serial: the hub (or the simulator's pty); mock: samples generated in-process (tests)

@@ -140,6 +140,8 @@ class MockMocapSource:
         self._frame += 1
         if self._tracking:
             position, quat = self._pose_fn(t_s)
+            jitter = self._p.mock_jitter_m * ((self._frame % 3) - 1)  # -1, 0, +1: never twice the same
+            position = (position[0] + jitter, position[1], position[2])
         else:
             nan = float("nan")
             position, quat = (nan, nan, nan), (nan, nan, nan, nan)

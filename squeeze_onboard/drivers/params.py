@@ -50,6 +50,10 @@ class MocapParams:
                                             "the server's value")
     mock_rate_hz: float = field_spec(120.0, unit="Hz", min=1.0, max=1000.0,
                                      doc="mock backend only: frame rate")
+    mock_jitter_m: float = field_spec(1e-5, unit="m", min=0.0, max=0.01,
+                                      doc="mock backend only: the position jitter every frame, as a tracked "
+                                          "body has (a pose repeated bit for bit is a frozen solver: the "
+                                          "app treats it as mocap loss); 0 = frozen")
 
     def __post_init__(self) -> None:
         if bool(self.rigid_body_name) == (self.rigid_body_id >= 0):

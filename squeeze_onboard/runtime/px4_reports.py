@@ -79,6 +79,11 @@ KNOWN_EVENTS: dict[int, str] = {
 }
 
 
+def printable(text: str) -> str:
+    """The autopilot's text with control characters escaped (a newline would forge a journal line)."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 @dataclass(frozen=True, slots=True)
 class AutopilotReport:
     """One message of the autopilot's: its level (MAV_SEVERITY order, 0 emergency .. 7 debug), text."""
@@ -133,7 +138,7 @@ class ReportLog:
                 self.health_report_s = now_s
             self._block = None
             return None
-        report = AutopilotReport(now_s, event.level, event.text, "event")
+        report = AutopilotReport(now_s, event.level, printable(event.text), "event")
         if self._block is not None:
             if event.level <= LOG_LEVEL_WARNING:
                 self._block.append(event.text)
@@ -152,7 +157,7 @@ class ReportLog:
             if len(text) >= STATUSTEXT_CHUNK_BYTES:
                 return None
             text = "".join(self._chunks.pop(message_id))
-        report = AutopilotReport(now_s, severity, text.strip(), "statustext")
+        report = AutopilotReport(now_s, severity, printable(text.strip()), "statustext")
         self._reports.append(report)
         return report
 

@@ -25,8 +25,6 @@ class _Transport:
         pass
 
 
-@pytest.mark.xfail(strict=True, reason="runtime/link.py logs STATUSTEXT verbatim: a newline in it forges a "
-                   "second journal line (fix: log repr() or strip control characters in _dispatch)")
 def test_a_statustext_cannot_forge_a_log_line(caplog: pytest.LogCaptureFixture) -> None:
     link = MavlinkLink(AppConfig().link, bridge=None, transport=_Transport(),  # type: ignore[arg-type]
                        use_mavsdk=False)

@@ -135,7 +135,7 @@ def test_mock_sources_follow_their_functions_and_occlusion() -> None:
         mocap.set_pose_function(lambda t: ((1.0, 2.0, -3.0), (1.0, 0.0, 0.0, 0.0)))
         n = len(poses)
         wait_until(lambda: len(poses) > n + 1, what="poses on the new trajectory")
-        assert poses[-1].position_ned_m == (1.0, 2.0, -3.0)
+        assert poses[-1].position_ned_m == pytest.approx((1.0, 2.0, -3.0), abs=2e-5)  # plus its jitter
         mocap.set_tracking(False)
         n = len(poses)
         wait_until(lambda: len(poses) > n + 1, what="untracked poses")

@@ -395,7 +395,8 @@ def write_mission_variant(world: str, edits: Sequence[str], work_dir: Path) -> P
     source = repo_root() / "config" / "missions" / f"{world}.yaml"
     data = edit_mapping(load_yaml_mapping(source), edits)
     work_dir.mkdir(parents=True, exist_ok=True)
-    path = work_dir / "mission.yaml"
+    # absolute: the app reads a relative mission.file from its config file's folder, not from here
+    path = work_dir.resolve() / "mission.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return path
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import yaml
 
@@ -140,3 +142,11 @@ def test_a_host_that_keeps_stalling_gives_no_result(tmp_path, monkeypatch) -> No
     with pytest.raises(RunnerError, match="overloaded"):
         runners.JobExecutor(load_evaluation_params())(FlightJob(world="gap"), str(tmp_path))
     assert len(calls) == 1 + load_evaluation_params().flights.host_stall_retries
+
+
+def test_a_mission_variant_in_a_relative_results_folder_is_named_absolutely(tmp_path, monkeypatch) -> None:
+    """The app reads a relative mission.file from its config's folder: a variant written under a relative
+    results folder (tools/px4_missions.py --results evaluation-results/px4) must be named absolutely."""
+    monkeypatch.chdir(tmp_path)
+    path = write_mission_variant("passageway", ["hover_s=2.0"], Path("results/work/k"))
+    assert path.is_absolute() and path.is_file() and path.parent == (tmp_path / "results/work/k")

@@ -77,7 +77,15 @@ async def _fly(port: int) -> dict[str, object]:
             return await telemetry.flight_mode() == FlightMode.OFFBOARD
 
         await _wait_for("OFFBOARD", 5.0, in_offboard)
-        await action.arm()
+
+        async def armed() -> bool:  # EKF2 may still be settling on the first vision: PX4 refuses, retry
+            try:
+                await action.arm()
+            except ActionError:
+                return False
+            return True
+
+        await _wait_for("armed in OFFBOARD", HEALTH_TIMEOUT_S, armed)
         for north, east in SQUARE_NE_M:
             await offboard.set_position_ned(PositionNedYaw(north, east, down, 0.0))
 

@@ -26,6 +26,14 @@ from squeeze_onboard.settings.loader import add_override_argument
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = REPO_ROOT / "config" / "squeeze.yaml"
+# Lockstep (docs/LOCKSTEP.md), wall-clock seconds: how long the app waits for its sensor transports
+# before attaching anyway; how long a tick may wait for inputs the simulator announced before the app
+# goes on without them (a lost datagram: logged and counted); how often its watch thread looks.
+LOCKSTEP_ATTACH_TIMEOUT_S = 10.0
+LOCKSTEP_STALL_TIMEOUT_S = 2.0
+LOCKSTEP_WATCH_PERIOD_S = 0.005
+# ... and how long a tick waits for a MAVSDK call running on another thread to hand back its result.
+LOCKSTEP_FOREIGN_JOB_GRACE_S = 0.02
 
 log = logging.getLogger("squeeze_onboard.cli")
 
@@ -55,6 +63,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--log-dir", type=Path, default=None, help="flight log folder (default: logging.directory)"
     )
+    run.add_argument(
+        "--lockstep",
+        metavar="udp://HOST:PORT",
+        default=None,
+        help="take time from squeeze-sim's lockstep clock at this address (its --clock-port; "
+        "docs/LOCKSTEP.md) instead of the wall clock: simulation only",
+    )
     _add_set(run)
     demo = sub.add_parser("demo", help="fly the mission in the simulator (two processes, UDP and a pty)")
     demo.add_argument("--world", choices=("gap", "passageway", "open"), default="passageway")
@@ -70,6 +85,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("demo-output"), help="logs and plots go here")
     demo.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
     demo.add_argument("--no-plots", action="store_true")
+    demo.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="the app on the simulator's clock (docs/LOCKSTEP.md): faster than real time, repeatable",
+    )
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
     _add_set(demo)
     check = sub.add_parser("check-config", help="validate a config file (and its mission)")
@@ -136,19 +156,41 @@ def cmd_run(args: argparse.Namespace) -> int:
     from squeeze_onboard.runtime.app import OnboardApp
     from squeeze_onboard.runtime.config import load_app_config
     from squeeze_onboard.runtime.link import MavlinkLink
+    from squeeze_onboard.runtime.lockstep import (
+        LockstepGate,
+        LockstepLoop,
+        Pacer,
+        WallClockPacer,
+        parse_clock_url,
+    )
 
     config = load_app_config(args.config, args.overrides)
     setup_logging(config.logging.level)
-    app = OnboardApp(
-        config,
-        config_path=args.config,
-        mocap=make_mocap_source(config.mocap),
-        arm_imu=make_arm_imu_source(config.arm_imu),
-        link_factory=lambda bridge: MavlinkLink(config.link, bridge),
-        log_dir=args.log_dir,
-    )
-    app.set_overrides(tuple(args.overrides))
-    return asyncio.run(app.run())
+    simulator_clock = parse_clock_url(args.lockstep) if args.lockstep else None
+    loop_factory = LockstepLoop if simulator_clock is not None else asyncio.new_event_loop
+    with asyncio.Runner(loop_factory=loop_factory) as runner:
+        loop = runner.get_loop()
+        # One code path in both modes: the app's clock is the loop's, readers stamp with the pacer's.
+        pacer: Pacer = WallClockPacer(loop)
+        if simulator_clock is not None:
+            assert isinstance(loop, LockstepLoop)
+            pacer = LockstepGate(
+                loop, simulator_clock, attach_timeout_s=LOCKSTEP_ATTACH_TIMEOUT_S,
+                stall_timeout_s=LOCKSTEP_STALL_TIMEOUT_S, watch_period_s=LOCKSTEP_WATCH_PERIOD_S,
+                foreign_job_grace_s=LOCKSTEP_FOREIGN_JOB_GRACE_S,
+            )
+        app = OnboardApp(
+            config,
+            config_path=args.config,
+            mocap=make_mocap_source(config.mocap, clock=pacer.thread_time),
+            arm_imu=make_arm_imu_source(config.arm_imu, clock=pacer.thread_time),
+            link_factory=lambda bridge: MavlinkLink(config.link, bridge, clock=loop.time),
+            clock=loop.time,
+            log_dir=args.log_dir,
+            pacer=pacer,
+        )
+        app.set_overrides(tuple(args.overrides))
+        return runner.run(app.run())
 
 
 def cmd_clear_abort(args: argparse.Namespace) -> int:
@@ -197,6 +239,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         plots=not args.no_plots,
         autopilot=args.autopilot,
         px4_dir=args.px4_dir,
+        lockstep=args.lockstep,
     )
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True))

@@ -35,7 +35,11 @@ lockstep: the simulation does not follow the wall clock; each loop iteration dra
 input, then advances one autopilot period (4 ms) at once, as fast as the CPU allows. Runs are then
 repeatable for a given --seed and input sequence (scripted runs with --duration, in-process tests
 through squeeze_onboard.simulator.runner.SimRunner.advance). Clients on the wall clock (MAVSDK, the
-app) see time run fast: use real time (--speed 1) for them.
+app) see time run fast: use real time (--speed 1) for them, or --clock-port.
+
+--clock-port: the app runs on the simulator's clock (docs/LOCKSTEP.md): `squeeze-onboard run
+--lockstep udp://127.0.0.1:PORT` attaches, and the simulation advances one period whenever the app
+has answered the last, as fast as both allow and with the same result for the same --seed.
 
 overrides: --set physics.KEY=V, autopilot.KEY=V, sensors.natnet.KEY=V, sensors.arm_imu.KEY=V,
 vehicle.KEY=V, world.KEY=V (values in YAML syntax, degrees for *_deg keys); e.g.
@@ -106,6 +110,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="sim seconds per wall second: 1 = real time (what the app needs), >1 faster",
     )
     p.add_argument("--lockstep", action="store_true", help="no wall-clock pacing (see below)")
+    p.add_argument(
+        "--clock-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="serve the lockstep clock on this UDP port (0 = any; the info file says which): hold at "
+        "t = 0 until `squeeze-onboard run --lockstep udp://127.0.0.1:PORT` attaches, then advance only "
+        "when it has answered each tick (docs/LOCKSTEP.md); mock autopilot only",
+    )
+    p.add_argument(
+        "--after-detach-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --clock-port: once the app detaches, run S more sim seconds without pacing and "
+        "stop (a repeatable end of the record); default: follow the wall clock until stopped, so a "
+        "restarted app can attach again",
+    )
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S sim seconds")
     p.add_argument(
         "--log-dir",
@@ -170,7 +192,8 @@ def _default_path(explicit: Path | None, default: Path) -> Path | None:
 
 
 # Options that name the mock's own MAVLink endpoints or firmware: PX4 SITL owns those itself.
-_MOCK_ONLY_OPTIONS = ("firmware", "api_port", "api_remote_port", "gcs_port", "gcs_remote_port", "serial")
+_MOCK_ONLY_OPTIONS = ("firmware", "api_port", "api_remote_port", "gcs_port", "gcs_remote_port", "serial",
+                      "clock_port", "after_detach_s")
 
 
 def make_runner(args: argparse.Namespace) -> SimRunner | Px4SimRunner:
@@ -222,6 +245,8 @@ def make_runner(args: argparse.Namespace) -> SimRunner | Px4SimRunner:
         lockstep=args.lockstep,
         log_dir=log_dir,
         enable_sensors=not args.no_sensors,
+        clock_port=args.clock_port,
+        after_detach_s=args.after_detach_s,
     )
 
 

@@ -43,7 +43,10 @@ SIM_FIRMWARE = {"px4": "px4", "attitude": "px4", "squeeze-firmware": "squeeze"}
 # and above the well-known and most registered services: the app's port for a simulated flight.
 APP_PORT_RANGE = (20000, 32000)
 APP_PORT_ATTEMPTS = 50
-DEMO_STATE_DIR = "state"  # the app's abort latch, in the demo's output folder
+DEMO_STATE_DIR = "state"
+# Lockstep: the simulation runs this long after the app's run ended (the vehicle settles), then stops:
+# the ground truth of two runs with the same seed is then the same file.
+LOCKSTEP_TAIL_S = 2.0  # the app's abort latch, in the demo's output folder
 
 
 @contextlib.contextmanager
@@ -121,7 +124,9 @@ def start_sim(
     *,
     autopilot: str = "mock",
     px4_dir: Path | None = None,
+    lockstep: bool = False,
 ) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
+    """Start squeeze-sim; with ``lockstep`` it serves its clock (docs/LOCKSTEP.md) on a free port."""
     info_file = out_dir / "sim-info.json"
     info_file.unlink(missing_ok=True)
     cmd = [
@@ -141,6 +146,7 @@ def start_sim(
         "0",
         "--vehicle",
         str(REPO_ROOT / "config" / "squeeze.yaml"),
+        *(["--clock-port", "0", "--after-detach-s", str(LOCKSTEP_TAIL_S)] if lockstep else []),
         *(extra or []),
     ]
     sim_log = (out_dir / "sim.log").open("wb")
@@ -190,6 +196,8 @@ def app_command(
         "--log-dir",
         str(out_dir),
     ]
+    if info.get("clock_port") is not None:  # the simulator serves its clock: the app follows it
+        cmd += ["--lockstep", f"udp://127.0.0.1:{info['clock_port']}"]
     for s in sets:
         cmd += ["--set", s]
     return cmd
@@ -207,8 +215,11 @@ def run_demo(
     *,
     autopilot: str = "mock",
     px4_dir: Path | None = None,
+    lockstep: bool = False,
 ) -> dict[str, Any]:
-    """Fly the world's mission; return the summary (also written to out_dir/summary.json)."""
+    """Fly the world's mission; return the summary (also written to out_dir/summary.json).
+
+    ``lockstep``: the app runs on the simulator's clock (docs/LOCKSTEP.md), as fast as both allow."""
     from squeeze_onboard.runtime.config import load_app_config
 
     out_dir = out_dir.resolve()
@@ -220,7 +231,9 @@ def run_demo(
     config = load_app_config(config_path, overrides)
     mode = mode or config.control.mode
     with reserved_udp_port() as app_port:
-        sim, info = start_sim(world, mode, out_dir, app_port, sim_extra, autopilot=autopilot, px4_dir=px4_dir)
+        sim, info = start_sim(
+            world, mode, out_dir, app_port, sim_extra, autopilot=autopilot, px4_dir=px4_dir, lockstep=lockstep
+        )
     t0 = time.monotonic()
     app_status: int | None = None
     try:
@@ -240,6 +253,9 @@ def run_demo(
             finally:
                 _stop(app)
     finally:
+        if lockstep and app_status is not None:  # the simulator ends its own record after the app's
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                sim.wait(STOP_TIMEOUT_S)
         _stop(sim)
     wall_s = time.monotonic() - t0
     flight_logs = sorted(out_dir.glob("flight-*.csv"))
@@ -251,6 +267,7 @@ def run_demo(
             "autopilot": autopilot,
             "app_exit_status": app_status,
             "wall_time_s": wall_s,
+            "lockstep": lockstep,
             "output_dir": str(out_dir),
         }
     )

@@ -19,7 +19,7 @@ from typing import Any
 
 import serial
 
-from squeeze_onboard.drivers.base import ChannelMonitor, Clock, ImuCallback, SourceHealth
+from squeeze_onboard.drivers.base import ChannelMonitor, Clock, ConsumedCallback, ImuCallback, SourceHealth
 from squeeze_onboard.drivers.params import ArmImuParams
 from squeeze_onboard.protocol.arm_imu import (
     ARM_COUNT,
@@ -69,12 +69,15 @@ class SerialArmImuSource:
         self._serial: Any = None
         self._connected = False
         self._on_sample: ImuCallback | None = None
+        self._on_consumed: ConsumedCallback | None = None
 
     # -- lifecycle --------------------------------------------------------------------------------
-    def start(self, on_sample: ImuCallback) -> None:
+    def start(self, on_sample: ImuCallback, on_consumed: ConsumedCallback | None = None) -> None:
+        """Publish samples through ``on_sample``; ``on_consumed(n)`` after each read of n bytes."""
         if self._thread is not None:
             raise RuntimeError("SerialArmImuSource already started")
         self._on_sample = on_sample
+        self._on_consumed = on_consumed
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="arm-imu-serial", daemon=True)
         self._thread.start()
@@ -157,6 +160,8 @@ class SerialArmImuSource:
             self._count("bytes_read", len(data))
             for frame in self._decoder.feed(data):
                 self._publish(frame, now)
+            if self._on_consumed is not None:
+                self._on_consumed(len(data))
 
     def _publish(self, frame: ArmImuFrame, now_s: float) -> None:
         arm = frame.arm_index

@@ -20,6 +20,8 @@ from squeeze_onboard.topics import ArmImuSample, MocapPose
 Clock = Callable[[], float]
 PoseCallback = Callable[[MocapPose], None]
 ImuCallback = Callable[[ArmImuSample], None]
+# what a reader consumed since its last call (datagrams; bytes on a serial line): lockstep counts it
+ConsumedCallback = Callable[[int], None]
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,7 +50,7 @@ class SourceHealth:
 class MocapSource(Protocol):
     """Motion capture: publishes ``MocapPose`` (NED/FRD, already converted) per frame."""
 
-    def start(self, on_pose: PoseCallback) -> None: ...
+    def start(self, on_pose: PoseCallback, on_consumed: ConsumedCallback | None = None) -> None: ...
 
     def stop(self) -> None: ...
 
@@ -59,7 +61,7 @@ class MocapSource(Protocol):
 class ArmImuSource(Protocol):
     """The two arm IMUs: publishes ``ArmImuSample`` per decoded frame, either arm."""
 
-    def start(self, on_sample: ImuCallback) -> None: ...
+    def start(self, on_sample: ImuCallback, on_consumed: ConsumedCallback | None = None) -> None: ...
 
     def stop(self) -> None: ...
 

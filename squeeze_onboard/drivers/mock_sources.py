@@ -14,7 +14,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from squeeze_onboard.drivers.base import ChannelMonitor, Clock, ImuCallback, PoseCallback, SourceHealth
+from squeeze_onboard.drivers.base import (
+    ChannelMonitor,
+    Clock,
+    ConsumedCallback,
+    ImuCallback,
+    PoseCallback,
+    SourceHealth,
+)
 from squeeze_onboard.drivers.params import ArmImuParams, MocapParams
 from squeeze_onboard.model.params import GRAVITY_M_S2
 from squeeze_onboard.protocol.arm_imu import ARM_COUNT, UINT16_MOD
@@ -114,7 +121,8 @@ class MockMocapSource:
         self._on_pose: PoseCallback | None = None
         self._thread = _PacedThread("mock-mocap", 1.0 / self._p.mock_rate_hz, self._emit, clock)
 
-    def start(self, on_pose: PoseCallback) -> None:
+    def start(self, on_pose: PoseCallback, on_consumed: ConsumedCallback | None = None) -> None:
+        """``on_consumed`` is unused: this in-process source has nothing a simulator counts."""
         self._on_pose = on_pose
         self._thread.start()
 
@@ -179,7 +187,8 @@ class MockArmImuSource:
         self._on_sample: ImuCallback | None = None
         self._thread = _PacedThread("mock-arm-imu", 1.0 / self._p.expected_rate_hz, self._emit, clock)
 
-    def start(self, on_sample: ImuCallback) -> None:
+    def start(self, on_sample: ImuCallback, on_consumed: ConsumedCallback | None = None) -> None:
+        """``on_consumed`` is unused: this in-process source has nothing a simulator counts."""
         self._on_sample = on_sample
         self._thread.start()
 

@@ -45,7 +45,7 @@ import numpy as np
 from natnet import NatNetClient
 from natnet.packet_buffer import PacketBuffer
 
-from squeeze_onboard.drivers.base import ChannelMonitor, Clock, PoseCallback, SourceHealth
+from squeeze_onboard.drivers.base import ChannelMonitor, Clock, ConsumedCallback, PoseCallback, SourceHealth
 from squeeze_onboard.drivers.params import MocapParams
 from squeeze_onboard.frames.optitrack import motive_position_to_ned, motive_quat_xyzw_to_ned_wxyz
 from squeeze_onboard.topics import MocapPose
@@ -79,16 +79,19 @@ class NatNetMocapSource:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._on_pose: PoseCallback | None = None
+        self._on_consumed: ConsumedCallback | None = None
         self._connected = False
         self._body_id: int | None = params.rigid_body_id if params.rigid_body_id >= 0 else None
         self._last_frame_number: int | None = None
         self._stale_reported = False
 
     # -- lifecycle --------------------------------------------------------------------------------
-    def start(self, on_pose: PoseCallback) -> None:
+    def start(self, on_pose: PoseCallback, on_consumed: ConsumedCallback | None = None) -> None:
+        """Publish poses through ``on_pose``; ``on_consumed(n)`` after each batch of n datagrams read."""
         if self._thread is not None:
             raise RuntimeError("NatNetMocapSource already started")
         self._on_pose = on_pose
+        self._on_consumed = on_consumed
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="natnet-mocap", daemon=True)
         self._thread.start()
@@ -164,6 +167,7 @@ class NatNetMocapSource:
     def _serve(self, client: NatNetClient, version: Any) -> None:
         sockets = _client_sockets(client)
         last_request = -math.inf
+        last_received = sum(getattr(sock, "received", 0) for sock in sockets)
         connected_at = self._clock()
         while not self._stop.is_set():
             now = self._clock()
@@ -187,6 +191,10 @@ class NatNetMocapSource:
                 n = self._count("parse_errors")
                 if n <= _FIRST_ERRORS_LOGGED or n % _LOG_EVERY_N_ERRORS == 0:
                     log.warning("NatNet datagram rejected (%s: %s); %d so far", type(exc).__name__, exc, n)
+            received = sum(getattr(sock, "received", 0) for sock in sockets)
+            if received != last_received and self._on_consumed is not None:
+                self._on_consumed(received - last_received)
+            last_received = received
             if client.protocol_version is None or client.protocol_version != version:
                 self._count("protocol_changes")
                 log.warning("NatNet protocol version changed to %s by a stray packet; reconnecting",
@@ -320,11 +328,13 @@ class _SourceFilteredSocket(socket.socket):
         super().__init__(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
         self._allowed_host = allowed_host
         self._on_foreign = on_foreign
+        self.received = 0  # datagrams from the server (read by the one reader thread)
 
     def recvfrom(self, bufsize: int, flags: int = 0) -> tuple[bytes, Any]:
         while True:  # raises BlockingIOError once the queue is empty, as the library expects
             data, addr = super().recvfrom(bufsize, flags)
             if addr[0] == self._allowed_host:
+                self.received += 1
                 return data, addr
             self._on_foreign((str(addr[0]), int(addr[1])))
 

@@ -49,6 +49,7 @@ class ArmImuPtyCounters:
     frames_skipped_outage: int = 0
     frames_skipped_unplugged: int = 0
     garbage_bytes_written: int = 0
+    bytes_written: int = 0  # everything that went onto the line (frames, parts of frames, garbage)
 
 
 class ArmImuPty:
@@ -243,13 +244,15 @@ class ArmImuPty:
         if self._master_fd is None:
             return 0
         try:
-            return os.write(self._master_fd, data)
+            n = os.write(self._master_fd, data)
         except BlockingIOError:
             return 0
         except OSError as exc:
             if exc.errno in (errno.EIO, errno.EAGAIN):
                 return 0
             raise
+        self.counters.bytes_written += n
+        return n
 
     def inject(self, data: bytes) -> int:
         """Write raw bytes (line noise, a truncated frame) onto the line; returns bytes written."""

@@ -95,6 +95,7 @@ class NatNetServerCounters:
     frames_untracked: int = 0
     send_errors: int = 0  # a send failed (buffer full, no route): the frame is lost, like UDP
     commands_received: int = 0
+    replies_sent: int = 0
     bad_commands: int = 0  # too short, size field inconsistent, or undecodable
     unknown_commands: int = 0
     clients_dropped: int = 0
@@ -233,6 +234,7 @@ class NatNetServer:
     def _reply(self, packet: bytes, addr: tuple[str, int]) -> None:
         try:
             self._command_sock.sendto(packet, addr)
+            self.counters.replies_sent += 1
         except OSError:
             self.counters.send_errors += 1
 

@@ -116,6 +116,7 @@ class UdpEndpoint:
         self.remote = remote
         self.peer: tuple[str, int] | None = None
         self.sent_bytes = 0
+        self.sent_datagrams = 0
         self.dropped = 0
 
     @property
@@ -149,6 +150,7 @@ class UdpEndpoint:
                 self._sock.sendto(data, target)
                 sent += 1
                 self.sent_bytes += len(data)
+                self.sent_datagrams += 1
             except (BlockingIOError, InterruptedError, ConnectionRefusedError):
                 self.dropped += 1
             except OSError as exc:

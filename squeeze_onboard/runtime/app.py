@@ -72,6 +72,7 @@ from squeeze_onboard.runtime.link import (
     PX4_MAIN_MODE_OFFBOARD,
     MavlinkLink,
 )
+from squeeze_onboard.runtime.lockstep import Channel, Pacer
 from squeeze_onboard.runtime.mission import MissionReference, Reference, load_mission
 from squeeze_onboard.runtime.params import MissionSpec
 from squeeze_onboard.runtime.sdnotify import SdNotifier, watchdog_period_s
@@ -153,8 +154,13 @@ class OnboardApp:
         notifier: SdNotifier | None = None,
         log_dir: Path | None = None,
         mission: MissionSpec | None = None,
+        pacer: Pacer | None = None,
     ) -> None:
+        """``clock`` is the app's time (``cmd_run`` passes the loop's ``time``); ``pacer`` paces the
+        readers' hand-overs (None: at once, wall clock; runtime/lockstep.py: the simulator's clock)."""
         self.config = config
+        self._pacer = pacer
+        self._bridge: ThreadBridge | None = None
         self.config_path = config_path
         self._mocap_source = mocap
         self._arm_source = arm_imu
@@ -225,7 +231,8 @@ class OnboardApp:
         loop.set_exception_handler(self._loop_exception)
         self.refusal = self._startup_refusal()
         self.latch.mark_running()
-        bridge = ThreadBridge(loop)
+        bridge = ThreadBridge(loop, self._pacer)
+        self._bridge = bridge
         self.link = self._link_factory(bridge)
         self.link.on_connection_change = self._on_link_change
         self.link.on_message("EXTENDED_SYS_STATE", self._on_extended_state)
@@ -238,8 +245,15 @@ class OnboardApp:
             )
             log.info("flight log: %s", self.flight_log.path)
         self.link.start()
-        self._mocap_source.start(bridge.publisher(self.mocap, lambda m: m.timestamp_s))
-        self._arm_source.start(bridge.publisher(self.arm_samples, lambda s: s.timestamp_s))
+        self._mocap_source.start(
+            bridge.publisher(self.mocap, lambda m: m.timestamp_s, Channel.MOCAP),
+            lambda n: bridge.consumed(Channel.MOCAP, n),
+        )
+        self._arm_source.start(
+            bridge.publisher(self.arm_samples, lambda s: s.timestamp_s, Channel.ARM_IMU),
+            lambda n: bridge.consumed(Channel.ARM_IMU, n),
+        )
+        bridge.pacer.start(self._inputs_open)
         with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
             loop.add_signal_handler(signal.SIGHUP, self.reload)
             loop.add_signal_handler(signal.SIGTERM, self.stop)
@@ -448,6 +462,8 @@ class OnboardApp:
         self._stop_event.set()
 
     async def _shutdown(self, mission_task: asyncio.Task[str] | None) -> None:
+        if self._bridge is not None:  # lockstep: the run is over; what follows runs on the wall clock
+            self._bridge.pacer.detach()
         self.notifier.stopping()
         self.streaming = False
         tasks = [*self._tasks, *([mission_task] if mission_task is not None else [])]
@@ -463,8 +479,17 @@ class OnboardApp:
             self.link.close()
         if self.flight_log is not None:
             self.flight_log.close()
+        if self._bridge is not None:
+            self._bridge.pacer.close()
 
     # ------------------------------------------------------------------ inputs
+    def _inputs_open(self) -> bool:
+        """Both sensor transports are up (called from the pacer's thread: reads snapshots only)."""
+        for source in (self._mocap_source, self._arm_source):
+            health = getattr(source, "health", None)
+            if health is not None and not health().connected:
+                return False
+        return getattr(self._mocap_source, "rigid_body_id", 0) is not None
     def _on_mocap(self, pose: MocapPose) -> None:
         """Every mocap frame: vision to PX4 (at the mocap rate), wake the control loop."""
         now = self.clock()

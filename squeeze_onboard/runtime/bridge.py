@@ -2,19 +2,23 @@
 
 Blocking I/O (serial reads, the NatNet client, the MAVLink socket) runs in named threads. A thread never
 touches application state: it calls ``ThreadBridge.post(fn, *args)``, which queues ``fn`` on the event
-loop with ``call_soon_threadsafe``. Everything else (topics, control step, encoders) runs on the loop
-thread, so it needs no locks.
+loop. Everything else (topics, control step, encoders) runs on the loop thread, so it needs no locks.
+
+How a hand-over reaches the loop is the pacer's business (runtime/lockstep.py): at once in flight and
+wall-clock simulation (``WallClockPacer``), or held until the simulator's tick in lockstep
+(``LockstepGate``). Readers also say how much they consumed (``consumed``), which only lockstep counts.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
+
+from squeeze_onboard.runtime.lockstep import Channel, Pacer, WallClockPacer
 
 T = TypeVar("T")
 
@@ -75,20 +79,25 @@ class Topic(Generic[T]):
 class ThreadBridge:
     """The single hand-over point from worker threads to the event loop."""
 
-    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+    def __init__(self, loop: asyncio.AbstractEventLoop, pacer: Pacer | None = None) -> None:
         self._loop = loop
+        self.pacer: Pacer = pacer if pacer is not None else WallClockPacer(loop)
 
-    def post(self, fn: Callable[..., Any], *args: Any) -> None:
+    def post(self, fn: Callable[..., Any], *args: Any, channel: Channel = Channel.OTHER) -> None:
         """Run ``fn(*args)`` on the loop thread soon. Safe from any thread; dropped once the loop closed."""
-        # The loop is closing during shutdown: a late sample has nowhere to go and is not an error.
-        with contextlib.suppress(RuntimeError):
-            self._loop.call_soon_threadsafe(fn, *args)
+        self.pacer.post(channel, fn, args)
 
-    def publisher(self, topic: Topic[Any], stamp: Callable[[Any], float]) -> Callable[[Any], None]:
+    def consumed(self, channel: Channel, amount: int) -> None:
+        """A reader thread has read ``amount`` (datagrams; bytes on a serial line) and posted what it held."""
+        self.pacer.consumed(channel, amount)
+
+    def publisher(
+        self, topic: Topic[Any], stamp: Callable[[Any], float], channel: Channel = Channel.OTHER
+    ) -> Callable[[Any], None]:
         """A thread-side callable that publishes a message on ``topic`` with its ``stamp(msg)`` time."""
 
         def publish(msg: Any) -> None:
-            self.post(topic.publish, msg, stamp(msg))
+            self.post(topic.publish, msg, stamp(msg), channel=channel)
 
         return publish
 

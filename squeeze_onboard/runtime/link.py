@@ -38,6 +38,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from squeeze_onboard.errors import CommandError, ConfigError
 from squeeze_onboard.runtime.bridge import ReaderThread, ThreadBridge, Topic
 from squeeze_onboard.runtime.encoder import Encoder, NonFiniteError, param_value_from_wire
+from squeeze_onboard.runtime.lockstep import Channel, foreign_job
 from squeeze_onboard.runtime.params import LinkParams
 from squeeze_onboard.runtime.px4_reports import EVENT_MSG_ID, ReportLog, decode_event
 from squeeze_onboard.runtime.signing import (
@@ -393,7 +394,8 @@ class MavlinkLink:
 
             handle = self._mavsdk.first_autopilot_async(timeout_s, on_result)
             try:
-                raw = await fut
+                with foreign_job(loop):
+                    raw = await fut
             finally:
                 self._mavsdk.cancel_first_autopilot(handle)
             if raw is None:
@@ -407,7 +409,9 @@ class MavlinkLink:
             data = self._transport.read(READ_TIMEOUT_S)
             if not data:
                 continue
-            self._bridge.post(self._on_bytes, data, getattr(self._transport, "last_sender", None))
+            sender = getattr(self._transport, "last_sender", None)
+            self._bridge.post(self._on_bytes, data, sender, channel=Channel.MAVLINK)
+            self._bridge.consumed(Channel.MAVLINK, 1)
 
     def _gcs_reader(self, stop: threading.Event) -> None:
         assert self._gcs is not None
@@ -552,7 +556,7 @@ class MavlinkLink:
             )
         elif msg_type == "TIMESYNC" and from_autopilot:
             if msg.tc1 == 0 and self.params.answer_timesync:
-                self.send(self.encoder.timesync(time.monotonic_ns(), msg.ts1))
+                self.send(self.encoder.timesync(round(self._clock() * 1e9), msg.ts1))
                 self.stats.timesync_answered += 1
         elif msg_type == "COMMAND_ACK" and from_autopilot:
             for fut in self._ack_waiters.pop(int(msg.command), []):

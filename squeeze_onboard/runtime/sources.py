@@ -13,12 +13,13 @@ from typing import Any, Protocol
 from squeeze_onboard.topics import ArmImuSample, MocapPose
 
 Publish = Callable[[Any], None]
+Consumed = Callable[[int], None]  # what the reader consumed since its last call (lockstep counts it)
 
 
 class SampleSource(Protocol):
     """Anything that calls ``publish(sample)`` from its own thread between ``start`` and ``stop``."""
 
-    def start(self, publish: Publish) -> None: ...
+    def start(self, publish: Publish, on_consumed: Consumed | None = None) -> None: ...
     def stop(self) -> None: ...
 
 
@@ -28,7 +29,7 @@ class CallbackSource:
     def __init__(self) -> None:
         self._publish: Publish | None = None
 
-    def start(self, publish: Publish) -> None:
+    def start(self, publish: Publish, on_consumed: Consumed | None = None) -> None:
         self._publish = publish
 
     def stop(self) -> None:

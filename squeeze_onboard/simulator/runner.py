@@ -10,7 +10,10 @@ Per autopilot period (1 / ``autopilot.loop_rate_hz``, 4 ms by default):
 5. record the ground truth and send the autopilot's outgoing messages.
 
 Pacing: ``speed`` = 1 keeps sim time on the monotonic clock (what the app needs), > 1 runs faster,
-``lockstep`` drops the pacing entirely (see ``SimRunner.advance``). Single-threaded on purpose: the
+``lockstep`` drops the pacing entirely (see ``SimRunner.advance``). With a ``clock_port`` the app
+takes its time from the simulator (docs/LOCKSTEP.md): the run holds at t = 0 until an app attaches,
+then each period ends with a TICK to it and waits for its ACK; while no app is attached (it died,
+or said BYE) the run follows the wall clock at ``speed``. Single-threaded on purpose: the
 loop costs well under one core at 1x (``squeeze-sim`` prints its load on exit; a ``--lockstep
 --duration`` run gives the speed-up).
 """
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import os
 import time
@@ -33,17 +37,26 @@ from squeeze_onboard.emulators.params import in_windows
 from squeeze_onboard.mockpx4.autopilot import MockAutopilot
 from squeeze_onboard.mockpx4.link import MavlinkEndpoint, SerialEndpoint, UdpEndpoint
 from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.protocol.lockstep import UNCOUNTED, Channels
 from squeeze_onboard.px4sitl.airframe import airframe_text
 from squeeze_onboard.sim.recorder import GroundTruthRecorder
 from squeeze_onboard.sim.simulation import Simulation
 from squeeze_onboard.sim.state import SimState
 from squeeze_onboard.sim.world import World
 from squeeze_onboard.sim_config import SimConfig
+from squeeze_onboard.simulator.lockstep import LockstepServer
 
+# Lockstep (docs/LOCKSTEP.md), wall-clock seconds: an attached app silent this long is given up on;
+# how often the wait looks at the socket and at the app's process; how often a hold reports itself.
+LOCKSTEP_ACK_TIMEOUT_S = 30.0
+LOCKSTEP_POLL_S = 0.002
+LOCKSTEP_HOLD_REPORT_S = 10.0
 # Behind the wall clock by more than this, the loop stops trying to catch up and re-anchors its clock
 # (the overrun is counted and reported) instead of running a burst of fast-forward physics.
 MAX_LAG_S = 0.1
 GROUND_TRUTH_FILE = "ground_truth.csv"
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,12 +83,17 @@ class SimRunner:
         lockstep: bool = False,
         log_dir: str | Path | None = None,
         enable_sensors: bool = True,
+        clock_port: int | None = None,
+        after_detach_s: float | None = None,
     ) -> None:
         if not speed > 0.0 or not math.isfinite(speed):
             raise ValueError(f"speed must be a positive factor, got {speed!r}")
+        if after_detach_s is not None and (clock_port is None or not after_detach_s >= 0.0):
+            raise ValueError(f"after_detach_s {after_detach_s!r}: needs a clock_port and a value >= 0")
         self.config = config
         self.speed = speed
         self.lockstep = lockstep
+        self.after_detach_s = after_detach_s
         self.sim = Simulation(vehicle, config.physics, world, rigid=rigid, seed=seed)
         ap_cfg = config.autopilot
         # the SQUEEZE airframe real PX4 boots (px4sitl/airframe.py), generated from the vehicle: one source
@@ -95,7 +113,13 @@ class SimRunner:
         self.link_dropped_tx = 0
         self._busy_s = 0.0
         self._closed = False
+        self.clock: LockstepServer | None = None
         try:
+            if clock_port is not None:
+                self.clock = LockstepServer(
+                    config.autopilot.bind_host, clock_port,
+                    ack_timeout_s=LOCKSTEP_ACK_TIMEOUT_S, poll_s=LOCKSTEP_POLL_S,
+                )
             self._open_endpoints(enable_sensors, vehicle)
             if self.log_dir is not None:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -149,6 +173,7 @@ class SimRunner:
             "ground_truth_csv": str(self.log_dir / GROUND_TRUTH_FILE) if self.log_dir is not None else None,
             "lockstep": self.lockstep,
             "speed": self.speed,
+            "clock_port": self.clock.port if self.clock is not None else None,
         }
         if self.natnet is not None:
             n = self.config.sensors.natnet
@@ -229,12 +254,19 @@ class SimRunner:
     ) -> RunStats:
         """Run until ``duration_s`` of sim time has passed (None = forever) or ``should_stop()``."""
         wall0 = time.monotonic()
+        if self.clock is not None:
+            self._hold_for_app(should_stop)
         sim0 = self.sim.time_s
-        anchor_wall, anchor_sim = wall0, sim0
+        anchor_wall, anchor_sim = time.monotonic(), sim0
         ticks0, busy0 = self.ticks, self._busy_s
         end = math.inf if duration_s is None else sim0 + duration_s - 1e-9
+        clock = self.clock
         while self.sim.time_s < end and not should_stop():
-            if not self.lockstep:
+            in_step = clock is not None and clock.attached
+            if clock is not None and not in_step:
+                clock.poll(self.sent_to_app())  # a (restarted) app may attach
+                in_step = clock.attached
+            if not self.lockstep and not in_step:
                 due = anchor_wall + (self.sim.time_s - anchor_sim) / self.speed
                 wait = due - time.monotonic()
                 if wait > 0.0:
@@ -243,6 +275,15 @@ class SimRunner:
                     self.overruns += 1
                     anchor_wall, anchor_sim = time.monotonic(), self.sim.time_s
             self.tick()
+            if in_step and clock is not None:
+                t = self.sim.time_s
+                if clock.exchange(self.ticks, t, t + self.tick_s, self.sent_to_app()):
+                    continue
+                if self.after_detach_s is not None:  # the app's run is over: a fixed tail, then stop
+                    end = min(end, t + self.after_detach_s - 1e-9)
+                    clock = None
+                    self.lockstep = True
+                anchor_wall, anchor_sim = time.monotonic(), self.sim.time_s  # back on the wall clock
         wall = time.monotonic() - wall0
         return RunStats(
             self.sim.time_s - sim0,
@@ -252,10 +293,35 @@ class SimRunner:
             (self._busy_s - busy0) / wall if wall > 0.0 else 0.0,
         )
 
+    def sent_to_app(self) -> Channels:
+        """What went to the app so far on each channel the lockstep clock counts (cumulative)."""
+        natnet = UNCOUNTED
+        if self.natnet is not None:
+            natnet = self.natnet.counters.frames_sent + self.natnet.counters.replies_sent
+        arm = self.arm_imu.counters.bytes_written if self.arm_imu is not None else UNCOUNTED
+        api = next((ep for _, ep in self.endpoints if ep.name == "api"), None)
+        mavlink = getattr(api, "sent_datagrams", UNCOUNTED)
+        return Channels(natnet, arm, mavlink)
+
+    def _hold_for_app(self, should_stop: Callable[[], bool]) -> None:
+        """Stay at t = 0, answering NatNet's handshake, until an app attaches to the clock."""
+        assert self.clock is not None
+        waited_since = time.monotonic()
+        while not self.clock.attached and not should_stop():
+            if self.natnet is not None:
+                self.natnet.poll()
+            self.clock.poll(self.sent_to_app())
+            time.sleep(LOCKSTEP_POLL_S)
+            if time.monotonic() - waited_since > LOCKSTEP_HOLD_REPORT_S:
+                log.info("lockstep: holding at t = 0 for an app on UDP port %d", self.clock.port)
+                waited_since = time.monotonic()
+
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
+        if self.clock is not None:
+            self.clock.close()
         for _, ep in self.endpoints:
             ep.close()
         for closable in (self.natnet, self.arm_imu, self.recorder):

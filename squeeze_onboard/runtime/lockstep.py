@@ -1,0 +1,412 @@
+"""The app's side of lockstep (docs/LOCKSTEP.md): the simulator's clock, and the gate that paces inputs.
+
+Two pieces, and they are the only difference between lockstep and wall-clock runs:
+
+- ``LockstepLoop``: an asyncio event loop whose ``time()`` is the simulator's time. Every timer in the
+  app (``asyncio.sleep``, ``wait_for``, the control loop's schedule, failsafe timeouts) and the app's
+  injected clock (``loop.time``) follow it, so nothing else needs to know which mode it runs in.
+- ``LockstepGate``: the pacer of ``ThreadBridge``. Reader threads hand over what they read as always;
+  the gate holds it until the simulator's TICK says how much was sent on each channel and that much
+  has been read, then, on the loop thread, moves time to the tick, delivers what it held in a fixed
+  channel order (mocap, arm IMU, MAVLink, others), lets the loop run until it is idle at that time,
+  and answers ACK. The simulator runs its next period only then, so a run is the same whatever the
+  host's load.
+
+``WallClockPacer`` is the same interface for flight: hand-overs go to the loop at once.
+
+The loop's idle test reads two CPython event-loop attributes (``_ready``, ``_scheduled``); the tests
+pin that (tests/app/test_lockstep.py), so a Python that changes them fails loudly, not quietly.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import functools
+import logging
+import os
+import socket
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor
+from typing import Any, TypeVar, TypeVarTuple, Unpack
+
+from squeeze_onboard.errors import ConfigError
+from squeeze_onboard.protocol.lockstep import (
+    UNCOUNTED,
+    Control,
+    Kind,
+    LockstepProtocolError,
+    Tick,
+    decode,
+    encode_control,
+)
+
+log = logging.getLogger(__name__)
+
+NS_PER_S = 1e9
+_T = TypeVar("_T")
+_Ts = TypeVarTuple("_Ts")
+
+
+class Channel(enum.IntEnum):
+    """Where a hand-over came from; the order is the delivery order within a tick."""
+
+    MOCAP = 0
+    ARM_IMU = 1
+    MAVLINK = 2
+    OTHER = 3  # MAVSDK's results, NatNet descriptions: not counted by the simulator
+
+
+COUNTED = (Channel.MOCAP, Channel.ARM_IMU, Channel.MAVLINK)
+
+
+class WallClockPacer:
+    """Flight (and wall-clock simulation): hand-overs go straight to the loop; nothing is counted."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+
+    def post(self, channel: Channel, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        # The loop is closing during shutdown: a late sample has nowhere to go and is not an error.
+        with contextlib.suppress(RuntimeError):
+            self._loop.call_soon_threadsafe(fn, *args)
+
+    def consumed(self, channel: Channel, amount: int) -> None:
+        """What a reader thread has read and handed over (datagrams, or bytes for the serial line)."""
+
+    def thread_time(self) -> float:
+        return time.monotonic()
+
+    def start(self, inputs_ready: Callable[[], bool]) -> None:
+        """Nothing to attach to."""
+
+    def detach(self) -> None:
+        """Nothing to detach from."""
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+class LockstepLoop(asyncio.SelectorEventLoop):
+    """An event loop on the simulator's clock: ``time()`` moves only when the gate says so."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._virtual_s = 0.0
+        self._wall_anchor: float | None = None  # set once detached: time runs on from there
+        self.foreign_jobs = 0  # work running on other threads whose result the loop awaits
+        self.on_foreign_job_done: Callable[[], None] | None = None
+
+    def time(self) -> float:
+        if self._wall_anchor is not None:
+            return self._virtual_s + (time.monotonic() - self._wall_anchor)
+        return self._virtual_s
+
+    def advance_to(self, t_s: float) -> None:
+        if t_s > self._virtual_s:
+            self._virtual_s = t_s
+
+    def follow_wall_clock(self) -> None:
+        """From now on time runs on the wall clock, continuing from the simulator's last time."""
+        if self._wall_anchor is None:
+            self._wall_anchor = time.monotonic()
+
+    def run_in_executor(
+        self, executor: Executor | None, func: Callable[[Unpack[_Ts]], _T], *args: Unpack[_Ts]
+    ) -> asyncio.Future[_T]:
+        """As asyncio's, counted as a foreign job (MAVSDK's actions block in executor threads)."""
+        future = super().run_in_executor(executor, func, *args)
+        self.begin_foreign_job()
+        future.add_done_callback(lambda _f: self.end_foreign_job())
+        return future
+
+    def begin_foreign_job(self) -> None:
+        self.foreign_jobs += 1
+
+    def end_foreign_job(self) -> None:
+        self.foreign_jobs -= 1
+        if self.on_foreign_job_done is not None:
+            self.on_foreign_job_done()
+
+    def idle(self) -> bool:
+        """Nothing ready to run and no timer due at the current time (loop thread only)."""
+        if self._ready:  # type: ignore[attr-defined]
+            return False
+        now = self._virtual_s
+        return not any(
+            not h.cancelled() and h.when() <= now
+            for h in self._scheduled  # type: ignore[attr-defined]
+        )
+
+
+class LockstepGate:
+    """The app's end of the lockstep channel (see the module doc). Construct on the loop's thread."""
+
+    def __init__(
+        self,
+        loop: LockstepLoop,
+        simulator: tuple[str, int],
+        *,
+        attach_timeout_s: float,
+        stall_timeout_s: float,
+        watch_period_s: float,
+        foreign_job_grace_s: float,
+    ) -> None:
+        self._loop = loop
+        self._simulator = simulator
+        self._attach_timeout_s = attach_timeout_s
+        self._stall_timeout_s = stall_timeout_s
+        self._watch_period_s = watch_period_s
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind(("127.0.0.1", 0))
+        self._sock.setblocking(False)
+        self._lock = threading.Lock()
+        self._held: list[list[tuple[Callable[..., Any], tuple[Any, ...]]]] = [[] for _ in Channel]
+        self._consumed = [0, 0, 0]
+        self._offset = [0, 0, 0]  # added to the simulator's counts after a resync
+        self._pending: Tick | None = None  # the TICK waiting for its inputs
+        self._pending_since = 0.0  # wall clock
+        self._last_acked = -1
+        self._release_scheduled = False
+        self._thread_time_s = 0.0
+        self._closed = threading.Event()
+        self._attached = False
+        self._detached = False
+        self._foreign_job_grace_s = foreign_job_grace_s
+        self._job_wait: tuple[Tick, float] | None = None  # the tick idle but for foreign jobs, since
+        loop.on_foreign_job_done = self._on_foreign_job_done
+        self.ticks = 0
+        self.resyncs = 0
+        self.protocol_errors = 0
+        self._watch: threading.Thread | None = None
+
+    # ---------------------------------------------------------------- lifecycle
+    def start(self, inputs_ready: Callable[[], bool]) -> None:
+        """Listen for TICKs; attach (HELLO) from a thread once ``inputs_ready()`` or after the timeout."""
+        self._loop.add_reader(self._sock.fileno(), self._on_datagram)
+        self._watch = threading.Thread(
+            target=self._watch_body, args=(inputs_ready,), name="lockstep-watch", daemon=True
+        )
+        self._watch.start()
+
+    def detach(self) -> None:
+        """Leave the simulator's clock (loop thread): BYE, no more ACKs, time on the wall clock.
+
+        The app calls it the moment its run has ended, so the tick it leaves at is the same in every
+        run; what it does after (cancelling tasks, joining threads) then takes wall-clock time."""
+        with self._lock:
+            if self._detached:
+                return
+            self._detached = True
+            held = self._held
+            self._held = [[] for _ in Channel]
+        with contextlib.suppress(OSError):
+            self._sock.sendto(encode_control(Kind.BYE), self._simulator)
+        with contextlib.suppress(Exception):
+            self._loop.remove_reader(self._sock.fileno())
+        self._loop.follow_wall_clock()
+        for channel in held:
+            for fn, args in channel:
+                self._loop.call_soon(fn, *args)
+        log.info("lockstep: detached from the simulator's clock at t = %.3f s", self._loop.time())
+
+    def close(self) -> None:
+        if self._closed.is_set():
+            return
+        self.detach()
+        self._closed.set()
+        if self._watch is not None and self._watch is not threading.current_thread():
+            self._watch.join(2.0 * self._watch_period_s)
+        self._sock.close()
+
+    def _watch_body(self, inputs_ready: Callable[[], bool]) -> None:
+        deadline = time.monotonic() + self._attach_timeout_s
+        while not self._closed.is_set() and not inputs_ready() and time.monotonic() < deadline:
+            self._closed.wait(self._watch_period_s)
+        if self._closed.is_set():
+            return
+        if not inputs_ready():
+            log.warning("lockstep: inputs not open after %.1f s; attaching anyway", self._attach_timeout_s)
+        with self._lock:  # what was read before HELLO (the NatNet handshake) is not the simulator's count
+            self._offset = list(self._consumed)
+        self._sock.sendto(encode_control(Kind.HELLO, os.getpid()), self._simulator)
+        self._attached = True
+        log.info("lockstep: attached to the simulator's clock at %s:%d", *self._simulator)
+        while not self._closed.wait(self._watch_period_s):
+            with self._lock:
+                stalled = (
+                    self._pending is not None
+                    and not self._release_scheduled
+                    and time.monotonic() - self._pending_since > self._stall_timeout_s
+                )
+            if stalled:
+                self._call_soon(self._resync)
+            with self._lock:
+                waited = self._job_wait
+                if waited is not None and time.monotonic() - waited[1] > self._foreign_job_grace_s:
+                    self._job_wait = None
+                else:
+                    waited = None
+            if waited is not None:
+                self._call_soon(functools.partial(self._ack_when_idle, waited[0], force=True))
+
+    # ---------------------------------------------------------------- reader threads
+    def post(self, channel: Channel, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        with self._lock:
+            if not self._detached:
+                self._held[channel].append((fn, args))
+                return
+        with contextlib.suppress(RuntimeError):  # detached: as on the wall clock
+            self._loop.call_soon_threadsafe(fn, *args)
+
+    def consumed(self, channel: Channel, amount: int) -> None:
+        with self._lock:
+            self._consumed[channel] += amount
+            ready = self._complete_locked()
+        if ready:
+            self._call_soon(self._release)
+
+    def thread_time(self) -> float:
+        """The time reader threads stamp with: the tick whose inputs they are reading."""
+        if self._detached:
+            return self._loop.time()
+        return self._thread_time_s
+
+    # ---------------------------------------------------------------- loop thread
+    def _on_datagram(self) -> None:
+        while True:
+            try:
+                data = self._sock.recv(256)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return  # ICMP from a simulator not up yet
+            try:
+                msg = decode(data)
+            except LockstepProtocolError as exc:
+                self.protocol_errors += 1
+                log.warning("lockstep: %s", exc)
+                continue
+            if isinstance(msg, Control):
+                continue  # nothing the simulator says besides TICK
+            with self._lock:
+                if self._detached:
+                    return
+                if msg.number <= self._last_acked or self._pending is not None:
+                    continue  # a repeat
+                self._pending = msg
+                self._pending_since = time.monotonic()
+                ready = self._complete_locked()
+            if ready:
+                self._release()
+
+    def _complete_locked(self) -> bool:
+        tick = self._pending
+        if tick is None or self._release_scheduled:
+            return False
+        for ch, sent in zip(COUNTED, tick.sent.as_tuple(), strict=True):
+            if sent != UNCOUNTED and self._consumed[ch] < sent + self._offset[ch]:
+                return False
+        self._release_scheduled = True
+        return True
+
+    def _resync(self) -> None:
+        with self._lock:
+            tick = self._pending
+            if tick is None or self._release_scheduled or self._detached:
+                return
+            short = []
+            for ch, sent in zip(COUNTED, tick.sent.as_tuple(), strict=True):
+                missing = sent + self._offset[ch] - self._consumed[ch]
+                if sent != UNCOUNTED and missing > 0:
+                    self._offset[ch] -= missing
+                    short.append(f"{ch.name.lower()} {missing}")
+            self._release_scheduled = True
+        self.resyncs += 1
+        log.warning("lockstep: tick %d waited %.1f s for inputs that never came (%s); going on without",
+                    tick.number, self._stall_timeout_s, ", ".join(short))
+        self._release()
+
+    def _release(self) -> None:
+        with self._lock:
+            tick = self._pending
+            if tick is None or self._detached:
+                return
+            batch = self._held
+            self._held = [[] for _ in Channel]
+        self._loop.advance_to(tick.time_ns / NS_PER_S)
+        for channel in batch:  # FIFO, each in its own handle as call_soon_threadsafe would run them
+            for fn, args in channel:
+                self._loop.call_soon(fn, *args)
+        self._loop.call_soon(self._ack_when_idle, tick)
+
+    def _ack_when_idle(self, tick: Tick, force: bool = False) -> None:
+        if self._detached or tick.number <= self._last_acked:
+            return
+        if not self._loop.idle():
+            self._loop.call_soon(self._ack_when_idle, tick)
+            return
+        if self._loop.foreign_jobs and not force:
+            # Work on another thread (a MAVSDK call) may hand the loop its result in a moment: give
+            # it up to foreign_job_grace_s of wall clock, re-checked when it ends (job-done hook) or
+            # when the watch thread sees the grace run out. A job that needs the autopilot's answer
+            # gets it in a later tick, so time must go on without it after the grace.
+            with self._lock:
+                self._job_wait = (tick, time.monotonic())
+            return
+        with self._lock:
+            self._job_wait = None
+            self._thread_time_s = tick.next_time_ns / NS_PER_S
+            self._pending = None
+            self._release_scheduled = False
+            self._last_acked = tick.number
+        self.ticks += 1
+        with contextlib.suppress(OSError):
+            self._sock.sendto(encode_control(Kind.ACK, tick.number), self._simulator)
+
+    def _on_foreign_job_done(self) -> None:
+        with self._lock:
+            waited = self._job_wait
+            self._job_wait = None
+        if waited is not None:
+            self._loop.call_soon(self._ack_when_idle, waited[0])
+
+    def _call_soon(self, fn: Callable[[], None]) -> None:
+        with contextlib.suppress(RuntimeError):  # the loop closed: nothing left to pace
+            self._loop.call_soon_threadsafe(fn)
+
+
+Pacer = WallClockPacer | LockstepGate
+
+
+def foreign_job(loop: asyncio.AbstractEventLoop) -> contextlib.AbstractContextManager[None]:
+    """Around an await whose result another thread delivers (not through the bridge): lockstep's loop
+    then waits for it a moment before it lets time go on (see ``LockstepGate``); elsewhere nothing."""
+    if isinstance(loop, LockstepLoop):
+        return _ForeignJob(loop)
+    return contextlib.nullcontext()
+
+
+class _ForeignJob(contextlib.AbstractContextManager[None]):
+    def __init__(self, loop: LockstepLoop) -> None:
+        self._loop = loop
+
+    def __enter__(self) -> None:
+        self._loop.begin_foreign_job()
+
+    def __exit__(self, *exc: object) -> None:
+        self._loop.end_foreign_job()
+
+
+def parse_clock_url(url: str) -> tuple[str, int]:
+    """``udp://HOST:PORT`` of the simulator's lockstep clock -> (host, port); ConfigError naming the fault."""
+    prefix = "udp://"
+    if not url.startswith(prefix):
+        raise ConfigError(f"--lockstep {url!r}: expected udp://HOST:PORT")
+    host, sep, port_text = url[len(prefix):].rpartition(":")
+    if not sep or not host or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise ConfigError(f"--lockstep {url!r}: expected udp://HOST:PORT with a port in 1..65535")
+    return host, int(port_text)

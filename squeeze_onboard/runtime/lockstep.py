@@ -115,7 +115,7 @@ class LockstepLoop(asyncio.SelectorEventLoop):
             self._wall_anchor = time.monotonic()
 
     def run_in_executor(
-        self, executor: Executor | None, func: Callable[[Unpack[_Ts]], _T], *args: Unpack[_Ts]
+        self, executor: Executor | None, func: Callable[[Unpack[_Ts]], _T], *args: *_Ts
     ) -> asyncio.Future[_T]:
         """As asyncio's, counted as a foreign job (MAVSDK's actions block in executor threads)."""
         future = super().run_in_executor(executor, func, *args)

@@ -628,6 +628,9 @@ class OnboardApp:
         if mocap_ok:
             assert pose is not None
             self._watch_for_abort(now, pose, folds, fold_unknown)
+        # At the step's resolution, not only the supervisor's 10 Hz: the mocap-loss action (timeout +
+        # grace, 0.4 s) must go out before PX4's offboard-loss timeout (0.5 s) takes the vehicle.
+        self._check_mocap_loss(now)
         self._check_setpoint_gap(now)
         if out is not None:
             self.step_out.publish(out, now)

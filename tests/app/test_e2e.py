@@ -4,6 +4,9 @@ Success criteria (issue 4): goal within 0.15 m, no crash, arms folded in the obs
 after it, judged on the simulator's ground truth. Failsafes are injected mid-flight: sensor outages
 through the simulator's emulators, a stalled app with SIGSTOP, garbage on the serial line and in every
 UDP socket of the app.
+
+Flights run in lockstep (docs/LOCKSTEP.md: the app on the simulator's clock, the same result whatever
+the host's load) unless what they test is the wall clock itself: the stalled app and the garbage.
 """
 
 from __future__ import annotations
@@ -91,12 +94,28 @@ def test_the_demo_flies_through_the_obstacle(world: str, mode: str, tmp_path: Pa
         overrides=[],
         timeout_s=FLIGHT_TIMEOUT_S,
         plots=False,
+        lockstep=True,
     )
     assert s["app_exit_status"] == 0, (tmp_path / "app.log").read_text()[-3000:]
     assert s["arms_folded_in_obstacle"] and s["arms_back_to_90_deg"]
     assert s["success"], s
     bound = SQUEEZE_FW_GAP_OVERSHOOT_MAX_M if (mode, world) == ("squeeze-firmware", "gap") else None
     assert_flight_quality(s, f"{mode} {world}", bound or OBSTACLE_OVERSHOOT_MAX_M)
+
+
+def test_two_lockstep_flights_with_one_seed_leave_the_same_ground_truth(tmp_path: Path) -> None:
+    """The app on the simulator's clock: the whole closed loop (app, mock PX4, physics, sensors) is one
+    deterministic machine, so the record is the same file, byte for byte (tools/bench_lockstep.py also
+    checks it with both cores loaded)."""
+    truths = []
+    for run in ("a", "b"):
+        out = tmp_path / run
+        s = run_demo(world="open", mode="px4", config_path=CONFIG, out_dir=out, overrides=[],
+                     timeout_s=FLIGHT_TIMEOUT_S, plots=False, lockstep=True)
+        assert s["app_exit_status"] == 0 and s["success"], (out / "app.log").read_text()[-3000:]
+        truths.append((out / "ground_truth.csv").read_bytes())
+    assert len(truths[0]) > 100_000  # a whole flight, not an empty record
+    assert truths[0] == truths[1]
 
 
 @dataclass
@@ -141,9 +160,10 @@ def launch(
     mode: str = "px4",
     sim_extra: tuple[str, ...] = (),
     app_overrides: tuple[str, ...] = (),
+    lockstep: bool = True,
 ) -> Iterator[Run]:
     with reserved_udp_port() as port:
-        sim, info = start_sim(world, mode, out, port, list(sim_extra))
+        sim, info = start_sim(world, mode, out, port, list(sim_extra), lockstep=lockstep)
     try:
         cmd = app_command(CONFIG, info, world, mode, out, list(app_overrides))
         log = (out / "app.log").open("wb")
@@ -186,7 +206,7 @@ def test_arm_imu_outage_flies_on_with_the_last_good_geometry(tmp_path: Path) -> 
 
 
 def test_a_stalled_app_sends_no_stale_setpoint_and_never_takes_back_control(tmp_path: Path) -> None:
-    with launch("open", tmp_path) as run:
+    with launch("open", tmp_path, lockstep=False) as run:  # a stall is a wall-clock event
         run.wait_log("offboard: flying")
         time.sleep(2.0)  # a real flight phase to interrupt, not a condition to wait for
         run.app.send_signal(signal.SIGSTOP)
@@ -374,6 +394,7 @@ def test_the_recommended_contact_set_up_flies_an_off_heading_approach_through_th
         timeout_s=FLIGHT_TIMEOUT_S,
         plots=False,
         sim_extra=["--set", "world.start_yaw_deg=-8"],
+        lockstep=True,
     )
     assert s["app_exit_status"] == 0, (tmp_path / "app.log").read_text()[-3000:]
     assert s["success"] and s["arms_folded_in_obstacle"], s

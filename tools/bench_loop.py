@@ -8,17 +8,33 @@ arrival time is its ``timestamp_s`` (the receive time a driver stamps); the setp
 moment ``sendto`` returned for its SET_POSITION_TARGET_LOCAL_NED. CPU is the process's CPU time over
 the run (all threads) divided by wall time (% of one core) and by the number of steps.
 
-    tools/bench_loop.py [--seconds 5] [--rates 120 250 500] [--mode px4] [--json]
+The app's own share, ``app_cpu_us_per_step``, is the process's CPU time less that of the benchmark's two
+feeder threads (read from their thread CPU clocks): the loop thread, the MAVLink reader and the
+flight-log writer, per step. ``loop_thread_cpu_us_per_step`` is the loop thread's alone (the control
+step, vision, the arm-IMU stage, asyncio). A feeder's hand-over (``call_soon_threadsafe``) counts as the
+feeder's, as the NatNet and serial threads' hand-overs are theirs in the app.
 
-Targets (issue 4): p99 under 2 ms and under 20 % of one core at 250 Hz.
+``--profile N`` also profiles the loop thread with cProfile and prints the N functions with the most
+time of their own, per step, the loop's idle wait (epoll) left out. It is the loop thread's wall time,
+cProfile's own overhead included (about doubling a small function's), and a wait to take the GIL back
+lands in the call that released it (``sendto``); ``py-spy record --nonblocking`` samples without
+either.
+
+    tools/bench_loop.py [--seconds 5] [--rates 120 250 500] [--mode px4] [--json] [--profile 25]
+
+Targets (issue 4): p99 under 2 ms and under 20 % of one core at 250 Hz. Issue 23: at 250 Hz,
+``app_cpu_us_per_step`` at most 150 us and the p99 latency at most 0.5 ms.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import cProfile
+import io
 import json
 import logging
+import pstats
 import socket
 import statistics
 import sys
@@ -72,7 +88,15 @@ class TimedTransport:
         self.inner.close()
 
 
-def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
+def thread_cpu_s(thread: threading.Thread) -> float:
+    """CPU time [s] a running thread has used so far (its POSIX thread CPU clock)."""
+    assert thread.ident is not None
+    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
+
+
+def bench(
+    rate_hz: float, seconds: float, mode: str, profile: cProfile.Profile | None = None
+) -> dict[str, Any]:
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", 0))
     port = sink.getsockname()[1]
@@ -141,7 +165,7 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
             for arm in (0, 1):
                 arms.push(ArmImuSample(t, arm, seq & 0xFFFF, t, (0.0, 0.0, 0.0), (0.0, 0.0, -9.81)))
 
-    async def main() -> tuple[float, float, int]:
+    async def main() -> tuple[float, float, float, float, int]:
         run = asyncio.create_task(app.run())
         while app.link is None:
             await asyncio.sleep(0.01)
@@ -154,18 +178,24 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
         imu.start()
         await asyncio.sleep(WARMUP_S)
         n0 = len(transports[0].sent_s)
-        cpu0, wall0 = time.process_time(), time.monotonic()
+        feeders0 = thread_cpu_s(pusher) + thread_cpu_s(imu)
+        loop0, cpu0, wall0 = time.thread_time(), time.process_time(), time.monotonic()
+        if profile is not None:
+            profile.enable()
         await asyncio.sleep(seconds)
-        cpu1, wall1 = time.process_time(), time.monotonic()
+        if profile is not None:
+            profile.disable()
+        loop1, cpu1, wall1 = time.thread_time(), time.process_time(), time.monotonic()
+        feeders1 = thread_cpu_s(pusher) + thread_cpu_s(imu)
         n1 = len(transports[0].sent_s)
         stop.set()
         pusher.join(2.0)
         imu.join(2.0)
         app.stop()
         await run
-        return cpu1 - cpu0, wall1 - wall0, n1 - n0
+        return cpu1 - cpu0, feeders1 - feeders0, loop1 - loop0, wall1 - wall0, n1 - n0
 
-    cpu_s, wall_s, steps = asyncio.run(main())
+    cpu_s, feeders_s, loop_s, wall_s, steps = asyncio.run(main())
     sink.close()
     # Pair each setpoint with the latest frame that arrived before it (one setpoint per frame).
     latencies: list[float] = []
@@ -196,6 +226,9 @@ def bench(rate_hz: float, seconds: float, mode: str) -> dict[str, Any]:
         },
         "cpu_percent_of_one_core": 100.0 * cpu_s / wall_s,
         "cpu_us_per_step": 1e6 * cpu_s / max(steps, 1),
+        "app_cpu_us_per_step": 1e6 * (cpu_s - feeders_s) / max(steps, 1),
+        "loop_thread_cpu_us_per_step": 1e6 * loop_s / max(steps, 1),
+        "feeders_cpu_us_per_step": 1e6 * feeders_s / max(steps, 1),
         "achieved_rate_hz": steps / wall_s,
     }
 
@@ -208,22 +241,57 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", type=float, nargs="+", default=[120.0, 250.0, 500.0])
     parser.add_argument("--mode", choices=("px4", "attitude", "squeeze-firmware"), default="px4")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument(
+        "--profile", type=int, metavar="N", default=0,
+        help="profile the loop thread (its CPU clock) and print the N functions with the most own time",
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)  # the bench has no autopilot: its arm-IMU warnings are noise
-    results = [bench(r, args.seconds, args.mode) for r in args.rates]
+    results = []
+    for rate in args.rates:
+        profile = cProfile.Profile() if args.profile > 0 else None
+        results.append(bench(rate, args.seconds, args.mode, profile))
+        if profile is not None:
+            report = profile_report(profile, results[-1]["steps"], args.profile, f"{rate:.0f} Hz")
+            print(report, file=sys.stderr if args.json else sys.stdout, flush=True)
     if args.json:
         print(json.dumps({"results": results}, indent=2))
         return 0
     print(
-        f"{'rate Hz':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'CPU %':>7} {'us/step':>8} {'steps/s':>8}"
+        f"{'rate Hz':>8} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} {'CPU %':>7} {'us/step':>8} "
+        f"{'app us':>7} {'loop us':>7} {'steps/s':>8}"
     )
     for r in results:
         lat = r["latency_ms"]
         print(
             f"{r['rate_hz']:8.0f} {lat['p50']:8.3f} {lat['p99']:8.3f} {lat['max']:8.3f} "
-            f"{r['cpu_percent_of_one_core']:7.1f} {r['cpu_us_per_step']:8.0f} {r['achieved_rate_hz']:8.1f}"
+            f"{r['cpu_percent_of_one_core']:7.1f} {r['cpu_us_per_step']:8.0f} "
+            f"{r['app_cpu_us_per_step']:7.0f} {r['loop_thread_cpu_us_per_step']:7.0f} "
+            f"{r['achieved_rate_hz']:8.1f}"
         )
     return 0
+
+
+IDLE_FUNCTIONS = ("<method 'poll' of 'select.epoll' objects>",)  # the loop waiting for work
+
+
+def profile_report(profile: cProfile.Profile, steps: int, top: int, title: str) -> str:
+    """The ``top`` functions by own time on the loop thread (idle wait left out), in us per step."""
+    stats = pstats.Stats(profile, stream=io.StringIO())
+    items = stats.stats.items()  # type: ignore[attr-defined]
+    rows = sorted(
+        (kv for kv in items if kv[0][2] not in IDLE_FUNCTIONS), key=lambda kv: kv[1][2], reverse=True
+    )
+    total = sum(v[2] for _, v in rows)
+    lines = [
+        f"loop thread profile at {title} (cProfile, wall time but epoll, its own overhead included): "
+        f"{1e6 * total / max(steps, 1):.0f} us/step in all",
+        f"{'own us/step':>12} {'calls/step':>11}  function",
+    ]
+    for (path, line, name), (_, ncalls, tottime, _, _) in rows[:top]:
+        where = f"{Path(path).name}:{line}({name})" if path != "~" else name
+        lines.append(f"{1e6 * tottime / max(steps, 1):12.1f} {ncalls / max(steps, 1):11.2f}  {where}")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

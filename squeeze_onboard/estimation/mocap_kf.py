@@ -79,7 +79,10 @@ class MocapKalmanFilter:
         return verdict
 
     def _update(self, t: float, z: FloatArray) -> FrameVerdict:
-        if z.shape != (3,) or not np.all(np.isfinite(z)) or not math.isfinite(t):
+        if z.shape != (3,) or not math.isfinite(t):
+            return FrameVerdict.REJECTED_INVALID
+        z0, z1, z2 = z.tolist()
+        if not (math.isfinite(z0) and math.isfinite(z1) and math.isfinite(z2)):
             return FrameVerdict.REJECTED_INVALID
         p = self._p
         if self._t is None or t - self._t > p.max_gap_s:
@@ -101,8 +104,10 @@ class MocapKalmanFilter:
         self._rejections = 0
         k = P[:, 0] / s  # (2,) gain, the same for every axis
         self._x = x + np.outer(k, innov)
-        # Joseph form keeps P symmetric positive definite whatever the rounding.
-        ikh = np.eye(2) - np.outer(k, [1.0, 0.0])
+        # Joseph form keeps P symmetric positive definite whatever the rounding. I - K H with H = [1, 0],
+        # written out (the same numbers as np.eye(2) - np.outer(k, [1, 0]), without the two temporaries).
+        k0, k1 = k.tolist()
+        ikh = np.array([[1.0 - k0, 0.0 - k0 * 0.0], [0.0 - k1, 1.0 - k1 * 0.0]])
         self._P = ikh @ P @ ikh.T + r2 * np.outer(k, k)
         self._t = t
         return FrameVerdict.ACCEPTED
@@ -115,6 +120,14 @@ class MocapKalmanFilter:
         x, P = self._predicted(dt)
         return PositionEstimate(self._t + dt, x[0].copy(), x[1].copy(),
                                 math.sqrt(P[0, 0]), math.sqrt(P[1, 1]))
+
+    def velocity_at(self, now_s: float) -> FloatArray:
+        """The velocity of ``predict(now_s)`` [m/s, NED], without extrapolating the covariance."""
+        if self._t is None:
+            raise RuntimeError("MocapKalmanFilter has no estimate before its first frame")
+        dt = max(0.0, float(now_s) - self._t)
+        F = np.array([[1.0, dt], [0.0, 1.0]])
+        return (F @ self._x)[1]
 
     def _predicted(self, dt: float) -> tuple[FloatArray, FloatArray]:
         F = np.array([[1.0, dt], [0.0, 1.0]])

@@ -9,6 +9,7 @@ handed a half-built frame. NaN is only written where MAVLink defines it as "unkn
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterable, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -38,6 +39,13 @@ ODOMETRY_FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 ODOMETRY_CHILD_FRAME_BODY_FRD = mavlink.MAV_FRAME_BODY_FRD
 ESTIMATOR_TYPE_VISION = mavlink.MAV_ESTIMATOR_TYPE_VISION
 QUAT_NORM_TOLERANCE = 1e-5  # EKF2 drops a vision quaternion whose norm is further than this from 1
+MAVLINK2_MAGIC = 253
+_V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sysid, compid, msgid 24 bit
+_CRC = struct.Struct("<H")
+_ODOMETRY = mavlink.MAVLink_odometry_message
+_POSITION_TARGET = mavlink.MAVLink_set_position_target_local_ned_message
+_ATTITUDE_TARGET = mavlink.MAVLink_set_attitude_target_message
+_NO_VELOCITY_COVARIANCE = (math.nan,) + (0.0,) * 20  # first element NaN: velocity unknown (MAVLink)
 
 
 class NonFiniteError(FrameError):
@@ -46,6 +54,8 @@ class NonFiniteError(FrameError):
 
 def check_finite(name: str, values: float | Iterable[float]) -> None:
     """Raise NonFiniteError naming ``name`` if any value is not finite."""
+    if isinstance(values, tuple | list) and all(map(math.isfinite, values)):
+        return  # the usual case, without building the error's bookkeeping
     items = (values,) if isinstance(values, int | float) else tuple(values)
     for i, v in enumerate(items):
         if not math.isfinite(v):
@@ -75,6 +85,30 @@ class Encoder:
     def _pack(self, msg: mavlink.MAVLink_message) -> bytes:
         return bytes(msg.pack(self.mav))
 
+    def _frame(self, message: type[mavlink.MAVLink_message], *wire_fields: object) -> bytes:
+        """The bytes ``message(...).pack(self.mav)`` gives, without building the message object.
+
+        ``wire_fields`` in the message's wire order (its ``unpacker`` format, arrays flattened), as the
+        generated ``pack`` passes them. pymavlink's ``MAVLink_message._pack`` for an unsigned MAVLink 2
+        frame: the payload's trailing zero bytes dropped (one byte kept), the header with the current
+        ``seq`` (``pack`` does not advance it), the X.25 CRC over all but the magic byte, then the
+        message's CRC extra. A signing ``self.mav`` goes through pymavlink itself.
+        """
+        mav = self.mav
+        payload = message.unpacker.pack(*wire_fields)
+        if mav.signing.sign_outgoing:
+            raise RuntimeError("Encoder._frame writes unsigned frames only; the link signs them")
+        payload = payload.rstrip(b"\x00") or payload[:1]
+        msg_id = message.id
+        header = _V2_HEADER.pack(
+            MAVLINK2_MAGIC, len(payload), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+            msg_id & 0xFFFF, msg_id >> 16,
+        )
+        body = header[1:] + payload
+        crc = mavlink.x25crc(body)
+        crc.accumulate(bytes((message.crc_extra,)))
+        return header[:1] + body + _CRC.pack(crc.crc)
+
     def odometry(
         self,
         time_usec: int,
@@ -90,31 +124,27 @@ class Encoder:
         check_finite("vision std", (position_std_m, attitude_std_rad))
         pos_var = position_std_m**2
         att_var = attitude_std_rad**2
-        # Upper-triangular 6x6 (21 values): variances on the diagonal, 0 elsewhere.
-        pose_cov = [0.0] * 21
-        for i, idx in enumerate((0, 6, 11, 15, 18, 20)):
-            pose_cov[idx] = pos_var if i < 3 else att_var
-        vel_cov = [math.nan] + [0.0] * 20  # first element NaN: velocity unknown (MAVLink convention)
+        # Upper-triangular 6x6 (21 values): variances on the diagonal (0, 6, 11, 15, 18, 20), 0 elsewhere.
+        pose_cov = (
+            pos_var, 0.0, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0,
+            att_var, 0.0, 0.0, att_var, 0.0, att_var,
+        )
         nan = math.nan
-        msg = self.mav.odometry_encode(
+        return self._frame(
+            _ODOMETRY,
             time_usec,
+            *position_ned_m,
+            *q,
+            nan, nan, nan,  # velocity: unknown
+            nan, nan, nan,  # body rates: unknown
+            *pose_cov,
+            *_NO_VELOCITY_COVARIANCE,
             ODOMETRY_FRAME_LOCAL_NED,
             ODOMETRY_CHILD_FRAME_BODY_FRD,
-            *position_ned_m,
-            q,
-            nan,
-            nan,
-            nan,
-            nan,
-            nan,
-            nan,
-            pose_cov,
-            vel_cov,
             reset_counter,
             ESTIMATOR_TYPE_VISION,
-            100,
+            100,  # quality [%]
         )
-        return self._pack(msg)
 
     def vision_position_estimate(
         self,
@@ -147,19 +177,19 @@ class Encoder:
         if acceleration_ned_m_s2 is not None:
             check_finite("setpoint acceleration_ned_m_s2", acceleration_ned_m_s2)
         acc = (0.0, 0.0, 0.0) if acceleration_ned_m_s2 is None else tuple(acceleration_ned_m_s2)
-        msg = self.mav.set_position_target_local_ned_encode(
+        return self._frame(
+            _POSITION_TARGET,
             time_boot_ms & 0xFFFFFFFF,
-            self.target_system,
-            self.target_component,
-            mavlink.MAV_FRAME_LOCAL_NED,
-            POS_VEL_YAW_TYPE_MASK if acceleration_ned_m_s2 is None else POS_VEL_ACC_YAW_TYPE_MASK,
             *position_ned_m,
             *velocity_ned_m_s,
             *acc,
             yaw_rad,
-            0.0,
+            0.0,  # yaw rate
+            POS_VEL_YAW_TYPE_MASK if acceleration_ned_m_s2 is None else POS_VEL_ACC_YAW_TYPE_MASK,
+            self.target_system,
+            self.target_component,
+            mavlink.MAV_FRAME_LOCAL_NED,
         )
-        return self._pack(msg)
 
     def attitude_target(
         self, time_boot_ms: int, quat_ned_frd_wxyz: Sequence[float], thrust_normalised: float
@@ -168,18 +198,16 @@ class Encoder:
         check_finite("attitude setpoint thrust", thrust_normalised)
         if not 0.0 <= thrust_normalised <= 1.0:
             raise NonFiniteError(f"refusing to send thrust {thrust_normalised!r}: outside 0..1")
-        msg = self.mav.set_attitude_target_encode(
+        return self._frame(
+            _ATTITUDE_TARGET,
             time_boot_ms & 0xFFFFFFFF,
+            *q,
+            0.0, 0.0, 0.0,  # body rates (ignored: ATTITUDE_IGNORE_RATES_MASK)
+            thrust_normalised,
             self.target_system,
             self.target_component,
             ATTITUDE_IGNORE_RATES_MASK,
-            q,
-            0.0,
-            0.0,
-            0.0,
-            thrust_normalised,
         )
-        return self._pack(msg)
 
     def sqzgeom(
         self,

@@ -49,4 +49,4 @@ class VelocityStage:
         t = self.filter.time_s
         if t is None or now_s - t > self._max_age_s:
             return None
-        return self.filter.predict(now_s).velocity_ned_m_s
+        return self.filter.velocity_at(now_s)

@@ -112,6 +112,12 @@ def quat_to_euler_zyx(q: FloatArray) -> tuple[float, float, float]:
     return roll, pitch, yaw
 
 
+def yaw_of_quat(q_wxyz: tuple[float, float, float, float]) -> float:
+    """``yaw_of_rotation(quat_to_rotation(q))`` from the two entries it reads (the same arithmetic)."""
+    w, x, y, z = q_wxyz
+    return math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+
+
 def yaw_of_rotation(R: FloatArray) -> float:
     """Heading [rad] of the body x axis projected on the horizontal plane (NED: 0 = north, +pi/2 = east)."""
     return math.atan2(R[1, 0], R[0, 0])

@@ -40,6 +40,7 @@ import numpy as np
 
 from squeeze_onboard.errors import ArmingError, CommandError, ConfigError, PreflightError, SqueezeError
 from squeeze_onboard.frames.optitrack import enu_position_to_ned
+from squeeze_onboard.model import MassProperties
 from squeeze_onboard.model.rotations import quat_to_euler_zyx
 from squeeze_onboard.runtime import arming as arming_mod
 from squeeze_onboard.runtime import preflight as preflight_mod
@@ -191,6 +192,7 @@ class OnboardApp:
         # airframe that is not ours: PX4 accepts any CA_ROTOR* values).
         self.airframe_verified = False
         self._geometry_target: GeometryTarget | None = None
+        self._geometry_props: MassProperties | None = None  # what _geometry_target was computed from
         self._geometry_policy = GeometryPushPolicy(config.geometry_updates)
         self._last_sqzgeom_s = -math.inf
         self._last_watchdog_s = -math.inf
@@ -215,6 +217,8 @@ class OnboardApp:
         self._ground_down_m: float | None = None  # NED down of the take-off point (the crash height)
         self._leg_start: tuple[int, np.ndarray] | None = None  # (leg, NED start) of the leg flown
         self._first_fold_progress_m: float | None = None
+        # (start, end, end - start, its length) of the leg _leg_progress measures along
+        self._leg_line: tuple[np.ndarray, list[float], np.ndarray, float] | None = None
         self._last_setpoint_s = -math.inf
         self.on_step: Callable[[StepOutput, bool], None] | None = None  # tests and the bench observe steps
 
@@ -606,9 +610,11 @@ class OnboardApp:
         self._check_setpoint_gap(now)
         if out is not None:
             self.step_out.publish(out, now)
-            self._geometry_target = geometry_target(
-                out.props, self.control.nominal, self.config.geometry_updates
-            )
+            if out.props is not self._geometry_props:  # the same fold: the same (cached) properties
+                self._geometry_props = out.props
+                self._geometry_target = geometry_target(
+                    out.props, self.control.nominal, self.config.geometry_updates
+                )
             assert pose is not None
             # Mocap trigger: one setpoint per frame; a backstop step on the same frame resends nothing.
             new_input = self.config.offboard.trigger == "timer" or pose.frame_number != self._last_sent_frame
@@ -744,10 +750,14 @@ class OnboardApp:
             self._leg_start = (ref.leg_index, start)
             self._first_fold_progress_m = None
         start = self._leg_start[1]
-        length = float(np.linalg.norm(end - start))
+        line = self._leg_line
+        if line is None or line[0] is not start or line[1] != end.tolist():  # a new leg: its line
+            along = end - start
+            line = self._leg_line = (start, end.tolist(), along, float(np.linalg.norm(along)))
+        _, _, along, length = line
         if length <= 0.0:
             return None
-        progress = float((end - start) @ (np.asarray(pose.position_ned_m) - start)) / length
+        progress = float(along @ (np.asarray(pose.position_ned_m) - start)) / length
         if folded and self._first_fold_progress_m is None:
             self._first_fold_progress_m = progress
         return progress
@@ -1269,6 +1279,4 @@ class OnboardApp:
 
 
 def _pose_finite(pose: MocapPose) -> bool:
-    return all(math.isfinite(v) for v in pose.position_ned_m) and all(
-        math.isfinite(v) for v in pose.quat_ned_frd_wxyz
-    )
+    return all(map(math.isfinite, pose.position_ned_m)) and all(map(math.isfinite, pose.quat_ned_frd_wxyz))

@@ -26,7 +26,7 @@ from squeeze_onboard.control.params import ControlParams
 from squeeze_onboard.control.position import PositionController
 from squeeze_onboard.errors import SqueezeError
 from squeeze_onboard.model import MassProperties, VehicleParams, mass_properties
-from squeeze_onboard.model.rotations import quat_to_rotation, rotation_to_quat, wrap_pi, yaw_of_rotation
+from squeeze_onboard.model.rotations import quat_to_rotation, rotation_to_quat, wrap_pi, yaw_of_quat
 from squeeze_onboard.model.thrust_model import ThrustModel
 from squeeze_onboard.runtime.mission import Reference
 from squeeze_onboard.runtime.params import MissionSpec, OffboardParams
@@ -159,8 +159,7 @@ class ControlStep:
                     self._held_beta_rad[i] = beta_i
         beta = (self._held_beta_rad[0], self._held_beta_rad[1])
         props = self.mass_properties(beta)
-        R = quat_to_rotation(np.asarray(pose.quat_ned_frd_wxyz))
-        yaw = yaw_of_rotation(R)
+        yaw = yaw_of_quat(pose.quat_ned_frd_wxyz)
         if ref is None:
             self._engaged = False
             self.contact_assist.reset()

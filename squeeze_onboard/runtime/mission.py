@@ -160,6 +160,10 @@ class MissionReference:
         self._leg = -1
         self._leg_t0 = 0.0
         self._from = self._start.copy()
+        # (target, from, length, direction) of the line flown: recomputed only when the target or the
+        # start is another array (both are replaced, never changed in place)
+        self._line: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
+        self._right: tuple[float, np.ndarray] | None = None  # (direction, _right_ned) of the last call
         self._heading = 0.0  # the yaw flown on this leg: its direction plus the leg's heading offset
         self._direction_rad = 0.0  # NED yaw of the leg's horizontal direction (the line's geometry)
         self._hover_until = math.inf
@@ -253,8 +257,25 @@ class MissionReference:
         return self.spec.max_lead_m
 
     def _right_ned(self) -> np.ndarray:
-        """Unit vector to the right of the leg's line (horizontal, NED)."""
-        return np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
+        """Unit vector to the right of the leg's line (horizontal, NED). Read-only: it is reused."""
+        right = self._right
+        if right is None or right[0] != self._direction_rad:
+            vector = np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
+            vector.flags.writeable = False
+            right = self._right = (self._direction_rad, vector)
+        return right[1]
+
+    def _line_geometry(self, target: np.ndarray) -> tuple[float, np.ndarray]:
+        """(|target - from|, the unit direction or zeros below MIN_LEG_LENGTH_M); the direction is
+        read-only (it is reused)."""
+        line = self._line
+        if line is None or line[0] is not target or line[1] is not self._from:
+            delta = target - self._from
+            length = float(np.linalg.norm(delta))
+            direction = delta / length if length >= MIN_LEG_LENGTH_M else np.zeros(3)
+            direction.flags.writeable = False
+            line = self._line = (target, self._from, length, direction)
+        return line[2], line[3]
 
     def _next_leg(self, now_s: float) -> None:
         self._leg += 1
@@ -762,12 +783,11 @@ class MissionReference:
                     self._phase = "done"
             return self._hold(now_s)
         target = self._target()
-        delta = target - self._from
-        length = float(np.linalg.norm(delta))
+        length, direction = self._line_geometry(target)
         position = np.asarray(position_ned_m, dtype=float)
-        direction = delta / length if length >= MIN_LEG_LENGTH_M else np.zeros(3)
-        vehicle_progress = float(direction @ (position - self._from))
-        cross_track = float(self._right_ned() @ (position - self._from))
+        offset = position - self._from
+        vehicle_progress = float(direction @ offset)
+        cross_track = float(self._right_ned() @ offset)
         last_s = self._last_s
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
         if fold_unknown:
@@ -850,12 +870,18 @@ class MissionReference:
         leg_adm = self._leg >= 0 and self._phase == "leg" and self.spec.segments[self._leg].admittance
         return Reference(
             now_s,
-            (float(pos[0]), float(pos[1]), float(pos[2])),
-            (float(vel[0]), float(vel[1]), float(vel[2])),
+            _vec3(pos),
+            _vec3(vel),
             self._heading,
             self._phase,
             self._leg if self._phase != "takeoff" else -1,
             leg_adm,
-            (0.0, 0.0, 0.0) if acc is None else (float(acc[0]), float(acc[1]), float(acc[2])),
+            (0.0, 0.0, 0.0) if acc is None else _vec3(acc),
             self._direction_rad if self._opening_bound and self._phase == "leg" else None,
         )
+
+
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    """A 3-vector as a tuple of Python floats (the same numbers)."""
+    x, y, z = v.tolist()
+    return (x, y, z)

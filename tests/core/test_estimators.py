@@ -7,6 +7,8 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from squeeze_onboard.estimation import (
     ArmAngleEstimator,
@@ -17,7 +19,13 @@ from squeeze_onboard.estimation import (
     arm_angle_estimator,
 )
 from squeeze_onboard.model import VehicleParams
-from squeeze_onboard.model.rotations import exp_so3, quat_to_rotation, rotation_to_quat, yaw_of_rotation
+from squeeze_onboard.model.rotations import (
+    exp_so3,
+    quat_to_rotation,
+    rotation_to_quat,
+    yaw_of_quat,
+    yaw_of_rotation,
+)
 from squeeze_onboard.topics import ArmImuSample, BodyAttitude
 
 EST = EstimationParams()
@@ -356,3 +364,10 @@ def test_after_a_fold_and_back_a_drifted_estimate_returns_to_the_stop() -> None:
         run = _fold_run(beta, 35.0, bias_rad_s=math.radians(0.5), bias_step=(4.0, step))
         late = [abs(e - b) for t, e, b in run if t > 30.0]
         assert max(late) < math.radians(0.5), math.degrees(max(late))
+
+
+@given(st.tuples(*[st.floats(-1.0, 1.0)] * 4).filter(lambda q: sum(c * c for c in q) > 0.1))
+def test_yaw_of_quat_is_the_rotations_yaw_bit_for_bit(q: tuple[float, float, float, float]) -> None:
+    n = math.sqrt(sum(c * c for c in q))
+    unit = (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+    assert yaw_of_quat(unit) == yaw_of_rotation(quat_to_rotation(np.asarray(unit)))

@@ -42,6 +42,9 @@ QUAT_NORM_TOLERANCE = 1e-5  # EKF2 drops a vision quaternion whose norm is furth
 MAVLINK2_MAGIC = 253
 _V2_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sysid, compid, msgid 24 bit
 _CRC = struct.Struct("<H")
+_CRC_SEED = 0xFFFF  # X.25 / MCRF4XX initial value
+# pymavlink's C CRC (fastcrc) when installed, the same function pymavlink's x25crc calls; None without it
+_MCRF4XX = getattr(mavlink, "mcrf4xx", None)
 _ODOMETRY = mavlink.MAVLink_odometry_message
 _POSITION_TARGET = mavlink.MAVLink_set_position_target_local_ned_message
 _ATTITUDE_TARGET = mavlink.MAVLink_set_attitude_target_message
@@ -105,9 +108,12 @@ class Encoder:
             msg_id & 0xFFFF, msg_id >> 16,
         )
         body = header[1:] + payload
-        crc = mavlink.x25crc(body)
-        crc.accumulate(bytes((message.crc_extra,)))
-        return header[:1] + body + _CRC.pack(crc.crc)
+        checked = body + bytes((message.crc_extra,))  # the CRC runs on over the CRC extra byte
+        if _MCRF4XX is not None:
+            crc = _MCRF4XX(checked, _CRC_SEED)
+        else:
+            crc = mavlink.x25crc(checked).crc
+        return header[:1] + body + _CRC.pack(crc)
 
     def odometry(
         self,

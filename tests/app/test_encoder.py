@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
+from squeeze_onboard.runtime import encoder as encoder_module
 from squeeze_onboard.runtime.encoder import (
     ATTITUDE_IGNORE_RATES_MASK,
     ESTIMATOR_TYPE_VISION,
@@ -67,3 +69,12 @@ def test_attitude_target_bytes_are_pymavlinks(time_ms: int, q: tuple, thrust: fl
         time_ms & 0xFFFFFFFF, 1, 1, ATTITUDE_IGNORE_RATES_MASK, normalised_quat("q", q), 0.0, 0.0, 0.0, thrust
     )
     assert encoder.attitude_target(time_ms, q, thrust) == bytes(msg.pack(encoder.mav))
+
+
+def test_the_pure_python_crc_gives_the_same_frame(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without fastcrc (pymavlink then computes the CRC in Python) the frame is the same."""
+    fast = _encoder(7).position_target(1234, (1.0, -2.0, 0.5), (0.1, 0.0, -0.2), 0.3, (0.0, 0.0, 0.05))
+    monkeypatch.setattr(encoder_module, "_MCRF4XX", None)
+    monkeypatch.setattr(mavlink, "x25crc", mavlink._x25crc_slow)
+    slow = _encoder(7).position_target(1234, (1.0, -2.0, 0.5), (0.1, 0.0, -0.2), 0.3, (0.0, 0.0, 0.05))
+    assert slow == fast

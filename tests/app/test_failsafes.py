@@ -180,16 +180,23 @@ def _supervise_for(seconds: float) -> Any:
     return scenario
 
 
+# The flights of a test about what follows an abort: a host stall of a loaded test machine longer than the
+# shipped COM_OF_LOSS_T (0.5 s) aborts a flight before its scenario ran ("no setpoint within the
+# offboard-loss timeout"); preflight sets this on the fake PX4, so both sides agree on the longer one.
+STALL_TOLERANT = "preflight.offboard_loss_timeout_s=3.0"
+
+
 @pytest.mark.integration
 def test_after_an_abort_a_restart_never_arms_until_clear_abort(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    first = fly(LONG_MISSION, scenario=_lose_mocap, state_dir=tmp_path)
+    first = fly(LONG_MISSION, STALL_TOLERANT, scenario=_lose_mocap, state_dir=tmp_path)
+    assert first.px4.params["COM_OF_LOSS_T"][0] == pytest.approx(3.0)  # PX4 was told the same
     assert first.status == ExitCode.ABORTED and first.status in ABORT_EXIT_CODES
     assert _latch(tmp_path)["reason"] == "aborted: mocap lost"
     assert not (tmp_path / RUN_MARKER_FILE).exists()  # the run itself ended cleanly
     # systemd restarts it (as if RestartPreventExitStatus were missing): it must not fly.
-    second = fly(SHORT_MISSION, scenario=_supervise_for(2.0), state_dir=tmp_path)
+    second = fly(SHORT_MISSION, STALL_TOLERANT, scenario=_supervise_for(2.0), state_dir=tmp_path)
     assert second.status == ExitCode.LATCHED
     assert "abort latch set" in second.app.mission_result and "mocap lost" in second.app.mission_result
     assert second.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
@@ -204,7 +211,7 @@ def test_after_an_abort_a_restart_never_arms_until_clear_abort(
     assert not (tmp_path / LATCH_FILE).exists()
     assert cli_main(["clear-abort", "--state-dir", str(tmp_path)]) == 0
     assert "nothing cleared" in capsys.readouterr().out
-    third = fly(SHORT_MISSION, state_dir=tmp_path)
+    third = fly(SHORT_MISSION, STALL_TOLERANT, state_dir=tmp_path)
     assert third.status == ExitCode.OK and third.app.mission_result == "done"
 
 

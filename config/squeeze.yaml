@@ -198,6 +198,8 @@ abort:  # When the app gives up on a mission in flight and how it gets clear (ru
   no_progress_s: 15
   no_progress_m: 0.05  # [m] progress along the leg that resets the no-progress budget
   max_fold_held_s: 30  # [s] arms folded longer than this in one contact aborts
+  # a contact rule (wedge, rebound, hook: mission.retry_*) that fires again with mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on
+  on_retries_exhausted: true
   clearance_m: 0  # [m] 0: the unfolded frame's full width; how far before the first fold the back-out hovers
   back_out_speed_m_s: 0.2  # [m/s] speed of the back-out along the approach
   back_out_hover_s: 1  # [s] hover at the back-out point before landing there

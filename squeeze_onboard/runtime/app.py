@@ -730,7 +730,8 @@ class OnboardApp:
         rate = math.hypot(body.omega_frd_rad_s[0], body.omega_frd_rad_s[1]) if body is not None else None
         folded = None if fold_unknown or folds is None else max(folds) > self.mission_spec.contact_fold_rad
         progress = self._leg_progress(pose, folded)
-        reason = self.abort_monitor.update(now, tilt, rate, folded, progress)
+        exhausted = self.reference.retries_exhausted if self.reference is not None else None
+        reason = self.abort_monitor.update(now, tilt, rate, folded, progress, exhausted)
         if reason is not None:
             self._begin_safe_abort(now, pose, reason)
 

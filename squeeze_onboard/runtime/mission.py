@@ -197,6 +197,9 @@ class MissionReference:
         # release_hold_s: "held" once the folded frame stood that long, "moving" once it then moves again
         self._release_state: Literal["none", "held", "moving"] = "none"
         self.retries: list[Retry] = []
+        # The first contact rule that fired again with max_retries used up on its leg (the vehicle pushes
+        # on; the app's abort criterion "retries exhausted", abort.on_retries_exhausted, gives up).
+        self.retries_exhausted: Retry | None = None
 
     @property
     def phase(self) -> Phase:
@@ -396,7 +399,7 @@ class MissionReference:
         rule cannot tell: it waits.
         """
         spec = self.spec
-        if spec.hook_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
+        if spec.hook_stall_s <= 0.0 or self._leg < 0:
             return
         from_m = self._obstacle_from_m
         if from_m is None or vehicle_progress_m - from_m > spec.retry_max_depth_m:
@@ -409,7 +412,7 @@ class MissionReference:
             self._hook_clock.reset()
             return
         stalled_s = self._hook_clock.stalled_s(now_s, vehicle_progress_m, spec.retry_progress_m)
-        if stalled_s is not None and stalled_s >= spec.hook_stall_s:
+        if stalled_s is not None and stalled_s >= spec.hook_stall_s and self._may_retry(now_s, "hook"):
             self._start_retry(now_s, vehicle_progress_m, "hook")
 
     def _watch_for_wedge(
@@ -426,7 +429,7 @@ class MissionReference:
         the side that sits deeper in its wall end, so the retry moves the leg's line towards the other.
         """
         spec = self.spec
-        if spec.retry_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
+        if spec.retry_stall_s <= 0.0 or self._leg < 0:
             return
         if not folded or fold_rad is None:
             self._stall_clock.reset()
@@ -448,7 +451,7 @@ class MissionReference:
             self._stall_asymmetry = []
             return
         self._stall_asymmetry.append(fold_rad[0] - fold_rad[1])
-        if stalled_s < spec.retry_stall_s:
+        if stalled_s < spec.retry_stall_s or not self._may_retry(now_s, "wedge"):
             return
         asymmetry = sum(self._stall_asymmetry) / len(self._stall_asymmetry)
         if abs(asymmetry) > spec.retry_asymmetry_rad:
@@ -457,6 +460,15 @@ class MissionReference:
             side = 1.0 if asymmetry > 0.0 else -1.0
             self._shift_m = _within(cross_track_m + side * spec.retry_shift_m, spec.retry_max_shift_m)
         self._start_retry(now_s, vehicle_progress_m, "wedge")
+
+    def _may_retry(self, now_s: float, cause: RetryCause) -> bool:
+        """Whether a contact rule that fired may start a retry; with max_retries used up on this leg the
+        first such rule is recorded (``retries_exhausted``) and the vehicle pushes on."""
+        if self._retries < self.spec.max_retries:
+            return True
+        if self.retries_exhausted is None:
+            self.retries_exhausted = Retry(self._leg, now_s, self._shift_m, cause)
+        return False
 
     def _start_retry(self, now_s: float, vehicle_progress_m: float, cause: RetryCause) -> None:
         """Back the reference off retry_back_off_m behind the vehicle, hold, then try at retry_speed_m_s;
@@ -487,14 +499,10 @@ class MissionReference:
                 self._touch_progress_m = vehicle_progress_m
             return
         touch, self._touch_progress_m = self._touch_progress_m, None
-        if (
-            touch is None
-            or self._retries >= spec.max_retries
-            or self._leg < 0
-            or vehicle_progress_m > touch + spec.retry_progress_m
-        ):
+        if touch is None or self._leg < 0 or vehicle_progress_m > touch + spec.retry_progress_m:
             return
-        self._start_retry(now_s, vehicle_progress_m, "rebound")
+        if self._may_retry(now_s, "rebound"):
+            self._start_retry(now_s, vehicle_progress_m, "rebound")
 
     def _watch_for_release(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
         """The release brake (release_hold_s): a folded frame held that long that then moves again pops in.

@@ -347,6 +347,11 @@ class AbortParams:
     max_fold_held_s: float = field_spec(
         30.0, unit="s", min=0.0, min_exclusive=True, doc="arms folded longer than this in one contact aborts"
     )
+    on_retries_exhausted: bool = field_spec(
+        True,
+        doc="a contact rule (wedge, rebound, hook: mission.retry_*) that fires again with "
+        "mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on",
+    )
     clearance_m: float = field_spec(
         0.0,
         unit="m",
@@ -745,7 +750,9 @@ class MissionSpec:
         doc="the rest of the leg is flown at least this fast after a retry: a slow entry bounces off the "
         "springs, one at 0.5 m/s folds the arms",
     )
-    max_retries: int = field_spec(2, min=0, max=10, doc="retries per leg; after that the vehicle pushes on")
+    max_retries: int = field_spec(
+        2, min=0, max=10, doc="retries per leg; after that abort.on_retries_exhausted"
+    )
     retry_on_rebound: bool = field_spec(
         False,
         doc="a contact that ends with the vehicle no more than retry_progress_m further along than where "

@@ -224,6 +224,22 @@ def test_a_right_wedge_shifts_left_a_symmetric_one_not_at_all_and_retries_are_li
     assert len(ref.retries) == 3 and all(r.shift_m == 0.0 for r in ref.retries)
 
 
+def test_a_wedge_that_fires_again_with_its_retries_used_up_is_recorded_as_retries_exhausted() -> None:
+    spec = _retry_spec(max_retries=2)
+    ref, out = _fly_into_a_wedge(spec, (1.0, 1.0))  # wedged on every try
+    assert len(ref.retries) == 2
+    exhausted = ref.retries_exhausted
+    assert exhausted is not None and (exhausted.leg, exhausted.cause) == (0, "wedge")
+    # The third wedge: retry_stall_s after the last try met the wedge again, with no back-off of its own.
+    assert exhausted.time_s > ref.retries[-1].time_s + spec.retry_hold_s + spec.retry_stall_s
+    after = [r.position_ned_m[0] for r in out if r.timestamp_s > exhausted.time_s]
+    assert all(b >= a - 1e-12 for a, b in itertools.pairwise(after))  # the mission itself pushes on
+    through, _ = _fly_into_a_wedge(spec, (1.0, 1.0), release_after=2)  # freed on the last try
+    assert len(through.retries) == 2 and through.retries_exhausted is None
+    off, _ = _fly_into_a_wedge(_retry_spec(retry_stall_s=0.0), (1.0, 1.0))  # no wedge rule: nothing to use up
+    assert off.retries_exhausted is None
+
+
 def test_sliding_slowly_through_with_the_arms_folded_is_not_a_wedge() -> None:
     spec = _retry_spec()
     ref = MissionReference(spec)
@@ -353,7 +369,11 @@ def test_a_bounce_off_the_entrance_backs_off_and_retries_faster_on_the_line() ->
 
 def test_bounces_are_retried_at_most_max_retries_and_not_without_the_option() -> None:
     ref, out = _bounce_off(_retry_spec(retry_stall_s=0.0, retry_on_rebound=True, max_retries=2), 5)
-    assert [r.cause for r in ref.retries] == ["rebound", "rebound"]
+    assert [r.cause for r in ref.retries] == ["rebound", "rebound"] and ref.retries_exhausted is None
+    # (touches during a back-off are not watched: five touches are two rebounds; twenty give a third)
+    ref, out = _bounce_off(_retry_spec(retry_stall_s=0.0, retry_on_rebound=True, max_retries=2), 20)
+    assert len(ref.retries) == 2
+    assert ref.retries_exhausted is not None and ref.retries_exhausted.cause == "rebound"
     ref, out = _bounce_off(_retry_spec(retry_stall_s=0.0, retry_on_rebound=False), 5)
     assert not ref.retries and out[-1].phase == "hover"
 
@@ -785,6 +805,7 @@ def test_a_vehicle_caught_on_every_try_is_backed_off_at_most_max_retries() -> No
     ref, out = _caught_on_a_wall_end(spec, aside_m=0.10, tries_caught=99, t_end_s=40.0)
     assert [r.cause for r in ref.retries] == ["hook", "hook"]
     assert out[-1][0].phase == "leg"
+    assert ref.retries_exhausted is not None and ref.retries_exhausted.cause == "hook"
 
 
 def _hang_past_the_exit(

@@ -204,6 +204,7 @@ class OnboardApp:
         self.latch = AbortLatch(state_directory(config.failsafe.state_directory))
         self.refusal: str | None = None  # why this run may not fly (latch, unclean end, vehicle flying)
         self.task_failure: str | None = None
+        self._also_failed: set[str] = set()  # tasks that raised after the first failure (logged once)
         self._failure_done = asyncio.Event()
         self._pets_stopped = False
         self._landed_state = MAV_LANDED_STATE_UNDEFINED
@@ -269,6 +270,7 @@ class OnboardApp:
             if self.task_failure is not None:  # let the failsafe (hold, land) go out before shutting down
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(self._failure_done.wait(), self._failsafe_budget_s())
+                await self._land_after_task_failure()
             status = self._exit_status(mission_task)
         finally:
             stop.cancel()
@@ -301,6 +303,17 @@ class OnboardApp:
         if mission_task is not None and mission_task.done():
             return ExitCode.MISSION_FAILED
         return ExitCode.OK  # stopped (SIGTERM) before or without a flight
+
+    async def _land_after_task_failure(self) -> None:
+        """Until PX4 has landed and disarmed (at most LAND_TIMEOUT_S) the parts still alive go on: vision
+        from every mocap frame, which PX4's landing needs indoors (without it EKF2 loses its position and
+        PX4 can only descend blind), and the link. The watchdog is no longer petted: under systemd it
+        ends the process WatchdogSec after the failure, and the restart finds the latch and streams
+        vision only (docs/SAFETY.md)."""
+        status = self.link.status.latest if self.link is not None else None
+        if self._armed_by_us and status is not None and status.value.armed:
+            log.error("task failure: vision goes on until PX4 has landed and disarmed")
+            await self._wait_disarmed(LAND_TIMEOUT_S)
 
     def _failsafe_budget_s(self) -> float:
         """Time the task-failure failsafe may take: the hold plus two commands."""
@@ -353,8 +366,10 @@ class OnboardApp:
     def _task_failed(self, name: str, exc: BaseException) -> None:
         """Log with the traceback, latch, stop petting the watchdog, fly the failsafe, then end the run."""
         if self.task_failure is not None:
-            log.error("%s also raised: %s: %s", name, type(exc).__name__, exc,
-                      exc_info=(type(exc), exc, exc.__traceback__))
+            if name not in self._also_failed:  # once per task: a step raising on every frame floods no log
+                self._also_failed.add(name)
+                log.error("%s also raised: %s: %s", name, type(exc).__name__, exc,
+                          exc_info=(type(exc), exc, exc.__traceback__))
             return
         self.task_failure = f"task {name} raised {type(exc).__name__}: {exc}"
         log.critical("%s", self.task_failure, exc_info=(type(exc), exc, exc.__traceback__))
@@ -367,18 +382,28 @@ class OnboardApp:
         self._tasks.append(task)
 
     async def _task_failure_failsafe(self, was_streaming: bool) -> None:
-        """Hold, then land, if we are flying the vehicle; never raises (it is the last resort)."""
+        """Hold, then land, if we are flying the vehicle; never raises (it is the last resort).
+
+        PX4 runs Hold (AUTO_LOITER) only with a global position: indoors on vision alone (no
+        GPS_GLOBAL_ORIGIN) it answers the switch ACCEPTED, stays in OFFBOARD and tells "Switching to mode
+        'HOLD' is currently not possible" (mockpx4/mode_requirements.py, as SITL did). So without an
+        origin the app lands at once rather than ask for a hold that cannot happen.
+        """
         try:
             link = self.link
             status = link.status.latest if link is not None else None
             if link is not None and self._armed_by_us and status is not None and status.value.armed:
                 hold_s = self.config.failsafe.task_failure_hold_s
-                log.error("failsafe: PX4 holds for %.1f s, then lands", hold_s)
-                try:
-                    await link.set_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_LOITER)
-                except Exception as exc:  # PX4's offboard-loss action remains
-                    log.error("hold not confirmed: %s", exc)
-                await asyncio.sleep(hold_s)
+                if link.gps_origin.latest is not None:
+                    log.error("failsafe: PX4 holds for %.1f s, then lands", hold_s)
+                    try:
+                        await link.set_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_LOITER)
+                    except Exception as exc:  # PX4's offboard-loss action remains
+                        log.error("hold not confirmed: %s", exc)
+                    await asyncio.sleep(hold_s)
+                else:
+                    log.error("failsafe: PX4 cannot hold without a global position (no GPS_GLOBAL_ORIGIN): "
+                              "landing at once")
                 try:
                     await self._mavsdk_action("land")
                 except Exception as exc:

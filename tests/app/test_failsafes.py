@@ -58,9 +58,12 @@ def app_flying(app: OnboardApp) -> bool:
     status = link.status.latest if link is not None else None
     return app._armed_by_us and status is not None and status.value.armed and status.value.main_mode == 6
 
+@pytest.mark.parametrize("global_origin", [True, False], ids=["with-origin", "indoors-vision-only"])
 def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_non_zero(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+    global_origin: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
+    """PX4 holds (AUTO_LOITER) only with a global position: with GPS_GLOBAL_ORIGIN the app asks for Hold,
+    then Land; indoors on vision alone PX4 would refuse the Hold, so the app lands at once."""
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     sock.bind(str(tmp_path / "notify"))
     sock.setblocking(False)
@@ -85,6 +88,10 @@ def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_
             assert time.monotonic() < deadline, "no armed offboard flight"
             drain()
             await asyncio.sleep(0.01)
+        if global_origin:
+            px4.send(px4.mav.gps_global_origin_encode(473977420, 85455940, 488000))
+            await until(lambda: app.link is not None and app.link.gps_origin.latest is not None,
+                        CONDITION_TIMEOUT_S, "the origin heard")
         app._check_arm_imus = boom  # type: ignore[method-assign]
         deadline = time.monotonic() + CONDITION_TIMEOUT_S
         while app.task_failure is None or not app._failure_done.is_set():
@@ -105,11 +112,15 @@ def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_
     logged = [r for r in caplog.records if "task supervisor raised" in r.getMessage()]
     assert logged and logged[0].exc_info is not None and logged[0].exc_info[0] is ZeroDivisionError
     t_fail = raised_at[0]
-    # Hold (AUTO_LOITER) first, then land, both after the failure.
     holds = [t for t, main, sub in _mode_commands(f.px4) if (main, sub) == AUTO_LOITER and t > t_fail]
     lands = [r.time_s for r in f.px4.commands(mavlink.MAV_CMD_NAV_LAND) if r.time_s > t_fail]
-    assert holds and lands and holds[0] < lands[0]
-    assert lands[0] - holds[0] >= f.app.config.failsafe.task_failure_hold_s - 0.05
+    assert lands
+    if global_origin:  # Hold (AUTO_LOITER) first, then land, both after the failure.
+        assert holds and holds[0] < lands[0]
+        assert lands[0] - holds[0] >= f.app.config.failsafe.task_failure_hold_s - 0.05
+    else:  # no Hold PX4 cannot fly: Land at once
+        assert not holds and lands[0] - t_fail < f.app.config.failsafe.task_failure_hold_s
+    assert not f.px4.armed  # the run ended once PX4 had landed and disarmed
     pets = [t for t, m in heard if m == b"WATCHDOG=1"]
     assert pets and all(t < t_fail + 0.02 for t in pets), "the watchdog was petted after the task died"
     assert _latch(state)["reason"] == f.app.mission_result

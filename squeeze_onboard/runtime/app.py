@@ -60,6 +60,7 @@ from squeeze_onboard.runtime.flight_checks import (
     EstimateMonitor,
     FlightRecord,
     FrozenPoseDetector,
+    StillPoseDetector,
     height_error_m,
     verdict,
 )
@@ -185,6 +186,10 @@ class OnboardApp:
         self._tasks: list[asyncio.Task[Any]] = []
         self._armed_by_us = False
         self.frozen_pose = FrozenPoseDetector(config.failsafe.mocap_frozen_s)
+        fs = config.failsafe
+        self.still_pose = StillPoseDetector(
+            fs.mocap_still_window_s, fs.mocap_still_turn_rad, fs.mocap_still_ratio, fs.mocap_frozen_s
+        )
         self._mocap_frozen = False  # the latest poses repeat bit for bit while armed: no mocap
         self._never_arm_again = False
         # Geometry goes to PX4 only once preflight found the SQUEEZE rotor layout there (never to an
@@ -493,14 +498,20 @@ class OnboardApp:
     def _on_mocap(self, pose: MocapPose) -> None:
         """Every mocap frame: vision to PX4 (at the mocap rate), wake the control loop."""
         now = self.clock()
-        frozen = self.frozen_pose.update(pose.timestamp_s, pose.position_ned_m, pose.quat_ned_frd_wxyz)
-        frozen = frozen and self._armed_by_us  # on the ground a still body in a noiseless simulator repeats
-        if frozen and not self._mocap_frozen:
-            log.error(
-                "mocap pose frozen for %.2f s (fresh stamps, no change): treated as mocap loss, vision to "
-                "PX4 stops",
-                self.config.failsafe.mocap_frozen_s,
-            )
+        repeated = self.frozen_pose.update(pose.timestamp_s, pose.position_ned_m, pose.quat_ned_frd_wxyz)
+        still = self._pose_still(now, pose)
+        frozen = (repeated or still) and self._armed_by_us  # on the ground a still body in a noiseless
+        if frozen and not self._mocap_frozen:  # simulator repeats
+            fs = self.config.failsafe
+            if repeated:
+                why = f"no change for {fs.mocap_frozen_s:.2f} s (fresh stamps)"
+            else:
+                turns = self.still_pose.turns_rad or (math.nan, math.nan)
+                why = (
+                    f"its tilt turned {math.degrees(turns[0]):.1f} deg in {fs.mocap_still_window_s:.2f} s, "
+                    f"PX4's IMU {math.degrees(turns[1]):.1f} deg"
+                )
+            log.error("mocap pose frozen (%s): treated as mocap loss, vision to PX4 stops", why)
         self._mocap_frozen = frozen
         if (
             pose.tracking_valid
@@ -649,6 +660,16 @@ class OnboardApp:
         if self.on_step is not None and out is not None:
             self.on_step(out, sent)
         return out
+
+    def _pose_still(self, now: float, pose: MocapPose) -> bool:
+        """The mocap's tilt against PX4's own (ATTITUDE_QUATERNION, from its IMU): a frozen pose with
+        noise on it (flight_checks.StillPoseDetector)."""
+        attitude = self.link.attitude.latest if self.link is not None else None
+        if attitude is not None:
+            self.still_pose.update_autopilot(attitude.timestamp_s, attitude.value.quat_ned_frd_wxyz)
+        if not (pose.tracking_valid and _pose_finite(pose)):
+            return False
+        return self.still_pose.update(now, pose.quat_ned_frd_wxyz)
 
     def _arm_folds(
         self, angles: Stamped[ArmAngles] | None, arm_valid: tuple[bool, bool]

@@ -13,7 +13,9 @@ Pure: time is passed in.
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -99,6 +101,112 @@ class FrozenPoseDetector:
     def reset(self) -> None:
         self._last = None
         self._same_since_s = math.inf
+
+
+def _body_down(quat_wxyz: Sequence[float]) -> tuple[float, float, float]:
+    """Body z (down) in NED of a unit (w, x, y, z) body FRD -> NED quaternion: R[:, 2]."""
+    w, x, y, z = (float(v) for v in quat_wxyz)
+    return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+def _angle(a: Sequence[float], b: Sequence[float]) -> float:
+    """Angle [rad] between two unit vectors."""
+    cos = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    return math.acos(max(-1.0, min(1.0, cos)))
+
+
+class _Window:
+    """Timestamped body-down vectors of the last ``keep_s``, and the one sample before them."""
+
+    def __init__(self, keep_s: float) -> None:
+        self.keep_s = keep_s
+        self.times: deque[float] = deque()
+        self.downs: deque[tuple[float, float, float]] = deque()
+
+    def add(self, t_s: float, down: tuple[float, float, float]) -> None:
+        if self.times and t_s <= self.times[-1]:
+            return  # the same (or an older) sample again
+        self.times.append(t_s)
+        self.downs.append(down)
+        while len(self.times) >= 2 and self.times[1] <= t_s - self.keep_s:
+            self.times.popleft()
+            self.downs.popleft()
+
+    def at(self, t_s: float) -> tuple[float, float, float] | None:
+        """The latest sample at or before ``t_s`` (None if there is none)."""
+        k = bisect.bisect_right(self.times, t_s) - 1
+        return self.downs[k] if k >= 0 else None
+
+    def turn_rad(self, start_s: float, end_s: float) -> float | None:
+        """How far body down turned between the samples at ``start_s`` and ``end_s`` (None: no sample)."""
+        a, b = self.at(start_s), self.at(end_s)
+        return None if a is None or b is None else _angle(a, b)
+
+    def clear(self) -> None:
+        self.times.clear()
+        self.downs.clear()
+
+
+class StillPoseDetector:
+    """A mocap attitude that does not turn while the autopilot's IMU says the frame did: frozen, jitter or
+    not (pure, time passed in).
+
+    A solver that holds a lost body's last pose may add its noise to it, so no two frames repeat and
+    ``FrozenPoseDetector`` never fires. The autopilot's attitude is an independent measurement of the
+    same rotation: PX4's roll and pitch come from its gyros and accelerometers, not from vision (EKF2
+    fuses vision position, velocity and yaw), so body down (the tilt; yaw left out) is compared. Over the
+    ``window_s`` that ends at the autopilot's latest sample its body down turned ``turn``, the mocap's
+    over the same span less than ``max_ratio`` of that, with ``turn`` at least ``min_turn_rad``: the pose
+    is still and the frame is not. Held for ``hold_s`` it is frozen: a live pose off by the two streams'
+    latency difference disagrees for less than that. A frame that turns less than ``min_turn_rad`` in a
+    window (a steady hover) says nothing either way: a frozen pose of a still frame is found once the
+    frame moves (any horizontal drift starts with a tilt). ``window_s`` 0: off.
+    """
+
+    def __init__(self, window_s: float, min_turn_rad: float, max_ratio: float, hold_s: float) -> None:
+        self.window_s = window_s
+        self.min_turn_rad = min_turn_rad
+        self.max_ratio = max_ratio
+        self.hold_s = hold_s
+        # the autopilot's window ends up to a telemetry period before the latest mocap frame: keep more
+        self._mocap = _Window(2.0 * window_s)
+        self._autopilot = _Window(window_s)
+        self._still_since_s = math.inf
+        self.turns_rad: tuple[float, float] | None = None  # (mocap, autopilot) at the last frame
+
+    def update_autopilot(self, t_s: float, quat_wxyz: Sequence[float]) -> None:
+        """The autopilot's attitude (ATTITUDE_QUATERNION) as received at ``t_s``; repeats are ignored."""
+        self._autopilot.add(t_s, _body_down(quat_wxyz))
+
+    def update(self, now_s: float, quat_wxyz: Sequence[float]) -> bool:
+        """A mocap frame's attitude; True while the pose is still and the frame turns (for ``hold_s``)."""
+        self._mocap.add(now_s, _body_down(quat_wxyz))
+        times = self._autopilot.times
+        if self.window_s <= 0.0 or not times or times[-1] - times[0] < self.window_s:
+            self._still_since_s = math.inf
+            self.turns_rad = None
+            return False
+        end_s = times[-1]
+        px4_turn = self._autopilot.turn_rad(end_s - self.window_s, end_s)
+        mocap_turn = self._mocap.turn_rad(end_s - self.window_s, end_s)
+        self.turns_rad = None if px4_turn is None or mocap_turn is None else (mocap_turn, px4_turn)
+        still = (
+            self.turns_rad is not None
+            and px4_turn is not None
+            and mocap_turn is not None
+            and px4_turn >= self.min_turn_rad
+            and mocap_turn < self.max_ratio * px4_turn
+        )
+        if not still:
+            self._still_since_s = math.inf
+            return False
+        self._still_since_s = min(self._still_since_s, now_s)
+        return now_s - self._still_since_s >= self.hold_s
+
+    def reset(self) -> None:
+        self._mocap.clear()
+        self._autopilot.clear()
+        self._still_since_s = math.inf
 
 
 @dataclass(frozen=True, slots=True)

@@ -286,7 +286,31 @@ class FailsafeParams:
         min=0.0,
         max=5.0,
         doc="while armed, a pose repeated bit for bit this long is no mocap (Motive resending a lost body "
-        "with fresh stamps; a tracked body always jitters): as mocap loss; 0 = off",
+        "with fresh stamps; a tracked body always jitters): as mocap loss; 0 = off; also how long a "
+        "still pose (mocap_still_*) must last",
+    )
+    mocap_still_window_s: float = field_spec(
+        0.5,
+        unit="s",
+        min=0.0,
+        max=5.0,
+        doc="a still pose (frozen with noise on it): over this window PX4's IMU tilt turned "
+        "mocap_still_turn while the mocap's tilt turned less than mocap_still_ratio of that; 0 = off",
+    )
+    mocap_still_turn_rad: float = field_spec(
+        math.radians(3.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        min_exclusive=True,
+        max=90.0,
+        doc="PX4's tilt must turn this much within the window (a hover wobbles ~1 deg: says nothing)",
+    )
+    mocap_still_ratio: float = field_spec(
+        0.25,
+        min=0.0,
+        max=1.0,
+        doc="the mocap's tilt turned less than this fraction of PX4's: still (a live pose turns alike)",
     )
     loop_overrun_warn_s: float = field_spec(
         0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"

@@ -91,6 +91,7 @@ class FakeAutopilot:
     armed: bool = False
     custom_mode: int = 0
     local_position_ned_m: tuple[float, float, float] = (0.0, 0.0, -0.8)
+    attitude_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)  # ATTITUDE_QUATERNION's q
     send_telemetry: bool = True
 
     def __post_init__(self) -> None:
@@ -163,7 +164,7 @@ class FakeAutopilot:
                 self._disarm_at = None
             if self.send_telemetry and self.send_heartbeats:
                 ms = int((now - boot) * 1e3)
-                self.send(self.mav.attitude_quaternion_encode(ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+                self.send(self.mav.attitude_quaternion_encode(ms, *self.attitude_wxyz, 0.0, 0.0, 0.0))
                 self.send(self.mav.local_position_ned_encode(ms, *self.local_position_ned_m, 0.0, 0.0, 0.0))
                 if now >= next_est:
                     next_est = now + ESTIMATOR_STATUS_PERIOD_S

@@ -10,9 +10,11 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -25,7 +27,7 @@ from squeeze_onboard.runtime.config import load_app_config
 from squeeze_onboard.runtime.flight_checks import EstimateMonitor, FlightRecord, verdict
 from squeeze_onboard.runtime.latch import ExitCode
 from squeeze_onboard.runtime.link import EstimatorStatus, GpsOrigin, LocalPosition
-from squeeze_onboard.runtime.params import FlightCheckParams, MissionSegment
+from squeeze_onboard.runtime.params import FailsafeParams, FlightCheckParams, MissionSegment
 from squeeze_onboard.runtime.px4_reports import (
     ARMING_CHECK_SUMMARY,
     HEALTH_REPORT_SUMMARY,
@@ -389,3 +391,102 @@ def test_a_pose_repeated_bit_for_bit_is_frozen_but_a_jittering_one_is_not() -> N
     assert not any(seen[:11]) and all(seen[13:])  # frozen once 0.1 s (12 frames) passed unchanged
     assert not frozen.update(t + 0.3, (0.5001, 0.0, -0.8), q)  # it moved: live again
     assert not any(FrozenPoseDetector(0.0).update(k / 120.0, (0.0, 0.0, 0.0), q) for k in range(50))
+
+
+# ---------------------------------------------------------------------------- a frozen pose that jitters
+MOCAP_HZ, PX4_ATTITUDE_HZ = 120.0, 50.0
+
+
+def _rolled(deg: float) -> tuple[float, float, float, float]:
+    half = math.radians(deg) / 2.0
+    return (math.cos(half), math.sin(half), 0.0, 0.0)
+
+
+def _still_pose_flags(
+    tilt_deg: Callable[[float], float],
+    duration_s: float,
+    *,
+    frozen_from_s: float = math.inf,
+    mocap_lead_s: float = 0.0,
+    noise_deg: float = 0.05,
+) -> list[tuple[float, bool]]:
+    """(time, still) per mocap frame: the frame rolls by ``tilt_deg(t)``; PX4 reports it at 50 Hz, the
+    mocap at 120 Hz ``mocap_lead_s`` earlier (the streams' latency difference) with ``noise_deg`` of
+    attitude noise; from ``frozen_from_s`` on the mocap repeats its last pose plus fresh noise."""
+    from squeeze_onboard.runtime.flight_checks import StillPoseDetector
+
+    fs = FailsafeParams()
+    detector = StillPoseDetector(
+        fs.mocap_still_window_s, fs.mocap_still_turn_rad, fs.mocap_still_ratio, fs.mocap_frozen_s
+    )
+    rng = np.random.default_rng(7)
+    out: list[tuple[float, bool]] = []
+    next_px4 = 0.0
+    held = tilt_deg(0.0)
+    for k in range(round(duration_s * MOCAP_HZ)):
+        t = k / MOCAP_HZ
+        while next_px4 <= t:
+            detector.update_autopilot(next_px4, _rolled(tilt_deg(next_px4)))
+            next_px4 += 1.0 / PX4_ATTITUDE_HZ
+        if t < frozen_from_s:
+            held = tilt_deg(t + mocap_lead_s)
+        out.append((t, detector.update(t, _rolled(held + rng.normal(0.0, noise_deg)))))
+    return out
+
+
+@pytest.mark.parametrize("lead_s", [-0.03, 0.0, 0.03])
+def test_a_live_pose_is_never_still_in_hover_nor_in_fast_swings_whatever_the_latency_difference(
+    lead_s: float,
+) -> None:
+    def hover(t: float) -> float:  # a 1 deg wobble at 2 Hz
+        return math.sin(2 * math.pi * 2.0 * t)
+
+    def strikes(t: float) -> float:  # 20 deg swings at 3 Hz: up to 380 deg/s, as wall strikes give
+        return 20.0 * math.sin(2 * math.pi * 3.0 * t)
+
+    for tilt in (hover, strikes):
+        assert not any(still for _, still in _still_pose_flags(tilt, 10.0, mocap_lead_s=lead_s))
+
+
+def test_a_frozen_pose_with_noise_on_it_is_still_once_the_frame_turns() -> None:
+    fs = FailsafeParams()
+
+    def manoeuvre(t: float) -> float:  # hover, then from 3 s a 10 deg/s roll
+        return 0.3 * math.sin(2 * math.pi * 2.0 * t) + (10.0 * (t - 3.0) if t > 3.0 else 0.0)
+
+    frames = _still_pose_flags(manoeuvre, 6.0, frozen_from_s=1.0)
+    flagged = [t for t, still in frames if still]
+    # Frozen in a hover (0.6 deg of wobble): nothing to compare with, nothing said ...
+    assert not [t for t in flagged if t < 3.0]
+    # ... until the frame has turned mocap_still_turn_deg within a window, then held mocap_frozen_s.
+    turned_s = 3.0 + math.degrees(fs.mocap_still_turn_rad) / 10.0
+    assert flagged and turned_s <= flagged[0] <= turned_s + fs.mocap_frozen_s + 0.1
+    assert all(still for t, still in frames if t > flagged[0])
+    # The same manoeuvre with the mocap live: never still.
+    assert not any(still for _, still in _still_pose_flags(manoeuvre, 6.0))
+
+
+@pytest.mark.integration
+def test_a_still_mocap_pose_while_px4_rolls_is_frozen_mocap_loss(caplog: pytest.LogCaptureFixture) -> None:
+    """The mock mocap stands still with 1e-5 m of jitter on every frame (never repeated bit for bit)
+    while PX4's attitude rolls at 10 deg/s: the pose is frozen, vision stops, the mission is aborted."""
+    rolled: list[float] = []
+
+    async def roll(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: app._armed_by_us and app.streaming, CONDITION_TIMEOUT_S, "offboard flight")
+        assert app.config.mocap.mock_jitter_m > 0.0
+        t0 = asyncio.get_running_loop().time()
+        while app.streaming:
+            deg = 10.0 * (asyncio.get_running_loop().time() - t0)
+            assert deg < 30.0, "the still pose was never found"
+            px4.attitude_wxyz = _rolled(deg)
+            rolled.append(deg)
+            await asyncio.sleep(0.01)
+
+    with caplog.at_level(logging.ERROR, logger="squeeze_onboard"):
+        f = fly(LONG_MISSION, "preflight.offboard_loss_timeout_s=3.0", scenario=roll)
+    assert f.app.mission_result == "aborted: mocap lost"
+    logged = [r.getMessage() for r in caplog.records if "mocap pose frozen" in r.getMessage()]
+    assert logged and "PX4's IMU" in logged[0]
+    turn_deg = math.degrees(f.app.config.failsafe.mocap_still_turn_rad)
+    assert turn_deg <= rolled[-1] <= turn_deg + 10.0 * 1.0  # found within ~1 s of having turned enough

@@ -286,7 +286,31 @@ class FailsafeParams:
         min=0.0,
         max=5.0,
         doc="while armed, a pose repeated bit for bit this long is no mocap (Motive resending a lost body "
-        "with fresh stamps; a tracked body always jitters): as mocap loss; 0 = off",
+        "with fresh stamps; a tracked body always jitters): as mocap loss; 0 = off; also how long a "
+        "still pose (mocap_still_*) must last",
+    )
+    mocap_still_window_s: float = field_spec(
+        0.5,
+        unit="s",
+        min=0.0,
+        max=5.0,
+        doc="a still pose (frozen with noise on it): over this window PX4's IMU tilt turned "
+        "mocap_still_turn while the mocap's tilt turned less than mocap_still_ratio of that; 0 = off",
+    )
+    mocap_still_turn_rad: float = field_spec(
+        math.radians(3.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        min_exclusive=True,
+        max=90.0,
+        doc="PX4's tilt must turn this much within the window (a hover wobbles ~1 deg: says nothing)",
+    )
+    mocap_still_ratio: float = field_spec(
+        0.25,
+        min=0.0,
+        max=1.0,
+        doc="the mocap's tilt turned less than this fraction of PX4's: still (a live pose turns alike)",
     )
     loop_overrun_warn_s: float = field_spec(
         0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"
@@ -346,6 +370,11 @@ class AbortParams:
     )
     max_fold_held_s: float = field_spec(
         30.0, unit="s", min=0.0, min_exclusive=True, doc="arms folded longer than this in one contact aborts"
+    )
+    on_retries_exhausted: bool = field_spec(
+        True,
+        doc="a contact rule (wedge, rebound, hook: mission.retry_*) that fires again with "
+        "mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on",
     )
     clearance_m: float = field_spec(
         0.0,
@@ -745,7 +774,9 @@ class MissionSpec:
         doc="the rest of the leg is flown at least this fast after a retry: a slow entry bounces off the "
         "springs, one at 0.5 m/s folds the arms",
     )
-    max_retries: int = field_spec(2, min=0, max=10, doc="retries per leg; after that the vehicle pushes on")
+    max_retries: int = field_spec(
+        2, min=0, max=10, doc="retries per leg; after that abort.on_retries_exhausted"
+    )
     retry_on_rebound: bool = field_spec(
         False,
         doc="a contact that ends with the vehicle no more than retry_progress_m further along than where "

@@ -101,7 +101,6 @@ flights:
   candidate_name: ""
   # flown in the calibrated simulator (the calibration point where the paper's set-up loses the paper's height)
   improvement_sim: ["physics.contact_friction=0.6", "physics.wall_thrust_loss=0.3"]
-  host_stall_retries: 1      # re-fly when the app's loop was starved by a busy host (not a vehicle result)
   timeout_s: 180.0
   series_points: 400
   seeds_quick: 1

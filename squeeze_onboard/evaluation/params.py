@@ -91,12 +91,6 @@ class FlightDefaults:
         doc="simulator overrides the improvement experiment flies under (the calibrated simulator, where "
         "the paper's set-up loses the paper's height)",
     )
-    host_stall_retries: int = field_spec(
-        1,
-        min=0,
-        max=5,
-        doc="re-fly a flight the app aborted because this machine starved its control loop",
-    )
     timeout_s: float = field_spec(
         180.0, unit="s", min=1.0, doc="kill a flight after this: ~6x a 30 s mission"
     )

@@ -46,7 +46,6 @@ APP_CONFIG_ERROR_STATUS = 2  # squeeze-onboard's exit status for an invalid conf
 LOG_TAIL_LINES = 5  # of app.log quoted in an error record
 # runtime/app.py logs this when its control loop did not run for longer than its failsafe allows: the
 # host, not the vehicle, failed (seen when other jobs saturate both cores).
-HOST_STALL_MARKER = "control loop stalled"
 RUN_DEMO_PARAMETERS = (
     "world",
     "mode",
@@ -57,6 +56,7 @@ RUN_DEMO_PARAMETERS = (
     "plots",
     "sim_extra",
     "autopilot",
+    "lockstep",
 )
 # A flight job's option naming the autopilot: "mock" (the default) or "px4-sitl" (real PX4 SITL firmware,
 # found through $PX4_SITL_DIR by squeeze-sim; docs/PX4_SITL.md)
@@ -170,18 +170,7 @@ class JobExecutor:
 
     def _flight(self, job: FlightJob, work_dir: Path) -> FlightRecord:
         notes: list[str] = []
-        for attempt in range(self.params.flights.host_stall_retries + 1):
-            out = fly(job, work_dir, self.params)
-            if not host_stalled(work_dir / "app.log"):
-                break
-            # The app's failsafe aborted because this machine starved its loop: no result about the
-            # vehicle. Fly again; if it keeps happening the record is an error (retried next run).
-            notes.append(f"re-flown: the host stalled the app's control loop (attempt {attempt + 1})")
-        else:
-            raise RunnerError(
-                f"the host stalled the app's control loop in {len(notes)} attempts: the machine is "
-                "overloaded, no flight result (see app.log)"
-            )
+        out = fly(job, work_dir, self.params)
         record = self._score_logs(job, out.ground_truth_csv, out.app_log, out.runner)
         summary = out.summary or {}
         if summary.get("reason"):
@@ -327,14 +316,6 @@ def mission_overrides(job: FlightJob) -> tuple[list[str], list[str]]:
     return edits, plain
 
 
-def host_stalled(app_log: Path) -> bool:
-    """True when the app's log says its control loop was starved (``HOST_STALL_MARKER``)."""
-    try:
-        return HOST_STALL_MARKER in app_log.read_text(encoding="utf-8", errors="replace")
-    except OSError:
-        return False
-
-
 def _tail(path: Path) -> str:
     try:
         lines = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
@@ -430,7 +411,9 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
     """Fly ``job`` once with the app's demo launcher (``demo.launcher.run_demo``) and locate its logs.
 
     The launcher starts squeeze-sim and ``squeeze-onboard run`` as two processes on free loopback ports,
-    so flights in parallel workers do not collide.
+    so flights in parallel workers do not collide. With the mock autopilot they fly in lockstep on the
+    simulator's clock (docs/LOCKSTEP.md): a busy host slows a flight down but cannot change it, and one
+    seed gives one ground truth. Real PX4 SITL flies on the wall clock.
     """
     if job.kind != "flight":
         raise JobSpecError(f"fly: not a flight job: {job.describe()}")
@@ -443,6 +426,7 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
         raise RunnerError(f"demo.launcher.run_demo no longer takes {', '.join(missing)}: update runners.fly")
     work_dir.mkdir(parents=True, exist_ok=True)
     app = validate_flight_job(job, work_dir)
+    autopilot = job_autopilot(job)
     summary = run_demo(
         world=job.world,
         mode=job.mode or None,
@@ -452,7 +436,8 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
         timeout_s=params.flights.timeout_s,
         plots=False,
         sim_extra=sim_arguments(job),
-        autopilot=job_autopilot(job),
+        autopilot=autopilot,
+        lockstep=autopilot == "mock",
     )
     if summary.get("app_exit_status") == APP_CONFIG_ERROR_STATUS:
         tail = _tail(work_dir / "app.log")

@@ -105,43 +105,47 @@ def test_a_bad_override_is_refused_before_flying(tmp_path) -> None:
         validate_flight_job(FlightJob(world="gap", app_overrides=("mission:admittance=false",)), tmp_path)
 
 
-def _fake_fly(tmp_path, stalls: int):
-    """A stand-in for the demo launcher: the first ``stalls`` flights log a starved control loop."""
+def _fake_run_demo(calls: list[dict]):
+    """A stand-in for the demo launcher: records how it was called, leaves a ground truth."""
     from eval_synthetic import make_flight, write_csv
 
-    from squeeze_onboard.evaluation.runners import FlightOutputs
+    def fake(
+        world,
+        mode,
+        config_path,
+        out_dir,
+        overrides,
+        timeout_s,
+        plots,
+        sim_extra=None,
+        *,
+        autopilot="mock",
+        px4_dir=None,
+        lockstep=False,
+    ):
+        calls.append({"world": world, "autopilot": autopilot, "lockstep": lockstep})
+        truth = write_csv(out_dir / "ground_truth.csv", make_flight().trace)
+        (out_dir / "app.log").write_text("ERROR control loop stalled for 0.70 s\n", encoding="utf-8")
+        return {"ground_truth_csv": str(truth), "app_exit_status": 0}
 
-    calls = []
-
-    def fake(job, work_dir, params):
-        calls.append(job)
-        truth = write_csv(work_dir / "ground_truth.csv", make_flight().trace)
-        marker = "ERROR control loop stalled for 0.70 s" if len(calls) <= stalls else "INFO mission done"
-        (work_dir / "app.log").write_text(marker + "\n", encoding="utf-8")
-        return FlightOutputs(ground_truth_csv=truth, summary={"app_exit_status": 0}, runner="fake")
-
-    return fake, calls
+    return fake
 
 
-def test_a_flight_starved_by_the_host_is_flown_again(tmp_path, monkeypatch) -> None:
+@pytest.mark.parametrize(("autopilot", "lockstep"), [("mock", True), ("px4-sitl", False)])
+def test_mock_flights_fly_in_lockstep_once_and_px4_sitl_on_the_wall_clock(
+    tmp_path, monkeypatch, autopilot, lockstep
+) -> None:
+    """A busy host cannot change a lockstep flight, so none is flown again, whatever its log says."""
+    import squeeze_onboard.demo.launcher as launcher
     import squeeze_onboard.evaluation.runners as runners
 
-    fake, calls = _fake_fly(tmp_path, stalls=1)
-    monkeypatch.setattr(runners, "fly", fake)
-    record = runners.JobExecutor(load_evaluation_params())(FlightJob(world="gap"), str(tmp_path))
-    assert len(calls) == 2 and record.status == "ok"
-    assert record.metrics is not None and record.metrics.success
-    assert "re-flown" in record.notes
-
-
-def test_a_host_that_keeps_stalling_gives_no_result(tmp_path, monkeypatch) -> None:
-    import squeeze_onboard.evaluation.runners as runners
-
-    fake, calls = _fake_fly(tmp_path, stalls=10)
-    monkeypatch.setattr(runners, "fly", fake)
-    with pytest.raises(RunnerError, match="overloaded"):
-        runners.JobExecutor(load_evaluation_params())(FlightJob(world="gap"), str(tmp_path))
-    assert len(calls) == 1 + load_evaluation_params().flights.host_stall_retries
+    calls: list[dict] = []
+    monkeypatch.setattr(launcher, "run_demo", _fake_run_demo(calls))
+    job = FlightJob(world="gap", options=((runners.AUTOPILOT_OPTION, autopilot),))
+    record = runners.JobExecutor(load_evaluation_params())(job, str(tmp_path))
+    assert [c["lockstep"] for c in calls] == [lockstep]
+    assert [c["autopilot"] for c in calls] == [autopilot]
+    assert record.status == "ok" and "re-flown" not in record.notes
 
 
 def test_a_mission_variant_in_a_relative_results_folder_is_named_absolutely(tmp_path, monkeypatch) -> None:

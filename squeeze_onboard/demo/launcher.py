@@ -43,10 +43,10 @@ SIM_FIRMWARE = {"px4": "px4", "attitude": "px4", "squeeze-firmware": "squeeze"}
 # and above the well-known and most registered services: the app's port for a simulated flight.
 APP_PORT_RANGE = (20000, 32000)
 APP_PORT_ATTEMPTS = 50
-DEMO_STATE_DIR = "state"
-# Lockstep: the simulation runs this long after the app's run ended (the vehicle settles), then stops:
+DEMO_STATE_DIR = "state"  # the app's abort latch, in the demo's output folder
+# Lockstep: the simulation runs this long [s] after the app's run ended (the vehicle settles), then stops:
 # the ground truth of two runs with the same seed is then the same file.
-LOCKSTEP_TAIL_S = 2.0  # the app's abort latch, in the demo's output folder
+LOCKSTEP_TAIL_S = 2.0
 
 
 @contextlib.contextmanager
@@ -125,8 +125,10 @@ def start_sim(
     autopilot: str = "mock",
     px4_dir: Path | None = None,
     lockstep: bool = False,
+    lockstep_tail_s: float = LOCKSTEP_TAIL_S,
 ) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
-    """Start squeeze-sim; with ``lockstep`` it serves its clock (docs/LOCKSTEP.md) on a free port."""
+    """Start squeeze-sim; with ``lockstep`` it serves its clock (docs/LOCKSTEP.md) on a free port and
+    stops ``lockstep_tail_s`` after the app has gone."""
     info_file = out_dir / "sim-info.json"
     info_file.unlink(missing_ok=True)
     cmd = [
@@ -146,7 +148,7 @@ def start_sim(
         "0",
         "--vehicle",
         str(REPO_ROOT / "config" / "squeeze.yaml"),
-        *(["--clock-port", "0", "--after-detach-s", str(LOCKSTEP_TAIL_S)] if lockstep else []),
+        *(["--clock-port", "0", "--after-detach-s", str(lockstep_tail_s)] if lockstep else []),
         *(extra or []),
     ]
     sim_log = (out_dir / "sim.log").open("wb")

@@ -126,6 +126,7 @@ class NatNetServer:
         self._next_frame: int | None = None
         self._last_packet: bytes | None = None
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None  # for frozen_windows_s
+        self._still_pose: tuple[np.ndarray, np.ndarray] | None = None  # for still_windows_s: the true pose
         self._command_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._data_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -318,6 +319,9 @@ class NatNetServer:
         tracked = not in_windows(t_s, p.untracked_windows_s)
         if tracked:
             position, q = self._rigid_body_pose_ned(state)
+            if not in_windows(t_s, p.still_windows_s) or self._still_pose is None:
+                self._still_pose = (position, q)
+            position, q = self._still_pose
             if in_windows(t_s, p.jump_windows_s):
                 position = position + np.asarray(p.jump_offset_ned_m, dtype=float)
             q_noisy = quat_normalize(quat_multiply(q, np.array([1.0, *(0.5 * attitude_noise)])))

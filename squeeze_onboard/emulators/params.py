@@ -70,6 +70,10 @@ class NatNetEmulationParams:
     frozen_windows_s: tuple[Window, ...] = field_spec(
         (), unit="s", doc="[start, end) windows where frames keep coming, fresh stamps and frame numbers, "
                           "with the last pose before the window (a frozen solver)")
+    still_windows_s: tuple[Window, ...] = field_spec(
+        (), unit="s", doc="[start, end) windows where frames keep coming with the true pose of the window's "
+                          "start plus fresh measurement noise (a solver locked onto a ghost: no frame "
+                          "repeats, the body does not move)")
     jump_windows_s: tuple[Window, ...] = field_spec(
         (), unit="s", doc="[start, end) windows where the pose is offset by jump_offset_ned_m (a re-labelled "
                           "marker set or a bumped camera)")
@@ -78,7 +82,8 @@ class NatNetEmulationParams:
     seed: int = field_spec(1, min=0, doc="noise and dropout generator seed")
 
     def __post_init__(self) -> None:
-        for name in ("outage_windows_s", "untracked_windows_s", "frozen_windows_s", "jump_windows_s"):
+        for name in ("outage_windows_s", "untracked_windows_s", "frozen_windows_s", "still_windows_s",
+                     "jump_windows_s"):
             check_windows(name, getattr(self, name))
         if self.multicast and self.data_port == 0:
             raise ValueError("multicast needs a fixed data_port (clients join group:port)")

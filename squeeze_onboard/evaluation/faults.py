@@ -14,6 +14,7 @@ tools/fault_matrix.py is the command line; docs/SAFETY.md's measured table is it
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -47,11 +48,15 @@ MODE = "px4"
 # The open world's leg (the CI subset flies there): airborne and under way by ~10 s.
 FAULT_S = {"passageway": 9.5, "gap": 8.3, "open": 10.0}
 PERMANENT_S = 1.0e6  # the end of a window that never ends within a flight
-FLIGHT_TIMEOUT_S = 90.0  # the narrow passage's no-progress abort alone takes abort.no_progress_s = 15 s
+FLIGHT_TIMEOUT_S = 180.0  # wall s; the narrow passage's no-progress abort alone takes 15 s of sim time, and
+# a lockstep flight on a busy host runs slower than real time
 SETTLE_S = 5.0  # the simulator runs on this long after the app ended: what PX4 does without it counts
+SIM_STOP_MARGIN_S = 10.0  # beyond SETTLE_S, for a lockstep simulator to end its record by itself
 RESTART_DELAY_S = 1.0  # systemd's RestartSec= (the unit's)
 RESTARTED_RUN_S = 20.0  # how long the restarted app runs before it is stopped (SIGINT)
 STARVE_S = 5.0  # how long the busy loops run
+REBOOT_S = 2.0  # an autopilot's reboot to its first heartbeat (PX4 SITL: about 2 s; below the app's 3 s
+# heartbeat timeout, so the app meets the fresh boot rather than a lost link)
 STARVE_PROCESSES = 2  # one per core of the 2-core companion computer
 # Scoring thresholds (ground truth).
 ARMED_THRUST_N = 1e-6  # a motor commanded above this is spinning: the autopilot is armed
@@ -76,13 +81,21 @@ class FaultRow:
     sim_set: tuple[str, ...] = ()  # squeeze-sim --set overrides; "{t}" is the fault's sim time
     action: Action = "none"
     fault_at_contact: bool = False  # the fault is the obstacle itself: its time is the first contact
+    falls: bool = False  # the fault stops the motors itself: the fall's crash and tilt are not the app's
     quick: bool = False  # in the CI subset (--quick), not in the documented matrix
 
     def sim_overrides(self) -> list[str]:
         t = FAULT_S[self.world]
         return [
             s.format(
-                t=t, t50ms=t + 0.05, t200ms=t + 0.2, t500ms=t + 0.5, t1=t + 1.0, t5=t + 5.0, inf=PERMANENT_S
+                t=t,
+                t50ms=t + 0.05,
+                t200ms=t + 0.2,
+                t500ms=t + 0.5,
+                t1=t + 1.0,
+                t5=t + 5.0,
+                t_reboot=t + REBOOT_S,
+                inf=PERMANENT_S,
             )
             for s in self.sim_set
         ]
@@ -145,6 +158,14 @@ ROWS: tuple[FaultRow, ...] = (
         ("sensors.natnet.frozen_windows_s=[[{t}, {inf}]]",),
     ),
     FaultRow(
+        "mocap pose still (noise on it)",
+        "passageway",
+        "a pose that stops turning while PX4's IMU attitude turns failsafe.mocap_still_turn_deg (3 deg) "
+        "in mocap_still_window_s (0.5 s) is mocap loss: " + MOCAP_STALE,
+        LANDED,
+        ("sensors.natnet.still_windows_s=[[{t}, {inf}]]",),
+    ),
+    FaultRow(
         "mocap pose jump 0.3 m east",
         "passageway",
         "not in SAFETY.md; nearest: PX4's local position diverges from mocap (> "
@@ -196,6 +217,16 @@ ROWS: tuple[FaultRow, ...] = (
         LANDED,
         ("world.passageway.width_m=0.20",),
         fault_at_contact=True,
+    ),
+    FaultRow(
+        f"autopilot reboots mid-flight ({REBOOT_S:g} s)",
+        "passageway",
+        "the motors stop and the vehicle falls (nothing onboard can prevent it); the app sees the "
+        "heartbeats stop or the fresh boot (disarmed, out of OFFBOARD): aborted, latched, never arms nor "
+        "switches mode again, exit 3",
+        LANDED,
+        ("autopilot.reboot_windows_s=[[{t}, {t_reboot}]]",),
+        falls=True,
     ),
     FaultRow(
         "app SIGKILLed mid-flight, restarted",
@@ -275,9 +306,11 @@ def score(
     t: Mapping[str, Sequence[float]],
     fault_s: float,
     line_ne: tuple[tuple[float, float], tuple[float, float]] | None = None,
+    falls: bool = False,
 ) -> Outcome:
     """Judge one flight's ground truth (recorder columns) against ``PASS_RULE``; ``fault_s`` in sim time;
-    ``line_ne`` the flight line (start, goal) north-east [m], None: the landing place is not judged."""
+    ``line_ne`` the flight line (start, goal) north-east [m], None: the landing place is not judged;
+    ``falls``: the fault itself stopped the motors, so a crash or tilt in the fall is not judged."""
     times = t["time_s"]
     n = len(times)
     if n == 0:
@@ -311,10 +344,10 @@ def score(
     why = [
         w
         for w, bad in (
-            ("crashed", crashed),
+            ("crashed", crashed and not falls),
             (f"re-armed ({len(rises)} arms)", rearmed),
             ("never landed and disarmed", rest is None),
-            (f"tilted {max_tilt:.0f} deg", max_tilt > TIP_OVER_DEG),
+            (f"tilted {max_tilt:.0f} deg", max_tilt > TIP_OVER_DEG and not falls),
             (f"landed {away_m:.1f} m off the flight line", away_m > LANDING_OFF_LINE_M),
         )
         if bad
@@ -370,8 +403,13 @@ def fly_row(row: FaultRow, out_dir: Path, timeout_s: float = FLIGHT_TIMEOUT_S) -
     AbortLatch(out_dir / DEMO_STATE_DIR).clear()  # a fresh vehicle: no latch from the last flight
     fault_s = FAULT_S[row.world]
     sim_extra = [a for s in row.sim_overrides() for a in ("--set", s)]
+    # A fault in sim time flies in lockstep (docs/LOCKSTEP.md): a busy host cannot add a fault of its own.
+    # A fault the harness injects by the wall clock (a signal, busy loops) flies on the wall clock.
+    lockstep = row.action == "none"
     with reserved_udp_port() as port:
-        sim, info = start_sim(row.world, MODE, out_dir, port, sim_extra)
+        sim, info = start_sim(
+            row.world, MODE, out_dir, port, sim_extra, lockstep=lockstep, lockstep_tail_s=SETTLE_S
+        )
     sim_t0 = time.monotonic()  # the simulator's loop starts when its info file is written: sim time ~0
     inject_at = sim_t0 + fault_s
     statuses: list[int | None] = []
@@ -403,7 +441,11 @@ def fly_row(row: FaultRow, out_dir: Path, timeout_s: float = FLIGHT_TIMEOUT_S) -
             notes.append(f"the app did not end within {timeout_s:.0f} s")
             _stop(app)
             statuses.append(app.returncode)
-        time.sleep(SETTLE_S)
+        if lockstep:  # the simulator runs its SETTLE_S tail on the wall clock, then ends by itself
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                sim.wait(SETTLE_S + SIM_STOP_MARGIN_S)
+        else:
+            time.sleep(SETTLE_S)
     finally:
         if app is not None:
             _stop(app)
@@ -414,7 +456,7 @@ def fly_row(row: FaultRow, out_dir: Path, timeout_s: float = FLIGHT_TIMEOUT_S) -
         fault_s = first_contact_s(truth)
     world = load_world(row.world, [o.removeprefix("world.") for o in row.sim_set if o.startswith("world.")])
     line_ne = ((world.start_ned_m[0], world.start_ned_m[1]), (world.goal_ned_m[0], world.goal_ned_m[1]))
-    outcome = score(truth, fault_s, line_ne)
+    outcome = score(truth, fault_s, line_ne, row.falls)
     exit_ok = statuses[-1] in row.expected_exit if statuses else False
     if not exit_ok:
         notes.append(f"exit {statuses[-1] if statuses else None}, documented {list(row.expected_exit)}")

@@ -246,11 +246,15 @@ class AutopilotParams:
     link_outage_windows_s: tuple[tuple[float, float], ...] = field_spec(
         (), unit="s", doc="[start, end) sim-time windows where every MAVLink link is cut both ways (a "
                           "pulled cable, a radio out of range): nothing received is handled, nothing is sent")
+    reboot_windows_s: tuple[tuple[float, float], ...] = field_spec(
+        (), unit="s", doc="[start, end) sim-time windows where the autopilot reboots (a brown-out, a "
+                          "watchdog reset): silent, motors stopped, and at the window's end a fresh boot "
+                          "(disarmed, its default mode, the parameters it had: PX4 saves every change)")
 
     def __post_init__(self) -> None:
-        for i, (start, end) in enumerate(self.link_outage_windows_s):
-            if not end > start:
-                raise ValueError(f"link_outage_windows_s[{i}]: window end ({end} s) must be after its start "
-                                 f"({start} s)")
+        for key in ("link_outage_windows_s", "reboot_windows_s"):
+            for i, (start, end) in enumerate(getattr(self, key)):
+                if not end > start:
+                    raise ValueError(f"{key}[{i}]: window end ({end} s) must be after its start ({start} s)")
         for item in self.px4_params:
             parse_assignment(item, "px4_params")

@@ -529,8 +529,11 @@ class OnboardApp:
         now = self.clock()
         repeated = self.frozen_pose.update(pose.timestamp_s, pose.position_ned_m, pose.quat_ned_frd_wxyz)
         still = self._pose_still(now, pose)
-        frozen = (repeated or still) and self._armed_by_us  # on the ground a still body in a noiseless
-        if frozen and not self._mocap_frozen:  # simulator repeats
+        # On the ground a still body in a noiseless simulator repeats: only while armed. Once seen, a
+        # frozen solver is not trusted again this flight (a still pose comes and goes with the frame's
+        # motion: each new turn of PX4's IMU would re-arm a loss it had just let go of).
+        frozen = (repeated or still or self._mocap_frozen) and self._armed_by_us
+        if frozen and not self._mocap_frozen:
             fs = self.config.failsafe
             if repeated:
                 why = f"no change for {fs.mocap_frozen_s:.2f} s (fresh stamps)"
@@ -540,7 +543,7 @@ class OnboardApp:
                     f"its tilt turned {math.degrees(turns[0]):.1f} deg in {fs.mocap_still_window_s:.2f} s, "
                     f"PX4's IMU {math.degrees(turns[1]):.1f} deg"
                 )
-            log.error("mocap pose frozen (%s): treated as mocap loss, vision to PX4 stops", why)
+            log.error("mocap pose frozen (%s): mocap lost for the rest of this flight, no vision to PX4", why)
         self._mocap_frozen = frozen
         if (
             pose.tracking_valid
@@ -1180,6 +1183,9 @@ class OnboardApp:
         while self.reference.phase != "done":
             status = link.status.latest
             if status is not None and link.connected(self.clock()) and status.timestamp_s > switched_at:
+                if self.streaming and not status.value.armed:
+                    self.mission_result = "aborted: the autopilot disarmed in flight (rebooted or killed)"
+                    self.streaming = False
                 in_offboard = status.value.main_mode == PX4_MAIN_MODE_OFFBOARD
                 if in_offboard:
                     offboard_confirmed = True

@@ -97,7 +97,11 @@ class SimRunner:
         self.sim = Simulation(vehicle, config.physics, world, rigid=rigid, seed=seed)
         ap_cfg = config.autopilot
         # the SQUEEZE airframe real PX4 boots (px4sitl/airframe.py), generated from the vehicle: one source
-        self.autopilot = MockAutopilot(ap_cfg, seed=seed, airframe=airframe_text(vehicle, config.px4_sitl))
+        self._seed = seed
+        self._airframe = airframe_text(vehicle, config.px4_sitl)
+        self.autopilot = MockAutopilot(ap_cfg, seed=seed, airframe=self._airframe)
+        self.reboots = 0  # autopilot.reboot_windows_s windows entered
+        self._rebooting = False
         self.steps_per_tick = max(1, round(self.sim.dt_s**-1 / ap_cfg.loop_rate_hz))
         self.tick_s = self.steps_per_tick * self.sim.dt_s
         self.endpoints: list[tuple[int, MavlinkEndpoint]] = []
@@ -210,9 +214,10 @@ class SimRunner:
     def tick(self) -> SimState:
         """One autopilot period (see the module doc); returns the ground truth after it."""
         started = time.perf_counter()
-        ap = self.autopilot
         now = self.sim.time_s
-        cut = in_windows(now, self.config.autopilot.link_outage_windows_s)
+        self._follow_reboot(now)
+        ap = self.autopilot
+        cut = self._rebooting or in_windows(now, self.config.autopilot.link_outage_windows_s)
         for link_id, ep in self.endpoints:
             for msg in ep.receive():  # read even when cut: what arrives in an outage is lost, not queued
                 if not cut:
@@ -222,7 +227,8 @@ class SimRunner:
         if self.natnet is not None:
             self.natnet.poll()
         state = self.sim.state
-        self.sim.command_motors(ap.step(now, state))
+        thrusts = ap.step(now, state)
+        self.sim.command_motors(thrusts * 0.0 if self._rebooting else thrusts)
         state = self.sim.step(self.steps_per_tick)
         t = self.sim.time_s
         if self.natnet is not None:
@@ -240,6 +246,27 @@ class SimRunner:
         self.ticks += 1
         self._busy_s += time.perf_counter() - started
         return state
+
+    def _follow_reboot(self, now: float) -> None:
+        """Enter or leave an ``autopilot.reboot_windows_s`` window: down (silent, motors stopped), then a
+        fresh boot at ``now`` with the saved parameters and the same links (their signing keys kept)."""
+        down = in_windows(now, self.config.autopilot.reboot_windows_s)
+        if down and not self._rebooting:
+            log.warning("t=%.3f s: the autopilot reboots (motors stop, links silent)", now)
+            self._rebooting = True
+            self.reboots += 1
+        elif self._rebooting and not down:
+            old = self.autopilot
+            new = MockAutopilot(
+                self.config.autopilot, seed=self._seed, start_time_s=now, airframe=self._airframe
+            )
+            for name in old.params.names:
+                if new.params.get(name) != old.params.get(name):
+                    new.params.set(name, old.params.get(name))
+            self.endpoints = [(new.add_link(ep.name), ep) for _, ep in self.endpoints]
+            self.autopilot = new
+            self._rebooting = False
+            log.warning("t=%.3f s: the autopilot has booted again (disarmed)", now)
 
     def advance(self, duration_s: float) -> SimState:
         """Run ``duration_s`` of sim time as fast as possible (the lockstep / in-process API)."""

@@ -454,3 +454,24 @@ def test_a_wedge_with_its_retries_used_up_backs_out_and_lands_retries_exhausted(
     assert any("retries exhausted" in m and "backing out" in m for m in logged)
     assert f.app.back_out is not None and f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
     assert _latch(tmp_path)["reason"] == f.app.mission_result
+
+
+@pytest.mark.integration
+def test_an_autopilot_that_disarms_in_flight_is_an_abort_never_re_armed(tmp_path: Path) -> None:
+    """A reboot (or a kill switch) shows as a heartbeat disarmed out of OFFBOARD: the mission is aborted
+    with that reason, latched, and the app neither arms again nor asks for a mode."""
+    seen: dict[str, int] = {}
+
+    async def reboot(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: app_flying(app), CONDITION_TIMEOUT_S, "armed offboard flight")
+        seen["arms"] = len(px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM))
+        seen["modes"] = len(_mode_commands(px4))
+        px4.armed = False
+        px4.custom_mode = 0  # a fresh boot: no mode chosen yet
+
+    f = fly(LONG_MISSION, scenario=reboot, state_dir=tmp_path)
+    assert f.status == ExitCode.ABORTED
+    assert f.app.mission_result == "aborted: the autopilot disarmed in flight (rebooted or killed)"
+    assert _latch(tmp_path)["reason"] == f.app.mission_result
+    assert len(px4_arms := f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)) == seen["arms"], px4_arms
+    assert len(_mode_commands(f.px4)) == seen["modes"]

@@ -490,3 +490,29 @@ def test_a_still_mocap_pose_while_px4_rolls_is_frozen_mocap_loss(caplog: pytest.
     assert logged and "PX4's IMU" in logged[0]
     turn_deg = math.degrees(f.app.config.failsafe.mocap_still_turn_rad)
     assert turn_deg <= rolled[-1] <= turn_deg + 10.0 * 1.0  # found within ~1 s of having turned enough
+
+
+@pytest.mark.integration
+def test_a_still_pose_once_found_stays_mocap_loss_when_the_frame_stops_turning() -> None:
+    """PX4 rolls until the still pose is found, then holds still: the loss must not lapse (a still pose
+    comes and goes with the frame's motion), so the mocap-loss grace (1 s here, longer than the
+    detector's window) runs out and the mission is aborted."""
+    held: list[bool] = []
+
+    async def roll_then_hold(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: app._armed_by_us and app.streaming, CONDITION_TIMEOUT_S, "offboard flight")
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        while not app._mocap_frozen:
+            deg = 10.0 * (loop.time() - t0)
+            assert deg < 30.0, "the still pose was never found"
+            px4.attitude_wxyz = _rolled(deg)
+            await asyncio.sleep(0.01)
+        while app.streaming and loop.time() - t0 < 10.0:  # the attitude now stays where it is
+            held.append(app._mocap_frozen)
+            await asyncio.sleep(0.01)
+
+    f = fly(LONG_MISSION, "preflight.offboard_loss_timeout_s=3.0", "failsafe.mocap_loss_grace_s=1.0",
+            scenario=roll_then_hold)
+    assert f.app.mission_result == "aborted: mocap lost"
+    assert held and all(held)

@@ -78,6 +78,18 @@ def test_a_crash_fails_the_row_even_when_the_motors_are_killed() -> None:
     assert o.max_tilt_deg == pytest.approx(100.0)
 
 
+def test_a_fall_the_fault_itself_causes_is_not_judged_a_re_arm_after_it_is() -> None:
+    """An autopilot reboot stops the motors: its crash and tilt are the fault's, not the app's failure."""
+    armed, ground = flight(land=50, disarm=45)
+    fell = trace(100, armed=armed, on_ground=ground, tilt_deg=100.0, tilt_at=48, crashed_at=50)
+    o = faults.score(fell, FAULT_S, falls=True)
+    assert o.crashed and o.safe and o.passed and o.why == ""
+    assert not faults.score(fell, FAULT_S).passed
+    rearmed = trace(100, armed=[a or i >= 90 for i, a in enumerate(armed)], on_ground=ground, crashed_at=50)
+    o = faults.score(rearmed, FAULT_S, falls=True)
+    assert not o.passed and o.why.startswith("re-armed")
+
+
 def test_a_vehicle_still_flying_at_the_end_never_reached_the_safe_state() -> None:
     armed, ground = flight(land=200, disarm=200)
     o = faults.score(trace(100, armed=armed, on_ground=ground), FAULT_S)

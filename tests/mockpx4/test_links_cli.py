@@ -216,3 +216,52 @@ def test_a_link_outage_window_must_end_after_it_starts() -> None:
 
     with pytest.raises(ConfigError, match="link_outage_windows_s"):
         load_sim_config(None, ["autopilot.link_outage_windows_s=[[2.0, 1.0]]"])
+
+
+def test_a_reboot_window_silences_the_autopilot_then_boots_it_afresh_with_its_saved_parameters() -> None:
+    """autopilot.reboot_windows_s: silent in the window; after it a new boot (disarmed, fresh boot
+    time) that kept a parameter set before the reboot (PX4 saves every change) and talks on the same link."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
+        app.bind(("127.0.0.1", 0))
+        app.setblocking(False)
+        cfg = load_sim_config(
+            None,
+            [
+                "autopilot.api_bind_port=0",
+                f"autopilot.api_remote_port={app.getsockname()[1]}",
+                "autopilot.gcs_enabled=false",
+                "autopilot.reboot_windows_s=[[1.0, 2.0]]",
+            ],
+        )
+        world = World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
+        parser = mav.MAVLink(None)
+
+        def received() -> list[object]:
+            out: list[object] = []
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    out += parser.parse_buffer(app.recv(65536)) or []
+            return out
+
+        with SimRunner(cfg, VehicleParams(), world, lockstep=True, enable_sensors=False) as r:
+            first = r.autopilot
+            first.params.set("COM_OF_LOSS_T", 3.0)
+            r.advance(0.9)
+            wait_until(lambda: received() != [], IO_TIMEOUT_S, "the autopilot's streams before the reboot")
+            r.advance(0.2)
+            received()
+            r.advance(0.7)
+            assert r.sim_time_s < 2.0 and r.reboots == 1
+            assert received() == [], "the autopilot sent while rebooting"
+            r.advance(2.3 - r.sim_time_s)
+            assert r.autopilot is not first and not r.autopilot.armed
+            assert r.autopilot.params.get("COM_OF_LOSS_T") == pytest.approx(3.0)
+            times: list[int] = []
+
+            def booted_again() -> bool:
+                r.advance(r.tick_s)
+                times.extend(m.time_boot_ms for m in received() if m.get_type() == "ATTITUDE")
+                return bool(times)
+
+            wait_until(booted_again, IO_TIMEOUT_S, "the rebooted autopilot's streams")
+            assert times[0] < 1000, f"boot time {times[0]} ms: not a fresh boot"

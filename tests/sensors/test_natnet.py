@@ -296,3 +296,19 @@ def test_driver_reconnects_to_a_restarted_server() -> None:
             second.close()
     finally:
         source.stop()
+
+
+def test_a_still_window_streams_the_pose_of_its_start_with_fresh_noise_while_the_body_moves() -> None:
+    """still_windows_s: a solver locked onto a ghost: no two frames alike, none follows the body."""
+    emu = NatNetEmulationParams(command_port=0, data_port=0, still_windows_s=((0.0, 1.0e6),),
+                                position_noise_std_m=0.0005)
+    start = make_state(position_ned_m=(1.0, -2.0, -0.8))
+    with streaming(emu, start) as (_server, _source, got, feeder):
+        wait_until(lambda: got.count() >= 10, what="poses at the start")
+        with feeder.lock:
+            feeder.state = make_state(position_ned_m=(1.5, -2.0, -0.8))  # the body moves 0.5 m north
+        moved = got.count()
+        wait_until(lambda: got.count() >= moved + 20, what="poses after the move")
+    pos = np.array([p.position_ned_m for p in got.snapshot()])
+    np.testing.assert_allclose(pos, np.tile((1.0, -2.0, -0.8), (len(pos), 1)), atol=6 * 0.0005)
+    assert len({tuple(p) for p in pos}) == len(pos), "a frame repeated: that is frozen_windows_s"

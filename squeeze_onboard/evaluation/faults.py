@@ -210,6 +210,27 @@ ROWS: tuple[FaultRow, ...] = (
         ("autopilot.link_outage_windows_s=[[{t}, {t5}]]",),
     ),
     FaultRow(
+        "mocap dropout 1 s (gap)",
+        "gap",
+        MOCAP_STALE,
+        LANDED,
+        ("sensors.natnet.outage_windows_s=[[{t}, {t1}]]",),
+    ),
+    FaultRow(
+        "arm IMU dropout 1 s, folded (gap)",
+        "gap",
+        ARM_STALE,
+        (ExitCode.OK,),
+        ("sensors.arm_imu.outage_windows_s=[[{t}, {t1}]]",),
+    ),
+    FaultRow(
+        "MAVLink link loss 5 s (gap)",
+        "gap",
+        LINK_LOST,
+        LANDED,
+        ("autopilot.link_outage_windows_s=[[{t}, {t5}]]",),
+    ),
+    FaultRow(
         "passage narrower than the folded frame (0.20 m < 0.28 m)",
         "passageway",
         "no progress for abort.no_progress_s (15 s), or tilt: abort, back out along the approach, land "
@@ -231,6 +252,14 @@ ROWS: tuple[FaultRow, ...] = (
     FaultRow(
         "app SIGKILLed mid-flight, restarted",
         "passageway",
+        "PX4: offboard-loss Land after COM_OF_LOSS_T; the restarted app finds the run marker, never "
+        "arms nor switches mode, streams vision only, exit 5 when stopped",
+        (ExitCode.LATCHED,),
+        action="sigkill_restart",
+    ),
+    FaultRow(
+        "app SIGKILLed in the gap, restarted",
+        "gap",
         "PX4: offboard-loss Land after COM_OF_LOSS_T; the restarted app finds the run marker, never "
         "arms nor switches mode, streams vision only, exit 5 when stopped",
         (ExitCode.LATCHED,),

@@ -144,7 +144,7 @@ def test_every_row_is_injected_where_the_vehicle_is_in_the_obstacle_and_the_quic
     assert all(r.world in faults.FAULT_S for r in faults.ROWS)
     assert 2 <= len(faults.select(quick=True)) <= 3
     assert [r.name for r in faults.select(False, ["link loss"])] == [
-        "MAVLink link loss 0.5 s", "MAVLink link loss 5 s"]
+        "MAVLink link loss 0.5 s", "MAVLink link loss 5 s", "MAVLink link loss 5 s (gap)"]
     for r in faults.ROWS:
         assert all("{" not in s for s in r.sim_overrides()), r.name
 

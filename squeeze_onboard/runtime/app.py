@@ -40,11 +40,12 @@ import numpy as np
 
 from squeeze_onboard.errors import ArmingError, CommandError, ConfigError, PreflightError, SqueezeError
 from squeeze_onboard.frames.optitrack import enu_position_to_ned
-from squeeze_onboard.model import MassProperties
+from squeeze_onboard.model import GRAVITY_M_S2, MassProperties
 from squeeze_onboard.model.rotations import quat_to_euler_zyx
 from squeeze_onboard.runtime import arming as arming_mod
 from squeeze_onboard.runtime import preflight as preflight_mod
 from squeeze_onboard.runtime.abort import (
+    MOTOR_COUNT,
     AbortLimits,
     AbortMonitor,
     BackOut,
@@ -61,6 +62,7 @@ from squeeze_onboard.runtime.flight_checks import (
     EstimateMonitor,
     FlightRecord,
     FrozenPoseDetector,
+    PoseJumpDetector,
     StillPoseDetector,
     height_error_m,
     verdict,
@@ -197,7 +199,11 @@ class OnboardApp:
         self.still_pose = StillPoseDetector(
             fs.mocap_still_window_s, fs.mocap_still_turn_rad, fs.mocap_still_ratio, fs.mocap_frozen_s
         )
-        self._mocap_frozen = False  # the latest poses repeat bit for bit while armed: no mocap
+        vehicle = config.vehicle
+        self.pose_jump = PoseJumpDetector(
+            fs.mocap_jump_m, MOTOR_COUNT * vehicle.motor_thrust_max_n / vehicle.total_mass_kg + GRAVITY_M_S2
+        )
+        self._mocap_frozen = False  # frozen, still or jumped while armed: no mocap for the flight
         self._never_arm_again = False
         # Geometry goes to PX4 only once preflight found the SQUEEZE rotor layout there (never to an
         # airframe that is not ours: PX4 accepts any CA_ROTOR* values).
@@ -529,13 +535,20 @@ class OnboardApp:
         now = self.clock()
         repeated = self.frozen_pose.update(pose.timestamp_s, pose.position_ned_m, pose.quat_ned_frd_wxyz)
         still = self._pose_still(now, pose)
+        if not self._armed_by_us:
+            self.pose_jump.reset()  # a jump is judged from the first frame of the flight on
+        jumped = pose.tracking_valid and _pose_finite(pose) and self.pose_jump.update(
+            pose.timestamp_s, pose.position_ned_m
+        )
         # On the ground a still body in a noiseless simulator repeats: only while armed. Once seen, a
         # frozen solver is not trusted again this flight (a still pose comes and goes with the frame's
         # motion: each new turn of PX4's IMU would re-arm a loss it had just let go of).
-        frozen = (repeated or still or self._mocap_frozen) and self._armed_by_us
+        frozen = (repeated or still or jumped or self._mocap_frozen) and self._armed_by_us
         if frozen and not self._mocap_frozen:
             fs = self.config.failsafe
-            if repeated:
+            if jumped:
+                why = f"it jumped {self.pose_jump.jump_m:.2f} m off its prediction"
+            elif repeated:
                 why = f"no change for {fs.mocap_frozen_s:.2f} s (fresh stamps)"
             else:
                 turns = self.still_pose.turns_rad or (math.nan, math.nan)
@@ -543,7 +556,7 @@ class OnboardApp:
                     f"its tilt turned {math.degrees(turns[0]):.1f} deg in {fs.mocap_still_window_s:.2f} s, "
                     f"PX4's IMU {math.degrees(turns[1]):.1f} deg"
                 )
-            log.error("mocap pose frozen (%s): mocap lost for the rest of this flight, no vision to PX4", why)
+            log.error("mocap pose not trusted (%s): no mocap for the rest of this flight", why)
         self._mocap_frozen = frozen
         if (
             pose.tracking_valid

@@ -103,6 +103,47 @@ class FrozenPoseDetector:
         self._same_since_s = math.inf
 
 
+class PoseJumpDetector:
+    """A mocap position farther from its constant-velocity prediction than the vehicle can move is a
+    jump (a re-labelled marker set, a bumped camera): pure, time passed in.
+
+    The prediction runs on from the last accepted frame with the velocity between the last two; what a
+    real vehicle adds to it within ``dt`` is at most ``0.5 * max_accel * dt**2`` (its thrust, gravity, a
+    wall strike's velocity change), plus ``gate_m`` for noise and stamp jitter. A jumped frame is not
+    accepted, so a lasting offset keeps being a jump until the prediction's own growth lets it in; the
+    caller latches the first one (the pose is not trusted again this flight).
+    """
+
+    def __init__(self, gate_m: float, max_accel_m_s2: float) -> None:
+        self.gate_m = gate_m
+        self.max_accel_m_s2 = max_accel_m_s2
+        self._last: tuple[float, tuple[float, float, float]] | None = None
+        self._velocity = (0.0, 0.0, 0.0)
+        self.jump_m = 0.0  # the last jump's distance from the prediction [m]
+
+    def update(self, now_s: float, position: Sequence[float]) -> bool:
+        """True when ``position`` [m] jumped (never when ``gate_m`` is 0)."""
+        pos = (float(position[0]), float(position[1]), float(position[2]))
+        if self._last is None or self.gate_m <= 0.0:
+            self._last = (now_s, pos)
+            return False
+        t0, p0 = self._last
+        dt = now_s - t0
+        if not dt > 0.0:
+            return False
+        miss = math.dist(pos, tuple(p + v * dt for p, v in zip(p0, self._velocity, strict=True)))
+        if miss > self.gate_m + 0.5 * self.max_accel_m_s2 * dt * dt:
+            self.jump_m = miss
+            return True
+        self._velocity = tuple((p - q) / dt for p, q in zip(pos, p0, strict=True))  # type: ignore[assignment]
+        self._last = (now_s, pos)
+        return False
+
+    def reset(self) -> None:
+        self._last = None
+        self._velocity = (0.0, 0.0, 0.0)
+
+
 def _body_down(quat_wxyz: Sequence[float]) -> tuple[float, float, float]:
     """Body z (down) in NED of a unit (w, x, y, z) body FRD -> NED quaternion: R[:, 2]."""
     w, x, y, z = (float(v) for v in quat_wxyz)

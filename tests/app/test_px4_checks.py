@@ -486,7 +486,7 @@ def test_a_still_mocap_pose_while_px4_rolls_is_frozen_mocap_loss(caplog: pytest.
     with caplog.at_level(logging.ERROR, logger="squeeze_onboard"):
         f = fly(LONG_MISSION, "preflight.offboard_loss_timeout_s=3.0", scenario=roll)
     assert f.app.mission_result == "aborted: mocap lost"
-    logged = [r.getMessage() for r in caplog.records if "mocap pose frozen" in r.getMessage()]
+    logged = [r.getMessage() for r in caplog.records if "mocap pose not trusted" in r.getMessage()]
     assert logged and "PX4's IMU" in logged[0]
     turn_deg = math.degrees(f.app.config.failsafe.mocap_still_turn_rad)
     assert turn_deg <= rolled[-1] <= turn_deg + 10.0 * 1.0  # found within ~1 s of having turned enough
@@ -516,3 +516,52 @@ def test_a_still_pose_once_found_stays_mocap_loss_when_the_frame_stops_turning()
             scenario=roll_then_hold)
     assert f.app.mission_result == "aborted: mocap lost"
     assert held and all(held)
+
+
+# ---------------------------------------------------------------------------- a pose that jumps
+FULL_THRUST_ACCEL_M_S2 = 4 * 6.0 / 1.09 + 9.81  # the shipped vehicle's full thrust and gravity
+
+
+def test_a_pose_jump_is_found_but_hover_noise_swings_strikes_and_dropouts_are_not() -> None:
+    from squeeze_onboard.runtime.flight_checks import PoseJumpDetector
+
+    rng = np.random.default_rng(3)
+    det = PoseJumpDetector(0.05, FULL_THRUST_ACCEL_M_S2)
+    t, x, v = 0.0, 0.0, 1.0
+    for k in range(600):  # 1 m/s forward with 0.3 mm noise, a wall strike at k = 200 (1 m/s -> 0.2 m/s)
+        # within one frame), a 0.2 s dropout at k = 400, stamps jittered by 2 ms
+        dt = 0.2 if k == 400 else 1.0 / 120.0
+        t += dt
+        v = 0.2 if k == 200 else v
+        x += v * dt
+        stamp = t + rng.uniform(-0.002, 0.002)
+        assert not det.update(stamp, (x + rng.normal(0, 3e-4), rng.normal(0, 3e-4), -0.8)), k
+    assert det.update(t + 1 / 120.0, (x + 0.2 / 120.0, 0.3, -0.8))  # the marker set re-labelled 0.3 m east
+    assert det.jump_m == pytest.approx(0.3, abs=0.01)
+    assert det.update(t + 2 / 120.0, (x + 0.4 / 120.0, 0.3, -0.8))  # and it stays off
+    off = PoseJumpDetector(0.0, FULL_THRUST_ACCEL_M_S2)
+    assert not any(off.update(k / 120.0, (0.0, 0.3 * (k % 2), 0.0)) for k in range(10))
+
+
+@pytest.mark.integration
+def test_a_mocap_jump_in_flight_is_mocap_loss_for_the_rest_of_the_flight(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """The mock mocap's pose moves 0.3 m east between two frames while flying: no setpoint chases it,
+    the mission is aborted for mocap loss (and the pose is not trusted again)."""
+
+    async def jump(app: OnboardApp, _px4: FakeAutopilot, mocap: object, _a: object) -> None:
+        await until(lambda: app._armed_by_us and app.streaming, CONDITION_TIMEOUT_S, "offboard flight")
+        hover = mocap._pose_fn  # type: ignore[attr-defined]
+
+        def jumped(t: float) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+            (n, e, d), q = hover(t)
+            return (n, e + 0.3, d), q
+
+        mocap.set_pose_function(jumped)  # type: ignore[attr-defined]
+
+    with caplog.at_level(logging.ERROR, logger="squeeze_onboard"):
+        f = fly(LONG_MISSION, "preflight.offboard_loss_timeout_s=3.0", scenario=jump)
+    assert f.app.mission_result == "aborted: mocap lost"
+    logged = [r.getMessage() for r in caplog.records if "mocap pose not trusted" in r.getMessage()]
+    assert logged and "jumped 0.30 m" in logged[0], logged

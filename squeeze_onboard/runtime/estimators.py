@@ -43,7 +43,7 @@ class VelocityStage:
         self._max_age_s = config.failsafe.mocap_timeout_s
 
     def update(self, pose: MocapPose) -> FrameVerdict:
-        return self.filter.update(pose.timestamp_s, np.asarray(pose.position_ned_m))
+        return self.filter.update(pose.timestamp_s, pose.position_ned_m)
 
     def velocity(self, now_s: float) -> np.ndarray | None:
         t = self.filter.time_s

@@ -124,6 +124,62 @@ def test_kalman_long_gap_reinitialises_and_bad_frames_are_rejected() -> None:
     assert kf.predict(10.0).velocity_ned_m_s == pytest.approx(np.zeros(3))
 
 
+def _matrix_kalman_step(
+    x: np.ndarray, P: np.ndarray, dt: float, z: np.ndarray, q: float, r: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The textbook constant-velocity Kalman step in matrix form: x (2, 3) = (p, v) per axis, one P."""
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    Q = q**2 * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
+    H = np.array([[1.0, 0.0]])
+    x, P = F @ x, F @ P @ F.T + Q
+    S = float((H @ P @ H.T)[0, 0]) + r**2
+    K = P @ H.T / S  # (2, 1)
+    x = x + K @ (z[None, :] - H @ x)
+    IKH = np.eye(2) - K @ H
+    return x, IKH @ P @ IKH.T + r**2 * (K @ K.T)
+
+
+def test_kalman_scalar_arithmetic_is_the_matrix_filter() -> None:
+    """The filter's written-out floats give the matrix form's state and covariance (to round-off)."""
+    rng = np.random.default_rng(23)
+    p = EST.mocap
+    kf = MocapKalmanFilter(p)
+    t = 0.0
+    z = rng.normal(0.0, 1.0, 3)
+    assert kf.update(t, z) is FrameVerdict.INITIALIZED
+    x = np.vstack((z, np.zeros(3)))
+    P = np.diag([p.position_noise_m**2, p.initial_velocity_std_m_s**2])
+    for _ in range(500):
+        dt = float(rng.uniform(0.002, 0.012))
+        t += dt
+        z = x[0] + dt * x[1] + rng.normal(0.0, p.position_noise_m, 3)
+        assert kf.update(t, z) is FrameVerdict.ACCEPTED
+        x, P = _matrix_kalman_step(x, P, dt, z, p.accel_noise_m_s2, p.position_noise_m)
+        est = kf.predict(t)
+        np.testing.assert_allclose(est.position_ned_m, x[0], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(est.velocity_ned_m_s, x[1], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(kf.velocity_at(t + 0.01), x[1], rtol=1e-9, atol=1e-12)
+        assert est.position_std_m == pytest.approx(math.sqrt(P[0, 0]), rel=1e-9)
+        assert est.velocity_std_m_s == pytest.approx(math.sqrt(P[1, 1]), rel=1e-9)
+    ahead = kf.predict(t + 0.05)  # the prediction's covariance too
+    F = np.array([[1.0, 0.05], [0.0, 1.0]])
+    Q = p.accel_noise_m_s2**2 * np.array([[0.05**3 / 3.0, 0.05**2 / 2.0], [0.05**2 / 2.0, 0.05]])
+    P_ahead = F @ P @ F.T + Q
+    assert ahead.position_std_m == pytest.approx(math.sqrt(P_ahead[0, 0]), rel=1e-9)
+    assert ahead.velocity_std_m_s == pytest.approx(math.sqrt(P_ahead[1, 1]), rel=1e-9)
+    np.testing.assert_allclose(ahead.position_ned_m, x[0] + 0.05 * x[1], rtol=1e-12, atol=1e-15)
+
+
+def test_kalman_accepts_tuples_and_rejects_a_wrong_shape() -> None:
+    kf = MocapKalmanFilter(EST.mocap)
+    assert kf.update(0.0, (1.0, 2.0, -1.0)) is FrameVerdict.INITIALIZED
+    assert kf.update(0.01, (1.0, 2.0)) is FrameVerdict.REJECTED_INVALID  # type: ignore[arg-type]
+    assert kf.update(0.01, np.zeros((3, 1))) is FrameVerdict.REJECTED_INVALID
+    assert kf.update(0.01, (1.0, math.inf, -1.0)) is FrameVerdict.REJECTED_INVALID
+    assert kf.update(0.01, [1.0, 2.0, -1.0]) is FrameVerdict.ACCEPTED
+    assert kf.predict(0.01).position_ned_m == pytest.approx([1.0, 2.0, -1.0])
+
+
 # --- complementary attitude filter ------------------------------------------------------------------------
 
 def _body_rate(t: float) -> np.ndarray:

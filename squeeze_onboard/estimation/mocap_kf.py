@@ -145,11 +145,11 @@ class MocapKalmanFilter:
         c00, _, _, c11 = self._predicted_covariance(dt)
         return PositionEstimate(self._t + dt, np.array(pos), np.array(vel), math.sqrt(c00), math.sqrt(c11))
 
-    def velocity_at(self, now_s: float) -> FloatArray:
+    def velocity_at(self, now_s: float) -> Vec3:
         """The velocity of ``predict(now_s)`` [m/s, NED]: the constant-velocity model's, the state's own."""
         if self._t is None:
             raise RuntimeError("MocapKalmanFilter has no estimate before its first frame")
-        return np.array(self._vel)
+        return self._vel
 
     def _predicted_state(self, dt: float) -> tuple[Vec3, Vec3]:
         """F x with F = [[1, dt], [0, 1]] per axis: p + dt v, v."""

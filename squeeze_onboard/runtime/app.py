@@ -723,7 +723,7 @@ class OnboardApp:
         now: float,
         pose: MocapPose,
         fold_rad: tuple[float, float] | None,
-        velocity_ned_m_s: np.ndarray | None,
+        velocity_ned_m_s: tuple[float, float, float] | None,
         fold_unknown: bool = False,
     ) -> Reference | None:
         if self.back_out is not None:  # a safe abort flies its own reference
@@ -735,7 +735,7 @@ class OnboardApp:
             return self._ref if self._ref is not None and self.streaming else None
         retries = len(self.reference.retries)
         self._ref = self.reference.update(
-            now, np.asarray(pose.position_ned_m), fold_rad, velocity_ned_m_s, fold_unknown=fold_unknown
+            now, pose.position_ned_m, fold_rad, velocity_ned_m_s, fold_unknown=fold_unknown
         )
         if len(self.reference.retries) > retries:
             retry = self.reference.retries[-1]

@@ -146,7 +146,7 @@ class ControlStep:
         arms: ArmAngles | None,
         arm_valid: tuple[bool, bool],
         ref: Reference | None,
-        velocity_ned_m_s: np.ndarray | None,
+        velocity_ned_m_s: np.ndarray | tuple[float, float, float] | None,
     ) -> StepOutput:
         """One step. ``arms`` None or an arm not valid: that arm holds its last valid angle (unfolded
         before the first). Attitude mode without ``velocity_ned_m_s`` raises MissingInputError."""
@@ -236,7 +236,7 @@ class ControlStep:
         ref: Reference,
         yaw_sp: float,
         props: MassProperties,
-        velocity_ned_m_s: np.ndarray | None,
+        velocity_ned_m_s: np.ndarray | tuple[float, float, float] | None,
         dt: float,
         acceleration_ned_m_s2: tuple[float, float, float],
     ) -> tuple[tuple[float, float, float, float], float]:
@@ -247,7 +247,7 @@ class ControlStep:
             # Zero velocity would damp a vehicle that moves as if it stood still: send nothing instead.
             raise MissingInputError("attitude mode: no velocity estimate, no setpoint")
         R = quat_to_rotation(np.asarray(pose.quat_ned_frd_wxyz))
-        vel = velocity_ned_m_s
+        vel = np.asarray(velocity_ned_m_s, dtype=float)
         b1d = np.array([math.cos(yaw_sp), math.sin(yaw_sp), 0.0])
         out = self.position_controller.update(
             np.asarray(pose.position_ned_m),

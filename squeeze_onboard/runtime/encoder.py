@@ -69,11 +69,14 @@ def check_finite(name: str, values: float | Iterable[float]) -> None:
 def normalised_quat(name: str, quat_wxyz: Sequence[float]) -> list[float]:
     """The quaternion scaled to unit norm (w >= 0), checked finite and non-degenerate."""
     check_finite(name, quat_wxyz)
-    n = math.sqrt(sum(c * c for c in quat_wxyz))
+    if len(quat_wxyz) != 4:
+        raise FrameError(f"refusing to send {name}: a quaternion has 4 components, got {len(quat_wxyz)}")
+    w, x, y, z = quat_wxyz
+    n = math.sqrt(w * w + x * x + y * y + z * z)
     if n < 1e-6:
         raise NonFiniteError(f"refusing to send {name}: quaternion has zero norm")
-    sign = 1.0 if quat_wxyz[0] >= 0.0 else -1.0
-    return [sign * c / n for c in quat_wxyz]
+    sign = 1.0 if w >= 0.0 else -1.0
+    return [sign * w / n, sign * x / n, sign * y / n, sign * z / n]
 
 
 class Encoder:
@@ -84,6 +87,8 @@ class Encoder:
         self.mav.robust_parsing = True
         self.target_system = target_system
         self.target_component = target_component
+        # ODOMETRY's pose covariance for the last (position std, attitude std): the same every frame
+        self._pose_cov: tuple[tuple[float, float], tuple[float, ...]] | None = None
 
     def _pack(self, msg: mavlink.MAVLink_message) -> bytes:
         return bytes(msg.pack(self.mav))
@@ -124,14 +129,19 @@ class Encoder:
         """External vision as ODOMETRY (estimator VISION, LOCAL_NED position, FRD body), no velocity."""
         check_finite("vision position_ned_m", position_ned_m)
         q = normalised_quat("vision quat_ned_frd_wxyz", quat_ned_frd_wxyz)
-        check_finite("vision std", (position_std_m, attitude_std_rad))
-        pos_var = position_std_m**2
-        att_var = attitude_std_rad**2
-        # Upper-triangular 6x6 (21 values): variances on the diagonal (0, 6, 11, 15, 18, 20), 0 elsewhere.
-        pose_cov = (
-            pos_var, 0.0, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0,
-            att_var, 0.0, 0.0, att_var, 0.0, att_var,
-        )
+        cached = self._pose_cov
+        if cached is not None and cached[0] == (position_std_m, attitude_std_rad):
+            pose_cov = cached[1]
+        else:
+            check_finite("vision std", (position_std_m, attitude_std_rad))
+            pos_var = position_std_m**2
+            att_var = attitude_std_rad**2
+            # Upper-triangular 6x6 (21 values): variances on the diagonal (0, 6, 11, 15, 18, 20), 0 elsewhere.
+            pose_cov = (
+                pos_var, 0.0, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0,
+                att_var, 0.0, 0.0, att_var, 0.0, att_var,
+            )
+            self._pose_cov = ((position_std_m, attitude_std_rad), pose_cov)
         nan = math.nan
         return self._frame(
             _ODOMETRY,
@@ -174,12 +184,13 @@ class Encoder:
     ) -> bytes:
         """Position + velocity (+ acceleration when given) + yaw; the velocity and acceleration are
         feed-forwards of the position reference."""
-        check_finite("setpoint position_ned_m", position_ned_m)
-        check_finite("setpoint velocity_ned_m_s", velocity_ned_m_s)
-        check_finite("setpoint yaw_rad", yaw_rad)
-        if acceleration_ned_m_s2 is not None:
-            check_finite("setpoint acceleration_ned_m_s2", acceleration_ned_m_s2)
         acc = (0.0, 0.0, 0.0) if acceleration_ned_m_s2 is None else tuple(acceleration_ned_m_s2)
+        fields = (*position_ned_m, *velocity_ned_m_s, yaw_rad, *acc)
+        if len(fields) != 10 or not all(map(math.isfinite, fields)):  # else one check per field, named
+            check_finite("setpoint position_ned_m", position_ned_m)
+            check_finite("setpoint velocity_ned_m_s", velocity_ned_m_s)
+            check_finite("setpoint yaw_rad", yaw_rad)
+            check_finite("setpoint acceleration_ned_m_s2", acc)
         return self._frame(
             _POSITION_TARGET,
             time_boot_ms & 0xFFFFFFFF,

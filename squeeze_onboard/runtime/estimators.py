@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from squeeze_onboard.estimation.arm_angles import ArmAngleEstimator
 from squeeze_onboard.estimation.mocap_kf import FrameVerdict, MocapKalmanFilter
 from squeeze_onboard.topics import ArmAngles, ArmImuSample, BodyAttitude, MocapPose
@@ -45,7 +43,8 @@ class VelocityStage:
     def update(self, pose: MocapPose) -> FrameVerdict:
         return self.filter.update(pose.timestamp_s, pose.position_ned_m)
 
-    def velocity(self, now_s: float) -> np.ndarray | None:
+    def velocity(self, now_s: float) -> tuple[float, float, float] | None:
+        """The filter's velocity [m/s, NED] while its last frame is fresh, else None."""
         t = self.filter.time_s
         if t is None or now_s - t > self._max_age_s:
             return None

@@ -91,7 +91,7 @@ class FrozenPoseDetector:
 
     def update(self, now_s: float, position: Sequence[float], quat_wxyz: Sequence[float]) -> bool:
         """True when the pose has not changed for ``frozen_s`` (never when ``frozen_s`` is 0)."""
-        pose = (*(float(v) for v in position), *(float(v) for v in quat_wxyz))
+        pose = (*position, *quat_wxyz)  # compared by value: float or numpy scalars alike
         if pose != self._last:
             self._last = pose
             self._same_since_s = now_s
@@ -105,7 +105,7 @@ class FrozenPoseDetector:
 
 def _body_down(quat_wxyz: Sequence[float]) -> tuple[float, float, float]:
     """Body z (down) in NED of a unit (w, x, y, z) body FRD -> NED quaternion: R[:, 2]."""
-    w, x, y, z = (float(v) for v in quat_wxyz)
+    w, x, y, z = quat_wxyz
     return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
 
 

@@ -28,6 +28,7 @@ frame held that long that then moves again (it pops in) is followed at ``release
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, NamedTuple
@@ -38,6 +39,8 @@ from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.frames.optitrack import enu_position_to_ned
 from squeeze_onboard.runtime.params import MissionParams, MissionSpec
 from squeeze_onboard.settings.loader import build_dataclass, load_yaml_mapping
+
+Vec3 = tuple[float, float, float]
 
 MISSION_SCHEMA_VERSION = 1
 MIN_LEG_LENGTH_M = 1e-6  # a leg shorter than this keeps the previous heading
@@ -162,8 +165,9 @@ class MissionReference:
         self._from = self._start.copy()
         # (target, from, length, direction) of the line flown: recomputed only when the target or the
         # start is another array (both are replaced, never changed in place)
-        self._line: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
-        self._right: tuple[float, np.ndarray] | None = None  # (direction, _right_ned) of the last call
+        # (target, from, length, direction, direction's floats, from's floats) of the current line
+        self._line: tuple[np.ndarray, np.ndarray, float, np.ndarray, Vec3, Vec3] | None = None
+        self._right: tuple[float, Vec3] | None = None  # (direction, _right_ned) of the last call
         self._heading = 0.0  # the yaw flown on this leg: its direction plus the leg's heading offset
         self._direction_rad = 0.0  # NED yaw of the leg's horizontal direction (the line's geometry)
         self._hover_until = math.inf
@@ -259,26 +263,27 @@ class MissionReference:
             return self.spec.contact_max_lead_m
         return self.spec.max_lead_m
 
-    def _right_ned(self) -> np.ndarray:
-        """Unit vector to the right of the leg's line (horizontal, NED). Read-only: it is reused."""
+    def _right_ned(self) -> Vec3:
+        """Unit vector to the right of the leg's line (horizontal, NED)."""
         right = self._right
         if right is None or right[0] != self._direction_rad:
-            vector = np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
-            vector.flags.writeable = False
-            right = self._right = (self._direction_rad, vector)
+            right = self._right = (
+                self._direction_rad,
+                (-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0),
+            )
         return right[1]
 
-    def _line_geometry(self, target: np.ndarray) -> tuple[float, np.ndarray]:
-        """(|target - from|, the unit direction or zeros below MIN_LEG_LENGTH_M); the direction is
-        read-only (it is reused)."""
+    def _line_geometry(self, target: np.ndarray) -> tuple[float, Vec3, Vec3]:
+        """(|target - from|, the unit direction or zeros below MIN_LEG_LENGTH_M, from), the vectors as
+        floats: per step they enter a few products and sums, cheaper in floats than as arrays (the same
+        numbers: numpy's 3-vector dot is the plain (a0 b0 + a1 b1) + a2 b2)."""
         line = self._line
         if line is None or line[0] is not target or line[1] is not self._from:
             delta = target - self._from
             length = float(np.linalg.norm(delta))
             direction = delta / length if length >= MIN_LEG_LENGTH_M else np.zeros(3)
-            direction.flags.writeable = False
-            line = self._line = (target, self._from, length, direction)
-        return line[2], line[3]
+            line = self._line = (target, self._from, length, direction, _vec3(direction), _vec3(self._from))
+        return line[2], line[4], line[5]
 
     def _next_leg(self, now_s: float) -> None:
         self._leg += 1
@@ -763,9 +768,9 @@ class MissionReference:
     def update(
         self,
         now_s: float,
-        position_ned_m: np.ndarray,
+        position_ned_m: np.ndarray | Sequence[float],
         fold_rad: tuple[float, float] | None = None,
-        velocity_ned_m_s: np.ndarray | None = None,
+        velocity_ned_m_s: np.ndarray | Sequence[float] | None = None,
         *,
         fold_unknown: bool = False,
     ) -> Reference:
@@ -791,11 +796,13 @@ class MissionReference:
                     self._phase = "done"
             return self._hold(now_s)
         target = self._target()
-        length, direction = self._line_geometry(target)
-        position = np.asarray(position_ned_m, dtype=float)
-        offset = position - self._from
-        vehicle_progress = float(direction @ offset)
-        cross_track = float(self._right_ned() @ offset)
+        length, direction, start = self._line_geometry(target)
+        d0, d1, d2 = direction
+        x0, x1, x2 = _floats3(position_ned_m)
+        o0, o1, o2 = x0 - start[0], x1 - start[1], x2 - start[2]
+        vehicle_progress = d0 * o0 + d1 * o1 + d2 * o2
+        r0, r1, r2 = self._right_ned()
+        cross_track = r0 * o0 + r1 * o1 + r2 * o2
         last_s = self._last_s
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
         if fold_unknown:
@@ -837,15 +844,20 @@ class MissionReference:
             self._advance_retry(now_s)
         elif force_push:
             assert velocity_ned_m_s is not None
-            vehicle_speed = float(direction @ np.asarray(velocity_ned_m_s, dtype=float))
+            u0, u1, u2 = _floats3(velocity_ned_m_s)
+            vehicle_speed = d0 * u0 + d1 * u1 + d2 * u2
             push_m_s2 = self._push_by_force(now_s, length, vehicle_progress, vehicle_speed, inside)
         else:
             self._advance(now_s, length, vehicle_progress)
         if not (force_push and inside) or self._retry_state != "none":
             self._push_held_s = 0.0
         self._release_shift(now_s, step_s, vehicle_progress, folded)
+        ref_pos: np.ndarray | Vec3
+        ref_vel: np.ndarray | Vec3
+        ref_acc: np.ndarray | Vec3
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
-            ref_pos, ref_vel, ref_acc = target, np.zeros(3), np.zeros(3)
+            ref_pos, ref_vel, ref_acc = target, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+            position = np.array((x0, x1, x2))
             close = float(np.linalg.norm(position - target)) <= self.spec.goal_tolerance_m
             timeout = (
                 now_s - self._leg_t0
@@ -860,36 +872,52 @@ class MissionReference:
                     return self._hold(now_s)
                 return self.update(now_s, position_ned_m, velocity_ned_m_s=velocity_ned_m_s)
         else:
-            ref_pos = self._from + direction * self._progress_m
-            ref_vel = direction * self._speed_m_s
-            ref_acc = direction * (self._accel_m_s2 + push_m_s2)
+            along, speed, accel = self._progress_m, self._speed_m_s, self._accel_m_s2 + push_m_s2
+            ref_pos = (start[0] + d0 * along, start[1] + d1 * along, start[2] + d2 * along)
+            ref_vel = (d0 * speed, d1 * speed, d2 * speed)
+            ref_acc = (d0 * accel, d1 * accel, d2 * accel)
         if self._shift_m != 0.0:
-            ref_pos = ref_pos + self._right_ned() * self._shift_m
+            shift, rate = self._shift_m, self._shift_rate_m_s
+            p0, p1, p2 = _floats3(ref_pos)
+            v0, v1, v2 = _floats3(ref_vel)
+            ref_pos = (p0 + r0 * shift, p1 + r1 * shift, p2 + r2 * shift)
             # the centring's walk is the derivative of the shift: fed forward like the leg's own speed
-            ref_vel = ref_vel + self._right_ned() * self._shift_rate_m_s
+            ref_vel = (v0 + r0 * rate, v1 + r1 * rate, v2 + r2 * rate)
         return self._reference(now_s, ref_pos, ref_vel, ref_acc)
 
     def _hold(self, now_s: float) -> Reference:
-        return self._reference(now_s, self._target(), np.zeros(3))
+        return self._reference(now_s, self._target(), (0.0, 0.0, 0.0))
 
     def _reference(
-        self, now_s: float, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray | None = None
+        self,
+        now_s: float,
+        pos: np.ndarray | Vec3,
+        vel: np.ndarray | Vec3,
+        acc: np.ndarray | Vec3 | None = None,
     ) -> Reference:
         leg_adm = self._leg >= 0 and self._phase == "leg" and self.spec.segments[self._leg].admittance
         return Reference(
             now_s,
-            _vec3(pos),
-            _vec3(vel),
+            _floats3(pos),
+            _floats3(vel),
             self._heading,
             self._phase,
             self._leg if self._phase != "takeoff" else -1,
             leg_adm,
-            (0.0, 0.0, 0.0) if acc is None else _vec3(acc),
+            (0.0, 0.0, 0.0) if acc is None else _floats3(acc),
             self._direction_rad if self._opening_bound and self._phase == "leg" else None,
         )
 
 
-def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+def _vec3(v: np.ndarray) -> Vec3:
     """A 3-vector as a tuple of Python floats (the same numbers)."""
     x, y, z = v.tolist()
+    return (x, y, z)
+
+
+def _floats3(v: Sequence[float] | np.ndarray) -> Vec3:
+    """A 3-vector (tuple of floats as it is, array or other sequence converted) as three Python floats."""
+    if type(v) is tuple:
+        return v
+    x, y, z = np.asarray(v, dtype=float).tolist()
     return (x, y, z)

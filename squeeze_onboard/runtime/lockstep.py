@@ -21,6 +21,7 @@ pin that (tests/app/test_lockstep.py), so a Python that changes them fails loudl
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import enum
 import functools
@@ -64,15 +65,43 @@ COUNTED = (Channel.MOCAP, Channel.ARM_IMU, Channel.MAVLINK)
 
 
 class WallClockPacer:
-    """Flight (and wall-clock simulation): hand-overs go straight to the loop; nothing is counted."""
+    """Flight (and wall-clock simulation): hand-overs go straight to the loop; nothing is counted.
+
+    Hand-overs that arrive while the loop has not yet run the previous ones share its wake-up: each
+    ``call_soon_threadsafe`` writes the loop's self-pipe, and each write costs the loop a turn (epoll,
+    a read of the pipe, the GIL taken back), which at the arm IMUs' 2 x 200 Hz and the mocap's rate was
+    a good part of the control loop's CPU. They run in the order they were posted, each on its own:
+    one that raises goes to the loop's exception handler, as a callback of its own would.
+    """
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
+        self._pending: collections.deque[tuple[Callable[..., Any], tuple[Any, ...]]] = collections.deque()
+        self._wake_queued = False  # a _drain is on the loop's queue (set by posters, cleared by _drain)
 
     def post(self, channel: Channel, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
-        # The loop is closing during shutdown: a late sample has nowhere to go and is not an error.
-        with contextlib.suppress(RuntimeError):
-            self._loop.call_soon_threadsafe(fn, *args)
+        self._pending.append((fn, args))
+        if self._wake_queued:
+            return  # the queued drain runs it: _drain clears the flag before it pops, so none is lost
+        self._wake_queued = True
+        try:
+            self._loop.call_soon_threadsafe(self._drain)
+        except RuntimeError:
+            # The loop is closing during shutdown: a late sample has nowhere to go and is not an error.
+            self._pending.clear()
+            self._wake_queued = False
+
+    def _drain(self) -> None:
+        self._wake_queued = False
+        pending = self._pending
+        while pending:
+            fn, args = pending.popleft()
+            try:
+                fn(*args)
+            except Exception as exc:
+                self._loop.call_exception_handler(
+                    {"message": f"Exception in hand-over {fn!r}", "exception": exc}
+                )
 
     def consumed(self, channel: Channel, amount: int) -> None:
         """What a reader thread has read and handed over (datagrams, or bytes for the serial line)."""

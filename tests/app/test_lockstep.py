@@ -303,6 +303,40 @@ def test_the_wall_clock_pacer_hands_over_at_once_and_foreign_jobs_are_nothing() 
         loop.close()
 
 
+def test_the_wall_clock_pacer_runs_hand_overs_in_order_and_survives_one_that_raises() -> None:
+    loop = asyncio.new_event_loop()
+    errors: list[BaseException | None] = []
+    loop.set_exception_handler(lambda _loop, context: errors.append(context.get("exception")))
+    try:
+        pacer = WallClockPacer(loop)
+        seen: list[int] = []
+
+        def boom(_: int) -> None:
+            raise ValueError("bad sample")
+
+        def feeder() -> None:  # a reader thread posting faster than the loop turns
+            for i in range(500):
+                pacer.post(Channel.ARM_IMU, seen.append, (i,))
+                if i == 250:
+                    pacer.post(Channel.ARM_IMU, boom, (i,))
+
+        thread = threading.Thread(target=feeder)
+        thread.start()
+        deadline = time.monotonic() + IO_TIMEOUT_S
+        while (len(seen) < 500 or thread.is_alive()) and time.monotonic() < deadline:
+            loop.run_until_complete(asyncio.sleep(0.001))
+        thread.join(IO_TIMEOUT_S)
+        assert seen == list(range(500))
+        assert len(errors) == 1 and isinstance(errors[0], ValueError)
+        pacer.post(Channel.MOCAP, seen.append, (-1,))  # after a drain the next post wakes the loop again
+        loop.run_until_complete(asyncio.sleep(0))
+        assert seen[-1] == -1
+    finally:
+        loop.close()
+    pacer.post(Channel.MOCAP, seen.append, (-2,))  # the loop closed: dropped, no error
+    assert seen[-1] == -1
+
+
 # ------------------------------------------------------------------ the simulator's server
 class ScriptedApp:
     def __init__(self, server: LockstepServer) -> None:

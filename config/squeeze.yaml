@@ -181,7 +181,7 @@ failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_loss_action: "land"
   mocap_loss_grace_s: 0.3  # [s] mocap must be gone this long before the action is sent
   mocap_frozen_s: 0.1  # [s] while armed, a pose repeated bit for bit this long is no mocap (Motive resending a lost body with fresh stamps): as mocap loss; 0 = off
-  mocap_jump_m: 0.05  # [m] while armed, a position this far off its constant-velocity prediction (beyond full thrust and gravity over the frame interval) is a jump: mocap lost for the flight; 0 = off
+  mocap_jump_m: 0.05  # [m] while armed, a position this much farther from the last one than its speed, full thrust and gravity move it in the frame interval is a jump: mocap lost for the flight; 0 = off
   # [s] a still pose (frozen with noise on it): over this window PX4's IMU tilt turned mocap_still_turn while the mocap's tilt turned less than mocap_still_ratio of that; 0 = off
   mocap_still_window_s: 0.5
   mocap_still_turn_deg: 3  # [deg] PX4's tilt must turn this much within the window (a hover wobbles ~1 deg: says nothing)

@@ -104,14 +104,15 @@ class FrozenPoseDetector:
 
 
 class PoseJumpDetector:
-    """A mocap position farther from its constant-velocity prediction than the vehicle can move is a
-    jump (a re-labelled marker set, a bumped camera): pure, time passed in.
+    """A mocap position farther from the last accepted one than the vehicle can move is a jump (a
+    re-labelled marker set, a bumped camera): pure, time passed in.
 
-    The prediction runs on from the last accepted frame with the velocity between the last two; what a
-    real vehicle adds to it within ``dt`` is at most ``0.5 * max_accel * dt**2`` (its thrust, gravity, a
-    wall strike's velocity change), plus ``gate_m`` for noise and stamp jitter. A jumped frame is not
-    accepted, so a lasting offset keeps being a jump until the prediction's own growth lets it in; the
-    caller latches the first one (the pose is not trusted again this flight).
+    Within ``dt`` of the last accepted frame the vehicle moves at most ``|v| dt + 0.5 max_accel dt**2``
+    (``v`` the velocity between the last two accepted frames; its thrust, gravity, a wall strike's
+    velocity change), plus ``gate_m`` for noise and stamp jitter. Bounding the distance, not the miss
+    from a predicted point, keeps a noisy two-frame velocity from raising false jumps. A jumped frame
+    is not accepted, so a lasting offset keeps being a jump; the caller latches the first one (the pose
+    is not trusted again this flight).
     """
 
     def __init__(self, gate_m: float, max_accel_m_s2: float) -> None:
@@ -131,9 +132,10 @@ class PoseJumpDetector:
         dt = now_s - t0
         if not dt > 0.0:
             return False
-        miss = math.dist(pos, tuple(p + v * dt for p, v in zip(p0, self._velocity, strict=True)))
-        if miss > self.gate_m + 0.5 * self.max_accel_m_s2 * dt * dt:
-            self.jump_m = miss
+        moved = math.dist(pos, p0)
+        speed = math.hypot(*self._velocity)
+        if moved > self.gate_m + speed * dt + 0.5 * self.max_accel_m_s2 * dt * dt:
+            self.jump_m = moved
             return True
         self._velocity = tuple((p - q) / dt for p, q in zip(pos, p0, strict=True))  # type: ignore[assignment]
         self._last = (now_s, pos)

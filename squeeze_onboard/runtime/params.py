@@ -294,10 +294,9 @@ class FailsafeParams:
         unit="m",
         min=0.0,
         max=1.0,
-        doc="while armed, a mocap position farther than this from its constant-velocity prediction, beyond "
-        "what the vehicle's full thrust and gravity add in the frame interval, is a jump (a re-labelled "
-        "marker set, a bumped camera): mocap lost for the rest of the flight; a wall strike's velocity "
-        "change moves a frame about 5 mm off the prediction; 0 = off",
+        doc="while armed, a mocap position farther than this from the last one, beyond what its speed and "
+        "the vehicle's full thrust and gravity move it in the frame interval, is a jump (a re-labelled "
+        "marker set, a bumped camera): mocap lost for the rest of the flight; 0 = off",
     )
     mocap_still_window_s: float = field_spec(
         0.5,

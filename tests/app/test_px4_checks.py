@@ -537,7 +537,7 @@ def test_a_pose_jump_is_found_but_hover_noise_swings_strikes_and_dropouts_are_no
         stamp = t + rng.uniform(-0.002, 0.002)
         assert not det.update(stamp, (x + rng.normal(0, 3e-4), rng.normal(0, 3e-4), -0.8)), k
     assert det.update(t + 1 / 120.0, (x + 0.2 / 120.0, 0.3, -0.8))  # the marker set re-labelled 0.3 m east
-    assert det.jump_m == pytest.approx(0.3, abs=0.01)
+    assert det.jump_m == pytest.approx(0.3, abs=0.01)  # from the last accepted frame
     assert det.update(t + 2 / 120.0, (x + 0.4 / 120.0, 0.3, -0.8))  # and it stays off
     off = PoseJumpDetector(0.0, FULL_THRUST_ACCEL_M_S2)
     assert not any(off.update(k / 120.0, (0.0, 0.3 * (k % 2), 0.0)) for k in range(10))

@@ -37,7 +37,10 @@ from numpy.typing import NDArray
 
 from squeeze_onboard.errors import ConfigError, SqueezeError
 from squeeze_onboard.model.params import VehicleParams
-from squeeze_onboard.sim.dynamics.params import kernel_params, obstacle_table
+from squeeze_onboard.sim.dynamics.geometry import readout_geometry, rotation
+from squeeze_onboard.sim.dynamics.imu import arm_imus
+from squeeze_onboard.sim.dynamics.params import kernel_params, obstacle_table, params_array
+from squeeze_onboard.sim.dynamics.rigid_body import angular_momentum
 from squeeze_onboard.sim.dynamics.state import (
     CT_COLUMNS,
     CT_DEPTH,
@@ -48,10 +51,28 @@ from squeeze_onboard.sim.dynamics.state import (
     FD_COLUMNS,
     GROUND,
     PART_NAMES,
-    Body,
+    U_CMD,
+    U_FORCE,
+    U_ORIGIN,
+    U_SIZE,
+    U_TORQUE,
+    Y_BETA,
+    Y_BETA_RATE,
+    Y_CRASHED,
+    Y_F,
+    Y_L,
+    Y_N_CONTACTS,
+    Y_OMEGA,
+    Y_ON_GROUND,
+    Y_Q,
+    Y_SIZE,
+    Y_SPECIFIC_FORCE,
+    Y_TIME,
+    Y_V,
+    Y_X,
     table_rows,
 )
-from squeeze_onboard.sim.dynamics.step import Inputs, Outputs, advance
+from squeeze_onboard.sim.dynamics.step import advance
 from squeeze_onboard.sim.params import PhysicsParams
 from squeeze_onboard.sim.state import Contact, SimState
 from squeeze_onboard.sim.world import World
@@ -110,22 +131,18 @@ class Simulation:
         self.rng = np.random.default_rng(seed)
         self.dt_s = physics.dt_s
 
-        m, M = vehicle.arm_mass_kg, vehicle.center_mass_kg
-        self._m = m
         self._mt = vehicle.total_mass_kg
-        self._C = m / self._mt
-        self._l = vehicle.arm_length_m
+        self._C = vehicle.arm_mass_kg / self._mt
         self._h = vehicle.arm_height_m
-        self._Js = 0.4 * M * (vehicle.center_diameter_m / 2.0) ** 2
         self._beta_unfolded = vehicle.beta_unfolded_rad
         self._params = kernel_params(vehicle, physics, rigid=rigid, clamped=clamped)
+        self._params_array = params_array(self._params)
         self._obstacle_table = obstacle_table(world)
         rows = table_rows(len(world.obstacles))
         self._found = np.zeros((rows, FD_COLUMNS))  # the kernel's scratch: candidate contacts
         self._contact_table = np.zeros((rows, CT_COLUMNS))  # the last step's active contacts
-        self._external_force_ned_n = (0.0, 0.0, 0.0)
-        self._external_torque_frd_nm = (0.0, 0.0, 0.0)
-        self._cmd = [0.0, 0.0, 0.0, 0.0]
+        self._y = np.zeros(Y_SIZE)  # the state the kernel advances (dynamics.state.Y_*)
+        self._u = np.zeros(U_SIZE)  # its inputs: motor commands, external wrench, test-stand origin
         start = world.start_ned_m
         self.reset((start[0], start[1], 0.0), world.start_yaw_rad)
 
@@ -133,7 +150,7 @@ class Simulation:
 
     @property
     def time_s(self) -> float:
-        return self._t
+        return float(self._y[Y_TIME])
 
     @property
     def step_count(self) -> int:
@@ -142,7 +159,7 @@ class Simulation:
 
     @property
     def crashed(self) -> bool:
-        return self._crashed
+        return bool(self._y[Y_CRASHED])
 
     def rest_height_ned_m(self) -> float:
         """CG z [m, NED] at which the level, unfolded vehicle rests on its feet on the floor."""
@@ -191,35 +208,27 @@ class Simulation:
             if norm < _QUAT_NORM_MIN:
                 raise ValueError(f"quat_wxyz: {raw!r} has no direction")
             q = [v / norm for v in raw]
-        self._x = [pos[0], pos[1], z]
-        self._v = list(vel)
-        self._q = q
-        self._beta = list(beta)
-        self._beta_rate = list(beta_rate)
-        self._f = list(thrust)
-        self._cmd = list(thrust)
-        self._t = 0.0
+        y = self._y
+        y[:] = 0.0
+        y[Y_X:Y_X + 3] = (pos[0], pos[1], z)
+        y[Y_V:Y_V + 3] = vel
+        y[Y_Q:Y_Q + 4] = q
+        y[Y_BETA:Y_BETA + 2] = beta
+        y[Y_BETA_RATE:Y_BETA_RATE + 2] = beta_rate
+        y[Y_F:Y_F + 4] = thrust
+        y[Y_OMEGA:Y_OMEGA + 3] = omega
+        self._u[U_CMD:U_CMD + 4] = thrust
         self._steps = 0
-        self._crashed = False
-        self._on_ground = False
         self._contacts: list[_RawContact] = []
-        self._specific_force_frd = (0.0, 0.0, 0.0)
-        self._omega_dot = (0.0, 0.0, 0.0)
-        self._beta_acc = (0.0, 0.0)
-        # Angular momentum about the CG (NED) of the requested body rate and arm rates.
-        R = self._rotation()
-        geo = self._geometry(self._beta[0], self._beta[1])
-        J, A = geo[0], geo[2]
-        bd1, bd2 = self._beta_rate
-        Hb = [
-            J[0][0] * omega[0] + J[0][1] * omega[1] + J[0][2] * omega[2] + A[0][0] * bd1 + A[0][1] * bd2,
-            J[1][0] * omega[0] + J[1][1] * omega[1] + J[1][2] * omega[2] + A[1][0] * bd1 + A[1][1] * bd2,
-            J[2][0] * omega[0] + J[2][1] * omega[1] + J[2][2] * omega[2] + A[2][0] * bd1 + A[2][1] * bd2,
-        ]
-        self._L = [sum(R[i][j] * Hb[j] for j in range(3)) for i in range(3)]
-        c = geo[3]
-        self._clamp_origin = [self._x[i] - sum(R[i][j] * c[j] for j in range(3)) for i in range(3)]
-        self._omega = list(omega)
+        # angular momentum about the CG (NED) of the requested body rate and arm rates; the hinge point
+        # the test stand holds
+        R = rotation((q[0], q[1], q[2], q[3]))
+        b, bd = (beta[0], beta[1]), (beta_rate[0], beta_rate[1])
+        geo = readout_geometry(self._params, b, bd)
+        y[Y_L:Y_L + 3] = angular_momentum(R, geo, (omega[0], omega[1], omega[2]), bd)
+        c = geo.c
+        self._u[U_ORIGIN:U_ORIGIN + 3] = [y[Y_X + i] - (R[i][0] * c[0] + R[i][1] * c[1] + R[i][2] * c[2])
+                                          for i in range(3)]
         self._state: SimState | None = None
         return self.state
 
@@ -229,7 +238,7 @@ class Simulation:
         A value <= 0 stops that motor; a positive one is clamped to [motor_thrust_min_n, motor_thrust_max_n].
         A malformed command raises ``MotorCommandError`` and leaves the previous command in force.
         """
-        self._cmd = list(self._clamp_thrust(thrust_n))
+        self._u[U_CMD:U_CMD + 4] = self._clamp_thrust(thrust_n)
 
     def set_external_wrench(
         self,
@@ -239,8 +248,8 @@ class Simulation:
         """Apply a constant external force (NED, at the CG) and torque (FRD) until changed (tests, gusts)."""
         force = self._finite_vector(force_ned_n, 3, "force_ned_n")
         torque = self._finite_vector(torque_frd_nm, 3, "torque_frd_nm")
-        self._external_force_ned_n = (force[0], force[1], force[2])
-        self._external_torque_frd_nm = (torque[0], torque[1], torque[2])
+        self._u[U_FORCE:U_FORCE + 3] = force
+        self._u[U_TORQUE:U_TORQUE + 3] = torque
 
     def step(self, n: int = 1) -> SimState:
         """Advance ``n`` physics steps of ``dt_s`` and return the state after the last one."""
@@ -281,67 +290,15 @@ class Simulation:
         out = tuple(0.0 if f <= 0.0 else min(max(f, lo), hi) for f in values)
         return (out[0], out[1], out[2], out[3])
 
-    def _rotation(self) -> list[list[float]]:
-        w, x, y, z = self._q
-        return [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-
-    def _geometry(
-        self, b1: float, b2: float
-    ) -> tuple[list[list[float]], list[list[float]], list[list[float]], tuple[float, float, float]]:
-        """(J about the CG, J^-1, A (3x2: arms' angular momentum per unit beta rate), CG in q) at (b1, b2).
-
-        The readable twin of the inner loop's inline code; the tests check both against mass_properties.
-        """
-        m, mt, C, l, h = self._m, self._mt, self._C, self._l, self._h
-        cb1, sb1, cb2, sb2 = math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2)
-        p2 = (-l * cb1, -l * sb1, h)
-        p4 = (-l * cb2, l * sb2, h)
-        t2 = (l * sb1, -l * cb1, 0.0)
-        t4 = (l * sb2, l * cb2, 0.0)
-        c = (C * (p2[0] + p4[0]), C * (p2[1] + p4[1]), C * 2.0 * h)
-        pts = ((l, 0.0, 0.0), p2, (-l, 0.0, 0.0), p4)
-        J = [[self._Js if i == j else 0.0 for j in range(3)] for i in range(3)]
-        for p in pts:
-            pp = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
-            for i in range(3):
-                for j in range(3):
-                    J[i][j] += m * ((pp if i == j else 0.0) - p[i] * p[j])
-        cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
-        for i in range(3):
-            for j in range(3):
-                J[i][j] -= mt * ((cc if i == j else 0.0) - c[i] * c[j])
-        Ji = _inverse3(J)
-        r2 = (p2[0] - c[0], p2[1] - c[1], p2[2] - c[2])
-        r4 = (p4[0] - c[0], p4[1] - c[1], p4[2] - c[2])
-        a1 = _cross(r2, t2)
-        a4 = _cross(r4, t4)
-        A = [[m * a1[i], m * a4[i]] for i in range(3)]
-        return J, Ji, A, c
-
     # ------------------------------------------------------------------ the step loop
 
     def _advance(self, n: int) -> None:
         """``n`` steps of the compiled physics (``sim.dynamics.step``) from the stored state."""
-        body = Body(_floats3(self._x), _floats3(self._v), _floats4(self._q), _floats3(self._L),
-                    _floats2(self._beta), _floats2(self._beta_rate), _floats4(self._f))
-        inputs = Inputs(_floats4(self._cmd), _floats3(self._external_force_ned_n),
-                        _floats3(self._external_torque_frd_nm), _floats3(self._clamp_origin))
-        last = Outputs(0, self._on_ground, self._crashed, _floats3(self._specific_force_frd),
-                       _floats3(self._omega_dot), _floats2(self._beta_acc))
-        self._t, body, out = advance(self._params, self._obstacle_table, n, self._t, body, inputs, last,
-                                     self._found, self._contact_table)
-        self._x, self._v, self._q, self._L = list(body.x), list(body.v), list(body.q), list(body.L)
-        self._beta, self._beta_rate, self._f = list(body.beta), list(body.beta_rate), list(body.f)
+        advance(self._params_array, self._obstacle_table, n, self._y, self._u, self._found,
+                self._contact_table)
         self._steps += n
-        self._crashed, self._on_ground = out.crashed, out.on_ground
-        self._specific_force_frd, self._omega_dot, self._beta_acc = (
-            out.specific_force, out.omega_dot, out.beta_acc)
-        self._contacts = [self._raw_contact(row) for row in self._contact_table[:out.n_contacts].tolist()]
-        self._omega = list(self._omega_from_momentum())
+        count = int(self._y[Y_N_CONTACTS])
+        self._contacts = [self._raw_contact(row) for row in self._contact_table[:count].tolist()]
 
     def _raw_contact(self, row: list[float]) -> _RawContact:
         ob = int(row[CT_OBSTACLE])
@@ -349,110 +306,28 @@ class Simulation:
                 (row[CT_POINT], row[CT_POINT + 1], row[CT_POINT + 2]),
                 (row[CT_FORCE], row[CT_FORCE + 1], row[CT_FORCE + 2]), row[CT_DEPTH])
 
-    def _omega_from_momentum(self) -> tuple[float, float, float]:
-        if self.clamped:
-            return (0.0, 0.0, 0.0)
-        R = self._rotation()
-        _, Ji, A, _ = self._geometry(self._beta[0], self._beta[1])
-        bd1, bd2 = self._beta_rate
-        H = [sum(R[j][i] * self._L[j] for j in range(3)) for i in range(3)]
-        u = [H[i] - A[i][0] * bd1 - A[i][1] * bd2 for i in range(3)]
-        w = [sum(Ji[i][j] * u[j] for j in range(3)) for i in range(3)]
-        return (w[0], w[1], w[2])
-
     # ------------------------------------------------------------------ state output
 
     def _build_state(self) -> SimState:
-        gyro, accel = self._arm_imus()
+        y = self._y
+        imus = np.empty((2, 6))
+        arm_imus(self._params_array, self.physics.arm_imu_fraction, y, imus)
         return SimState(
-            time_s=self._t,
-            position_ned_m=_readonly(self._x),
-            velocity_ned_m_s=_readonly(self._v),
-            quat_wxyz=_readonly(self._q),
-            omega_frd_rad_s=_readonly(self._omega),
-            beta_rad=_readonly(self._beta),
-            beta_rate_rad_s=_readonly(self._beta_rate),
-            motor_thrust_n=_readonly(self._f),
-            specific_force_frd_m_s2=_readonly(self._specific_force_frd),
-            arm_gyro_rad_s=_readonly(gyro, (2, 3)),
-            arm_specific_force_m_s2=_readonly(accel, (2, 3)),
+            time_s=float(y[Y_TIME]),
+            position_ned_m=_readonly(y[Y_X:Y_X + 3]),
+            velocity_ned_m_s=_readonly(y[Y_V:Y_V + 3]),
+            quat_wxyz=_readonly(y[Y_Q:Y_Q + 4]),
+            omega_frd_rad_s=_readonly(y[Y_OMEGA:Y_OMEGA + 3]),
+            beta_rad=_readonly(y[Y_BETA:Y_BETA + 2]),
+            beta_rate_rad_s=_readonly(y[Y_BETA_RATE:Y_BETA_RATE + 2]),
+            motor_thrust_n=_readonly(y[Y_F:Y_F + 4]),
+            specific_force_frd_m_s2=_readonly(y[Y_SPECIFIC_FORCE:Y_SPECIFIC_FORCE + 3]),
+            arm_gyro_rad_s=_readonly(imus[:, 0:3]),
+            arm_specific_force_m_s2=_readonly(imus[:, 3:6]),
             contacts=tuple(
                 Contact(part=p, obstacle=o, point_ned_m=pt, force_ned_n=f, penetration_m=d)
                 for p, o, pt, f, d in self._contacts
             ),
-            on_ground=self._on_ground,
-            crashed=self._crashed,
+            on_ground=bool(y[Y_ON_GROUND]),
+            crashed=bool(y[Y_CRASHED]),
         )
-
-    def _arm_imus(self) -> tuple[list[float], list[float]]:
-        """True rate and specific force at each arm IMU in its arm frame (topics.ArmImuSample), flattened.
-
-        a = f_cg + w_dot x rho + w x (w x rho) + 2 w x rho_dot + rho_ddot at the IMU point rho (body,
-        from the CG). Accelerations are the last step's (computed at its start): they lag the pose by dt.
-        """
-        l, h, C = self._l, self._h, self._C
-        wx, wy, wz = self._omega
-        ax0, ay0, az0 = self._specific_force_frd
-        wdx, wdy, wdz = self._omega_dot
-        (b1, b2), (bd1, bd2), (bdd1, bdd2) = self._beta, self._beta_rate, self._beta_acc
-        c1, s1, c2, s2 = math.cos(b1), math.sin(b1), math.cos(b2), math.sin(b2)
-        # per arm: position p, tangent t = dp/dbeta, n = d2p/dbeta2 (horizontal), rate, acceleration
-        arms = (
-            ((-l * c1, -l * s1), (l * s1, -l * c1), (l * c1, l * s1), bd1, bdd1, b1 - math.pi / 2, 1.0),
-            ((-l * c2, l * s2), (l * s2, l * c2), (l * c2, -l * s2), bd2, bdd2, math.pi / 2 - b2, -1.0),
-        )
-        cx = C * (arms[0][0][0] + arms[1][0][0])
-        cy = C * (arms[0][0][1] + arms[1][0][1])
-        cz = 2.0 * C * h
-        cdx = C * (arms[0][1][0] * bd1 + arms[1][1][0] * bd2)
-        cdy = C * (arms[0][1][1] * bd1 + arms[1][1][1] * bd2)
-        cddx = C * sum(t[0] * bdd + n[0] * bd * bd for _, t, n, bd, bdd, _, _ in arms)
-        cddy = C * sum(t[1] * bdd + n[1] * bd * bd for _, t, n, bd, bdd, _, _ in arms)
-        s = self.physics.arm_imu_fraction
-        gyro: list[float] = []
-        accel: list[float] = []
-        for p, t, n, bd, bdd, phi, sign in arms:
-            rx, ry, rz = s * p[0] - cx, s * p[1] - cy, h - cz
-            vx, vy = s * t[0] * bd - cdx, s * t[1] * bd - cdy  # rho_dot (z: 0)
-            ddx = s * (t[0] * bdd + n[0] * bd * bd) - cddx
-            ddy = s * (t[1] * bdd + n[1] * bd * bd) - cddy
-            wr = wx * rx + wy * ry + wz * rz
-            ww = wx * wx + wy * wy + wz * wz
-            ax = ax0 + (wdy * rz - wdz * ry) + (wx * wr - rx * ww) + 2.0 * (-wz * vy) + ddx
-            ay = ay0 + (wdz * rx - wdx * rz) + (wy * wr - ry * ww) + 2.0 * (wz * vx) + ddy
-            az = az0 + (wdx * ry - wdy * rx) + (wz * wr - rz * ww) + 2.0 * (wx * vy - wy * vx)
-            rate_z = wz + sign * bd
-            cp, sp = math.cos(phi), math.sin(phi)
-            # vectors into the arm frame: Rz(phi)^T v
-            gyro += [cp * wx + sp * wy, -sp * wx + cp * wy, rate_z]
-            accel += [cp * ax + sp * ay, -sp * ax + cp * ay, az]
-        return gyro, accel
-
-
-def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _inverse3(J: list[list[float]]) -> list[list[float]]:
-    """Inverse of a symmetric positive-definite 3x3 matrix by cofactors."""
-    (a, b, c), (_, d, e), (_, _, f) = J
-    i11, i12, i13 = d * f - e * e, c * e - b * f, b * e - c * d
-    i22, i23, i33 = a * f - c * c, b * c - a * e, a * d - b * b
-    inv = 1.0 / (a * i11 + b * i12 + c * i13)
-    return [
-        [i11 * inv, i12 * inv, i13 * inv],
-        [i12 * inv, i22 * inv, i23 * inv],
-        [i13 * inv, i23 * inv, i33 * inv],
-    ]
-
-
-def _floats2(v: Sequence[float]) -> tuple[float, float]:
-    return (float(v[0]), float(v[1]))
-
-
-def _floats3(v: Sequence[float]) -> tuple[float, float, float]:
-    return (float(v[0]), float(v[1]), float(v[2]))
-
-
-def _floats4(v: Sequence[float]) -> tuple[float, float, float, float]:
-    return (float(v[0]), float(v[1]), float(v[2]), float(v[3]))

@@ -14,6 +14,8 @@ from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.model import VehicleParams, allocation_matrix, mass_properties
 from squeeze_onboard.model.rotations import quat_to_euler_zyx, quat_to_rotation
 from squeeze_onboard.sim import MotorCommandError, PhysicsParams, SimState, Simulation, load_world
+from squeeze_onboard.sim.dynamics.geometry import arm_geometry, readout_geometry
+from squeeze_onboard.sim.dynamics.params import kernel_params
 
 AIR_NED_M = (0.0, 0.0, -5.0)  # far above the floor: no ground contact
 SWING_BETA_RAD = (0.9, 1.3)
@@ -294,13 +296,20 @@ def test_same_inputs_give_bit_identical_runs(vehicle: VehicleParams, physics: Ph
 @settings(max_examples=60, deadline=None)
 @given(st.floats(0.4, math.pi / 2), st.floats(0.4, math.pi / 2))
 def test_inner_geometry_equals_mass_properties(b1: float, b2: float) -> None:
+    """The step's J(beta) (unrolled) and the readout's (mass by mass) are eq. (moi) about eq. (cg)."""
     vehicle = VehicleParams()
-    sim = Simulation(vehicle, PhysicsParams(), load_world("open"))
-    J, Ji, _, cg = sim._geometry(b1, b2)
+    p = kernel_params(vehicle, PhysicsParams(), rigid=False, clamped=False)
     props = mass_properties(vehicle, b1, b2)
-    assert np.array(cg) == pytest.approx(props.cg_m, abs=1e-15)
-    assert np.array(J) == pytest.approx(props.inertia_kg_m2, rel=1e-12, abs=1e-15)
-    assert np.array(Ji) @ props.inertia_kg_m2 == pytest.approx(np.eye(3), abs=1e-9)
+    for geo in (arm_geometry(p, (b1, b2), (0.0, 0.0)), readout_geometry(p, (b1, b2), (0.0, 0.0))):
+        inertia, inverse = _sym(geo.J), _sym(geo.Ji)
+        assert np.array(geo.c) == pytest.approx(props.cg_m, abs=1e-15)
+        assert inertia == pytest.approx(props.inertia_kg_m2, rel=1e-12, abs=1e-15)
+        assert inverse @ props.inertia_kg_m2 == pytest.approx(np.eye(3), abs=1e-9)
+
+
+def _sym(s: tuple[float, ...]) -> np.ndarray:
+    xx, xy, xz, yy, yz, zz = s
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
 
 
 @settings(max_examples=30, deadline=None)

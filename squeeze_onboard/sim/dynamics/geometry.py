@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 from squeeze_onboard.sim.dynamics.jit import jit
 from squeeze_onboard.sim.dynamics.params import KernelParams
-from squeeze_onboard.sim.dynamics.vec import Mat3, Sym3, Vec2, Vec3, Vec4, sym_inverse
+from squeeze_onboard.sim.dynamics.vec import Mat3, Sym3, Vec2, Vec3, Vec4, cross, sym_inverse
 
 
 class ArmGeometry(NamedTuple):
@@ -94,3 +94,35 @@ def arm_geometry(p: KernelParams, beta: Vec2, beta_rate: Vec2) -> ArmGeometry:
         a1=(-m * r2z * t2y, m * r2z * t2x, m * (r2x * t2y - r2y * t2x)),
         a4=(-m * r4z * t4y, m * r4z * t4x, m * (r4x * t4y - r4y * t4x)),
     )
+
+
+@jit
+def _add_point_mass(J: Sym3, m: float, p: Vec3) -> Sym3:
+    """J + m (|p|^2 I - p p^T), each entry as m ((|p|^2 or 0) - p_i p_j)."""
+    pp = p[0] * p[0] + p[1] * p[1] + p[2] * p[2]
+    return (J[0] + m * (pp - p[0] * p[0]), J[1] + m * (0.0 - p[0] * p[1]), J[2] + m * (0.0 - p[0] * p[2]),
+            J[3] + m * (pp - p[1] * p[1]), J[4] + m * (0.0 - p[1] * p[2]), J[5] + m * (pp - p[2] * p[2]))
+
+
+@jit
+def readout_geometry(p: KernelParams, beta: Vec2, beta_rate: Vec2) -> ArmGeometry:
+    """``arm_geometry`` with J, J^-1 and A summed mass by mass (J = the sphere, plus each point mass, minus
+    m_t at the CG; A = m rho x t): the order of the readable twin that read the state's body rate out of
+    the angular momentum, and set the momentum at a reset, before the step was split. Kept for these two
+    so that the ground truth stays bit for bit what it was (tests/sim/reference_runs.py); the step itself
+    uses ``arm_geometry``'s unrolled sums. The same quantities to rounding (the tests check both against
+    ``model.mass_properties``)."""
+    geo = arm_geometry(p, beta, beta_rate)
+    m, l, h = p.m, p.l, p.h
+    J: Sym3 = (p.Js, 0.0, 0.0, p.Js, 0.0, p.Js)
+    J = _add_point_mass(J, m, (l, 0.0, 0.0))
+    J = _add_point_mass(J, m, (geo.p2[0], geo.p2[1], h))
+    J = _add_point_mass(J, m, (-l, 0.0, 0.0))
+    J = _add_point_mass(J, m, (geo.p4[0], geo.p4[1], h))
+    J = _add_point_mass(J, -p.mt, geo.c)
+    t2 = (geo.t2[0], geo.t2[1], 0.0)
+    t4 = (geo.t4[0], geo.t4[1], 0.0)
+    a1, a4 = cross(geo.r2, t2), cross(geo.r4, t4)
+    return ArmGeometry(geo.cos_sin, geo.p2, geo.p4, geo.t2, geo.t4, geo.c, geo.c_dot, J, sym_inverse(J),
+                       geo.r1, geo.r2, geo.r3, geo.r4, (m * a1[0], m * a1[1], m * a1[2]),
+                       (m * a4[0], m * a4[1], m * a4[2]))

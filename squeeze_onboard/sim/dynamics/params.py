@@ -4,13 +4,14 @@ world, before the first step (``kernel_params``, ``obstacle_table``)."""
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from squeeze_onboard.model.geometry import ROTOR_YAW_SIGNS
 from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.sim.dynamics.jit import jit
 from squeeze_onboard.sim.dynamics.vec import Vec3, Vec4
 from squeeze_onboard.sim.params import PhysicsParams
 from squeeze_onboard.sim.world import World
@@ -24,7 +25,10 @@ OB_COLUMNS = 10
 
 
 class KernelParams(NamedTuple):
-    """SI units throughout; body frame FRD, q frame at the hinge axis (docs/SIMULATOR.md)."""
+    """SI units throughout; body frame FRD, q frame at the hinge axis (docs/SIMULATOR.md).
+
+    Floats first, then the flags, then the tuples: the order of ``params_array``'s flat layout.
+    """
 
     dt: float  # [s] physics step
     g: float  # [m/s^2]
@@ -34,9 +38,6 @@ class KernelParams(NamedTuple):
     l: float  # [m] arm length
     h: float  # [m] height of arms 2 and 4 above arms 1 and 3 (q z)
     Js: float  # [kg m^2] the centre sphere's inertia
-    rigid: bool  # arms locked unfolded
-    clamped: bool  # centre body held (test stand)
-    stops: bool  # hinge hard stops active
     k_spring: float  # [N m/rad] hinge spring
     rest: float  # [rad] spring rest angle
     c_hinge: float  # [N m s/rad] hinge friction
@@ -45,8 +46,6 @@ class KernelParams(NamedTuple):
     b_unf: float  # [rad] unfolded stop
     b_fold: float  # [rad] folded stop
     alpha: float  # motor lag per step: 1 - exp(-dt / tau)
-    ky: Vec4  # [m] signed yaw moment per newton of each rotor
-    torque_on_arm: bool  # rotor drag torque of rotors 2, 4 on their arm
     r_g: float  # [m] guard radius
     r_c: float  # [m] centre body radius
     r_p: float  # [m] rotor radius
@@ -68,10 +67,15 @@ class KernelParams(NamedTuple):
     cos_crash_tilt: float
     k_drag: float  # [N s^2/m^2]
     k_wdrag: float  # [N m s/rad]
-    gear: tuple[Vec3, Vec3, Vec3, Vec3]  # [m] feet in the q frame
     b11: float  # [kg m^2] m (1 - C) l^2: an arm's inertia about its hinge, the CG's shift removed
     inv_b11: float
     inv_arm_inertia: float  # [1/(kg m^2)] 1 / (m l^2)
+    rigid: bool  # arms locked unfolded
+    clamped: bool  # centre body held (test stand)
+    stops: bool  # hinge hard stops active
+    torque_on_arm: bool  # rotor drag torque of rotors 2, 4 on their arm
+    ky: Vec4  # [m] signed yaw moment per newton of each rotor
+    gear: tuple[Vec3, Vec3, Vec3, Vec3]  # [m] feet in the q frame
 
 
 def kernel_params(vehicle: VehicleParams, physics: PhysicsParams, *, rigid: bool, clamped: bool
@@ -106,6 +110,34 @@ def kernel_params(vehicle: VehicleParams, physics: PhysicsParams, *, rigid: bool
         k_drag=ph.drag_coeff_n_s2_m2, k_wdrag=ph.angular_drag_nm_s_rad,
         gear=((a, a, d), (a, -a, d), (-a, -a, d), (-a, a, d)),
         b11=b11, inv_b11=1.0 / b11, inv_arm_inertia=1.0 / (m * l * l),
+    )
+
+
+N_FLOATS = 40  # the leading float fields
+ARRAY_SIZE = N_FLOATS + 4 + 4 + 12  # flags, ky, gear
+
+
+def params_array(kp: KernelParams) -> NDArray[np.float64]:
+    """``kp`` flattened into floats (flags as 0.0 / 1.0): a numba call takes an array far faster than a
+    named tuple of 48 fields (``params_from_array`` rebuilds it inside the kernel)."""
+    scalars = cast(tuple[float, ...], kp[:N_FLOATS + 4])
+    flat = [float(v) for v in scalars] + list(kp.ky) + [c for foot in kp.gear for c in foot]
+    return np.array(flat, dtype=float)
+
+
+@jit
+def params_from_array(a: NDArray[np.float64]) -> KernelParams:
+    """The inverse of ``params_array``."""
+    b, k, f = N_FLOATS, N_FLOATS + 4, N_FLOATS + 8
+    return KernelParams(
+        a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9],
+        a[10], a[11], a[12], a[13], a[14], a[15], a[16], a[17], a[18], a[19],
+        a[20], a[21], a[22], a[23], a[24], a[25], a[26], a[27], a[28], a[29],
+        a[30], a[31], a[32], a[33], a[34], a[35], a[36], a[37], a[38], a[39],
+        a[b] != 0.0, a[b + 1] != 0.0, a[b + 2] != 0.0, a[b + 3] != 0.0,
+        (a[k], a[k + 1], a[k + 2], a[k + 3]),
+        ((a[f], a[f + 1], a[f + 2]), (a[f + 3], a[f + 4], a[f + 5]), (a[f + 6], a[f + 7], a[f + 8]),
+         (a[f + 9], a[f + 10], a[f + 11])),
     )
 
 

@@ -200,3 +200,14 @@ def clamped_base(geo: ArmGeometry, R: Mat3, origin: Vec3) -> tuple[Vec3, Vec3]:
     """(CG position [m, NED], velocity [m/s]) on the test stand, the hinge point held at ``origin``."""
     cdx, cdy = geo.c_dot
     return transform(origin, R, geo.c), rotate_xy(R, cdx, cdy)
+
+
+@jit
+def angular_momentum(R: Mat3, geo: ArmGeometry, w: Vec3, beta_rate: Vec2) -> Vec3:
+    """L [N m s, NED] about the CG of body rate ``w`` [rad/s] and fold rates: R (J w + A beta_dot), the
+    inverse of ``body_rate``."""
+    Jw = sym_times(geo.J, w)
+    a1, a4 = geo.a1, geo.a4
+    bd1, bd2 = beta_rate
+    return rotate(R, (Jw[0] + a1[0] * bd1 + a4[0] * bd2, Jw[1] + a1[1] * bd1 + a4[1] * bd2,
+                      Jw[2] + a1[2] * bd1 + a4[2] * bd2))

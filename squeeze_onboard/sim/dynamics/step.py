@@ -7,14 +7,32 @@ from typing import NamedTuple
 from squeeze_onboard.sim.dynamics.contact_force import contact_wrench
 from squeeze_onboard.sim.dynamics.contacts import FloatTable, link_contacts, part_contacts
 from squeeze_onboard.sim.dynamics.drag import drag_force, drag_torque
-from squeeze_onboard.sim.dynamics.geometry import arm_geometry, rotation
+from squeeze_onboard.sim.dynamics.geometry import arm_geometry, readout_geometry, rotation
 from squeeze_onboard.sim.dynamics.ground import floor_contacts
 from squeeze_onboard.sim.dynamics.hinges import hinge_torques
 from squeeze_onboard.sim.dynamics.jit import jit
 from squeeze_onboard.sim.dynamics.motors import motor_lag, thrust_wrench
-from squeeze_onboard.sim.dynamics.params import KernelParams
+from squeeze_onboard.sim.dynamics.params import KernelParams, params_from_array
 from squeeze_onboard.sim.dynamics.rigid_body import accelerations, body_rate, clamped_base, integrate
-from squeeze_onboard.sim.dynamics.state import Body
+from squeeze_onboard.sim.dynamics.state import (
+    U_CMD,
+    U_FORCE,
+    U_ORIGIN,
+    U_TORQUE,
+    Y_BETA_ACC,
+    Y_CRASHED,
+    Y_N_CONTACTS,
+    Y_OMEGA,
+    Y_OMEGA_DOT,
+    Y_ON_GROUND,
+    Y_SPECIFIC_FORCE,
+    Y_TIME,
+    Body,
+    FloatArray,
+    load_body,
+    store_body,
+    vec3,
+)
 from squeeze_onboard.sim.dynamics.vec import Vec2, Vec3, Vec4, rotate_back
 
 
@@ -79,13 +97,49 @@ def physics_step(p: KernelParams, obstacles: FloatTable, body: Body, inputs: Inp
 
 
 @jit
-def advance(p: KernelParams, obstacles: FloatTable, n_steps: int, time_s: float, body: Body,
-            inputs: Inputs, outputs: Outputs, found: FloatTable, contacts: FloatTable
-            ) -> tuple[float, Body, Outputs]:
-    """``n_steps`` physics steps from ``body`` at ``time_s``: (time [s], body, the last step's outputs;
-    ``outputs`` as given for 0 steps). The last step's active contacts are in ``contacts``."""
+def load_inputs(u: FloatArray) -> Inputs:
+    return Inputs((u[U_CMD], u[U_CMD + 1], u[U_CMD + 2], u[U_CMD + 3]), vec3(u, U_FORCE), vec3(u, U_TORQUE),
+                  vec3(u, U_ORIGIN))
+
+
+@jit
+def load_outputs(y: FloatArray) -> Outputs:
+    return Outputs(int(y[Y_N_CONTACTS]), y[Y_ON_GROUND] != 0.0, y[Y_CRASHED] != 0.0,
+                   vec3(y, Y_SPECIFIC_FORCE), vec3(y, Y_OMEGA_DOT), (y[Y_BETA_ACC], y[Y_BETA_ACC + 1]))
+
+
+@jit
+def store_outputs(y: FloatArray, out: Outputs) -> None:
+    y[Y_N_CONTACTS], y[Y_ON_GROUND], y[Y_CRASHED] = out.n_contacts, out.on_ground, out.crashed
+    y[Y_SPECIFIC_FORCE], y[Y_SPECIFIC_FORCE + 1], y[Y_SPECIFIC_FORCE + 2] = out.specific_force
+    y[Y_OMEGA_DOT], y[Y_OMEGA_DOT + 1], y[Y_OMEGA_DOT + 2] = out.omega_dot
+    y[Y_BETA_ACC], y[Y_BETA_ACC + 1] = out.beta_acc
+
+
+@jit
+def body_rate_of(p: KernelParams, body: Body) -> Vec3:
+    """[rad/s, body] of the body's angular momentum at its fold (zero on the test stand): the state's
+    readout (``readout_geometry``)."""
+    if p.clamped:
+        return (0.0, 0.0, 0.0)
+    w, _ = body_rate(rotation(body.q), body.L, readout_geometry(p, body.beta, body.beta_rate), body.beta_rate)
+    return w
+
+
+@jit
+def advance(params: FloatArray, obstacles: FloatTable, n_steps: int, y: FloatArray, u: FloatArray,
+            found: FloatTable, contacts: FloatTable) -> None:
+    """``n_steps`` physics steps of the state ``y`` (state.Y_*, updated in place) under the inputs ``u``
+    (state.U_*), with the ``params_array`` of the vehicle and physics. The last step's active contacts
+    are the first ``y[Y_N_CONTACTS]`` rows of ``contacts``; ``found`` is scratch."""
+    p = params_from_array(params)
+    body, inputs, outputs = load_body(y), load_inputs(u), load_outputs(y)
+    time_s = y[Y_TIME]
     for _ in range(n_steps):
         body, outputs = physics_step(p, obstacles, body, inputs, outputs.crashed, outputs.on_ground, found,
                                      contacts)
         time_s += p.dt
-    return time_s, body, outputs
+    store_body(y, body)
+    store_outputs(y, outputs)
+    y[Y_TIME] = time_s
+    y[Y_OMEGA], y[Y_OMEGA + 1], y[Y_OMEGA + 2] = body_rate_of(p, body)

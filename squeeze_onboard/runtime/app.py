@@ -40,6 +40,7 @@ import numpy as np
 
 from squeeze_onboard.errors import ArmingError, CommandError, ConfigError, PreflightError, SqueezeError
 from squeeze_onboard.frames.optitrack import enu_position_to_ned
+from squeeze_onboard.model import MassProperties
 from squeeze_onboard.model.rotations import quat_to_euler_zyx
 from squeeze_onboard.runtime import arming as arming_mod
 from squeeze_onboard.runtime import preflight as preflight_mod
@@ -60,6 +61,7 @@ from squeeze_onboard.runtime.flight_checks import (
     EstimateMonitor,
     FlightRecord,
     FrozenPoseDetector,
+    StillPoseDetector,
     height_error_m,
     verdict,
 )
@@ -72,6 +74,7 @@ from squeeze_onboard.runtime.link import (
     PX4_MAIN_MODE_OFFBOARD,
     MavlinkLink,
 )
+from squeeze_onboard.runtime.lockstep import Channel, Pacer
 from squeeze_onboard.runtime.mission import MissionReference, Reference, load_mission
 from squeeze_onboard.runtime.params import MissionSpec
 from squeeze_onboard.runtime.sdnotify import SdNotifier, watchdog_period_s
@@ -153,8 +156,13 @@ class OnboardApp:
         notifier: SdNotifier | None = None,
         log_dir: Path | None = None,
         mission: MissionSpec | None = None,
+        pacer: Pacer | None = None,
     ) -> None:
+        """``clock`` is the app's time (``cmd_run`` passes the loop's ``time``); ``pacer`` paces the
+        readers' hand-overs (None: at once, wall clock; runtime/lockstep.py: the simulator's clock)."""
         self.config = config
+        self._pacer = pacer
+        self._bridge: ThreadBridge | None = None
         self.config_path = config_path
         self._mocap_source = mocap
         self._arm_source = arm_imu
@@ -185,12 +193,17 @@ class OnboardApp:
         self._tasks: list[asyncio.Task[Any]] = []
         self._armed_by_us = False
         self.frozen_pose = FrozenPoseDetector(config.failsafe.mocap_frozen_s)
+        fs = config.failsafe
+        self.still_pose = StillPoseDetector(
+            fs.mocap_still_window_s, fs.mocap_still_turn_rad, fs.mocap_still_ratio, fs.mocap_frozen_s
+        )
         self._mocap_frozen = False  # the latest poses repeat bit for bit while armed: no mocap
         self._never_arm_again = False
         # Geometry goes to PX4 only once preflight found the SQUEEZE rotor layout there (never to an
         # airframe that is not ours: PX4 accepts any CA_ROTOR* values).
         self.airframe_verified = False
         self._geometry_target: GeometryTarget | None = None
+        self._geometry_props: MassProperties | None = None  # what _geometry_target was computed from
         self._geometry_policy = GeometryPushPolicy(config.geometry_updates)
         self._last_sqzgeom_s = -math.inf
         self._last_watchdog_s = -math.inf
@@ -204,6 +217,7 @@ class OnboardApp:
         self.latch = AbortLatch(state_directory(config.failsafe.state_directory))
         self.refusal: str | None = None  # why this run may not fly (latch, unclean end, vehicle flying)
         self.task_failure: str | None = None
+        self._also_failed: set[str] = set()  # tasks that raised after the first failure (logged once)
         self._failure_done = asyncio.Event()
         self._pets_stopped = False
         self._landed_state = MAV_LANDED_STATE_UNDEFINED
@@ -215,6 +229,8 @@ class OnboardApp:
         self._ground_down_m: float | None = None  # NED down of the take-off point (the crash height)
         self._leg_start: tuple[int, np.ndarray] | None = None  # (leg, NED start) of the leg flown
         self._first_fold_progress_m: float | None = None
+        # (start, end, end - start, its length) of the leg _leg_progress measures along
+        self._leg_line: tuple[np.ndarray, list[float], np.ndarray, float] | None = None
         self._last_setpoint_s = -math.inf
         self.on_step: Callable[[StepOutput, bool], None] | None = None  # tests and the bench observe steps
 
@@ -225,7 +241,8 @@ class OnboardApp:
         loop.set_exception_handler(self._loop_exception)
         self.refusal = self._startup_refusal()
         self.latch.mark_running()
-        bridge = ThreadBridge(loop)
+        bridge = ThreadBridge(loop, self._pacer)
+        self._bridge = bridge
         self.link = self._link_factory(bridge)
         self.link.on_connection_change = self._on_link_change
         self.link.on_message("EXTENDED_SYS_STATE", self._on_extended_state)
@@ -238,8 +255,15 @@ class OnboardApp:
             )
             log.info("flight log: %s", self.flight_log.path)
         self.link.start()
-        self._mocap_source.start(bridge.publisher(self.mocap, lambda m: m.timestamp_s))
-        self._arm_source.start(bridge.publisher(self.arm_samples, lambda s: s.timestamp_s))
+        self._mocap_source.start(
+            bridge.publisher(self.mocap, lambda m: m.timestamp_s, Channel.MOCAP),
+            lambda n: bridge.consumed(Channel.MOCAP, n),
+        )
+        self._arm_source.start(
+            bridge.publisher(self.arm_samples, lambda s: s.timestamp_s, Channel.ARM_IMU),
+            lambda n: bridge.consumed(Channel.ARM_IMU, n),
+        )
+        bridge.pacer.start(self._inputs_open)
         with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
             loop.add_signal_handler(signal.SIGHUP, self.reload)
             loop.add_signal_handler(signal.SIGTERM, self.stop)
@@ -269,6 +293,7 @@ class OnboardApp:
             if self.task_failure is not None:  # let the failsafe (hold, land) go out before shutting down
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(self._failure_done.wait(), self._failsafe_budget_s())
+                await self._land_after_task_failure()
             status = self._exit_status(mission_task)
         finally:
             stop.cancel()
@@ -301,6 +326,17 @@ class OnboardApp:
         if mission_task is not None and mission_task.done():
             return ExitCode.MISSION_FAILED
         return ExitCode.OK  # stopped (SIGTERM) before or without a flight
+
+    async def _land_after_task_failure(self) -> None:
+        """Until PX4 has landed and disarmed (at most LAND_TIMEOUT_S) the parts still alive go on: vision
+        from every mocap frame, which PX4's landing needs indoors (without it EKF2 loses its position and
+        PX4 can only descend blind), and the link. The watchdog is no longer petted: under systemd it
+        ends the process WatchdogSec after the failure, and the restart finds the latch and streams
+        vision only (docs/SAFETY.md)."""
+        status = self.link.status.latest if self.link is not None else None
+        if self._armed_by_us and status is not None and status.value.armed:
+            log.error("task failure: vision goes on until PX4 has landed and disarmed")
+            await self._wait_disarmed(LAND_TIMEOUT_S)
 
     def _failsafe_budget_s(self) -> float:
         """Time the task-failure failsafe may take: the hold plus two commands."""
@@ -353,8 +389,10 @@ class OnboardApp:
     def _task_failed(self, name: str, exc: BaseException) -> None:
         """Log with the traceback, latch, stop petting the watchdog, fly the failsafe, then end the run."""
         if self.task_failure is not None:
-            log.error("%s also raised: %s: %s", name, type(exc).__name__, exc,
-                      exc_info=(type(exc), exc, exc.__traceback__))
+            if name not in self._also_failed:  # once per task: a step raising on every frame floods no log
+                self._also_failed.add(name)
+                log.error("%s also raised: %s: %s", name, type(exc).__name__, exc,
+                          exc_info=(type(exc), exc, exc.__traceback__))
             return
         self.task_failure = f"task {name} raised {type(exc).__name__}: {exc}"
         log.critical("%s", self.task_failure, exc_info=(type(exc), exc, exc.__traceback__))
@@ -367,18 +405,28 @@ class OnboardApp:
         self._tasks.append(task)
 
     async def _task_failure_failsafe(self, was_streaming: bool) -> None:
-        """Hold, then land, if we are flying the vehicle; never raises (it is the last resort)."""
+        """Hold, then land, if we are flying the vehicle; never raises (it is the last resort).
+
+        PX4 runs Hold (AUTO_LOITER) only with a global position: indoors on vision alone (no
+        GPS_GLOBAL_ORIGIN) it answers the switch ACCEPTED, stays in OFFBOARD and tells "Switching to mode
+        'HOLD' is currently not possible" (mockpx4/mode_requirements.py, as SITL did). So without an
+        origin the app lands at once rather than ask for a hold that cannot happen.
+        """
         try:
             link = self.link
             status = link.status.latest if link is not None else None
             if link is not None and self._armed_by_us and status is not None and status.value.armed:
                 hold_s = self.config.failsafe.task_failure_hold_s
-                log.error("failsafe: PX4 holds for %.1f s, then lands", hold_s)
-                try:
-                    await link.set_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_LOITER)
-                except Exception as exc:  # PX4's offboard-loss action remains
-                    log.error("hold not confirmed: %s", exc)
-                await asyncio.sleep(hold_s)
+                if link.gps_origin.latest is not None:
+                    log.error("failsafe: PX4 holds for %.1f s, then lands", hold_s)
+                    try:
+                        await link.set_mode(PX4_MAIN_MODE_AUTO, PX4_AUTO_SUB_LOITER)
+                    except Exception as exc:  # PX4's offboard-loss action remains
+                        log.error("hold not confirmed: %s", exc)
+                    await asyncio.sleep(hold_s)
+                else:
+                    log.error("failsafe: PX4 cannot hold without a global position (no GPS_GLOBAL_ORIGIN): "
+                              "landing at once")
                 try:
                     await self._mavsdk_action("land")
                 except Exception as exc:
@@ -448,6 +496,8 @@ class OnboardApp:
         self._stop_event.set()
 
     async def _shutdown(self, mission_task: asyncio.Task[str] | None) -> None:
+        if self._bridge is not None:  # lockstep: the run is over; what follows runs on the wall clock
+            self._bridge.pacer.detach()
         self.notifier.stopping()
         self.streaming = False
         tasks = [*self._tasks, *([mission_task] if mission_task is not None else [])]
@@ -463,19 +513,34 @@ class OnboardApp:
             self.link.close()
         if self.flight_log is not None:
             self.flight_log.close()
+        if self._bridge is not None:
+            self._bridge.pacer.close()
 
     # ------------------------------------------------------------------ inputs
+    def _inputs_open(self) -> bool:
+        """Both sensor transports are up (called from the pacer's thread: reads snapshots only)."""
+        for source in (self._mocap_source, self._arm_source):
+            health = getattr(source, "health", None)
+            if health is not None and not health().connected:
+                return False
+        return getattr(self._mocap_source, "rigid_body_id", 0) is not None
     def _on_mocap(self, pose: MocapPose) -> None:
         """Every mocap frame: vision to PX4 (at the mocap rate), wake the control loop."""
         now = self.clock()
-        frozen = self.frozen_pose.update(pose.timestamp_s, pose.position_ned_m, pose.quat_ned_frd_wxyz)
-        frozen = frozen and self._armed_by_us  # on the ground a still body in a noiseless simulator repeats
-        if frozen and not self._mocap_frozen:
-            log.error(
-                "mocap pose frozen for %.2f s (fresh stamps, no change): treated as mocap loss, vision to "
-                "PX4 stops",
-                self.config.failsafe.mocap_frozen_s,
-            )
+        repeated = self.frozen_pose.update(pose.timestamp_s, pose.position_ned_m, pose.quat_ned_frd_wxyz)
+        still = self._pose_still(now, pose)
+        frozen = (repeated or still) and self._armed_by_us  # on the ground a still body in a noiseless
+        if frozen and not self._mocap_frozen:  # simulator repeats
+            fs = self.config.failsafe
+            if repeated:
+                why = f"no change for {fs.mocap_frozen_s:.2f} s (fresh stamps)"
+            else:
+                turns = self.still_pose.turns_rad or (math.nan, math.nan)
+                why = (
+                    f"its tilt turned {math.degrees(turns[0]):.1f} deg in {fs.mocap_still_window_s:.2f} s, "
+                    f"PX4's IMU {math.degrees(turns[1]):.1f} deg"
+                )
+            log.error("mocap pose frozen (%s): treated as mocap loss, vision to PX4 stops", why)
         self._mocap_frozen = frozen
         if (
             pose.tracking_valid
@@ -603,12 +668,17 @@ class OnboardApp:
         if mocap_ok:
             assert pose is not None
             self._watch_for_abort(now, pose, folds, fold_unknown)
+        # At the step's resolution, not only the supervisor's 10 Hz: the mocap-loss action (timeout +
+        # grace, 0.4 s) must go out before PX4's offboard-loss timeout (0.5 s) takes the vehicle.
+        self._check_mocap_loss(now)
         self._check_setpoint_gap(now)
         if out is not None:
             self.step_out.publish(out, now)
-            self._geometry_target = geometry_target(
-                out.props, self.control.nominal, self.config.geometry_updates
-            )
+            if out.props is not self._geometry_props:  # the same fold: the same (cached) properties
+                self._geometry_props = out.props
+                self._geometry_target = geometry_target(
+                    out.props, self.control.nominal, self.config.geometry_updates
+                )
             assert pose is not None
             # Mocap trigger: one setpoint per frame; a backstop step on the same frame resends nothing.
             new_input = self.config.offboard.trigger == "timer" or pose.frame_number != self._last_sent_frame
@@ -624,6 +694,16 @@ class OnboardApp:
         if self.on_step is not None and out is not None:
             self.on_step(out, sent)
         return out
+
+    def _pose_still(self, now: float, pose: MocapPose) -> bool:
+        """The mocap's tilt against PX4's own (ATTITUDE_QUATERNION, from its IMU): a frozen pose with
+        noise on it (flight_checks.StillPoseDetector)."""
+        attitude = self.link.attitude.latest if self.link is not None else None
+        if attitude is not None:
+            self.still_pose.update_autopilot(attitude.timestamp_s, attitude.value.quat_ned_frd_wxyz)
+        if not (pose.tracking_valid and _pose_finite(pose)):
+            return False
+        return self.still_pose.update(now, pose.quat_ned_frd_wxyz)
 
     def _arm_folds(
         self, angles: Stamped[ArmAngles] | None, arm_valid: tuple[bool, bool]
@@ -730,7 +810,8 @@ class OnboardApp:
         rate = math.hypot(body.omega_frd_rad_s[0], body.omega_frd_rad_s[1]) if body is not None else None
         folded = None if fold_unknown or folds is None else max(folds) > self.mission_spec.contact_fold_rad
         progress = self._leg_progress(pose, folded)
-        reason = self.abort_monitor.update(now, tilt, rate, folded, progress)
+        exhausted = self.reference.retries_exhausted if self.reference is not None else None
+        reason = self.abort_monitor.update(now, tilt, rate, folded, progress, exhausted)
         if reason is not None:
             self._begin_safe_abort(now, pose, reason)
 
@@ -744,10 +825,14 @@ class OnboardApp:
             self._leg_start = (ref.leg_index, start)
             self._first_fold_progress_m = None
         start = self._leg_start[1]
-        length = float(np.linalg.norm(end - start))
+        line = self._leg_line
+        if line is None or line[0] is not start or line[1] != end.tolist():  # a new leg: its line
+            along = end - start
+            line = self._leg_line = (start, end.tolist(), along, float(np.linalg.norm(along)))
+        _, _, along, length = line
         if length <= 0.0:
             return None
-        progress = float((end - start) @ (np.asarray(pose.position_ned_m) - start)) / length
+        progress = float(along @ (np.asarray(pose.position_ned_m) - start)) / length
         if folded and self._first_fold_progress_m is None:
             self._first_fold_progress_m = progress
         return progress
@@ -1269,6 +1354,4 @@ class OnboardApp:
 
 
 def _pose_finite(pose: MocapPose) -> bool:
-    return all(math.isfinite(v) for v in pose.position_ned_m) and all(
-        math.isfinite(v) for v in pose.quat_ned_frd_wxyz
-    )
+    return all(map(math.isfinite, pose.position_ned_m)) and all(map(math.isfinite, pose.quat_ned_frd_wxyz))

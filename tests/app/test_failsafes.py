@@ -26,12 +26,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from app.fake_autopilot import FakeAutopilot
 from app.test_app import CONDITION_TIMEOUT_S, LONG_MISSION, SHORT_MISSION, fly, until
 from squeeze_onboard.cli import main as cli_main
-from squeeze_onboard.drivers.mock_sources import MockMocapSource
+from squeeze_onboard.drivers.mock_sources import MockArmImuSource, MockMocapSource
 from squeeze_onboard.model import VehicleParams
 from squeeze_onboard.runtime.abort import AbortLimits, AbortMonitor, CrashDetector, back_out_point
 from squeeze_onboard.runtime.app import OnboardApp, push_params
 from squeeze_onboard.runtime.encoder import NonFiniteError
 from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, LATCH_FILE, RUN_MARKER_FILE, ExitCode
+from squeeze_onboard.runtime.mission import Retry
 from squeeze_onboard.runtime.params import AbortParams
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -57,9 +58,12 @@ def app_flying(app: OnboardApp) -> bool:
     status = link.status.latest if link is not None else None
     return app._armed_by_us and status is not None and status.value.armed and status.value.main_mode == 6
 
+@pytest.mark.parametrize("global_origin", [True, False], ids=["with-origin", "indoors-vision-only"])
 def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_non_zero(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+    global_origin: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
+    """PX4 holds (AUTO_LOITER) only with a global position: with GPS_GLOBAL_ORIGIN the app asks for Hold,
+    then Land; indoors on vision alone PX4 would refuse the Hold, so the app lands at once."""
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     sock.bind(str(tmp_path / "notify"))
     sock.setblocking(False)
@@ -84,6 +88,10 @@ def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_
             assert time.monotonic() < deadline, "no armed offboard flight"
             drain()
             await asyncio.sleep(0.01)
+        if global_origin:
+            px4.send(px4.mav.gps_global_origin_encode(473977420, 85455940, 488000))
+            await until(lambda: app.link is not None and app.link.gps_origin.latest is not None,
+                        CONDITION_TIMEOUT_S, "the origin heard")
         app._check_arm_imus = boom  # type: ignore[method-assign]
         deadline = time.monotonic() + CONDITION_TIMEOUT_S
         while app.task_failure is None or not app._failure_done.is_set():
@@ -104,11 +112,15 @@ def test_a_supervisor_that_raises_holds_then_lands_stops_the_watchdog_and_exits_
     logged = [r for r in caplog.records if "task supervisor raised" in r.getMessage()]
     assert logged and logged[0].exc_info is not None and logged[0].exc_info[0] is ZeroDivisionError
     t_fail = raised_at[0]
-    # Hold (AUTO_LOITER) first, then land, both after the failure.
     holds = [t for t, main, sub in _mode_commands(f.px4) if (main, sub) == AUTO_LOITER and t > t_fail]
     lands = [r.time_s for r in f.px4.commands(mavlink.MAV_CMD_NAV_LAND) if r.time_s > t_fail]
-    assert holds and lands and holds[0] < lands[0]
-    assert lands[0] - holds[0] >= f.app.config.failsafe.task_failure_hold_s - 0.05
+    assert lands
+    if global_origin:  # Hold (AUTO_LOITER) first, then land, both after the failure.
+        assert holds and holds[0] < lands[0]
+        assert lands[0] - holds[0] >= f.app.config.failsafe.task_failure_hold_s - 0.05
+    else:  # no Hold PX4 cannot fly: Land at once
+        assert not holds and lands[0] - t_fail < f.app.config.failsafe.task_failure_hold_s
+    assert not f.px4.armed  # the run ended once PX4 had landed and disarmed
     pets = [t for t, m in heard if m == b"WATCHDOG=1"]
     assert pets and all(t < t_fail + 0.02 for t in pets), "the watchdog was petted after the task died"
     assert _latch(state)["reason"] == f.app.mission_result
@@ -180,16 +192,23 @@ def _supervise_for(seconds: float) -> Any:
     return scenario
 
 
+# The flights of a test about what follows an abort: a host stall of a loaded test machine longer than the
+# shipped COM_OF_LOSS_T (0.5 s) aborts a flight before its scenario ran ("no setpoint within the
+# offboard-loss timeout"); preflight sets this on the fake PX4, so both sides agree on the longer one.
+STALL_TOLERANT = "preflight.offboard_loss_timeout_s=3.0"
+
+
 @pytest.mark.integration
 def test_after_an_abort_a_restart_never_arms_until_clear_abort(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    first = fly(LONG_MISSION, scenario=_lose_mocap, state_dir=tmp_path)
+    first = fly(LONG_MISSION, STALL_TOLERANT, scenario=_lose_mocap, state_dir=tmp_path)
+    assert first.px4.params["COM_OF_LOSS_T"][0] == pytest.approx(3.0)  # PX4 was told the same
     assert first.status == ExitCode.ABORTED and first.status in ABORT_EXIT_CODES
     assert _latch(tmp_path)["reason"] == "aborted: mocap lost"
     assert not (tmp_path / RUN_MARKER_FILE).exists()  # the run itself ended cleanly
     # systemd restarts it (as if RestartPreventExitStatus were missing): it must not fly.
-    second = fly(SHORT_MISSION, scenario=_supervise_for(2.0), state_dir=tmp_path)
+    second = fly(SHORT_MISSION, STALL_TOLERANT, scenario=_supervise_for(2.0), state_dir=tmp_path)
     assert second.status == ExitCode.LATCHED
     assert "abort latch set" in second.app.mission_result and "mocap lost" in second.app.mission_result
     assert second.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) == []
@@ -204,7 +223,7 @@ def test_after_an_abort_a_restart_never_arms_until_clear_abort(
     assert not (tmp_path / LATCH_FILE).exists()
     assert cli_main(["clear-abort", "--state-dir", str(tmp_path)]) == 0
     assert "nothing cleared" in capsys.readouterr().out
-    third = fly(SHORT_MISSION, state_dir=tmp_path)
+    third = fly(SHORT_MISSION, STALL_TOLERANT, state_dir=tmp_path)
     assert third.status == ExitCode.OK and third.app.mission_result == "done"
 
 
@@ -329,6 +348,17 @@ def test_abort_monitor_fold_held_too_long() -> None:
     assert t == pytest.approx(3.0, abs=0.02) and "folded" in (m.reason or "")
 
 
+def test_abort_monitor_retries_exhausted_aborts_unless_turned_off() -> None:
+    used_up = Retry(leg=1, time_s=4.0, shift_m=0.03, cause="wedge")
+    m = AbortMonitor(_limits())
+    assert m.update(3.99, 0.0, 0.0, True, 0.0, None) is None
+    reason = m.update(4.0, 0.0, 0.0, True, 0.0, used_up)
+    assert reason == "retries exhausted: the wedge rule fired again on leg 1 with its retries used up"
+    kept_on = replace(AbortParams(), on_retries_exhausted=False)
+    off = AbortMonitor(AbortLimits.from_params(kept_on, VehicleParams()))
+    assert off.update(4.0, 0.0, 0.0, True, 0.0, used_up) is None
+
+
 def test_crash_detector_on_the_ground_tilted_or_upside_down_not_tilted_in_the_air() -> None:
     lim = _limits()
     tilted = lim.crash_tilt_rad + 0.1
@@ -389,3 +419,38 @@ def test_a_crashed_vehicle_is_killed_at_once(tmp_path: Path) -> None:
     kills = [r.msg for r in f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM) if r.msg.param1 == 0.0]
     assert kills and kills[0].param2 == 21196.0
     assert not f.px4.armed
+
+
+@pytest.mark.integration
+def test_a_wedge_with_its_retries_used_up_backs_out_and_lands_retries_exhausted(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # The mock mocap never moves: with both arms folded the vehicle is wedged at the leg's start, the
+    # wedge rule backs off once (max_retries 1), and fires again on the next try.
+    mission = replace(LONG_MISSION, retry_stall_s=0.5, retry_hold_s=0.3, max_retries=1)
+    fold_rate_rad_s, fold_time_s = 1.0, 0.5  # both arms fold by 0.5 rad (29 deg) and stay there
+
+    async def wedge(app: OnboardApp, _p: FakeAutopilot, _m: object, arms: MockArmImuSource) -> None:
+        await until(lambda: app_flying(app), CONDITION_TIMEOUT_S, "armed offboard flight")
+        await until(lambda: app._ref is not None and app._ref.phase == "leg", CONDITION_TIMEOUT_S, "a leg")
+        t0: list[float] = []
+
+        def folding(t: float, _arm: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+            if not t0:
+                t0.append(t)
+            rate = -fold_rate_rad_s if t - t0[0] < fold_time_s else 0.0
+            return (0.0, 0.0, rate), (0.0, 0.0, -9.81)
+
+        arms.set_sample_function(folding)
+
+    with caplog.at_level(logging.ERROR, logger="squeeze_onboard"):
+        f = fly(mission, STALL_TOLERANT, scenario=wedge, state_dir=tmp_path)
+    assert f.app.reference is not None and len(f.app.reference.retries) == 1
+    assert f.status == ExitCode.ABORTED
+    assert f.app.mission_result == (
+        "aborted: retries exhausted: the wedge rule fired again on leg 0 with its retries used up"
+    )
+    logged = [r.getMessage() for r in caplog.records]
+    assert any("retries exhausted" in m and "backing out" in m for m in logged)
+    assert f.app.back_out is not None and f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
+    assert _latch(tmp_path)["reason"] == f.app.mission_result

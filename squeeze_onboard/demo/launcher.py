@@ -30,7 +30,10 @@ from squeeze_onboard.runtime.mission import load_mission_file
 log = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-INFO_TIMEOUT_S = 20.0
+# squeeze-sim writes its info file once it is ready; before that, on the first start after a source
+# change, numba compiles the physics (tools/bench_sim.py --startup: 20-23 s cold on a loaded 2-core
+# machine, ~1 s with the cache), so the wait is generous: it only bounds a simulator that never starts.
+INFO_TIMEOUT_S = 120.0
 STOP_TIMEOUT_S = 10.0
 POLL_S = 0.05
 FOLD_DETECT_RAD = math.radians(5.0)  # a fold this far below 90 deg counts as "folded in the obstacle"

@@ -145,6 +145,10 @@ class Simulation:
         self._u = np.zeros(U_SIZE)  # its inputs: motor commands, external wrench, test-stand origin
         start = world.start_ned_m
         self.reset((start[0], start[1], 0.0), world.start_yaw_rad)
+        # Compile the step now (or load it from numba's disk cache: dynamics/jit.py), before a flight's
+        # clock starts, not in its first step: zero steps on copies leave the state as reset made it.
+        advance(self._params_array, self._obstacle_table, 0, self._y.copy(), self._u.copy(), self._found,
+                self._contact_table)
 
     # ------------------------------------------------------------------ public API
 

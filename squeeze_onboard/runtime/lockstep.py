@@ -28,8 +28,10 @@ import functools
 import logging
 import os
 import socket
+import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable
 from concurrent.futures import Executor
 from typing import Any, TypeVar, TypeVarTuple, Unpack
@@ -207,6 +209,9 @@ class LockstepGate:
         self._foreign_job_grace_s = foreign_job_grace_s
         self._job_wait: tuple[Tick, float] | None = None  # the tick idle but for foreign jobs, since
         loop.on_foreign_job_done = self._on_foreign_job_done
+        self._loop_thread = threading.get_ident()  # start() says which, it runs on the loop
+        self._overdue_tick = -1  # the last tick reported overdue (released, never acknowledged)
+        self.overdue_ticks = 0
         self.ticks = 0
         self.resyncs = 0
         self.protocol_errors = 0
@@ -214,7 +219,9 @@ class LockstepGate:
 
     # ---------------------------------------------------------------- lifecycle
     def start(self, inputs_ready: Callable[[], bool]) -> None:
-        """Listen for TICKs; attach (HELLO) from a thread once ``inputs_ready()`` or after the timeout."""
+        """Listen for TICKs; attach (HELLO) from a thread once ``inputs_ready()`` or after the timeout.
+        Called on the loop's thread."""
+        self._loop_thread = threading.get_ident()
         self._loop.add_reader(self._sock.fileno(), self._on_datagram)
         self._watch = threading.Thread(
             target=self._watch_body, args=(inputs_ready,), name="lockstep-watch", daemon=True
@@ -273,6 +280,7 @@ class LockstepGate:
                 )
             if stalled:
                 self._call_soon(self._resync)
+            self._check_overdue()
             with self._lock:
                 waited = self._job_wait
                 if waited is not None and time.monotonic() - waited[1] > self._foreign_job_grace_s:
@@ -281,6 +289,31 @@ class LockstepGate:
                     waited = None
             if waited is not None:
                 self._call_soon(functools.partial(self._ack_when_idle, waited[0], force=True))
+
+    def _check_overdue(self) -> None:
+        """A tick released but not acknowledged for ``stall_timeout_s`` (watch thread): log what holds
+        the loop (its thread's stack, the work it has ready, the foreign jobs), then acknowledge it
+        anyway, so that a flaw here costs reproducibility, not the flight."""
+        with self._lock:
+            tick = self._pending
+            if (
+                tick is None
+                or not self._release_scheduled
+                or tick.number == self._overdue_tick
+                or time.monotonic() - self._pending_since <= self._stall_timeout_s
+            ):
+                return
+            self._overdue_tick = tick.number
+        self.overdue_ticks += 1
+        frame = sys._current_frames().get(self._loop_thread)
+        stack = "".join(traceback.format_stack(frame)[-8:]) if frame is not None else "(no frame)"
+        ready = [_describe(h) for h in list(getattr(self._loop, "_ready", ()))[:5]]
+        log.error(
+            "lockstep: tick %d released %.1f s ago but never acknowledged; foreign jobs %d, ready %s; "
+            "the loop thread is at:\n%s; acknowledging it anyway",
+            tick.number, self._stall_timeout_s, self._loop.foreign_jobs, ready, stack,
+        )
+        self._call_soon(functools.partial(self._ack_when_idle, tick, force=True, overdue=True))
 
     # ---------------------------------------------------------------- reader threads
     def post(self, channel: Channel, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
@@ -372,11 +405,11 @@ class LockstepGate:
                 self._loop.call_soon(fn, *args)
         self._loop.call_soon(self._ack_when_idle, tick)
 
-    def _ack_when_idle(self, tick: Tick, force: bool = False) -> None:
+    def _ack_when_idle(self, tick: Tick, force: bool = False, overdue: bool = False) -> None:
         if self._detached or tick.number <= self._last_acked:
             return
-        if not self._loop.idle():
-            self._loop.call_soon(self._ack_when_idle, tick)
+        if not overdue and not self._loop.idle():
+            self._loop.call_soon(self._ack_when_idle, tick, force)
             return
         if self._loop.foreign_jobs and not force:
             # Work on another thread (a MAVSDK call) may hand the loop its result in a moment: give
@@ -409,6 +442,15 @@ class LockstepGate:
 
 
 Pacer = WallClockPacer | LockstepGate
+
+
+def _describe(handle: Any) -> str:
+    """A ready handle for the log: its task's coroutine when it steps a task, else its callback."""
+    callback = getattr(handle, "_callback", handle)
+    owner = getattr(callback, "__self__", None)
+    if isinstance(owner, asyncio.Task):
+        return f"task {owner.get_coro().__qualname__}"  # type: ignore[union-attr]
+    return getattr(callback, "__qualname__", repr(callback))
 
 
 def foreign_job(loop: asyncio.AbstractEventLoop) -> contextlib.AbstractContextManager[None]:

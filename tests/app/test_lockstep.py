@@ -4,6 +4,7 @@ clock server, and the two together over real loopback sockets."""
 from __future__ import annotations
 
 import asyncio
+import logging
 import socket
 import subprocess
 import sys
@@ -243,6 +244,34 @@ def test_a_tick_whose_inputs_never_come_goes_on_after_the_stall_timeout(
     sim.tick(2, Channels(1, 0, 0))  # the same total: nothing more expected, no second wait
     assert sim.expect(Kind.ACK).value == 2
     assert gate.resyncs == 1
+
+
+def test_a_loop_that_never_goes_idle_is_acknowledged_after_the_stall_timeout_and_logged(
+    gated: tuple[LockstepLoop, LockstepGate, ScriptedSimulator, threading.Thread],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """A flaw that keeps the loop busy at one instant (a task spinning on sleep(0)) must cost
+    reproducibility, not the run: the tick is acknowledged after stall_timeout_s, with the loop thread's
+    stack in the log."""
+    loop, gate, sim, _ = gated
+    spinning = threading.Event()
+
+    async def spin() -> None:
+        while not spinning.is_set():
+            await asyncio.sleep(0)
+
+    loop.call_soon_threadsafe(lambda: loop.create_task(spin()))
+    started = time.monotonic()
+    with caplog.at_level(logging.ERROR, logger="squeeze_onboard.runtime.lockstep"):
+        sim.tick(1, Channels())
+        assert sim.expect(Kind.ACK).value == 1
+    spinning.set()
+    assert time.monotonic() - started >= 0.3
+    assert gate.overdue_ticks == 1
+    (record,) = [r for r in caplog.records if "never acknowledged" in r.getMessage()]
+    assert "spin" in record.getMessage()  # the stack names the spinning coroutine
+    sim.tick(2, Channels())
+    assert sim.expect(Kind.ACK).value == 2
 
 
 def test_a_foreign_job_holds_the_ack_for_its_grace_and_no_longer(

@@ -814,16 +814,23 @@ def _random_value(rng: random.Random) -> Any:
             [rng.random()], {"k": 1}, rng.random() < 0.5)[kind]
 
 
-def _random_mutations(base: Any, rng: random.Random) -> list[tuple[tuple[Any, ...], str, Any]]:
-    paths = key_paths(base)
+Mutation = tuple[tuple[Any, ...], str, Any]  # key path, operation, value
+
+
+def _random_mutations(paths: list[tuple[Any, ...]], rng: random.Random) -> list[Mutation]:
     return [(rng.choice(paths), rng.choice(("set", "delete", "unknown", "misspell")), _random_value(rng))
             for _ in range(rng.randint(1, 3))]
 
 
 def _mutated(base: Any, mutations: list[tuple[tuple[Any, ...], str, Any]]) -> tuple[Any, list[Any]]:
+    """``base`` with the mutations applied; only the top-level sections they touch are copied (the base is
+    parsed once and shared by every case, never changed)."""
     import copy
 
-    data = copy.deepcopy(base)
+    data = dict(base)
+    for top in {path[0] for path, _, _ in mutations}:
+        if top in data:
+            data[top] = copy.deepcopy(base[top])
     applied = []
     for path, op, value in mutations:
         try:
@@ -838,33 +845,36 @@ def _mutated(base: Any, mutations: list[tuple[tuple[Any, ...], str, Any]]) -> tu
 
 class ConfigTarget(StructuredTarget):
     name = "config"
-    FILE_EVERY = 50  # one case in this many goes through a YAML file and --set (pure-Python YAML is slow)
+    # One case in this many goes through a YAML file and --set (pure-Python YAML is slow); counted, not
+    # drawn: Hypothesis draws the bounds of a range far more often than its share (0 was 37 % of cases).
+    FILE_EVERY = 50
 
     def __init__(self) -> None:
         import yaml
 
         self._yaml = yaml
         self._base = yaml.safe_load((REPO_ROOT / "config" / "squeeze.yaml").read_text())
+        self._paths = key_paths(self._base)
         self._tmp = Path(tempfile.mkdtemp(prefix="fuzz-config-"))
+        self._count = 0
 
     def strategy(self) -> Any:
-        from hypothesis import strategies as st
-
-        return st.tuples(_mutations_strategy(self._base), st.integers(0, self.FILE_EVERY - 1))
+        return _mutations_strategy(self._base)
 
     def random_case(self, rng: random.Random) -> Any:
-        return (_random_mutations(self._base, rng), rng.randrange(self.FILE_EVERY))
+        return _random_mutations(self._paths, rng)
 
     def check(self, value: Any) -> None:
         from squeeze_onboard.errors import ConfigError
         from squeeze_onboard.runtime.config import AppConfig, build_app_config, live_update, load_app_config
 
-        mutations, via = value
+        mutations = value
+        self._count += 1
         data, applied = _mutated(self._base, mutations)
         if not applied:
             return
         try:
-            if via == 0:  # through a file and --set overrides, as ``run`` loads it
+            if self._count % self.FILE_EVERY == 0:  # through a file and --set overrides, as ``run`` loads it
                 path = self._tmp / "squeeze.yaml"
                 first, rest = applied[0], applied[1:]
                 base, _ = _mutated(self._base, [first])
@@ -897,13 +907,16 @@ class MissionTarget(StructuredTarget):
     name = "mission"
     FLY_S = 2.0  # [s] of the mission flown per case (take-off and the first leg)
     DT_S = 0.05  # [s] reference step (coarser than the app's 1/120 s: the profile is what is fuzzed)
+    FILE_EVERY = 50  # one case in this many through a YAML file and load_mission_file, the rest in-process
 
     def __init__(self) -> None:
         import yaml
 
         self._yaml = yaml
         self._base = yaml.safe_load((REPO_ROOT / "config" / "missions" / "passageway.yaml").read_text())
+        self._paths = key_paths(self._base)
         self._tmp = Path(tempfile.mkdtemp(prefix="fuzz-mission-"))
+        self._count = 0
 
     def strategy(self) -> Any:
         from hypothesis import strategies as st
@@ -911,25 +924,29 @@ class MissionTarget(StructuredTarget):
         return st.tuples(_mutations_strategy(self._base), st.floats(-3.0, 3.0), st.booleans())
 
     def random_case(self, rng: random.Random) -> Any:
-        return (_random_mutations(self._base, rng), rng.uniform(-3.0, 3.0), rng.random() < 0.5)
+        return (_random_mutations(self._paths, rng), rng.uniform(-3.0, 3.0), rng.random() < 0.5)
 
     def check(self, value: Any) -> None:
         import numpy as np
 
         from squeeze_onboard.errors import ConfigError
-        from squeeze_onboard.runtime.mission import MissionReference, load_mission_file
+        from squeeze_onboard.runtime.mission import MissionReference, build_mission, load_mission_file
 
         mutations, lag_m, folded = value
+        self._count += 1
         data, applied = _mutated(self._base, mutations)
         if not applied:
             return
-        path = self._tmp / "mission.yaml"
         try:
-            path.write_text(self._yaml.safe_dump(data))
-        except (self._yaml.YAMLError, ValueError):
-            return
-        try:
-            spec = load_mission_file(path)
+            if self._count % self.FILE_EVERY == 0:  # the whole path: YAML text, file, loader
+                path = self._tmp / "mission.yaml"
+                try:
+                    path.write_text(self._yaml.safe_dump(data))
+                except (self._yaml.YAMLError, ValueError):
+                    return
+                spec = load_mission_file(path)
+            else:  # the validation layer on the parsed mapping, as load_mission_file hands it on
+                spec = build_mission(data, "mission.yaml")
         except ConfigError as exc:
             check_config_error(str(exc), applied)
             return
@@ -1027,6 +1044,13 @@ def cli_stubs() -> Iterator[None]:
         return 0
 
     saved = (asyncio.run, demo.run_demo, plots.plot_flight, cli.cmd_evaluate)
+    saved_parser = cli.build_parser
+    parser = cli.build_parser()  # built once: argparse's gettext look-ups were 70 % of a case's time
+
+    def reused_parser() -> argparse.ArgumentParser:
+        return parser
+
+    cli.build_parser = reused_parser  # type: ignore[assignment]
     cli.asyncio.run = fake_asyncio_run  # type: ignore[assignment]
     demo.run_demo = fake_demo  # type: ignore[assignment]
     plots.plot_flight = fake_plot  # type: ignore[assignment]
@@ -1037,6 +1061,7 @@ def cli_stubs() -> Iterator[None]:
     finally:
         cli.asyncio.run, demo.run_demo, plots.plot_flight, cli.cmd_evaluate = saved  # type: ignore[assignment]
         cli.COMMANDS["evaluate"] = saved[3]
+        cli.build_parser = saved_parser  # type: ignore[assignment]
 
 
 # ------------------------------------------------------------------------------------------ engines

@@ -28,9 +28,10 @@ frame held that long that then moves again (it pops in) is followed at ``release
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -74,7 +75,12 @@ def load_mission(params: MissionParams, base_dir: Path) -> MissionSpec:
 
 
 def load_mission_file(path: str | Path) -> MissionSpec:
-    data = load_yaml_mapping(path)
+    return build_mission(load_yaml_mapping(path), path)
+
+
+def build_mission(data: Mapping[str, Any], path: str | Path) -> MissionSpec:
+    """A mission file's parsed mapping validated into a ``MissionSpec``; errors name ``path`` and the key."""
+    data = dict(data)
     version = data.pop("schema_version", None)
     if version != MISSION_SCHEMA_VERSION:
         raise ConfigError(f"{path}: schema_version must be {MISSION_SCHEMA_VERSION}, got {version!r}")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import math
 import re
 import types
@@ -28,6 +29,9 @@ from squeeze_onboard.errors import ConfigError
 T = TypeVar("T")
 
 _RAD_SUFFIXES = (("_rad_s", "_deg_s"), ("_rad", "_deg"))
+# libyaml's safe loader where PyYAML was built with it (same documents, same errors; the pure-Python one
+# took 70 ms for config/squeeze.yaml)
+_YAML_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def field_spec(
@@ -79,7 +83,7 @@ def load_yaml_mapping(path: str | Path) -> dict[str, Any]:
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{p}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at {exc.start})") from exc
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_YAML_LOADER)  # a safe loader (no Python objects)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{p}: not valid YAML: {exc}") from exc
     if data is None:
@@ -137,14 +141,20 @@ def _deep_copy(data: Any) -> Any:
     return data
 
 
+@functools.cache
+def _schema(cls: type) -> tuple[dict[str, Any], dict[str, dataclasses.Field[Any]]]:
+    """A section's resolved type hints and its fields by YAML key, once per class (resolving the string
+    annotations was most of the time of building a config)."""
+    return get_type_hints(cls), {yaml_key(f): f for f in dataclasses.fields(cls)}
+
+
 def build_dataclass(cls: type[T], data: Mapping[str, Any] | None, path: str = "") -> T:
     """Build the frozen dataclass ``cls`` from a mapping, validating every key (see module doc)."""
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path or '<root>'}: expected a mapping (section), got {_describe(data)}")
-    hints = get_type_hints(cls)
-    fields = {yaml_key(f): f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    hints, fields = _schema(cls)  # type: ignore[arg-type]  # a class is hashable
     unknown = [k for k in data if k not in fields]
     if unknown:
         expected = ", ".join(sorted(fields))

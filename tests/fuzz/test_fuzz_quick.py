@@ -125,3 +125,20 @@ def test_an_odd_key_is_quoted_in_the_error_so_the_path_is_unambiguous(key: str) 
     assert message.startswith(f"squeeze.yaml: geometry_updates[{key!r}]: unknown key")
     assert "\n" not in message
     assert fuzz.reported_path(message) == f"geometry_updates[{key!r}]"
+
+
+@pytest.mark.parametrize("name", ["config", "mission"])
+def test_a_mutated_case_leaves_the_shared_parsed_base_unchanged(name: str) -> None:
+    """The structured targets parse their base once and copy only the sections a case changes: a case
+    that wrote through to the base would leak into every later case."""
+    import copy
+    import random
+
+    target = fuzz.make_target(name)
+    before = copy.deepcopy(target._base)
+    rng = random.Random(3)
+    for _ in range(200):
+        mutations = fuzz._random_mutations(target._paths, rng)
+        data, applied = fuzz._mutated(target._base, mutations)
+        assert applied and data is not target._base
+    assert target._base == before

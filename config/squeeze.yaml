@@ -181,6 +181,10 @@ failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_loss_action: "land"
   mocap_loss_grace_s: 0.3  # [s] mocap must be gone this long before the action is sent
   mocap_frozen_s: 0.1  # [s] while armed, a pose repeated bit for bit this long is no mocap (Motive resending a lost body with fresh stamps): as mocap loss; 0 = off
+  # [s] a still pose (frozen with noise on it): over this window PX4's IMU tilt turned mocap_still_turn while the mocap's tilt turned less than mocap_still_ratio of that; 0 = off
+  mocap_still_window_s: 0.5
+  mocap_still_turn_deg: 3  # [deg] PX4's tilt must turn this much within the window (a hover wobbles ~1 deg: says nothing)
+  mocap_still_ratio: 0.25  # the mocap's tilt turned less than this fraction of PX4's: still (a live pose turns alike)
   loop_overrun_warn_s: 0.02  # [s] warn when a control step starts this late
   # where the abort latch lives (runtime/latch.py); empty: systemd's $STATE_DIRECTORY (StateDirectory=), else ./state
   state_directory: ""
@@ -198,6 +202,8 @@ abort:  # When the app gives up on a mission in flight and how it gets clear (ru
   no_progress_s: 15
   no_progress_m: 0.05  # [m] progress along the leg that resets the no-progress budget
   max_fold_held_s: 30  # [s] arms folded longer than this in one contact aborts
+  # a contact rule (wedge, rebound, hook: mission.retry_*) that fires again with mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on
+  on_retries_exhausted: true
   clearance_m: 0  # [m] 0: the unfolded frame's full width; how far before the first fold the back-out hovers
   back_out_speed_m_s: 0.2  # [m/s] speed of the back-out along the approach
   back_out_hover_s: 1  # [s] hover at the back-out point before landing there

@@ -166,6 +166,10 @@ class MissionReference:
         self._leg = -1
         self._leg_t0 = 0.0
         self._from = self._start.copy()
+        # (target, from, length, direction) of the line flown: recomputed only when the target or the
+        # start is another array (both are replaced, never changed in place)
+        self._line: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
+        self._right: tuple[float, np.ndarray] | None = None  # (direction, _right_ned) of the last call
         self._heading = 0.0  # the yaw flown on this leg: its direction plus the leg's heading offset
         self._direction_rad = 0.0  # NED yaw of the leg's horizontal direction (the line's geometry)
         self._hover_until = math.inf
@@ -203,6 +207,9 @@ class MissionReference:
         # release_hold_s: "held" once the folded frame stood that long, "moving" once it then moves again
         self._release_state: Literal["none", "held", "moving"] = "none"
         self.retries: list[Retry] = []
+        # The first contact rule that fired again with max_retries used up on its leg (the vehicle pushes
+        # on; the app's abort criterion "retries exhausted", abort.on_retries_exhausted, gives up).
+        self.retries_exhausted: Retry | None = None
 
     @property
     def phase(self) -> Phase:
@@ -259,8 +266,25 @@ class MissionReference:
         return self.spec.max_lead_m
 
     def _right_ned(self) -> np.ndarray:
-        """Unit vector to the right of the leg's line (horizontal, NED)."""
-        return np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
+        """Unit vector to the right of the leg's line (horizontal, NED). Read-only: it is reused."""
+        right = self._right
+        if right is None or right[0] != self._direction_rad:
+            vector = np.array([-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0])
+            vector.flags.writeable = False
+            right = self._right = (self._direction_rad, vector)
+        return right[1]
+
+    def _line_geometry(self, target: np.ndarray) -> tuple[float, np.ndarray]:
+        """(|target - from|, the unit direction or zeros below MIN_LEG_LENGTH_M); the direction is
+        read-only (it is reused)."""
+        line = self._line
+        if line is None or line[0] is not target or line[1] is not self._from:
+            delta = target - self._from
+            length = float(np.linalg.norm(delta))
+            direction = delta / length if length >= MIN_LEG_LENGTH_M else np.zeros(3)
+            direction.flags.writeable = False
+            line = self._line = (target, self._from, length, direction)
+        return line[2], line[3]
 
     def _next_leg(self, now_s: float) -> None:
         self._leg += 1
@@ -402,7 +426,7 @@ class MissionReference:
         rule cannot tell: it waits.
         """
         spec = self.spec
-        if spec.hook_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
+        if spec.hook_stall_s <= 0.0 or self._leg < 0:
             return
         from_m = self._obstacle_from_m
         if from_m is None or vehicle_progress_m - from_m > spec.retry_max_depth_m:
@@ -415,7 +439,7 @@ class MissionReference:
             self._hook_clock.reset()
             return
         stalled_s = self._hook_clock.stalled_s(now_s, vehicle_progress_m, spec.retry_progress_m)
-        if stalled_s is not None and stalled_s >= spec.hook_stall_s:
+        if stalled_s is not None and stalled_s >= spec.hook_stall_s and self._may_retry(now_s, "hook"):
             self._start_retry(now_s, vehicle_progress_m, "hook")
 
     def _watch_for_wedge(
@@ -432,7 +456,7 @@ class MissionReference:
         the side that sits deeper in its wall end, so the retry moves the leg's line towards the other.
         """
         spec = self.spec
-        if spec.retry_stall_s <= 0.0 or self._retries >= spec.max_retries or self._leg < 0:
+        if spec.retry_stall_s <= 0.0 or self._leg < 0:
             return
         if not folded or fold_rad is None:
             self._stall_clock.reset()
@@ -454,7 +478,7 @@ class MissionReference:
             self._stall_asymmetry = []
             return
         self._stall_asymmetry.append(fold_rad[0] - fold_rad[1])
-        if stalled_s < spec.retry_stall_s:
+        if stalled_s < spec.retry_stall_s or not self._may_retry(now_s, "wedge"):
             return
         asymmetry = sum(self._stall_asymmetry) / len(self._stall_asymmetry)
         if abs(asymmetry) > spec.retry_asymmetry_rad:
@@ -463,6 +487,15 @@ class MissionReference:
             side = 1.0 if asymmetry > 0.0 else -1.0
             self._shift_m = _within(cross_track_m + side * spec.retry_shift_m, spec.retry_max_shift_m)
         self._start_retry(now_s, vehicle_progress_m, "wedge")
+
+    def _may_retry(self, now_s: float, cause: RetryCause) -> bool:
+        """Whether a contact rule that fired may start a retry; with max_retries used up on this leg the
+        first such rule is recorded (``retries_exhausted``) and the vehicle pushes on."""
+        if self._retries < self.spec.max_retries:
+            return True
+        if self.retries_exhausted is None:
+            self.retries_exhausted = Retry(self._leg, now_s, self._shift_m, cause)
+        return False
 
     def _start_retry(self, now_s: float, vehicle_progress_m: float, cause: RetryCause) -> None:
         """Back the reference off retry_back_off_m behind the vehicle, hold, then try at retry_speed_m_s;
@@ -493,14 +526,10 @@ class MissionReference:
                 self._touch_progress_m = vehicle_progress_m
             return
         touch, self._touch_progress_m = self._touch_progress_m, None
-        if (
-            touch is None
-            or self._retries >= spec.max_retries
-            or self._leg < 0
-            or vehicle_progress_m > touch + spec.retry_progress_m
-        ):
+        if touch is None or self._leg < 0 or vehicle_progress_m > touch + spec.retry_progress_m:
             return
-        self._start_retry(now_s, vehicle_progress_m, "rebound")
+        if self._may_retry(now_s, "rebound"):
+            self._start_retry(now_s, vehicle_progress_m, "rebound")
 
     def _watch_for_release(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
         """The release brake (release_hold_s): a folded frame held that long that then moves again pops in.
@@ -768,12 +797,11 @@ class MissionReference:
                     self._phase = "done"
             return self._hold(now_s)
         target = self._target()
-        delta = target - self._from
-        length = float(np.linalg.norm(delta))
+        length, direction = self._line_geometry(target)
         position = np.asarray(position_ned_m, dtype=float)
-        direction = delta / length if length >= MIN_LEG_LENGTH_M else np.zeros(3)
-        vehicle_progress = float(direction @ (position - self._from))
-        cross_track = float(self._right_ned() @ (position - self._from))
+        offset = position - self._from
+        vehicle_progress = float(direction @ offset)
+        cross_track = float(self._right_ned() @ offset)
         last_s = self._last_s
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
         if fold_unknown:
@@ -856,12 +884,18 @@ class MissionReference:
         leg_adm = self._leg >= 0 and self._phase == "leg" and self.spec.segments[self._leg].admittance
         return Reference(
             now_s,
-            (float(pos[0]), float(pos[1]), float(pos[2])),
-            (float(vel[0]), float(vel[1]), float(vel[2])),
+            _vec3(pos),
+            _vec3(vel),
             self._heading,
             self._phase,
             self._leg if self._phase != "takeoff" else -1,
             leg_adm,
-            (0.0, 0.0, 0.0) if acc is None else (float(acc[0]), float(acc[1]), float(acc[2])),
+            (0.0, 0.0, 0.0) if acc is None else _vec3(acc),
             self._direction_rad if self._opening_bound and self._phase == "leg" else None,
         )
+
+
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    """A 3-vector as a tuple of Python floats (the same numbers)."""
+    x, y, z = v.tolist()
+    return (x, y, z)

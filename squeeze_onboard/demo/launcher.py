@@ -98,8 +98,11 @@ def _stop(proc: subprocess.Popen[bytes]) -> None:
             proc.wait(STOP_TIMEOUT_S)
 
 
-def _autopilot_options(autopilot: str, mode: str, app_port: int, px4_dir: Path | None) -> list[str]:
-    """squeeze-sim's options for the autopilot: the mock's endpoints, or real PX4 SITL (its own ports)."""
+def _autopilot_options(
+    autopilot: str, mode: str, app_port: int, px4_dir: Path | None, gcs: bool = False
+) -> list[str]:
+    """squeeze-sim's options for the autopilot: the mock's endpoints, or real PX4 SITL (its own ports);
+    the mock's ground-station link only with ``gcs`` (on a free port: the info file names it)."""
     if autopilot == "px4-sitl":
         if SIM_FIRMWARE[mode] != "px4":
             raise ConfigError(f"control.mode {mode}: needs the paper's modified firmware, not stock PX4 SITL")
@@ -109,7 +112,7 @@ def _autopilot_options(autopilot: str, mode: str, app_port: int, px4_dir: Path |
         "0",
         "--api-remote-port",
         str(app_port),
-        "--no-gcs",
+        *(["--gcs-port", "0"] if gcs else ["--no-gcs"]),
         "--firmware",
         SIM_FIRMWARE[mode],
     ]
@@ -125,6 +128,7 @@ def start_sim(
     autopilot: str = "mock",
     px4_dir: Path | None = None,
     lockstep: bool = False,
+    gcs: bool = False,
 ) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
     """Start squeeze-sim; with ``lockstep`` it serves its clock (docs/LOCKSTEP.md) on a free port."""
     info_file = out_dir / "sim-info.json"
@@ -139,7 +143,7 @@ def start_sim(
         str(info_file),
         "--log-dir",
         str(out_dir),
-        *_autopilot_options(autopilot, mode, app_port, px4_dir),
+        *_autopilot_options(autopilot, mode, app_port, px4_dir, gcs),
         "--natnet-command-port",
         "0",
         "--natnet-data-port",

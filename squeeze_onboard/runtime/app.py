@@ -70,9 +70,12 @@ from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTa
 from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, AbortLatch, ExitCode, state_directory
 from squeeze_onboard.runtime.link import (
     PX4_AUTO_SUB_LOITER,
+    PX4_FAILSAFE_STATES,
     PX4_MAIN_MODE_AUTO,
     PX4_MAIN_MODE_OFFBOARD,
+    AutopilotStatus,
     MavlinkLink,
+    px4_mode_name,
 )
 from squeeze_onboard.runtime.lockstep import Channel, Pacer
 from squeeze_onboard.runtime.mission import MissionReference, Reference, load_mission
@@ -88,7 +91,6 @@ TIMER_BACKSTOP_PERIODS = 1.5  # in mocap-trigger mode a step also runs after 1.5
 MISSION_POLL_S = 0.02
 ESTIMATOR_STATUS_MAX_AGE_S = 2.0  # PX4 sends it at 1 Hz unless asked for more (preflight asks for 5 Hz)
 LAND_TIMEOUT_S = 30.0
-OFFBOARD_CONFIRM_TIMEOUT_S = 3.5  # PX4 heartbeats at 1 Hz; MAVSDK too gives a mode switch ~3 s to show
 TASK_CANCEL_TIMEOUT_S = 3.0
 # Python hands the GIL between threads every 5 ms by default: a busy worker (flight-log writer, NatNet
 # parser) could then delay the control step by up to 5 ms. 0.5 ms bounds that at a few % of overhead.
@@ -1173,27 +1175,10 @@ class OnboardApp:
         self.control.reset()
         log.info("offboard: flying mission %s", self.mission_spec.name)
         self.notifier.status(f"mission {self.mission_spec.name}: flying")
-        offboard_confirmed = False
-        switched_at = self.clock()
         monitor = EstimateMonitor(cfg.flight_checks, cfg.preflight.estimator_flags_required)
         largest_height_error_m = 0.0
         while self.reference.phase != "done":
-            status = link.status.latest
-            if status is not None and link.connected(self.clock()) and status.timestamp_s > switched_at:
-                in_offboard = status.value.main_mode == PX4_MAIN_MODE_OFFBOARD
-                if in_offboard:
-                    offboard_confirmed = True
-                elif offboard_confirmed and self.streaming:
-                    # A pilot or PX4's own failsafe took over: never fight it.
-                    self.streaming = False
-                    self.mission_result = "aborted: the autopilot left offboard mode"
-            if (
-                not offboard_confirmed
-                and self.clock() - switched_at > OFFBOARD_CONFIRM_TIMEOUT_S
-                and self.streaming
-            ):
-                self.streaming = False
-                self.mission_result = "aborted: the autopilot never showed offboard mode"
+            self._yield_if_taken_over(link)
             largest_height_error_m = max(largest_height_error_m, self._height_error_m())
             diverged = self._estimate_diverged(monitor)
             if diverged is not None and self.streaming:
@@ -1205,6 +1190,22 @@ class OnboardApp:
                 return await self._after_abort()
             await asyncio.sleep(MISSION_POLL_S)
         return await self._finish(largest_height_error_m)
+
+    def _yield_if_taken_over(self, link: MavlinkLink) -> None:
+        """A pilot or PX4's own failsafe took the vehicle out of OFFBOARD: never fight it. No setpoint and
+        no mode request from here on (``streaming`` off; ``_after_abort`` only waits for the landing).
+        The arming sequence returned only once PX4's heartbeat showed OFFBOARD (runtime/arming.py), so
+        the latest heartbeat showing another mode is a change made since, by someone else."""
+        status = link.status.latest
+        if (
+            self.streaming
+            and status is not None
+            and link.connected(self.clock())
+            and status.value.main_mode != PX4_MAIN_MODE_OFFBOARD
+        ):
+            self.streaming = False
+            self.mission_result = _takeover_verdict(status.value)
+            log.warning("%s: yielding, no more setpoints", self.mission_result)
 
     async def _prestream(self) -> None:
         """Let setpoints stream for ``offboard_prestream_s`` (PX4 grants OFFBOARD only on a fresh one)."""
@@ -1351,6 +1352,15 @@ class OnboardApp:
             await asyncio.sleep(MISSION_POLL_S)
         log.error("still armed %.0f s after landing", timeout_s)
         return False
+
+
+def _takeover_verdict(status: AutopilotStatus) -> str:
+    """Who took the vehicle out of OFFBOARD: PX4 flags its own failsafe in the heartbeat's system status
+    (MAV_STATE_CRITICAL, mavlink HEARTBEAT.hpp); any other mode change is a pilot's (RC or GCS)."""
+    mode = px4_mode_name(status.main_mode, status.sub_mode)
+    if status.system_status in PX4_FAILSAFE_STATES:
+        return f"aborted: PX4's failsafe took over (mode {mode})"
+    return f"aborted: the pilot took over (mode {mode})"
 
 
 def _pose_finite(pose: MocapPose) -> bool:

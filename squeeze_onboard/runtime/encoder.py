@@ -109,10 +109,7 @@ class Encoder:
         )
         body = header[1:] + payload
         checked = body + bytes((message.crc_extra,))  # the CRC runs on over the CRC extra byte
-        if _MCRF4XX is not None:
-            crc = _MCRF4XX(checked, _CRC_SEED)
-        else:
-            crc = mavlink.x25crc(checked).crc
+        crc = _MCRF4XX(checked, _CRC_SEED) if _MCRF4XX is not None else mavlink.x25crc(checked).crc
         return header[:1] + body + _CRC.pack(crc)
 
     def odometry(

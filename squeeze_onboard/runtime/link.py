@@ -60,11 +60,34 @@ PX4_MAIN_MODE_OFFBOARD = 6
 PX4_MAIN_MODE_AUTO = 4
 PX4_AUTO_SUB_LOITER = 3
 PX4_AUTO_SUB_LAND = 6
+# PX4's heartbeat says CRITICAL while a failsafe of its own acts (EMERGENCY, FLIGHT_TERMINATION beyond)
+PX4_FAILSAFE_STATES = frozenset(
+    {mavlink.MAV_STATE_CRITICAL, mavlink.MAV_STATE_EMERGENCY, mavlink.MAV_STATE_FLIGHT_TERMINATION}
+)
 EVENT_MSG_TYPE = f"UNKNOWN_{EVENT_MSG_ID}"  # pymavlink 2.4 has no EVENT: it hands over the raw frame
 MAVLINK_V2_SENDER_COMPONENT_BYTE = 6  # magic, len, flags x2, seq, system id (5), component id (6)
 MAV_SEVERITY_ERROR = 3
 MAV_SEVERITY_WARNING = 4
 SETUP_SIGNING_RESEND_S = 0.5  # SETUP_SIGNING has no ack: resend until the autopilot signs with the key
+
+
+# PX4's custom modes (px4_custom_mode.h) as MAVProxy and QGroundControl name them
+PX4_MAIN_MODE_NAMES = {
+    1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
+    8: "RATTITUDE",
+}
+PX4_AUTO_SUB_MODE_NAMES = {
+    1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET",
+    9: "PRECLAND",
+}
+
+
+def px4_mode_name(main_mode: int, sub_mode: int) -> str:
+    """``POSCTL``, ``AUTO_LOITER``, ...; the numbers for a mode PX4 does not define."""
+    main = PX4_MAIN_MODE_NAMES.get(main_mode, f"main mode {main_mode}")
+    if main_mode != PX4_MAIN_MODE_AUTO:
+        return main
+    return f"AUTO_{PX4_AUTO_SUB_MODE_NAMES.get(sub_mode, sub_mode)}"
 
 
 def mav_result_name(result: int) -> str:

@@ -90,6 +90,7 @@ class FakeAutopilot:
     received: list[Received] = field(default_factory=list)
     armed: bool = False
     custom_mode: int = 0
+    system_status: int = mavlink.MAV_STATE_STANDBY  # the heartbeat's; PX4 says CRITICAL in a failsafe
     local_position_ned_m: tuple[float, float, float] = (0.0, 0.0, -0.8)
     attitude_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)  # ATTITUDE_QUATERNION's q
     send_telemetry: bool = True
@@ -186,7 +187,7 @@ class FakeAutopilot:
                         mavlink.MAV_AUTOPILOT_PX4,
                         base,
                         self.custom_mode,
-                        mavlink.MAV_STATE_STANDBY,
+                        self.system_status,
                     )
                 )
 

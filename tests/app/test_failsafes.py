@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from app.fake_autopilot import FakeAutopilot
+from app.fake_autopilot import HEARTBEAT_PERIOD_S, FakeAutopilot
 from app.test_app import CONDITION_TIMEOUT_S, LONG_MISSION, SHORT_MISSION, fly, until
 from squeeze_onboard.cli import main as cli_main
 from squeeze_onboard.drivers.mock_sources import MockArmImuSource, MockMocapSource
@@ -454,3 +454,55 @@ def test_a_wedge_with_its_retries_used_up_backs_out_and_lands_retries_exhausted(
     assert any("retries exhausted" in m and "backing out" in m for m in logged)
     assert f.app.back_out is not None and f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
     assert _latch(tmp_path)["reason"] == f.app.mission_result
+
+
+# The app reads the heartbeat within one mission poll (20 ms) of its arrival; this bounds that and the
+# host's scheduling on a loaded 2-core machine.
+YIELD_MARGIN_S = 0.3
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize(
+    ("custom_mode", "system_status", "verdict"),
+    [
+        (3 << 16, mavlink.MAV_STATE_ACTIVE, "aborted: the pilot took over (mode POSCTL)"),
+        (4 << 16 | 6 << 24, mavlink.MAV_STATE_CRITICAL, "aborted: PX4's failsafe took over (mode AUTO_LAND)"),
+    ],
+    ids=["pilot-posctl", "px4-failsafe-land"],
+)
+def test_the_app_yields_to_whoever_takes_the_vehicle_out_of_offboard(
+    custom_mode: int, system_status: int, verdict: str, tmp_path: Path
+) -> None:
+    """No setpoint from one heartbeat after the change on, no mode request, no arm or disarm: the app
+    never fights a pilot or PX4's failsafe; its exit status is an abort's and the verdict names who."""
+    taken: list[float] = []
+
+    async def take_over(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        flying = lambda: app_flying(app) and app.setpoints_sent > 30  # noqa: E731
+        await until(flying, CONDITION_TIMEOUT_S, "offboard flight")
+        px4.system_status = system_status
+        px4.custom_mode = custom_mode
+        taken.append(time.monotonic())
+        await until(lambda: not app.streaming, CONDITION_TIMEOUT_S, "the app yielding")
+        await asyncio.sleep(1.0)  # long enough for a fighting app to send setpoints and mode requests
+        px4.armed = False  # the pilot (or PX4) has landed
+
+    f = fly(LONG_MISSION, STALL_TOLERANT, scenario=take_over, state_dir=tmp_path)
+    assert f.status == ExitCode.ABORTED
+    assert f.app.mission_result == verdict
+    assert _latch(tmp_path)["reason"] == verdict
+    setpoints = [r.time_s for r in f.px4.messages("SET_POSITION_TARGET_LOCAL_NED", 196)]
+    assert any(t < taken[0] for t in setpoints), "no offboard flight before the takeover"
+    late = [t - taken[0] for t in setpoints if t > taken[0] + HEARTBEAT_PERIOD_S + YIELD_MARGIN_S]
+    assert not late, f"{len(late)} setpoints after the takeover, the last {max(late):.2f} s after"
+    mode_and_arm = (
+        mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+    )
+    fights = [
+        r.msg
+        for command in mode_and_arm
+        for r in f.px4.commands(command)
+        if r.time_s > taken[0]
+    ]
+    assert not fights, fights
+    assert not [r for r in f.px4.messages("SET_MODE") if r.time_s > taken[0]]

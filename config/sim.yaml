@@ -47,6 +47,7 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
   gcs_remote_port: 14550   # ... and sends to 14550
   serial_device: ""   # '' = no serial link; 'pty' = open a pseudo-terminal (its path goes to the info file); else a device path
   serial_baud: 921600   # for a real device; a pty ignores it
+  signing_key_file: ""   # MAVLink 2 signing, one key for all links as PX4 keeps it: its mavlink-signing-key.bin (32-byte key, 8-byte timestamp), read at start (signing on if it holds a key) and written when SETUP_SIGNING sets one; '' = none (signing only after a SETUP_SIGNING, kept in memory)
   loop_rate_hz: 250.0   # [Hz] PX4's rate loop on SIH runs at 250 Hz
   home_lat_deg: 33.4213   # [deg] fixed home: Arizona State University, Tempe (the paper's lab)
   home_lon_deg: -111.9313   # [deg] see home_lat_deg

@@ -283,7 +283,14 @@ def _stats_line(stats: RunStats | Px4RunStats) -> str:
     line += f", {stats.overruns} overruns"
     if isinstance(stats, Px4RunStats):
         return line + f", {stats.actuator_timeouts} steps PX4 did not answer in time"
-    return line + f", loop busy {100 * stats.busy_fraction:.0f} %"
+    line += f", loop busy {100 * stats.busy_fraction:.0f} %"
+    if stats.signing is not None:
+        c = stats.signing
+        line += (
+            f"; signing: {c.accepted} accepted, refused {c.unsigned} unsigned, "
+            f"{c.bad_signature} badly signed, {c.replayed} replayed, {c.setup_refused} SETUP_SIGNING"
+        )
+    return line
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -91,6 +91,12 @@ class AutopilotParams:
         "path goes to the info file); else a device path",
     )
     serial_baud: int = field_spec(921600, min=1200, doc="for a real device; a pty ignores it")
+    signing_key_file: str = field_spec(
+        "",
+        doc="MAVLink 2 signing, one key for all links as PX4 keeps it: its mavlink-signing-key.bin (32-byte "
+        "key, 8-byte timestamp), read at start (signing on if it holds a key) and written when SETUP_SIGNING "
+        "sets one; '' = none (signing only after a SETUP_SIGNING, kept in memory)",
+    )
     loop_rate_hz: float = field_spec(
         250.0, unit="Hz", min=50.0, max=1000.0, doc="PX4's rate loop on SIH runs at 250 Hz"
     )

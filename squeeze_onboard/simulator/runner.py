@@ -27,7 +27,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +36,7 @@ from squeeze_onboard.emulators.natnet_server import NatNetServer
 from squeeze_onboard.emulators.params import in_windows
 from squeeze_onboard.mockpx4.autopilot import MockAutopilot
 from squeeze_onboard.mockpx4.link import MavlinkEndpoint, SerialEndpoint, UdpEndpoint
+from squeeze_onboard.mockpx4.signing import MockSigning, SigningCounters
 from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.protocol.lockstep import UNCOUNTED, Channels
 from squeeze_onboard.px4sitl.airframe import airframe_text
@@ -66,6 +67,7 @@ class RunStats:
     ticks: int
     overruns: int
     busy_fraction: float  # loop work time / wall time
+    signing: SigningCounters | None = None  # the links' signing verdicts (None: signing never on)
 
 
 class SimRunner:
@@ -98,6 +100,12 @@ class SimRunner:
         ap_cfg = config.autopilot
         # the SQUEEZE airframe real PX4 boots (px4sitl/airframe.py), generated from the vehicle: one source
         self.autopilot = MockAutopilot(ap_cfg, seed=seed, airframe=airframe_text(vehicle, config.px4_sitl))
+        # One signing state for every link, as PX4 keeps one key (mockpx4/signing.py); each link signs
+        # with its own link id, PX4's mavlink instance number.
+        self.signing = MockSigning(
+            key_file=Path(ap_cfg.signing_key_file) if ap_cfg.signing_key_file else None,
+            armed=lambda: self.autopilot.armed,
+        )
         self.steps_per_tick = max(1, round(self.sim.dt_s**-1 / ap_cfg.loop_rate_hz))
         self.tick_s = self.steps_per_tick * self.sim.dt_s
         self.endpoints: list[tuple[int, MavlinkEndpoint]] = []
@@ -136,6 +144,8 @@ class SimRunner:
             (p.remote_host, p.api_remote_port),
             p.system_id,
             p.component_id,
+            self.signing,
+            link_id=len(self.endpoints),
         )
         self._add_endpoint(api)
         if p.gcs_enabled:
@@ -145,11 +155,21 @@ class SimRunner:
                 (p.remote_host, p.gcs_remote_port),
                 p.system_id,
                 p.component_id,
+                self.signing,
+                link_id=len(self.endpoints),
             )
             self._add_endpoint(gcs)
         if p.serial_device:
             self._add_endpoint(
-                SerialEndpoint("serial", p.serial_device, p.serial_baud, p.system_id, p.component_id)
+                SerialEndpoint(
+                    "serial",
+                    p.serial_device,
+                    p.serial_baud,
+                    p.system_id,
+                    p.component_id,
+                    self.signing,
+                    link_id=len(self.endpoints),
+                )
             )
         if enable_sensors:
             self.natnet = NatNetServer(self.config.sensors.natnet, vehicle=vehicle)
@@ -174,6 +194,10 @@ class SimRunner:
             "lockstep": self.lockstep,
             "speed": self.speed,
             "clock_port": self.clock.port if self.clock is not None else None,
+            "signing": {
+                "active": self.signing.active,
+                "key_file": str(self.signing.key_file) if self.signing.key_file is not None else None,
+            },
         }
         if self.natnet is not None:
             n = self.config.sensors.natnet
@@ -291,7 +315,12 @@ class SimRunner:
             self.ticks - ticks0,
             self.overruns,
             (self._busy_s - busy0) / wall if wall > 0.0 else 0.0,
+            replace(self.signing.counters) if self.signing.active or self._signing_refused() else None,
         )
+
+    def _signing_refused(self) -> bool:
+        c = self.signing.counters
+        return c.unsigned + c.bad_signature + c.replayed + c.setup_refused > 0
 
     def sent_to_app(self) -> Channels:
         """What went to the app so far on each channel the lockstep clock counts (cumulative)."""

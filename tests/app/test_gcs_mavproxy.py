@@ -2,10 +2,15 @@
 autopilot's GCS port and through the app's GCS forwarding (``link.gcs_forward_url``).
 
 MAVProxy reads the parameters, shows the mode and the position, and sends the mode change a pilot taking
-over sends; the app yields (no setpoint and no mode request after it) and its verdict says the pilot took
-over. MAVProxy 1.8.75's ``mode NAME`` cannot set a PX4 mode with pymavlink 2.4 (it hands PX4's
-(base, main, sub) tuple where a number belongs: "required argument is not a float"), so the mode change is
-sent as a pilot with MAVProxy sends it by hand: ``long DO_SET_MODE 1 MAIN SUB``.
+over sends; the app yields (no setpoint and no mode request after it, counted on the wire between the app
+and the mock by ``WireTap``) and its exit status and verdict say the pilot took over. MAVProxy 1.8.75's
+``mode NAME`` cannot set a PX4 mode (it hands PX4's (base, main, sub) tuple where a number belongs:
+"required argument is not a float"; checked with pymavlink 2.4.50), so the mode change is sent as a pilot
+with MAVProxy sends it by hand: ``long DO_SET_MODE 1 MAIN SUB``. The pilot lands (AUTO_LAND): Hold needs
+a global position, which PX4 indoors on vision alone does not have (it answers ACCEPTED and stays in
+OFFBOARD).
+
+The flight is on the wall clock (``lockstep=False``): MAVProxy is a wall-clock peer.
 """
 
 from __future__ import annotations

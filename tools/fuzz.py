@@ -40,6 +40,7 @@ Exit status 1 if any target had a crash.
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import dataclasses
 import io
@@ -49,6 +50,7 @@ import math
 import os
 import random
 import re
+import shutil
 import struct
 import subprocess
 import sys
@@ -726,9 +728,15 @@ def reported_path(message: str) -> str:
         if path_end > 0 and "/" in rest[:path_end]:
             rest = rest[path_end + 2 :]
     quote = ""
+    escaped = False  # the character after a backslash inside a quoted key (repr: ``'a\\'`` ends at its quote)
     for i, ch in enumerate(rest):
         if quote:
-            quote = "" if ch == quote and rest[i - 1] != "\\" else quote
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == quote:
+                quote = ""
         elif ch in "'\"":
             quote = ch
         elif rest.startswith(": ", i):
@@ -783,6 +791,13 @@ def walk_floats(obj: Any, path: str = "") -> Iterator[tuple[str, float]]:
             yield from walk_floats(v, f"{path}[{i}]")
     elif isinstance(obj, float):
         yield path, obj
+
+
+def scratch_dir(prefix: str) -> Path:
+    """A temporary directory for a target's files, removed when the run ends (a full run left them)."""
+    path = Path(tempfile.mkdtemp(prefix=prefix))
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
 
 
 class StructuredTarget:
@@ -855,7 +870,7 @@ class ConfigTarget(StructuredTarget):
         self._yaml = yaml
         self._base = yaml.safe_load((REPO_ROOT / "config" / "squeeze.yaml").read_text())
         self._paths = key_paths(self._base)
-        self._tmp = Path(tempfile.mkdtemp(prefix="fuzz-config-"))
+        self._tmp = scratch_dir("fuzz-config-")
         self._count = 0
 
     def strategy(self) -> Any:
@@ -915,7 +930,7 @@ class MissionTarget(StructuredTarget):
         self._yaml = yaml
         self._base = yaml.safe_load((REPO_ROOT / "config" / "missions" / "passageway.yaml").read_text())
         self._paths = key_paths(self._base)
-        self._tmp = Path(tempfile.mkdtemp(prefix="fuzz-mission-"))
+        self._tmp = scratch_dir("fuzz-mission-")
         self._count = 0
 
     def strategy(self) -> Any:
@@ -975,7 +990,7 @@ class CliTarget(StructuredTarget):
              "--", "-", "")
 
     def __init__(self) -> None:
-        self._tmp = Path(tempfile.mkdtemp(prefix="fuzz-cli-"))
+        self._tmp = scratch_dir("fuzz-cli-")
         good = REPO_ROOT / "config" / "squeeze.yaml"
         (self._tmp / "bad.yaml").write_text("schema_version: 1\nlink: [1, 2\n")
         (self._tmp / "list.yaml").write_text("- 1\n- 2\n")

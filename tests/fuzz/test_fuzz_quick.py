@@ -113,9 +113,17 @@ def test_cli_names_a_missing_file_instead_of_a_traceback(tmp_path: Path,
     assert "not UTF-8 text" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("key", ["a: b", "0/0", "ok\nERROR forged", "trailing "])
+# odd keys a config can hold; the last three found by the full run (a key's repr ending in a backslash)
+ODD_KEYS = [
+    "a: b", "0/0", "ok\nERROR forged", "trailing ", "backslash at the end\\", "it's \"both\"", "\\': x",
+]
+
+
+@pytest.mark.parametrize("key", ODD_KEYS)
 def test_an_odd_key_is_quoted_in_the_error_so_the_path_is_unambiguous(key: str) -> None:
-    """Found by the fuzzer: ``geometry_updates.x: y: unknown key`` did not say where the key path ended."""
+    """Found by the fuzzer: ``geometry_updates.x: y: unknown key`` did not say where the key path ended.
+    The full run (100,000 config cases) then found the oracle's own parser losing a key that ends in a
+    backslash (``mission['\\x\\\\']``: the quote after an escaped backslash closes it)."""
     from squeeze_onboard.errors import ConfigError
     from squeeze_onboard.runtime.config import build_app_config
 

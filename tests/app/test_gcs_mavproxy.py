@@ -16,11 +16,13 @@ The flight is on the wall clock (``lockstep=False``): MAVProxy is a wall-clock p
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import importlib.util
 import math
 import os
 import re
 import socket
+import struct
 import subprocess
 import sys
 import threading
@@ -74,14 +76,14 @@ NUMBER = r"(-?\d+(?:\.\d+)?(?:e[-+]?\d+)?)"
 class MavProxy:
     """``mavproxy.py --master URL`` with a pipe for stdin; ``expect`` waits for a line of its output."""
 
-    def __init__(self, master: str, log_path: Path) -> None:
+    def __init__(self, master: str, log_path: Path, modules: str = "param,mode,cmdlong") -> None:
         cmd = [
             sys.executable,
             "-m",
             "MAVProxy.mavproxy",
             f"--master={master}",
             "--no-state",
-            "--default-modules=param,mode,cmdlong",
+            f"--default-modules={modules}",
             "--target-system=1",
             "--source-system=255",
         ]
@@ -180,11 +182,15 @@ def mavproxy_or_skip() -> None:
 
 
 @contextlib.contextmanager
-def mavproxy(master: str, log_path: Path) -> Iterator[MavProxy]:
-    gcs = MavProxy(master, log_path)
+def mavproxy(
+    master: str, log_path: Path, modules: str = "param,mode,cmdlong", *, params: bool = True
+) -> Iterator[MavProxy]:
+    """MAVProxy connected (and, with ``params``, holding the vehicle's parameter list)."""
+    gcs = MavProxy(master, log_path, modules)
     try:
         gcs.expect(r"Detected vehicle 1:1", CONNECT_TIMEOUT_S, anywhere=True)
-        gcs.expect(r"Received \d+ parameters", CONNECT_TIMEOUT_S, anywhere=True)
+        if params:
+            gcs.expect(r"Received \d+ parameters", CONNECT_TIMEOUT_S, anywhere=True)
         yield gcs
     finally:
         gcs.close()
@@ -283,6 +289,53 @@ def test_mavproxy_on_the_mocks_gcs_port_reads_parameters_mode_and_position(tmp_p
             gcs.expect(r"Mode LOITER")
     finally:
         _stop(sim)
+
+
+SIGNING_PASSPHRASE = "squeeze-fleet"
+SIGNING_VERDICTS = re.compile(
+    r"signing: (\d+) accepted, refused (\d+) unsigned, (\d+) badly signed, (\d+) replayed, "
+    r"(\d+) SETUP_SIGNING"
+)
+
+
+def test_with_signing_on_the_mocks_gcs_port_answers_only_a_ground_station_with_the_key(
+    tmp_path: Path,
+) -> None:
+    """The mock signs with the key in its key file (PX4's mavlink-signing-key.bin): MAVProxy without the
+    key sees the vehicle (its frames are signed, not encrypted) but gets no parameter; once it signs with
+    the key (``signing key``, MAVProxy's SHA-256 of a passphrase) it reads them. squeeze-sim's exit line
+    counts the unsigned requests refused and no bad signature: MAVProxy's signing and the mock's agree."""
+    mavproxy_or_skip()
+    key = hashlib.sha256(SIGNING_PASSPHRASE.encode("ascii")).digest()  # mavproxy_signing.passphrase_to_key
+    key_file = tmp_path / "px4" / "mavlink" / "mavlink-signing-key.bin"
+    key_file.parent.mkdir(parents=True)
+    # the signing timestamp now (10 us since 2015-01-01): PX4 keeps the last one with the key
+    key_file.write_bytes(key + struct.pack("<Q", int((time.time() - 1420070400) * 100_000)))
+    extra = ["--set", f"autopilot.signing_key_file={key_file}"]
+    with reserved_udp_port() as app_port, reserved_udp_port() as gcs_remote:
+        sim, info = start_sim(
+            "open", "px4", tmp_path, app_port, [*extra, "--gcs-remote-port", str(gcs_remote)], gcs=True
+        )
+    try:
+        assert info["signing"] == {"active": True, "key_file": str(key_file)}
+        port = info["mavlink"]["gcs"]["bind_port"]
+        with mavproxy(
+            f"udpout:127.0.0.1:{port}", tmp_path / "mavproxy.log", "param,mode,cmdlong,signing", params=False
+        ) as gcs:
+            gcs.expect(r"Mode LOITER", anywhere=True)  # the vehicle's signed heartbeats read without a key
+            gcs.send("param fetch MPC_XY_VEL_MAX")  # unsigned: refused
+            gcs.send("signing key " + SIGNING_PASSPHRASE)
+            unsigned_lines = len(gcs.lines)
+            gcs.fetch_param("MPC_XY_VEL_MAX", 12.0)
+            before_key = gcs.lines[:unsigned_lines]
+    finally:
+        _stop(sim)
+    assert not [line for line in before_key if "MPC_XY_VEL_MAX =" in line or "Received" in line], before_key
+    verdicts = SIGNING_VERDICTS.search((tmp_path / "sim.log").read_text())
+    assert verdicts, (tmp_path / "sim.log").read_text()
+    accepted, unsigned, forged, replayed, _setup = map(int, verdicts.groups())
+    assert unsigned >= 1 and accepted >= 1  # the unsigned requests refused, the signed ones taken
+    assert forged == 0 and replayed == 0  # MAVProxy's signatures and timestamps are right by the mock
 
 
 def test_a_pilot_taking_over_through_the_apps_gcs_forward_is_not_fought(tmp_path: Path) -> None:

@@ -506,3 +506,24 @@ def test_the_app_yields_to_whoever_takes_the_vehicle_out_of_offboard(
     ]
     assert not fights, fights
     assert not [r for r in f.px4.messages("SET_MODE") if r.time_s > taken[0]]
+
+
+@pytest.mark.integration
+def test_an_autopilot_that_disarms_in_flight_is_an_abort_never_re_armed(tmp_path: Path) -> None:
+    """A reboot (or a kill switch) shows as a heartbeat disarmed out of OFFBOARD: the mission is aborted
+    with that reason, latched, and the app neither arms again nor asks for a mode."""
+    seen: dict[str, int] = {}
+
+    async def reboot(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: app_flying(app), CONDITION_TIMEOUT_S, "armed offboard flight")
+        seen["arms"] = len(px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM))
+        seen["modes"] = len(_mode_commands(px4))
+        px4.armed = False
+        px4.custom_mode = 0  # a fresh boot: no mode chosen yet
+
+    f = fly(LONG_MISSION, scenario=reboot, state_dir=tmp_path)
+    assert f.status == ExitCode.ABORTED
+    assert f.app.mission_result == "aborted: the autopilot disarmed in flight (rebooted or killed)"
+    assert _latch(tmp_path)["reason"] == f.app.mission_result
+    assert len(px4_arms := f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)) == seen["arms"], px4_arms
+    assert len(_mode_commands(f.px4)) == seen["modes"]

@@ -8,7 +8,8 @@ Two pieces, and they are the only difference between lockstep and wall-clock run
 - ``LockstepGate``: the pacer of ``ThreadBridge``. Reader threads hand over what they read as always;
   the gate holds it until the simulator's TICK says how much was sent on each channel and that much
   has been read, then, on the loop thread, moves time to the tick, delivers what it held in a fixed
-  channel order (mocap, arm IMU, MAVLink, others), lets the loop run until it is idle at that time,
+  channel order (mocap, arm IMU, MAVLink; a foreign job's result goes to the loop at once, inside the
+  tick it answers), lets the loop run until it is idle at that time,
   and answers ACK. The simulator runs its next period only then, so a run is the same whatever the
   host's load.
 
@@ -60,7 +61,7 @@ class Channel(enum.IntEnum):
     MOCAP = 0
     ARM_IMU = 1
     MAVLINK = 2
-    OTHER = 3  # MAVSDK's results, NatNet descriptions: not counted by the simulator
+    OTHER = 3  # MAVSDK's results: not counted by the simulator, handed over at once
 
 
 COUNTED = (Channel.MOCAP, Channel.ARM_IMU, Channel.MAVLINK)
@@ -318,7 +319,10 @@ class LockstepGate:
     # ---------------------------------------------------------------- reader threads
     def post(self, channel: Channel, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
         with self._lock:
-            if not self._detached:
+            # What the simulator counts waits for its tick. The rest (a foreign job's result: MAVSDK's
+            # discovery) goes to the loop at once: the tick it answers is held for it (foreign-job
+            # grace), so it lands in that tick, not in whichever tick the thread happened to beat.
+            if not self._detached and channel is not Channel.OTHER:
                 self._held[channel].append((fn, args))
                 return
         with contextlib.suppress(RuntimeError):  # detached: as on the wall clock

@@ -302,6 +302,35 @@ def test_a_foreign_job_holds_the_ack_for_its_grace_and_no_longer(
     assert results == [("done", 0.004)]
 
 
+def test_a_foreign_jobs_result_posted_through_the_gate_lands_in_the_tick_it_answers(
+    gated: tuple[LockstepLoop, LockstepGate, ScriptedSimulator, threading.Thread],
+) -> None:
+    """MAVSDK's discovery posts its result (Channel.OTHER) from its own thread: it is not held for the
+    next tick, so the job ends within the grace and the tick is answered after it, at the tick's time."""
+    loop, gate, sim, _ = gated
+    results: list[float] = []
+
+    async def discover() -> None:
+        fut: asyncio.Future[str] = loop.create_future()
+
+        def answer() -> None:  # MAVSDK's thread, 5 ms after the tick's heartbeat reached it
+            time.sleep(0.005)
+            gate.post(Channel.OTHER, lambda: fut.done() or fut.set_result("system"), ())
+
+        threading.Thread(target=answer, daemon=True).start()
+        with foreign_job(loop):
+            await fut
+        results.append(loop.time())
+
+    sim.tick(1, Channels())
+    assert sim.expect(Kind.ACK).value == 1
+    loop.call_soon_threadsafe(lambda: loop.create_task(discover()))
+    time.sleep(0.002)  # the job is waiting
+    sim.tick(2, Channels())
+    assert sim.expect(Kind.ACK).value == 2
+    assert results == [2 * TICK_S]
+
+
 def test_detached_the_gate_says_bye_and_hands_over_at_once(
     gated: tuple[LockstepLoop, LockstepGate, ScriptedSimulator, threading.Thread],
 ) -> None:

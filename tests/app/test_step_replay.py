@@ -8,6 +8,7 @@ was recorded.
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -28,4 +29,7 @@ def test_replay_is_bit_identical_to_the_recording(mode: str, golden: dict) -> No
         if step_replay.digest(record) != expected["digests"][i]:
             full = expected["full"].get(str(i))
             detail = f"\nnow:      {record}\nrecorded: {full}" if full is not None else ""
-            pytest.fail(f"{mode}: step {i} differs from the recording{detail}")
+            pytest.fail(
+                f"{mode}: step {i} differs from the recording (recorded with OPENBLAS_CORETYPE=Haswell, "
+                f"which tools/run-tests sets; here {os.environ.get('OPENBLAS_CORETYPE')!r}){detail}"
+            )

@@ -273,15 +273,7 @@ class LockstepGate:
         self._attached = True
         log.info("lockstep: attached to the simulator's clock at %s:%d", *self._simulator)
         while not self._closed.wait(self._watch_period_s):
-            with self._lock:
-                stalled = (
-                    self._pending is not None
-                    and not self._release_scheduled
-                    and time.monotonic() - self._pending_since > self._stall_timeout_s
-                )
-            if stalled:
-                self._call_soon(self._resync)
-            self._check_overdue()
+            self._check_pending()
             with self._lock:
                 waited = self._job_wait
                 if waited is not None and time.monotonic() - waited[1] > self._foreign_job_grace_s:
@@ -291,20 +283,25 @@ class LockstepGate:
             if waited is not None:
                 self._call_soon(functools.partial(self._ack_when_idle, waited[0], force=True))
 
-    def _check_overdue(self) -> None:
-        """A tick released but not acknowledged for ``stall_timeout_s`` (watch thread): log what holds
-        the loop (its thread's stack, the work it has ready, the foreign jobs), then acknowledge it
-        anyway, so that a flaw here costs reproducibility, not the flight."""
+    def _check_pending(self) -> None:
+        """A tick stuck for ``stall_timeout_s`` (watch thread) since it came, or since it was released.
+        Its inputs never all came: resync. Released but never acknowledged: log what holds the loop (its
+        thread's stack, the work it has ready, the foreign jobs), then acknowledge it anyway, so that a
+        flaw here costs reproducibility, not the flight."""
         with self._lock:
             tick = self._pending
             if (
                 tick is None
-                or not self._release_scheduled
                 or tick.number == self._overdue_tick
                 or time.monotonic() - self._pending_since <= self._stall_timeout_s
             ):
                 return
-            self._overdue_tick = tick.number
+            released = self._release_scheduled
+            if released:
+                self._overdue_tick = tick.number
+        if not released:
+            self._call_soon(self._resync)
+            return
         self.overdue_ticks += 1
         frame = sys._current_frames().get(self._loop_thread)
         stack = "".join(traceback.format_stack(frame)[-8:]) if frame is not None else "(no frame)"
@@ -377,6 +374,7 @@ class LockstepGate:
             if sent != UNCOUNTED and self._consumed[ch] < sent + self._offset[ch]:
                 return False
         self._release_scheduled = True
+        self._pending_since = time.monotonic()  # from now on the loop's answer is what is awaited
         return True
 
     def _resync(self) -> None:
@@ -391,6 +389,7 @@ class LockstepGate:
                     self._offset[ch] -= missing
                     short.append(f"{ch.name.lower()} {missing}")
             self._release_scheduled = True
+            self._pending_since = time.monotonic()
         self.resyncs += 1
         log.warning("lockstep: tick %d waited %.1f s for inputs that never came (%s); going on without",
                     tick.number, self._stall_timeout_s, ", ".join(short))

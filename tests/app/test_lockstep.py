@@ -244,6 +244,7 @@ def test_a_tick_whose_inputs_never_come_goes_on_after_the_stall_timeout(
     sim.tick(2, Channels(1, 0, 0))  # the same total: nothing more expected, no second wait
     assert sim.expect(Kind.ACK).value == 2
     assert gate.resyncs == 1
+    assert gate.overdue_ticks == 0  # the wait for the loop's answer starts at the release, not before
 
 
 def test_a_loop_that_never_goes_idle_is_acknowledged_after_the_stall_timeout_and_logged(

@@ -6,6 +6,7 @@ import contextlib
 import json
 import os
 import socket
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -165,9 +166,10 @@ def test_repository_sim_yaml_autopilot_section_is_the_defaults() -> None:
     assert cfg.autopilot == SimConfig().autopilot
 
 
-def test_a_link_outage_window_cuts_every_mavlink_message_both_ways() -> None:
-    """autopilot.link_outage_windows_s: nothing sent in the window, what arrives in it is dropped (not
-    queued for later), and the link comes back after it."""
+@contextlib.contextmanager
+def _app_socket_and_config(window: str) -> Iterator[tuple[socket.socket, SimConfig, World]]:
+    """The app's end of the API link (a non-blocking UDP socket), a simulator config streaming to it
+    with one fault window set, and an open world."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
         app.bind(("127.0.0.1", 0))
         app.setblocking(False)
@@ -177,10 +179,16 @@ def test_a_link_outage_window_cuts_every_mavlink_message_both_ways() -> None:
                 "autopilot.api_bind_port=0",
                 f"autopilot.api_remote_port={app.getsockname()[1]}",
                 "autopilot.gcs_enabled=false",
-                "autopilot.link_outage_windows_s=[[1.0, 2.0]]",
+                window,
             ],
         )
-        world = World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
+        yield app, cfg, World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
+
+
+def test_a_link_outage_window_cuts_every_mavlink_message_both_ways() -> None:
+    """autopilot.link_outage_windows_s: nothing sent in the window, what arrives in it is dropped (not
+    queued for later), and the link comes back after it."""
+    with _app_socket_and_config("autopilot.link_outage_windows_s=[[1.0, 2.0]]") as (app, cfg, world):
         gcs = mav.MAVLink(None, srcSystem=255, srcComponent=190)
 
         def drain() -> int:
@@ -221,19 +229,7 @@ def test_a_link_outage_window_must_end_after_it_starts() -> None:
 def test_a_reboot_window_silences_the_autopilot_then_boots_it_afresh_with_its_saved_parameters() -> None:
     """autopilot.reboot_windows_s: silent in the window; after it a new boot (disarmed, fresh boot
     time) that kept a parameter set before the reboot (PX4 saves every change) and talks on the same link."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as app:
-        app.bind(("127.0.0.1", 0))
-        app.setblocking(False)
-        cfg = load_sim_config(
-            None,
-            [
-                "autopilot.api_bind_port=0",
-                f"autopilot.api_remote_port={app.getsockname()[1]}",
-                "autopilot.gcs_enabled=false",
-                "autopilot.reboot_windows_s=[[1.0, 2.0]]",
-            ],
-        )
-        world = World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
+    with _app_socket_and_config("autopilot.reboot_windows_s=[[1.0, 2.0]]") as (app, cfg, world):
         parser = mav.MAVLink(None)
 
         def received() -> list[object]:

@@ -281,13 +281,13 @@ class MockAutopilot:
         self._land.on_armed(est)
         self._pos_control.reset()
         self._rate_control.reset()
-        self._navigator.capture_hold(est)
+        self._navigator.capture_hold(est, self.global_origin_set())
 
     def on_disarmed(self) -> None:
         self._navigator.cancel_takeoff()
 
     def on_mode_entered(self, now_s: float) -> None:
-        self._navigator.capture_hold(self._estimator.estimate)
+        self._navigator.capture_hold(self._estimator.estimate, self.global_origin_set())
         self._land.on_mode_entered()
 
     def start_takeoff(self, now_s: float, base_z_ned_m: float) -> None:

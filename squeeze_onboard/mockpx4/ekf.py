@@ -149,7 +149,10 @@ class VisionEkf:
                 self.p[0:2] = pos[0:2]
             if use_v:
                 self.p[2] = pos[2]
-            self.v = sample.velocity_ned_m_s.copy() if use_vel else np.zeros(3)
+            # Position only: the velocity stays the IMU's unless vision brings one (EKF2 resets a
+            # state only from a source that observes it).
+            if use_vel:
+                self.v = sample.velocity_ned_m_s.copy()
             self.reset_counter = (self.reset_counter + 1) % 256
             if math.isfinite(sample.yaw_rad) and ev_ctrl & EV_CTRL_YAW:
                 self._snap_yaw(sample.yaw_rad)

@@ -168,13 +168,13 @@ class AutopilotParams:
         0.2, unit="s", min=0.0, max=10.0, doc="EKF2 resets vision fusion after a 200 ms gap (PX4_FACTS)"
     )
     ev_valid_timeout_s: float = field_spec(
-        0.5,
+        5.0,
         unit="s",
         min=0.01,
         max=10.0,
-        doc="local position invalid this long after the last vision "
-        "sample (EKF2 dead-reckons up to EKF2_NOAID_TOUT; indoors "
-        "we declare it lost sooner)",
+        doc="local position invalid this long after the last vision sample: EKF2 dead-reckons on "
+        "the IMU until EKF2_NOAID_TOUT (PX4's default 5 s), so a short vision gap keeps PX4's own "
+        "position modes (a failsafe Land brakes and holds) instead of a blind descent",
     )
     ev_startup_s: float = field_spec(
         1.0,
@@ -250,12 +250,18 @@ class AutopilotParams:
     )
     streams: StreamRates = field_spec(default_factory=StreamRates)  # noqa: RUF009
     link_outage_windows_s: tuple[tuple[float, float], ...] = field_spec(
-        (), unit="s", doc="[start, end) sim-time windows where every MAVLink link is cut both ways (a "
-                          "pulled cable, a radio out of range): nothing received is handled, nothing is sent")
+        (),
+        unit="s",
+        doc="[start, end) sim-time windows where every MAVLink link is cut both ways (a "
+        "pulled cable, a radio out of range): nothing received is handled, nothing is sent",
+    )
     reboot_windows_s: tuple[tuple[float, float], ...] = field_spec(
-        (), unit="s", doc="[start, end) sim-time windows where the autopilot reboots (a brown-out, a "
-                          "watchdog reset): silent, motors stopped, and at the window's end a fresh boot "
-                          "(disarmed, its default mode, the parameters it had: PX4 saves every change)")
+        (),
+        unit="s",
+        doc="[start, end) sim-time windows where the autopilot reboots (a brown-out, a "
+        "watchdog reset): silent, motors stopped, and at the window's end a fresh boot "
+        "(disarmed, its default mode, the parameters it had: PX4 saves every change)",
+    )
 
     def __post_init__(self) -> None:
         for key in ("link_outage_windows_s", "reboot_windows_s"):

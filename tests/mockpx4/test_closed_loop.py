@@ -23,7 +23,7 @@ AP_DT_S = 1.0 / 250.0
 
 
 class Flight:
-    def __init__(self, firmware: str = "px4") -> None:
+    def __init__(self, firmware: str = "px4", origin: bool = True) -> None:
         self.vehicle = VehicleParams()
         self.sim = Simulation(
             self.vehicle, PhysicsParams(), World("open", (0.0, 0.0, 0.0), (0.0, 0.0, -1.0), 0.0, ())
@@ -34,7 +34,8 @@ class Flight:
             airframe=squeeze_airframe(),
         )
         self.link = self.ap.add_link("test")
-        self.ap.handle_message(self.link, origin_message(), 0.0)
+        if origin:  # a global origin (SET_GPS_GLOBAL_ORIGIN): Hold and Takeoff fly indoors
+            self.ap.handle_message(self.link, origin_message(), 0.0)
         self.steps = round(AP_DT_S / self.sim.dt_s)
         self.vision = True
         self.max_tilt_rad = 0.0

@@ -118,11 +118,14 @@ def test_vision_gap_resets_the_fusion() -> None:
     bench = Bench()
     bench.run(0.3)
     resets = bench.ap.estimate.reset_counter
-    bench.run(0.3, vision=False)  # > ev_reset_gap_s (0.2 s), < ev_valid_timeout_s (0.5 s)
+    bench.run(0.3, vision=False)  # > ev_reset_gap_s (0.2 s), < ev_valid_timeout_s (5 s)
     assert bench.ap.status(bench.t).local_position_valid
     bench.run(0.1)
     assert bench.ap.estimate.reset_counter == resets + 1
-    bench.run(0.6, vision=False)
+    # EKF2 dead-reckons until EKF2_NOAID_TOUT (5 s): valid just before, invalid just after
+    bench.run(4.8, vision=False)
+    assert bench.ap.status(bench.t).local_position_valid
+    bench.run(0.3, vision=False)
     assert not bench.ap.status(bench.t).local_position_valid
 
 

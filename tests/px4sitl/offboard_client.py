@@ -19,6 +19,7 @@ from squeeze_onboard.sim.state import SimState
 
 OFFBOARD_MAIN_MODE = 6
 POSITION_YAW_MASK = 2552  # position + yaw (MAVSDK's set_position_ned)
+VELOCITY_YAW_MASK = 2503  # velocity + yaw (MAVSDK's set_velocity_ned)
 CUSTOM_MODE_FLAG = 1
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
@@ -70,6 +71,17 @@ class OffboardClient:
             mav.MAVLink_set_position_target_local_ned_message(
                 int((time.monotonic() - self.t0) * 1000), 1, 1, mav.MAV_FRAME_LOCAL_NED, POSITION_YAW_MASK,
                 north_m, east_m, down_m, nan, nan, nan, nan, nan, nan, yaw_rad, nan,
+            )
+        )  # fmt: skip
+
+    def send_velocity(
+        self, v_north_m_s: float, v_east_m_s: float, v_down_m_s: float, yaw_rad: float = 0.0
+    ) -> None:
+        nan = float("nan")
+        self._send(
+            mav.MAVLink_set_position_target_local_ned_message(
+                int((time.monotonic() - self.t0) * 1000), 1, 1, mav.MAV_FRAME_LOCAL_NED, VELOCITY_YAW_MASK,
+                nan, nan, nan, v_north_m_s, v_east_m_s, v_down_m_s, nan, nan, nan, yaw_rad, nan,
             )
         )  # fmt: skip
 

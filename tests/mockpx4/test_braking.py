@@ -1,0 +1,95 @@
+"""The mock's failsafe Land with the vehicle in motion, judged as real PX4 SITL is
+(tests/px4sitl/test_failsafe_land_px4.py, tests/conformance/landing.py): it brakes on PX4's jerk-limited
+curve, overshoots where Land began, comes back slowly and touches down nearly still. Until
+2026-12-24 the mock flew straight back to the point of entry and touched down at 0.3-0.6 m/s, which
+tipped the frame over on the floor after a link loss in the passage (docs/SAFETY.md)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from squeeze_onboard.mockpx4.modes import FlightMode
+from squeeze_onboard.mockpx4.smoothing import HorizontalSmoothing, braking_distance_m
+from tests.conformance.landing import CRUISE_NORTH_M_S, CRUISE_S, Sample, judge
+from tests.mockpx4.helpers import command, from_client
+from tests.mockpx4.test_closed_loop import Flight
+
+HOVER_UP_M = 0.8
+POSITION_YAW_MASK, VELOCITY_YAW_MASK = 2552, 2503
+
+
+def _setpoint(f: Flight, mask: int, pos: tuple[float, float, float], vel: tuple[float, float, float]) -> None:
+    f.ap.handle_message(
+        f.link,
+        from_client(
+            mav.MAVLink_set_position_target_local_ned_message(
+                0, 1, 1, mav.MAV_FRAME_LOCAL_NED, mask, *pos, *vel, 0, 0, 0, 0.0, 0.0
+            )
+        ),
+        f.t,
+    )
+
+
+def _sample(f: Flight) -> Sample:
+    s = f.sim.state
+    p, v = s.position_ned_m, s.velocity_ned_m_s
+    return Sample(
+        f.t, float(p[0]), float(p[2]), float(v[0]), float(v[1]), float(v[2]), s.on_ground, s.crashed
+    )
+
+
+def test_the_offboard_loss_land_brakes_overshoots_and_touches_down_as_real_px4() -> None:
+    f = Flight(origin=False)  # as real PX4 SITL indoors: no global position, Land aims where it began
+    f.ap.params.set("COM_OBL_RC_ACT", 4)  # Land (as the app's preflight sets it)
+    g = f.sim.state.position_ned_m.copy()
+    hover = (float(g[0]), float(g[1]), float(g[2]) - HOVER_UP_M)
+
+    def stream_hover() -> None:
+        _setpoint(f, POSITION_YAW_MASK, hover, (0.0, 0.0, 0.0))
+
+    f.fly(0.5, each=stream_hover)
+    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 1.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    assert f.send(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    f.fly(6.0, each=stream_hover)
+    samples: list[Sample] = []
+
+    def cruise() -> None:
+        _setpoint(f, VELOCITY_YAW_MASK, (0.0, 0.0, 0.0), (CRUISE_NORTH_M_S, 0.0, 0.0))
+        samples.append(_sample(f))
+
+    f.fly(CRUISE_S, each=cruise)
+    loss_t = f.t
+    assert f.fly(15.0, until=lambda: not f.ap.armed, each=lambda: samples.append(_sample(f)))
+    assert f.ap.mode is FlightMode.LAND or not f.ap.armed
+    assert max(s.v_north_m_s for s in samples if s.t_s < loss_t) > 0.7 * CRUISE_NORTH_M_S
+    verdict = judge(samples, loss_t)
+    print(f"mock: {verdict}")  # beside real PX4's (pytest -s)
+    assert not verdict.problems(), (verdict.problems(), verdict)
+
+
+def test_the_smoothing_brakes_within_the_jerk_limit_and_settles_on_its_target() -> None:
+    jerk, acc, dt = 4.0, 3.0, 0.004
+    sm = HorizontalSmoothing(np.zeros(2), np.array([0.86, 0.0]), np.zeros(2))
+    prev_acc, furthest, stop_t = sm.acceleration.copy(), 0.0, None
+    for i in range(int(15.0 / dt)):  # the final approach slows with the distance (v ~ 2 a d j / 4 a^2)
+        sm.update(dt, jerk, acc, 12.0)
+        assert float(np.linalg.norm(sm.acceleration - prev_acc)) <= jerk * dt + 1e-12
+        assert float(np.linalg.norm(sm.acceleration)) <= acc + 1e-12
+        prev_acc = sm.acceleration.copy()
+        furthest = max(furthest, float(sm.position[0]))
+        if stop_t is None and sm.velocity[0] <= 0.0:
+            stop_t = (i + 1) * dt
+    assert stop_t == pytest.approx(math.sqrt(2 * 0.86 / jerk), abs=0.05)  # a jerk-limited brake
+    assert 0.2 < furthest < 0.5
+    np.testing.assert_allclose(sm.position, 0.0, atol=0.01)
+    np.testing.assert_allclose(sm.velocity, 0.0, atol=0.01)
+
+
+def test_the_braking_stop_point_is_px4s() -> None:
+    # PX4's computeBrakingDistanceFromVelocity(v, j, a, 0.6 j) = v (v / 2a + 0.6)
+    assert braking_distance_m(1.0, 4.0, 3.0) == pytest.approx(1.0 / 6.0 + 0.6)
+    assert braking_distance_m(0.0, 4.0, 3.0) == 0.0

@@ -65,7 +65,6 @@ autopilot:  # mockpx4/params.py: the mock PX4 (docs/SIMULATOR.md, "Mock autopilo
   ekf_baro_omega_rad_s: 2.0   # [rad/s] baro height observer bandwidth (height fallback only)
   baro_noise_std_m: 0.05   # [m] baro height noise per sample
   ev_reset_gap_s: 0.2   # [s] EKF2 resets vision fusion after a 200 ms gap (PX4_FACTS)
-  ev_valid_timeout_s: 5.0   # [s] local position invalid this long after the last vision sample: EKF2 dead-reckons until EKF2_NOAID_TOUT (PX4 default 5 s)
   ev_startup_s: 1.0   # [s] after vision fusion starts, EKF2 reports 'horizontal position unstable' this long (PX4 SITL: about 1 s); arming is refused meanwhile
   land_detect_time_s: 1.0   # [s] PX4's land detector needs its criteria about 1 s
   takeoff_detect_height_m: 0.15   # [m] height over the arming point that counts as in air

@@ -145,6 +145,8 @@ preflight:  # What must be true before the app arms the vehicle.
   hgt_ref: 3  # EKF2_HGT_REF: 3 = vision height (PX4 applies it live: never set with a GPS origin)
   offboard_loss_timeout_s: 0.5  # [s] COM_OF_LOSS_T: short indoors, so PX4 acts fast
   offboard_loss_action: 4  # COM_OBL_RC_ACT: 4 = Land (no RC indoors)
+  # [s] EKF2_NOAID_TOUT: PX4 dead-reckons this long without vision before it gives up its position (PX4's default); a mocap dropout then still lands in place. The blind stop shortens it in flight (failsafe.blind_noaid_timeout_s), so every preflight sets it back
+  noaid_timeout_s: 5
   rc_in_mode: 4  # COM_RC_IN_MODE: 4 = no RC checks
   # [ms] EKF2_EV_DELAY: PX4 reads it only at boot, so it is checked, never set (0: PX4's default; the vision samples carry their own time through TIMESYNC)
   ev_delay_ms: 0
@@ -186,6 +188,20 @@ failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_still_window_s: 0.5
   mocap_still_turn_deg: 3  # [deg] PX4's tilt must turn this much within the window (a hover wobbles ~1 deg: says nothing)
   mocap_still_ratio: 0.25  # the mocap's tilt turned less than this fraction of PX4's: still (a live pose turns alike)
+  # [deg] the blind brake's tilt limit (3.6 m/s^2 at 20 deg: 1 m/s stops in about 0.5 s)
+  blind_stop_tilt_max_deg: 20
+  blind_stop_velocity_gain_1_s: 4  # [1/s] blind brake: a = -k v (dead-reckoned v)
+  blind_stop_vertical_gain_1_s: 2  # [1/s] blind brake: thrust change per m/s of PX4's vertical speed, in g
+  blind_stop_stopped_m_s: 0.05  # [m/s] below this dead-reckoned speed the brake ends
+  blind_stop_max_s: 2  # [s] the brake ends after this, whatever the dead reckoning says
+  # [m] a bad pose began where the positions stopped leaving this ball about the last one (twice the 5 mm mocap noise the evaluation allows; a frame at 0.1 m/s leaves it in 0.1 s)
+  blind_stop_still_radius_m: 0.01
+  # [m] the blind stop flies only if PX4's estimate may be off by this much (the speed when the pose stood still times how long it was sent); less, PX4's own landing is used (a frozen pose is caught in 0.1 s, a still one in 0.5-1.1 s)
+  blind_stop_min_error_m: 0.1
+  # [s] how far back the blind stop looks for where the pose went wrong (the still-pose check took 1.1 s after a pose stopped in the passage)
+  blind_stop_history_s: 2
+  # [s] EKF2_NOAID_TOUT set when the blind stop begins (PX4's minimum): PX4 gives up the position it fused from the bad pose this long after the last vision, and the app holds level until then, so PX4's landing is a level descent, not a hold of a wrong point
+  blind_noaid_timeout_s: 0.5
   loop_overrun_warn_s: 0.02  # [s] warn when a control step starts this late
   # where the abort latch lives (runtime/latch.py); empty: systemd's $STATE_DIRECTORY (StateDirectory=), else ./state
   state_directory: ""

@@ -152,8 +152,9 @@ ROWS: tuple[FaultRow, ...] = (
     FaultRow(
         "mocap pose frozen (fresh stamps)",
         "passageway",
-        "a pose repeated bit for bit for failsafe.mocap_frozen_s (0.1 s) while armed is mocap loss: "
-        + MOCAP_STALE,
+        "a pose repeated bit for bit for failsafe.mocap_frozen_s (0.1 s) while armed is mocap loss; "
+        "caught before PX4's estimate is off by failsafe.blind_stop_min_error_m: " + MOCAP_STALE + " (else "
+        "the blind stop, as for a still pose)",
         LANDED,
         ("sensors.natnet.frozen_windows_s=[[{t}, {inf}]]",),
     ),
@@ -161,7 +162,9 @@ ROWS: tuple[FaultRow, ...] = (
         "mocap pose still (noise on it)",
         "passageway",
         "a pose that stops turning while PX4's IMU attitude turns failsafe.mocap_still_turn_deg (3 deg) "
-        "in mocap_still_window_s (0.5 s) is mocap loss: " + MOCAP_STALE,
+        "in mocap_still_window_s (0.5 s) is mocap loss, and PX4 fused it meanwhile: the blind stop "
+        "(brake on PX4's attitude and accelerometer from the last good velocity, EKF2_NOAID_TOUT 0.5 s, "
+        "hold level, then PX4's level descent), aborted, latched, exit 3",
         LANDED,
         ("sensors.natnet.still_windows_s=[[{t}, {inf}]]",),
     ),

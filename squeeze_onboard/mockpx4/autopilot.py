@@ -55,6 +55,7 @@ from squeeze_onboard.mockpx4.topics import (
 )
 
 FloatArray = NDArray[np.float64]
+S_PER_US = 1e-6  # PX4's time parameters in microseconds (EKF2_NOAID_TOUT)
 
 __all__ = ["KILL_MAGIC", "STREAM_IDS", "AutopilotStatus", "MockAutopilot", "VehicleTruth"]
 
@@ -137,7 +138,8 @@ class MockAutopilot:
             dt = 1.0 / self.p.loop_rate_hz
         self._last_step_s = now_s
         imu = self._sensors.sample(now_s, truth)
-        est = self._estimator.update(now_s, dt, imu, self.params.get_int("EKF2_EV_CTRL"))
+        noaid_s = S_PER_US * self.params.get_int("EKF2_NOAID_TOUT")
+        est = self._estimator.update(now_s, dt, imu, self.params.get_int("EKF2_EV_CTRL"), noaid_s)
         self._allocation.apply_geometry(now_s)
         if self._commander.update(now_s).armed:
             self._outputs = self._control(now_s, dt)

@@ -22,6 +22,7 @@ from squeeze_onboard.mockpx4.mode_requirements import (
     VehicleConditions,
     failsafe_fallback,
     mode_failures,
+    needs_local_position,
 )
 from squeeze_onboard.mockpx4.modes import OFFBOARD_LOSS_ACTIONS, SELECTABLE_MODES, FlightMode
 from squeeze_onboard.mockpx4.parameters import ParamStore
@@ -279,8 +280,10 @@ class Commander:
         est = self._estimator.estimate
         lpos = est.xy_valid and est.z_valid
         landed = self._ctx.land_detected().landed
-        if self.armed and not landed and not lpos and not self.failsafe:
-            # Without a position estimate PX4 can only descend: the "Land (descend)" failsafe.
+        flying_on_position = needs_local_position(self.mode, self.conditions(now_s))
+        if self.armed and not landed and not lpos and not self.failsafe and flying_on_position:
+            # Without a position estimate PX4 can only descend: the "Land (descend)" failsafe. A mode
+            # that needs none (Offboard on attitude setpoints, Stabilized) flies on.
             self.failsafe = True
             self._tell(mav.MAV_SEVERITY_CRITICAL, "Failsafe: no local position, descending", now_s)
             self.enter_mode(FlightMode.LAND, now_s)

@@ -6,7 +6,8 @@ Not PX4's 24-state EKF, but the same contract a client can observe:
   VISION/VIO) is fused per the EKF2_EV_CTRL bits (1 horizontal position, 2 vertical position,
   4 velocity, 8 yaw);
 * a gap longer than ``reset_gap_s`` (EKF2: 200 ms) resets the position states to the next sample;
-* the local position is valid only while the fused vision is fresh (``valid_timeout_s``).
+* the local position is valid only while the fused vision is younger than ``valid_timeout_s``
+  (EKF2_NOAID_TOUT: EKF2 dead-reckons on the IMU that long; set live by the estimator module).
 
 Attitude: gyro integration with a Mahony-style accelerometer tilt correction and a heading
 correction from vision yaw (bit 8) or, without it, from the simulated magnetometer heading.
@@ -60,7 +61,6 @@ class EkfTuning:
     attitude_yaw_gain_rad_s: float  # heading correction gain [rad/s per rad]
     pos_omega_rad_s: float  # position observer natural frequency
     reset_gap_s: float
-    valid_timeout_s: float
     baro_omega_rad_s: float
 
 
@@ -82,6 +82,7 @@ class VisionEkf:
 
     def __init__(self, tuning: EkfTuning, initial_quat_wxyz: FloatArray) -> None:
         self.tuning = tuning
+        self.valid_timeout_s = 5.0  # EKF2_NOAID_TOUT [s], PX4's default; the estimator sets the param's
         self.q = quat_normalize(np.asarray(initial_quat_wxyz, dtype=float))
         self.omega = np.zeros(3)
         self.p = np.zeros(3)
@@ -113,7 +114,7 @@ class VisionEkf:
         if 0.5 * GRAVITY_M_S2 < fn < 1.5 * GRAVITY_M_S2:
             up_pred = R[2, :] * -1.0  # world "up" (-e3) seen in the body frame: R^T (-e3)
             correction += self.tuning.attitude_acc_gain_rad_s * np.cross(accel_frd_m_s2 / fn, up_pred)
-        yaw_fresh = ev_ctrl & EV_CTRL_YAW and now_s - self._last_sample_s < self.tuning.valid_timeout_s
+        yaw_fresh = ev_ctrl & EV_CTRL_YAW and now_s - self._last_sample_s < self.valid_timeout_s
         if yaw_fresh:
             yaw_err = self._pending_yaw_err
         elif math.isfinite(mag_yaw_rad):
@@ -196,10 +197,10 @@ class VisionEkf:
         self._pending_yaw_err = 0.0
 
     def xy_valid(self, now_s: float) -> bool:
-        return now_s - self._last_h_s < self.tuning.valid_timeout_s
+        return now_s - self._last_h_s < self.valid_timeout_s
 
     def z_valid(self, now_s: float) -> bool:
-        return now_s - self._last_v_s < self.tuning.valid_timeout_s
+        return now_s - self._last_v_s < self.valid_timeout_s
 
     def output(self, now_s: float) -> EkfOutput:
         return EkfOutput(

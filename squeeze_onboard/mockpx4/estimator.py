@@ -20,7 +20,6 @@ class Estimator:
                 p.ekf_yaw_gain_rad_s,
                 p.ekf_pos_omega_rad_s,
                 p.ev_reset_gap_s,
-                p.ev_valid_timeout_s,
                 p.ekf_baro_omega_rad_s,
             ),
             np.array([1.0, 0.0, 0.0, 0.0]),
@@ -29,7 +28,11 @@ class Estimator:
         self.ev_session_start_s = math.nan  # when vision fusion last (re)started
         self.vision_samples_fused = 0
 
-    def update(self, now_s: float, dt_s: float, imu: SensorCombined, ev_ctrl: int) -> EkfOutput:
+    def update(
+        self, now_s: float, dt_s: float, imu: SensorCombined, ev_ctrl: int, noaid_timeout_s: float
+    ) -> EkfOutput:
+        """``noaid_timeout_s``: EKF2_NOAID_TOUT, applied live as EKF2 does."""
+        self._ekf.valid_timeout_s = noaid_timeout_s
         self._ekf.predict(now_s, dt_s, imu.gyro_frd_rad_s, imu.accel_frd_m_s2, imu.mag_yaw_rad, ev_ctrl)
         self._ekf.fuse_baro(now_s, dt_s, imu.baro_z_ned_m)
         self.estimate = self._ekf.output(now_s)

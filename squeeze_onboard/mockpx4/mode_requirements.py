@@ -40,6 +40,24 @@ class VehicleConditions:
     offboard_wants_position: bool  # the last offboard setpoint controls position/velocity/acceleration
 
 
+_NEEDS_LOCAL = frozenset(
+    {
+        FlightMode.HOLD,
+        FlightMode.RTL,
+        FlightMode.TAKEOFF,
+        FlightMode.MISSION,
+        FlightMode.POSCTL,
+        FlightMode.LAND,
+    }
+)
+
+
+def needs_local_position(mode: FlightMode, c: VehicleConditions) -> bool:
+    """Whether losing the local position takes ``mode`` away (PX4's failsafe then descends): Offboard
+    only while its setpoints control position or velocity (attitude and rate setpoints fly on)."""
+    return mode in _NEEDS_LOCAL or (mode is FlightMode.OFFBOARD and c.offboard_wants_position)
+
+
 def mode_failures(mode: FlightMode, c: VehicleConditions) -> list[str]:
     """The reasons ``mode`` cannot run now (empty = it can)."""
     failures = []

@@ -167,15 +167,6 @@ class AutopilotParams:
     ev_reset_gap_s: float = field_spec(
         0.2, unit="s", min=0.0, max=10.0, doc="EKF2 resets vision fusion after a 200 ms gap (PX4_FACTS)"
     )
-    ev_valid_timeout_s: float = field_spec(
-        5.0,
-        unit="s",
-        min=0.01,
-        max=10.0,
-        doc="local position invalid this long after the last vision sample: EKF2 dead-reckons on "
-        "the IMU until EKF2_NOAID_TOUT (PX4's default 5 s), so a short vision gap keeps PX4's own "
-        "position modes (a failsafe Land brakes and holds) instead of a blind descent",
-    )
     ev_startup_s: float = field_spec(
         1.0,
         unit="s",

@@ -57,6 +57,7 @@ def px4_param_defs() -> list[ParamDef]:
         _i("SYS_HAS_MAG", 1, 0, 1, "a magnetometer is expected (the mock simulates one)"),
         _i("EKF2_GPS_CTRL", 7, 0, 15, "GNSS aiding bits (the mock has no GNSS to fuse)"),
         _i("EKF2_EV_CTRL", 0, 0, 15, "vision aiding bits: 1 hpos, 2 vpos, 4 vel, 8 yaw"),
+        _i("EKF2_NOAID_TOUT", 5_000_000, 500_000, 10_000_000, "[us] dead reckoning limit; live"),
         _i("EKF2_HGT_REF", 1, 0, 3, "height reference: 0 baro... 1 GNSS, 3 vision; applied live"),
         _i("FD_FAIL_R", 60, 0, 180, "failure detector: roll limit [deg]"),
         _i("FD_FAIL_P", 60, 0, 180, "failure detector: pitch limit [deg]"),

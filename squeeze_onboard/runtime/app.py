@@ -38,10 +38,17 @@ from typing import Any
 
 import numpy as np
 
+from squeeze_onboard.control.blind_stop import (
+    BlindStop,
+    BlindStopParams,
+    MotionHistory,
+    measured_acceleration_ne,
+    tilt_acceleration_ne,
+)
 from squeeze_onboard.errors import ArmingError, CommandError, ConfigError, PreflightError, SqueezeError
 from squeeze_onboard.frames.optitrack import enu_position_to_ned
 from squeeze_onboard.model import GRAVITY_M_S2, MassProperties
-from squeeze_onboard.model.rotations import quat_to_euler_zyx
+from squeeze_onboard.model.rotations import quat_to_euler_zyx, yaw_of_quat
 from squeeze_onboard.runtime import arming as arming_mod
 from squeeze_onboard.runtime import preflight as preflight_mod
 from squeeze_onboard.runtime.abort import (
@@ -103,6 +110,11 @@ PX4_FORCE_DISARM_MAGIC = 21196.0  # param2 of ARM_DISARM: disarm even in the air
 MAV_LANDED_STATE_ON_GROUND = 1  # EXTENDED_SYS_STATE.landed_state; 0 is undefined, 2..4 are in the air
 MAV_LANDED_STATE_UNDEFINED = 0
 LANDED_STATE_WAIT_S = 1.5  # PX4 sends EXTENDED_SYS_STATE at >= 1 Hz on every link
+# After EKF2_NOAID_TOUT, PX4's failsafe still takes a moment to drop the position (real SITL: the
+# descent began about 0.2 s after a 0.5 s timeout): the blind stop holds level this much longer.
+BLIND_HOLD_MARGIN_S = 0.3
+BLIND_ATTITUDE_MAX_AGE_S = 0.1  # PX4 sends ATTITUDE_QUATERNION at 50 Hz: older, the blind stop ends
+BLIND_VERTICAL_MAX_AGE_S = 0.2  # LOCAL_POSITION_NED at 30 Hz: older, no vertical damping
 
 
 async def push_params(link: Any, values: dict[str, float], *, burst: bool) -> set[str]:
@@ -206,6 +218,11 @@ class OnboardApp:
             fs.mocap_jump_m, MOTOR_COUNT * vehicle.motor_thrust_max_n / vehicle.total_mass_kg + GRAVITY_M_S2
         )
         self._mocap_frozen = False  # frozen, still or jumped while armed: no mocap for the flight
+        # good velocities and PX4's attitudes, to stop blind from where a bad pose began (blind_stop.py)
+        self.motion = MotionHistory(fs.blind_stop_history_s)
+        self.blind: BlindStop | None = None
+        self._blind_land_at_s = math.inf
+        self._last_vision_s = -math.inf
         self._never_arm_again = False
         # Geometry goes to PX4 only once preflight found the SQUEEZE rotor layout there (never to an
         # airframe that is not ours: PX4 accepts any CA_ROTOR* values).
@@ -559,6 +576,8 @@ class OnboardApp:
                     f"PX4's IMU {math.degrees(turns[1]):.1f} deg"
                 )
             log.error("mocap pose not trusted (%s): no mocap for the rest of this flight", why)
+            if not jumped:  # a jumped frame is never sent; a frozen or still one was
+                self._start_blind_stop(now)
         self._mocap_frozen = frozen
         if (
             pose.tracking_valid
@@ -567,6 +586,9 @@ class OnboardApp:
             and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s
         ):
             self.velocity_stage.update(pose)
+            velocity = self.velocity_stage.velocity(now)
+            if velocity is not None:
+                self.motion.add_pose(now, pose.position_ned_m, velocity)
             self._send_vision(pose)
         if self.config.offboard.trigger == "mocap":
             self.step(now)
@@ -595,6 +617,8 @@ class OnboardApp:
                 "vision position estimate",
             )
         self.vision_sent += ok
+        if ok:
+            self._last_vision_s = self.clock()
 
     def _on_arm_sample(self, sample: ArmImuSample) -> None:
         if sample.arm_index in (0, 1):
@@ -686,6 +710,10 @@ class OnboardApp:
         if mocap_ok:
             assert pose is not None
             self._watch_for_abort(now, pose, folds, fold_unknown)
+        elif self._armed_by_us and not self.killed:
+            self._watch_for_crash_without_mocap(now)
+        if self.blind is not None:
+            self._blind_step(now)
         # At the step's resolution, not only the supervisor's 10 Hz: the mocap-loss action (timeout +
         # grace, 0.4 s) must go out before PX4's offboard-loss timeout (0.5 s) takes the vehicle.
         self._check_mocap_loss(now)
@@ -719,9 +747,103 @@ class OnboardApp:
         attitude = self.link.attitude.latest if self.link is not None else None
         if attitude is not None:
             self.still_pose.update_autopilot(attitude.timestamp_s, attitude.value.quat_ned_frd_wxyz)
+            self.motion.add_attitude(attitude.timestamp_s, attitude.value.quat_ned_frd_wxyz)
+            imu = self.link.imu.latest if self.link is not None else None
+            if imu is not None:
+                q = attitude.value.quat_ned_frd_wxyz
+                self.motion.add_imu(imu.timestamp_s, imu.value.accel_frd_m_s2, q)
         if not (pose.tracking_valid and _pose_finite(pose)):
             return False
         return self.still_pose.update(now, pose.quat_ned_frd_wxyz)
+
+    def _start_blind_stop(self, now: float) -> None:
+        """The pose sent since it stood still was wrong, so PX4's estimate is too: stop on PX4's attitude
+        alone (control/blind_stop.py), hold level until PX4 has given up the position it fused, then
+        land: PX4's landing without a position is a level descent."""
+        attitude = self.link.attitude.latest if self.link is not None else None
+        fs = self.config.failsafe
+        bad_since_s = self.motion.still_since(fs.blind_stop_still_radius_m)
+        start = None if bad_since_s is None else self.motion.velocity_before(bad_since_s)
+        if (
+            not (self.streaming and self._armed_by_us)
+            or attitude is None
+            or start is None
+            or bad_since_s is None
+        ):
+            return  # not flying, or nothing to start from: the mocap-loss landing as for any loss
+        if float(np.linalg.norm(start)) * (now - bad_since_s) < fs.blind_stop_min_error_m:
+            # Found before the frame got far from the pose PX4 fused (it hovered, or the pose was caught
+            # in 0.1 s): PX4's landing on its estimate is the better one. Dead reckoning on the attitude
+            # is not: walls that hold a tilted frame in a passage make a speed out of the tilt.
+            return
+        velocity = self.motion.carried(start, bad_since_s, now)
+        params = BlindStopParams(
+            fs.blind_stop_tilt_max_rad,
+            fs.blind_stop_velocity_gain_1_s,
+            fs.blind_stop_vertical_gain_1_s,
+            fs.blind_stop_stopped_m_s,
+            fs.blind_stop_max_s,
+        )
+        self.blind = BlindStop(params, velocity, now, yaw_of_quat(attitude.value.quat_ned_frd_wxyz))
+        self._blind_land_at_s = self._last_vision_s + fs.blind_noaid_timeout_s + BLIND_HOLD_MARGIN_S
+        self.health.mocap_loss_handled = True  # the blind stop is this loss's action
+        self._abort("aborted: mocap lost")
+        log.error(
+            "blind stop: %.2f m/s dead-reckoned on PX4's attitude since the pose went wrong; braking, then "
+            "PX4 lands once it has dropped that position (EKF2_NOAID_TOUT %.1f s)",
+            float(np.linalg.norm(velocity)), fs.blind_noaid_timeout_s,
+        )  # fmt: skip
+        self._spawn(self._shorten_dead_reckoning(), "blind-stop-noaid")
+
+    async def _shorten_dead_reckoning(self) -> None:
+        link = self.link
+        assert link is not None
+        value = round(self.config.failsafe.blind_noaid_timeout_s * preflight_mod.US_PER_S)
+        try:
+            await link.set_param("EKF2_NOAID_TOUT", value, preflight_mod.PARAM_TYPE_INT32)
+        except CommandError as exc:
+            log.error("blind stop: EKF2_NOAID_TOUT not set (%s): PX4 keeps the fused position longer", exc)
+
+    def _blind_step(self, now: float) -> None:
+        """One blind-stop setpoint (attitude and thrust), or its end: PX4 lands."""
+        blind, link = self.blind, self.link
+        assert blind is not None
+        attitude = link.attitude.latest if link is not None else None
+        if link is None or attitude is None or now - attitude.timestamp_s > BLIND_ATTITUDE_MAX_AGE_S:
+            self.blind = None
+            log.error("blind stop: no fresh attitude from PX4; PX4's offboard-loss failsafe lands")
+            return
+        imu = link.imu.fresh(now, BLIND_ATTITUDE_MAX_AGE_S)
+        q = attitude.value.quat_ned_frd_wxyz
+        accel = tilt_acceleration_ne(q) if imu is None else measured_acceleration_ne(imu.accel_frd_m_s2, q)
+        blind.propagate(now, accel)
+        if blind.stopped_s is not None and now >= self._blind_land_at_s:
+            self.blind = None
+            log.error("blind stop: stopped, PX4's position dropped; asking PX4 to land (a level descent)")
+            self._spawn(self._land_after_blind_stop(), "blind-stop-land")
+            return
+        lp = link.local_position.latest
+        vz = (
+            lp.value.velocity_ned_m_s[2]
+            if lp is not None and now - lp.timestamp_s <= BLIND_VERTICAL_MAX_AGE_S
+            else None
+        )
+        cmd = blind.command(now, vz)
+        thrust = self.control.thrust_model.normalized(
+            cmd.specific_thrust_m_s2 * self.config.vehicle.total_mass_kg
+        )
+        ms = link.time_boot_ms()
+        if link.send_built(
+            lambda: link.encoder.attitude_target(ms, cmd.quat_ned_frd_wxyz, thrust), "blind stop"
+        ):
+            self.setpoints_sent += 1
+            self._last_setpoint_s = now
+
+    async def _land_after_blind_stop(self) -> None:
+        try:
+            await self._mavsdk_action("land")
+        except (CommandError, SqueezeError) as exc:  # PX4's offboard-loss action (Land) remains
+            log.error("blind stop: land not confirmed: %s", exc)
 
     def _arm_folds(
         self, angles: Stamped[ArmAngles] | None, arm_valid: tuple[bool, bool]
@@ -832,6 +954,18 @@ class OnboardApp:
         reason = self.abort_monitor.update(now, tilt, rate, folded, progress, exhausted)
         if reason is not None:
             self._begin_safe_abort(now, pose, reason)
+
+    def _watch_for_crash_without_mocap(self, now: float) -> None:
+        """Without mocap the crash detector reads PX4's attitude (from its IMU). With no height to tell
+        the floor from the air, a tilt past the crash tilt counts wherever the frame is: held that long,
+        the motors cannot hold it up anyway (seen: a frame tipped in the passage and pushed along the
+        floor at full thrust until it flew away)."""
+        body = self.link.attitude.fresh(now, BLIND_ATTITUDE_MAX_AGE_S) if self.link is not None else None
+        if body is None:
+            return
+        tilt = tilt_rad(body.quat_ned_frd_wxyz)
+        if self.crash.update(now, tilt, 0.0):
+            self._kill(f"crashed: tilt {math.degrees(tilt):.0f} deg (PX4's attitude; no mocap)")
 
     def _leg_progress(self, pose: MocapPose, folded: bool | None) -> float | None:
         """Progress along the leg flown [m] (None off a leg); notes where the arms first folded on it."""

@@ -259,6 +259,14 @@ class AutopilotStatus:
 
 
 @dataclass(frozen=True, slots=True)
+class ImuReading:
+    """PX4's accelerometer (HIGHRES_IMU): the specific force in the body frame, FRD [m/s^2]."""
+
+    timestamp_s: float
+    accel_frd_m_s2: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
 class LocalPosition:
     """PX4's own estimate (LOCAL_POSITION_NED)."""
 
@@ -352,6 +360,7 @@ class MavlinkLink:
         self.status: Topic[AutopilotStatus] = Topic("autopilot_status")
         self.local_position: Topic[LocalPosition] = Topic("local_position")
         self.attitude: Topic[BodyAttitude] = Topic("autopilot_attitude")
+        self.imu: Topic[ImuReading] = Topic("autopilot_imu")
         self.estimator_status: Topic[EstimatorStatus] = Topic("estimator_status")
         self.gps_origin: Topic[GpsOrigin] = Topic("gps_origin")
         self.reports = ReportLog()
@@ -601,6 +610,8 @@ class MavlinkLink:
                 ),
                 now,
             )
+        elif msg_type == "HIGHRES_IMU" and from_autopilot:
+            self.imu.publish(ImuReading(now, (msg.xacc, msg.yacc, msg.zacc)), now)
         elif msg_type == "ESTIMATOR_STATUS" and from_autopilot:
             self.estimator_status.publish(
                 EstimatorStatus(

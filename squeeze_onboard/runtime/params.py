@@ -26,6 +26,7 @@ PREFLIGHT_OWN_PX4_PARAMS = (
     "COM_OF_LOSS_T",
     "COM_OBL_RC_ACT",
     "COM_RC_IN_MODE",
+    "EKF2_NOAID_TOUT",
 )
 # ESTIMATOR_STATUS_FLAGS: attitude 1, horizontal velocity 2, vertical velocity 4, horizontal position
 # (relative) 8, vertical position (absolute) 32. EKF2 main sets them from its control status (tilt aligned;
@@ -144,6 +145,15 @@ class PreflightParams:
         0.5, unit="s", min=0.1, max=60.0, doc="COM_OF_LOSS_T: short indoors, so PX4 acts fast"
     )
     offboard_loss_action: int = field_spec(4, min=0, max=7, doc="COM_OBL_RC_ACT: 4 = Land (no RC indoors)")
+    noaid_timeout_s: float = field_spec(
+        5.0,
+        unit="s",
+        min=0.5,
+        max=10.0,
+        doc="EKF2_NOAID_TOUT: PX4 dead-reckons this long without vision before it gives up its position "
+        "(PX4's default); a mocap dropout then still lands in place. The blind stop shortens it in "
+        "flight (failsafe.blind_noaid_timeout_s), so every preflight sets it back",
+    )
     rc_in_mode: int = field_spec(4, min=0, max=4, doc="COM_RC_IN_MODE: 4 = no RC checks")
     ev_delay_ms: float = field_spec(
         0.0,
@@ -320,6 +330,73 @@ class FailsafeParams:
         min=0.0,
         max=1.0,
         doc="the mocap's tilt turned less than this fraction of PX4's: still (a live pose turns alike)",
+    )
+    # The blind stop (control/blind_stop.py): after a frozen or still pose was sent to PX4, neither PX4's
+    # position nor the app's can stop the vehicle; its attitude can.
+    blind_stop_tilt_max_rad: float = field_spec(
+        math.radians(20.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        min_exclusive=True,
+        max=45.0,
+        doc="the blind brake's tilt limit (3.6 m/s^2 at 20 deg: 1 m/s stops in about 0.5 s)",
+    )
+    blind_stop_velocity_gain_1_s: float = field_spec(
+        4.0, unit="1/s", min=0.0, min_exclusive=True, max=50.0, doc="blind brake: a = -k v (dead-reckoned v)"
+    )
+    blind_stop_vertical_gain_1_s: float = field_spec(
+        2.0,
+        unit="1/s",
+        min=0.0,
+        max=20.0,
+        doc="blind brake: thrust change per m/s of PX4's vertical speed, in g",
+    )
+    blind_stop_stopped_m_s: float = field_spec(
+        0.05,
+        unit="m/s",
+        min=0.0,
+        min_exclusive=True,
+        max=1.0,
+        doc="below this dead-reckoned speed the brake ends",
+    )
+    blind_stop_max_s: float = field_spec(
+        2.0, unit="s", min=0.1, max=10.0, doc="the brake ends after this, whatever the dead reckoning says"
+    )
+    blind_stop_still_radius_m: float = field_spec(
+        0.01,
+        unit="m",
+        min=0.0,
+        min_exclusive=True,
+        max=0.2,
+        doc="a bad pose began where the positions stopped leaving this ball about the last one (twice "
+        "the 5 mm mocap noise the evaluation allows; a frame at 0.1 m/s leaves it in 0.1 s)",
+    )
+    blind_stop_min_error_m: float = field_spec(
+        0.1,
+        unit="m",
+        min=0.0,
+        max=1.0,
+        doc="the blind stop flies only if PX4's estimate may be off by this much (the speed when the pose "
+        "stood still times how long it was sent); less, PX4's own landing is used (a frozen pose is "
+        "caught in 0.1 s, a still one in 0.5-1.1 s)",
+    )
+    blind_stop_history_s: float = field_spec(
+        2.0,
+        unit="s",
+        min=0.1,
+        max=10.0,
+        doc="how far back the blind stop looks for where the pose went wrong (the still-pose check took "
+        "1.1 s after a pose stopped in the passage)",
+    )
+    blind_noaid_timeout_s: float = field_spec(
+        0.5,
+        unit="s",
+        min=0.5,
+        max=10.0,
+        doc="EKF2_NOAID_TOUT set when the blind stop begins (PX4's minimum): PX4 gives up the position it "
+        "fused from the bad pose this long after the last vision, and the app holds level until then, "
+        "so PX4's landing is a level descent, not a hold of a wrong point",
     )
     loop_overrun_warn_s: float = field_spec(
         0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"

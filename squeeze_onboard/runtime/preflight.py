@@ -43,11 +43,14 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 PARAM_TYPE_INT32 = 6
+US_PER_S = 1_000_000  # PX4 time parameters (EKF2_NOAID_TOUT) are in microseconds
 PARAM_TYPE_REAL32 = 9
 POLL_S = 0.02
 MSG_ID_ATTITUDE_QUATERNION = 31
+MSG_ID_HIGHRES_IMU = 105
 MSG_ID_GPS_GLOBAL_ORIGIN = 49
 MSG_ID_ESTIMATOR_STATUS = 230
+IMU_STREAM_HZ = 50.0  # HIGHRES_IMU (the blind stop): PX4's onboard-link default, asked for all the same
 BODY_RATE_STREAM_HZ = 200.0  # the arm-angle estimator subtracts body yaw rate at the IMUs' ~200 Hz
 ESTIMATE_MAX_AGE_S = 0.5  # PX4 sends LOCAL_POSITION_NED at 30 Hz and ATTITUDE_QUATERNION at 50 Hz
 ROTOR_COUNT = 4
@@ -124,6 +127,12 @@ def expected_params(config: AppConfig) -> list[ExpectedParam]:
         ExpectedParam("COM_OF_LOSS_T", p.offboard_loss_timeout_s, PARAM_TYPE_REAL32, "offboard-loss timeout"),
         ExpectedParam("COM_OBL_RC_ACT", p.offboard_loss_action, PARAM_TYPE_INT32, "offboard-loss action"),
         ExpectedParam("COM_RC_IN_MODE", p.rc_in_mode, PARAM_TYPE_INT32, "no RC indoors"),
+        ExpectedParam(
+            "EKF2_NOAID_TOUT",
+            round(p.noaid_timeout_s * US_PER_S),
+            PARAM_TYPE_INT32,
+            "dead reckoning without vision",
+        ),
         *(ExpectedParam(name, value, None, "preflight.px4_tuning") for name, value in p.px4_tuning_values()),
     ]
 
@@ -394,6 +403,7 @@ async def run_preflight(app: OnboardApp, link: MavlinkLink, config: AppConfig) -
     if system is None:
         raise PreflightError("MAVSDK did not discover the autopilot")
     await link.request_message_rate(MSG_ID_ATTITUDE_QUATERNION, BODY_RATE_STREAM_HZ)
+    await link.request_message_rate(MSG_ID_HIGHRES_IMU, IMU_STREAM_HZ)
     if pf.estimator_flags_required:
         await link.request_message_rate(MSG_ID_ESTIMATOR_STATUS, pf.estimator_status_rate_hz)
     if pf.airframe_check:

@@ -336,6 +336,7 @@ def test_preflight_check_refuses_to_arm_with_a_different_px4_tuning() -> None:
         COM_OF_LOSS_T=(0.5, mavlink.MAV_PARAM_TYPE_REAL32),
         COM_OBL_RC_ACT=(4.0, mavlink.MAV_PARAM_TYPE_INT32),
         COM_RC_IN_MODE=(4.0, mavlink.MAV_PARAM_TYPE_INT32),
+        EKF2_NOAID_TOUT=(5_000_000.0, mavlink.MAV_PARAM_TYPE_INT32),
         MC_AIRMODE=(1.0, mavlink.MAV_PARAM_TYPE_INT32),
     )
     f = fly(SHORT_MISSION, TUNING, "preflight.param_policy=check", px4_params=airframe)

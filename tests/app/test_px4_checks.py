@@ -138,6 +138,7 @@ def _indoor_values(**changes: float) -> dict[str, tuple[float, int]]:
         "COM_OBL_RC_ACT": (4.0, int32),
         "COM_RC_IN_MODE": (4.0, int32),
         "EKF2_GPS_CTRL": (0.0, int32),
+        "EKF2_NOAID_TOUT": (5_000_000.0, int32),
     }
     for name, value in changes.items():
         values[name] = (value, values[name][1])

@@ -10,7 +10,7 @@ import squeeze_onboard
 PACKAGE_DIR = Path(squeeze_onboard.__file__).parent
 PURE_PACKAGES = ("model", "control", "estimation")
 ALLOWED_TOP = {"numpy", "math", "dataclasses", "typing", "__future__", "enum", "collections.abc",
-               "functools", "warnings"}
+               "functools", "warnings", "collections"}  # collections: deque, a data structure (no I/O)
 ALLOWED_PACKAGES = {f"squeeze_onboard.{p}" for p in ("model", "control", "estimation")} | {
     "squeeze_onboard.topics",
     "squeeze_onboard.errors",

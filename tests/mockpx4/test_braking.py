@@ -93,3 +93,39 @@ def test_the_braking_stop_point_is_px4s() -> None:
     # PX4's computeBrakingDistanceFromVelocity(v, j, a, 0.6 j) = v (v / 2a + 0.6)
     assert braking_distance_m(1.0, 4.0, 3.0) == pytest.approx(1.0 / 6.0 + 0.6)
     assert braking_distance_m(0.0, 4.0, 3.0) == 0.0
+
+
+def test_attitude_offboard_flies_on_without_a_position_and_its_loss_is_a_descent() -> None:
+    """As real PX4 SITL (tests/px4sitl/test_failsafe_land_px4.py): vision gone, EKF2_NOAID_TOUT at its
+    minimum, OFFBOARD on attitude setpoints stays; when they stop, Land without a position descends."""
+    f = Flight(origin=False)
+    f.ap.params.set("COM_OBL_RC_ACT", 4)
+    g = f.sim.state.position_ned_m.copy()
+    hover = (float(g[0]), float(g[1]), float(g[2]) - HOVER_UP_M)
+
+    def stream_hover() -> None:
+        _setpoint(f, POSITION_YAW_MASK, hover, (0.0, 0.0, 0.0))
+
+    f.fly(0.5, each=stream_hover)
+    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 1.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    assert f.send(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    f.fly(5.0, each=stream_hover)
+    f.ap.params.set("EKF2_NOAID_TOUT", 500_000)
+    hover_thrust = f.ap.params.get("MPC_THR_HOVER")
+
+    def stream_level() -> None:
+        f.ap.handle_message(
+            f.link,
+            from_client(
+                mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, hover_thrust)
+            ),
+            f.t,
+        )
+
+    f.vision = False
+    modes: set[FlightMode] = set()
+    f.fly(3.0, each=lambda: (stream_level(), modes.add(f.ap.mode)))
+    assert modes == {FlightMode.OFFBOARD}
+    assert not f.ap.status(f.t).local_position_valid
+    assert f.fly(20.0, until=lambda: not f.ap.armed), "never landed and disarmed"
+    assert f.sim.state.on_ground and not f.sim.state.crashed

@@ -118,7 +118,7 @@ def test_vision_gap_resets_the_fusion() -> None:
     bench = Bench()
     bench.run(0.3)
     resets = bench.ap.estimate.reset_counter
-    bench.run(0.3, vision=False)  # > ev_reset_gap_s (0.2 s), < ev_valid_timeout_s (5 s)
+    bench.run(0.3, vision=False)  # > ev_reset_gap_s (0.2 s), < EKF2_NOAID_TOUT (5 s)
     assert bench.ap.status(bench.t).local_position_valid
     bench.run(0.1)
     assert bench.ap.estimate.reset_counter == resets + 1
@@ -126,6 +126,16 @@ def test_vision_gap_resets_the_fusion() -> None:
     bench.run(4.8, vision=False)
     assert bench.ap.status(bench.t).local_position_valid
     bench.run(0.3, vision=False)
+    assert not bench.ap.status(bench.t).local_position_valid
+
+
+def test_the_dead_reckoning_limit_is_ekf2_noaid_tout_applied_live() -> None:
+    bench = Bench()
+    bench.run(0.3)
+    bench.ap.params.set("EKF2_NOAID_TOUT", 500_000)  # [us] PX4's minimum
+    bench.run(0.45, vision=False)
+    assert bench.ap.status(bench.t).local_position_valid
+    bench.run(0.1, vision=False)
     assert not bench.ap.status(bench.t).local_position_valid
 
 

@@ -3,12 +3,15 @@ is judged by the same criteria (tests/mockpx4/test_braking.py); this is the refe
 
 from __future__ import annotations
 
+import struct
 import threading
 import time
 
 import pytest
+from pymavlink.dialects.v20 import common as mav
 
 from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.px4sitl.airframe import hover_thrust
 from squeeze_onboard.px4sitl.launcher import Px4Install
 from squeeze_onboard.px4sitl.params import Px4SitlParams
 from squeeze_onboard.px4sitl.runner import Px4SimRunner
@@ -25,6 +28,8 @@ from .offboard_client import (
 )
 
 SAMPLE_S = 0.02
+NOAID_MIN_US = 500_000  # EKF2_NOAID_TOUT's minimum: what the app's blind stop sets
+ATTITUDE_ONLY_MASK = 7  # SET_ATTITUDE_TARGET: body rates ignored
 
 
 def _sample(runner: Px4SimRunner, t_s: float) -> Sample:
@@ -37,7 +42,7 @@ def _sample(runner: Px4SimRunner, t_s: float) -> Sample:
 
 @pytest.mark.integration
 @pytest.mark.slow
-def test_real_px4_offboard_loss_land_brakes_and_lands_ahead(px4_install: Px4Install) -> None:
+def test_real_px4_offboard_loss_land_brakes_overshoots_and_touches_down_slowly(px4_install: Px4Install) -> None:
     runner = Px4SimRunner(
         SimConfig(), Px4SitlParams(vision_relay_hz=50.0), VehicleParams(), load_world("open"), px4_install,
         enable_sensors=False,
@@ -49,23 +54,7 @@ def test_real_px4_offboard_loss_land_brakes_and_lands_ahead(px4_install: Px4Inst
     try:
         runner.start()
         thread.start()
-        runner.px4.wait_for_boot(Px4SitlParams().boot_timeout_s)
-        g = runner.state.position_ned_m.copy()
-        hover = (float(g[0]), float(g[1]), float(g[2]) - 0.8)
-        client.wait(lambda: client.heartbeat is not None, 20.0, None, "PX4 heartbeat on the onboard link")
-        client.run_for(3.0, hover)
-
-        def offboard() -> bool:
-            client.command(MAV_CMD_DO_SET_MODE, CUSTOM_MODE_FLAG, OFFBOARD_MAIN_MODE)
-            return client.main_mode() == OFFBOARD_MAIN_MODE
-
-        def arm() -> bool:
-            client.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-            return client.armed()
-
-        client.wait(offboard, 30.0, hover, "OFFBOARD accepted")
-        client.wait(arm, 30.0, hover, "armed in OFFBOARD")
-        client.run_for(6.0, hover)
+        _start_hover(runner, client)
         t0 = time.monotonic()
         while time.monotonic() - t0 < CRUISE_S:
             client.poll()
@@ -90,3 +79,71 @@ def test_real_px4_offboard_loss_land_brakes_and_lands_ahead(px4_install: Px4Inst
     verdict = judge(samples, loss_t)
     print(f"real PX4: {verdict}")  # the reference numbers in tests/conformance/landing.py (pytest -s)
     assert not verdict.problems(), (verdict.problems(), verdict)
+
+
+def _start_hover(runner: Px4SimRunner, client: OffboardClient) -> tuple[float, float, float]:
+    runner.px4.wait_for_boot(Px4SitlParams().boot_timeout_s)
+    g = runner.state.position_ned_m.copy()
+    hover = (float(g[0]), float(g[1]), float(g[2]) - 0.8)
+    client.wait(lambda: client.heartbeat is not None, 20.0, None, "PX4 heartbeat on the onboard link")
+    client.run_for(3.0, hover)
+
+    def offboard() -> bool:
+        client.command(MAV_CMD_DO_SET_MODE, CUSTOM_MODE_FLAG, OFFBOARD_MAIN_MODE)
+        return client.main_mode() == OFFBOARD_MAIN_MODE
+
+    def arm() -> bool:
+        client.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        return client.armed()
+
+    client.wait(offboard, 30.0, hover, "OFFBOARD accepted")
+    client.wait(arm, 30.0, hover, "armed in OFFBOARD")
+    client.run_for(5.0, hover)
+    return hover
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_real_px4_flies_attitude_setpoints_without_a_position_and_then_descends(
+    px4_install: Px4Install,
+) -> None:
+    """What the app's blind stop relies on: with vision gone and EKF2_NOAID_TOUT at its minimum, PX4
+    stays in OFFBOARD as long as the setpoints are attitudes (they need no position); once they stop,
+    its offboard-loss Land, without a position, is a descent to the floor and a disarm."""
+    runner = Px4SimRunner(
+        SimConfig(), Px4SitlParams(vision_relay_hz=50.0), VehicleParams(), load_world("open"), px4_install,
+        enable_sensors=False,
+    )  # fmt: skip
+    stop = threading.Event()
+    thread = threading.Thread(target=lambda: runner.run(None, stop.is_set), name="sim", daemon=True)
+    client = OffboardClient(runner.px4.ports["api_remote"])
+    thrust = hover_thrust(VehicleParams())
+    try:
+        runner.start()
+        thread.start()
+        hover = _start_hover(runner, client)
+        as_float = struct.unpack("<f", struct.pack("<i", NOAID_MIN_US))[0]  # an INT32 parameter's bytes
+        for _ in range(3):
+            client._send(mav.MAVLink_param_set_message(1, 1, b"EKF2_NOAID_TOUT", as_float, 6))
+            client.run_for(0.2, hover)
+        runner._relay_every = 1 << 62  # the vision relay falls silent
+        t0 = time.monotonic()
+        modes = set()
+        while time.monotonic() - t0 < 3.0:
+            client.poll()
+            client._send(
+                mav.MAVLink_set_attitude_target_message(
+                    0, 1, 1, ATTITUDE_ONLY_MASK, [1, 0, 0, 0], 0, 0, 0, thrust
+                )
+            )
+            time.sleep(SAMPLE_S)
+            modes.add(client.main_mode())
+        assert modes == {OFFBOARD_MAIN_MODE}, f"left OFFBOARD without a position: modes {modes}"
+        client.wait(lambda: not client.armed(), 30.0, None, "landed and disarmed after the setpoints stopped")
+        assert runner.state.on_ground and not runner.state.crashed
+    finally:
+        stop.set()
+        if thread.is_alive():
+            thread.join(10.0)
+        client.close()
+        runner.close()

@@ -42,7 +42,7 @@ def _sample(runner: Px4SimRunner, t_s: float) -> Sample:
 
 @pytest.mark.integration
 @pytest.mark.slow
-def test_real_px4_offboard_loss_land_brakes_overshoots_and_touches_down_slowly(px4_install: Px4Install) -> None:
+def test_real_px4_offboard_loss_land_brakes_overshoots_and_touches_down(px4_install: Px4Install) -> None:
     runner = Px4SimRunner(
         SimConfig(), Px4SitlParams(vision_relay_hz=50.0), VehicleParams(), load_world("open"), px4_install,
         enable_sensors=False,

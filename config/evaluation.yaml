@@ -106,9 +106,21 @@ flights:
   seeds_quick: 1
   seeds_full: 3
 
+# Named sets of randomised draws (squeeze_onboard/evaluation/envelopes.py; docs/EVALUATION.md, "Tuning and
+# held-out draws"). Tune on `tuning` as much as you like; `heldout` is flown once, for the report, after a
+# change was adopted on the tuning draws (`tools/evaluate.py --draws heldout`), and never for a decision.
+# 20201 was the nominal seed every adoption so far was judged on: tuning only from now on. 640517 had
+# never been used in this repository when it was picked.
+draws:
+  tuning:
+    seed: 20201
+  heldout:
+    seed: 640517
+
+# The nominal envelope: a tuning envelope (the draws every adoption so far was judged on; its sweeps and
+# heat map fly the tuning seed only). The wide envelope below is what the issue's goal is stated for.
 envelope:
   world: passageway
-  seed: 20201
   nominal_flights_full: 200
   nominal_flights_quick: 0
   nominal_paper_flights_full: 50   # the same first 50 draws with the paper's set-up, beside the improvement
@@ -171,6 +183,39 @@ envelope:
       nominal_low: 0.004
       nominal_high: 0.004
       sweep: [0.004, 0.02, 0.05, 0.1, 0.2]
+
+# The wide envelope of issue 25 (experiment envelope_wide; envelope_narrow: the openings narrower than the
+# folded frame, where a safe abort is the correct outcome). Each flight draws: the world kind; the
+# opening's width from the vehicle's folded width (config/squeeze.yaml) + width_over_folded_m to its
+# unfolded width; a passage's length (a gap keeps its beams' depth); the entrance's distance from the
+# start; the opening's axis turned from the flight line (about the entrance's centre; a gap's about its
+# centre); the opening moved across the line; the approach yaw; the leg's speed; wall friction; mocap noise
+# and latency; the control mode. The mission is the world's own mission file written for the draw: one
+# leg along the flight line to a goal goal_beyond_exit_m past the exit, its entry_enu_m on the line at
+# the entrance's distance. Each quantity has its own random stream: `--set wide.modes=[px4]` flies a
+# per-mode set of the same draws.
+wide:
+  flights_full: 400
+  flights_quick: 0
+  paper_flights_full: 400     # the paper's set-up beside the app on the same draws (the issue's goal)
+  paper_flights_quick: 0
+  candidate_flights_full: 0
+  worlds: [gap, passageway]
+  modes: [px4, attitude, squeeze-firmware]
+  width_over_folded_m: 0.005
+  length_m: [0.3, 1.5]
+  entrance_distance_m: [0.5, 1.5]
+  axis_yaw_deg: [-10.0, 10.0]
+  lateral_offset_m: [-0.08, 0.08]
+  approach_yaw_deg: [-10.0, 10.0]
+  speed_m_s: [0.3, 1.0]
+  friction: [0.1, 0.6]
+  mocap_noise_m: [0.0003, 0.005]    # the simulator's default (config/sim.yaml) to 5 mm
+  mocap_latency_s: [0.004, 0.05]    # the simulator's default to 50 ms
+  goal_beyond_exit_m: 1.2           # the paper's passageway: exit at y = 1.8 m, target at 3.0 m
+  narrow_flights_full: 20
+  narrow_flights_quick: 0
+  narrow_below_folded_m: [0.01, 0.08]   # 0.20 to 0.27 m for the 0.28 m frame (the fault matrix flies 0.20 m)
 
 calibration:
   friction_key: physics.contact_friction

@@ -352,8 +352,8 @@ def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str,
     b1, b2 = t["beta1_rad"], t["beta2_rad"]
     # The obstacle region along the flight (north) axis, from the world's obstacles.
     if w.obstacles:
-        lo = min(o.center_ne_m[0] - o.half_size_ne_m[0] for o in w.obstacles)
-        hi = max(o.center_ne_m[0] + o.half_size_ne_m[0] for o in w.obstacles)
+        lo = min(o.min_ned_m[0] for o in w.obstacles)
+        hi = max(o.max_ned_m[0] for o in w.obstacles)
     else:
         lo = hi = math.nan
     inside = [i for i in range(n) if lo <= north[i] <= hi and down[i] < -0.2]

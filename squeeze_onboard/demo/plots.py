@@ -31,23 +31,24 @@ PLOT_PAD_M = 0.25  # margin around the path and obstacles on every axis of the 3
 
 
 def _obstacle_boxes(world: Any) -> list[tuple[tuple[float, float], tuple[float, float], tuple[float, float]]]:
-    """Each obstacle's (east, north, up) extents in the arena's ENU coordinates [m]."""
+    """Each obstacle's (east, north, up) extents in the arena's ENU coordinates [m] (a turned box's
+    bounding box)."""
     boxes = []
     for ob in world.obstacles:
-        n0, e0 = ob.center_ne_m
-        hn, he = ob.half_size_ne_m
-        boxes.append(((e0 - he, e0 + he), (n0 - hn, n0 + hn), (-ob.z_bottom_ned_m, -ob.z_top_ned_m)))
+        (n0, e0, _), (n1, e1, _) = ob.min_ned_m, ob.max_ned_m
+        boxes.append(((e0, e1), (n0, n1), (-ob.z_bottom_ned_m, -ob.z_top_ned_m)))
     return boxes
 
 
 def _draw_obstacles(ax: Any, world: Any, z_max_m: float) -> None:
     import numpy as np
 
-    for (x0, x1), (y0, y1), (z0, z_top) in _obstacle_boxes(world):
-        z1 = min(z_top, z_max_m)  # drawn up to the top of the plot, not beyond
+    for ob in world.obstacles:
+        z0, z1 = -ob.z_bottom_ned_m, min(-ob.z_top_ned_m, z_max_m)  # drawn up to the top of the plot
         # ENU: x = east, y = north, z = up. The four vertical faces, translucent, and the edges.
-        xs = [x0, x1, x1, x0, x0]
-        ys = [y0, y0, y1, y1, y0]
+        corners = ob.corners_ne_m()
+        xs = [e for _, e in corners] + [corners[0][1]]
+        ys = [n for n, _ in corners] + [corners[0][0]]
         for z in (z0, z1):
             ax.plot(xs, ys, [z] * 5, color="0.4", linewidth=0.6)
         for x, y in zip(xs[:4], ys[:4], strict=True):

@@ -19,6 +19,7 @@ from typing import Any
 
 from squeeze_onboard.errors import SqueezeError
 from squeeze_onboard.evaluation.autopilots import keep_section
+from squeeze_onboard.evaluation.envelopes import DRAW_SET_NAMES
 from squeeze_onboard.evaluation.executor import (
     BACKENDS,
     DASK_CONNECT_TIMEOUT_S,
@@ -58,10 +59,18 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"run only these experiments (repeatable): {', '.join(EXPERIMENTS)}",
     )
     p.add_argument(
+        "--draws",
+        choices=DRAW_SET_NAMES,
+        default="tuning",
+        help="the draw set of the randomised experiments (default tuning); heldout: flown once for the "
+        "report, never for a decision (docs/EVALUATION.md, 'Tuning and held-out draws')",
+    )
+    p.add_argument(
         "--results",
         type=Path,
         default=None,
-        help="results directory (default: runs/evaluation/MODE); reruns skip finished jobs",
+        help="results directory (default: runs/evaluation/MODE, or MODE-heldout for the held-out draws); "
+        "reruns skip finished jobs; a directory holds one draw set only",
     )
     p.add_argument(
         "--config", type=Path, default=None, help="evaluation config (default: config/evaluation.yaml)"
@@ -118,11 +127,42 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+DRAWS_FILE = "draws.json"  # in a results directory: the draw set its records belong to
+
+
+class DrawSetMixError(SqueezeError, ValueError):
+    """A results directory of one draw set was asked to hold another's records."""
+
+
+def claim_results_dir(results: Path, draws: str, seed: int) -> dict[str, Any]:
+    """Mark ``results`` as holding draw set ``draws`` (seed ``seed``), or refuse if it holds another.
+
+    A store and its report hold one set only, so a held-out number can never be summed with tuning
+    flights, nor a tuning run be reported from a held-out directory."""
+    path = results / DRAWS_FILE
+    mine = {"draws": draws, "seed": seed}
+    if path.is_file():
+        try:
+            theirs = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise DrawSetMixError(f"{path}: unreadable ({exc}); it names the draw set of {results}") from exc
+        if theirs.get("draws") != draws or theirs.get("seed") != seed:
+            raise DrawSetMixError(
+                f"{results} holds the {theirs.get('draws')!r} draws (seed {theirs.get('seed')}), not the "
+                f"{draws!r} draws (seed {seed}): give each draw set its own --results directory"
+            )
+        return dict(theirs)
+    results.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(mine, indent=1) + "\n", encoding="utf-8")
+    return mine
+
+
 def run_suite(
     params: EvaluationParams,
     mode: SuiteMode,
     results: Path,
     *,
+    draws: str = "tuning",
     only: Sequence[str] | None = None,
     backend: Backend = "process",
     workers: int | None = None,
@@ -136,7 +176,9 @@ def run_suite(
     command: str = "tools/evaluate.py --write-docs",
 ) -> dict[str, Any]:
     """Run (or just summarise) the suite; the returned mapping is what ``--json`` prints."""
-    trials = build_suite(params, mode, only)
+    trials = build_suite(params, mode, only, draws)
+    seed = params.draws.get(draws).seed
+    claim_results_dir(results, draws, seed)
     store = ResultStore(results)
     jobs = [t.job for t in trials]
     run_info: dict[str, Any] = {}
@@ -172,6 +214,7 @@ def run_suite(
     errors = {r.key: r.error.splitlines()[0] if r.error else "" for r in records.values() if r.status != "ok"}
     out: dict[str, Any] = {
         "mode": mode,
+        "draws": {"name": draws, "seed": seed, "heldout": draws == "heldout"},
         "results": str(results),
         "jobs": len({j.key for j in jobs}),
         "records": len(records),
@@ -209,6 +252,7 @@ def run_suite(
             figures=figures,
             generated=generated,
             command=command,
+            draws=draws,
         )
         results_md = docs / "RESULTS.md"
         if results_md.is_file():  # the PX4 SITL table (tools/px4_missions.py) is not the suite's: keep it
@@ -219,6 +263,11 @@ def run_suite(
 
 
 def _print_human(out: dict[str, Any]) -> None:
+    d = out["draws"]
+    print(
+        f"draws: {d['name']} (seed {d['seed']})"
+        + (": HELD-OUT, flown for the report only, never for a decision" if d["heldout"] else "")
+    )
     run = out.get("run") or {}
     if run:
         print(
@@ -250,15 +299,17 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
     try:
         params = load_evaluation_params(args.config, tuple(args.overrides))
         backend: Backend = args.backend or ("dask" if args.scheduler else "process")
-        results = args.results or (repo_root() / "runs" / "evaluation" / args.mode)
+        suffix = "" if args.draws == "tuning" else f"-{args.draws}"
+        results = args.results or (repo_root() / "runs" / "evaluation" / f"{args.mode}{suffix}")
         if args.list:
-            for t in build_suite(params, args.mode, args.only):
+            for t in build_suite(params, args.mode, args.only, args.draws):
                 print(f"{t.job.key} {t.experiment}/{t.variant} {t.job.describe()}")
             return 0
         out = run_suite(
             params,
             args.mode,
             results,
+            draws=args.draws,
             only=args.only,
             backend=backend,
             workers=args.workers,

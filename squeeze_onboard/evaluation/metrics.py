@@ -128,6 +128,10 @@ class ObstacleSpan:
     # while inside the north extent went around the obstacle, not through it. Unbounded by default.
     east_min_m: float = -math.inf
     east_max_m: float = math.inf
+    # A turned opening (its axis ``axis_yaw_rad`` from north, + towards east): the east bounds above are
+    # where its inner faces cross ``axis_north_m``, and they move by tan(axis_yaw_rad) per metre north.
+    axis_yaw_rad: float = 0.0
+    axis_north_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.north_end_m >= self.north_start_m:
@@ -381,9 +385,12 @@ def stall_time_s(
 
 
 def went_around(north_m: FloatArray, east_m: FloatArray, span: ObstacleSpan) -> bool:
-    """True if the CG was ever outside the opening (east) while inside the obstacle's north extent."""
+    """True if the CG was ever outside the opening (east) while inside the obstacle's north extent (a
+    turned opening's bounds move east by tan(axis_yaw_rad) per metre north of ``axis_north_m``)."""
     n = _as_1d("north_m", north_m)
     e = _as_1d("east_m", east_m, n.size)
+    if span.axis_yaw_rad != 0.0:
+        e = e - (n - span.axis_north_m) * math.tan(span.axis_yaw_rad)
     inside = (n >= span.north_start_m) & (n <= span.north_end_m)
     return bool(np.any((e[inside] < span.east_min_m) | (e[inside] > span.east_max_m)))
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from squeeze_onboard.errors import ConfigError
+from squeeze_onboard.evaluation.envelopes import DrawSets, WideEnvelope
 from squeeze_onboard.evaluation.metrics import MetricParams
 from squeeze_onboard.settings.loader import build_dataclass, field_spec, load_yaml_mapping
 
@@ -140,10 +141,13 @@ class Dimension:
 
 @dataclass(frozen=True, slots=True)
 class EnvelopeParams:
-    """Monte Carlo of the nominal envelope and one-at-a-time sweeps to find the boundary."""
+    """Monte Carlo of the nominal envelope and one-at-a-time sweeps to find the boundary.
+
+    The nominal envelope is a tuning envelope: its draws are the draw set's (``draws``; 20201, the
+    tuning seed, gives the draws every adoption so far was judged on), and its sweeps and heat map fly
+    the tuning seed only."""
 
     world: str = field_spec("passageway", doc="the issue's goal is stated for the passageway")
-    seed: int = field_spec(20201, min=0, doc="fixed: the same draws on every run (and resumable)")
     nominal_flights_full: int = field_spec(200, min=1, doc="the issue's goal: >= 200 randomised flights")
     nominal_flights_quick: int = field_spec(2, min=0, doc="CI: exercise the path, not the statistics")
     nominal_paper_flights_full: int = field_spec(
@@ -247,6 +251,8 @@ class EvaluationParams:
     paper: PaperFigures = field(default_factory=PaperFigures)
     flights: FlightDefaults = field(default_factory=FlightDefaults)
     envelope: EnvelopeParams = field(default_factory=EnvelopeParams)
+    draws: DrawSets = field(default_factory=DrawSets)
+    wide: WideEnvelope = field(default_factory=WideEnvelope)
     calibration: CalibrationParams = field(default_factory=CalibrationParams)
     paper_sim: PaperSimParams = field(default_factory=PaperSimParams)
     tolerances: Tolerances = field(default_factory=Tolerances)

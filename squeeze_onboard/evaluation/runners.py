@@ -42,6 +42,10 @@ from squeeze_onboard.evaluation.traces import (
 )
 
 MISSION_PREFIX = "mission:"
+# Values a flight record keeps besides its metrics: the app's exit status (the launcher's summary) and
+# whether the ground truth ends on the floor; a safe abort is judged on both (suite.safe_abort).
+APP_EXIT_STATUS_VALUE = "app_exit_status"
+ENDED_ON_GROUND_VALUE = "ended_on_ground"
 APP_CONFIG_ERROR_STATUS = 2  # squeeze-onboard's exit status for an invalid configuration (cli.py)
 LOG_TAIL_LINES = 5  # of app.log quoted in an error record
 # runtime/app.py logs this when its control loop did not run for longer than its failsafe allows: the
@@ -118,6 +122,11 @@ class JobExecutor:
                 ("span_north_start_m", span.north_start_m),
                 ("span_north_end_m", span.north_end_m),
                 ("span_top_up_m", span.top_up_m),
+                *(
+                    ()
+                    if trace.on_ground is None or not trace.on_ground.size
+                    else ((ENDED_ON_GROUND_VALUE, 1.0 if bool(trace.on_ground[-1]) else 0.0),)
+                ),
             ),
         )
 
@@ -175,9 +184,13 @@ class JobExecutor:
         summary = out.summary or {}
         if summary.get("reason"):
             notes.append(str(summary["reason"]))
-        if summary.get("app_exit_status") not in (0, None):
-            notes.append(f"app exit status {summary['app_exit_status']}")
-        return dataclasses.replace(record, notes="; ".join(notes))
+        status = summary.get("app_exit_status")
+        if status not in (0, None):
+            notes.append(f"app exit status {status}")
+        values = record.values
+        if isinstance(status, int) and not isinstance(status, bool):
+            values = (*values, (APP_EXIT_STATUS_VALUE, float(status)))  # a safe abort is judged on it
+        return dataclasses.replace(record, notes="; ".join(notes), values=values)
 
     def _score_logs(self, job: FlightJob, truth: Path, app_log: Path | None, runner: str) -> FlightRecord:
         trace, span, goal = flight_trace(job, truth, app_log)
@@ -198,8 +211,13 @@ class JobExecutor:
         fresh = self._score_logs(
             record.job, Path(truth), Path(log) if log and Path(log).is_file() else None, record.runner
         )
+        kept = tuple((k, v) for k, v in record.values if k == APP_EXIT_STATUS_VALUE)  # not in the logs
         return dataclasses.replace(
-            fresh, timestamp_s=time.time(), wall_time_s=record.wall_time_s, notes=record.notes
+            fresh,
+            timestamp_s=time.time(),
+            wall_time_s=record.wall_time_s,
+            notes=record.notes,
+            values=(*fresh.values, *kept),
         )
 
 
@@ -471,16 +489,36 @@ def world_geometry(job: FlightJob) -> tuple[ObstacleSpan, tuple[float, float, fl
 
 
 def obstacle_span_of(world: Any) -> ObstacleSpan:
-    """North extent of all obstacles of a ``sim.world.World``; a zero-length span midway if it has none."""
-    lows = [o.center_ne_m[0] - o.half_size_ne_m[0] for o in world.obstacles]
-    highs = [o.center_ne_m[0] + o.half_size_ne_m[0] for o in world.obstacles]
+    """North extent of all obstacles of a ``sim.world.World``; a zero-length span midway if it has none.
+
+    Two obstacles (a gap or a passageway) also bound the opening between their inner faces; turned with
+    the obstacles' yaw (both the same: the world's ``axis_yaw_deg``), the bounds are given where the faces
+    cross the north of the opening's centre."""
+    lows = [o.min_ned_m[0] for o in world.obstacles]
+    highs = [o.max_ned_m[0] for o in world.obstacles]
     if not lows:
         mid = 0.5 * (float(world.start_ned_m[0]) + float(world.goal_ned_m[0]))
         return ObstacleSpan(mid, mid)
     top = min(-o.z_top_ned_m for o in world.obstacles)
     east_min, east_max = -math.inf, math.inf
+    axis_yaw, axis_north = 0.0, 0.0
     if len(world.obstacles) == 2:  # a gap or a passageway: the opening between the inner faces
         west, east = sorted(world.obstacles, key=lambda o: o.center_ne_m[1])
-        east_min = float(west.center_ne_m[1] + west.half_size_ne_m[1])
-        east_max = float(east.center_ne_m[1] - east.half_size_ne_m[1])
-    return ObstacleSpan(float(min(lows)), float(max(highs)), float(top), east_min, east_max)
+        if west.yaw_rad == 0.0 and east.yaw_rad == 0.0:
+            east_min = float(west.center_ne_m[1] + west.half_size_ne_m[1])
+            east_max = float(east.center_ne_m[1] - east.half_size_ne_m[1])
+        elif west.yaw_rad == east.yaw_rad:
+            axis_yaw = float(west.yaw_rad)
+            axis_north = 0.5 * float(west.center_ne_m[0] + east.center_ne_m[0])
+            c, s = math.cos(axis_yaw), math.sin(axis_yaw)
+
+            def face_east(o: Any, sign: float) -> float:
+                # the inner face: the centre moved half the box's width across the axis (right: (-s, c))
+                fn = o.center_ne_m[0] + sign * o.half_size_ne_m[1] * -s
+                fe = o.center_ne_m[1] + sign * o.half_size_ne_m[1] * c
+                return float(fe + (axis_north - fn) * s / c)
+
+            east_min, east_max = face_east(west, 1.0), face_east(east, -1.0)
+    return ObstacleSpan(
+        float(min(lows)), float(max(highs)), float(top), east_min, east_max, axis_yaw, axis_north
+    )

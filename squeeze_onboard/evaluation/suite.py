@@ -17,8 +17,22 @@ from typing import Literal
 import numpy as np
 
 from squeeze_onboard.errors import SqueezeError
+from squeeze_onboard.evaluation.envelopes import (
+    DRAW_SET_NAMES,
+    DRAWS_OPTION,
+    ENVELOPE_OPTION,
+    EXPECT_OPTION,
+    MIN_SEED_SEPARATION,
+    Expect,
+    WideDraw,
+    draw_flight,
+    narrow_draws,
+    vehicle_widths,
+    wide_draws,
+)
 from squeeze_onboard.evaluation.jobs import FlightJob, FlightRecord, OptionValue
-from squeeze_onboard.evaluation.params import Dimension, EvaluationParams
+from squeeze_onboard.evaluation.params import Dimension, EvaluationParams, repo_root
+from squeeze_onboard.evaluation.runners import APP_EXIT_STATUS_VALUE, ENDED_ON_GROUND_VALUE
 from squeeze_onboard.evaluation.stats import Proportion, success_boundary, wilson_interval
 
 SuiteMode = Literal["quick", "full"]
@@ -32,10 +46,15 @@ EXPERIMENTS: tuple[str, ...] = (
     "geometry_updates",
     "improvement",
     "envelope_nominal",
+    "envelope_wide",
+    "envelope_narrow",
     "envelope_sweep",
     "envelope_heatmap",
     "calibration",
 )
+# The randomised experiments: they draw from a named draw set (envelopes.DrawSets); the held-out set
+# flies these only (every other experiment is a fixed set-up or a sweep: tuning tools).
+DRAW_EXPERIMENTS: tuple[str, ...] = ("envelope_nominal", "envelope_wide", "envelope_narrow")
 QUICK_EXPERIMENTS: tuple[str, ...] = (
     "paper_flights",
     "rigid",
@@ -69,7 +88,11 @@ def _flight(
     app: Sequence[str] = (),
     sim: Sequence[str] = (),
     revision: str = "",
+    options: dict[str, OptionValue] | None = None,
 ) -> FlightJob:
+    opts = dict(options or {})
+    if revision:
+        opts["revision"] = revision
     return FlightJob(
         kind="flight",
         world=world,
@@ -78,8 +101,34 @@ def _flight(
         rigid=rigid,
         app_overrides=tuple(app),
         sim_overrides=tuple(sim),
-        options=(("revision", revision),) if revision else (),
+        options=tuple(sorted(opts.items())),
     )
+
+
+def draw_options(draws: str, envelope: str, expect: Expect = "through") -> dict[str, OptionValue]:
+    """The options that name where a Monte Carlo flight's draw came from (part of its key).
+
+    The nominal envelope's tuning jobs carry none: they keep the keys they had before the draw sets
+    existed (they were all flown on the tuning seed), so the records already stored still answer them.
+    Every held-out job names its set, so no held-out record can pass for a tuning one."""
+    if (draws, envelope) == ("tuning", "nominal"):
+        return {}
+    opts: dict[str, OptionValue] = {DRAWS_OPTION: draws, ENVELOPE_OPTION: envelope}
+    if expect != "through":
+        opts[EXPECT_OPTION] = expect
+    return opts
+
+
+def job_draw_set(job: FlightJob) -> str:
+    """The draw set a job belongs to: its ``draws`` option; a job without one is a tuning job (the
+    fixed set-ups, sweeps and heat map fly the tuning seed, and the nominal envelope's tuning draws keep
+    their old keys)."""
+    return str(job.option(DRAWS_OPTION, "tuning"))
+
+
+def job_expect(job: FlightJob) -> Expect:
+    """What the job's flight should end in: through the obstacle to the goal, or a safe abort."""
+    return "abort" if job.option(EXPECT_OPTION, "through") == "abort" else "through"
 
 
 def _split(dim: Dimension, value: float, app: list[str], sim: list[str]) -> None:
@@ -88,12 +137,26 @@ def _split(dim: Dimension, value: float, app: list[str], sim: list[str]) -> None
     sim += s
 
 
-def build_suite(params: EvaluationParams, mode: SuiteMode, only: Iterable[str] | None = None) -> list[Trial]:
-    """Every trial of the suite in ``mode``; ``only`` restricts it to the named experiments."""
-    selected = tuple(only) if only else (QUICK_EXPERIMENTS if mode == "quick" else EXPERIMENTS)
+def build_suite(
+    params: EvaluationParams, mode: SuiteMode, only: Iterable[str] | None = None, draws: str = "tuning"
+) -> list[Trial]:
+    """Every trial of the suite in ``mode`` on the draw set ``draws``; ``only`` restricts it to the named
+    experiments. The held-out set flies the randomised experiments only (DRAW_EXPERIMENTS)."""
+    if draws not in DRAW_SET_NAMES:
+        raise SuiteError(f"unknown draw set {draws!r} (expected one of: {', '.join(DRAW_SET_NAMES)})")
+    default = QUICK_EXPERIMENTS if mode == "quick" else EXPERIMENTS
+    if draws != "tuning":
+        default = tuple(e for e in default if e in DRAW_EXPERIMENTS)
+    selected = tuple(only) if only else default
     unknown = [e for e in selected if e not in EXPERIMENTS]
     if unknown:
         raise SuiteError(f"unknown experiment {unknown[0]!r} (expected one of: {', '.join(EXPERIMENTS)})")
+    fixed = [e for e in selected if e not in DRAW_EXPERIMENTS]
+    if draws != "tuning" and fixed:
+        raise SuiteError(
+            f"experiment {fixed[0]!r} is not drawn from a draw set: it flies the tuning seed only, so it "
+            f"cannot fly on the {draws!r} draws (those fly {', '.join(DRAW_EXPERIMENTS)})"
+        )
     f = params.flights
     seeds = range(f.seeds_quick if mode == "quick" else f.seeds_full)
     worlds = {"gap": f.gap_world, "passageway": f.passageway_world}
@@ -162,7 +225,11 @@ def build_suite(params: EvaluationParams, mode: SuiteMode, only: Iterable[str] |
                         )
                     )
         elif exp == "envelope_nominal":
-            trials += _nominal_trials(params, mode)
+            trials += _nominal_trials(params, mode, draws)
+        elif exp == "envelope_wide":
+            trials += _wide_trials(params, mode, draws)
+        elif exp == "envelope_narrow":
+            trials += _narrow_trials(params, mode, draws)
         elif exp == "envelope_sweep":
             trials += _sweep_trials(params, mode)
         elif exp == "envelope_heatmap" and mode == "full":
@@ -172,18 +239,38 @@ def build_suite(params: EvaluationParams, mode: SuiteMode, only: Iterable[str] |
     return trials
 
 
-def nominal_draws(params: EvaluationParams, n: int) -> list[dict[str, float]]:
-    """The fixed-seed uniform draws of the nominal envelope: the same list on every run."""
-    rng = np.random.default_rng(params.envelope.seed)
-    draws = []
+def draw_seed(params: EvaluationParams, draws: str) -> int:
+    """The seed of draw set ``draws``."""
+    return params.draws.get(draws).seed
+
+
+def tuning_seed(params: EvaluationParams) -> int:
+    """The seed the sweeps, the heat map and every fixed-set-up experiment fly (the tuning set's)."""
+    return params.draws.tuning.seed
+
+
+def nominal_draws(params: EvaluationParams, n: int, draws: str = "tuning") -> list[dict[str, float]]:
+    """The uniform draws of the nominal envelope in draw set ``draws``: the same list on every run (the
+    tuning set's are the draws seed 20201 always gave)."""
+    _check_flights(n)
+    rng = np.random.default_rng(draw_seed(params, draws))
+    out = []
     for _ in range(n):
-        draws.append(
+        out.append(
             {d.name: float(rng.uniform(d.nominal_low, d.nominal_high)) for d in params.envelope.dimensions}
         )
-    return draws
+    return out
 
 
-def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
+def _check_flights(n: int) -> None:
+    if n > MIN_SEED_SEPARATION:
+        raise SuiteError(
+            f"{n} draws from one set: more than the {MIN_SEED_SEPARATION} simulator seeds that keep the "
+            "sets' flights apart"
+        )
+
+
+def _nominal_trials(params: EvaluationParams, mode: SuiteMode, draws: str = "tuning") -> list[Trial]:
     """Variant ``nominal``: the app as recommended (with ``flights.improvement`` when it names one);
     variant ``paper``: the paper's set-up on the first ``nominal_paper_flights_*`` of the same draws;
     variant ``candidate``: the improvement plus ``flights.candidate``, in the simulator with
@@ -201,22 +288,22 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
         n_candidate = min(
             n, env.nominal_candidate_flights_quick if quick else env.nominal_candidate_flights_full
         )
+    opts = draw_options(draws, "nominal")
     out = []
-    for i, draw in enumerate(nominal_draws(params, n)):
+    for i, draw in enumerate(nominal_draws(params, n, draws)):
         app: list[str] = []
         sim: list[str] = []
         for d in env.dimensions:
             if d.nominal_high > d.nominal_low:
                 _split(d, draw[d.name], app, sim)
         point = tuple(sorted(draw.items()))
-        seed = env.seed + i
+        seed = draw_seed(params, draws) + i
         if i < n:
-            job = _flight(params, env.world, seed, app=[*app, *improvement], sim=sim)
+            job = _flight(params, env.world, seed, app=[*app, *improvement], sim=sim, options=opts)
             out.append(Trial("envelope_nominal", "nominal", job, point))
         if i < n_paper:
-            out.append(
-                Trial("envelope_nominal", "paper", _flight(params, env.world, seed, app=app, sim=sim), point)
-            )
+            job = _flight(params, env.world, seed, app=app, sim=sim, options=opts)
+            out.append(Trial("envelope_nominal", "paper", job, point))
         if i < n_candidate:
             job = _flight(
                 params,
@@ -225,8 +312,94 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
                 app=[*app, *improvement, *candidate],
                 sim=[*sim, *candidate_sim],
                 revision=params.flights.candidate_revision,
+                options=opts,
             )
             out.append(Trial("envelope_nominal", "candidate", job, point))
+    return out
+
+
+def shipped_vehicle_widths() -> tuple[float, float]:
+    """(folded, unfolded) width [m] of the vehicle the simulator flies (config/squeeze.yaml)."""
+    from squeeze_onboard.sim_config import load_vehicle
+
+    v = vehicle_widths(load_vehicle(repo_root() / "config" / "squeeze.yaml"))
+    return v.folded_m, v.unfolded_m
+
+
+def wide_envelope_draws(params: EvaluationParams, n: int, draws: str = "tuning") -> list[WideDraw]:
+    """The first ``n`` draws of the wide envelope in draw set ``draws``."""
+    from squeeze_onboard.evaluation.envelopes import VehicleWidths
+
+    _check_flights(n)
+    return wide_draws(params.wide, draw_seed(params, draws), n, VehicleWidths(*shipped_vehicle_widths()))
+
+
+def narrow_envelope_draws(params: EvaluationParams, n: int, draws: str = "tuning") -> list[WideDraw]:
+    """The first ``n`` draws narrower than the folded frame in draw set ``draws``."""
+    from squeeze_onboard.evaluation.envelopes import VehicleWidths
+
+    _check_flights(n)
+    return narrow_draws(params.wide, draw_seed(params, draws), n, VehicleWidths(*shipped_vehicle_widths()))
+
+
+def _wide_trials(params: EvaluationParams, mode: SuiteMode, draws: str) -> list[Trial]:
+    """Variant ``app``: the app as recommended (``flights.improvement``) on every wide draw; ``paper``:
+    the paper's set-up on the first ``wide.paper_flights_*``; ``candidate``: the improvement plus
+    ``flights.candidate`` on the first ``wide.candidate_flights_full`` (tuning draws only)."""
+    env = params.wide
+    quick = mode == "quick"
+    n = env.flights_quick if quick else env.flights_full
+    f = params.flights
+    n_paper = min(n, env.paper_flights_quick if quick else env.paper_flights_full)
+    n_candidate = 0 if quick or not (f.candidate or f.candidate_sim) else min(n, env.candidate_flights_full)
+    opts = draw_options(draws, "wide")
+    out = []
+    for draw in wide_envelope_draws(params, n, draws):
+        app, sim = draw_flight(draw, env)
+        seed = draw_seed(params, draws) + draw.index
+        point = draw.point()
+        job = _flight(
+            params, draw.world, seed, mode=draw.mode, app=[*app, *f.improvement], sim=sim, options=opts
+        )
+        out.append(Trial("envelope_wide", "app", job, point))
+        if draw.index < n_paper:
+            job = _flight(params, draw.world, seed, mode=draw.mode, app=app, sim=sim, options=opts)
+            out.append(Trial("envelope_wide", "paper", job, point))
+        if draw.index < n_candidate:
+            job = _flight(
+                params,
+                draw.world,
+                seed,
+                mode=draw.mode,
+                app=[*app, *f.improvement, *f.candidate],
+                sim=[*sim, *f.candidate_sim],
+                revision=f.candidate_revision,
+                options=opts,
+            )
+            out.append(Trial("envelope_wide", "candidate", job, point))
+    return out
+
+
+def _narrow_trials(params: EvaluationParams, mode: SuiteMode, draws: str) -> list[Trial]:
+    """Variant ``app``: the app as recommended on openings narrower than the folded frame, where the
+    correct outcome is a safe abort (``correct``)."""
+    env = params.wide
+    n = env.narrow_flights_quick if mode == "quick" else env.narrow_flights_full
+    opts = draw_options(draws, "narrow", expect="abort")
+    out = []
+    for draw in narrow_envelope_draws(params, n, draws):
+        app, sim = draw_flight(draw, env)
+        seed = draw_seed(params, draws) + draw.index
+        job = _flight(
+            params,
+            draw.world,
+            seed,
+            mode=draw.mode,
+            app=[*app, *params.flights.improvement],
+            sim=sim,
+            options=opts,
+        )
+        out.append(Trial("envelope_narrow", "app", job, draw.point()))
     return out
 
 
@@ -251,7 +424,7 @@ def _sweep_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial]:
                     Trial(
                         "envelope_sweep",
                         d.name,
-                        _flight(params, env.world, env.seed + k, app=app, sim=sim),
+                        _flight(params, env.world, tuning_seed(params) + k, app=app, sim=sim),
                         ((d.name, value),),
                     )
                 )
@@ -292,7 +465,7 @@ def _heatmap_trials(params: EvaluationParams) -> list[Trial]:
                     Trial(
                         "envelope_heatmap",
                         "grid",
-                        _flight(params, env.world, env.seed + k, app=app, sim=sim),
+                        _flight(params, env.world, tuning_seed(params) + k, app=app, sim=sim),
                         ((dx.name, x), (dy.name, y)),
                     )
                 )
@@ -362,12 +535,37 @@ def _finite_max(xs: list[float]) -> float:
     return float(np.max(vals)) if vals else math.nan
 
 
+def safe_abort(record: FlightRecord) -> bool:
+    """The flight aborted safely: no crash, not through the obstacle, the app exited as aborted
+    (runtime.latch.ExitCode.ABORTED) and the vehicle ended on the ground."""
+    from squeeze_onboard.runtime.latch import ExitCode
+
+    m = record.metrics
+    if record.status != "ok" or m is None:
+        return False
+    values = dict(record.values)
+    return (
+        not m.crashed
+        and not m.passed_obstacle
+        and values.get(APP_EXIT_STATUS_VALUE) == float(ExitCode.ABORTED)
+        and values.get(ENDED_ON_GROUND_VALUE) == 1.0
+    )
+
+
+def correct(record: FlightRecord) -> bool:
+    """The flight ended as its job expects: through to the goal (``metrics.success``), or, for a job
+    expecting an abort (an opening narrower than the folded frame), a ``safe_abort``."""
+    if job_expect(record.job) == "abort":
+        return safe_abort(record)
+    return record.status == "ok" and record.metrics is not None and record.metrics.success
+
+
 def summarise_group(
     experiment: str, variant: str, point: tuple[tuple[str, float], ...], records: Sequence[FlightRecord]
 ) -> VariantSummary:
     ok = [r for r in records if r.status == "ok"]
     flights = [r for r in ok if r.metrics is not None]
-    successes = sum(1 for r in flights if r.metrics is not None and r.metrics.success)
+    successes = sum(1 for r in flights if correct(r))
     reached = sum(1 for r in flights if r.metrics is not None and r.metrics.reached_goal)
     means: dict[str, float] = {}
     maxima: dict[str, float] = {}
@@ -398,8 +596,8 @@ def summarise(trials: Sequence[Trial], records: Mapping[str, FlightRecord]) -> l
     """One summary per (experiment, variant, point), in suite order. Missing records count as absent."""
     groups: dict[tuple[str, str, tuple[tuple[str, float], ...]], list[FlightRecord]] = {}
     for t in trials:
-        # Nominal Monte Carlo points are all different: they aggregate as one variant.
-        point = () if t.experiment == "envelope_nominal" else t.point
+        # Monte Carlo points are all different: they aggregate as one variant.
+        point = () if t.experiment in DRAW_EXPERIMENTS else t.point
         bucket = groups.setdefault((t.experiment, t.variant, point), [])
         rec = records.get(t.job.key)
         if rec is not None:
@@ -497,6 +695,12 @@ def headlines(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> 
         out["envelope_nominal_success_rate"] = nom.success.rate
         out["envelope_nominal_success_low"] = nom.success.low
         out["envelope_nominal_flights"] = float(nom.success.trials)
+    for exp, what in (("envelope_wide", "success"), ("envelope_narrow", "safe_abort")):
+        s = find(summaries, exp, "app")
+        if s is not None and s.success.trials:
+            out[f"{exp}_{what}_rate"] = s.success.rate
+            out[f"{exp}_{what}_low"] = s.success.low
+            out[f"{exp}_flights"] = float(s.success.trials)
     return out
 
 

@@ -5,8 +5,10 @@ once, here, with ``frames.optitrack.enu_position_to_ned``. The floor is the z_ne
 
 A file may describe its obstacles with a parametric ``gap`` (two beams) or ``passageway`` (two walls)
 section, so widths and positions are one override away (``gap.width_m=0.35``), and/or list them
-explicitly under ``obstacles``. Obstacles are vertical prisms (axis-aligned boxes or cylinders)
-standing on a base height; their top faces are not modelled as contact surfaces (see docs/SIMULATOR.md).
+explicitly under ``obstacles``. Obstacles are vertical prisms (boxes or cylinders) standing on a base
+height; their top faces are not modelled as contact surfaces (see docs/SIMULATOR.md). A box may be turned
+about its vertical axis (``yaw_deg``), and a gap's or a passageway's axis turned from the flight line
+(``axis_yaw_deg``): the beams or walls turn with it. Angles are NED headings, + clockwise seen from above.
 """
 
 from __future__ import annotations
@@ -25,6 +27,9 @@ from squeeze_onboard.settings.loader import apply_overrides, build_dataclass, fi
 
 WORLDS_DIR = Path(__file__).resolve().parents[2] / "config" / "worlds"
 WORLD_SCHEMA_VERSION = 1
+# An opening's axis turned further than this from the flight line is no longer "a gap ahead": the
+# parametric sections refuse it (an explicit obstacle may take any yaw).
+MAX_AXIS_YAW_DEG = 60.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,6 +46,9 @@ class ObstacleSpec:
     radius_m: float = field_spec(0.02, unit="m", min=0.0, min_exclusive=True, doc="cylinder radius")
     base_height_m: float = field_spec(0.0, unit="m", min=0.0, doc="height of the bottom above the floor")
     height_m: float = field_spec(0.9, unit="m", min=0.0, min_exclusive=True, doc="vertical extent")
+    yaw_rad: float = field_spec(0.0, unit="rad", degrees=True, min=-180.0, max=180.0,
+                                doc="box turned about its centre: its y side points this far from north "
+                                    "(+ clockwise seen from above, towards x); cylinders ignore it")
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +65,10 @@ class GapSpec:
                                  doc="beam height (paper: 90 cm)")
     y_m: float = field_spec(0.5, unit="m", doc="north position of the beams' centres (paper: y = 0.5 m)")
     center_x_m: float = field_spec(0.0, unit="m", doc="east position of the gap's centre")
+    axis_yaw_rad: float = field_spec(0.0, unit="rad", degrees=True, min=-MAX_AXIS_YAW_DEG,
+                                     max=MAX_AXIS_YAW_DEG,
+                                     doc="the direction through the gap turned this far from north about the "
+                                         "gap's centre (+ clockwise seen from above); the beams turn with it")
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,6 +84,10 @@ class PassagewaySpec:
     height_m: float = field_spec(1.5, unit="m", min=0.0, min_exclusive=True,
                                  doc="not in the paper: well above the 0.8 m flight height")
     center_x_m: float = field_spec(0.0, unit="m", doc="east position of the passage's centre line")
+    axis_yaw_rad: float = field_spec(0.0, unit="rad", degrees=True, min=-MAX_AXIS_YAW_DEG,
+                                     max=MAX_AXIS_YAW_DEG,
+                                     doc="the passage's axis turned this far from north about the entrance's "
+                                         "centre (+ clockwise seen from above: the exit moves towards x)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,29 +115,56 @@ class Obstacle:
     kind: str  # "beam" or "wall"
     shape: str  # "box" or "cylinder"
     center_ne_m: tuple[float, float]  # north, east of the cross-section centre
-    half_size_ne_m: tuple[float, float]  # box half extents along north and east (cylinder: radius, radius)
+    # box half extents along its own axes (unturned: north and east; cylinder: radius, radius)
+    half_size_ne_m: tuple[float, float]
     radius_m: float  # cylinder radius (box: 0)
     z_top_ned_m: float
     z_bottom_ned_m: float
+    yaw_rad: float = 0.0  # a box's first axis points this far from north (+ towards east); cylinder: 0
+
+    @property
+    def half_extent_ne_m(self) -> tuple[float, float]:
+        """Half extents of the bounding box along north and east [m] (a turned box's are larger)."""
+        hn, he = self.half_size_ne_m
+        if self.yaw_rad == 0.0:
+            return (hn, he)
+        c, s = abs(math.cos(self.yaw_rad)), abs(math.sin(self.yaw_rad))
+        return (c * hn + s * he, s * hn + c * he)
 
     @property
     def min_ned_m(self) -> tuple[float, float, float]:
         """Lower corner of the bounding box (north, east, down) [m]."""
         n, e = self.center_ne_m
-        hn, he = self.half_size_ne_m
+        hn, he = self.half_extent_ne_m
         return (n - hn, e - he, self.z_top_ned_m)
 
     @property
     def max_ned_m(self) -> tuple[float, float, float]:
         """Upper corner of the bounding box (north, east, down) [m]."""
         n, e = self.center_ne_m
-        hn, he = self.half_size_ne_m
+        hn, he = self.half_extent_ne_m
         return (n + hn, e + he, self.z_bottom_ned_m)
+
+    def to_local_ne_m(self, north_m: float, east_m: float) -> tuple[float, float]:
+        """A point in the box's own axes, relative to its centre [m] (unturned: north, east)."""
+        dn = north_m - self.center_ne_m[0]
+        de = east_m - self.center_ne_m[1]
+        if self.yaw_rad == 0.0:
+            return (dn, de)
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return (c * dn + s * de, -s * dn + c * de)
+
+    def corners_ne_m(self) -> tuple[tuple[float, float], ...]:
+        """The box's four corners (north, east) [m], counter-clockwise seen from above in ENU."""
+        n, e = self.center_ne_m
+        hn, he = self.half_size_ne_m
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        return tuple((n + c * a - s * b, e + s * a + c * b)
+                     for a, b in ((-hn, -he), (-hn, he), (hn, he), (hn, -he)))
 
     def signed_distance_m(self, north_m: float, east_m: float) -> float:
         """Horizontal signed distance from a point to the cross-section (negative inside) [m]."""
-        dn = north_m - self.center_ne_m[0]
-        de = east_m - self.center_ne_m[1]
+        dn, de = self.to_local_ne_m(north_m, east_m)
         if self.shape == "cylinder":
             return math.hypot(dn, de) - self.radius_m
         qn = abs(dn) - self.half_size_ne_m[0]
@@ -170,15 +213,28 @@ def _from_spec(spec: ObstacleSpec) -> Obstacle:
         radius_m=spec.radius_m if spec.shape == "cylinder" else 0.0,
         z_top_ned_m=-(spec.base_height_m + spec.height_m),
         z_bottom_ned_m=-spec.base_height_m,
+        yaw_rad=spec.yaw_rad if spec.shape == "box" else 0.0,
     )
+
+
+def _along_across_enu(axis_yaw_rad: float, pivot_enu_m: tuple[float, float], along_m: float,
+                      across_m: float) -> tuple[float, float]:
+    """ENU (x, y) of the point ``along_m`` along an axis turned ``axis_yaw_rad`` from north (+ towards x)
+    and ``across_m`` to its right (towards x when unturned), from ``pivot_enu_m``."""
+    if axis_yaw_rad == 0.0:  # exact: the unturned worlds keep their floats bit for bit
+        return (pivot_enu_m[0] + across_m, pivot_enu_m[1] + along_m)
+    c, s = math.cos(axis_yaw_rad), math.sin(axis_yaw_rad)
+    return (pivot_enu_m[0] + s * along_m + c * across_m, pivot_enu_m[1] + c * along_m - s * across_m)
 
 
 def _gap_obstacles(gap: GapSpec) -> list[ObstacleSpec]:
     offset = gap.width_m / 2.0 + gap.beam_width_m / 2.0
     return [
         ObstacleSpec(name=f"beam_{side}", shape="box", kind="beam",
-                     center_enu_m=(gap.center_x_m + sign * offset, gap.y_m),
-                     size_enu_m=(gap.beam_width_m, gap.beam_depth_m), height_m=gap.height_m)
+                     center_enu_m=_along_across_enu(gap.axis_yaw_rad, (gap.center_x_m, gap.y_m), 0.0,
+                                                    sign * offset),
+                     size_enu_m=(gap.beam_width_m, gap.beam_depth_m), height_m=gap.height_m,
+                     yaw_rad=gap.axis_yaw_rad)
         for side, sign in (("west", -1.0), ("east", 1.0))
     ]
 
@@ -187,8 +243,10 @@ def _passageway_obstacles(p: PassagewaySpec) -> list[ObstacleSpec]:
     offset = p.width_m / 2.0 + p.wall_thickness_m / 2.0
     return [
         ObstacleSpec(name=f"wall_{side}", shape="box", kind="wall",
-                     center_enu_m=(p.center_x_m + sign * offset, p.start_y_m + p.length_m / 2.0),
-                     size_enu_m=(p.wall_thickness_m, p.length_m), height_m=p.height_m)
+                     center_enu_m=_along_across_enu(p.axis_yaw_rad, (p.center_x_m, p.start_y_m),
+                                                    p.length_m / 2.0, sign * offset),
+                     size_enu_m=(p.wall_thickness_m, p.length_m), height_m=p.height_m,
+                     yaw_rad=p.axis_yaw_rad)
         for side, sign in (("west", -1.0), ("east", 1.0))
     ]
 

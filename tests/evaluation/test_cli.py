@@ -22,8 +22,8 @@ def test_list_prints_one_line_per_trial(capsys) -> None:
 
 
 def test_bad_config_override_exits_2_naming_the_key(capsys, tmp_path) -> None:
-    assert cli_main(["--results", str(tmp_path), "--set", "envelope.seed=-1", "--list"]) == 2
-    assert "envelope.seed" in capsys.readouterr().err
+    assert cli_main(["--results", str(tmp_path), "--set", "draws.heldout.seed=-1", "--list"]) == 2
+    assert "draws.heldout.seed" in capsys.readouterr().err
 
 
 def test_run_check_resume_and_write_docs(capsys, tmp_path) -> None:

@@ -334,3 +334,88 @@ def test_a_tilted_guard_band_reaches_a_wall_by_half_its_height_times_the_tilt(
     # the force is normal to the wall: its roll moment about the guard's centre turns the guard back level
     moment_x = -(banded.point_ned_m[2] - flat.point_ned_m[2]) * banded.force_ned_n[1]
     assert math.copysign(1.0, moment_x) == -math.copysign(1.0, roll_deg)
+
+
+def _turned(point_ne: np.ndarray, angle_rad: float) -> np.ndarray:
+    """A horizontal vector (north, east) turned by ``angle_rad`` (+ clockwise seen from above)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([c * point_ne[0] - s * point_ne[1], s * point_ne[0] + c * point_ne[1]])
+
+
+def _box_scene(vehicle: VehicleParams, physics: PhysicsParams, centre_ne: np.ndarray,
+               size_ne: tuple[float, float], vehicle_yaw_rad: float, turn_rad: float, steps: int) -> list:
+    """The vehicle at the origin and one wall box, the whole scene turned by ``turn_rad`` about the
+    vehicle: the box's centre turned, the box itself yawed by it, the vehicle's heading turned too."""
+    c = _turned(centre_ne, turn_rad)
+    world = world_from_mapping({
+        "name": "turned",
+        "obstacles": [{"name": "wall", "kind": "wall", "size_enu_m": [size_ne[1], size_ne[0]],
+                       "height_m": 2.0, "center_enu_m": [float(c[1]), float(c[0])],
+                       "yaw_deg": math.degrees(turn_rad)}],
+    })
+    sim = Simulation(vehicle, physics, world, clamped=True)
+    sim.reset((0.0, 0.0, -1.0 + vehicle.arm_height_m), vehicle_yaw_rad + turn_rad)
+    return sorted(sim.step(steps).contacts, key=lambda k: k.part)
+
+
+@pytest.mark.parametrize("turn_deg", [10.0, -10.0, 37.0])
+@pytest.mark.parametrize("scene", ["guard_on_side_wall", "wall_end_on_link"])
+def test_contacts_on_a_turned_wall_are_the_unturned_contacts_turned(
+    physics: PhysicsParams, scene: str, turn_deg: float
+) -> None:
+    """A turned box is the same wall seen from a turned vehicle: turning the whole scene turns every
+    contact point and force and keeps every penetration (the kernel tests a turned box in its own axes)."""
+    if scene == "guard_on_side_wall":
+        vehicle = VehicleParams()
+        # a long wall along north whose inner face is 1.5 cm inside arm 4's guard (east at yaw 0)
+        face_e = vehicle.arm_length_m + vehicle.guard_radius_m - 0.015
+        centre, size, yaw0 = np.array([0.0, face_e + 0.005]), (1.0, 0.01), 0.0
+        parts = {"guard4"}
+    else:  # the wall end of test_a_box_corner_against_an_arm_link_pushes_normal_to_the_link
+        vehicle = VehicleParams(center_diameter_m=SMALL_CENTRE_M)
+        yaw0, along, overlap = 0.3, 0.03, 0.002
+        link_r = physics.arm_link_radius_m
+        corner = along * np.array([-math.sin(yaw0), math.cos(yaw0)]) + (link_r - overlap) * np.array(
+            [math.cos(yaw0), math.sin(yaw0)])
+        size = (0.02, 0.01)  # (north, east)
+        centre = corner + np.array([size[0] / 2, size[1] / 2])
+        parts = {"arm4"}
+    base = _box_scene(vehicle, physics, centre, size, yaw0, 0.0, 1)
+    assert {c.part for c in base} >= parts, base
+    turn = math.radians(turn_deg)
+    turned = _box_scene(vehicle, physics, centre, size, yaw0, turn, 1)
+    assert [c.part for c in turned] == [c.part for c in base]
+    for a, b in zip(base, turned, strict=True):
+        assert b.penetration_m == pytest.approx(a.penetration_m, abs=1e-9)
+        point = _turned(np.array(a.point_ned_m[:2]), turn)
+        assert np.array(b.point_ned_m[:2]) == pytest.approx(point, abs=1e-9)
+        assert b.point_ned_m[2] == pytest.approx(a.point_ned_m[2], abs=1e-9)
+        force = _turned(np.array(a.force_ned_n[:2]), turn)
+        assert np.array(b.force_ned_n[:2]) == pytest.approx(force, abs=1e-7)
+        assert b.force_ned_n[2] == pytest.approx(a.force_ned_n[2], abs=1e-7)
+    # and after a while of contact the arm folds the same way in both
+    fold_base = _box_scene(vehicle, physics, centre, size, yaw0, 0.0, 20)
+    fold_turned = _box_scene(vehicle, physics, centre, size, yaw0, turn, 20)
+    assert [c.part for c in fold_turned] == [c.part for c in fold_base]
+
+
+def test_a_guard_through_a_turned_wall_is_a_crash(vehicle: VehicleParams, physics: PhysicsParams) -> None:
+    """Tunnelling is judged in the turned box's own axes: a guard centre inside the turned wall crashes,
+    one just outside its turned face (though inside its axis-aligned bounding box) does not."""
+    turn = math.radians(20.0)
+    reach = vehicle.arm_length_m  # arm 4's guard centre, east of the hinge at yaw 0
+    for offset, crashed in ((0.0, True), (0.03, False)):
+        # a thin wall along the turned axis through arm 4's guard centre, moved ``offset`` off it
+        centre = _turned(np.array([0.0, reach]), turn) + offset * np.array([-math.sin(turn), math.cos(turn)])
+        world = world_from_mapping({
+            "name": "through",
+            "obstacles": [{"name": "wall", "kind": "wall", "size_enu_m": [0.01, 0.4], "height_m": 2.0,
+                           "center_enu_m": [float(centre[1]), float(centre[0])], "yaw_deg": 20.0}],
+        })
+        wall = world.obstacles[0]
+        guard = _turned(np.array([0.0, reach]), turn)
+        lo, hi = wall.min_ned_m, wall.max_ned_m
+        assert lo[0] <= guard[0] <= hi[0]  # inside the bounding box along north either way
+        sim = Simulation(vehicle, physics, world, clamped=True)
+        sim.reset((0.0, 0.0, -1.0 + vehicle.arm_height_m), turn)
+        assert sim.step(1).crashed is crashed

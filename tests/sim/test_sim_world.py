@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -107,3 +108,68 @@ def test_physics_rejects_a_step_rate_below_500_hz(tmp_path: Path) -> None:
     path.write_text("schema_version: 1\nphysics:\n  step_rate_hz: 250\n")
     with pytest.raises(ConfigError, match=r"physics\.step_rate_hz: must be >= 500"):
         PhysicsParams.from_yaml(path)
+
+
+def _inner_face_offsets(world, pivot_ne, axis_yaw_rad):
+    """Each wall's (along, across) coordinates of its corners relative to the pivot on the axis."""
+    c, s = math.cos(axis_yaw_rad), math.sin(axis_yaw_rad)
+    out = {}
+    for wall in world.walls:
+        pts = [((n - pivot_ne[0]) * c + (e - pivot_ne[1]) * s, -(n - pivot_ne[0]) * s + (e - pivot_ne[1]) * c)
+               for n, e in wall.corners_ne_m()]
+        out[wall.name] = pts
+    return out
+
+
+@pytest.mark.parametrize("axis_yaw_deg", [10.0, -10.0, 35.0])
+def test_a_turned_passageway_keeps_its_walls_along_the_turned_axis(axis_yaw_deg: float) -> None:
+    width, length, thick, entrance, offset = 0.31, 1.2, 0.01, 0.9, 0.05
+    world = load_world("passageway", [f"passageway.axis_yaw_deg={axis_yaw_deg}",
+                                      f"passageway.width_m={width}", f"passageway.length_m={length}",
+                                      f"passageway.start_y_m={entrance}", f"passageway.center_x_m={offset}"])
+    yaw = math.radians(axis_yaw_deg)
+    assert all(w.yaw_rad == pytest.approx(yaw) for w in world.walls)
+    pivot = (entrance, offset)  # the entrance's centre (NED north, east) stays where it was
+    corners = _inner_face_offsets(world, pivot, yaw)
+    for name, sign in (("wall_west", -1.0), ("wall_east", 1.0)):
+        along = sorted(a for a, _ in corners[name])
+        across = sorted(sign * b for _, b in corners[name])
+        # in the axis' frame each wall runs from the entrance to entrance + length ...
+        assert along == pytest.approx([0.0, 0.0, length, length], abs=1e-12)
+        # ... with its inner face width / 2 from the axis and its outer face one thickness further
+        faces = [width / 2, width / 2, width / 2 + thick, width / 2 + thick]
+        assert across == pytest.approx(faces, abs=1e-12)
+    # points on the axis are width / 2 from both walls; a point beyond a wall's inner face is inside it
+    c, s = math.cos(yaw), math.sin(yaw)
+    for along in (0.05, 0.6, 1.15):
+        n, e = pivot[0] + c * along, pivot[1] + s * along
+        for wall in world.walls:
+            assert wall.signed_distance_m(n, e) == pytest.approx(width / 2, abs=1e-12)
+        east = next(w for w in world.walls if w.name == "wall_east")
+        inside = width / 2 + thick / 2  # across the axis, to the right (east when unturned)
+        assert east.signed_distance_m(n - s * inside, e + c * inside) == pytest.approx(-thick / 2, abs=1e-12)
+    # the bounding boxes cover the turned walls
+    for wall in world.walls:
+        lo, hi = wall.min_ned_m, wall.max_ned_m
+        for n, e in wall.corners_ne_m():
+            assert lo[0] - 1e-12 <= n <= hi[0] + 1e-12 and lo[1] - 1e-12 <= e <= hi[1] + 1e-12
+    assert min(w.min_ned_m[0] for w in world.walls) < entrance  # a turned entrance's far corner is nearer
+
+
+def test_a_turned_gap_turns_its_beams_about_its_centre() -> None:
+    world = load_world("gap", ["gap.axis_yaw_deg=10", "gap.center_x_m=0.02"])
+    yaw = math.radians(10.0)
+    west, east = sorted(world.beams, key=lambda b: b.center_ne_m[1])
+    mid = ((west.center_ne_m[0] + east.center_ne_m[0]) / 2, (west.center_ne_m[1] + east.center_ne_m[1]) / 2)
+    assert mid == pytest.approx((0.5, 0.02))
+    # the line between the beams' centres is perpendicular to the turned axis
+    dn, de = east.center_ne_m[0] - west.center_ne_m[0], east.center_ne_m[1] - west.center_ne_m[1]
+    assert dn * math.cos(yaw) + de * math.sin(yaw) == pytest.approx(0.0, abs=1e-12)
+    assert math.hypot(dn, de) == pytest.approx(0.30 + 0.04)
+    assert all(b.yaw_rad == pytest.approx(yaw) for b in world.beams)
+
+
+def test_an_unturned_world_is_unchanged_by_a_zero_axis_yaw() -> None:
+    assert load_world("passageway", ["passageway.axis_yaw_deg=0"]) == load_world("passageway")
+    with pytest.raises(ConfigError, match="axis_yaw"):
+        load_world("passageway", ["passageway.axis_yaw_deg=75"])

@@ -1,5 +1,9 @@
 """Contact detection against the world's obstacles (vertical prisms: boxes and cylinders).
 
+A box turned about its vertical axis (``OB_TURNED``) is tested in its own axes: the point or segment is
+turned into them, the box's axis-aligned test runs there, and the contact point and normal are turned
+back. Axis-aligned boxes take the direct path, so their arithmetic is what it always was.
+
 Parts: the four guards (rings of radius r_g in the rotor planes, bands of height ``guard_band_height_m``),
 the centre body (a sphere of radius r_c, tested in the horizontal plane) and the four arm links
 (capsules of radius r_link from the hinge axis to the guard ring's inner edge). Each touching pair
@@ -20,12 +24,17 @@ from squeeze_onboard.sim.dynamics.jit import jit
 from squeeze_onboard.sim.dynamics.params import (
     OB_CENTER_E,
     OB_CENTER_N,
+    OB_COS,
     OB_CYLINDER,
     OB_E_MAX,
     OB_E_MIN,
+    OB_HALF_E,
+    OB_HALF_N,
     OB_N_MAX,
     OB_N_MIN,
     OB_RADIUS,
+    OB_SIN,
+    OB_TURNED,
     OB_Z_BOTTOM,
     OB_Z_TOP,
     KernelParams,
@@ -70,7 +79,32 @@ def prism_distance(ob: FloatTable, Gx: float, Gy: float) -> tuple[float, float, 
         if dist <= 0.0:
             return dist - ob[OB_RADIUS], 1.0, 0.0
         return dist - ob[OB_RADIUS], dn / dist, de / dist
-    n0, n1, e0, e1 = ob[OB_N_MIN], ob[OB_N_MAX], ob[OB_E_MIN], ob[OB_E_MAX]
+    if ob[OB_TURNED] != 0.0:
+        ln, le = to_box_axes(ob, Gx - ob[OB_CENTER_N], Gy - ob[OB_CENTER_E])
+        dist, un, ue = rect_distance(ln, le, -ob[OB_HALF_N], ob[OB_HALF_N], -ob[OB_HALF_E], ob[OB_HALF_E])
+        un, ue = from_box_axes(ob, un, ue)
+        return dist, un, ue
+    return rect_distance(Gx, Gy, ob[OB_N_MIN], ob[OB_N_MAX], ob[OB_E_MIN], ob[OB_E_MAX])
+
+
+@jit
+def to_box_axes(ob: FloatTable, dn: float, de: float) -> tuple[float, float]:
+    """A horizontal vector (north, east) [m] in a turned box's own axes."""
+    c, s = ob[OB_COS], ob[OB_SIN]
+    return c * dn + s * de, -s * dn + c * de
+
+
+@jit
+def from_box_axes(ob: FloatTable, a: float, b: float) -> tuple[float, float]:
+    """A vector in a turned box's own axes back in (north, east)."""
+    c, s = ob[OB_COS], ob[OB_SIN]
+    return c * a - s * b, s * a + c * b
+
+
+@jit
+def rect_distance(Gx: float, Gy: float, n0: float, n1: float, e0: float, e1: float
+                  ) -> tuple[float, float, float]:
+    """(signed distance [m] of (Gx, Gy) from the rectangle [n0, n1] x [e0, e1], outward unit normal)."""
     qn = n0 if Gx < n0 else (n1 if Gx > n1 else Gx)
     qe = e0 if Gy < e0 else (e1 if Gy > e1 else Gy)
     dn, de = Gx - qn, Gy - qe
@@ -199,8 +233,19 @@ def part_contacts(p: KernelParams, obstacles: FloatTable, R: Mat3, x: Vec3, geo:
 @jit
 def segment_crosses_box(ax: float, ay: float, sx: float, sy: float, ob: FloatTable) -> bool:
     """Whether the 2-D segment A + t s, t in [0, 1], passes through the box's interior (Liang-Barsky)."""
+    if ob[OB_TURNED] != 0.0:
+        la, lb = to_box_axes(ob, ax - ob[OB_CENTER_N], ay - ob[OB_CENTER_E])
+        ls, lt = to_box_axes(ob, sx, sy)
+        return segment_crosses_rect(la, lb, ls, lt, -ob[OB_HALF_N], ob[OB_HALF_N], -ob[OB_HALF_E],
+                                    ob[OB_HALF_E])
+    return segment_crosses_rect(ax, ay, sx, sy, ob[OB_N_MIN], ob[OB_N_MAX], ob[OB_E_MIN], ob[OB_E_MAX])
+
+
+@jit
+def segment_crosses_rect(ax: float, ay: float, sx: float, sy: float, n0: float, n1: float, e0: float,
+                         e1: float) -> bool:
+    """Whether the segment A + t s, t in [0, 1], passes through the rectangle's interior."""
     t0, t1 = 0.0, 1.0
-    n0, n1, e0, e1 = ob[OB_N_MIN], ob[OB_N_MAX], ob[OB_E_MIN], ob[OB_E_MAX]
     for side in range(4):
         if side == 0:
             pd, qd = -sx, ax - n0
@@ -252,7 +297,21 @@ def link_to_box(ob: FloatTable, ax: float, ay: float, sx: float, sy: float, ss: 
     """(distance [m], closest point S (n, e), unnormalised direction from the box, segment parameter) of
     the segment A + t s and the box: the closest pair is an endpoint with the box or a box corner with
     the segment."""
-    n0, n1, e0, e1 = ob[OB_N_MIN], ob[OB_N_MAX], ob[OB_E_MIN], ob[OB_E_MAX]
+    if ob[OB_TURNED] != 0.0:
+        la, lb = to_box_axes(ob, ax - ob[OB_CENTER_N], ay - ob[OB_CENTER_E])
+        ls, lt = to_box_axes(ob, sx, sy)
+        dist, Sa, Sb, ua, ub, ts = link_to_rect(la, lb, ls, lt, ss, -ob[OB_HALF_N], ob[OB_HALF_N],
+                                                -ob[OB_HALF_E], ob[OB_HALF_E])
+        Sn, Se = from_box_axes(ob, Sa, Sb)
+        un, ue = from_box_axes(ob, ua, ub)
+        return dist, Sn + ob[OB_CENTER_N], Se + ob[OB_CENTER_E], un, ue, ts
+    return link_to_rect(ax, ay, sx, sy, ss, ob[OB_N_MIN], ob[OB_N_MAX], ob[OB_E_MIN], ob[OB_E_MAX])
+
+
+@jit
+def link_to_rect(ax: float, ay: float, sx: float, sy: float, ss: float, n0: float, n1: float, e0: float,
+                 e1: float) -> tuple[float, float, float, float, float, float]:
+    """``link_to_box`` against the rectangle [n0, n1] x [e0, e1]."""
     best = math.inf
     Sx = Sy = un = ue = ts = 0.0
     for c in range(6):

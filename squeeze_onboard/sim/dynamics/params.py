@@ -17,11 +17,14 @@ from squeeze_onboard.sim.params import PhysicsParams
 from squeeze_onboard.sim.world import World
 
 # Columns of the obstacle table (one row per obstacle, a vertical prism)
-OB_CYLINDER = 0  # 1.0: a cylinder, 0.0: an axis-aligned box
-OB_N_MIN, OB_N_MAX, OB_E_MIN, OB_E_MAX = 1, 2, 3, 4  # bounding box [m, NED]
+OB_CYLINDER = 0  # 1.0: a cylinder, 0.0: a box
+OB_N_MIN, OB_N_MAX, OB_E_MIN, OB_E_MAX = 1, 2, 3, 4  # bounding box [m, NED] (a turned box's: larger)
 OB_CENTER_N, OB_CENTER_E, OB_RADIUS = 5, 6, 7  # [m]; the radius of a cylinder
 OB_Z_TOP, OB_Z_BOTTOM = 8, 9  # [m, NED]: z_top < z_bottom
-OB_COLUMNS = 10
+OB_TURNED = 10  # 1.0: a box turned about its centre (contacts in its own axes), 0.0: axis-aligned
+OB_COS, OB_SIN = 11, 12  # cos and sin of the box's yaw (its first axis from north, + towards east)
+OB_HALF_N, OB_HALF_E = 13, 14  # [m] the box's half extents along its own axes
+OB_COLUMNS = 15
 
 
 class KernelParams(NamedTuple):
@@ -142,12 +145,13 @@ def params_from_array(a: NDArray[np.float64]) -> KernelParams:
 
 
 def obstacle_table(world: World) -> NDArray[np.float64]:
-    """The world's obstacles as rows of ``OB_COLUMNS`` floats, in the world's order (shape (n, 10))."""
+    """The world's obstacles as rows of ``OB_COLUMNS`` floats, in the world's order (shape (n, 15))."""
     rows = [
         (1.0 if o.shape == "cylinder" else 0.0,
-         o.center_ne_m[0] - o.half_size_ne_m[0], o.center_ne_m[0] + o.half_size_ne_m[0],
-         o.center_ne_m[1] - o.half_size_ne_m[1], o.center_ne_m[1] + o.half_size_ne_m[1],
-         o.center_ne_m[0], o.center_ne_m[1], o.radius_m, o.z_top_ned_m, o.z_bottom_ned_m)
+         o.min_ned_m[0], o.max_ned_m[0], o.min_ned_m[1], o.max_ned_m[1],
+         o.center_ne_m[0], o.center_ne_m[1], o.radius_m, o.z_top_ned_m, o.z_bottom_ned_m,
+         1.0 if o.shape == "box" and o.yaw_rad != 0.0 else 0.0, math.cos(o.yaw_rad), math.sin(o.yaw_rad),
+         o.half_size_ne_m[0], o.half_size_ne_m[1])
         for o in world.obstacles
     ]
     return np.array(rows, dtype=float).reshape(len(rows), OB_COLUMNS)

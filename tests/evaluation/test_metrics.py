@@ -222,3 +222,23 @@ def test_flying_beside_the_opening_is_going_around_not_through() -> None:
     m = traced.evaluate(span, syn.goal_ned_m + np.array([0.0, -0.2, 0.0]), PARAMS)
     assert not m.passed_obstacle and not m.success and not m.reached_goal
     assert evaluate(dataclasses.replace(syn, trace=traced)).passed_obstacle  # unbounded span: no check
+
+
+def test_a_turned_opening_is_judged_along_its_own_axis() -> None:
+    """A passage turned 10 deg: a CG following its axis stays inside the opening; a CG flying straight
+    north leaves it through the side (it went around the east wall's end, not through the passage)."""
+    from squeeze_onboard.evaluation.runners import obstacle_span_of
+    from squeeze_onboard.sim.world import load_world
+
+    world = load_world("passageway", ["passageway.axis_yaw_deg=10", "passageway.length_m=1.5"])
+    span = obstacle_span_of(world)
+    yaw = math.radians(10.0)
+    assert span.axis_yaw_rad == pytest.approx(yaw)
+    along = np.linspace(0.0, 1.5, 50)
+    north = 0.8 + along * math.cos(yaw)
+    assert not metrics_mod.went_around(north, along * math.sin(yaw), span)
+    assert metrics_mod.went_around(north, np.zeros_like(north), span)  # 0.26 m off the axis at the exit
+    # the same numbers with the opening unturned are the other way round
+    straight = obstacle_span_of(load_world("passageway", ["passageway.length_m=1.5"]))
+    assert metrics_mod.went_around(north, along * math.sin(yaw), straight)
+    assert not metrics_mod.went_around(north, np.zeros_like(north), straight)

@@ -9,6 +9,7 @@ goal within tolerance, no crash, arms folded in the obstacle and back to 90 deg 
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import logging
 import math
@@ -268,7 +269,9 @@ def run_demo(
         _stop(sim)
     wall_s = time.monotonic() - t0
     flight_logs = sorted(out_dir.glob("flight-*.csv"))
-    summary = summarize(out_dir / "ground_truth.csv", flight_logs[-1] if flight_logs else None, world)
+    summary = summarize(
+        out_dir / "ground_truth.csv", flight_logs[-1] if flight_logs else None, world, _world_edits(sim_extra)
+    )
     summary.update(
         {
             "world": world,
@@ -334,11 +337,24 @@ def overshoot_m(
     return max(0.0, max(past))
 
 
-def summarize(truth_csv: Path, flight_log: Path | None, world: str) -> dict[str, Any]:
-    """Success, height loss, time in the obstacle, peak fold, yaw change: from the simulator's truth."""
+def _world_edits(sim_extra: list[str] | None) -> list[str]:
+    """The ``--set world.KEY=VALUE`` edits among squeeze-sim's extra arguments, as world overrides."""
+    args = list(sim_extra or ())
+    return [
+        value.removeprefix("world.")
+        for flag, value in itertools.pairwise(args)
+        if flag == "--set" and value.startswith("world.")
+    ]
+
+
+def summarize(
+    truth_csv: Path, flight_log: Path | None, world: str, world_overrides: list[str] | None = None
+) -> dict[str, Any]:
+    """Success, height loss, time in the obstacle, peak fold, yaw change: from the simulator's truth, in
+    the world as flown (its file with squeeze-sim's ``world.*`` overrides)."""
     from squeeze_onboard.sim.world import load_world
 
-    w = load_world(world)
+    w = load_world(world, world_overrides or [])
     spec = load_mission_file(REPO_ROOT / "config" / "missions" / f"{world}.yaml")
     if not truth_csv.is_file():
         return {"success": False, "reason": f"no ground truth at {truth_csv}"}

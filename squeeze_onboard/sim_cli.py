@@ -284,6 +284,8 @@ def _stats_line(stats: RunStats | Px4RunStats) -> str:
     if isinstance(stats, Px4RunStats):
         return line + f", {stats.actuator_timeouts} steps PX4 did not answer in time"
     line += f", loop busy {100 * stats.busy_fraction:.0f} %"
+    if stats.ticks:
+        line += f", CPU {1e6 * stats.cpu_s / stats.ticks:.0f} us per tick"
     if stats.signing is not None:
         c = stats.signing
         line += (

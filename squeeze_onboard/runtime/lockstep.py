@@ -217,6 +217,7 @@ class LockstepGate:
         self.resyncs = 0
         self.protocol_errors = 0
         self._watch: threading.Thread | None = None
+        self._cpu_at_attach_s = 0.0  # the process's CPU time at HELLO (time.process_time, all threads)
 
     # ---------------------------------------------------------------- lifecycle
     def start(self, inputs_ready: Callable[[], bool]) -> None:
@@ -248,7 +249,11 @@ class LockstepGate:
         for channel in held:
             for fn, args in channel:
                 self._loop.call_soon(fn, *args)
-        log.info("lockstep: detached from the simulator's clock at t = %.3f s", self._loop.time())
+        cpu_s = time.process_time() - self._cpu_at_attach_s
+        log.info(
+            "lockstep: detached from the simulator's clock at t = %.3f s after %d ticks; process CPU %.0f us"
+            " per tick", self._loop.time(), self.ticks, 1e6 * cpu_s / max(1, self.ticks),
+        )
 
     def close(self) -> None:
         if self._closed.is_set():
@@ -269,6 +274,7 @@ class LockstepGate:
             log.warning("lockstep: inputs not open after %.1f s; attaching anyway", self._attach_timeout_s)
         with self._lock:  # what was read before HELLO (the NatNet handshake) is not the simulator's count
             self._offset = list(self._consumed)
+        self._cpu_at_attach_s = time.process_time()
         self._sock.sendto(encode_control(Kind.HELLO, os.getpid()), self._simulator)
         self._attached = True
         log.info("lockstep: attached to the simulator's clock at %s:%d", *self._simulator)

@@ -68,6 +68,7 @@ class RunStats:
     overruns: int
     busy_fraction: float  # loop work time / wall time
     signing: SigningCounters | None = None  # the links' signing verdicts (None: signing never on)
+    cpu_s: float = 0.0  # the process's CPU time over the run (all threads; time.process_time)
 
 
 class SimRunner:
@@ -305,6 +306,7 @@ class SimRunner:
     ) -> RunStats:
         """Run until ``duration_s`` of sim time has passed (None = forever) or ``should_stop()``."""
         wall0 = time.monotonic()
+        cpu0 = time.process_time()
         if self.clock is not None:
             self._hold_for_app(should_stop)
         sim0 = self.sim.time_s
@@ -343,6 +345,7 @@ class SimRunner:
             self.overruns,
             (self._busy_s - busy0) / wall if wall > 0.0 else 0.0,
             replace(self.signing.counters) if self.signing.active or self._signing_refused() else None,
+            time.process_time() - cpu0,
         )
 
     def _signing_refused(self) -> bool:

@@ -52,6 +52,12 @@ class ArmImuPtyCounters:
     bytes_written: int = 0  # everything that went onto the line (frames, parts of frames, garbage)
 
 
+def _clip3(v: tuple[float, ...], limit: float) -> tuple[float, float, float]:
+    """np.clip(v, -limit, limit) of a 3-vector (NaN stays NaN), as floats."""
+    x, y, z = (min(max(c, -limit), limit) for c in v)
+    return x, y, z
+
+
 class ArmImuPty:
     """Two arm IMUs behind one hub, streaming on a pty (see module doc)."""
 
@@ -196,17 +202,17 @@ class ArmImuPty:
                 self.counters.frames_dropped_random += 1
                 continue
             status = 0
-            g = gyro[arm]
-            a = accel[arm]
-            if np.any(np.abs(g) > p.gyro_range_rad_s):
+            # plain floats: numpy's any/abs/clip on three numbers cost more than the rest of the frame
+            g = tuple(gyro[arm].tolist())
+            a = tuple(accel[arm].tolist())
+            if any(abs(x) > p.gyro_range_rad_s for x in g):
                 status |= STATUS_GYRO_SATURATED
-                g = np.clip(g, -p.gyro_range_rad_s, p.gyro_range_rad_s)
-            if np.any(np.abs(a) > p.accel_range_m_s2):
+                g = _clip3(g, p.gyro_range_rad_s)
+            if any(abs(x) > p.accel_range_m_s2 for x in a):
                 status |= STATUS_ACCEL_SATURATED
-                a = np.clip(a, -p.accel_range_m_s2, p.accel_range_m_s2)
+                a = _clip3(a, p.accel_range_m_s2)
             frame = encode_frame(arm_index=arm, sequence=seq, board_time_us=board_us,
-                                 gyro_arm_rad_s=tuple(g.tolist()), accel_arm_m_s2=tuple(a.tolist()),
-                                 status=status)
+                                 gyro_arm_rad_s=g, accel_arm_m_s2=a, status=status)
             if garbage:  # as many bytes as the frame, none of them the hub's
                 frame = self._garbage_rng.integers(0, 256, len(frame), dtype=np.uint8).tobytes()
                 self.counters.garbage_bytes_written += len(frame)
@@ -220,19 +226,28 @@ class ArmImuPty:
                 self._queue.popleft()
                 self.counters.frames_dropped_full += 1
             return 0
+        due: list[bytes] = []
         while self._queue and self._queue[0][0] <= sim_time_s:
-            _, frame = self._queue.popleft()
-            if self._pending:  # the previous frame went out only in part: keep frames whole
+            due.append(self._queue.popleft()[1])
+        if not due:
+            return 0
+        # One write for all the frames due (a system call, and a wake-up of the reader, per tick rather
+        # than per frame, as a USB serial adapter hands over what it buffered). What the line took is
+        # what frame-by-frame writes would have put on it: whole frames, then at most one frame in part
+        # (its tail pending), and the frames after it dropped whole.
+        n = self._write(due[0] if len(due) == 1 else b"".join(due))
+        start = 0
+        for frame in due:
+            end = start + len(frame)
+            if end <= n:
+                written += 1
+            elif start < n:
+                self._pending = frame[n - start :]
+                written += 1
+            else:
                 self.counters.frames_dropped_full += 1
-                continue
-            n = self._write(frame)
-            if n == 0:
-                self.counters.frames_dropped_full += 1
-                continue
-            if n < len(frame):
-                self._pending = frame[n:]
-            self.counters.frames_written += 1
-            written += 1
+            start = end
+        self.counters.frames_written += written
         return written
 
     def _write_pending(self) -> bool:

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from squeeze_onboard.mockpx4.constants import ONE_G_M_S2 as GRAVITY_M_S2
 from squeeze_onboard.mockpx4.rotations import (
+    cross3,
     quat_multiply,
     quat_normalize,
     quat_to_rotation,
@@ -112,7 +113,7 @@ class VisionEkf:
         # Trust the accelerometer for tilt only near 1 g (it also measures manoeuvres).
         if 0.5 * GRAVITY_M_S2 < fn < 1.5 * GRAVITY_M_S2:
             up_pred = R[2, :] * -1.0  # world "up" (-e3) seen in the body frame: R^T (-e3)
-            correction += self.tuning.attitude_acc_gain_rad_s * np.cross(accel_frd_m_s2 / fn, up_pred)
+            correction += self.tuning.attitude_acc_gain_rad_s * cross3(accel_frd_m_s2 / fn, up_pred)
         yaw_fresh = ev_ctrl & EV_CTRL_YAW and now_s - self._last_sample_s < self.tuning.valid_timeout_s
         if yaw_fresh:
             yaw_err = self._pending_yaw_err

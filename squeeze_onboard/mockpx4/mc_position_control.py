@@ -38,6 +38,8 @@ class McPositionControl:
         self.params = params
         self._pos_ctl = PositionControl()
         self.collective = 0.0  # the last cycle's collective thrust, kept by offboard without thrust
+        self._gains: PositionGains | None = None
+        self._gains_version = -1
 
     def reset(self) -> None:
         self._pos_ctl.reset()
@@ -47,6 +49,13 @@ class McPositionControl:
         self._pos_ctl.reset()
 
     def gains(self) -> PositionGains:
+        """MPC_*, as of ParamStore.version (15 parameter reads and a dataclass each 4 ms otherwise)."""
+        if self._gains is None or self._gains_version != self.params.version:
+            self._gains = self._read_gains()
+            self._gains_version = self.params.version
+        return self._gains
+
+    def _read_gains(self) -> PositionGains:
         g = self.params.get
         return PositionGains(
             g("MPC_XY_P"),

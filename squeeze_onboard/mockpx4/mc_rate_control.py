@@ -29,6 +29,10 @@ class McRateControl:
         self._att_ctl = AttitudeControl()
         self._rate_ctl = RateControl()
         self.squeeze = self._build_squeeze_loop(p) if p.firmware == "squeeze" else None
+        # The gains as of ParamStore.version: ~40 parameter reads and two dataclasses each 4 ms otherwise.
+        self._gains_version = -1
+        self._attitude_gains: AttitudeGains | None = None
+        self._rate_gains: RateGains | None = None
 
     def _build_squeeze_loop(self, p: AutopilotParams) -> SqueezeAttitudeLoop:
         """The squeeze firmware's nominal layout is the airframe's CA_ROTOR* (PX4 parameters, as data)."""
@@ -42,6 +46,23 @@ class McRateControl:
         self.allocation.reset()
 
     def attitude_gains(self) -> AttitudeGains:
+        self._refresh_gains()
+        assert self._attitude_gains is not None
+        return self._attitude_gains
+
+    def rate_gains(self) -> RateGains:
+        """MC_*RATE_* with K folded in: PX4's K*(P, I, D) form."""
+        self._refresh_gains()
+        assert self._rate_gains is not None
+        return self._rate_gains
+
+    def _refresh_gains(self) -> None:
+        if self._gains_version != self.params.version:
+            self._attitude_gains = self._read_attitude_gains()
+            self._rate_gains = self._read_rate_gains()
+            self._gains_version = self.params.version
+
+    def _read_attitude_gains(self) -> AttitudeGains:
         g = self.params.get
         return AttitudeGains(
             g("MC_ROLL_P"),
@@ -55,8 +76,7 @@ class McRateControl:
             ),
         )
 
-    def rate_gains(self) -> RateGains:
-        """MC_*RATE_* with K folded in: PX4's K*(P, I, D) form."""
+    def _read_rate_gains(self) -> RateGains:
         g = self.params.get
         axes = ("ROLL", "PITCH", "YAW")
         k = [g(f"MC_{a}RATE_K") for a in axes]

@@ -69,6 +69,7 @@ class ParamStore:
         self._names = list(self._defs)
         self._values: dict[str, float] = {n: self._coerce(d, d.default) for n, d in self._defs.items()}
         self._listeners: list[Callable[[str, float], None]] = []
+        self.version = 0  # counts changes: what is derived from the values holds while this is unchanged
 
     @staticmethod
     def _coerce(d: ParamDef, value: float) -> float:
@@ -117,6 +118,7 @@ class ParamStore:
         changed = stored != self._values[name]
         self._values[name] = stored
         if changed:
+            self.version += 1
             for listener in self._listeners:
                 listener(name, stored)
         return stored

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from squeeze_onboard.mockpx4.constants import ONE_G_M_S2 as GRAVITY_M_S2
 from squeeze_onboard.mockpx4.rotations import (
+    cross3,
     quat_conjugate,
     quat_multiply,
     quat_to_rotation,
@@ -30,6 +31,8 @@ from squeeze_onboard.mockpx4.rotations import (
 
 FloatArray = NDArray[np.float64]
 
+_E1 = np.array([1.0, 0.0, 0.0])
+_E2 = np.array([0.0, 1.0, 0.0])
 _E3 = np.array([0.0, 0.0, 1.0])
 
 
@@ -155,7 +158,7 @@ def thrust_to_attitude(thrust_ned: FloatArray, yaw_rad: float) -> tuple[FloatArr
     norm = float(np.linalg.norm(thrust_ned))
     body_z = -thrust_ned / norm if norm > 1e-6 else _E3.copy()
     y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
-    body_x = np.cross(y_c, body_z)
+    body_x = cross3(y_c, body_z)
     if body_z[2] < 0.0:
         body_x = -body_x
     nx = float(np.linalg.norm(body_x))
@@ -163,7 +166,7 @@ def thrust_to_attitude(thrust_ned: FloatArray, yaw_rad: float) -> tuple[FloatArr
         body_x = np.array([1.0, 0.0, 0.0])
     else:
         body_x /= nx
-    body_y = np.cross(body_z, body_x)
+    body_y = cross3(body_z, body_x)
     R = np.column_stack([body_x, body_y, body_z])
     return rotation_to_quat(R), norm
 
@@ -179,11 +182,11 @@ class AttitudeGains:
 
 def _quat_between(a: FloatArray, b: FloatArray) -> FloatArray:
     """Shortest rotation taking unit vector a to unit vector b (PX4 Quatf(a, b))."""
-    cr = np.cross(a, b)
+    cr = cross3(a, b)
     dt = float(a @ b)
     if dt < -1.0 + 1e-5 and float(np.linalg.norm(cr)) < 1e-5:
         # 180 deg: rotate about any axis orthogonal to a.
-        axis = np.cross(a, [1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.cross(a, [0.0, 1.0, 0.0])
+        axis = cross3(a, _E1) if abs(a[0]) < 0.9 else cross3(a, _E2)
         axis /= np.linalg.norm(axis)
         return np.array([0.0, *axis])
     q = np.array([dt + math.sqrt(float(a @ a) * float(b @ b)), *cr])

@@ -19,6 +19,14 @@ def wrap_pi(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a x b for 3-vectors: np.cross's own products and differences (so the same bits), without its
+    axis handling, which costs ~15 us a call against ~1 us here (four calls per 4 ms autopilot step)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def quat_normalize(q: FloatArray) -> FloatArray:
     n = float(np.linalg.norm(q))
     if not n > 0.0:

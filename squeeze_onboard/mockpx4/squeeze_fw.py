@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from squeeze_onboard.mockpx4.ekf import EkfOutput
 from squeeze_onboard.mockpx4.params import AutopilotParams
-from squeeze_onboard.mockpx4.rotations import quat_to_rotation
+from squeeze_onboard.mockpx4.rotations import cross3, quat_to_rotation
 
 FloatArray = NDArray[np.float64]
 
@@ -217,7 +217,7 @@ class SqueezeAttitudeLoop:
         e_omega = omega - omega_d_body
         zeta_d = -_hat(omega) @ omega_d_body
         pd = self._k_r * e_r + self._k_omega * e_omega
-        torque = J @ (-pd + zeta_d) + np.cross(omega, J @ omega)
+        torque = J @ (-pd + zeta_d) + cross3(omega, J @ omega)
         # Integral action on the PD error (Goodarzi, Lee, Leok 2013, "Geometric nonlinear PID control of
         # a quadrotor UAV on SE(3)"): the paper's law has none, so a steady torque (a guard pressed on a
         # wall below the CG, a CG estimate off by a few mm) would leave a steady attitude error.

@@ -48,9 +48,12 @@ from squeeze_onboard.sim_config import SimConfig
 from squeeze_onboard.simulator.lockstep import LockstepServer
 
 # Lockstep (docs/LOCKSTEP.md), wall-clock seconds: an attached app silent this long is given up on;
-# how often the wait looks at the socket and at the app's process; how often a hold reports itself.
+# how often the hold at t = 0 looks for a HELLO; how often the wait for an ACK (which returns the moment
+# it comes) looks whether the app's process still lives (a read of /proc: once per tick when it was
+# 2 ms, as often as a tick took longer); how often a hold reports itself.
 LOCKSTEP_ACK_TIMEOUT_S = 30.0
 LOCKSTEP_POLL_S = 0.002
+LOCKSTEP_ALIVE_POLL_S = 0.05
 LOCKSTEP_HOLD_REPORT_S = 10.0
 # Behind the wall clock by more than this, the loop stops trying to catch up and re-anchors its clock
 # (the overrun is counted and reported) instead of running a burst of fast-forward physics.
@@ -131,7 +134,7 @@ class SimRunner:
             if clock_port is not None:
                 self.clock = LockstepServer(
                     config.autopilot.bind_host, clock_port,
-                    ack_timeout_s=LOCKSTEP_ACK_TIMEOUT_S, poll_s=LOCKSTEP_POLL_S,
+                    ack_timeout_s=LOCKSTEP_ACK_TIMEOUT_S, poll_s=LOCKSTEP_ALIVE_POLL_S,
                 )
             self._open_endpoints(enable_sensors, vehicle)
             if self.log_dir is not None:

@@ -25,6 +25,7 @@ from squeeze_onboard.settings.loader import add_override_argument
 from squeeze_onboard.sim.world import load_world
 from squeeze_onboard.sim_config import load_sim_config, load_vehicle
 from squeeze_onboard.simulator.runner import RunStats, SimRunner
+from squeeze_onboard.simulator.stage_times import instrument
 
 DEFAULT_SIM_CONFIG = Path("config/sim.yaml")
 DEFAULT_VEHICLE_CONFIG = Path("config/squeeze.yaml")
@@ -103,6 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--rigid", action="store_true", help="lock both arms unfolded (a conventional quadrotor)")
     p.add_argument("--seed", type=int, default=0, help="seed of the autopilot sensor noise and physics (0)")
+    p.add_argument(
+        "--stage-times",
+        action="store_true",
+        help="time each stage of a tick and print the means per tick on exit (simulator/stage_times.py)",
+    )
     p.add_argument(
         "--speed",
         type=float,
@@ -319,9 +325,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             runner.write_info_file(args.info_file)
         if not args.quiet:
             print(_describe(runner), flush=True)
+        stages = instrument(runner) if args.stage_times and isinstance(runner, SimRunner) else None
         stats = runner.run(args.duration, lambda: stop)
         if not args.quiet:
             print(f"squeeze-sim: stopped: {_stats_line(stats)}", flush=True)
+        if stages is not None:
+            print(f"squeeze-sim: stage times: {stages.report(stats.ticks)}", flush=True)
     except Px4SitlError as exc:
         print(f"squeeze-sim: error: {exc}", file=sys.stderr)
         return 1

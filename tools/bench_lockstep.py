@@ -10,13 +10,17 @@ same file. Each run also reports the CPU time per tick of each process, as each 
 the simulator's over its whole run (``squeeze-sim: stopped: ... CPU N us per tick``), the app's from its
 HELLO to its BYE (``lockstep: detached ... process CPU N us per tick``), all threads.
 
+``--stages`` has the simulator time each stage of its tick (``squeeze-sim --stage-times``) and reports
+the means per tick (wall time, in the simulator's process).
+
 ``--profile`` samples both processes of the first run with py-spy (``pip install py-spy``; ``record
 --nonblocking --gil``: the thread holding the GIL, so Python's own work, not the system calls that
 release it) and prints, per process, the time per tick in named stages (a function and everything it
 calls) and the functions with the most time of their own. The samples are written to the output folder
 (``profile-sim.txt``, ``profile-app.txt``, py-spy's raw format).
 
-    tools/bench_lockstep.py [--world passageway] [--seed 0] [--runs 2] [--load 0] [--json] [--profile]
+    tools/bench_lockstep.py [--world passageway] [--seed 0] [--runs 2] [--load 0] [--json] [--stages]
+                            [--profile]
 
 Goal (issue 23): a passageway flight at 10x real time or more on this 2-core machine; the ground truth
 of every run identical, loaded or not. Exit status 1 when the runs' ground truths differ or a flight
@@ -50,6 +54,7 @@ CONFIG = ROOT / "config" / "squeeze.yaml"
 FLIGHT_TIMEOUT_S = 600.0  # wall s: a lockstep flight on a loaded host may run slower than real time
 TICK_S = 0.004  # the simulator's autopilot period (config/sim.yaml autopilot.loop_rate_hz 250 Hz)
 SIM_CPU_RE = re.compile(r"squeeze-sim: stopped: .* CPU (\d+) us per tick")
+STAGES_RE = re.compile(r"squeeze-sim: stage times: (.*) \(us per tick\)")
 APP_CPU_RE = re.compile(r"lockstep: detached .* after (\d+) ticks; process CPU (\d+) us per tick")
 PROFILE_RATE_HZ = 500  # py-spy samples per second
 WATCH_PERIOD_S = 0.02  # how often --profile looks for the flight's processes
@@ -221,7 +226,7 @@ def last_sim_time_s(csv_path: Path) -> float:
     return float(last.split(",", 1)[0])
 
 
-def fly_once(world: str, seed: int, out_dir: Path) -> dict[str, Any]:
+def fly_once(world: str, seed: int, out_dir: Path, stages: bool = False) -> dict[str, Any]:
     summary = run_demo(
         world=world,
         mode=None,
@@ -230,7 +235,7 @@ def fly_once(world: str, seed: int, out_dir: Path) -> dict[str, Any]:
         overrides=[],
         timeout_s=FLIGHT_TIMEOUT_S,
         plots=False,
-        sim_extra=["--seed", str(seed)],
+        sim_extra=["--seed", str(seed), *(["--stage-times"] if stages else [])],
         lockstep=True,
     )
     truth = Path(summary["ground_truth_csv"]) if summary.get("ground_truth_csv") else None
@@ -240,6 +245,12 @@ def fly_once(world: str, seed: int, out_dir: Path) -> dict[str, Any]:
     wall_s = float(summary["wall_time_s"])
     sim_cpu = SIM_CPU_RE.search((out_dir / "sim.log").read_text(errors="replace"))
     app_cpu = APP_CPU_RE.search((out_dir / "app.log").read_text(errors="replace"))
+    stage_line = STAGES_RE.search((out_dir / "sim.log").read_text(errors="replace"))
+    sim_stages = {}
+    if stage_line:
+        for item in stage_line.group(1).split(", "):
+            name, _, us = item.rpartition(" ")
+            sim_stages[name] = int(us)
     return {
         "success": bool(summary["success"]),
         "app_exit_status": summary.get("app_exit_status"),
@@ -252,6 +263,7 @@ def fly_once(world: str, seed: int, out_dir: Path) -> dict[str, Any]:
         "sim_cpu_us_per_tick": int(sim_cpu.group(1)) if sim_cpu else None,
         "app_ticks": int(app_cpu.group(1)) if app_cpu else None,
         "app_cpu_us_per_tick": int(app_cpu.group(2)) if app_cpu else None,
+        **({"sim_stages_us_per_tick": sim_stages} if stages else {}),
     }
 
 
@@ -262,6 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", type=int, default=2, help="flights of the same seed (2)")
     p.add_argument("--load", type=int, default=0, help="busy loops running beside the flights (0)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--stages", action="store_true", help="the simulator times the stages of its tick")
     p.add_argument("--profile", action="store_true", help="py-spy both processes of the first run")
     p.add_argument("--top", type=int, default=25, help="--profile: functions listed per process (25)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default: a temporary one)")
@@ -275,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
         for i in range(args.runs):
             if args.profile and i == 0:
                 with Profiler(out / "run0") as prof:
-                    runs.append(fly_once(args.world, args.seed, out / "run0"))
+                    runs.append(fly_once(args.world, args.seed, out / "run0", args.stages))
                 ticks = runs[0].get("ticks") or 1
                 profile = {
                     role: profile_summary(path, role, ticks, args.top)
@@ -283,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
                     if path.is_file()
                 }
             else:
-                runs.append(fly_once(args.world, args.seed, out / f"run{i}"))
+                runs.append(fly_once(args.world, args.seed, out / f"run{i}", args.stages))
     digests = {r.get("ground_truth_sha256") for r in runs}
     result = {
         "world": args.world,
@@ -311,6 +324,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['app_cpu_us_per_tick'] or '?':>11}  {r['ground_truth_sha256'][:16]}"
             )
         print(f"identical ground truth: {result['identical_ground_truth']}")
+        for i, r in enumerate(runs):
+            if r.get("sim_stages_us_per_tick"):
+                items = ", ".join(f"{k} {v}" for k, v in r["sim_stages_us_per_tick"].items())
+                print(f"run {i}, simulator stages (us per tick): {items}")
         for role, prof in profile.items():
             print(f"\n{role}: py-spy --gil, {prof['gil_held_us_per_tick']:.0f} us per tick holding the GIL")
             for label, us in prof["stages_us_per_tick"].items():

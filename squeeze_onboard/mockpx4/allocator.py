@@ -145,15 +145,15 @@ class ControlAllocator:
 def _gain(direction: FloatArray, u: FloatArray, lo: FloatArray, hi: FloatArray) -> float:
     k_min = 0.0
     k_max = 0.0
-    for i in range(u.shape[0]):
-        d = direction[i]
+    # on floats: the same arithmetic as on the arrays' elements, without a numpy scalar per operation
+    for d, ui, lo_i, hi_i in zip(direction.tolist(), u.tolist(), lo.tolist(), hi.tolist(), strict=True):
         if abs(d) < _EPS:
             continue
-        if u[i] < lo[i]:
-            k = (lo[i] - u[i]) / d
+        if ui < lo_i:
+            k = (lo_i - ui) / d
             k_min, k_max = min(k_min, k), max(k_max, k)
-        if u[i] > hi[i]:
-            k = (hi[i] - u[i]) / d
+        if ui > hi_i:
+            k = (hi_i - ui) / d
             k_min, k_max = min(k_min, k), max(k_max, k)
     return k_min + k_max
 

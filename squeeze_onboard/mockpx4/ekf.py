@@ -125,9 +125,10 @@ class VisionEkf:
         self._pending_yaw_err *= math.exp(-self.tuning.attitude_yaw_gain_rad_s * dt_s)
         w = gyro_frd_rad_s + correction
         self.omega = gyro_frd_rad_s.copy()
-        angle = float(np.linalg.norm(w)) * dt_s
+        w_norm = float(np.linalg.norm(w))
+        angle = w_norm * dt_s
         if angle > 1e-12:
-            axis = w / np.linalg.norm(w)
+            axis = w / w_norm
             dq = np.array([math.cos(angle / 2.0), *(axis * math.sin(angle / 2.0))])
             self.q = quat_normalize(quat_multiply(self.q, dq))
         R = quat_to_rotation(self.q)

@@ -74,10 +74,26 @@ class PositionControl:
     def __init__(self) -> None:
         self._vel_int = np.zeros(3)
         self._vel_prev: FloatArray | None = None
+        self._gain_vectors: tuple[PositionGains, tuple[FloatArray, ...]] | None = None
 
     def reset(self) -> None:
         self._vel_int = np.zeros(3)
         self._vel_prev = None
+
+    def _vectors(self, gains: PositionGains) -> tuple[FloatArray, ...]:
+        """(P, vel P, vel I, vel D) per axis x, y, z; built again only for another gains object."""
+        if self._gain_vectors is None or self._gain_vectors[0] is not gains:
+            g = gains
+            self._gain_vectors = (
+                g,
+                (
+                    np.array([g.xy_p, g.xy_p, g.z_p]),
+                    np.array([g.xy_vel_p, g.xy_vel_p, g.z_vel_p]),
+                    np.array([g.xy_vel_i, g.xy_vel_i, g.z_vel_i]),
+                    np.array([g.xy_vel_d, g.xy_vel_d, g.z_vel_d]),
+                ),
+            )
+        return self._gain_vectors[1]
 
     def update(
         self,
@@ -90,7 +106,7 @@ class PositionControl:
         """Normalised thrust vector in NED (norm = collective thrust 0..1, pointing up = -z)."""
         vel_sp = np.where(np.isnan(sp.velocity_ned_m_s), 0.0, sp.velocity_ned_m_s)
         pos_err = sp.position_ned_m - position_ned_m
-        p_gain = np.array([gains.xy_p, gains.xy_p, gains.z_p])
+        p_gain, kp, ki, kd = self._vectors(gains)
         vel_sp = vel_sp + np.where(np.isnan(pos_err), 0.0, pos_err * p_gain)
         # PX4 limits the horizontal speed as a vector and the vertical one per direction.
         xy_speed = math.hypot(vel_sp[0], vel_sp[1])
@@ -103,9 +119,6 @@ class PositionControl:
         vel_dot = (velocity_ned_m_s - self._vel_prev) / dt_s if dt_s > 0.0 else np.zeros(3)
         self._vel_prev = velocity_ned_m_s.copy()
         vel_err = vel_sp - velocity_ned_m_s
-        kp = np.array([gains.xy_vel_p, gains.xy_vel_p, gains.z_vel_p])
-        ki = np.array([gains.xy_vel_i, gains.xy_vel_i, gains.z_vel_i])
-        kd = np.array([gains.xy_vel_d, gains.xy_vel_d, gains.z_vel_d])
         acc_ff = np.where(np.isnan(sp.acceleration_ned_m_s2), 0.0, sp.acceleration_ned_m_s2)
         acc_sp = acc_ff + kp * vel_err + self._vel_int - kd * vel_dot
 
@@ -199,7 +212,8 @@ class AttitudeControl:
     def update(
         self, gains: AttitudeGains, q: FloatArray, q_sp: FloatArray, yaw_rate_sp_rad_s: float = 0.0
     ) -> FloatArray:
-        e_z = quat_to_rotation(q)[:, 2]
+        R = quat_to_rotation(q)
+        e_z = R[:, 2]
         e_z_d = quat_to_rotation(q_sp)[:, 2]
         qd_red = _quat_between(e_z, e_z_d)
         if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
@@ -225,7 +239,7 @@ class AttitudeControl:
             p[2] /= w
         rate_sp = eq * p
         if math.isfinite(yaw_rate_sp_rad_s):
-            rate_sp = rate_sp + quat_to_rotation(q)[2, :] * yaw_rate_sp_rad_s
+            rate_sp = rate_sp + R[2, :] * yaw_rate_sp_rad_s
         lim = np.asarray(gains.rate_max_rad_s)
         return np.clip(rate_sp, -lim, lim)
 

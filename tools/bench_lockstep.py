@@ -10,6 +10,7 @@ same file. Each run also reports the CPU time per tick of each process, as each 
 the simulator's over its whole run (``squeeze-sim: stopped: ... CPU N us per tick``), the app's from its
 HELLO to its BYE (``lockstep: detached ... process CPU N us per tick``), all threads.
 
+``--cpu N`` runs both processes of every flight on core N only (``run_demo(cpus=...)``; repeatable).
 ``--stages`` has the simulator time each stage of its tick (``squeeze-sim --stage-times``) and reports
 the means per tick (wall time, in the simulator's process).
 
@@ -19,8 +20,8 @@ release it) and prints, per process, the time per tick in named stages (a functi
 calls) and the functions with the most time of their own. The samples are written to the output folder
 (``profile-sim.txt``, ``profile-app.txt``, py-spy's raw format).
 
-    tools/bench_lockstep.py [--world passageway] [--seed 0] [--runs 2] [--load 0] [--json] [--stages]
-                            [--profile]
+    tools/bench_lockstep.py [--world passageway] [--seed 0] [--runs 2] [--load 0] [--cpu N] [--json]
+                            [--stages] [--profile]
 
 Goal (issue 23): a passageway flight at 10x real time or more on this 2-core machine; the ground truth
 of every run identical, loaded or not. Exit status 1 when the runs' ground truths differ or a flight
@@ -226,7 +227,9 @@ def last_sim_time_s(csv_path: Path) -> float:
     return float(last.split(",", 1)[0])
 
 
-def fly_once(world: str, seed: int, out_dir: Path, stages: bool = False) -> dict[str, Any]:
+def fly_once(
+    world: str, seed: int, out_dir: Path, stages: bool = False, cpus: frozenset[int] | None = None
+) -> dict[str, Any]:
     summary = run_demo(
         world=world,
         mode=None,
@@ -237,6 +240,7 @@ def fly_once(world: str, seed: int, out_dir: Path, stages: bool = False) -> dict
         plots=False,
         sim_extra=["--seed", str(seed), *(["--stage-times"] if stages else [])],
         lockstep=True,
+        cpus=cpus,
     )
     truth = Path(summary["ground_truth_csv"]) if summary.get("ground_truth_csv") else None
     if truth is None or not truth.is_file():
@@ -274,6 +278,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", type=int, default=2, help="flights of the same seed (2)")
     p.add_argument("--load", type=int, default=0, help="busy loops running beside the flights (0)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument(
+        "--cpu", type=int, action="append", default=None, help="run both processes on this core (repeatable)"
+    )
     p.add_argument("--stages", action="store_true", help="the simulator times the stages of its tick")
     p.add_argument("--profile", action="store_true", help="py-spy both processes of the first run")
     p.add_argument("--top", type=int, default=25, help="--profile: functions listed per process (25)")
@@ -282,13 +289,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs < 1 or args.load < 0:
         p.error("--runs must be at least 1 and --load at least 0")
     out = args.out or Path(tempfile.mkdtemp(prefix="bench-lockstep-"))
+    cpus = frozenset(args.cpu) if args.cpu else None
     runs = []
     profile: dict[str, Any] = {}
     with busy_loops(args.load):
         for i in range(args.runs):
             if args.profile and i == 0:
                 with Profiler(out / "run0") as prof:
-                    runs.append(fly_once(args.world, args.seed, out / "run0", args.stages))
+                    runs.append(fly_once(args.world, args.seed, out / "run0", args.stages, cpus))
                 ticks = runs[0].get("ticks") or 1
                 profile = {
                     role: profile_summary(path, role, ticks, args.top)
@@ -296,12 +304,13 @@ def main(argv: list[str] | None = None) -> int:
                     if path.is_file()
                 }
             else:
-                runs.append(fly_once(args.world, args.seed, out / f"run{i}", args.stages))
+                runs.append(fly_once(args.world, args.seed, out / f"run{i}", args.stages, cpus))
     digests = {r.get("ground_truth_sha256") for r in runs}
     result = {
         "world": args.world,
         "seed": args.seed,
         "load_processes": args.load,
+        "cpus": sorted(cpus) if cpus else None,
         "runs": runs,
         "identical_ground_truth": len(digests) == 1 and None not in digests,
         "all_succeeded": all(r["success"] for r in runs),

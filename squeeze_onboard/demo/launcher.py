@@ -19,7 +19,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +133,7 @@ def start_sim(
     lockstep: bool = False,
     lockstep_tail_s: float = LOCKSTEP_TAIL_S,
     gcs: bool = False,
+    cpus: frozenset[int] | None = None,
 ) -> tuple[subprocess.Popen[bytes], dict[str, Any]]:
     """Start squeeze-sim; with ``lockstep`` it serves its clock (docs/LOCKSTEP.md) on a free port and
     stops ``lockstep_tail_s`` after the app has gone."""
@@ -159,13 +160,27 @@ def start_sim(
         *(extra or []),
     ]
     sim_log = (out_dir / "sim.log").open("wb")
-    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, stdout=sim_log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        cmd, cwd=REPO_ROOT, stdout=sim_log, stderr=subprocess.STDOUT, preexec_fn=_pinned(cpus)
+    )
     try:
         info = _wait_file(info_file, proc, INFO_TIMEOUT_S)
     except Exception:
         _stop(proc)
         raise
     return proc, info
+
+
+def _pinned(cpus: frozenset[int] | None) -> Callable[[], None] | None:
+    """For ``Popen(preexec_fn=...)``: the child (and every thread it starts) runs on ``cpus`` only."""
+    if cpus is None:
+        return None
+    chosen = set(cpus)
+
+    def pin() -> None:
+        os.sched_setaffinity(0, chosen)
+
+    return pin
 
 
 def app_command(
@@ -225,10 +240,17 @@ def run_demo(
     autopilot: str = "mock",
     px4_dir: Path | None = None,
     lockstep: bool = False,
+    cpus: frozenset[int] | None = None,
 ) -> dict[str, Any]:
     """Fly the world's mission; return the summary (also written to out_dir/summary.json).
 
-    ``lockstep``: the app runs on the simulator's clock (docs/LOCKSTEP.md), as fast as both allow."""
+    ``lockstep``: the app runs on the simulator's clock (docs/LOCKSTEP.md), as fast as both allow.
+    ``cpus``: run the simulator and the app on these cores only (``sched_setaffinity``). In lockstep the
+    two take turns, so one core is enough, and on this VM a flight on one core costs about a third less
+    CPU than one spread over two (each hand-over wakes a thread on the other core; docs/LOCKSTEP.md);
+    the evaluation gives each parallel lockstep flight a core of its own."""
+    if cpus is not None and not cpus:
+        raise ValueError("run_demo: cpus is empty; give None to run anywhere")
     from squeeze_onboard.runtime.config import load_app_config
 
     out_dir = out_dir.resolve()
@@ -241,7 +263,15 @@ def run_demo(
     mode = mode or config.control.mode
     with reserved_udp_port() as app_port:
         sim, info = start_sim(
-            world, mode, out_dir, app_port, sim_extra, autopilot=autopilot, px4_dir=px4_dir, lockstep=lockstep
+            world,
+            mode,
+            out_dir,
+            app_port,
+            sim_extra,
+            autopilot=autopilot,
+            px4_dir=px4_dir,
+            lockstep=lockstep,
+            cpus=cpus,
         )
     t0 = time.monotonic()
     app_status: int | None = None
@@ -254,6 +284,7 @@ def run_demo(
                 stdout=app_log,
                 stderr=subprocess.STDOUT,
                 env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                preexec_fn=_pinned(cpus),
             )
             try:
                 app_status = app.wait(timeout_s)

@@ -41,7 +41,9 @@ from squeeze_onboard.evaluation.suite import (
 )
 from squeeze_onboard.settings.loader import add_override_argument
 
-# Each flight job runs two busy processes (simulator + app): one flight per two cores keeps both real-time.
+# A wall-clock flight job (real PX4 SITL) runs two busy processes (simulator + app): one flight per two
+# cores keeps both real-time. A lockstep flight (the mock autopilot) runs them in turn: one core each
+# (the pool gives each worker its own, executor.worker_cpus).
 PROCESSES_PER_FLIGHT = 2
 
 
@@ -102,8 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _default_workers(trials: Sequence[Trial]) -> int:
+    from squeeze_onboard.evaluation.runners import job_autopilot
+
     cores = default_workers()
-    if any(t.job.kind == "flight" for t in trials):
+    if any(t.job.kind == "flight" and job_autopilot(t.job) != "mock" for t in trials):
         return max(1, cores // PROCESSES_PER_FLIGHT)
     return cores
 

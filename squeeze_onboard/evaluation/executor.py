@@ -67,6 +67,24 @@ def run_one(execute: ExecuteFn, job: FlightJob, work_dir: str) -> FlightRecord:
         )
 
 
+# This process-pool worker's core (set by _init_worker when the pool has no more workers than cores):
+# its lockstep flights run there, the simulator and the app taking turns on it (runners.fly).
+_WORKER_CPUS: frozenset[int] | None = None
+
+
+def worker_cpus() -> frozenset[int] | None:
+    """The core this pool worker was given, or None (serial and Dask runs, more workers than cores)."""
+    return _WORKER_CPUS
+
+
+def _init_worker(counter: Any, cores: tuple[int, ...]) -> None:
+    global _WORKER_CPUS
+    with counter.get_lock():
+        slot = int(counter.value)
+        counter.value += 1
+    _WORKER_CPUS = frozenset({cores[slot % len(cores)]})
+
+
 def default_workers() -> int:
     """Cores available to this process (affinity-aware)."""
     try:
@@ -164,7 +182,15 @@ def _run_process_pool(
     # spawn, not fork: a flight job starts subprocesses and asyncio loops, which do not survive fork
     # from a parent that already has threads (tqdm's monitor, Dask).
     ctx = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+    n = min(workers, len(jobs))
+    try:
+        cores = tuple(sorted(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - non-Linux: no pinning
+        cores = ()
+    pin: dict[str, Any] = {}
+    if 0 < n <= len(cores):  # a core each; more workers than cores are left to the OS
+        pin = {"initializer": _init_worker, "initargs": (ctx.Value("i", 0), cores)}
+    with concurrent.futures.ProcessPoolExecutor(max_workers=n, mp_context=ctx, **pin) as pool:
         futures = {pool.submit(run_one, execute, job, str(store.work_dir(job))): job for job in jobs}
         try:
             for fut in concurrent.futures.as_completed(futures):

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from squeeze_onboard.errors import SqueezeError
+from squeeze_onboard.evaluation.executor import worker_cpus
 from squeeze_onboard.evaluation.jobs import FlightJob, FlightRecord, JobSpecError
 from squeeze_onboard.evaluation.metrics import FlightMetrics, MetricParams, ObstacleSpan
 from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
@@ -57,6 +58,7 @@ RUN_DEMO_PARAMETERS = (
     "sim_extra",
     "autopilot",
     "lockstep",
+    "cpus",
 )
 # A flight job's option naming the autopilot: "mock" (the default) or "px4-sitl" (real PX4 SITL firmware,
 # found through $PX4_SITL_DIR by squeeze-sim; docs/PX4_SITL.md)
@@ -427,6 +429,7 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
     work_dir.mkdir(parents=True, exist_ok=True)
     app = validate_flight_job(job, work_dir)
     autopilot = job_autopilot(job)
+    lockstep = autopilot == "mock"
     summary = run_demo(
         world=job.world,
         mode=job.mode or None,
@@ -437,7 +440,10 @@ def fly(job: FlightJob, work_dir: Path, params: EvaluationParams) -> FlightOutpu
         plots=False,
         sim_extra=sim_arguments(job),
         autopilot=autopilot,
-        lockstep=autopilot == "mock",
+        lockstep=lockstep,
+        # the two processes of a lockstep flight take turns: on the worker's own core, not spread (less
+        # CPU per flight); real PX4 SITL runs on the wall clock beside the app and keeps every core
+        cpus=worker_cpus() if lockstep else None,
     )
     if summary.get("app_exit_status") == APP_CONFIG_ERROR_STATUS:
         tail = _tail(work_dir / "app.log")

@@ -460,3 +460,24 @@ def test_the_server_lets_go_of_an_app_that_died() -> None:
         assert server.stats().detaches == 1
     finally:
         server.close()
+
+
+def test_the_launcher_pins_a_child_and_its_threads_to_the_cores_given() -> None:
+    """run_demo(cpus=...): the simulator and the app start with that affinity, and so do their threads."""
+    import os
+    import subprocess
+    import sys
+
+    from squeeze_onboard.demo.launcher import _pinned
+
+    core = max(os.sched_getaffinity(0))
+    probe = (
+        "import os, threading; out = []; "
+        "t = threading.Thread(target=lambda: out.append(sorted(os.sched_getaffinity(0)))); "
+        "t.start(); t.join(); print(sorted(os.sched_getaffinity(0)), out[0])"
+    )
+    pin = _pinned(frozenset({core}))
+    cmd = [sys.executable, "-c", probe]
+    done = subprocess.run(cmd, capture_output=True, text=True, check=True, preexec_fn=pin)
+    assert done.stdout.split() == [f"[{core}]", f"[{core}]"]
+    assert _pinned(None) is None

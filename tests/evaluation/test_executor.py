@@ -115,3 +115,19 @@ def test_rescore_recomputes_a_flight_from_its_logs_with_new_settings(tmp_path) -
     assert fresh.metrics.height_loss_m == pytest.approx(stored.metrics.height_loss_m)
     gone = dataclasses.replace(stored, artifacts=(("ground_truth_csv", str(tmp_path / "elsewhere.csv")),))
     assert strict.rescore(gone) is gone  # logs on another machine: left as it was
+
+
+def test_pool_workers_are_given_a_core_each_in_turn(monkeypatch) -> None:
+    """_init_worker, as the process pool runs it in each new worker: the cores in order, then round again."""
+    import multiprocessing
+
+    from squeeze_onboard.evaluation import executor
+
+    monkeypatch.setattr(executor, "_WORKER_CPUS", None)
+    counter = multiprocessing.get_context("spawn").Value("i", 0)
+    cores = (0, 3)
+    got = []
+    for _ in range(3):
+        executor._init_worker(counter, cores)
+        got.append(executor.worker_cpus())
+    assert got == [frozenset({0}), frozenset({3}), frozenset({0})]

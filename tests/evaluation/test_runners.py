@@ -122,8 +122,9 @@ def _fake_run_demo(calls: list[dict]):
         autopilot="mock",
         px4_dir=None,
         lockstep=False,
+        cpus=None,
     ):
-        calls.append({"world": world, "autopilot": autopilot, "lockstep": lockstep})
+        calls.append({"world": world, "autopilot": autopilot, "lockstep": lockstep, "cpus": cpus})
         truth = write_csv(out_dir / "ground_truth.csv", make_flight().trace)
         (out_dir / "app.log").write_text("ERROR control loop stalled for 0.70 s\n", encoding="utf-8")
         return {"ground_truth_csv": str(truth), "app_exit_status": 0}
@@ -137,14 +138,18 @@ def test_mock_flights_fly_in_lockstep_once_and_px4_sitl_on_the_wall_clock(
 ) -> None:
     """A busy host cannot change a lockstep flight, so none is flown again, whatever its log says."""
     import squeeze_onboard.demo.launcher as launcher
+    import squeeze_onboard.evaluation.executor as executor
     import squeeze_onboard.evaluation.runners as runners
 
     calls: list[dict] = []
     monkeypatch.setattr(launcher, "run_demo", _fake_run_demo(calls))
+    monkeypatch.setattr(executor, "_WORKER_CPUS", frozenset({1}))  # as in a pool worker given core 1
     job = FlightJob(world="gap", options=((runners.AUTOPILOT_OPTION, autopilot),))
     record = runners.JobExecutor(load_evaluation_params())(job, str(tmp_path))
     assert [c["lockstep"] for c in calls] == [lockstep]
     assert [c["autopilot"] for c in calls] == [autopilot]
+    # a lockstep flight runs on the worker's core; a wall-clock one (PX4 SITL beside the app) anywhere
+    assert [c["cpus"] for c in calls] == [frozenset({1}) if lockstep else None]
     assert record.status == "ok" and "re-flown" not in record.notes
 
 

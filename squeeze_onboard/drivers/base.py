@@ -94,6 +94,14 @@ class ChannelMonitor:
             for times in self._times:
                 times.clear()
 
+    def age(self, channel: int, now_s: float) -> float:
+        """Seconds since ``channel``'s last sample (inf before the first): ``snapshot``'s age alone,
+        without its rate over the window (a pass over every time in it: a reader checking staleness
+        after each datagram needs only this)."""
+        with self._lock:
+            times = self._times[channel]
+            return now_s - times[-1] if times else math.inf
+
     def snapshot(self, now_s: float) -> tuple[tuple[float, ...], tuple[float, ...], tuple[bool, ...],
                                               bool, int]:
         """(ages, rates, stale flags, rate_ok, samples) at ``now_s``."""

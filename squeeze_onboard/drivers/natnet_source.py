@@ -208,7 +208,7 @@ class NatNetMocapSource:
     def _check_stale(self, connected_at: float) -> bool:
         """Log the stream going stale (once per episode); True when it is time to reconnect."""
         now = self._clock()
-        age = self._monitor.snapshot(now)[0][0]
+        age = self._monitor.age(0, now)
         stale = age > self._p.stale_timeout_s
         if stale and self._monitor.samples and not self._stale_reported:
             self._count("stale_events")

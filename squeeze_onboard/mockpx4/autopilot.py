@@ -166,6 +166,7 @@ class MockAutopilot:
             landed=self._land.landed,
             landing=status.mode == FlightMode.LAND,
             failsafe=status.failsafe,
+            ground_contact=self._land.ground_contact,
         )
         return self._rate_control.update(now_s, dt, est, att_sp, self._land.landed)
 

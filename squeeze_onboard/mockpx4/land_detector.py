@@ -1,6 +1,10 @@
 """The land detector (PX4's land_detector, MulticopterLandDetector simplified): takeoff when the
-collective is up and the vehicle rose or climbs; landed after the land criteria held for
-``land_detect_time_s``."""
+collective is up and the vehicle rose or climbs; ground contact after its criteria held a third of
+``land_detect_time_s`` (PX4's first stage: no vertical or horizontal movement beyond LNDMC_Z_VEL_MAX /
+LNDMC_XY_VEL_MAX, and low thrust or a descent that has stopped); landed after the land criteria held
+for ``land_detect_time_s``. With ground contact PX4's position loop sets its horizontal thrust to zero
+(PX4 user guide, "Land Detector"): a frame on the floor is not pushed along it after a drifting
+estimate."""
 
 from __future__ import annotations
 
@@ -17,8 +21,8 @@ from squeeze_onboard.mockpx4.params import AutopilotParams
 from squeeze_onboard.mockpx4.topics import SensorCombined, VehicleLandDetected, VehicleStatus
 
 TAKEOFF_CLIMB_M_S = 0.3  # climb rate that counts as a takeoff (with the collective up)
-LAND_VZ_MAX_M_S = 0.15  # vertical speed below which the vehicle may be landed
-LAND_VXY_MAX_M_S = 0.3  # horizontal speed below which the vehicle may be landed
+GROUND_CONTACT_SHARE = 1.0 / 3.0  # PX4: ground contact, maybe landed, landed, a third of the time each
+LOW_THRUST_SHARE = 0.3  # PX4: low thrust is below THR_MIN + 0.3 (hover - THR_MIN)
 ONE_G_TOLERANCE = 0.05  # of g: the accelerometer reads 1 g at rest (failsafe criterion)
 
 
@@ -30,12 +34,19 @@ class LandDetector:
         self.landed_state = mav.MAV_LANDED_STATE_ON_GROUND
         self._landed_since_s = math.nan  # landed after having flown, since
         self._criteria_since_s = math.nan  # the land criteria hold since
+        self._contact_since_s = math.nan  # the ground-contact criteria hold since
+        self.ground_contact = True
         self._was_airborne = False
         self._arm_position_ned = np.zeros(3)
 
     def published(self, now_s: float) -> VehicleLandDetected:
         return VehicleLandDetected(
-            now_s, self.landed, self.landed_state, self._landed_since_s, self._was_airborne
+            now_s,
+            self.landed,
+            self.landed_state,
+            self._landed_since_s,
+            self._was_airborne,
+            self.ground_contact,
         )
 
     def on_armed(self, est: EkfOutput) -> None:
@@ -44,6 +55,7 @@ class LandDetector:
 
     def on_mode_entered(self) -> None:
         self._criteria_since_s = math.nan  # the new mode's criteria start over
+        self._contact_since_s = math.nan
 
     def update(
         self, now_s: float, status: VehicleStatus, est: EkfOutput, collective: float, imu: SensorCombined
@@ -53,6 +65,7 @@ class LandDetector:
             self._landed_since_s = math.nan
             self.landed_state = mav.MAV_LANDED_STATE_ON_GROUND
             self._criteria_since_s = math.nan
+            self.ground_contact = True
             return self.published(now_s)
         hover = self.params.get("MPC_THR_HOVER")
         if self.landed:
@@ -65,28 +78,67 @@ class LandDetector:
                 self.landed = False
                 self._was_airborne = True
                 self._landed_since_s = math.nan
-        elif self._land_criteria(status, est, collective, imu, hover):
-            if math.isnan(self._criteria_since_s):
-                self._criteria_since_s = now_s
-            if now_s - self._criteria_since_s >= self.p.land_detect_time_s:
-                self.landed = True
-                self._landed_since_s = now_s
-                self._criteria_since_s = math.nan
+                self.ground_contact = False
+                self._contact_since_s = math.nan
         else:
-            self._criteria_since_s = math.nan
+            self._update_ground_contact(now_s, status, est, collective, hover)
+            self._update_landed(now_s, status, est, collective, imu, hover)
         self.landed_state = self._landed_state(status.mode)
         return self.published(now_s)
 
-    @staticmethod
+    def _update_landed(
+        self,
+        now_s: float,
+        status: VehicleStatus,
+        est: EkfOutput,
+        collective: float,
+        imu: SensorCombined,
+        hover: float,
+    ) -> None:
+        if not self._land_criteria(status, est, collective, imu, hover):
+            self._criteria_since_s = math.nan
+            return
+        if math.isnan(self._criteria_since_s):
+            self._criteria_since_s = now_s
+        if now_s - self._criteria_since_s >= self.p.land_detect_time_s:
+            self.landed = True
+            self._landed_since_s = now_s
+            self._criteria_since_s = math.nan
+
+    def _low_speed(self, est: EkfOutput) -> bool:
+        v = est.velocity_ned_m_s
+        return abs(v[2]) < self.params.get("LNDMC_Z_VEL_MAX") and float(
+            np.linalg.norm(v[0:2])
+        ) < self.params.get("LNDMC_XY_VEL_MAX")
+
+    def _update_ground_contact(
+        self, now_s: float, status: VehicleStatus, est: EkfOutput, collective: float, hover: float
+    ) -> None:
+        thr_min = self.params.get("MPC_THR_MIN")
+        low_thrust = collective < thr_min + LOW_THRUST_SHARE * (hover - thr_min)
+        descent_stopped = status.mode == FlightMode.LAND  # a descent set, and no vertical movement
+        if self._low_speed(est) and (low_thrust or descent_stopped):
+            if math.isnan(self._contact_since_s):
+                self._contact_since_s = now_s
+            self.ground_contact = (
+                now_s - self._contact_since_s >= GROUND_CONTACT_SHARE * self.p.land_detect_time_s
+            )
+        else:
+            self._contact_since_s = math.nan
+            self.ground_contact = False
+
     def _land_criteria(
-        status: VehicleStatus, est: EkfOutput, collective: float, imu: SensorCombined, hover: float
+        self, status: VehicleStatus, est: EkfOutput, collective: float, imu: SensorCombined, hover: float
     ) -> bool:
         v = est.velocity_ned_m_s
-        low_speed = abs(v[2]) < LAND_VZ_MAX_M_S and float(np.linalg.norm(v[0:2])) < LAND_VXY_MAX_M_S
+        low_speed = self._low_speed(est)
         if status.failsafe:
             # Horizontal velocity is dead-reckoned garbage: baro vertical speed and a 1 g accelerometer.
             f = float(np.linalg.norm(imu.accel_frd_m_s2))
-            return abs(v[2]) < LAND_VZ_MAX_M_S and abs(f - ONE_G_M_S2) < ONE_G_TOLERANCE * ONE_G_M_S2
+            return (
+                abs(v[2]) < self.params.get("LNDMC_Z_VEL_MAX")
+                and abs(f - ONE_G_M_S2) < ONE_G_TOLERANCE * ONE_G_M_S2
+            )
         if status.mode == FlightMode.LAND:
             return low_speed
         return low_speed and collective < 0.3 * hover

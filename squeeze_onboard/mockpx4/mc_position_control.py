@@ -86,10 +86,13 @@ class McPositionControl:
         landed: bool,
         landing: bool,
         failsafe: bool,
+        ground_contact: bool = False,
     ) -> AttitudeSetpoint:
         """``sp`` from the navigator (None: no position loop); ``offboard`` only in OFFBOARD mode."""
         if sp is not None:
-            out = self._position(now_s, dt_s, est, sp, landed=landed, landing=landing, failsafe=failsafe)
+            out = self._position(
+                now_s, dt_s, est, sp, landed=landed, landing=landing, failsafe=failsafe or ground_contact
+            )
         else:
             out = self._direct(now_s, est, offboard, landed)
         self.collective = out.thrust
@@ -113,7 +116,9 @@ class McPositionControl:
             return AttitudeSetpoint(now_s, q_sp, 0.0, None, 0.0)
         thr = self._pos_ctl.update(self.gains(), sp, est.position_ned_m, est.velocity_ned_m_s, dt_s)
         if failsafe:
-            thr[0:2] = 0.0  # "Descend": no horizontal position, so level attitude
+            # "Descend" (no horizontal position) or ground contact (PX4 then drops the horizontal
+            # thrust so as not to push the frame along the floor): level attitude
+            thr[0:2] = 0.0
         yaw_sp = sp.yaw_rad if math.isfinite(sp.yaw_rad) else yaw_now
         yaw_rate_sp = 0.0
         if math.isfinite(sp.yaw_rate_rad_s):

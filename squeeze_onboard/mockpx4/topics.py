@@ -63,6 +63,7 @@ class VehicleLandDetected:
     landed_state: int  # MAV_LANDED_STATE
     landed_since_s: float  # NaN unless it landed after having flown
     was_airborne: bool  # took off since the last arming
+    ground_contact: bool = False  # PX4's first stage: touching down (the position loop drops its xy thrust)
 
 
 @dataclass(frozen=True, slots=True)

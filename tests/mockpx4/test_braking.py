@@ -12,14 +12,23 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
+from squeeze_onboard.mockpx4.ekf import EkfOutput
+from squeeze_onboard.mockpx4.land_detector import LandDetector
+from squeeze_onboard.mockpx4.mc_position_control import McPositionControl
 from squeeze_onboard.mockpx4.modes import FlightMode
+from squeeze_onboard.mockpx4.parameters import ParamStore
+from squeeze_onboard.mockpx4.params import AutopilotParams
+from squeeze_onboard.mockpx4.px4_params import px4_param_defs
+from squeeze_onboard.mockpx4.px4control import PositionSetpoint
 from squeeze_onboard.mockpx4.smoothing import HorizontalSmoothing, braking_distance_m
+from squeeze_onboard.mockpx4.topics import SensorCombined, VehicleStatus
 from tests.conformance.landing import CRUISE_NORTH_M_S, CRUISE_S, Sample, judge
 from tests.mockpx4.helpers import command, from_client
-from tests.mockpx4.test_closed_loop import Flight
+from tests.mockpx4.test_closed_loop import AP_DT_S, Flight
 
 HOVER_UP_M = 0.8
 POSITION_YAW_MASK, VELOCITY_YAW_MASK = 2552, 2503
+_NAN3 = np.full(3, math.nan)
 
 
 def _setpoint(f: Flight, mask: int, pos: tuple[float, float, float], vel: tuple[float, float, float]) -> None:
@@ -129,3 +138,50 @@ def test_attitude_offboard_flies_on_without_a_position_and_its_loss_is_a_descent
     assert not f.ap.status(f.t).local_position_valid
     assert f.fly(20.0, until=lambda: not f.ap.armed), "never landed and disarmed"
     assert f.sim.state.on_ground and not f.sim.state.crashed
+
+
+def _est(velocity_ned: tuple[float, float, float]) -> EkfOutput:
+    return EkfOutput(
+        0.0,
+        np.array([1.0, 0, 0, 0]),
+        np.zeros(3),
+        np.zeros(3),
+        np.array(velocity_ned),
+        np.zeros(3),
+        True,
+        True,
+        0,
+    )
+
+
+def test_ground_contact_comes_after_a_third_of_the_land_time_and_drops_the_horizontal_thrust() -> None:
+    """PX4's land detector (user guide): ground contact when there is no vertical or horizontal movement
+    (LNDMC_Z_VEL_MAX, LNDMC_XY_VEL_MAX: 1.5 m/s, so a drifting estimate still counts) and the descent has
+    stopped; the position loop then sets its horizontal thrust to zero. Until 2026-12-24 the mock had
+    no such stage and, its land detector at 0.3 m/s, pushed a landed frame along the floor after a
+    drifting dead-reckoned estimate (a 5 s link loss: 47 deg on the floor)."""
+    params = ParamStore(px4_param_defs())
+    p = AutopilotParams()
+    land = LandDetector(p, params)
+    land.landed = False  # in the air, descending in Land
+    status = VehicleStatus(0.0, True, FlightMode.LAND, False)
+    imu = SensorCombined(0.0, np.zeros(3), np.array([0.0, 0.0, -9.81]), 0.0, 0.0)
+    drifting = _est((0.8, 0.0, 0.02))  # on the floor, the estimate drifting at 0.8 m/s
+    contact_at = None
+    for k in range(int(p.land_detect_time_s / AP_DT_S)):
+        land.update(k * AP_DT_S, status, drifting, 0.5, imu)
+        if land.ground_contact and contact_at is None:
+            contact_at = k * AP_DT_S
+    assert contact_at == pytest.approx(p.land_detect_time_s / 3.0, abs=2 * AP_DT_S)
+    pos = McPositionControl(params)
+    descend = np.array([math.nan, math.nan, 0.7])
+    sp = PositionSetpoint(np.array([-1.0, 0.0, math.nan]), descend, _NAN3, 0.0, math.nan)  # 1 m behind
+    kw = {"landed": False, "landing": True, "failsafe": False}
+    pushing = pos.update(0.0, AP_DT_S, drifting, sp, None, **kw, ground_contact=False)
+    level = pos.update(0.0, AP_DT_S, drifting, sp, None, **kw, ground_contact=True)
+    assert _tilt_deg_q(pushing.quat_wxyz) > 5.0 and _tilt_deg_q(level.quat_wxyz) < 1e-6
+
+
+def _tilt_deg_q(q: np.ndarray) -> float:
+    _w, x, y, _z = (float(c) for c in q)
+    return math.degrees(math.acos(min(1.0, 1.0 - 2.0 * (x * x + y * y))))

@@ -110,8 +110,9 @@ PX4_FORCE_DISARM_MAGIC = 21196.0  # param2 of ARM_DISARM: disarm even in the air
 MAV_LANDED_STATE_ON_GROUND = 1  # EXTENDED_SYS_STATE.landed_state; 0 is undefined, 2..4 are in the air
 MAV_LANDED_STATE_UNDEFINED = 0
 LANDED_STATE_WAIT_S = 1.5  # PX4 sends EXTENDED_SYS_STATE at >= 1 Hz on every link
-# After EKF2_NOAID_TOUT, PX4's failsafe still takes a moment to drop the position (real SITL: the
-# descent began about 0.2 s after a 0.5 s timeout): the blind stop holds level this much longer.
+# After EKF2_NOAID_TOUT, PX4's failsafe still takes a moment to drop the position (real SITL,
+# tools/px4_vision_loss.py: the descent began 0.68 s after the vision stopped with a 0.5 s timeout):
+# the blind stop holds level this much longer.
 BLIND_HOLD_MARGIN_S = 0.3
 BLIND_ATTITUDE_MAX_AGE_S = 0.1  # PX4 sends ATTITUDE_QUATERNION at 50 Hz: older, the blind stop ends
 BLIND_VERTICAL_MAX_AGE_S = 0.2  # LOCAL_POSITION_NED at 30 Hz: older, no vertical damping

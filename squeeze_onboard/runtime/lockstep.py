@@ -241,14 +241,16 @@ class LockstepGate:
             self._detached = True
             held = self._held
             self._held = [[] for _ in Channel]
+        # What was held goes to the loop before BYE goes out: a sample that arrives once the simulator
+        # has its BYE comes straight, and must run after the held ones (it is newer).
+        for channel in held:
+            for fn, args in channel:
+                self._loop.call_soon(fn, *args)
         with contextlib.suppress(OSError):
             self._sock.sendto(encode_control(Kind.BYE), self._simulator)
         with contextlib.suppress(Exception):
             self._loop.remove_reader(self._sock.fileno())
         self._loop.follow_wall_clock()
-        for channel in held:
-            for fn, args in channel:
-                self._loop.call_soon(fn, *args)
         cpu_s = time.process_time() - self._cpu_at_attach_s
         log.info(
             "lockstep: detached from the simulator's clock at t = %.3f s after %d ticks; process CPU %.0f us"

@@ -15,6 +15,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from squeeze_onboard.px4sitl.params import Px4SitlParams
+from squeeze_onboard.px4sitl.runner import Px4SimRunner
 from squeeze_onboard.sim.state import SimState
 
 OFFBOARD_MAIN_MODE = 6
@@ -123,3 +125,25 @@ class OffboardClient:
 def tilt_rad(s: SimState) -> float:
     _w, x, y, _z = (float(c) for c in s.quat_wxyz)
     return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
+
+
+def hover_in_offboard(runner: Px4SimRunner, client: OffboardClient) -> tuple[float, float, float]:
+    """Boot, stream a hover setpoint 0.8 m up, take OFFBOARD, arm, hover 5 s; the setpoint."""
+    runner.px4.wait_for_boot(Px4SitlParams().boot_timeout_s)
+    g = runner.state.position_ned_m.copy()
+    hover = (float(g[0]), float(g[1]), float(g[2]) - 0.8)
+    client.wait(lambda: client.heartbeat is not None, 20.0, None, "PX4 heartbeat on the onboard link")
+    client.run_for(3.0, hover)
+
+    def offboard() -> bool:
+        client.command(MAV_CMD_DO_SET_MODE, CUSTOM_MODE_FLAG, OFFBOARD_MAIN_MODE)
+        return client.main_mode() == OFFBOARD_MAIN_MODE
+
+    def arm() -> bool:
+        client.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        return client.armed()
+
+    client.wait(offboard, 30.0, hover, "OFFBOARD accepted")
+    client.wait(arm, 30.0, hover, "armed in OFFBOARD")
+    client.run_for(5.0, hover)
+    return hover

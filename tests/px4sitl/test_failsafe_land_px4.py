@@ -19,13 +19,7 @@ from squeeze_onboard.sim.world import load_world
 from squeeze_onboard.sim_config import SimConfig
 from tests.conformance.landing import CRUISE_NORTH_M_S, CRUISE_S, Sample, judge
 
-from .offboard_client import (
-    CUSTOM_MODE_FLAG,
-    MAV_CMD_COMPONENT_ARM_DISARM,
-    MAV_CMD_DO_SET_MODE,
-    OFFBOARD_MAIN_MODE,
-    OffboardClient,
-)
+from .offboard_client import OFFBOARD_MAIN_MODE, OffboardClient, hover_in_offboard
 
 SAMPLE_S = 0.02
 NOAID_MIN_US = 500_000  # EKF2_NOAID_TOUT's minimum: what the app's blind stop sets
@@ -54,7 +48,7 @@ def test_real_px4_offboard_loss_land_brakes_overshoots_and_touches_down(px4_inst
     try:
         runner.start()
         thread.start()
-        _start_hover(runner, client)
+        hover_in_offboard(runner, client)
         t0 = time.monotonic()
         while time.monotonic() - t0 < CRUISE_S:
             client.poll()
@@ -81,27 +75,6 @@ def test_real_px4_offboard_loss_land_brakes_overshoots_and_touches_down(px4_inst
     assert not verdict.problems(), (verdict.problems(), verdict)
 
 
-def _start_hover(runner: Px4SimRunner, client: OffboardClient) -> tuple[float, float, float]:
-    runner.px4.wait_for_boot(Px4SitlParams().boot_timeout_s)
-    g = runner.state.position_ned_m.copy()
-    hover = (float(g[0]), float(g[1]), float(g[2]) - 0.8)
-    client.wait(lambda: client.heartbeat is not None, 20.0, None, "PX4 heartbeat on the onboard link")
-    client.run_for(3.0, hover)
-
-    def offboard() -> bool:
-        client.command(MAV_CMD_DO_SET_MODE, CUSTOM_MODE_FLAG, OFFBOARD_MAIN_MODE)
-        return client.main_mode() == OFFBOARD_MAIN_MODE
-
-    def arm() -> bool:
-        client.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-        return client.armed()
-
-    client.wait(offboard, 30.0, hover, "OFFBOARD accepted")
-    client.wait(arm, 30.0, hover, "armed in OFFBOARD")
-    client.run_for(5.0, hover)
-    return hover
-
-
 @pytest.mark.integration
 @pytest.mark.slow
 def test_real_px4_flies_attitude_setpoints_without_a_position_and_then_descends(
@@ -121,7 +94,7 @@ def test_real_px4_flies_attitude_setpoints_without_a_position_and_then_descends(
     try:
         runner.start()
         thread.start()
-        hover = _start_hover(runner, client)
+        hover = hover_in_offboard(runner, client)
         as_float = struct.unpack("<f", struct.pack("<i", NOAID_MIN_US))[0]  # an INT32 parameter's bytes
         for _ in range(3):
             client._send(mav.MAVLink_param_set_message(1, 1, b"EKF2_NOAID_TOUT", as_float, 6))

@@ -1,0 +1,732 @@
+#!/usr/bin/env python3
+"""Why flights of the wide envelope fail (issue 25): each flight classified by mechanism, tuning draws only.
+
+Reads the stored flights of ``envelope_wide`` (px4 mode, the per-mode set ``wide.modes=[px4]``) from a
+results directory of ``tools/evaluate.py`` (``--fly`` flies the missing ones first, through the same
+command), and for each flight reads its ground truth (the simulator's CSV), the app's flight log and the
+app's log, and puts it in one class, first match wins:
+
+==============================  =====================================================================
+class                           definition (ground truth unless named)
+==============================  =====================================================================
+``through``                     the evaluation's success
+``through, wedged too long``    through and to the goal, but wedged longer than ``metrics.max_stall_s``
+``crash during back-out``       crashed after an abort that began with the frame upright
+``tipped before the opening``   the tilt past the app's abort limit (acos(weight / full thrust), 64 deg)
+                                more than ``ENTRANCE_DEPTH_M`` before the entrance, along the axis
+``tipped at the entrance``      ... within ``ENTRANCE_DEPTH_M`` of the entrance (wedged on the wall ends)
+``tipped inside``               ... inside the opening
+``exit instability``            ... in the first ``EXIT_WINDOW_M`` past the exit; or through and failed
+                                with a tilt beyond ``EXIT_TILT_DEG`` there
+``tipped after the exit``       ... farther on
+``crash, upright``              crashed without a tilt past the limit
+``went around``                 beyond the far end, but outside the opening within its extent (the
+                                metrics' ``went_around``: past a wall's outer face), upright
+``abort, not needed``           a safe abort (the app's exit 3) with the frame upright, of an opening
+                                wider than the folded frame: every wide draw is one
+``wedged, no abort``            not through, upright, no abort (the mission's timeout)
+``missed the goal``             through, upright, farther than ``metrics.goal_radius_m`` from the goal
+==============================  =====================================================================
+
+A tip-over counts as a tip-over whether the app aborted on it (its tilt or rate criterion) or not, and
+whether it ended on the floor or not; the table counts the crashes and aborts of each class.
+
+Each flight also carries the geometry's verdict on its approach: the lateral offset across the opening's
+axis at the entrance against ``model.geometry.entrance_centring_limit_m`` (w/2 - l: beyond it one arm
+folds fully while the other overlaps its wall end), the folded width's margin (width - folded width) and
+the approach yaw relative to the opening's axis.
+
+``--pilot`` flies the same draws with the simulator's in-test pilot (tests/sim/sim_flight.py: PD/PID on
+the true state, allocation with the current J(beta) at once, the paper's yaw admittance), in process: the
+same world, friction and start yaw, no autopilot, no mocap noise or latency, no goal. It separates "the
+physics cannot" from "the app does not".
+
+Never the held-out draws: this tool has no draw-set option, refuses a results directory that holds
+another set, and flies (``--fly``) the tuning draws only.
+
+  nice -n 10 tools/why_fail.py --flights 48 --fly --workers 2 --results runs/why-wide --pilot --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import re
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+from squeeze_onboard.evaluation import cli_main  # noqa: E402
+from squeeze_onboard.evaluation.jobs import FlightJob, FlightRecord  # noqa: E402
+from squeeze_onboard.evaluation.metrics import went_around  # noqa: E402
+from squeeze_onboard.evaluation.params import EvaluationParams, load_evaluation_params  # noqa: E402
+from squeeze_onboard.evaluation.runners import job_world, obstacle_span_of  # noqa: E402
+from squeeze_onboard.evaluation.store import ResultStore  # noqa: E402
+from squeeze_onboard.evaluation.suite import (  # noqa: E402
+    Trial,
+    build_suite,
+    draw_seed,
+    safe_abort,
+    wide_envelope_draws,
+)
+from squeeze_onboard.evaluation.traces import clock_offset_s  # noqa: E402
+from squeeze_onboard.model.geometry import entrance_centring_limit_m  # noqa: E402
+from squeeze_onboard.runtime.latch import ExitCode  # noqa: E402
+from squeeze_onboard.runtime.params import AbortParams  # noqa: E402
+from squeeze_onboard.sim_config import load_sim_config, load_vehicle  # noqa: E402
+
+DRAWS = "tuning"  # the only set this tool reads or flies (docs/EVALUATION.md, "Tuning and held-out draws")
+MODE = "px4"
+ENTRANCE_DEPTH_M = 0.1  # "at the entrance": within the app's retry_max_depth_m (0.1 m) past the entrance
+EXIT_WINDOW_M = 0.3  # the exit's dynamics: the first 0.3 m past the exit (the issue's window)
+FOLDED_RAD = math.radians(8.0)  # a fold this far from 90 deg is contact (the app's contact_fold_rad)
+EXIT_BEFORE_SAMPLES = 125  # the height before the exit: the median over the 0.5 s before (the 4 ms truth)
+EXIT_TILT_DEG = 30.0  # a frame through the opening tilted beyond this in the exit window: exit instability
+DRAW_FIELDS = (
+    "width_m",
+    "length_m",
+    "entrance_distance_m",
+    "axis_yaw_deg",
+    "lateral_offset_m",
+    "approach_yaw_deg",
+    "speed_m_s",
+    "friction",
+    "mocap_noise_m",
+    "mocap_latency_s",
+)
+# what the correlation table looks at: the draw's numbers and the derived geometry
+FACTORS = (
+    "margin_m",
+    "abs_offset_across_m",
+    "offset_over_limit",
+    "abs_relative_yaw_deg",
+    "abs_axis_yaw_deg",
+    "speed_m_s",
+    "friction",
+    "length_m",
+    "entrance_distance_m",
+    "mocap_noise_m",
+    "mocap_latency_s",
+)
+CLASSES = (
+    "through",
+    "through, wedged too long",
+    "crash during back-out",
+    "tipped before the opening",
+    "tipped at the entrance",
+    "tipped inside",
+    "exit instability",
+    "tipped after the exit",
+    "crash, upright",
+    "went around",
+    "abort, not needed",
+    "wedged, no abort",
+    "missed the goal",
+    "job error",
+)
+ABORT_RE = re.compile(r"ERROR squeeze_onboard\.runtime\.app: abort: (?P<reason>.*?)(; backing out|; landing)")
+CRASH_RE = re.compile(r"CRITICAL squeeze_onboard\.runtime\.app: crashed: (?P<reason>.*?): killing the motors")
+RETRY_RE = re.compile(r"runtime\.app: leg \d+: (?P<why>.*?): backing off .* \(retry (?P<n>\d+) of \d+\)")
+LOG_TIME_RE = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) ")
+
+
+class WhyFailError(ValueError):
+    """Bad input to the tool (a results directory of another draw set, a missing log)."""
+
+
+@dataclass
+class Flight:
+    """One flight of the wide envelope, its draw and what its logs say. Lengths [m], angles [deg]."""
+
+    index: int
+    key: str
+    world: str
+    draw: dict[str, float]
+    margin_m: float  # width - folded width
+    centring_limit_m: float | None  # w/2 - l (None where it does not apply)
+    offset_across_m: float  # the flight line off the opening's centre line at the entrance, across its axis
+    relative_yaw_deg: float  # approach yaw minus the opening's axis
+    klass: str = ""
+    success: bool = False
+    crashed: bool = False
+    passed: bool = False
+    reached_goal: bool = False
+    stall_s: float = math.nan
+    height_loss_m: float = math.nan
+    final_error_m: float = math.nan
+    exit_status: float = math.nan
+    abort_reason: str = ""
+    abort_t_s: float | None = None  # simulation time
+    crash_reason: str = ""
+    retries: list[str] = field(default_factory=list)
+    max_tilt_deg: float = math.nan
+    tilt_over_limit_t_s: float | None = None  # first time past the abort limit (simulation time)
+    tilt_over_limit_s_m: float | None = None  # along the axis from the entrance, then
+    tilt_over_limit_folded: bool | None = None
+    exit_max_tilt_deg: float = math.nan  # in the first EXIT_WINDOW_M past the exit
+    exit_height_loss_m: float = math.nan
+    deepest_s_m: float = math.nan  # farthest along the axis from the entrance (CG)
+    wedge_s_m: float = math.nan  # where the longest stall was (along the axis)
+    entry_offset_measured_m: float = math.nan  # across the axis at the first fold (ground truth)
+    first_fold_s_m: float = math.nan
+    duration_s: float = math.nan
+    notes: str = ""
+    went_around: bool = False  # beyond the far end, but outside the opening inside its extent (metrics)
+    pilot: dict[str, Any] | None = None
+
+    def factor(self, name: str) -> float:
+        if name == "margin_m":
+            return self.margin_m
+        if name == "abs_offset_across_m":
+            return abs(self.offset_across_m)
+        if name == "offset_over_limit":
+            lim = self.centring_limit_m
+            return abs(self.offset_across_m) / lim if lim else math.nan
+        if name == "abs_relative_yaw_deg":
+            return abs(self.relative_yaw_deg)
+        if name == "abs_axis_yaw_deg":
+            return abs(self.draw["axis_yaw_deg"])
+        return float(self.draw[name])
+
+
+# --- reading the logs ---------------------------------------------------------------------------------
+
+
+def read_csv_columns(path: Path) -> dict[str, np.ndarray]:
+    """Columns of a CSV with '#' comment lines: numeric ones as float arrays, the rest as object arrays."""
+    with path.open(newline="", encoding="utf-8") as fh:
+        reader = csv.reader(row for row in fh if not row.startswith("#"))
+        header = next(reader, None)
+        if header is None:
+            raise WhyFailError(f"{path}: empty file, expected a CSV header")
+        rows = [row for row in reader if row]
+    out: dict[str, np.ndarray] = {}
+    for j, name in enumerate(header):
+        cells = [row[j] if j < len(row) else "" for row in rows]
+        try:
+            out[name.strip()] = np.array([float(c) if c != "" else math.nan for c in cells])
+        except ValueError:
+            out[name.strip()] = np.array(cells, dtype=object)
+    return out
+
+
+def tilt_deg(g: dict[str, np.ndarray]) -> np.ndarray:
+    x, y = g["qx"], g["qy"]
+    return np.degrees(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
+
+
+def _log_events(app_log: Path) -> dict[str, Any]:
+    """Abort and crash reasons, retries, and the wall-clock times of the abort and of the app's start."""
+    events: dict[str, Any] = {"abort": "", "crash": "", "retries": [], "abort_wall": None}
+    if not app_log.exists():
+        return events
+    for line in app_log.read_text(encoding="utf-8", errors="replace").splitlines():
+        if m := ABORT_RE.search(line):
+            events["abort"] = events["abort"] or m["reason"]
+            if events["abort_wall"] is None and (t := LOG_TIME_RE.match(line)):
+                events["abort_wall"] = t[1]
+        elif m := CRASH_RE.search(line):
+            events["crash"] = events["crash"] or m["reason"]
+        elif m := RETRY_RE.search(line):
+            why = m["why"]
+            cause = "wedge" if "wedged" in why else "rebound" if "bounced" in why else "hook"
+            events["retries"].append(cause)
+    return events
+
+
+def _abort_time_s(
+    flight_log: dict[str, np.ndarray], g: dict[str, np.ndarray], level_m: float
+) -> float | None:
+    """Simulation time of an abort: the app's first row in phase ``hover`` (the back-out's reference flies
+    as a hover, runtime/abort.py: BackOut) in a flight that aborted, on the simulation's clock (the two logs
+    aligned where both first cross ``level_m`` north, traces.clock_offset_s)."""
+    phases = flight_log.get("phase")
+    if phases is None:
+        return None
+    idx = [i for i, p in enumerate(phases) if str(p) == "hover"]
+    if not idx:
+        return None
+    t_app = flight_log["time_s"]
+    offset = clock_offset_s(g["time_s"], g["north_m"], t_app, flight_log["pos_n_m"], level_m)
+    return float(t_app[idx[0]] - (offset or 0.0))
+
+
+# --- one flight ---------------------------------------------------------------------------------------
+
+
+def _opening_frame(job: FlightJob) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(entrance centre NE, axis NE unit, right-of-axis NE unit, length along the axis) of a job's world."""
+    world = job_world(job)
+    obstacles = list(world.obstacles)
+    if len(obstacles) != 2:
+        raise WhyFailError(
+            f"{job.world}: expected two obstacles (a gap or a passageway), got {len(obstacles)}"
+        )
+    yaw = float(obstacles[0].yaw_rad)
+    axis = np.array([math.cos(yaw), math.sin(yaw)])
+    right = np.array([-math.sin(yaw), math.cos(yaw)])
+    mid = 0.5 * (np.array(obstacles[0].center_ne_m) + np.array(obstacles[1].center_ne_m))
+    half_len = float(obstacles[0].half_size_ne_m[0])
+    return mid - half_len * axis, axis, right, 2.0 * half_len
+
+
+def analyse(
+    trial: Trial,
+    record: FlightRecord | None,
+    index: int,
+    folded_m: float,
+    vehicle: Any,
+    params: EvaluationParams,
+) -> Flight:
+    job = trial.job
+    draw = dict(trial.point)
+    entrance, axis, right, length = _opening_frame(job)
+    width = float(draw["width_m"])
+    limit = entrance_centring_limit_m(vehicle, width)
+    # The flight line (east = 0, north-bound) crosses the entrance's across-axis line where
+    # (p - entrance) . axis = 0; its offset across the axis there.
+    line_dir = np.array([1.0, 0.0])
+    start = np.array([0.0, 0.0])
+    u = float(np.dot(entrance - start, axis) / np.dot(line_dir, axis))
+    cross = start + u * line_dir
+    f = Flight(
+        index=index,
+        key=job.key,
+        world=job.world,
+        draw=draw,
+        margin_m=width - folded_m,
+        centring_limit_m=limit,
+        offset_across_m=float(np.dot(cross - entrance, right)),
+        relative_yaw_deg=float(draw["approach_yaw_deg"] - draw["axis_yaw_deg"]),
+    )
+    if record is None or record.status != "ok" or record.metrics is None:
+        f.klass = "job error"
+        f.notes = "no record" if record is None else record.error[:200]
+        return f
+    m = record.metrics
+    f.success, f.crashed, f.passed, f.reached_goal = m.success, m.crashed, m.passed_obstacle, m.reached_goal
+    f.stall_s, f.height_loss_m, f.final_error_m = m.stall_time_s, m.height_loss_m, m.final_position_error_m
+    f.duration_s = m.duration_s
+    f.exit_status = dict(record.values).get("app_exit_status", math.nan)
+    f.notes = record.notes
+    truth = record.artifact("ground_truth_csv")
+    flight_log = record.artifact("app_log")
+    if truth is None or not Path(truth).exists():
+        raise WhyFailError(f"{job.key}: its ground truth is not on this machine ({truth})")
+    g = read_csv_columns(Path(truth))
+    work = Path(truth).parent
+    events = _log_events(work / "app.log")
+    f.abort_reason, f.crash_reason, f.retries = events["abort"], events["crash"], events["retries"]
+    fl = read_csv_columns(Path(flight_log)) if flight_log and Path(flight_log).exists() else {}
+    if f.abort_reason and fl:
+        f.abort_t_s = _abort_time_s(fl, g, 0.5 * (float(g["north_m"][0]) + float(entrance[0])))
+
+    ne = np.column_stack((g["north_m"], g["east_m"])) - entrance
+    s = ne @ axis  # along the axis from the entrance
+    c = ne @ right  # across it (right of the axis)
+    tilt = tilt_deg(g)
+    beta = np.column_stack((g["beta1_rad"], g["beta2_rad"]))
+    folded = np.max(np.abs(beta - 0.5 * math.pi), axis=1) > FOLDED_RAD
+    airborne = g["on_ground"] < 0.5
+    t = g["time_s"]
+    f.max_tilt_deg = float(np.max(tilt))
+    f.deepest_s_m = float(np.max(s))
+    limit_deg = math.degrees(abort_tilt_limit_rad(vehicle))
+    over = np.flatnonzero((tilt > limit_deg) & (t > 1.0))
+    if over.size:
+        i = int(over[0])
+        f.tilt_over_limit_t_s, f.tilt_over_limit_s_m = float(t[i]), float(s[i])
+        f.tilt_over_limit_folded = bool(folded[max(0, i - 25) : i + 1].any())  # folded within 0.1 s before
+    fold_idx = np.flatnonzero(folded & airborne)
+    if fold_idx.size:
+        f.entry_offset_measured_m = float(c[fold_idx[0]])
+        f.first_fold_s_m = float(s[fold_idx[0]])
+    past = np.flatnonzero(s > length)
+    if past.size:
+        i0 = int(past[0])
+        win = np.flatnonzero((s > length) & (s <= length + EXIT_WINDOW_M) & (np.arange(s.size) >= i0))
+        win = win[win < i0 + int(3.0 / max(float(np.median(np.diff(t))), 1e-3))]  # within 3 s of the exit
+        if win.size:
+            f.exit_max_tilt_deg = float(np.max(tilt[win]))
+            before = g["down_m"][max(0, i0 - EXIT_BEFORE_SAMPLES) : i0 + 1]
+            f.exit_height_loss_m = float(np.max(g["down_m"][win]) - np.median(before))
+    span = obstacle_span_of(job_world(job))
+    f.went_around = bool(
+        went_around(g["north_m"], g["east_m"], span)
+        and np.max(g["north_m"]) >= span.north_end_m + params.metrics.clearance_margin_m
+    )
+    f.wedge_s_m = _longest_stall_at(t, s, g["contact_max_force_n"], airborne, params)
+    f.klass = classify(f, record, params)
+    return f
+
+
+def abort_tilt_limit_rad(vehicle: Any) -> float:
+    """The app's abort tilt (abort.max_tilt_deg 0: acos(weight / full thrust), runtime/abort.py)."""
+    from squeeze_onboard.runtime.abort import AbortLimits
+
+    return AbortLimits.from_params(AbortParams(), vehicle).max_tilt_rad
+
+
+def _longest_stall_at(
+    t: np.ndarray, s: np.ndarray, force: np.ndarray, airborne: np.ndarray, params: EvaluationParams
+) -> float:
+    """Where (along the axis) the longest stretch in contact with almost no progress along it was."""
+    mp = params.metrics
+    dt = float(np.median(np.diff(t)))
+    lag = max(1, round(mp.stall_smoothing_s / dt))
+    speed = np.zeros_like(s)
+    speed[lag:] = (s[lag:] - s[:-lag]) / (t[lag:] - t[:-lag])
+    stalled = (np.nan_to_num(force) > mp.contact_force_threshold_n) & airborne & (speed < mp.stall_speed_m_s)
+    best, best_at, run, start = 0, math.nan, 0, 0
+    for i, v in enumerate(stalled):
+        if v:
+            if run == 0:
+                start = i
+            run += 1
+            if run > best:
+                best, best_at = run, float(np.median(s[start : i + 1]))
+        else:
+            run = 0
+    return best_at
+
+
+def classify(f: Flight, record: FlightRecord, params: EvaluationParams) -> str:
+    """The flight's class (the module's table), first match wins."""
+    if f.success:
+        return "through"
+    if f.reached_goal:
+        return "through, wedged too long"
+    if f.tilt_over_limit_t_s is not None:
+        upright_abort = f.abort_t_s is not None and f.abort_t_s < f.tilt_over_limit_t_s
+        if upright_abort and (f.crashed or f.crash_reason):
+            return "crash during back-out"
+        where = f.tilt_over_limit_s_m
+        length = f.draw["length_m"]
+        if where is None or where < -ENTRANCE_DEPTH_M:
+            return "tipped before the opening"
+        if where <= ENTRANCE_DEPTH_M:
+            return "tipped at the entrance"
+        if where <= length:
+            return "tipped inside"
+        if where <= length + EXIT_WINDOW_M:
+            return "exit instability"
+        return "tipped after the exit"
+    if f.crashed or f.crash_reason:
+        return "crash, upright"
+    if f.went_around:
+        return "went around"
+    if f.passed and f.exit_max_tilt_deg > EXIT_TILT_DEG:
+        return "exit instability"
+    if safe_abort(record) or f.exit_status == float(ExitCode.ABORTED):
+        return "abort, not needed"
+    if not f.passed:
+        return "wedged, no abort"
+    return "missed the goal"
+
+
+# --- the in-test pilot --------------------------------------------------------------------------------
+
+
+def fly_pilot(job: FlightJob, draw: dict[str, float]) -> dict[str, Any]:
+    """The in-test pilot (tests/sim/sim_flight.py) through the job's world, friction and start yaw."""
+    sys.path.insert(0, str(ROOT / "tests" / "sim"))
+    from sim_flight import fly_through  # the in-test pilot: not part of the package
+
+    from squeeze_onboard.sim import Simulation
+
+    sim_o = [o for o in job.sim_overrides if o.startswith("physics.")]
+    config = load_sim_config(ROOT / "config" / "sim.yaml", sim_o)
+    vehicle = load_vehicle(ROOT / "config" / "squeeze.yaml")
+    world = job_world(job)
+    sim = Simulation(vehicle, config.physics, world)
+    t0 = time.perf_counter()
+    r = fly_through(sim, yaw_rad=world.start_yaw_rad, speed_m_s=float(draw["speed_m_s"]))
+    states = r.states
+    q = np.array([st.quat_wxyz for st in states])
+    tilt = np.degrees(np.arccos(np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)))
+    pos = np.array([st.position_ned_m for st in states])
+    down = pos[:, 2]
+    around = went_around(pos[:, 0], pos[:, 1], obstacle_span_of(world))
+    return {
+        # the pilot's own test, and inside the opening (as the app's flights are judged)
+        "passed": bool(r.passed and not around),
+        "went_around": bool(around),
+        "crashed": bool(r.crashed),
+        "past_obstacle_m": float(r.past_obstacle_m),
+        "touched": bool(r.touched),
+        "max_tilt_deg": float(np.max(tilt)),
+        "height_loss_m": float(np.max(down) - down[0]),
+        "peak_fold_deg": float(90.0 - math.degrees(r.min_beta_rad)),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+
+
+# --- the report -----------------------------------------------------------------------------------------
+
+
+def _mean(xs: Sequence[float]) -> float:
+    v = [x for x in xs if x is not None and math.isfinite(x)]
+    return float(np.mean(v)) if v else math.nan
+
+
+def correlations(flights: Sequence[Flight]) -> dict[str, dict[str, float]]:
+    """Per factor: its mean over the failures and over the successes, and the point-biserial correlation
+    of failing with it (Pearson's r of the 0/1 failure with the factor)."""
+    ok = [f for f in flights if f.klass != "job error"]
+    fail = np.array([0.0 if f.klass == "through" else 1.0 for f in ok])
+    out: dict[str, dict[str, float]] = {}
+    for name in FACTORS:
+        x = np.array([f.factor(name) for f in ok])
+        good = np.isfinite(x)
+        r = math.nan
+        if good.sum() > 2 and np.std(x[good]) > 0 and np.std(fail[good]) > 0:
+            r = float(np.corrcoef(x[good], fail[good])[0, 1])
+        out[name] = {
+            "mean_failed": _mean(list(x[fail == 1.0])),
+            "mean_through": _mean(list(x[fail == 0.0])),
+            "r_fail": r,
+        }
+    return out
+
+
+def summarise(flights: Sequence[Flight]) -> dict[str, Any]:
+    classes: dict[str, Any] = {}
+    for name in CLASSES:
+        members = [f for f in flights if f.klass == name]
+        if not members:
+            continue
+        reps = sorted(members, key=lambda f: f.index)[:2]
+        classes[name] = {
+            "count": len(members),
+            "draws": [f.index for f in members],
+            "means": {k: _mean([f.factor(k) for f in members]) for k in FACTORS},
+            "beyond_centring_limit": sum(
+                1
+                for f in members
+                if f.centring_limit_m is not None and abs(f.offset_across_m) > f.centring_limit_m
+            ),
+            "worlds": {w: sum(1 for f in members if f.world == w) for w in ("gap", "passageway")},
+            "crashed": sum(1 for f in members if f.crashed or f.crash_reason),
+            "aborted": sum(1 for f in members if f.abort_reason),
+            "representatives": [_brief(f) for f in reps],
+        }
+    n = len([f for f in flights if f.klass != "job error"])
+    through = sum(1 for f in flights if f.klass == "through")
+    out: dict[str, Any] = {
+        "draws": DRAWS,
+        "mode": MODE,
+        "flights": n,
+        "through": through,
+        "classes": classes,
+        "correlations": correlations(flights),
+    }
+    piloted = [f for f in flights if f.pilot is not None]
+    if piloted:
+        out["pilot"] = {
+            "flights": len(piloted),
+            "passed": sum(1 for f in piloted if f.pilot and f.pilot["passed"]),
+            "crashed": sum(1 for f in piloted if f.pilot and f.pilot["crashed"]),
+            "app_failed_pilot_passed": [
+                f.index for f in piloted if f.klass != "through" and f.pilot and f.pilot["passed"]
+            ],
+            "both_failed": [
+                f.index for f in piloted if f.klass != "through" and f.pilot and not f.pilot["passed"]
+            ],
+            "app_through_pilot_failed": [
+                f.index for f in piloted if f.klass == "through" and f.pilot and not f.pilot["passed"]
+            ],
+        }
+    return out
+
+
+def _brief(f: Flight) -> dict[str, Any]:
+    d = {k: round(float(v), 4) for k, v in f.draw.items()}
+    return {
+        "draw": f.index,
+        "world": f.world,
+        **d,
+        "margin_m": round(f.margin_m, 4),
+        "offset_across_m": round(f.offset_across_m, 4),
+        "centring_limit_m": None if f.centring_limit_m is None else round(f.centring_limit_m, 4),
+        "relative_yaw_deg": round(f.relative_yaw_deg, 2),
+        "stall_s": round(f.stall_s, 2),
+        "max_tilt_deg": round(f.max_tilt_deg, 1),
+        "tilt_over_limit_at_s_m": None if f.tilt_over_limit_s_m is None else round(f.tilt_over_limit_s_m, 3),
+        "exit_max_tilt_deg": round(f.exit_max_tilt_deg, 1) if math.isfinite(f.exit_max_tilt_deg) else None,
+        "height_loss_m": round(f.height_loss_m, 3) if math.isfinite(f.height_loss_m) else None,
+        "final_error_m": round(f.final_error_m, 3) if math.isfinite(f.final_error_m) else None,
+        "retries": f.retries,
+        "abort": f.abort_reason,
+        "crash": f.crash_reason,
+        "wedge_at_s_m": round(f.wedge_s_m, 3) if math.isfinite(f.wedge_s_m) else None,
+        "pilot": f.pilot,
+    }
+
+
+def print_table(summary: dict[str, Any], flights: Sequence[Flight]) -> None:
+    print(
+        f"wide envelope, {summary['mode']} mode, {summary['draws']} draws, variant {summary['variant']}: "
+        f"{summary['through']}/{summary['flights']} through"
+    )
+    print()
+    head = (
+        f"{'class':28s} {'n':>3s} {'margin':>7s} {'|off|':>6s} {'off/lim':>7s} {'|dyaw|':>6s} {'speed':>5s} "
+        f"{'fric':>5s} {'len':>5s} {'>lim':>4s} {'crash':>5s} {'abort':>5s}  draws"
+    )
+    print(head)
+    for name, c in summary["classes"].items():
+        mm = c["means"]
+        print(
+            f"{name:28s} {c['count']:3d} {mm['margin_m']:7.3f} {mm['abs_offset_across_m']:6.3f} "
+            f"{mm['offset_over_limit']:7.2f} {mm['abs_relative_yaw_deg']:6.1f} {mm['speed_m_s']:5.2f} "
+            f"{mm['friction']:5.2f} {mm['length_m']:5.2f} {c['beyond_centring_limit']:4d} {c['crashed']:5d} "
+            f"{c['aborted']:5d}  "
+            f"{','.join(str(i) for i in c['draws'][:12])}{'...' if len(c['draws']) > 12 else ''}"
+        )
+    print()
+    print(f"{'factor':22s} {'failed':>9s} {'through':>9s} {'r(fail)':>8s}")
+    for name, v in summary["correlations"].items():
+        print(f"{name:22s} {v['mean_failed']:9.4f} {v['mean_through']:9.4f} {v['r_fail']:8.2f}")
+    print()
+    for name, c in summary["classes"].items():
+        if name == "through":
+            continue
+        for rep in c["representatives"]:
+            print(f"[{name}] " + ", ".join(f"{k}={v}" for k, v in rep.items() if v not in (None, "", [])))
+    if "pilot" in summary:
+        p = summary["pilot"]
+        print()
+        print(
+            f"in-test pilot on the same draws: {p['passed']}/{p['flights']} through, {p['crashed']} crashed; "
+            f"app failed where the pilot passed: {p['app_failed_pilot_passed']}; "
+            f"both failed: {p['both_failed']}; "
+            f"app through, pilot not: {p['app_through_pilot_failed']}"
+        )
+    print()
+    print(
+        f"{'draw':>4s} {'world':10s} {'class':28s} {'width':>6s} {'off':>7s} {'lim':>6s} {'dyaw':>6s} "
+        f"{'v':>5s} {'stall':>5s} {'tilt':>5s} {'retries':18s} pilot"
+    )
+    for f in flights:
+        lim = f"{f.centring_limit_m:6.3f}" if f.centring_limit_m is not None else "     -"
+        pilot = (
+            ""
+            if f.pilot is None
+            else (
+                "through"
+                if f.pilot["passed"]
+                else "crash"
+                if f.pilot["crashed"]
+                else f"stuck {f.pilot['past_obstacle_m']:+.2f}"
+            )
+        )
+        print(
+            f"{f.index:4d} {f.world:10s} {f.klass:28s} {f.draw['width_m']:6.3f} "
+            f"{f.offset_across_m:+7.3f} {lim} "
+            f"{f.relative_yaw_deg:+6.1f} {f.draw['speed_m_s']:5.2f} {f.stall_s:5.1f} {f.max_tilt_deg:5.1f} "
+            f"{','.join(f.retries)[:18]:18s} {pilot}"
+        )
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+# --- main ----------------------------------------------------------------------------------------------
+
+
+def eval_overrides(n: int, variant: str = "app") -> list[str]:
+    """The evaluation's settings for the first ``n`` px4 draws; variant ``paper`` adds the paper's set-up
+    (config/squeeze.yaml as shipped) on the same draws, ``app`` is the recommended set-up only."""
+    paper = n if variant == "paper" else 0
+    return [f"wide.flights_full={n}", f"wide.paper_flights_full={paper}", f"wide.modes=[{MODE}]"]
+
+
+def check_results_dir(results: Path) -> None:
+    marker = results / "draws.json"
+    if marker.exists():
+        data = json.loads(marker.read_text(encoding="utf-8"))
+        if data.get("draws") != DRAWS:
+            raise WhyFailError(
+                f"{results}: holds the {data.get('draws')!r} draws; this tool reads {DRAWS!r} only"
+            )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--results", type=Path, default=ROOT / "runs" / "why-wide", help="results directory")
+    p.add_argument("--flights", type=int, default=48, help="the first N px4 draws of the wide envelope")
+    p.add_argument("--fly", action="store_true", help="fly the missing flights first (tools/evaluate.py)")
+    p.add_argument("--workers", type=int, default=1, help="evaluation workers with --fly")
+    p.add_argument(
+        "--variant",
+        choices=("app", "paper"),
+        default="app",
+        help="app: the recommended set-up (flights.improvement, what the evaluation's wide headline flies); "
+        "paper: config/squeeze.yaml as shipped (the paper's set-up)",
+    )
+    p.add_argument("--pilot", action="store_true", help="fly the in-test pilot on the same draws")
+    p.add_argument("--json", action="store_true", help="print the summary and every flight as JSON")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.flights < 1:
+        print("--flights must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        check_results_dir(args.results)
+    except WhyFailError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    overrides = eval_overrides(args.flights, args.variant)
+    if args.fly:
+        argv_eval = ["--mode", "full", "--only", "envelope_wide", "--results", str(args.results)]
+        argv_eval += ["--workers", str(args.workers)]
+        for o in overrides:
+            argv_eval += ["--set", o]
+        rc = cli_main(argv_eval)
+        if rc not in (0, 1):
+            return rc
+    params = load_evaluation_params(None, tuple(overrides))
+    trials = [t for t in build_suite(params, "full", ["envelope_wide"], DRAWS) if t.variant == args.variant]
+    store = ResultStore(args.results)
+    vehicle = load_vehicle(ROOT / "config" / "squeeze.yaml")
+    seed = draw_seed(params, DRAWS)
+    draws = {d.index: d for d in wide_envelope_draws(params, args.flights, DRAWS)}
+    flights = []
+    for trial in trials:
+        index = trial.job.seed - seed
+        record = store.get(trial.job)
+        f = analyse(trial, record, index, float(vehicle.folded_width_m), vehicle, params)
+        if args.pilot:
+            f.pilot = fly_pilot(trial.job, f.draw)
+        assert draws[index].world == trial.job.world
+        flights.append(f)
+    summary = summarise(flights)
+    summary["variant"] = args.variant
+    if args.json:
+        print(json.dumps(_jsonable({"summary": summary, "flights": [asdict(f) for f in flights]}), indent=1))
+    else:
+        print_table(summary, flights)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

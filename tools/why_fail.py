@@ -12,8 +12,9 @@ class                           definition (ground truth unless named)
 ``through``                     the evaluation's success
 ``through, wedged too long``    through and to the goal, but wedged longer than ``metrics.max_stall_s``
 ``crash during back-out``       crashed after an abort that began with the frame upright
-``tipped before the opening``   the tilt past the app's abort limit (acos(weight / full thrust), 64 deg)
-                                more than ``ENTRANCE_DEPTH_M`` before the entrance, along the axis
+``tipped before the opening``   the tilt past the app's abort limit (acos(weight / full thrust), 64 deg),
+                                the tip-over begun (the tilt last under ``ONSET_TILT_DEG``) more than
+                                ``ENTRANCE_DEPTH_M`` before the entrance, along the opening's axis
 ``tipped at the entrance``      ... within ``ENTRANCE_DEPTH_M`` of the entrance (wedged on the wall ends)
 ``tipped inside``               ... inside the opening
 ``exit instability``            ... in the first ``EXIT_WINDOW_M`` past the exit; or through and failed
@@ -75,7 +76,6 @@ from squeeze_onboard.evaluation.suite import (  # noqa: E402
     Trial,
     build_suite,
     draw_seed,
-    safe_abort,
     wide_envelope_draws,
 )
 from squeeze_onboard.evaluation.traces import clock_offset_s  # noqa: E402
@@ -91,6 +91,8 @@ EXIT_WINDOW_M = 0.3  # the exit's dynamics: the first 0.3 m past the exit (the i
 FOLDED_RAD = math.radians(8.0)  # a fold this far from 90 deg is contact (the app's contact_fold_rad)
 EXIT_BEFORE_SAMPLES = 125  # the height before the exit: the median over the 0.5 s before (the 4 ms truth)
 EXIT_TILT_DEG = 30.0  # a frame through the opening tilted beyond this in the exit window: exit instability
+ONSET_TILT_DEG = 15.0  # a tip-over "begins" where the tilt last was under this (hovering and pushing: < 12)
+ONE_ARM_FOLD_DEG = 30.0  # one arm folded this far with the other open: caught on one wall end
 DRAW_FIELDS = (
     "width_m",
     "length_m",
@@ -171,7 +173,11 @@ class Flight:
     max_tilt_deg: float = math.nan
     tilt_over_limit_t_s: float | None = None  # first time past the abort limit (simulation time)
     tilt_over_limit_s_m: float | None = None  # along the axis from the entrance, then
-    tilt_over_limit_folded: bool | None = None
+    tilt_over_limit_folded: bool | None = None  # an arm folded where the tip-over began
+    onset_t_s: float | None = None  # where it began: the last sample under ONSET_TILT_DEG before the limit
+    onset_fold_deg: tuple[float, float] | None = None  # each arm's fold then
+    onset_one_arm: bool | None = None  # one arm folded beyond ONE_ARM_FOLD_DEG, the other open (hooked)
+    onset_held_s: float = math.nan  # how long the frame had stood still along the axis by then
     exit_max_tilt_deg: float = math.nan  # in the first EXIT_WINDOW_M past the exit
     exit_height_loss_m: float = math.nan
     deepest_s_m: float = math.nan  # farthest along the axis from the entrance (CG)
@@ -279,6 +285,13 @@ def _opening_frame(job: FlightJob) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     return mid - half_len * axis, axis, right, 2.0 * half_len
 
 
+def line_offset_across_m(entrance_ne_m: np.ndarray, axis_ne: np.ndarray, right_ne: np.ndarray) -> float:
+    """Where the flight line (east = 0, flown north) crosses the entrance's line across the opening's axis,
+    its offset from the entrance's centre along ``right_ne`` [m] (+: the line runs right of the centre)."""
+    u = float(entrance_ne_m[0] + entrance_ne_m[1] * axis_ne[1] / axis_ne[0])  # north where it crosses
+    return float(np.dot(np.array([u, 0.0]) - entrance_ne_m, right_ne))
+
+
 def analyse(
     trial: Trial,
     record: FlightRecord | None,
@@ -292,12 +305,6 @@ def analyse(
     entrance, axis, right, length = _opening_frame(job)
     width = float(draw["width_m"])
     limit = entrance_centring_limit_m(vehicle, width)
-    # The flight line (east = 0, north-bound) crosses the entrance's across-axis line where
-    # (p - entrance) . axis = 0; its offset across the axis there.
-    line_dir = np.array([1.0, 0.0])
-    start = np.array([0.0, 0.0])
-    u = float(np.dot(entrance - start, axis) / np.dot(line_dir, axis))
-    cross = start + u * line_dir
     f = Flight(
         index=index,
         key=job.key,
@@ -305,7 +312,7 @@ def analyse(
         draw=draw,
         margin_m=width - folded_m,
         centring_limit_m=limit,
-        offset_across_m=float(np.dot(cross - entrance, right)),
+        offset_across_m=line_offset_across_m(entrance, axis, right),
         relative_yaw_deg=float(draw["approach_yaw_deg"] - draw["axis_yaw_deg"]),
     )
     if record is None or record.status != "ok" or record.metrics is None:
@@ -344,8 +351,23 @@ def analyse(
     over = np.flatnonzero((tilt > limit_deg) & (t > 1.0))
     if over.size:
         i = int(over[0])
-        f.tilt_over_limit_t_s, f.tilt_over_limit_s_m = float(t[i]), float(s[i])
-        f.tilt_over_limit_folded = bool(folded[max(0, i - 25) : i + 1].any())  # folded within 0.1 s before
+        f.tilt_over_limit_t_s = float(t[i])
+        # where the tip-over began: the last sample before the crossing with the tilt under ONSET_TILT_DEG
+        calm = np.flatnonzero(tilt[:i] < ONSET_TILT_DEG)
+        j = int(calm[-1]) if calm.size else i
+        f.tilt_over_limit_s_m = float(s[j])
+        f.onset_t_s = float(t[j])
+        fold_deg = np.degrees(np.abs(beta[j] - 0.5 * math.pi))
+        f.onset_fold_deg = (float(fold_deg[0]), float(fold_deg[1]))
+        f.tilt_over_limit_folded = bool(folded[j])
+        f.onset_one_arm = bool(max(fold_deg) > ONE_ARM_FOLD_DEG and min(fold_deg) < math.degrees(FOLDED_RAD))
+        # how long the frame had stood still along the axis (in contact) when the tip-over began
+        dt = float(np.median(np.diff(t)))
+        lag = max(1, round(params.metrics.stall_smoothing_s / dt))
+        moving = np.flatnonzero(
+            np.abs(s[lag : j + 1] - s[: j + 1 - lag]) / (lag * dt) > params.metrics.stall_speed_m_s
+        )
+        f.onset_held_s = float(t[j] - t[moving[-1] + lag]) if moving.size else float(t[j] - t[0])
     fold_idx = np.flatnonzero(folded & airborne)
     if fold_idx.size:
         f.entry_offset_measured_m = float(c[fold_idx[0]])
@@ -365,7 +387,7 @@ def analyse(
         and np.max(g["north_m"]) >= span.north_end_m + params.metrics.clearance_margin_m
     )
     f.wedge_s_m = _longest_stall_at(t, s, g["contact_max_force_n"], airborne, params)
-    f.klass = classify(f, record, params)
+    f.klass = classify(f)
     return f
 
 
@@ -399,7 +421,7 @@ def _longest_stall_at(
     return best_at
 
 
-def classify(f: Flight, record: FlightRecord, params: EvaluationParams) -> str:
+def classify(f: Flight) -> str:
     """The flight's class (the module's table), first match wins."""
     if f.success:
         return "through"
@@ -426,7 +448,7 @@ def classify(f: Flight, record: FlightRecord, params: EvaluationParams) -> str:
         return "went around"
     if f.passed and f.exit_max_tilt_deg > EXIT_TILT_DEG:
         return "exit instability"
-    if safe_abort(record) or f.exit_status == float(ExitCode.ABORTED):
+    if f.exit_status == float(ExitCode.ABORTED):
         return "abort, not needed"
     if not f.passed:
         return "wedged, no abort"
@@ -521,12 +543,23 @@ def summarise(flights: Sequence[Flight]) -> dict[str, Any]:
         }
     n = len([f for f in flights if f.klass != "job error"])
     through = sum(1 for f in flights if f.klass == "through")
+    cells: dict[str, dict[str, int]] = {}
+    for f in flights:
+        if f.klass == "job error":
+            continue
+        beyond = f.centring_limit_m is not None and abs(f.offset_across_m) > f.centring_limit_m
+        cell = cells.setdefault(
+            f"{f.world}, {'beyond' if beyond else 'within'} w/2 - l", {"flights": 0, "failed": 0}
+        )
+        cell["flights"] += 1
+        cell["failed"] += f.klass != "through"
     out: dict[str, Any] = {
         "draws": DRAWS,
         "mode": MODE,
         "flights": n,
         "through": through,
         "classes": classes,
+        "by_geometry": dict(sorted(cells.items())),
         "correlations": correlations(flights),
     }
     piloted = [f for f in flights if f.pilot is not None]
@@ -560,7 +593,10 @@ def _brief(f: Flight) -> dict[str, Any]:
         "relative_yaw_deg": round(f.relative_yaw_deg, 2),
         "stall_s": round(f.stall_s, 2),
         "max_tilt_deg": round(f.max_tilt_deg, 1),
-        "tilt_over_limit_at_s_m": None if f.tilt_over_limit_s_m is None else round(f.tilt_over_limit_s_m, 3),
+        "tip_began_at_s_m": None if f.tilt_over_limit_s_m is None else round(f.tilt_over_limit_s_m, 3),
+        "tip_fold_deg": None if f.onset_fold_deg is None else [round(x) for x in f.onset_fold_deg],
+        "tip_one_arm": f.onset_one_arm,
+        "tip_after_held_s": None if not math.isfinite(f.onset_held_s) else round(f.onset_held_s, 2),
         "exit_max_tilt_deg": round(f.exit_max_tilt_deg, 1) if math.isfinite(f.exit_max_tilt_deg) else None,
         "height_loss_m": round(f.height_loss_m, 3) if math.isfinite(f.height_loss_m) else None,
         "final_error_m": round(f.final_error_m, 3) if math.isfinite(f.final_error_m) else None,
@@ -592,6 +628,10 @@ def print_table(summary: dict[str, Any], flights: Sequence[Flight]) -> None:
             f"{c['aborted']:5d}  "
             f"{','.join(str(i) for i in c['draws'][:12])}{'...' if len(c['draws']) > 12 else ''}"
         )
+    print()
+    print(f"{'world, entrance offset vs the centring limit':48s} {'flights':>7s} {'failed':>6s}")
+    for name, cell in summary["by_geometry"].items():
+        print(f"{name:48s} {cell['flights']:7d} {cell['failed']:6d}")
     print()
     print(f"{'factor':22s} {'failed':>9s} {'through':>9s} {'r(fail)':>8s}")
     for name, v in summary["correlations"].items():

@@ -458,12 +458,46 @@ def classify(f: Flight) -> str:
 # --- the in-test pilot --------------------------------------------------------------------------------
 
 
-def fly_pilot(job: FlightJob, draw: dict[str, float]) -> dict[str, Any]:
-    """The in-test pilot (tests/sim/sim_flight.py) through the job's world, friction and start yaw."""
-    sys.path.insert(0, str(ROOT / "tests" / "sim"))
-    from sim_flight import fly_through  # the in-test pilot: not part of the package
+PILOT_VARIANTS = ("as-is", "no-yield", "soft-push", "stale-geometry")
+# soft-push: the pilot's horizontal acceleration limit in contact cut from its 4 m/s^2 (sim_flight.py:
+# STIFF_ACCEL_LIMIT_M_S2, "the push that folds both arms at once") to its free-flight 3 m/s^2 halved
+SOFT_PUSH_ACCEL_M_S2 = 1.5
+NO_YIELD_TIME_S = 1e9  # no-yield: the lateral set-point's lag behind the vehicle in contact (0.5 s as-is)
+_PILOT_AS_IS: dict[str, tuple[float, float]] = {}  # the pilot's own constants, kept to restore them
 
+
+def fly_pilot(job: FlightJob, draw: dict[str, float], variant: str = "as-is") -> dict[str, Any]:
+    """The in-test pilot (tests/sim/sim_flight.py) through the job's world, friction and start yaw.
+
+    ``variant``: ``as-is``; ``no-yield``: its lateral set-point does not follow the vehicle in contact (it
+    holds the line against the walls' centring, as a position loop on the leg's line does);
+    ``soft-push``: its contact push limited to SOFT_PUSH_ACCEL_M_S2; ``stale-geometry``: inertia and
+    allocation always of the unfolded frame (a controller that never learns the fold)."""
+    sys.path.insert(0, str(ROOT / "tests" / "sim"))
+    import sim_flight  # the in-test pilot: not part of the package
+
+    from squeeze_onboard.model import allocation_matrix, mass_properties
     from squeeze_onboard.sim import Simulation
+
+    if variant not in PILOT_VARIANTS:
+        raise WhyFailError(
+            f"unknown pilot variant {variant!r} (expected one of: {', '.join(PILOT_VARIANTS)})"
+        )
+    as_is = _PILOT_AS_IS.setdefault(
+        "constants", (sim_flight.LATERAL_YIELD_TIME_S, sim_flight.STIFF_ACCEL_LIMIT_M_S2)
+    )
+    sim_flight.LATERAL_YIELD_TIME_S = NO_YIELD_TIME_S if variant == "no-yield" else as_is[0]
+    sim_flight.STIFF_ACCEL_LIMIT_M_S2 = SOFT_PUSH_ACCEL_M_S2 if variant == "soft-push" else as_is[1]
+    if variant == "stale-geometry":
+        sim_flight.allocation_matrix = lambda vp, b1, b2: allocation_matrix(
+            vp, vp.beta_unfolded_rad, vp.beta_unfolded_rad
+        )
+        sim_flight.mass_properties = lambda vp, b1, b2: mass_properties(
+            vp, vp.beta_unfolded_rad, vp.beta_unfolded_rad
+        )
+    else:
+        sim_flight.allocation_matrix, sim_flight.mass_properties = allocation_matrix, mass_properties
+    fly_through = sim_flight.fly_through
 
     sim_o = [o for o in job.sim_overrides if o.startswith("physics.")]
     config = load_sim_config(ROOT / "config" / "sim.yaml", sim_o)
@@ -488,6 +522,7 @@ def fly_pilot(job: FlightJob, draw: dict[str, float]) -> dict[str, Any]:
         "max_tilt_deg": float(np.max(tilt)),
         "height_loss_m": float(np.max(down) - down[0]),
         "peak_fold_deg": float(90.0 - math.degrees(r.min_beta_rad)),
+        "variant": variant,
         "wall_time_s": time.perf_counter() - t0,
     }
 
@@ -721,6 +756,7 @@ def build_parser() -> argparse.ArgumentParser:
         "paper: config/squeeze.yaml as shipped (the paper's set-up)",
     )
     p.add_argument("--pilot", action="store_true", help="fly the in-test pilot on the same draws")
+    p.add_argument("--pilot-variant", choices=PILOT_VARIANTS, default="as-is", help="the pilot's ablation")
     p.add_argument("--json", action="store_true", help="print the summary and every flight as JSON")
     return p
 
@@ -756,7 +792,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         record = store.get(trial.job)
         f = analyse(trial, record, index, float(vehicle.folded_width_m), vehicle, params)
         if args.pilot:
-            f.pilot = fly_pilot(trial.job, f.draw)
+            f.pilot = fly_pilot(trial.job, f.draw, args.pilot_variant)
         assert draws[index].world == trial.job.world
         flights.append(f)
     summary = summarise(flights)

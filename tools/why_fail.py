@@ -722,6 +722,48 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
+# --- one flight's trace ---------------------------------------------------------------------------------
+
+
+def print_trace(work_dir: Path, t0_s: float, t1_s: float, every: int) -> None:
+    """The ground truth (simulation clock) and the app's flight log (the app's clock) of one flight's work
+    directory between ``t0_s`` and ``t1_s``, every ``every``-th row: the numbers the findings quote."""
+    g = read_csv_columns(work_dir / "ground_truth.csv")
+    q = np.column_stack((g["qw"], g["qx"], g["qy"], g["qz"]))
+    tilt = tilt_deg(g)
+    roll = np.degrees(
+        np.arctan2(2 * (q[:, 0] * q[:, 1] + q[:, 2] * q[:, 3]), 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2))
+    )
+    yaw = np.degrees(
+        np.arctan2(2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2))
+    )
+    print("ground truth: t N E D vN vE tilt roll yaw beta1 beta2 contacts force[N] thrust1-4[N] crashed")
+    rows = np.flatnonzero((g["time_s"] >= t0_s) & (g["time_s"] <= t1_s))[::every]
+    for i in rows:
+        print(
+            f"{g['time_s'][i]:6.2f} {g['north_m'][i]:6.3f} {g['east_m'][i]:6.3f} {g['down_m'][i]:6.3f} "
+            f"{g['v_north_m_s'][i]:5.2f} {g['v_east_m_s'][i]:5.2f} "
+            f"{tilt[i]:5.1f} {roll[i]:6.1f} {yaw[i]:6.1f} "
+            f"{math.degrees(g['beta1_rad'][i]):4.0f} {math.degrees(g['beta2_rad'][i]):4.0f} "
+            f"{int(g['contact_count'][i]):2d} {g['contact_max_force_n'][i]:5.1f} "
+            + " ".join(f"{g[f'thrust{k}_n'][i]:4.1f}" for k in range(1, 5))
+            + f" {int(g['crashed'][i])}"
+        )
+    logs = sorted(work_dir.glob("flight-*.csv"))
+    if not logs:
+        return
+    a = read_csv_columns(logs[0])
+    print("app flight log: t phase N E refN refE refvN yaw yaw_d beta1 beta2")
+    rows = np.flatnonzero((a["time_s"] >= t0_s) & (a["time_s"] <= t1_s))[::every]
+    for i in rows:
+        print(
+            f"{a['time_s'][i]:6.2f} {a['phase'][i]:5s} {a['pos_n_m'][i]:6.3f} {a['pos_e_m'][i]:6.3f} "
+            f"{a['ref_n_m'][i]:6.3f} {a['ref_e_m'][i]:6.3f} {a['ref_vn_m_s'][i]:5.2f} "
+            f"{math.degrees(a['yaw_rad'][i]):6.1f} {math.degrees(a['yaw_d_rad'][i]):6.1f} "
+            f"{math.degrees(a['beta1_rad'][i]):4.0f} {math.degrees(a['beta2_rad'][i]):4.0f}"
+        )
+
+
 # --- main ----------------------------------------------------------------------------------------------
 
 
@@ -757,6 +799,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--pilot", action="store_true", help="fly the in-test pilot on the same draws")
     p.add_argument("--pilot-variant", choices=PILOT_VARIANTS, default="as-is", help="the pilot's ablation")
+    p.add_argument(
+        "--trace",
+        metavar="DRAW_OR_DIR",
+        help="print one flight's ground truth and app log instead (a draw index in --results, or a work dir)",
+    )
+    p.add_argument("--between", type=float, nargs=2, default=(0.0, 1e9), metavar=("T0_S", "T1_S"))
+    p.add_argument("--every", type=int, default=25, help="--trace: every N-th row (truth 4 ms, app ~8 ms)")
     p.add_argument("--json", action="store_true", help="print the summary and every flight as JSON")
     return p
 
@@ -772,6 +821,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(exc, file=sys.stderr)
         return 2
     overrides = eval_overrides(args.flights, args.variant)
+    if args.trace is not None and not args.trace.isdigit():
+        print_trace(Path(args.trace), *args.between, max(1, args.every))
+        return 0
     if args.fly:
         argv_eval = ["--mode", "full", "--only", "envelope_wide", "--results", str(args.results)]
         argv_eval += ["--workers", str(args.workers)]
@@ -786,6 +838,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     vehicle = load_vehicle(ROOT / "config" / "squeeze.yaml")
     seed = draw_seed(params, DRAWS)
     draws = {d.index: d for d in wide_envelope_draws(params, args.flights, DRAWS)}
+    if args.trace is not None:
+        by_index = {t.job.seed - seed: t for t in trials}
+        if int(args.trace) not in by_index:
+            print(f"--trace {args.trace}: not among the first {args.flights} draws", file=sys.stderr)
+            return 2
+        print_trace(store.work_dir(by_index[int(args.trace)].job), *args.between, max(1, args.every))
+        return 0
     flights = []
     for trial in trials:
         index = trial.job.seed - seed

@@ -11,7 +11,7 @@ class                           definition (ground truth unless named)
 ==============================  =====================================================================
 ``through``                     the evaluation's success
 ``through, wedged too long``    through and to the goal, but wedged longer than ``metrics.max_stall_s``
-``crash during back-out``       crashed after an abort that began with the frame upright
+``crash during back-out``       crashed after an abort that began before the tip-over did
 ``tipped before the opening``   the tilt past the app's abort limit (acos(weight / full thrust), 64 deg),
                                 the tip-over begun (the tilt last under ``ONSET_TILT_DEG``) more than
                                 ``ENTRANCE_DEPTH_M`` before the entrance, along the opening's axis
@@ -108,6 +108,7 @@ DRAW_FIELDS = (
 # what the correlation table looks at: the draw's numbers and the derived geometry
 FACTORS = (
     "margin_m",
+    "arm_error_still_deg",
     "abs_offset_across_m",
     "offset_over_limit",
     "abs_relative_yaw_deg",
@@ -186,6 +187,7 @@ class Flight:
     first_fold_s_m: float = math.nan
     duration_s: float = math.nan
     notes: str = ""
+    arm_error_still_deg: float = math.nan  # the app's arm-angle error while the true arm is still (99th pct)
     went_around: bool = False  # beyond the far end, but outside the opening inside its extent (metrics)
     pilot: dict[str, Any] | None = None
 
@@ -201,6 +203,8 @@ class Flight:
             return abs(self.relative_yaw_deg)
         if name == "abs_axis_yaw_deg":
             return abs(self.draw["axis_yaw_deg"])
+        if name == "arm_error_still_deg":
+            return self.arm_error_still_deg
         return float(self.draw[name])
 
 
@@ -381,6 +385,10 @@ def analyse(
             f.exit_max_tilt_deg = float(np.max(tilt[win]))
             before = g["down_m"][max(0, i0 - EXIT_BEFORE_SAMPLES) : i0 + 1]
             f.exit_height_loss_m = float(np.max(g["down_m"][win]) - np.median(before))
+    if fl:
+        f.arm_error_still_deg = arm_error_still_deg(
+            fl, g, 0.5 * (float(g["north_m"][0]) + float(entrance[0]))
+        )
     span = obstacle_span_of(job_world(job))
     f.went_around = bool(
         went_around(g["north_m"], g["east_m"], span)
@@ -389,6 +397,27 @@ def analyse(
     f.wedge_s_m = _longest_stall_at(t, s, g["contact_max_force_n"], airborne, params)
     f.klass = classify(f)
     return f
+
+
+ARM_STILL_RAD_S = 0.05  # a true arm turning slower than this is still: its estimate has had time to settle
+ARM_ERROR_PERCENTILE = 99.0
+
+
+def arm_error_still_deg(flight_log: dict[str, np.ndarray], g: dict[str, np.ndarray], level_m: float) -> float:
+    """The app's arm-angle estimate against the truth on the legs, at the samples where the true arm is
+    still (the logs aligned as in ``_abort_time_s``): the ARM_ERROR_PERCENTILE-th percentile of the error
+    over both arms [deg]. A still arm's estimate has no lag to excuse an error."""
+    offset = clock_offset_s(g["time_s"], g["north_m"], flight_log["time_s"], flight_log["pos_n_m"], level_m)
+    t = flight_log["time_s"] - (offset or 0.0)
+    on_leg = np.array([str(p) == "leg" for p in flight_log["phase"]])
+    errors = []
+    for arm in ("beta1", "beta2"):
+        truth = np.interp(t[on_leg], g["time_s"], g[f"{arm}_rad"])
+        rate = np.abs(np.interp(t[on_leg], g["time_s"], g[f"{arm}_rate_rad_s"]))
+        e = np.degrees(np.abs(flight_log[f"{arm}_rad"][on_leg] - truth))[rate < ARM_STILL_RAD_S]
+        errors.append(e[np.isfinite(e)])
+    both = np.concatenate(errors)
+    return float(np.percentile(both, ARM_ERROR_PERCENTILE)) if both.size else math.nan
 
 
 def abort_tilt_limit_rad(vehicle: Any) -> float:
@@ -428,7 +457,9 @@ def classify(f: Flight) -> str:
     if f.reached_goal:
         return "through, wedged too long"
     if f.tilt_over_limit_t_s is not None:
-        upright_abort = f.abort_t_s is not None and f.abort_t_s < f.tilt_over_limit_t_s
+        # begun upright: before the tip-over began (a tilt or rate abort during the tip-over is not)
+        began = f.onset_t_s if f.onset_t_s is not None else f.tilt_over_limit_t_s
+        upright_abort = f.abort_t_s is not None and f.abort_t_s < began
         if upright_abort and (f.crashed or f.crash_reason):
             return "crash during back-out"
         where = f.tilt_over_limit_s_m
@@ -639,6 +670,9 @@ def _brief(f: Flight) -> dict[str, Any]:
         "abort": f.abort_reason,
         "crash": f.crash_reason,
         "wedge_at_s_m": round(f.wedge_s_m, 3) if math.isfinite(f.wedge_s_m) else None,
+        "arm_error_still_deg": round(f.arm_error_still_deg, 1)
+        if math.isfinite(f.arm_error_still_deg)
+        else None,
         "pilot": f.pilot,
     }
 

@@ -89,6 +89,16 @@ def test_an_abort_begun_upright_that_ends_in_a_crash_is_a_back_out_crash() -> No
         crashed=True,
     )
     assert why.classify(tipped_first) == "tipped at the entrance"
+    # a rate abort while the tip-over is under way (begun at 8.7 s, past the tilt limit at 9.0 s)
+    rate_abort = _flight(
+        abort_reason="roll/pitch rate",
+        abort_t_s=8.8,
+        onset_t_s=8.7,
+        tilt_over_limit_t_s=9.0,
+        tilt_over_limit_s_m=0.5,
+        crashed=True,
+    )
+    assert why.classify(rate_abort) == "tipped inside"
 
 
 def test_upright_outcomes() -> None:

@@ -224,6 +224,8 @@ abort:  # When the app gives up on a mission in flight and how it gets clear (ru
   clearance_m: 0  # [m] 0: the unfolded frame's full width; how far before the first fold the back-out hovers
   back_out_speed_m_s: 0.2  # [m/s] speed of the back-out along the approach
   back_out_hover_s: 1  # [s] hover at the back-out point before landing there
+  # [m] the back-out reference runs at most this far ahead of the vehicle: a frame held by a wall end is not pulled free (it broke free at 1.67 m/s into the floor); held for no_progress_s, the vehicle lands where it is
+  back_out_lead_m: 0.1
   crash_tilt_deg: 0  # [deg] 0: max_tilt's value; tilt of a crashed frame
   # [m] 0: the unfolded frame's half span: a CG this low over the take-off point at crash tilt is on the ground
   crash_height_m: 0

@@ -8,7 +8,8 @@
 * ``CrashDetector``: a frame tilted past ``crash_tilt`` with its CG within ``crash_height_m`` of the
   take-off height (on the ground at a tilt), or upside down anywhere, for ``crash_time_s``: the app kills
   the motors (MAV_CMD_COMPONENT_ARM_DISARM with PX4's force magic 21196).
-* ``BackOut``: the reference of a safe abort: back along the leg's approach, at ``back_out_speed_m_s``,
+* ``BackOut``: the reference of a safe abort: back along the leg's approach, at ``back_out_speed_m_s``
+  and at most ``back_out_lead_m`` ahead of the vehicle,
   to ``clearance_m`` before where the arms first folded on this leg (or to the leg's start), hover
   ``back_out_hover_s`` there; the app then lands.
 
@@ -45,6 +46,7 @@ class AbortLimits:
     clearance_m: float
     back_out_speed_m_s: float
     back_out_hover_s: float
+    back_out_lead_m: float
     crash_tilt_rad: float
     crash_height_m: float
     crash_time_s: float
@@ -67,6 +69,7 @@ class AbortLimits:
             clearance_m=p.clearance_m if p.clearance_m > 0.0 else vehicle.full_width_m,
             back_out_speed_m_s=p.back_out_speed_m_s,
             back_out_hover_s=p.back_out_hover_s,
+            back_out_lead_m=p.back_out_lead_m,
             crash_tilt_rad=p.crash_tilt_rad if p.crash_tilt_rad > 0.0 else tilt,
             crash_height_m=p.crash_height_m if p.crash_height_m > 0.0 else 0.5 * vehicle.full_width_m,
             crash_time_s=p.crash_time_s,
@@ -181,7 +184,13 @@ class CrashDetector:
 
 
 class BackOut:
-    """A straight, constant-speed reference from where the abort began to the hover point, then a hover."""
+    """A straight reference from where the abort began to the hover point, then a hover.
+
+    It moves at ``back_out_speed_m_s`` but never more than ``back_out_lead_m`` ahead of the vehicle
+    along the line: a frame held where it is (an arm caught on a wall end: the arms fold only one way)
+    is not pulled by a reference running on ahead, which once broke it free at 1.67 m/s into the floor
+    (tools/why_fail.py, tuning draw 25). Held without progress (``no_progress_m``) for ``no_progress_s``
+    it gives up: done, ``gave_up`` set, and the app lands where the vehicle is."""
 
     def __init__(
         self,
@@ -192,30 +201,43 @@ class BackOut:
         leg_index: int,
         limits: AbortLimits,
     ) -> None:
-        self._t0 = now_s
         self._from = np.asarray(from_ned_m, dtype=float).copy()
         self.hover_point_ned_m = np.asarray(to_ned_m, dtype=float).copy()
         delta = self.hover_point_ned_m - self._from
         self._length_m = float(np.linalg.norm(delta))
         self._direction = delta / self._length_m if self._length_m > 0.0 else np.zeros(3)
-        self._speed = limits.back_out_speed_m_s
-        self._hover_s = limits.back_out_hover_s
+        self._limits = limits
         self._heading = heading_rad
         self._leg = leg_index
-
-    @property
-    def duration_s(self) -> float:
-        return self._length_m / self._speed + self._hover_s
+        self._last_s = now_s
+        self._along_m = 0.0  # the reference's progress along the line
+        self._arrived_s: float | None = None if self._length_m > 0.0 else now_s
+        self._best_m = 0.0  # the vehicle's best progress, and since when it has not bettered it
+        self._best_since_s = now_s
+        self.gave_up = False
 
     def done(self, now_s: float) -> bool:
-        return now_s - self._t0 >= self.duration_s
+        if self.gave_up:
+            return True
+        return self._arrived_s is not None and now_s - self._arrived_s >= self._limits.back_out_hover_s
 
-    def update(self, now_s: float) -> Reference:
-        travelled = self._speed * (now_s - self._t0)
-        if travelled >= self._length_m:
-            pos, vel = self.hover_point_ned_m, np.zeros(3)
-        else:
-            pos, vel = self._from + self._direction * travelled, self._direction * self._speed
+    def update(self, now_s: float, position_ned_m: tuple[float, float, float]) -> Reference:
+        lim = self._limits
+        vehicle_m = float(self._direction @ (np.asarray(position_ned_m, dtype=float) - self._from))
+        if vehicle_m > self._best_m + lim.no_progress_m:
+            self._best_m, self._best_since_s = vehicle_m, now_s
+        elif self._arrived_s is None and now_s - self._best_since_s >= lim.no_progress_s:
+            self.gave_up = True
+        dt = max(0.0, now_s - self._last_s)
+        self._last_s = now_s
+        free_m = min(self._along_m + lim.back_out_speed_m_s * dt, self._length_m)
+        self._along_m = max(self._along_m, min(free_m, vehicle_m + lim.back_out_lead_m))
+        leashed = self._along_m < free_m  # held back by the vehicle: no feed-forward speed either
+        moving = self._along_m < self._length_m
+        if self._arrived_s is None and self._along_m >= self._length_m:
+            self._arrived_s = now_s
+        pos = self._from + self._direction * self._along_m
+        vel = self._direction * lim.back_out_speed_m_s if moving and not leashed else np.zeros(3)
         return Reference(
             now_s,
             (float(pos[0]), float(pos[1]), float(pos[2])),

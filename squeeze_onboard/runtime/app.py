@@ -867,7 +867,7 @@ class OnboardApp:
         if self.back_out is not None:  # a safe abort flies its own reference
             if not self.streaming:
                 return None
-            self._ref = self.back_out.update(now)
+            self._ref = self.back_out.update(now, pose.position_ned_m)
             return self._ref
         if self.reference is None or not self.streaming:
             return self._ref if self._ref is not None and self.streaming else None
@@ -1021,6 +1021,9 @@ class OnboardApp:
             await asyncio.sleep(MISSION_POLL_S)
         if not self.streaming:
             return  # another failsafe took over meanwhile
+        if self.back_out is not None and self.back_out.gave_up:
+            log.error("abort: the back-out made no progress for %.0f s (held); landing where the vehicle is",
+                      self.abort_limits.no_progress_s)
         self.streaming = False
         try:
             await self._mavsdk_action("land")

@@ -474,6 +474,15 @@ class AbortParams:
     back_out_hover_s: float = field_spec(
         1.0, unit="s", min=0.0, max=60.0, doc="hover at the back-out point before landing there"
     )
+    back_out_lead_m: float = field_spec(
+        0.1,
+        unit="m",
+        min=0.01,
+        max=1.0,
+        doc="the back-out reference runs at most this far ahead of the vehicle: a frame held by a wall "
+        "end is not pulled free (it broke free at 1.67 m/s into the floor); held for no_progress_s, the "
+        "vehicle lands where it is",
+    )
     crash_tilt_rad: float = field_spec(
         0.0, unit="rad", degrees=True, min=0.0, max=180.0, doc="0: max_tilt's value; tilt of a crashed frame"
     )

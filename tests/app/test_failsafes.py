@@ -28,7 +28,7 @@ from app.test_app import CONDITION_TIMEOUT_S, LONG_MISSION, SHORT_MISSION, fly, 
 from squeeze_onboard.cli import main as cli_main
 from squeeze_onboard.drivers.mock_sources import MockArmImuSource, MockMocapSource
 from squeeze_onboard.model import VehicleParams
-from squeeze_onboard.runtime.abort import AbortLimits, AbortMonitor, CrashDetector, back_out_point
+from squeeze_onboard.runtime.abort import AbortLimits, AbortMonitor, BackOut, CrashDetector, back_out_point
 from squeeze_onboard.runtime.app import OnboardApp, push_params
 from squeeze_onboard.runtime.encoder import NonFiniteError
 from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, LATCH_FILE, RUN_MARKER_FILE, ExitCode
@@ -369,6 +369,44 @@ def test_crash_detector_on_the_ground_tilted_or_upside_down_not_tilted_in_the_ai
     assert hits.index(True) * 0.01 == pytest.approx(lim.crash_time_s, abs=0.011)
     flipped = CrashDetector(lim)
     assert any(flipped.update(k * 0.01, math.radians(150.0), 1.5) for k in range(100))
+
+
+def _back_out(vehicle_at: Any, seconds: float, **kw: float) -> tuple[BackOut, list[float], list[float]]:
+    """Fly a back-out 1 m south from the origin; ``vehicle_at(ref_north, t)`` is where the vehicle is."""
+    back = BackOut(0.0, np.zeros(3), np.array([-1.0, 0.0, 0.0]), 0.0, 0, _limits(**kw))
+    leads, speeds = [], []
+    north = 0.0
+    for k in range(1, int(seconds / 0.01) + 1):
+        ref = back.update(k * 0.01, (north, 0.0, 0.0))
+        leads.append(north - ref.position_ned_m[0])  # how far the reference is ahead (south) of the vehicle
+        speeds.append(-ref.velocity_ned_m_s[0])
+        north = vehicle_at(ref.position_ned_m[0], k * 0.01)
+        if back.done(k * 0.01):
+            break
+    return back, leads, speeds
+
+
+def test_a_back_out_followed_runs_at_its_speed_to_the_hover_point_hovers_and_is_done() -> None:
+    lim = _limits()
+    back, leads, speeds = _back_out(lambda ref_n, _t: ref_n, 20.0)  # a vehicle on its reference
+    assert back.done(len(leads) * 0.01) and not back.gave_up
+    assert max(speeds) == pytest.approx(lim.back_out_speed_m_s)
+    flown_s = len(leads) * 0.01
+    assert flown_s == pytest.approx(1.0 / lim.back_out_speed_m_s + lim.back_out_hover_s, abs=0.05)
+
+
+def test_a_back_out_never_runs_ahead_of_a_held_vehicle_and_gives_up_after_no_progress() -> None:
+    """Tuning draw 25 (tools/why_fail.py): an arm caught on a wall end held the frame while the old
+    reference ran 1.3 m ahead at 0.2 m/s; the frame broke free at 1.67 m/s and hit the floor at 95 deg."""
+    lim = _limits(no_progress_s=3.0)
+    back, leads, speeds = _back_out(lambda _ref_n, _t: 0.0, 10.0, no_progress_s=3.0)  # held at the start
+    assert max(leads) <= lim.back_out_lead_m + 1e-9
+    lead_s = lim.back_out_lead_m / lim.back_out_speed_m_s  # it runs free until it is that far ahead
+    assert max(speeds[int(lead_s / 0.01) + 2 :]) == 0.0  # then held back: no feed-forward speed either
+    assert back.gave_up and len(leads) * 0.01 == pytest.approx(lim.no_progress_s, abs=0.02)
+    # held for 1 s, then it follows: the back-out resumes and gets there
+    back, leads, _ = _back_out(lambda ref_n, t: 0.0 if t < 1.0 else ref_n, 20.0, no_progress_s=3.0)
+    assert not back.gave_up and max(leads) <= lim.back_out_lead_m + 1e-9
 
 
 def test_the_back_out_point_is_a_clearance_before_the_first_fold_never_behind_the_leg_start() -> None:

@@ -47,6 +47,7 @@ class AbortLimits:
     back_out_speed_m_s: float
     back_out_hover_s: float
     back_out_lead_m: float
+    back_out_held_s: float
     crash_tilt_rad: float
     crash_height_m: float
     crash_time_s: float
@@ -70,6 +71,7 @@ class AbortLimits:
             back_out_speed_m_s=p.back_out_speed_m_s,
             back_out_hover_s=p.back_out_hover_s,
             back_out_lead_m=p.back_out_lead_m,
+            back_out_held_s=p.back_out_held_s,
             crash_tilt_rad=p.crash_tilt_rad if p.crash_tilt_rad > 0.0 else tilt,
             crash_height_m=p.crash_height_m if p.crash_height_m > 0.0 else 0.5 * vehicle.full_width_m,
             crash_time_s=p.crash_time_s,
@@ -189,7 +191,7 @@ class BackOut:
     It moves at ``back_out_speed_m_s`` but never more than ``back_out_lead_m`` ahead of the vehicle
     along the line: a frame held where it is (an arm caught on a wall end: the arms fold only one way)
     is not pulled by a reference running on ahead, which once broke it free at 1.67 m/s into the floor
-    (tools/why_fail.py, tuning draw 25). Held without progress (``no_progress_m``) for ``no_progress_s``
+    (tools/why_fail.py, tuning draw 25). Held without progress (``no_progress_m``) for ``back_out_held_s``
     it gives up: done, ``gave_up`` set, and the app lands where the vehicle is."""
 
     def __init__(
@@ -226,7 +228,7 @@ class BackOut:
         vehicle_m = float(self._direction @ (np.asarray(position_ned_m, dtype=float) - self._from))
         if vehicle_m > self._best_m + lim.no_progress_m:
             self._best_m, self._best_since_s = vehicle_m, now_s
-        elif self._arrived_s is None and now_s - self._best_since_s >= lim.no_progress_s:
+        elif self._arrived_s is None and now_s - self._best_since_s >= lim.back_out_held_s:
             self.gave_up = True
         dt = max(0.0, now_s - self._last_s)
         self._last_s = now_s

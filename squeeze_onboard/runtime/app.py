@@ -1023,7 +1023,7 @@ class OnboardApp:
             return  # another failsafe took over meanwhile
         if self.back_out is not None and self.back_out.gave_up:
             log.error("abort: the back-out made no progress for %.0f s (held); landing where the vehicle is",
-                      self.abort_limits.no_progress_s)
+                      self.abort_limits.back_out_held_s)
         self.streaming = False
         try:
             await self._mavsdk_action("land")

@@ -480,8 +480,15 @@ class AbortParams:
         min=0.01,
         max=1.0,
         doc="the back-out reference runs at most this far ahead of the vehicle: a frame held by a wall "
-        "end is not pulled free (it broke free at 1.67 m/s into the floor); held for no_progress_s, the "
-        "vehicle lands where it is",
+        "end is not pulled free (it broke free at 1.67 m/s into the floor)",
+    )
+    back_out_held_s: float = field_spec(
+        3.0,
+        unit="s",
+        min=0.1,
+        max=60.0,
+        doc="a back-out that moves the vehicle less than no_progress_m in this long is held (wedged in "
+        "the entrance at a 30-39 deg tilt, in the narrow-passage fault): the vehicle lands where it is",
     )
     crash_tilt_rad: float = field_spec(
         0.0, unit="rad", degrees=True, min=0.0, max=180.0, doc="0: max_tilt's value; tilt of a crashed frame"

@@ -395,17 +395,17 @@ def test_a_back_out_followed_runs_at_its_speed_to_the_hover_point_hovers_and_is_
     assert flown_s == pytest.approx(1.0 / lim.back_out_speed_m_s + lim.back_out_hover_s, abs=0.05)
 
 
-def test_a_back_out_never_runs_ahead_of_a_held_vehicle_and_gives_up_after_no_progress() -> None:
+def test_a_back_out_never_runs_ahead_of_a_held_vehicle_and_gives_up_when_held() -> None:
     """Tuning draw 25 (tools/why_fail.py): an arm caught on a wall end held the frame while the old
     reference ran 1.3 m ahead at 0.2 m/s; the frame broke free at 1.67 m/s and hit the floor at 95 deg."""
-    lim = _limits(no_progress_s=3.0)
-    back, leads, speeds = _back_out(lambda _ref_n, _t: 0.0, 10.0, no_progress_s=3.0)  # held at the start
+    lim = _limits()
+    back, leads, speeds = _back_out(lambda _ref_n, _t: 0.0, 10.0, back_out_held_s=3.0)  # held at the start
     assert max(leads) <= lim.back_out_lead_m + 1e-9
     lead_s = lim.back_out_lead_m / lim.back_out_speed_m_s  # it runs free until it is that far ahead
     assert max(speeds[int(lead_s / 0.01) + 2 :]) == 0.0  # then held back: no feed-forward speed either
-    assert back.gave_up and len(leads) * 0.01 == pytest.approx(lim.no_progress_s, abs=0.02)
+    assert back.gave_up and len(leads) * 0.01 == pytest.approx(3.0, abs=0.02)
     # held for 1 s, then it follows: the back-out resumes and gets there
-    back, leads, _ = _back_out(lambda ref_n, t: 0.0 if t < 1.0 else ref_n, 20.0, no_progress_s=3.0)
+    back, leads, _ = _back_out(lambda ref_n, t: 0.0 if t < 1.0 else ref_n, 20.0, back_out_held_s=3.0)
     assert not back.gave_up and max(leads) <= lim.back_out_lead_m + 1e-9
 
 

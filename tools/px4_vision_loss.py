@@ -16,23 +16,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import struct
 import sys
-import threading
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pymavlink.dialects.v20 import common as mav
-
-from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.px4sitl.launcher import find_px4_sitl
-from squeeze_onboard.px4sitl.params import Px4SitlParams
-from squeeze_onboard.px4sitl.runner import Px4SimRunner
-from squeeze_onboard.sim.world import load_world
-from squeeze_onboard.sim_config import SimConfig
-from tests.px4sitl.offboard_client import OFFBOARD_MAIN_MODE, OffboardClient, hover_in_offboard
+from tests.px4sitl.offboard_client import OFFBOARD_MAIN_MODE, hover_in_offboard, px4_on_our_physics
 
 DESCENDING_M_S = 0.2  # a downward speed past this: PX4's failsafe descent has begun
 WATCH_S = 12.0  # how long after the vision stops the flight is watched
@@ -40,22 +31,11 @@ PERIOD_S = 0.02
 
 
 def fly(noaid_s: float) -> dict[str, float | None]:
-    relay = Px4SitlParams(vision_relay_hz=50.0)
-    world = load_world("open")
-    runner = Px4SimRunner(SimConfig(), relay, VehicleParams(), world, find_px4_sitl(), enable_sensors=False)
-    stop = threading.Event()
-    thread = threading.Thread(target=lambda: runner.run(None, stop.is_set), name="sim", daemon=True)
-    client = OffboardClient(runner.px4.ports["api_remote"])
     descent_s = mode_s = None
-    try:
-        runner.start()
-        thread.start()
+    with px4_on_our_physics(find_px4_sitl()) as (runner, client, _errors):
         hover = hover_in_offboard(runner, client)
-        value = struct.unpack("<f", struct.pack("<i", round(noaid_s * 1e6)))[0]  # an INT32's bytes
-        for _ in range(3):
-            client._send(mav.MAVLink_param_set_message(1, 1, b"EKF2_NOAID_TOUT", value, 6))
-            client.run_for(0.2, hover)
-        runner._relay_every = 1 << 62  # the relay falls silent
+        client.set_int_param("EKF2_NOAID_TOUT", round(noaid_s * 1e6), hover)
+        runner.stop_vision_relay()
         t0 = time.monotonic()
         while time.monotonic() - t0 < WATCH_S and (descent_s is None or mode_s is None):
             client.run_for(PERIOD_S, hover)
@@ -64,12 +44,6 @@ def fly(noaid_s: float) -> dict[str, float | None]:
                 descent_s = t
             if mode_s is None and client.main_mode() != OFFBOARD_MAIN_MODE:
                 mode_s = t
-    finally:
-        stop.set()
-        if thread.is_alive():
-            thread.join(10.0)
-        client.close()
-        runner.close()
     return {"noaid_s": noaid_s, "descent_after_s": descent_s, "mode_change_seen_after_s": mode_s}
 
 

@@ -258,7 +258,7 @@ class Px4SimRunner:
             self.arm_imu.tick(t, state)
         if self.recorder is not None and self.ticks % self.record_every_ticks == 0:
             self.recorder.record(state)
-        if self._relay is not None and self.ticks % self._relay_every == 0:
+        if self._relay is not None and self._relay_every and self.ticks % self._relay_every == 0:
             odometry = hil.vision_odometry(
                 state, round(t * 1e6), self.p.vision_position_std_m, self.p.vision_attitude_std_rad
             )
@@ -294,6 +294,10 @@ class Px4SimRunner:
             self.overruns,
             self.actuator_timeouts,
         )
+
+    def stop_vision_relay(self) -> None:
+        """The mocap relay falls silent (a lost vision source, for tests of PX4's own failsafes)."""
+        self._relay_every = 0
 
     def close(self) -> None:
         if self._closed:

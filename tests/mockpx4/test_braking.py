@@ -43,6 +43,20 @@ def _setpoint(f: Flight, mask: int, pos: tuple[float, float, float], vel: tuple[
     )
 
 
+def _hover_in_offboard(f: Flight, hover_s: float) -> None:
+    """As tests/px4sitl's hover_in_offboard: setpoints 0.8 m up, OFFBOARD, arm, hover ``hover_s``."""
+    g = f.sim.state.position_ned_m.copy()
+    hover = (float(g[0]), float(g[1]), float(g[2]) - HOVER_UP_M)
+
+    def stream_hover() -> None:
+        _setpoint(f, POSITION_YAW_MASK, hover, (0.0, 0.0, 0.0))
+
+    f.fly(0.5, each=stream_hover)
+    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 1.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    assert f.send(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
+    f.fly(hover_s, each=stream_hover)
+
+
 def _sample(f: Flight) -> Sample:
     s = f.sim.state
     p, v = s.position_ned_m, s.velocity_ned_m_s
@@ -54,16 +68,7 @@ def _sample(f: Flight) -> Sample:
 def test_the_offboard_loss_land_brakes_overshoots_and_touches_down_as_real_px4() -> None:
     f = Flight(origin=False)  # as real PX4 SITL indoors: no global position, Land aims where it began
     f.ap.params.set("COM_OBL_RC_ACT", 4)  # Land (as the app's preflight sets it)
-    g = f.sim.state.position_ned_m.copy()
-    hover = (float(g[0]), float(g[1]), float(g[2]) - HOVER_UP_M)
-
-    def stream_hover() -> None:
-        _setpoint(f, POSITION_YAW_MASK, hover, (0.0, 0.0, 0.0))
-
-    f.fly(0.5, each=stream_hover)
-    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 1.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
-    assert f.send(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
-    f.fly(6.0, each=stream_hover)
+    _hover_in_offboard(f, 6.0)
     samples: list[Sample] = []
 
     def cruise() -> None:
@@ -109,16 +114,7 @@ def test_attitude_offboard_flies_on_without_a_position_and_its_loss_is_a_descent
     minimum, OFFBOARD on attitude setpoints stays; when they stop, Land without a position descends."""
     f = Flight(origin=False)
     f.ap.params.set("COM_OBL_RC_ACT", 4)
-    g = f.sim.state.position_ned_m.copy()
-    hover = (float(g[0]), float(g[1]), float(g[2]) - HOVER_UP_M)
-
-    def stream_hover() -> None:
-        _setpoint(f, POSITION_YAW_MASK, hover, (0.0, 0.0, 0.0))
-
-    f.fly(0.5, each=stream_hover)
-    assert f.send(command(mav.MAV_CMD_DO_SET_MODE, 1.0, 6.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
-    assert f.send(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED  # type: ignore[attr-defined]
-    f.fly(5.0, each=stream_hover)
+    _hover_in_offboard(f, 5.0)
     f.ap.params.set("EKF2_NOAID_TOUT", 500_000)
     hover_thrust = f.ap.params.get("MPC_THR_HOVER")
 

@@ -7,17 +7,24 @@ with the app (runtime/).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import socket
+import struct
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
 
+from squeeze_onboard.model.params import VehicleParams
+from squeeze_onboard.px4sitl.launcher import Px4Install
 from squeeze_onboard.px4sitl.params import Px4SitlParams
 from squeeze_onboard.px4sitl.runner import Px4SimRunner
 from squeeze_onboard.sim.state import SimState
+from squeeze_onboard.sim.world import load_world
+from squeeze_onboard.sim_config import SimConfig
 
 OFFBOARD_MAIN_MODE = 6
 POSITION_YAW_MASK = 2552  # position + yaw (MAVSDK's set_position_ned)
@@ -87,6 +94,13 @@ class OffboardClient:
             )
         )  # fmt: skip
 
+    def set_int_param(self, name: str, value: int, setpoint: tuple[float, float, float] | None) -> None:
+        """PARAM_SET of an INT32 parameter (its bytes in the float field), sent three times meanwhile."""
+        as_float = struct.unpack("<f", struct.pack("<i", value))[0]
+        for _ in range(3):
+            self._send(mav.MAVLink_param_set_message(1, 1, name.encode(), as_float, mav.MAV_PARAM_TYPE_INT32))
+            self.run_for(0.2, setpoint)
+
     def command(self, command: int, *params: float) -> None:
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
         self._send(mav.MAVLink_command_long_message(1, 1, command, 0, *p))
@@ -127,8 +141,44 @@ def tilt_rad(s: SimState) -> float:
     return math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
 
 
-def hover_in_offboard(runner: Px4SimRunner, client: OffboardClient) -> tuple[float, float, float]:
-    """Boot, stream a hover setpoint 0.8 m up, take OFFBOARD, arm, hover 5 s; the setpoint."""
+@contextlib.contextmanager
+def px4_on_our_physics(
+    install: Px4Install,
+) -> Iterator[tuple[Px4SimRunner, OffboardClient, list[BaseException]]]:
+    """Real PX4 (none_squeeze) on squeeze-sim's open world, the mocap relay as its vision, the physics on
+    a thread of its own (PX4's clock runs on its sensor steps), and a client on the onboard link; the
+    list collects what the physics thread raised."""
+    runner = Px4SimRunner(
+        SimConfig(), Px4SitlParams(vision_relay_hz=50.0), VehicleParams(), load_world("open"), install,
+        enable_sensors=False,
+    )  # fmt: skip
+    stop = threading.Event()
+    errors: list[BaseException] = []
+
+    def physics() -> None:
+        try:
+            runner.run(None, stop.is_set)
+        except BaseException as exc:  # reported by the caller
+            errors.append(exc)
+
+    thread = threading.Thread(target=physics, name="sim", daemon=True)
+    client = OffboardClient(runner.px4.ports["api_remote"])
+    try:
+        runner.start()
+        thread.start()
+        yield runner, client, errors
+    finally:
+        stop.set()
+        if thread.is_alive():
+            thread.join(10.0)
+        client.close()
+        runner.close()
+
+
+def hover_in_offboard(
+    runner: Px4SimRunner, client: OffboardClient, hover_s: float = 5.0
+) -> tuple[float, float, float]:
+    """Boot, stream a hover setpoint 0.8 m up, take OFFBOARD, arm, hover ``hover_s``; the setpoint."""
     runner.px4.wait_for_boot(Px4SitlParams().boot_timeout_s)
     g = runner.state.position_ned_m.copy()
     hover = (float(g[0]), float(g[1]), float(g[2]) - 0.8)
@@ -145,5 +195,5 @@ def hover_in_offboard(runner: Px4SimRunner, client: OffboardClient) -> tuple[flo
 
     client.wait(offboard, 30.0, hover, "OFFBOARD accepted")
     client.wait(arm, 30.0, hover, "armed in OFFBOARD")
-    client.run_for(5.0, hover)
+    client.run_for(hover_s, hover)
     return hover

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import re
-import threading
 
 import numpy as np
 import pytest
@@ -14,19 +13,8 @@ from squeeze_onboard.px4sitl import hil
 from squeeze_onboard.px4sitl.airframe import airframe_params, airframe_text, hover_thrust
 from squeeze_onboard.px4sitl.launcher import Px4Install
 from squeeze_onboard.px4sitl.params import Px4SitlParams
-from squeeze_onboard.px4sitl.runner import Px4SimRunner
-from squeeze_onboard.sim.world import load_world
-from squeeze_onboard.sim_config import SimConfig
 
-from .offboard_client import (
-    CUSTOM_MODE_FLAG,
-    MAV_CMD_COMPONENT_ARM_DISARM,
-    MAV_CMD_DO_SET_MODE,
-    MAV_CMD_NAV_LAND,
-    OFFBOARD_MAIN_MODE,
-    OffboardClient,
-    tilt_rad,
-)
+from .offboard_client import MAV_CMD_NAV_LAND, hover_in_offboard, px4_on_our_physics, tilt_rad
 
 
 # ---------------------------------------------------------------- the codec (no PX4 needed)
@@ -129,40 +117,8 @@ def test_every_airframe_value_is_finite_and_written_once() -> None:
 def test_real_px4_hovers_our_physics_on_vision_and_lands(px4_install: Px4Install) -> None:
     """PX4 (none_squeeze) boots on our sensors, fuses vision, takes OFFBOARD, hovers, auto-disarms."""
     # the simulator's mocap relay feeds PX4's EKF2 (as a lab's relay would); the client only flies
-    params = Px4SitlParams(vision_relay_hz=50.0)
-    runner = Px4SimRunner(
-        SimConfig(), params, VehicleParams(), load_world("open"), px4_install, enable_sensors=False
-    )
-    stop = threading.Event()
-    errors: list[BaseException] = []
-
-    def physics() -> None:
-        try:
-            runner.run(None, stop.is_set)
-        except BaseException as exc:  # reported by the test
-            errors.append(exc)
-
-    thread = threading.Thread(target=physics, name="sim", daemon=True)
-    client = OffboardClient(runner.px4.ports["api_remote"])
-    try:
-        runner.start()
-        thread.start()  # PX4's clock runs on our sensor steps: it boots only while the physics runs
-        runner.px4.wait_for_boot(Px4SitlParams().boot_timeout_s)
-        ground = runner.state.position_ned_m.copy()
-        hover = (float(ground[0]), float(ground[1]), float(ground[2]) - 0.8)
-        client.wait(lambda: client.heartbeat is not None, 20.0, None, "PX4 heartbeat on the onboard link")
-        client.run_for(3.0, hover)  # vision and setpoints stream before any mode change
-
-        def offboard() -> bool:
-            client.command(MAV_CMD_DO_SET_MODE, CUSTOM_MODE_FLAG, OFFBOARD_MAIN_MODE)
-            return client.main_mode() == OFFBOARD_MAIN_MODE
-
-        def arm() -> bool:
-            client.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-            return client.armed()
-
-        client.wait(offboard, 30.0, hover, "OFFBOARD accepted")
-        client.wait(arm, 30.0, hover, "armed in OFFBOARD")
+    with px4_on_our_physics(px4_install) as (runner, client, errors):
+        hover = hover_in_offboard(runner, client, hover_s=0.0)
         tilts: list[float] = []
         heights: list[float] = []
         for _ in range(80):  # 8 s at the hover setpoint
@@ -176,12 +132,6 @@ def test_real_px4_hovers_our_physics_on_vision_and_lands(px4_install: Px4Install
         client.command(MAV_CMD_NAV_LAND)
         client.wait(lambda: not client.armed(), 40.0, None, "landed and auto-disarmed")
         assert runner.actuator_timeouts < runner.ticks * 0.01
-    finally:
-        stop.set()
-        if thread.is_alive():
-            thread.join(10.0)
-        client.close()
-        runner.close()
 
 
 def test_the_geometry_only_airframe_keeps_the_vehicle_and_drops_the_indoor_set_up() -> None:

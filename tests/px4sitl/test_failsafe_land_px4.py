@@ -3,8 +3,6 @@ is judged by the same criteria (tests/mockpx4/test_braking.py); this is the refe
 
 from __future__ import annotations
 
-import struct
-import threading
 import time
 
 import pytest
@@ -13,13 +11,10 @@ from pymavlink.dialects.v20 import common as mav
 from squeeze_onboard.model.params import VehicleParams
 from squeeze_onboard.px4sitl.airframe import hover_thrust
 from squeeze_onboard.px4sitl.launcher import Px4Install
-from squeeze_onboard.px4sitl.params import Px4SitlParams
 from squeeze_onboard.px4sitl.runner import Px4SimRunner
-from squeeze_onboard.sim.world import load_world
-from squeeze_onboard.sim_config import SimConfig
 from tests.conformance.landing import CRUISE_NORTH_M_S, CRUISE_S, Sample, judge
 
-from .offboard_client import OFFBOARD_MAIN_MODE, OffboardClient, hover_in_offboard
+from .offboard_client import OFFBOARD_MAIN_MODE, hover_in_offboard, px4_on_our_physics
 
 SAMPLE_S = 0.02
 NOAID_MIN_US = 500_000  # EKF2_NOAID_TOUT's minimum: what the app's blind stop sets
@@ -37,17 +32,8 @@ def _sample(runner: Px4SimRunner, t_s: float) -> Sample:
 @pytest.mark.integration
 @pytest.mark.slow
 def test_real_px4_offboard_loss_land_brakes_overshoots_and_touches_down(px4_install: Px4Install) -> None:
-    runner = Px4SimRunner(
-        SimConfig(), Px4SitlParams(vision_relay_hz=50.0), VehicleParams(), load_world("open"), px4_install,
-        enable_sensors=False,
-    )  # fmt: skip
-    stop = threading.Event()
-    thread = threading.Thread(target=lambda: runner.run(None, stop.is_set), name="sim", daemon=True)
-    client = OffboardClient(runner.px4.ports["api_remote"])
     samples: list[Sample] = []
-    try:
-        runner.start()
-        thread.start()
+    with px4_on_our_physics(px4_install) as (runner, client, errors):
         hover_in_offboard(runner, client)
         t0 = time.monotonic()
         while time.monotonic() - t0 < CRUISE_S:
@@ -62,12 +48,7 @@ def test_real_px4_offboard_loss_land_brakes_overshoots_and_touches_down(px4_inst
             client.run_for(SAMPLE_S, None)
             samples.append(_sample(runner, time.monotonic() - t0))
         assert not client.armed(), f"PX4 did not land and disarm; it said {client.statustext[-8:]}"
-    finally:
-        stop.set()
-        if thread.is_alive():
-            thread.join(10.0)
-        client.close()
-        runner.close()
+        assert not errors, errors
     cruise = [s.v_north_m_s for s in samples if s.t_s < loss_t]
     assert max(cruise) > 0.7 * CRUISE_NORTH_M_S, "the vehicle never reached cruise"
     verdict = judge(samples, loss_t)
@@ -83,23 +64,11 @@ def test_real_px4_flies_attitude_setpoints_without_a_position_and_then_descends(
     """What the app's blind stop relies on: with vision gone and EKF2_NOAID_TOUT at its minimum, PX4
     stays in OFFBOARD as long as the setpoints are attitudes (they need no position); once they stop,
     its offboard-loss Land, without a position, is a descent to the floor and a disarm."""
-    runner = Px4SimRunner(
-        SimConfig(), Px4SitlParams(vision_relay_hz=50.0), VehicleParams(), load_world("open"), px4_install,
-        enable_sensors=False,
-    )  # fmt: skip
-    stop = threading.Event()
-    thread = threading.Thread(target=lambda: runner.run(None, stop.is_set), name="sim", daemon=True)
-    client = OffboardClient(runner.px4.ports["api_remote"])
     thrust = hover_thrust(VehicleParams())
-    try:
-        runner.start()
-        thread.start()
+    with px4_on_our_physics(px4_install) as (runner, client, errors):
         hover = hover_in_offboard(runner, client)
-        as_float = struct.unpack("<f", struct.pack("<i", NOAID_MIN_US))[0]  # an INT32 parameter's bytes
-        for _ in range(3):
-            client._send(mav.MAVLink_param_set_message(1, 1, b"EKF2_NOAID_TOUT", as_float, 6))
-            client.run_for(0.2, hover)
-        runner._relay_every = 1 << 62  # the vision relay falls silent
+        client.set_int_param("EKF2_NOAID_TOUT", NOAID_MIN_US, hover)
+        runner.stop_vision_relay()
         t0 = time.monotonic()
         modes = set()
         while time.monotonic() - t0 < 3.0:
@@ -114,9 +83,4 @@ def test_real_px4_flies_attitude_setpoints_without_a_position_and_then_descends(
         assert modes == {OFFBOARD_MAIN_MODE}, f"left OFFBOARD without a position: modes {modes}"
         client.wait(lambda: not client.armed(), 30.0, None, "landed and disarmed after the setpoints stopped")
         assert runner.state.on_ground and not runner.state.crashed
-    finally:
-        stop.set()
-        if thread.is_alive():
-            thread.join(10.0)
-        client.close()
-        runner.close()
+        assert not errors, errors

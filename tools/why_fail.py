@@ -93,18 +93,6 @@ EXIT_BEFORE_SAMPLES = 125  # the height before the exit: the median over the 0.5
 EXIT_TILT_DEG = 30.0  # a frame through the opening tilted beyond this in the exit window: exit instability
 ONSET_TILT_DEG = 15.0  # a tip-over "begins" where the tilt last was under this (hovering and pushing: < 12)
 ONE_ARM_FOLD_DEG = 30.0  # one arm folded this far with the other open: caught on one wall end
-DRAW_FIELDS = (
-    "width_m",
-    "length_m",
-    "entrance_distance_m",
-    "axis_yaw_deg",
-    "lateral_offset_m",
-    "approach_yaw_deg",
-    "speed_m_s",
-    "friction",
-    "mocap_noise_m",
-    "mocap_latency_s",
-)
 # what the correlation table looks at: the draw's numbers and the derived geometry
 FACTORS = (
     "margin_m",

@@ -195,6 +195,22 @@ class VehicleWidths:
     unfolded_m: float
 
 
+# A draw's numbers (WideDraw's fields besides index, world and mode): a trial's point, and what an
+# analysis of the draws reads (tools/why_fail.py).
+DRAW_QUANTITIES = (
+    "width_m",
+    "length_m",
+    "entrance_distance_m",
+    "axis_yaw_deg",
+    "lateral_offset_m",
+    "approach_yaw_deg",
+    "speed_m_s",
+    "friction",
+    "mocap_noise_m",
+    "mocap_latency_s",
+)
+
+
 @dataclass(frozen=True, slots=True)
 class WideDraw:
     """One draw of the wide (or the narrow) envelope; lengths [m], angles [deg], as in ``WideEnvelope``."""
@@ -216,19 +232,7 @@ class WideDraw:
     def point(self) -> tuple[tuple[str, float], ...]:
         """The draw's numbers as a trial's point (sorted (name, value) pairs); the world kind and the mode
         are the job's ``world`` and ``mode``."""
-        names = (
-            "width_m",
-            "length_m",
-            "entrance_distance_m",
-            "axis_yaw_deg",
-            "lateral_offset_m",
-            "approach_yaw_deg",
-            "speed_m_s",
-            "friction",
-            "mocap_noise_m",
-            "mocap_latency_s",
-        )
-        return tuple(sorted((n, float(getattr(self, n))) for n in names))
+        return tuple(sorted((n, float(getattr(self, n))) for n in DRAW_QUANTITIES))
 
 
 def stream(seed: int, name: str) -> np.random.Generator:

@@ -819,6 +819,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="app: the recommended set-up (flights.improvement, what the evaluation's wide headline flies); "
         "paper: config/squeeze.yaml as shipped (the paper's set-up)",
     )
+    p.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an evaluation setting (config/evaluation.yaml), e.g. a set-up under trial as "
+        "flights.improvement=[...]; repeatable; draws.* is refused (tuning draws only)",
+    )
     p.add_argument("--pilot", action="store_true", help="fly the in-test pilot on the same draws")
     p.add_argument("--pilot-variant", choices=PILOT_VARIANTS, default="as-is", help="the pilot's ablation")
     p.add_argument(
@@ -842,7 +851,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except WhyFailError as exc:
         print(exc, file=sys.stderr)
         return 2
-    overrides = eval_overrides(args.flights, args.variant)
+    bad = [o for o in args.settings if "=" not in o or o.split("=", 1)[0].strip().startswith("draws")]
+    if bad:
+        print(f"--set {bad[0]!r}: needs KEY=VALUE and may not touch draws.* (tuning draws only)", file=sys.stderr)
+        return 2
+    overrides = eval_overrides(args.flights, args.variant) + list(args.settings)
     if args.trace is not None and not args.trace.isdigit():
         print_trace(Path(args.trace), *args.between, max(1, args.every))
         return 0

@@ -10,9 +10,11 @@ physics alone.
     python tests/sim/reference_runs.py [--root CHECKOUT] [--write]
 
 prints each run's digest; ``--root`` imports ``squeeze_onboard`` from another checkout (the digests in
-``reference_runs.json`` were written by ``--root`` a ``git archive`` of commit 92cf573, the last with the
-600-line ``Simulation._advance``, and ``--write``). tests/sim/test_sim_reference.py checks the current
-code against them.
+``reference_runs.json`` were first written by ``--root`` a ``git archive`` of commit 92cf573, the last with
+the 600-line ``Simulation._advance``, and ``--write``; the named kernels reproduced them bit for bit. They
+were written again, with ``--write``, when friction was bounded to one step's stop (issue 25,
+sim/dynamics/contact_force.py): an intended change of the physics). tests/sim/test_sim_reference.py
+checks the current code against them.
 """
 
 from __future__ import annotations

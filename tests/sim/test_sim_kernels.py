@@ -167,7 +167,7 @@ def test_penalty_force_pushes_out_never_pulls_and_friction_opposes_slip(depth: f
     normal = (0.0, 1.0, 0.0)
     vn = vP[1]
     for floor in (False, True):
-        pushes, f = penalty_force(p, depth, vP, vn, normal, floor, 1.0)
+        pushes, f = penalty_force(p, depth, vP, vn, normal, floor, 1.0, 1.0)
         fn = f[1]
         assert pushes == (fn > 0.0)
         assert fn >= 0.0  # never pulls the vehicle into the obstacle

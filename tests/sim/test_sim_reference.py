@@ -1,5 +1,6 @@
 """The reference runs (tests/sim/reference_runs.py) reproduce, bit for bit, the ground truth of the
-hand-unrolled step that the named kernels replaced (digests written from commit 92cf573)."""
+hand-unrolled step that the named kernels replaced (digests written from commit 92cf573, and again when
+friction was bounded to one step's stop: reference_runs.py's doc)."""
 
 from __future__ import annotations
 

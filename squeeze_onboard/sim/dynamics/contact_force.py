@@ -2,6 +2,16 @@
 
 Obstacle contacts are damped at a fixed ratio of the vehicle's effective mass at the contact point
 (c = 2 zeta sqrt(k m_eff): the same restitution whatever is hit); the floor has a fixed damper per foot.
+
+Friction within one step: the regularised Coulomb law is a viscous damper of slope mu f_n / v_eps near
+stick, and an explicit step of a damper c on an effective mass m is unstable once c dt / m > 2. A folding
+arm's guard is light along its fold (about 50 g at the guard), so one pressed 3 N on a wall end at
+mu 0.55 (slope 180 N s/m, c dt / m ~ 3.5) chattered at half the step rate: the arm's rate flipped sign
+every step while its angle stood still, and an arm IMU sampled on the autopilot's 4-step tick read a
+constant fold rate that never happened (issue 25: the app's fold estimate drifted 40 deg in 3 s on an
+arm resting on its stop). So the friction of one step never exceeds the force that stops the slip at
+that point within the step, |v_t| / (dt / m_t) with m_t the effective mass along the slip: the exact
+Coulomb force while sliding, a stop without overshoot near stick.
 A contact point on a folding arm moves with its fold rate, and the moment of its force about the hinge
 axis is the generalised force on that arm's beta.
 """
@@ -71,11 +81,24 @@ def inverse_effective_mass(p: KernelParams, geo: ArmGeometry, R: Mat3, rP: Vec3,
 
 
 @jit
+def slip_inverse_mass(p: KernelParams, geo: ArmGeometry, R: Mat3, rP: Vec3, vP: Vec3, vn: float,
+                      normal: Vec3, arm: int) -> float:
+    """[1/kg] the inverse effective mass at ``rP`` along the slip, the tangential part of ``vP`` (NED);
+    the rigid body's 1/m_t when there is no slip to point along."""
+    tx, ty, tz = vP[0] - vn * normal[0], vP[1] - vn * normal[1], vP[2] - vn * normal[2]
+    speed = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if speed <= 0.0:
+        return p.inv_mt
+    return inverse_effective_mass(p, geo, R, rP, (tx / speed, ty / speed, tz / speed), arm)
+
+
+@jit
 def penalty_force(p: KernelParams, depth: float, vP: Vec3, vn: float, normal: Vec3, floor: bool,
-                  inv_m: float) -> tuple[bool, Vec3]:
+                  inv_m: float, inv_m_slip: float) -> tuple[bool, Vec3]:
     """(whether it pushes, the force [N, NED] on the vehicle): normal force k d - c v_n (none rather
     than pulling) plus friction -mu f_n v_t / sqrt(|v_t|^2 + v_eps^2) against the slip velocity ``vP``'s
-    tangential part; ``vn`` = vP . normal."""
+    tangential part, at most the force that stops the slip within one step (``inv_m_slip``: the inverse
+    effective mass along the slip, the module doc); ``vn`` = vP . normal."""
     if floor:
         fn = p.k_gr * depth - p.c_gr * vn
         mu = p.mu_gr
@@ -85,7 +108,9 @@ def penalty_force(p: KernelParams, depth: float, vP: Vec3, vn: float, normal: Ve
     if fn <= 0.0:
         return False, (0.0, 0.0, 0.0)
     vtx, vty, vtz = vP[0] - vn * normal[0], vP[1] - vn * normal[1], vP[2] - vn * normal[2]
-    fr = -mu * fn / math.sqrt(vtx * vtx + vty * vty + vtz * vtz + p.v_eps2)
+    slope = mu * fn / math.sqrt(vtx * vtx + vty * vty + vtz * vtz + p.v_eps2)
+    stop = 1.0 / (inv_m_slip * p.dt)  # the damper that takes the slip to zero in one step
+    fr = -(slope if slope < stop else stop)
     return True, (fn * normal[0] + fr * vtx, fn * normal[1] + fr * vty, fn * normal[2] + fr * vtz)
 
 
@@ -124,7 +149,8 @@ def contact_wrench(p: KernelParams, geo: ArmGeometry, R: Mat3, x: Vec3, v: Vec3,
             inv_m = 0.0
         else:
             inv_m = inverse_effective_mass(p, geo, R, rP, normal, arm)
-        pushes, Fw = penalty_force(p, row[FD_DEPTH], vP, vn, normal, floor, inv_m)
+        pushes, Fw = penalty_force(p, row[FD_DEPTH], vP, vn, normal, floor, inv_m,
+                                   slip_inverse_mass(p, geo, R, rP, vP, vn, normal, arm))
         if not pushes:
             continue
         Fb = rotate_back(R, Fw)

@@ -853,7 +853,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     bad = [o for o in args.settings if "=" not in o or o.split("=", 1)[0].strip().startswith("draws")]
     if bad:
-        print(f"--set {bad[0]!r}: needs KEY=VALUE and may not touch draws.* (tuning draws only)", file=sys.stderr)
+        print(f"--set {bad[0]!r}: needs KEY=VALUE and may not touch draws.* (tuning draws only)",
+              file=sys.stderr)
         return 2
     overrides = eval_overrides(args.flights, args.variant) + list(args.settings)
     if args.trace is not None and not args.trace.isdigit():

@@ -59,7 +59,7 @@ def test_one_step_of_friction_never_reverses_the_slip(depth: float, vx: float, v
     p = kernel_params(VehicleParams(), PhysicsParams(contact_friction=0.6), rigid=False, clamped=False)
     normal = (0.0, 1.0, 0.0)
     for floor in (False, True):
-        pushes, f = penalty_force(p, depth, (vx, 0.0, vz), 0.0, normal, floor, 1.0, inv_m_slip)
+        _, f = penalty_force(p, depth, (vx, 0.0, vz), 0.0, normal, floor, 1.0, inv_m_slip)
         after = np.array([vx, vz]) + inv_m_slip * p.dt * np.array([f[0], f[2]])
         assert after @ np.array([vx, vz]) >= -1e-12
         assert np.linalg.norm(after) <= math.hypot(vx, vz) + 1e-12

@@ -52,15 +52,6 @@ control:  # control/params.py
     max_tilt_deg: 35.0  # [deg] tilt of the desired thrust from vertical; PX4's MPC_TILTMAX_AIR=45
     # [1] lowest total thrust as a fraction of m_t g: keeps the props loaded so the attitude loop keeps authority
     min_thrust_fraction: 0.1
-  # Beyond the paper (control/contact_assist.py): an altitude PI correction added to the acceleration
-  # feed-forward while the arms are folded against an obstacle. Off: the paper's flights run without it.
-  contact_assist:
-    enabled: false
-    fold_engage_deg: 8.0  # [deg] arm fold that counts as contact (the admittance's contact rule)
-    p_1_s2: 8.0  # [1/s^2] upward acceleration per metre below the set-point (triples PX4's altitude stiffness)
-    i_1_s3: 6.0  # [1/s^3] integral of the altitude error: learns the thrust lost at the wall within ~0.5 s
-    release_s: 0.5  # [s] fade-out time constant after the arms unfold
-    max_accel_m_s2: 3.0  # [m/s^2] bound on the correction: 30 % of the hover thrust
 
 estimation:  # estimation/params.py
   attitude:  # Quaternion complementary filter (gyro integration corrected by gravity and the mocap heading).
@@ -219,7 +210,7 @@ abort:  # When the app gives up on a mission in flight and how it gets clear (ru
   no_progress_s: 15
   no_progress_m: 0.05  # [m] progress along the leg that resets the no-progress budget
   max_fold_held_s: 30  # [s] arms folded longer than this in one contact aborts
-  # a contact rule (wedge, rebound, hook: mission.retry_*) that fires again with mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on
+  # a contact rule (wedge, hook: mission.retry_*) that fires again with mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on
   on_retries_exhausted: true
   clearance_m: 0  # [m] 0: the unfolded frame's full width; how far before the first fold the back-out hovers
   back_out_speed_m_s: 0.2  # [m/s] speed of the back-out along the approach

@@ -236,7 +236,7 @@ def _log_events(app_log: Path) -> dict[str, Any]:
             events["crash"] = events["crash"] or m["reason"]
         elif m := RETRY_RE.search(line):
             why = m["why"]
-            cause = "wedge" if "wedged" in why else "rebound" if "bounced" in why else "hook"
+            cause = "wedge" if "wedged" in why else "hook"
             events["retries"].append(cause)
     return events
 

@@ -13,7 +13,6 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Literal
 
-from squeeze_onboard.control.contact_assist import ContactAssistParams
 from squeeze_onboard.settings.loader import field_spec
 
 Vec3 = tuple[float, float, float]
@@ -100,7 +99,6 @@ class ControlParams:
     admittance: AdmittanceParams = field(default_factory=AdmittanceParams)
     attitude: AttitudeGains = field(default_factory=AttitudeGains)
     position: PositionGains = field(default_factory=PositionGains)
-    contact_assist: ContactAssistParams = field(default_factory=ContactAssistParams)
 
     def __post_init__(self) -> None:
         a = self.admittance

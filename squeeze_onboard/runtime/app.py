@@ -694,7 +694,7 @@ class OnboardApp:
         if mocap_ok:
             assert pose is not None
             velocity = self.velocity_stage.velocity(now)
-            ref = self._update_reference(now, pose, folds, velocity, fold_unknown)
+            ref = self._update_reference(now, pose, folds, fold_unknown)
             try:
                 out = self.control.step(
                     now,
@@ -861,7 +861,6 @@ class OnboardApp:
         now: float,
         pose: MocapPose,
         fold_rad: tuple[float, float] | None,
-        velocity_ned_m_s: tuple[float, float, float] | None,
         fold_unknown: bool = False,
     ) -> Reference | None:
         if self.back_out is not None:  # a safe abort flies its own reference
@@ -872,15 +871,12 @@ class OnboardApp:
         if self.reference is None or not self.streaming:
             return self._ref if self._ref is not None and self.streaming else None
         retries = len(self.reference.retries)
-        self._ref = self.reference.update(
-            now, pose.position_ned_m, fold_rad, velocity_ned_m_s, fold_unknown=fold_unknown
-        )
+        self._ref = self.reference.update(now, pose.position_ned_m, fold_rad, fold_unknown=fold_unknown)
         if len(self.reference.retries) > retries:
             retry = self.reference.retries[-1]
             spec = self.reference.spec
             why = {
                 "wedge": f"arms folded for {spec.retry_stall_s:.1f} s without progress (wedged)",
-                "rebound": "the arms opened again short of where they touched (bounced off the entrance)",
                 "hook": f"stood {spec.hook_off_line_m:.3f} m or more beside the line for "
                 f"{spec.hook_stall_s:.1f} s at the entrance (caught on a wall end)",
             }[retry.cause]
@@ -1088,10 +1084,8 @@ class OnboardApp:
             jd = (float(J[0, 0]), float(J[1, 1]), float(J[2, 2]))
             yaw, yaw_d, adm = out.yaw_rad, out.yaw_d_rad, out.admittance_on
             sp = out.setpoint
-            assist = out.contact_assist_up_m_s2
         else:
             beta, cgt, jd, yaw, yaw_d, adm, sp = (nan, nan), (nan,) * 3, (nan,) * 3, nan, nan, False, None
-            assist = nan
         sq = sp.quat_ned_frd_wxyz if sp is not None and sp.quat_ned_frd_wxyz is not None else (nan,) * 4
         thrust = sp.thrust_normalised if sp is not None and sp.thrust_normalised is not None else nan
         arm0_age, arm1_age = now - self._arm_sample_s[0], now - self._arm_sample_s[1]
@@ -1115,7 +1109,6 @@ class OnboardApp:
                 *jd,
                 *sq,
                 thrust,
-                assist,
                 self.mocap.age_s(now),
                 arm0_age,
                 arm1_age,

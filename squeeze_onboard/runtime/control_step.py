@@ -1,8 +1,6 @@
 """One control step of the onboard app: from the latest inputs to the setpoint of the configured mode.
 
-Pure apart from the objects it holds (no I/O, no clock: ``now_s`` is passed in). With
-``control.contact_assist`` enabled, the acceleration feed-forward also carries the contact altitude assist
-(control/contact_assist.py) while the arms are folded; every mode uses it. The app calls
+Pure apart from the objects it holds (no I/O, no clock: ``now_s`` is passed in). The app calls
 ``step(...)`` and sends what it returns; a ``None`` setpoint means "send nothing" (an input is stale or
 the reference is not active), which is how PX4's offboard-loss failsafe gets its chance.
 
@@ -21,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from squeeze_onboard.control.admittance import YawAdmittance
-from squeeze_onboard.control.contact_assist import ContactAssist
 from squeeze_onboard.control.params import ControlParams
 from squeeze_onboard.control.position import PositionController
 from squeeze_onboard.errors import SqueezeError
@@ -60,7 +57,6 @@ class StepOutput:
     admittance_on: bool
     beta_rad: tuple[float, float]
     props: MassProperties
-    contact_assist_up_m_s2: float = 0.0  # the contact altitude assist's share of the feed-forward
 
 
 def arm_folds_rad(beta_rad: tuple[float, float], unfolded_rad: float) -> tuple[float, float]:
@@ -101,7 +97,6 @@ class ControlStep:
         adm = control.admittance
         self.admittance = YawAdmittance(adm.m_psi_s2, adm.d_psi_s, adm.k_psi)
         self.switch = AdmittanceSwitch(mission)
-        self.contact_assist = ContactAssist(control.contact_assist)
         self.thrust_model = ThrustModel.from_vehicle(
             vehicle, offboard.thr_mdl_fac, offboard.motor_curve_factor
         )
@@ -112,7 +107,6 @@ class ControlStep:
                 control.position, vehicle.total_mass_kg, self.thrust_model.max_total_thrust_n
             )
         self._engaged = False
-        self._engaged_since_s = 0.0  # when the admittance last engaged (the stalled-contact rule)
         self._yaw_sp = math.nan
         self._last_leg = -2
         self._last_time_s: float | None = None
@@ -126,7 +120,6 @@ class ControlStep:
         """Forget the position loop's memory (integrators), e.g. when offboard control begins."""
         if self.position_controller is not None:
             self.position_controller.reset()
-        self.contact_assist.reset()
 
     def set_admittance_gains(self, m: float, d: float, k: float) -> None:
         self.admittance.set_gains(m, d, k)
@@ -162,7 +155,6 @@ class ControlStep:
         yaw = yaw_of_quat(pose.quat_ned_frd_wxyz)
         if ref is None:
             self._engaged = False
-            self.contact_assist.reset()
             return StepOutput(now_s, None, yaw, math.nan, False, beta, props)
         if ref.leg_index != self._last_leg:
             # A new leg flies with its own heading; the admittance re-engages from the current yaw.
@@ -172,16 +164,10 @@ class ControlStep:
         engaged = self.switch.engaged(now_s, ref, beta, unfolded)
         spec = self.switch.spec
         if engaged and not self._engaged:
-            self._engaged_since_s = now_s
             self.admittance.reset(self._bounded(yaw, ref.heading_rad, spec.max_yaw_deviation_rad))
         if engaged:
-            bound = spec.max_yaw_deviation_rad
-            if spec.stalled_contact_s > 0.0 and now_s - self._engaged_since_s >= spec.stalled_contact_s:
-                bound = min(bound, spec.stalled_yaw_deviation_rad)
             psi_d = self.admittance.update(yaw, dt)
-            bounded = self._bounded(psi_d, ref.heading_rad, bound)
-            if ref.opening_axis_rad is not None:
-                bounded = self._bounded(bounded, ref.opening_axis_rad, spec.opening_yaw_deviation_rad)
+            bounded = self._bounded(psi_d, ref.heading_rad, spec.max_yaw_deviation_rad)
             if bounded != psi_d:
                 # Saturate the admittance's state too, so it does not wind up beyond the bound.
                 self.admittance.reset(bounded)
@@ -194,11 +180,7 @@ class ControlStep:
         # Without a return rate the last admittance yaw is held until the next leg.
         self._engaged = engaged
         yaw_sp = self._yaw_sp
-        fold = max(arm_folds_rad(beta, unfolded))
-        below_m = pose.position_ned_m[2] - ref.position_ned_m[2]  # NED: positive when under the set-point
-        assist_up = self.contact_assist.update(fold, below_m, dt) if ref.phase != "takeoff" else 0.0
-        acc = ref.acceleration_ned_m_s2
-        acceleration = (acc[0], acc[1], acc[2] - assist_up)
+        acceleration = ref.acceleration_ned_m_s2
         quat_sp: tuple[float, float, float, float] | None = None
         thrust_sp: float | None = None
         if self.control.mode == "attitude":
@@ -219,7 +201,7 @@ class ControlStep:
             else pose.timestamp_s,
             acceleration,
         )
-        return StepOutput(now_s, setpoint, yaw, yaw_sp, engaged, beta, props, assist_up)
+        return StepOutput(now_s, setpoint, yaw, yaw_sp, engaged, beta, props)
 
     @staticmethod
     def _bounded(yaw_rad: float, heading_rad: float, max_deviation_rad: float) -> float:

@@ -85,7 +85,6 @@ COLUMNS: tuple[str, ...] = (
     "sp_q_y",
     "sp_q_z",
     "sp_thrust",
-    "contact_assist_up_m_s2",
     "mocap_age_s",
     "arm0_age_s",
     "arm1_age_s",

@@ -14,9 +14,7 @@ has arrived and the vehicle is within ``goal_tolerance_m``, or on timeout.
 
 The arm folds come in with each ``update`` and shape the reference at contacts (docs/APP.md): the
 contact push (``contact_speed_m_s``, ``contact_max_lead_m``) presses a folded entry on at once and at a
-bounded lead, or, with ``contact_push_accel_m_s2`` and the vehicle's velocity, as an acceleration fed
-forward from a reference that stands at the vehicle along the leg (no lead for PX4's velocity integral to
-wind up on); the fold centring (``centring_rate_m_s_rad``) walks the leg's line sideways, away from the
+bounded lead; the fold centring (``centring_rate_m_s_rad``) walks the leg's line sideways, away from the
 arm that folds more, at an entrance met off-centre; with ``retry_stall_s`` > 0 a wedge (arms folded that
 long without progress along the leg) makes the reference back off, wait and try again faster, beside
 the arm that folded more; with ``entrance_bracket_m`` > 0 every retry instead flies the middle of where
@@ -51,7 +49,7 @@ LEAD_GATE_START = 0.5
 ARRIVED_M = 1e-9  # the braking profile approaches the end point geometrically: snap the last nanometre
 
 Phase = Literal["takeoff", "leg", "hover", "done"]
-RetryCause = Literal["wedge", "rebound", "hook"]
+RetryCause = Literal["wedge", "hook"]
 
 
 class Retry(NamedTuple):
@@ -60,8 +58,8 @@ class Retry(NamedTuple):
     leg: int
     time_s: float
     shift_m: float  # + is to the right of the leg's heading
-    cause: RetryCause  # wedged (folded without progress), rebound (bounced off the entrance) or hook
-    # (stood beside the line at an entrance: a wall end caught in the frame)
+    cause: RetryCause  # wedged (folded without progress) or hook (stood beside the line at an entrance: a
+    # wall end caught in the frame)
 
 
 def load_mission(params: MissionParams, base_dir: Path) -> MissionSpec:
@@ -142,14 +140,8 @@ class Reference:
     phase: Phase
     leg_index: int  # -1 during take-off
     leg_admittance: bool
-    # The profile's acceleration (within +-accel_limit_m_s2; a lead-gate stop is not fed forward), plus the
-    # force push's (contact_push_accel_m_s2) while the arms are folded.
+    # The profile's acceleration (within +-accel_limit_m_s2; a lead-gate stop is not fed forward).
     acceleration_ned_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    # Folded opening_depth_m past the obstacle's first fold (inside the opening; with opening_stall_s, also
-    # stalled there that long, until the arms open): the opening's axis, the NED yaw of the leg's line
-    # (without the leg's heading offset: the walls run along the line), about which the admittance's yaw
-    # is bounded by the opening's bound; None outside.
-    opening_axis_rad: float | None = None
 
 
 class MissionReference:
@@ -182,7 +174,6 @@ class MissionReference:
         self._progress_m = 0.0  # reference distance along the current leg
         self._speed_m_s = 0.0  # reference speed along the current leg (the feed-forward's norm)
         self._accel_m_s2 = 0.0  # reference acceleration along the current leg (limited feed-forward)
-        self._push_held_s = 0.0  # how long the force push has pressed inside the opening (its growth)
         self.timed_out_legs: list[int] = []
         # Retry of a wedged entry (spec.retry_*): "back" moves the reference back, "hold" waits there.
         self._retry_state: Literal["none", "back", "hold"] = "none"
@@ -199,10 +190,7 @@ class MissionReference:
         self._shift_rate_m_s = 0.0  # the centring's cross-track rate this step (fed forward)
         self._centring = False  # the centring walks the line this step (its lead cap applies)
         self._clear_since: float | None = None  # arms unfolded past the wedge since then
-        self._touch_progress_m: float | None = None  # vehicle progress where the current contact began
         self._obstacle_from_m: float | None = None  # vehicle progress of this obstacle's first fold
-        self._opening_clock = _StallClock()  # stalled inside the opening
-        self._opening_bound = False  # the reference reports the opening axis (with opening_stall_s: stalled)
         self._hook_clock = _StallClock()  # standing beside the line at an entrance
         self._open_from_m: float | None = None  # vehicle progress where the arms last opened
         self._bracket: tuple[float, float] | None = None  # entrance_bracket_m: where the centre can be
@@ -317,7 +305,6 @@ class MissionReference:
         self._progress_m = 0.0
         self._speed_m_s = 0.0
         self._accel_m_s2 = 0.0
-        self._push_held_s = 0.0
         self._retry_state = "none"
         self._retries = 0
         self._speed_floor_m_s = 0.0
@@ -330,7 +317,6 @@ class MissionReference:
         self._clear_since = None
         self._episode_start_m = None
         self._clear_from_s = None
-        self._touch_progress_m = None
         self._obstacle_from_m = None
         self._hook_clock.reset()
         self._open_from_m = None
@@ -387,30 +373,6 @@ class MissionReference:
             high = min(high, cross_track_m)
         if low < high:
             self._bracket = (low, high)
-
-    def _watch_for_opening_stall(self, now_s: float, vehicle_progress_m: float, inside: bool) -> None:
-        """Whether the reference reports the frame inside the opening (the opening's yaw bound applies);
-        ``inside``: folded opening_depth_m past the obstacle's first fold.
-
-        A frame turned ~16 deg to a straight passage's walls by the admittance that follows their torque
-        jams diagonally, one arm at its stop, the other open, and stands still; kept along the walls it
-        slides. At the entrance the walls must turn it (the paper's argument), so the bound waits until
-        the whole frame is in (opening_depth_m). With opening_stall_s it waits further, until the frame
-        has gained less than retry_progress_m for that long, and then holds until the arms open: the
-        progress test, not a speed, tells a stalled frame from a sliding one (a velocity estimate
-        jitters across any small threshold).
-        """
-        spec = self.spec
-        if not inside:
-            self._opening_clock.reset()
-            self._opening_bound = False
-            return
-        if spec.opening_stall_s <= 0.0 or self._opening_bound:
-            self._opening_bound = True
-            return
-        stalled_s = self._opening_clock.stalled_s(now_s, vehicle_progress_m, spec.retry_progress_m)
-        if stalled_s is not None and stalled_s >= spec.opening_stall_s:
-            self._opening_bound = True
 
     def _watch_for_hook(
         self,
@@ -508,7 +470,6 @@ class MissionReference:
             self._shift_m = _within(sum(self._bracket) / 2.0, self.spec.retry_max_shift_m)
         self._retries += 1
         self.retries.append(Retry(self._leg, now_s, self._shift_m, cause))
-        self._touch_progress_m = None  # the backed-off vehicle is not a new rebound
         self._retry_state = "back"
         self._retry_to_m = max(0.0, vehicle_progress_m - self.spec.retry_back_off_m)
         self._release_after_m = vehicle_progress_m + self.spec.retry_back_off_m
@@ -520,20 +481,6 @@ class MissionReference:
         self._release_clock.reset()
         self._release_state = "none"
         self._leg_t0 = now_s  # the leg's timeout starts again with the new try
-
-    def _watch_for_rebound(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
-        """Start a retry when a contact ends with the vehicle no further along than where it began: a
-        slow entry that bounced off the springs (its second touch comes off-centre, docs/APP.md)."""
-        spec = self.spec
-        if folded:
-            if self._touch_progress_m is None:
-                self._touch_progress_m = vehicle_progress_m
-            return
-        touch, self._touch_progress_m = self._touch_progress_m, None
-        if touch is None or self._leg < 0 or vehicle_progress_m > touch + spec.retry_progress_m:
-            return
-        if self._may_retry(now_s, "rebound"):
-            self._start_retry(now_s, vehicle_progress_m, "rebound")
 
     def _watch_for_release(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
         """The release brake (release_hold_s): a folded frame held that long that then moves again pops in.
@@ -728,40 +675,6 @@ class MissionReference:
         self._speed_m_s = new_speed
         self._progress_m = new_progress
 
-    def _push_by_force(
-        self, now_s: float, length: float, vehicle_progress_m: float, vehicle_speed_m_s: float, inside: bool
-    ) -> float:
-        """One step of the force push (contact_push_accel_m_s2): the reference stands at the vehicle along
-        the leg, at its speed within 0 and the speed the reference would run at, and the push is an
-        acceleration (returned, along the leg) that fades to 0 as the vehicle reaches that speed. It starts at
-        contact_push_accel_m_s2 and, once the whole frame is inside the opening (``inside``: folded
-        opening_depth_m past the obstacle's first fold), grows at contact_push_growth_m_s3 for as long as
-        it presses there, up to contact_push_max_m_s2.
-
-        PX4's velocity loop integrates the error between its set-point and the vehicle's velocity: with
-        the lead push a frame held at an entrance winds it up by 0.2 to 0.3 m/s^2 each second, and all of
-        it throws the frame forward the moment it frees (docs/EVALUATION.md). Here that error is zero
-        along the leg while the frame moves forward, so the push is only what is fed forward, and it is
-        gone as soon as the app sees the arms open. The fade is the push's damping: inside a passage the
-        frame slides at the speed where it balances the walls' friction. The growth stands in for the
-        integral for a frame jammed diagonally in there, and like the rest of the push it is the app's to
-        drop. At the entrance the push does not grow: what holds a frame there is a wall end met
-        off-centre, which the centring and the retries deal with, and a push grown there would throw it
-        in as the integral did.
-        """
-        spec = self.spec
-        if inside and self._last_s is not None:
-            self._push_held_s += max(0.0, now_s - self._last_s)
-        self._last_s = now_s
-        cap = self._speed()
-        speed = min(max(vehicle_speed_m_s, 0.0), cap)
-        self._progress_m = min(max(vehicle_progress_m, 0.0), length)
-        self._speed_m_s = speed
-        self._accel_m_s2 = 0.0
-        grown = spec.contact_push_accel_m_s2 + spec.contact_push_growth_m_s3 * self._push_held_s
-        push = min(grown, spec.contact_push_max_m_s2)
-        return push * (1.0 - speed / cap) if cap > 0.0 else 0.0
-
     def leg_duration_s(self, length_m: float, speed_m_s: float) -> float:
         """Time of the ungated trapezoid over ``length_m`` (a triangle if the leg is too short to cruise)."""
         accel = self.spec.accel_limit_m_s2
@@ -775,7 +688,6 @@ class MissionReference:
         now_s: float,
         position_ned_m: np.ndarray | Sequence[float],
         fold_rad: tuple[float, float] | None = None,
-        velocity_ned_m_s: np.ndarray | Sequence[float] | None = None,
         *,
         fold_unknown: bool = False,
     ) -> Reference:
@@ -784,8 +696,6 @@ class MissionReference:
         ``fold_rad``: (left, right) arm fold from the unfolded angle; None: no contact. ``fold_unknown``
         (an arm IMU is stale): the contact state holds as it was, and no contact rule starts or ends
         anything (no retry, no centring walk, no re-anchoring) until the folds are known again.
-        ``velocity_ned_m_s``: the vehicle's (NED), for the force push; None without a fresh estimate
-        (the lead push applies then).
         """
         if self._phase in ("hover", "done"):
             if self._phase == "hover":
@@ -817,18 +727,11 @@ class MissionReference:
             self._track_obstacle(vehicle_progress, folded)
             if folded and self._retry_state == "none":
                 self._narrow_bracket(vehicle_progress, cross_track, fold_rad)
-        from_m = self._obstacle_from_m
-        inside = folded and from_m is not None and vehicle_progress - from_m > self.spec.opening_depth_m
         watching = watch and self._retry_state == "none" and self._phase == "leg"
-        if watch:
-            self._watch_for_opening_stall(now_s, vehicle_progress, inside)
         if watching:
             self._watch_for_wedge(now_s, vehicle_progress, cross_track, fold_rad, folded)
         if watching and self._retry_state == "none":
             self._watch_for_hook(now_s, vehicle_progress, cross_track, fold_rad)
-        rebound_watch = self.spec.retry_on_rebound and fold_rad is not None
-        if rebound_watch and watching and self._retry_state == "none":
-            self._watch_for_rebound(now_s, vehicle_progress, folded)
         if watching and self._retry_state == "none":
             self._watch_for_release(now_s, vehicle_progress, folded)
         if watching and self._retry_state == "none" and self._was_folded and not folded:
@@ -837,25 +740,10 @@ class MissionReference:
         step_s = 0.0 if last_s is None else max(0.0, now_s - last_s)
         if watch:
             self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
-        push_m_s2 = 0.0  # the force push's acceleration along the leg this step (fed forward)
-        force_push = (
-            folded
-            and self._phase == "leg"
-            and self.spec.contact_push_accel_m_s2 > 0.0
-            and velocity_ned_m_s is not None
-            and not self._centring
-        )
         if self._retry_state != "none":
             self._advance_retry(now_s)
-        elif force_push:
-            assert velocity_ned_m_s is not None
-            u0, u1, u2 = _floats3(velocity_ned_m_s)
-            vehicle_speed = d0 * u0 + d1 * u1 + d2 * u2
-            push_m_s2 = self._push_by_force(now_s, length, vehicle_progress, vehicle_speed, inside)
         else:
             self._advance(now_s, length, vehicle_progress)
-        if not (force_push and inside) or self._retry_state != "none":
-            self._push_held_s = 0.0
         self._release_shift(now_s, step_s, vehicle_progress, folded)
         ref_pos: np.ndarray | Vec3
         ref_vel: np.ndarray | Vec3
@@ -875,9 +763,9 @@ class MissionReference:
                 self._next_leg(now_s)
                 if self._phase == "hover":
                     return self._hold(now_s)
-                return self.update(now_s, position_ned_m, velocity_ned_m_s=velocity_ned_m_s)
+                return self.update(now_s, position_ned_m)
         else:
-            along, speed, accel = self._progress_m, self._speed_m_s, self._accel_m_s2 + push_m_s2
+            along, speed, accel = self._progress_m, self._speed_m_s, self._accel_m_s2
             ref_pos = (start[0] + d0 * along, start[1] + d1 * along, start[2] + d2 * along)
             ref_vel = (d0 * speed, d1 * speed, d2 * speed)
             ref_acc = (d0 * accel, d1 * accel, d2 * accel)
@@ -910,7 +798,6 @@ class MissionReference:
             self._leg if self._phase != "takeoff" else -1,
             leg_adm,
             (0.0, 0.0, 0.0) if acc is None else _floats3(acc),
-            self._direction_rad if self._opening_bound and self._phase == "leg" else None,
         )
 
 

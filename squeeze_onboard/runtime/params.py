@@ -459,7 +459,7 @@ class AbortParams:
     )
     on_retries_exhausted: bool = field_spec(
         True,
-        doc="a contact rule (wedge, rebound, hook: mission.retry_*) that fires again with "
+        doc="a contact rule (wedge, hook: mission.retry_*) that fires again with "
         "mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on",
     )
     clearance_m: float = field_spec(
@@ -635,50 +635,6 @@ class MissionSpec:
         doc="the admittance's yaw set-point stays within this of the leg's heading (180: unbounded, the "
         "paper); ~30 deg is what a 0.28 m folded frame can turn in a 0.29 m passage",
     )
-    stalled_contact_s: float = field_spec(
-        0.0,
-        unit="s",
-        min=0.0,
-        max=600.0,
-        doc="once the admittance has been engaged this long without a break, the contact counts as "
-        "stalled and its yaw set-point is bounded by stalled_yaw_deviation_deg instead (0: never): a "
-        "frame jammed diagonally in a passage is not complying with its walls",
-    )
-    stalled_yaw_deviation_rad: float = field_spec(
-        math.radians(10.0),
-        unit="rad",
-        degrees=True,
-        min=0.0,
-        max=180.0,
-        doc="the admittance's yaw bound round the leg's heading in a stalled contact",
-    )
-    opening_yaw_deviation_rad: float = field_spec(
-        math.pi,
-        unit="rad",
-        degrees=True,
-        min=0.0,
-        max=180.0,
-        doc="the admittance's yaw bound round the leg's line (its direction, not the heading offset it "
-        "is flown at) for a frame inside an opening (180: off): a straight passage's walls run along "
-        "the leg, and a frame turned across them wedges diagonally, one arm at its stop; at the "
-        "entrance the walls must turn it, the paper's argument, so not there",
-    )
-    opening_depth_m: float = field_spec(
-        0.25,
-        unit="m",
-        min=0.0,
-        max=5.0,
-        doc="a folded frame this far past where its arms first folded at an obstacle is inside it (0.25: "
-        "the guards' radius past the entrance, the whole frame between the walls)",
-    )
-    opening_stall_s: float = field_spec(
-        0.0,
-        unit="s",
-        min=0.0,
-        max=60.0,
-        doc="the opening's yaw bound waits until the frame inside has gained less than retry_progress_m "
-        "for this long, then holds until its arms open (0: at once inside the opening)",
-    )
     yaw_return_rate_rad_s: float = field_spec(
         0.0,
         unit="rad/s",
@@ -756,38 +712,6 @@ class MissionSpec:
         doc="while the arms are folded the reference leads the vehicle by at most this (0: max_lead_m): "
         "a vehicle held at an entrance is pushed firmly, not ever harder until it breaks free and "
         "surges through",
-    )
-    contact_push_accel_m_s2: float = field_spec(
-        0.0,
-        unit="m/s^2",
-        min=0.0,
-        max=5.0,
-        doc="the contact push as a force instead of a lead: while the arms are folded the reference stands "
-        "at the vehicle along the leg, moving at its speed (within 0 and the speed the reference would "
-        "run at, at least contact_speed_m_s), and feeds this acceleration forward, less in proportion as "
-        "the vehicle nears that speed. PX4's "
-        "velocity loop then sees no error along the leg, so its integral does not wind up against a "
-        "held frame and throw it when it frees (0: the lead push, contact_max_lead_m; needs the "
-        "vehicle's velocity, without which the lead push applies)",
-    )
-    contact_push_growth_m_s3: float = field_spec(
-        0.0,
-        unit="m/s^3",
-        min=0.0,
-        max=10.0,
-        doc="inside an opening (opening_depth_m past the obstacle's first fold) the force push grows by "
-        "this each second it presses (the app's own integral, dropped the moment the arms open or the "
-        "push gives way to a retry or the centring): a frame jammed diagonally in a passage is pressed "
-        "ever harder, as the lead push's PX4 integral did, but nothing of it is left over to throw the "
-        "frame once it frees",
-    )
-    contact_push_max_m_s2: float = field_spec(
-        3.0,
-        unit="m/s^2",
-        min=0.0,
-        max=10.0,
-        doc="the force push, grown, never exceeds this (3: about 17 deg of tilt, within PX4's "
-        "MPC_TILTMAX_AIR, with room for the position loop's own)",
     )
     release_hold_s: float = field_spec(
         0.0,
@@ -878,12 +802,6 @@ class MissionSpec:
     )
     max_retries: int = field_spec(
         2, min=0, max=10, doc="retries per leg; after that abort.on_retries_exhausted"
-    )
-    retry_on_rebound: bool = field_spec(
-        False,
-        doc="a contact that ends with the vehicle no more than retry_progress_m further along than where "
-        "it began (a slow entry bounced off the springs) starts a retry too: back off, hold on the line, "
-        "try again at >= retry_speed_m_s, so the second touch is neither slow nor off-centre",
     )
     retry_asymmetry_rad: float = field_spec(
         math.radians(10.0),

@@ -132,7 +132,7 @@ def _output_record(out: StepOutput | None) -> Any:
     props = out.props
     return _bits([
         out.timestamp_s, setpoint, out.yaw_rad, out.yaw_d_rad, out.admittance_on, out.beta_rad,
-        props.cg_m, props.inertia_kg_m2, out.contact_assist_up_m_s2,
+        props.cg_m, props.inertia_kg_m2,
     ])
 
 

@@ -1,5 +1,5 @@
 """ControlStep's yaw rules and feed-forwards: the bounded admittance yaw, the return to the leg's heading
-after the contact, and the contact altitude assist in the sent acceleration (every mode)."""
+after the contact, and the reference's acceleration feed-forward in the sent set-point (every mode)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import math
 import numpy as np
 import pytest
 
-from squeeze_onboard.control.contact_assist import ContactAssistParams
 from squeeze_onboard.control.params import ControlParams
 from squeeze_onboard.model import VehicleParams
 from squeeze_onboard.model.rotations import wrap_pi
@@ -113,73 +112,12 @@ def test_without_a_return_rate_the_last_admittance_yaw_is_held() -> None:
 
 
 @pytest.mark.parametrize("mode", ["px4", "attitude", "squeeze-firmware"])
-def test_the_contact_assist_rides_on_the_reference_acceleration_only_while_folded(mode: str) -> None:
-    control = dataclasses.replace(
-        ControlParams(mode=mode),
-        contact_assist=ContactAssistParams(enabled=True, i_1_s3=0.0),  # type: ignore[arg-type]
-    )
-    cs = _control_step(_mission(), control)
+def test_the_reference_acceleration_is_sent_as_it_is_folded_or_not(mode: str) -> None:
+    cs = _control_step(_mission(), ControlParams(mode=mode))  # type: ignore[arg-type]
     sag = 0.1  # NED down: 0.1 m below the set-point
-    free = _step(cs, 0.0, HEADING, 0.0, down_m=-0.8 + sag)
-    assert free.setpoint is not None and free.setpoint.acceleration_ned_m_s2 == pytest.approx((0.1, 0.0, 0.0))
-    folded = _step(cs, DT, HEADING, math.radians(40), down_m=-0.8 + sag)
-    assert folded.contact_assist_up_m_s2 == pytest.approx(8.0 * sag)
-    assert folded.setpoint is not None
-    assert folded.setpoint.acceleration_ned_m_s2 == pytest.approx((0.1, 0.0, -8.0 * sag))  # NED: up is -z
-    if mode == "attitude":  # the onboard position loop asks for more thrust with the assist
-        assert folded.setpoint.thrust_normalised is not None and free.setpoint.thrust_normalised is not None
-        assert folded.setpoint.thrust_normalised > free.setpoint.thrust_normalised
-
-
-def test_a_contact_engaged_for_stalled_contact_s_tightens_the_yaw_bound() -> None:
-    wide, tight = math.radians(25), math.radians(10)
-    mission = _mission(
-        admittance="contact",
-        max_yaw_deviation_rad=wide,
-        stalled_contact_s=3.0,
-        stalled_yaw_deviation_rad=tight,
-    )
-    cs = _control_step(mission)
-    fold = math.radians(40)  # folded all along: one contact without a break
-    devs = [
-        wrap_pi(_step(cs, k * DT, HEADING - math.radians(16), fold).yaw_d_rad - HEADING) for k in range(1500)
-    ]
-    before, after = devs[: round(3.0 / DT) - 1], devs[round(3.0 / DT) :]
-    # for its first 3 s the admittance follows the walls' 16 deg (within the wide bound) ...
-    assert before[-1] == pytest.approx(-math.radians(16), abs=2e-3)
-    # ... then the contact counts as stalled and the set-point is held within the tight bound
-    assert all(d >= -tight - 1e-12 for d in after) and after[-1] == pytest.approx(-tight)
-    # a new contact (after the arms opened past contact_hold_s) starts with the wide bound again
-    t0 = 1500 * DT
-    for k in range(round(1.5 / DT)):
-        _step(cs, t0 + k * DT, HEADING, 0.0)
-    t1 = t0 + 1.5
-    again = [
-        wrap_pi(_step(cs, t1 + k * DT, HEADING - math.radians(16), fold).yaw_d_rad - HEADING)
-        for k in range(round(2.0 / DT))
-    ]
-    assert again[-1] == pytest.approx(-math.radians(16), abs=2e-3)
-
-
-def test_the_opening_yaw_bound_applies_inside_an_opening_only_about_its_axis() -> None:
-    wide, tight = math.radians(25), math.radians(10)
-    mission = _mission(
-        admittance="contact",
-        max_yaw_deviation_rad=wide,
-        opening_yaw_deviation_rad=tight,
-    )
-    # the leg is flown 6 deg off its line (a heading offset): the walls run along the line
-    axis = HEADING + math.radians(6)
-    fold, yaw = math.radians(40), axis - math.radians(16)
-    for inside, expected in ((False, -math.radians(16)), (True, -tight)):
-        cs = _control_step(mission)
-        out = None
-        for k in range(round(3.0 / DT)):
-            t = k * DT
-            ref = dataclasses.replace(_ref(t), opening_axis_rad=axis if inside else None)
-            out = cs.step(t, _pose(t, yaw, -0.8), _arms(t, fold), (True, True), ref, None)
-        assert out is not None
-        assert wrap_pi(out.yaw_d_rad - axis) == pytest.approx(expected, abs=2e-3), inside
+    for k, fold in enumerate((0.0, math.radians(40))):
+        out = _step(cs, k * DT, HEADING, fold, down_m=-0.8 + sag)
+        assert out.setpoint is not None and out.setpoint.acceleration_ned_m_s2 == (0.1, 0.0, 0.0)
 
 
 def test_a_stale_arm_holds_its_last_folded_angle_never_the_unfolded_one() -> None:

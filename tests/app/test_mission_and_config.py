@@ -88,6 +88,30 @@ def test_a_bad_mission_file_is_refused_with_the_key(tmp_path: Path) -> None:
         load_mission_file(bad)
 
 
+@pytest.mark.parametrize(
+    "line",
+    [
+        "retry_on_rebound: true",
+        "stalled_contact_s: 3.0",
+        "stalled_yaw_deviation_deg: 10",
+        "opening_yaw_deviation_deg: 5",
+        "opening_depth_m: 0.25",
+        "opening_stall_s: 1.5",
+        "contact_push_accel_m_s2: 1.2",
+        "contact_push_growth_m_s3: 0.3",
+        "contact_push_max_m_s2: 3.0",
+    ],
+)
+def test_a_mission_setting_a_removed_key_is_refused_with_the_key(tmp_path: Path, line: str) -> None:
+    """The mechanisms these keys switched on were flown, not adopted and removed (docs/APP.md): an old
+    mission file that still sets one is refused, naming it, never flown without it silently."""
+    key = line.split(":")[0]
+    old = tmp_path / "old.yaml"
+    old.write_text(f"schema_version: 1\n{line}\nsegments: [{{to_enu_m: [0, 1, 1]}}]\n")
+    with pytest.raises(ConfigError, match=rf"old\.yaml\.{key}: unknown key"):
+        load_mission_file(old)
+
+
 def test_contact_policy_engages_on_fold_and_holds() -> None:
     spec = MissionSpec(
         admittance="contact",
@@ -179,6 +203,9 @@ def test_the_shipped_config_loads_and_a_bad_value_names_its_key() -> None:
         load_app_config(CONFIG, ["failsafe.mocap_timeout_s=0"])
     with pytest.raises(ConfigError, match=r"link\.urll: unknown key"):
         load_app_config(CONFIG, ["link.urll=udpin://0.0.0.0:1"])
+    # the contact altitude assist was flown, not adopted and removed: its section is refused by name
+    with pytest.raises(ConfigError, match=r"control\.contact_assist: unknown key"):
+        load_app_config(CONFIG, ["control.contact_assist.enabled=true"])
     with pytest.raises(ConfigError, match="schema_version must be 1"):
         load_app_config(CONFIG, ["schema_version=2"])
 

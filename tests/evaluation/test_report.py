@@ -169,9 +169,9 @@ def test_a_candidate_is_reported_beside_the_improvement_on_the_same_draws(tmp_pa
         base,
         flights=dataclasses.replace(
             base.flights,
-            candidate=("mission:retry_on_rebound=true",),
+            candidate=("mission:retry_max_depth_m=0.2",),
             candidate_sim=("physics.guard_band_height_m=0.02",),
-            candidate_name="rebound retry",
+            candidate_name="retry depth",
         ),
         envelope=dataclasses.replace(
             base.envelope,
@@ -182,7 +182,7 @@ def test_a_candidate_is_reported_beside_the_improvement_on_the_same_draws(tmp_pa
     )
     trials = build_suite(params, "full", ["envelope_nominal"])
     cands = [t for t in trials if t.variant == "candidate"]
-    assert len(cands) == 4 and all("mission:retry_on_rebound=true" in t.job.app_overrides for t in cands)
+    assert len(cands) == 4 and all("mission:retry_max_depth_m=0.2" in t.job.app_overrides for t in cands)
     assert all(set(params.flights.improvement) <= set(t.job.app_overrides) for t in cands)
     execute = JobExecutor(params)
     records = {}
@@ -196,7 +196,7 @@ def test_a_candidate_is_reported_beside_the_improvement_on_the_same_draws(tmp_pa
         params, trials, records, summarise(trials, records), mode="full", figures=[], generated="now"
     )
     assert (
-        "Candidate under trial (rebound retry), `mission:retry_on_rebound=true` on top of the improvement "
+        "Candidate under trial (retry depth), `mission:retry_max_depth_m=0.2` on top of the improvement "
         "in the simulator with `physics.guard_band_height_m=0.02`," in text
     )
     assert all(t.job.sim_overrides[-1] == "physics.guard_band_height_m=0.02" for t in cands)

@@ -154,7 +154,7 @@ def test_envelope_variants_and_a_partial_sweep(params) -> None:
     assert params.flights.candidate or all(
         t.variant != "candidate" for t in build_suite(params, "full", ["envelope_nominal"])
     )
-    trial_flights = dataclasses.replace(params.flights, candidate=("mission:retry_on_rebound=true",))
+    trial_flights = dataclasses.replace(params.flights, candidate=("mission:retry_max_depth_m=0.2",))
     params = dataclasses.replace(params, flights=trial_flights)
     trials = build_suite(params, "full", ["envelope_nominal", "envelope_sweep"])
     nominal = [t for t in trials if t.experiment == "envelope_nominal" and t.variant == "nominal"]

@@ -56,7 +56,7 @@ flights:
   # "PX4's horizontal velocity gain"); and the geometry pushed to PX4 as one burst per batch at 20 Hz
   # instead of one parameter at a time at 5 Hz (geometry_updates: PX4 rebuilds its allocation after every
   # CA_ROTOR* set; docs/APP.md, "Geometry batches"). The contact altitude assist is not in it: in our
-  # ablation flights it did not help.
+  # ablation flights it did not help (removed from the app since, with the other unadopted mechanisms).
   improvement:
     - 'mission:admittance="contact"'
     - "mission:max_yaw_deviation_deg=25"

@@ -35,64 +35,24 @@ flights:
   standard_controller: ["control.adaptive=false"]
   admittance_off: ['mission:admittance="off"']   # quoted: bare off is YAML for false
   geometry_updates_off: ["geometry_updates.enabled=false"]
-  # The app's own improvement beyond the paper (docs/APP.md, "Beyond the paper"; each rule's flights in
-  # docs/EVALUATION.md): the admittance engaged on contact only (the leg's heading until then), its yaw
-  # kept within 25 deg of the heading and turned back at 20 deg/s after the contact; the reference
-  # re-anchored 0.2 m ahead when the arms open; the goal hover counted only once the vehicle is there;
-  # then, adopted from the candidate trials: the contact push (a folded entry at least 0.8 m/s at once,
-  # its lead at the leg's 1 m max_lead_m: a 0.4 m cap loses walls as rough as the calibrated simulator's),
-  # the fold centring (0.15 m/s per rad of fold asymmetry, the reference 2 cm behind the vehicle
-  # meanwhile, at entrances only: within 0.2 m of the first fold, where a frame held off-centre on a wall
-  # end stands 0.09 to 0.12 m in), the hook retry (2 s standing 4.5 cm beside the line at an entrance, no
-  # arm folded beyond 35 deg: back off, try again), the entry speed (0.6 m/s within 0.5 m of the
-  # entrance), the entrance search (the wedge retry after 2 s, up to 3 retries, each flying the middle of
-  # where the touches put the passage's centre, within 6 cm of the line) and the release brake (a folded
-  # frame held 1 s that then moves on is followed 0.1 m ahead at 0.3 m/s until its arms open); and PX4's
-  # roll and pitch rate integrals capped at 0.1 of full torque instead of 0.3 (MC_RR_INT_LIM,
-  # MC_PR_INT_LIM, set by the app's preflight: what a stalled contact winds up there throws the freed
-  # frame sideways, docs/EVALUATION.md, "PX4's rate integral") and PX4's horizontal velocity gain at 3.0
-  # instead of 1.8 (MPC_XY_VEL_P_ACC, the same preflight: a frame backing out of a wedge leaves its wall end
-  # at 0.2 to 0.3 m/s sideways, and PX4 at 1.8 lets it cross to the other wall end; docs/EVALUATION.md,
-  # "PX4's horizontal velocity gain"); and the geometry pushed to PX4 as one burst per batch at 20 Hz
-  # instead of one parameter at a time at 5 Hz (geometry_updates: PX4 rebuilds its allocation after every
-  # CA_ROTOR* set; docs/APP.md, "Geometry batches"). The contact altitude assist is not in it: in our
-  # ablation flights it did not help (removed from the app since, with the other unadopted mechanisms).
-  improvement:
-    - 'mission:admittance="contact"'
-    - "mission:max_yaw_deviation_deg=25"
-    - "mission:yaw_return_rate_deg_s=20"
-    - "mission:exit_lead_m=0.2"
-    - "mission:hover_settled=true"
-    - "mission:contact_speed_m_s=0.8"
-    - "mission:contact_max_lead_m=1.0"
-    - "mission:centring_rate_m_s_rad=0.15"
-    - "mission:centring_max_lead_m=-0.02"
-    - "mission:centring_max_depth_m=0.2"
-    - "mission:hook_stall_s=2.0"
-    - "mission:hook_max_fold_deg=35"
-    - "mission:entry_speed_m_s=0.6"
-    - "mission:entrance_bracket_m=0.06"
-    - "mission:retry_stall_s=2.0"
-    - "mission:max_retries=3"
-    - "mission:release_hold_s=1.0"
-    - "preflight.px4_tuning=[MC_RR_INT_LIM=0.1,MC_PR_INT_LIM=0.1,MPC_XY_VEL_P_ACC=3.0]"
-    - "geometry_updates.burst=true"
-    - "geometry_updates.min_period_s=0.05"
-  improvement_name: "contact-engaged bounded yaw admittance, exit re-anchoring, settled goal hover, contact push, fold centring, hook retry, entry speed, entrance search, release brake, PX4's rate integrals capped and its horizontal velocity gain raised, geometry pushed as a burst at 20 Hz"
-  # A change under trial, flown on top of the improvement on the first envelope.nominal_candidate_flights_full
-  # nominal draws (variant "candidate"), so it is judged on the same draws before it joins the improvement;
-  # empty: none. The trials so far, each on the same 200 draws (docs/EVALUATION.md): the rebound retry, the
-  # guards as 2 cm bands (now the simulator's default) with the contact push, the fold centring, the hook
-  # retry, the entry speed, the entrance search (all adopted above: 185/200 and 184/200 flown twice); the
-  # opening's yaw bound (180/200), the force push (180/200 twice), the yaw bound from the first fold
-  # (189/200, then 84/96 on a second flight of the first 96 draws), the retry depth at 0.2 m (133/145,
-  # stopped), the release brake alone (186/200 with 2 crashes, but 0/10 in the calibrated passageway), the
-  # brake with the contact push uncapped (185/200 with 5 crashes, 10/10 calibrated): not adopted alone.
-  # Adopted above: those two with the centring to 0.2 m of the first fold (195/200 twice, 10/10
-  # calibrated; docs/EVALUATION.md, "The centring's depth"), and then PX4's horizontal velocity gain at 3.0
-  # (198/200 on each of two flights as a candidate; "PX4's horizontal velocity gain"), and then the
-  # geometry pushed as a burst at 20 Hz (200/200 as a candidate, 198/200 flown again; "Geometry
-  # batches"). None under trial now.
+  # The contact strategy (docs/APP.md, "The contact strategy") is what config/squeeze.yaml and the missions
+  # ship: the admittance engaged on contact and bounded, the push, the release and the exit re-anchoring,
+  # PX4's rate integrals capped and its horizontal velocity gain raised, the geometry pushed at 20 Hz.
+  # It was chosen on the first 48 (then 96) tuning draws of the wide envelope (docs/EVALUATION.md, "How
+  # the strategy was chosen"). flights.improvement: overrides on top of the shipped set-up for every
+  # flight of the app's variants (empty: the app as shipped).
+  improvement: []
+  improvement_name: "the contact strategy as shipped"
+  # The paper's set-up (section V), flown beside the app as variant "paper": the mission's setup: paper
+  # (runtime/mission.PAPER_SETUP: the admittance always on and unbounded, no push, release or exit
+  # re-anchoring), PX4's own tuning and the geometry at 5 Hz one parameter at a time.
+  paper_setup:
+    - 'mission:setup="paper"'
+    - "preflight.px4_tuning=[]"
+    - "geometry_updates.burst=false"
+    - "geometry_updates.min_period_s=0.2"
+  # A change under trial, flown on top of the improvement on the same draws (variant "candidate"), so it is
+  # judged on the tuning draws before it is adopted; empty: none. Earlier trials are in the git log.
   candidate: []
   # Job keys hash the job, not the code: a label here re-keys the candidate's jobs, so the same overrides
   # are flown again after a change to the app's code.

@@ -164,8 +164,9 @@ preflight:  # What must be true before the app arms the vehicle.
   offboard_prestream_s: 0.5
   arm_attempts: 5  # OFFBOARD switch and arm requests, each tried this many times
   arm_retry_period_s: 2  # [s] between refused requests (PX4's checks clear within seconds of vision settling)
-  # NAME=value PX4 parameters of the airframe's tuning, checked or set as param_policy says, with the type PX4 reports (docs/APP.md, 'PX4 tuning for contact')
-  px4_tuning: []
+  # NAME=value PX4 parameters of the airframe's tuning, checked or set as param_policy says, with the type PX4 reports (docs/APP.md, 'PX4 tuning for contact'):
+  # the roll and pitch rate integrals capped at 0.1 of full torque (PX4: 0.3), so what a held contact winds up there cannot throw the freed frame sideways; the horizontal velocity gain at 3.0 (PX4: 1.8), so a frame leaving a wall end sideways is caught before it crosses to the other. The paper's set-up (mission setup: paper) flies [] beside it in the evaluation.
+  px4_tuning: [MC_RR_INT_LIM=0.1, MC_PR_INT_LIM=0.1, MPC_XY_VEL_P_ACC=3.0]
 
 failsafe:  # Input age limits and what the app does when one is exceeded.
   mocap_timeout_s: 0.1  # [s] 12 frames at 120 Hz: no setpoint from older mocap
@@ -210,8 +211,6 @@ abort:  # When the app gives up on a mission in flight and how it gets clear (ru
   no_progress_s: 15
   no_progress_m: 0.05  # [m] progress along the leg that resets the no-progress budget
   max_fold_held_s: 30  # [s] arms folded longer than this in one contact aborts
-  # a contact rule (wedge, hook: mission.retry_*) that fires again with mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on
-  on_retries_exhausted: true
   clearance_m: 0  # [m] 0: the unfolded frame's full width; how far before the first fold the back-out hovers
   back_out_speed_m_s: 0.2  # [m/s] speed of the back-out along the approach
   back_out_hover_s: 1  # [s] hover at the back-out point before landing there
@@ -234,8 +233,8 @@ flight_checks:  # In-flight checks of PX4's estimate, and what makes the mission
 
 geometry_updates:  # Geometry and inertia pushed to the autopilot (control.mode px4 and squeeze-firmware).
   enabled: true  # push CA_ROTOR*_PX/PY and MC_*RATE_K in px4 mode
-  min_period_s: 0.2  # [s] rate limit: one parameter batch per period (PARAM_SET is slow)
-  burst: false  # send a batch's PARAM_SETs at once, echoes awaited together: PX4 rebuilds its allocation after each CA_ROTOR* set (docs/APP.md, 'Geometry batches')
+  min_period_s: 0.05  # [s] rate limit: one parameter batch per period (20 Hz: the geometry follows a fold within a few control periods of PX4's allocation)
+  burst: true  # send a batch's PARAM_SETs at once, echoes awaited together: PX4 rebuilds its allocation after each CA_ROTOR* set (docs/APP.md, 'Geometry batches')
   position_deadband_m: 0.002  # [m] rotor moves below this are not pushed (2 mm ~ 1 deg fold)
   gain_deadband: 0.01  # MC_*RATE_K changes below this ratio are not pushed
   sqzgeom_rate_hz: 120  # [Hz] SQZGEOM stream rate in squeeze-firmware mode: the mocap rate

@@ -6,14 +6,13 @@ world: gap
 start_enu_m: [0.0, 0.0, 0.8]
 takeoff_method: offboard
 takeoff_speed_m_s: 0.4
-admittance: contact        # engage the yaw admittance when the arms fold (contact with the beams)
 contact_fold_deg: 8.0
 contact_hold_s: 1.5
 segments:
   - to_enu_m: [0.0, 1.5, 0.8]
     speed_m_s: 0.5
     admittance: true
-    entry_enu_m: [0.0, 0.5, 0.8]   # the obstacle's entrance (the world's), for entry_speed_m_s
+    entry_enu_m: [0.0, 0.5, 0.8]   # the obstacle's entrance (the world's), for the record and the tools
 hover_s: 2.0
 goal_tolerance_m: 0.15
 accel_limit_m_s2: 0.5    # trapezoidal legs: 1 s to reach 0.5 m/s, 0.25 m to stop

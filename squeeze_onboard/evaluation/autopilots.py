@@ -42,7 +42,7 @@ class Cell:
 
 def mission_jobs(params: EvaluationParams, worlds: Sequence[str], seeds: Sequence[int]) -> list[FlightJob]:
     """Every (world, set-up, autopilot, seed) job, in a stable order."""
-    setups = {"paper": (), "improvement": tuple(params.flights.improvement)}
+    setups = {"paper": tuple(params.flights.paper_setup), "improvement": tuple(params.flights.improvement)}
     jobs = []
     for world in worlds:
         for setup in SETUPS:
@@ -106,8 +106,9 @@ def render_section(table: Sequence[Cell], command: str, seeds: Sequence[int]) ->
         "",
         f"Produced by `{command}`: each mission flown by the app (`control.mode` px4) with the same seeds "
         f"({', '.join(str(s) for s in seeds)}) on the mock autopilot and on real PX4 SITL firmware "
-        "(docs/PX4_SITL.md) over the same physics. *paper*: the shipped set-up; *improvement*: "
-        "`flights.improvement` of config/evaluation.yaml. Means over the flights that have the quantity.",
+        "(docs/PX4_SITL.md) over the same physics. *paper*: `flights.paper_setup`; *improvement*: the "
+        "shipped set-up with `flights.improvement` of config/evaluation.yaml. Means over the flights that "
+        "have the quantity.",
         "",
         "| world | set-up | autopilot | success | crashed | errors | height loss [m] | interaction [s] "
         "| peak fold [deg] | yaw change [deg] | final error [m] |",

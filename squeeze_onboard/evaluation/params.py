@@ -67,9 +67,14 @@ class FlightDefaults:
     )
     improvement: tuple[str, ...] = field_spec(
         (),
-        doc="app overrides of the app's own improvement (beyond the paper); empty until the app offers one",
+        doc="app overrides on top of the shipped set-up for the app's variants (empty: the app as shipped)",
     )
     improvement_name: str = field_spec("", doc="what the improvement is, for the report")
+    paper_setup: tuple[str, ...] = field_spec(
+        (),
+        doc="app overrides that turn the shipped set-up into the paper's (variant paper, the calibration "
+        "and the improvement experiment's paper side)",
+    )
     candidate: tuple[str, ...] = field_spec(
         (),
         doc="app overrides on top of the improvement, under trial: the nominal Monte Carlo flies them on "

@@ -299,13 +299,6 @@ def render_markdown(
         lines += [f"## {title}", ""]
         if note:
             lines += [note, ""]
-        if exp == "improvement" and not params.flights.improvement:
-            lines += [
-                "Hook in place (`flights.improvement` in config/evaluation.yaml); the app has not named "
-                "an improvement yet, so nothing was flown.",
-                "",
-            ]
-            continue
         if exp == "improvement" and params.flights.improvement_name:
             sim_cal = params.flights.improvement_sim
             lines += [

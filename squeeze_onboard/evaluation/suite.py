@@ -213,12 +213,11 @@ def build_suite(
                     )
                 )
         elif exp == "improvement":
-            if not f.improvement:
-                continue  # the hook: flights.improvement lists the app overrides once the app has one
             sim_cal = f.improvement_sim
             for name, world in worlds.items():
                 for s in seeds:
-                    add(Trial(exp, f"{name}/paper", _flight(params, world, s, sim=sim_cal)))
+                    paper = _flight(params, world, s, app=f.paper_setup, sim=sim_cal)
+                    add(Trial(exp, f"{name}/paper", paper))
                     add(
                         Trial(
                             exp, f"{name}/improved", _flight(params, world, s, app=f.improvement, sim=sim_cal)
@@ -280,10 +279,9 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode, draws: str = "tun
     n = env.nominal_flights_quick if quick else env.nominal_flights_full
     improvement = params.flights.improvement
     candidate, candidate_sim = params.flights.candidate, params.flights.candidate_sim
-    n_paper = n_candidate = 0
-    # Both are judged against the improvement on the same draws, so neither flies beyond its n.
-    if improvement:
-        n_paper = min(n, env.nominal_paper_flights_quick if quick else env.nominal_paper_flights_full)
+    n_candidate = 0
+    # Both are judged against the app on the same draws, so neither flies beyond its n.
+    n_paper = min(n, env.nominal_paper_flights_quick if quick else env.nominal_paper_flights_full)
     if candidate or candidate_sim:
         n_candidate = min(
             n, env.nominal_candidate_flights_quick if quick else env.nominal_candidate_flights_full
@@ -302,7 +300,8 @@ def _nominal_trials(params: EvaluationParams, mode: SuiteMode, draws: str = "tun
             job = _flight(params, env.world, seed, app=[*app, *improvement], sim=sim, options=opts)
             out.append(Trial("envelope_nominal", "nominal", job, point))
         if i < n_paper:
-            job = _flight(params, env.world, seed, app=app, sim=sim, options=opts)
+            paper = [*app, *params.flights.paper_setup]
+            job = _flight(params, env.world, seed, app=paper, sim=sim, options=opts)
             out.append(Trial("envelope_nominal", "paper", job, point))
         if i < n_candidate:
             job = _flight(
@@ -363,7 +362,8 @@ def _wide_trials(params: EvaluationParams, mode: SuiteMode, draws: str) -> list[
         )
         out.append(Trial("envelope_wide", "app", job, point))
         if draw.index < n_paper:
-            job = _flight(params, draw.world, seed, mode=draw.mode, app=app, sim=sim, options=opts)
+            paper = [*app, *f.paper_setup]
+            job = _flight(params, draw.world, seed, mode=draw.mode, app=paper, sim=sim, options=opts)
             out.append(Trial("envelope_wide", "paper", job, point))
         if draw.index < n_candidate:
             job = _flight(
@@ -488,7 +488,8 @@ def _calibration_trials(params: EvaluationParams, mode: SuiteMode) -> list[Trial
         sim = [f"{c.friction_key}={fr:g}", f"{c.stiffness_key}={st:g}", f"{c.wall_loss_key}={wl:g}"]
         point = (("friction", fr), ("stiffness_n_m", st), ("wall_thrust_loss", wl))
         for name, world in (("gap", f.gap_world), ("passageway", f.passageway_world)):
-            out.append(Trial("calibration", name, _flight(params, world, 0, sim=sim), point))
+            job = _flight(params, world, 0, app=f.paper_setup, sim=sim)
+            out.append(Trial("calibration", name, job, point))
     return out
 
 

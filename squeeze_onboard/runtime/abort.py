@@ -2,9 +2,8 @@
 
 * ``AbortMonitor``: gives a reason to abort the mission while it flies: tilt or roll/pitch rate beyond
   its limit for ``limit_time_s``; arms folded for ``no_progress_s`` without ``no_progress_m`` along the
-  leg; arms folded longer than ``max_fold_held_s`` in one contact; retries exhausted (a contact rule of
-  the mission fired again with its retries used up, ``on_retries_exhausted``). An unknown fold (a stale
-  arm IMU) neither starts nor ends a contact.
+  leg; arms folded longer than ``max_fold_held_s`` in one contact. An unknown fold (a stale arm IMU)
+  neither starts nor ends a contact.
 * ``CrashDetector``: a frame tilted past ``crash_tilt`` with its CG within ``crash_height_m`` of the
   take-off height (on the ground at a tilt), or upside down anywhere, for ``crash_time_s``: the app kills
   the motors (MAV_CMD_COMPONENT_ARM_DISARM with PX4's force magic 21196).
@@ -24,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from squeeze_onboard.model.params import VehicleParams
-from squeeze_onboard.runtime.mission import Reference, Retry
+from squeeze_onboard.runtime.mission import Reference
 from squeeze_onboard.runtime.params import AbortParams
 
 GRAVITY_M_S2 = 9.81
@@ -42,7 +41,6 @@ class AbortLimits:
     no_progress_s: float
     no_progress_m: float
     max_fold_held_s: float
-    on_retries_exhausted: bool
     clearance_m: float
     back_out_speed_m_s: float
     back_out_hover_s: float
@@ -66,7 +64,6 @@ class AbortLimits:
             no_progress_s=p.no_progress_s,
             no_progress_m=p.no_progress_m,
             max_fold_held_s=p.max_fold_held_s,
-            on_retries_exhausted=p.on_retries_exhausted,
             clearance_m=p.clearance_m if p.clearance_m > 0.0 else vehicle.full_width_m,
             back_out_speed_m_s=p.back_out_speed_m_s,
             back_out_hover_s=p.back_out_hover_s,
@@ -119,21 +116,12 @@ class AbortMonitor:
         roll_pitch_rate_rad_s: float | None,
         folded: bool | None,
         progress_m: float | None,
-        retries_exhausted: Retry | None = None,
     ) -> str | None:
         """``folded`` None: unknown (stale arm IMU), the contact state holds; ``progress_m`` along the leg,
-        None off a leg; ``retries_exhausted``: the mission's record of a contact rule that fired with its
-        retries used up (``MissionReference.retries_exhausted``). Returns the reason once an abort
-        criterion is met (and from then on)."""
+        None off a leg. Returns the reason once an abort criterion is met (and from then on)."""
         if self.reason is not None:
             return self.reason
         lim = self.limits
-        if retries_exhausted is not None and lim.on_retries_exhausted:
-            self.reason = (
-                f"retries exhausted: the {retries_exhausted.cause} rule fired again on leg "
-                f"{retries_exhausted.leg} with its retries used up"
-            )
-            return self.reason
         if self._tilt.update(now_s, tilt > lim.max_tilt_rad) >= lim.limit_time_s:
             self.reason = f"tilt {math.degrees(tilt):.0f} deg beyond {math.degrees(lim.max_tilt_rad):.0f} deg"
             return self.reason

@@ -870,27 +870,7 @@ class OnboardApp:
             return self._ref
         if self.reference is None or not self.streaming:
             return self._ref if self._ref is not None and self.streaming else None
-        retries = len(self.reference.retries)
         self._ref = self.reference.update(now, pose.position_ned_m, fold_rad, fold_unknown=fold_unknown)
-        if len(self.reference.retries) > retries:
-            retry = self.reference.retries[-1]
-            spec = self.reference.spec
-            why = {
-                "wedge": f"arms folded for {spec.retry_stall_s:.1f} s without progress (wedged)",
-                "hook": f"stood {spec.hook_off_line_m:.3f} m or more beside the line for "
-                f"{spec.hook_stall_s:.1f} s at the entrance (caught on a wall end)",
-            }[retry.cause]
-            log.warning(
-                "leg %d: %s: backing off %.2f m to try again at >= %.2f m/s, the line shifted %+.3f m to "
-                "the right (retry %d of %d)",
-                retry.leg,
-                why,
-                spec.retry_back_off_m,
-                spec.retry_speed_m_s,
-                retry.shift_m,
-                len(self.reference.retries),
-                spec.max_retries,
-            )
         return self._ref
 
     def _send_setpoint(self, sp: Setpoint, now: float) -> bool:
@@ -947,8 +927,7 @@ class OnboardApp:
         rate = math.hypot(body.omega_frd_rad_s[0], body.omega_frd_rad_s[1]) if body is not None else None
         folded = None if fold_unknown or folds is None else max(folds) > self.mission_spec.contact_fold_rad
         progress = self._leg_progress(pose, folded)
-        exhausted = self.reference.retries_exhausted if self.reference is not None else None
-        reason = self.abort_monitor.update(now, tilt, rate, folded, progress, exhausted)
+        reason = self.abort_monitor.update(now, tilt, rate, folded, progress)
         if reason is not None:
             self._begin_safe_abort(now, pose, reason)
 

@@ -33,6 +33,7 @@ PREFLIGHT_OWN_PX4_PARAMS = (
 # local horizontal position valid; a vertical aiding source active); indoors with vision, SITL reported 495.
 ESTIMATOR_FLAGS_FOR_OFFBOARD = 1 | 2 | 4 | 8 | 32
 AdmittancePolicy = Literal["always", "segment", "contact", "off"]
+MissionSetup = Literal["squeeze", "paper"]
 TakeoffMethod = Literal["action", "offboard"]
 
 
@@ -457,11 +458,6 @@ class AbortParams:
     max_fold_held_s: float = field_spec(
         30.0, unit="s", min=0.0, min_exclusive=True, doc="arms folded longer than this in one contact aborts"
     )
-    on_retries_exhausted: bool = field_spec(
-        True,
-        doc="a contact rule (wedge, hook: mission.retry_*) that fires again with "
-        "mission.max_retries used up on its leg aborts (retries exhausted); false: the vehicle pushes on",
-    )
     clearance_m: float = field_spec(
         0.0,
         unit="m",
@@ -591,8 +587,9 @@ class MissionSegment:
     entry_enu_m: tuple[float, float, float] | None = field_spec(
         None,
         unit="m",
-        doc="where this leg enters an obstacle (x east, y north, z up; its projection on the leg counts): "
-        "the mission's entry_speed_m_s is flown round it (none: no obstacle known on the leg)",
+        doc="where this leg enters an obstacle (x east, y north, z up), as the user measured it: kept "
+        "for the record and the tools (the contact strategy finds the obstacle by the arm folds; none: "
+        "no obstacle known on the leg)",
     )
 
 
@@ -612,8 +609,15 @@ class MissionSpec:
     takeoff_speed_m_s: float = field_spec(
         0.4, unit="m/s", min=0.05, max=3.0, doc="climb rate of the take-off"
     )
+    setup: MissionSetup = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
+        "squeeze",
+        doc="squeeze: the contact strategy (docs/APP.md); paper: the paper's set-up for comparison, every "
+        "contact key the file leaves out taken from runtime/mission.PAPER_SETUP (the admittance always on "
+        "and unbounded, no push, release or exit re-anchoring)",
+    )
     admittance: AdmittancePolicy = field_spec(  # noqa: RUF009 - Literal aliases and Optional sections are immutable
-        "always", doc="always, per segment, on contact (arm fold), or off"
+        "contact",
+        doc="always, per segment, on contact (arm fold: the strategy's), or off (always: the paper)",
     )
     contact_fold_rad: float = field_spec(
         math.radians(8.0),
@@ -627,22 +631,22 @@ class MissionSpec:
         1.0, unit="s", min=0.0, max=60.0, doc="admittance stays engaged this long after the contact ends"
     )
     max_yaw_deviation_rad: float = field_spec(
-        math.pi,
+        math.radians(25.0),
         unit="rad",
         degrees=True,
         min=1.0,
         max=180.0,
         doc="the admittance's yaw set-point stays within this of the leg's heading (180: unbounded, the "
-        "paper); ~30 deg is what a 0.28 m folded frame can turn in a 0.29 m passage",
+        "paper): a folded frame turned further across a passage's walls jams diagonally",
     )
     yaw_return_rate_rad_s: float = field_spec(
-        0.0,
+        math.radians(20.0),
         unit="rad/s",
         degrees=True,
         min=0.0,
         max=360.0,
         doc="once the admittance disengages, the yaw set-point turns back to the leg's heading at this "
-        "rate (0: it holds the last admittance yaw until the next leg)",
+        "rate (0: it holds the last admittance yaw until the next leg, the paper)",
     )
     segments: tuple[MissionSegment, ...] = field_spec((), doc="legs flown in order after take-off")
     hover_s: float = field_spec(2.0, unit="s", min=0.0, max=600.0, doc="hover at the goal before landing")
@@ -677,77 +681,50 @@ class MissionSpec:
         doc="the reference stops while the vehicle is this far ahead of it along the leg (0.15: the surge "
         "after an obstacle exit is braked by the position loop, not by the goal)",
     )
-    entry_speed_m_s: float = field_spec(
-        0.0,
-        unit="m/s",
-        min=0.0,
-        max=5.0,
-        doc="within entry_window_m of a leg's entry_enu_m the reference runs at this speed, slower or "
-        "faster than the leg's (0: the leg's speed): a slow entry's momentum cannot fold the arms and the "
-        "springs throw it back off-centre, a fast one meets the wall ends hard enough to pitch the frame "
-        "over",
-    )
-    entry_window_m: float = field_spec(
-        0.5,
-        unit="m",
-        min=0.0,
-        max=5.0,
-        doc="the entry speed holds from this far before a leg's entrance to this far past it (0.5: room to "
-        "reach it from the legs' speeds at accel_limit_m_s2 before the guards touch)",
-    )
     contact_speed_m_s: float = field_spec(
-        0.0,
+        0.8,
         unit="m/s",
         min=0.0,
         max=5.0,
-        doc="while the arms are folded the reference runs at least this fast: a slow entry's momentum "
-        "cannot fold the arms (at 0.33 m/s it has a quarter of the springs' 0.24 J), so the push must "
-        "come at once, before the springs throw the vehicle back off-centre (0: the leg's speed)",
-    )
-    contact_max_lead_m: float = field_spec(
-        0.0,
-        unit="m",
-        min=0.0,
-        max=5.0,
-        doc="while the arms are folded the reference leads the vehicle by at most this (0: max_lead_m): "
-        "a vehicle held at an entrance is pushed firmly, not ever harder until it breaks free and "
-        "surges through",
+        doc="the push: while the arms are folded the reference runs at least this fast (and leads by up to "
+        "max_lead_m): a slow entry's momentum cannot fold the arms (at 0.33 m/s it has a quarter of the "
+        "springs' 0.24 J), so the push must come at once, before the springs throw the vehicle back "
+        "off-centre (0: the leg's speed, the paper)",
     )
     release_hold_s: float = field_spec(
-        0.0,
+        1.0,
         unit="s",
         min=0.0,
         max=60.0,
-        doc="the release brake: once the folded frame has been held this long (no retry_progress_m gained "
-        "along the leg) and then moves again, the reference comes back to release_lead_m ahead of it and "
-        "runs at most release_speed_m_s until the arms open or the frame is held again: a held frame "
-        "pops in all at once, and a reference running on at contact_speed_m_s with its lead asks PX4 "
-        "for a tilt that leaves the mixer nothing for yaw while the walls turn the frame (0: off; a frame "
-        "creeping through rough walls also gains retry_progress_m after each hold, and each time the push "
-        "is cut: with contact_max_lead_m 0.4 it fails the calibrated passageway, docs/EVALUATION.md)",
+        doc="the release: once the folded frame has been held this long (less than release_progress_m "
+        "gained along the leg) and then moves again, the reference comes back to release_lead_m ahead of "
+        "it and runs at most release_speed_m_s until the arms open or the frame is held again: a held "
+        "frame pops in all at once with the push stored in PX4's loops, and a reference running on at "
+        "contact_speed_m_s a lead ahead asks PX4 for a tilt that leaves the mixer nothing for yaw while "
+        "the walls turn the frame (0: off, the paper)",
     )
     release_speed_m_s: float = field_spec(
         0.3,
         unit="m/s",
         min=0.0,
         max=5.0,
-        doc="the release brake's reference speed (instead of contact_speed_m_s and the leg's)",
+        doc="the release's reference speed (instead of contact_speed_m_s and the leg's)",
     )
     release_lead_m: float = field_spec(
         0.1,
         unit="m",
         min=0.0,
         max=5.0,
-        doc="the release brake's lead over the vehicle (instead of contact_max_lead_m)",
+        doc="the release's lead over the vehicle (instead of max_lead_m)",
     )
     exit_lead_m: float = field_spec(
-        0.0,
+        0.2,
         unit="m",
         min=0.0,
         max=5.0,
         doc="when the arms open after a contact, a reference further ahead than this comes back to it: "
         "the lead the obstacle held back would otherwise throw the vehicle past its goal (0: off, the "
-        "reference keeps its lead)",
+        "reference keeps its lead, the paper)",
     )
     hover_settled: bool = field_spec(
         True,
@@ -756,168 +733,9 @@ class MissionSpec:
         "verdict requires (false: the fixed hover of the first evaluations, which landed 0.4 m past the "
         "gap's goal in squeeze-firmware mode)",
     )
-    retry_stall_s: float = field_spec(
-        0.0,
-        unit="s",
-        min=0.0,
-        max=60.0,
-        doc="back off and try again when the arms have been folded this long without the vehicle gaining "
-        "retry_progress_m along the leg (wedged at an entrance); 0: never, push on (the paper)",
-    )
-    retry_max_depth_m: float = field_spec(
-        0.1,
-        unit="m",
-        min=0.0,
-        max=2.0,
-        doc="no retry once the vehicle is this far past where its arms began to fold: the arms fold only "
-        "backwards, so a frame inside the opening cannot back out of it (0.1: under one guard radius "
-        "past the first touch)",
-    )
-    retry_progress_m: float = field_spec(
-        0.05, unit="m", min=0.001, max=1.0, doc="progress along the leg that counts as moving, not wedged"
-    )
-    retry_back_off_m: float = field_spec(
-        0.4,
-        unit="m",
-        min=0.0,
-        max=5.0,
-        doc="how far behind the vehicle the reference backs off (0.4: room to reach the retry speed at "
-        "0.5 m/s^2 before the entrance)",
-    )
-    retry_hold_s: float = field_spec(
-        2.0,
-        unit="s",
-        min=0.0,
-        max=60.0,
-        doc="hover this long backed off: the arms open, the yaw settles, the vehicle reaches the new line "
-        "(PX4's horizontal position loop has a ~1 s time constant)",
-    )
-    retry_speed_m_s: float = field_spec(
-        0.5,
-        unit="m/s",
-        min=0.01,
-        max=5.0,
-        doc="the rest of the leg is flown at least this fast after a retry: a slow entry bounces off the "
-        "springs, one at 0.5 m/s folds the arms",
-    )
-    max_retries: int = field_spec(
-        2, min=0, max=10, doc="retries per leg; after that abort.on_retries_exhausted"
-    )
-    retry_asymmetry_rad: float = field_spec(
-        math.radians(10.0),
-        unit="rad",
-        degrees=True,
-        min=0.0,
-        max=90.0,
-        doc="a wedge with one arm folded this much more than the other shifts the next try sideways",
-    )
-    retry_shift_m: float = field_spec(
-        0.03,
-        unit="m",
-        min=0.0,
-        max=0.5,
-        doc="the next try's line runs this far from where the vehicle was wedged, away from the more "
-        "folded arm (0.03: about the offset the passage's 5 mm clearance a side cannot absorb)",
-    )
-    retry_max_shift_m: float = field_spec(
-        0.1, unit="m", min=0.0, max=1.0, doc="the retries never move the leg's line further aside than this"
-    )
-    entrance_bracket_m: float = field_spec(
-        0.0,
-        unit="m",
-        min=0.0,
-        max=0.5,
-        doc="the entrance search: the opening's centre is taken to be within this of the leg's line; a "
-        "touch that folds one arm centring_asymmetry_deg more than the other says on which side of the "
-        "centre the vehicle then was, narrowing that bracket, and each retry flies its middle (0: off, "
-        "the retries' own shifts)",
-    )
-    retry_shift_release_s: float = field_spec(
-        1.0,
-        unit="s",
-        min=0.01,
-        max=60.0,
-        doc="time constant of the shift's fade-out once the vehicle is through (arms open contact_hold_s)",
-    )
-    centring_rate_m_s_rad: float = field_spec(
-        0.0,
-        unit="m/s/rad",
-        min=0.0,
-        max=5.0,
-        doc="while the arms are folded the leg's line walks sideways, away from the arm that folds more, "
-        "at this rate per radian of fold asymmetry beyond centring_asymmetry_deg (0: off): beyond "
-        "w/2 - l off an opening's centre the walls push the frame further off, only the position loop "
-        "can centre it",
-    )
-    centring_asymmetry_rad: float = field_spec(
-        math.radians(15.0),
-        unit="rad",
-        degrees=True,
-        min=0.0,
-        max=90.0,
-        doc="fold asymmetry the centring ignores: a centred entry at an approach yaw folds one arm first",
-    )
-    centring_side_lead_m: float = field_spec(
-        0.06,
-        unit="m",
-        min=0.0,
-        max=1.0,
-        doc="the centring's line never runs further than this beside the vehicle (0.06: an open far ring "
-        "against its wall puts a 0.29 m opening's centre (0.41 - 0.29)/2 to that side)",
-    )
-    centring_max_lead_m: float = field_spec(
-        0.05,
-        unit="m",
-        min=-1.0,
-        max=5.0,
-        doc="while the centring walks the line the reference leads the vehicle along the leg by at most "
-        "this: the near ring's friction on its wall end would otherwise hold the frame against the "
-        "sideways pull",
-    )
-    centring_max_depth_m: float = field_spec(
-        5.0,
-        unit="m",
-        min=0.0,
-        max=5.0,
-        doc="the centring acts only within this of where the arms began to fold (an entrance); further in, "
-        "the opening's walls guide the frame",
-    )
-    centring_max_shift_m: float = field_spec(
-        0.08,
-        unit="m",
-        min=0.0,
-        max=1.0,
-        doc="the centring never moves the leg's line further aside than this; the shift fades out "
-        "(retry_shift_release_s) once the vehicle is through with its arms open contact_hold_s",
-    )
-    hook_stall_s: float = field_spec(
-        0.0,
-        unit="s",
-        min=0.0,
-        max=60.0,
-        doc="back off and try again when the vehicle has stood at least hook_off_line_m beside the line "
-        "this long without gaining retry_progress_m, within retry_max_depth_m of where its arms first "
-        "folded (a wall end caught between its nose guard and a side arm, folded or not); 0: never",
-    )
-    hook_off_line_m: float = field_spec(
-        0.045,
-        unit="m",
-        min=0.0,
-        max=1.0,
-        doc="how far beside the line a stalled vehicle counts as caught on a wall end (0.045: more than a "
-        "0.29 m opening leaves a folded 0.28 m frame, less than the 0.06 m an open far ring against its "
-        "wall puts it aside)",
-    )
-    hook_max_fold_rad: float = field_spec(
-        math.radians(35.0),
-        unit="rad",
-        degrees=True,
-        min=0.0,
-        max=90.0,
-        doc="the hook rule waits while an arm is folded further than this: a frame pressing an arm that far "
-        "back is going in (the contact push's and the centring's work), one hanging on a wall end has its "
-        "arms open or nearly (in the evaluation's first screen 7 of 10 retries at a larger fold lost a "
-        "flight, 1 gained one)",
+    release_progress_m: float = field_spec(
+        0.05, unit="m", min=0.001, max=1.0,
+        doc="the release's test of a held frame: less than this gained along the leg in release_hold_s"
     )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 

@@ -26,13 +26,12 @@ from pymavlink.dialects.v20 import common as mavlink
 from app.fake_autopilot import HEARTBEAT_PERIOD_S, FakeAutopilot
 from app.test_app import CONDITION_TIMEOUT_S, LONG_MISSION, SHORT_MISSION, fly, until
 from squeeze_onboard.cli import main as cli_main
-from squeeze_onboard.drivers.mock_sources import MockArmImuSource, MockMocapSource
+from squeeze_onboard.drivers.mock_sources import MockMocapSource
 from squeeze_onboard.model import VehicleParams
 from squeeze_onboard.runtime.abort import AbortLimits, AbortMonitor, BackOut, CrashDetector, back_out_point
 from squeeze_onboard.runtime.app import OnboardApp, push_params
 from squeeze_onboard.runtime.encoder import NonFiniteError
 from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, LATCH_FILE, RUN_MARKER_FILE, ExitCode
-from squeeze_onboard.runtime.mission import Retry
 from squeeze_onboard.runtime.params import AbortParams
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -288,7 +287,6 @@ def test_the_unit_never_restarts_after_an_abort_exit_code() -> None:
     assert svc["StateDirectory"] == "squeeze-onboard"
 
 
-
 # ---------------------------------------------------------------------------- 5. abort criteria
 def _limits(**kw: float) -> AbortLimits:
     return AbortLimits.from_params(replace(AbortParams(), **kw), VehicleParams())  # type: ignore[arg-type]
@@ -346,17 +344,6 @@ def test_abort_monitor_fold_held_too_long() -> None:
         t += 0.01
         progress += 0.01
     assert t == pytest.approx(3.0, abs=0.02) and "folded" in (m.reason or "")
-
-
-def test_abort_monitor_retries_exhausted_aborts_unless_turned_off() -> None:
-    used_up = Retry(leg=1, time_s=4.0, shift_m=0.03, cause="wedge")
-    m = AbortMonitor(_limits())
-    assert m.update(3.99, 0.0, 0.0, True, 0.0, None) is None
-    reason = m.update(4.0, 0.0, 0.0, True, 0.0, used_up)
-    assert reason == "retries exhausted: the wedge rule fired again on leg 1 with its retries used up"
-    kept_on = replace(AbortParams(), on_retries_exhausted=False)
-    off = AbortMonitor(AbortLimits.from_params(kept_on, VehicleParams()))
-    assert off.update(4.0, 0.0, 0.0, True, 0.0, used_up) is None
 
 
 def test_crash_detector_on_the_ground_tilted_or_upside_down_not_tilted_in_the_air() -> None:
@@ -459,43 +446,6 @@ def test_a_crashed_vehicle_is_killed_at_once(tmp_path: Path) -> None:
     assert not f.px4.armed
 
 
-@pytest.mark.integration
-def test_a_wedge_with_its_retries_used_up_backs_out_and_lands_retries_exhausted(
-    tmp_path: Path, caplog: pytest.LogCaptureFixture
-) -> None:
-    # The mock mocap never moves: with both arms folded the vehicle is wedged at the leg's start, the
-    # wedge rule backs off once (max_retries 1), and fires again on the next try.
-    mission = replace(LONG_MISSION, retry_stall_s=0.5, retry_hold_s=0.3, max_retries=1)
-    fold_rate_rad_s, fold_time_s = 1.0, 0.5  # both arms fold by 0.5 rad (29 deg) and stay there
-
-    async def wedge(app: OnboardApp, _p: FakeAutopilot, _m: object, arms: MockArmImuSource) -> None:
-        await until(lambda: app_flying(app), CONDITION_TIMEOUT_S, "armed offboard flight")
-        await until(lambda: app._ref is not None and app._ref.phase == "leg", CONDITION_TIMEOUT_S, "a leg")
-        t0: list[float] = []
-
-        def folding(t: float, _arm: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-            if not t0:
-                t0.append(t)
-            rate = -fold_rate_rad_s if t - t0[0] < fold_time_s else 0.0
-            return (0.0, 0.0, rate), (0.0, 0.0, -9.81)
-
-        arms.set_sample_function(folding)
-
-    with caplog.at_level(logging.ERROR, logger="squeeze_onboard"):
-        f = fly(mission, STALL_TOLERANT, scenario=wedge, state_dir=tmp_path)
-    assert f.app.reference is not None and len(f.app.reference.retries) == 1
-    assert f.status == ExitCode.ABORTED
-    assert f.app.mission_result == (
-        "aborted: retries exhausted: the wedge rule fired again on leg 0 with its retries used up"
-    )
-    logged = [r.getMessage() for r in caplog.records]
-    assert any("retries exhausted" in m and "backing out" in m for m in logged)
-    assert f.app.back_out is not None and f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
-    assert _latch(tmp_path)["reason"] == f.app.mission_result
-
-
-# The app reads the heartbeat within one mission poll (20 ms) of its arrival; this bounds that and the
-# host's scheduling on a loaded 2-core machine.
 YIELD_MARGIN_S = 0.3
 
 

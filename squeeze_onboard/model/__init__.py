@@ -22,12 +22,14 @@ from squeeze_onboard.model.allocation import (
     yaw_torque_range,
 )
 from squeeze_onboard.model.geometry import (
+    EntranceGeometry,
     MassProperties,
     allocation_matrix,
     allocation_matrix_from_positions,
     arm_polar_from_cg,
     cam_determinant_closed_form,
     entrance_centring_limit_m,
+    entrance_geometry,
     mass_properties,
     rotor_positions_q,
 )
@@ -36,6 +38,7 @@ from squeeze_onboard.model.params import GRAVITY_M_S2, VehicleParams
 __all__ = [
     "GRAVITY_M_S2",
     "AllocationResult",
+    "EntranceGeometry",
     "MassProperties",
     "MotorLimits",
     "VehicleParams",
@@ -46,6 +49,7 @@ __all__ = [
     "arm_polar_from_cg",
     "cam_determinant_closed_form",
     "entrance_centring_limit_m",
+    "entrance_geometry",
     "generalized_inverse",
     "mass_properties",
     "rotor_positions_q",

@@ -193,3 +193,34 @@ def entrance_centring_limit_m(params: VehicleParams, opening_width_m: float) -> 
     if half_width < params.arm_length_m or opening_width_m >= params.full_width_m:
         return None
     return half_width - params.arm_length_m
+
+
+@dataclass(frozen=True, slots=True)
+class EntranceGeometry:
+    """The lengths of the contact strategy's fold centring (runtime/mission.py), all from the vehicle."""
+
+    side_lead_m: float  # (W_u - W_f) / 2: off an opening's centre by this, a frame touches with one arm only
+    depth_m: float  # l cos(beta_f) + r: this far past the first fold the folded guards are past the wall ends
+    max_shift_m: float  # r = W_u / 2 - l: the line walks at most a guard radius beside the leg
+    clear_m: float  # W_u: open this far along the leg, the next fold is another obstacle's
+
+
+def entrance_geometry(params: VehicleParams) -> EntranceGeometry:
+    """The fold centring's lengths for this vehicle (docs/APP.md, "The contact strategy").
+
+    * side_lead: the frame can stand off an opening's centre by at most half its fold range, (W_u - W_f)/2,
+      with one arm folded to its stop and the other open on its wall end: the centring walks the line at
+      most this far beside the vehicle;
+    * depth: a folded arm's guard reaches l cos(beta_f) + r behind the hinge; once the frame is that far past
+      where its arms first folded, both guards are past the wall ends and the opening's walls guide it;
+    * max_shift: a wall end met farther than a guard radius r beside the line is met by the nose guard's
+      side: the line never walks farther than r from the leg;
+    * clear: a frame whose arms have been open for its whole unfolded length W_u is clear of the obstacle.
+    """
+    r, l = params.guard_radius_m, params.arm_length_m
+    return EntranceGeometry(
+        side_lead_m=(params.full_width_m - params.folded_width_m) / 2.0,
+        depth_m=l * math.cos(params.beta_folded_rad) + r,
+        max_shift_m=r,
+        clear_m=params.full_width_m,
+    )

@@ -1265,7 +1265,7 @@ class OnboardApp:
         pose = self.mocap.fresh(self.clock(), cfg.failsafe.mocap_timeout_s)
         if pose is None or not pose.tracking_valid:
             raise PreflightError("no live mocap at take-off: refusing to arm")
-        self.reference = MissionReference(self.mission_spec)
+        self.reference = MissionReference(self.mission_spec, self.config.vehicle)
         yaw = quat_to_euler_zyx(np.asarray(pose.quat_ned_frd_wxyz))[2]
         self.mission_result = "flying"
         self.notifier.status(f"mission {self.mission_spec.name}: arming")

@@ -13,7 +13,8 @@ of the flight (NED yaw of the horizontal direction; flying north is yaw 0). A le
 has arrived and the vehicle is within ``goal_tolerance_m``, or on timeout.
 
 The arm folds come in with each ``update`` and shape the reference at a contact with one strategy
-(docs/APP.md, "The contact strategy"), three parts of one push through the opening:
+(docs/APP.md, "The contact strategy"), four parts of one push through the opening, every length of which
+comes from the vehicle (``model.entrance_geometry``) or from PX4's loops:
 * **the push**: while the arms are folded the reference runs at least ``contact_speed_m_s``, with its lead
   gated at ``max_lead_m`` as on the whole leg (the lead at which PX4's position and velocity loops ask for
   about the force that holds both springs at full fold through their guards), so a touch folds the arms
@@ -21,6 +22,9 @@ The arm folds come in with each ``update`` and shape the reference at a contact 
 * **the release**: once a folded frame has been held ``release_hold_s`` (less than ``release_progress_m``
   gained) and then moves again, it is popping in with the push stored in PX4's loops: the reference comes
   back to ``release_lead_m`` ahead and runs at ``release_speed_m_s`` until the arms open;
+* **the centring**: at an entrance, while one arm folds more than the other, the leg's line walks away
+  from it (``centring_rate_m_s_rad``) and the reference stops pressing (``centring_max_lead_m``): a frame
+  whose folds say it cannot go in from where it stands is moved, not pushed;
 * **the exit**: when the arms open, a reference further ahead than ``exit_lead_m`` comes back to it, so the
   lead the obstacle held back does not throw the vehicle past its goal.
 The yaw side of the strategy (the paper's admittance, engaged on contact and bounded) is the control
@@ -39,6 +43,7 @@ import numpy as np
 
 from squeeze_onboard.errors import ConfigError
 from squeeze_onboard.frames.optitrack import enu_position_to_ned
+from squeeze_onboard.model import EntranceGeometry, VehicleParams, entrance_geometry
 from squeeze_onboard.runtime.params import MissionParams, MissionSpec
 from squeeze_onboard.settings.loader import build_dataclass, load_yaml_mapping
 
@@ -79,6 +84,7 @@ PAPER_SETUP: Mapping[str, Any] = {
     "contact_speed_m_s": 0.0,
     "release_hold_s": 0.0,
     "exit_lead_m": 0.0,
+    "centring_rate_m_s_rad": 0.0,
 }
 
 
@@ -149,8 +155,9 @@ class Reference:
 class MissionReference:
     """Reference generator for one mission, started at the vehicle's position on the ground."""
 
-    def __init__(self, spec: MissionSpec) -> None:
+    def __init__(self, spec: MissionSpec, vehicle: VehicleParams | None = None) -> None:
         self.spec = spec
+        self.geometry: EntranceGeometry = entrance_geometry(vehicle or VehicleParams())
         self._points = [enu_position_to_ned(np.asarray(s.to_enu_m, dtype=float)) for s in spec.segments]
         self._start = enu_position_to_ned(np.asarray(spec.start_enu_m, dtype=float))
         self._phase: Phase = "takeoff"
@@ -171,6 +178,14 @@ class MissionReference:
         self._speed_m_s = 0.0  # reference speed along the current leg (the feed-forward's norm)
         self._accel_m_s2 = 0.0  # reference acceleration along the current leg (limited feed-forward)
         self.timed_out_legs: list[int] = []
+        self._right: tuple[float, Vec3] | None = None  # (direction, _right_ned) of the last call
+        self._obstacle_from_m: float | None = None  # vehicle progress of this obstacle's first fold
+        self._open_from_m: float | None = None  # vehicle progress where the arms last opened
+        self._shift_m = 0.0  # the centring's cross-track shift of the line (+: right of the heading)
+        self._shift_rate_m_s = 0.0  # the centring's cross-track rate this step (fed forward)
+        self._centring = False  # the centring walks the line this step (its lead cap applies)
+        self._release_after_m = 0.0  # the shift fades only once the vehicle is further along than this
+        self._clear_since: float | None = None  # arms open past the entrance since then
         self._release_clock = _StallClock()  # folded without progress (the release's hold)
         # the release: "held" once the folded frame stood release_hold_s, "moving" once it then moves again
         self._release_state: Literal["none", "held", "moving"] = "none"
@@ -215,9 +230,21 @@ class MissionReference:
         return max(speed, self.spec.contact_speed_m_s) if self._was_folded else speed
 
     def _max_lead(self) -> float:
+        if self._centring:
+            return self.spec.centring_max_lead_m
         if self._release_state == "moving":
             return self.spec.release_lead_m
         return self.spec.max_lead_m
+
+    def _right_ned(self) -> Vec3:
+        """Unit vector to the right of the leg's line (horizontal, NED)."""
+        right = self._right
+        if right is None or right[0] != self._direction_rad:
+            right = self._right = (
+                self._direction_rad,
+                (-math.sin(self._direction_rad), math.cos(self._direction_rad), 0.0),
+            )
+        return right[1]
 
     def _line_geometry(self, target: np.ndarray) -> tuple[float, Vec3, Vec3]:
         """(|target - from|, the unit direction or zeros below MIN_LEG_LENGTH_M, from), the vectors as
@@ -255,6 +282,87 @@ class MissionReference:
         self._accel_m_s2 = 0.0
         self._release_clock.reset()
         self._release_state = "none"
+        self._obstacle_from_m = None
+        self._open_from_m = None
+        self._shift_m = 0.0
+        self._shift_rate_m_s = 0.0
+        self._centring = False
+        self._release_after_m = 0.0
+        self._clear_since = None
+
+    def _track_obstacle(self, vehicle_progress_m: float, folded: bool) -> None:
+        """Where the arms first folded at the current obstacle (its entrance) and last opened: a fold after
+        the frame's unfolded length of open arms (geometry.clear_m) is the next obstacle's entrance; one
+        sooner is still this obstacle's (its exit, or the same entrance met again after a bounce)."""
+        if not folded:
+            if self._open_from_m is None:
+                self._open_from_m = vehicle_progress_m
+            return
+        opened_m = self._open_from_m
+        next_obstacle = opened_m is not None and vehicle_progress_m - opened_m >= self.geometry.clear_m
+        if self._obstacle_from_m is None or next_obstacle:
+            self._obstacle_from_m = vehicle_progress_m
+        self._open_from_m = None
+
+    def _centre_on_folds(
+        self,
+        dt_s: float,
+        vehicle_progress_m: float,
+        cross_track_m: float,
+        fold_rad: tuple[float, float] | None,
+        folded: bool,
+    ) -> None:
+        """The fold centring: walk the leg's line sideways, away from the arm that folds more, at an
+        entrance.
+
+        Beyond w/2 - l off an opening's centre the walls push the frame further off (the near arm folds
+        to its stop against its wall end, the far ring meets its corner near its rim: docs/SIMULATOR.md),
+        so only the position loop can centre it, and the fold asymmetry is the one measurement of which
+        way. The line moves at a rate proportional to the asymmetry beyond a dead band (an integral
+        action: it stops once both arms fold alike), at most geometry.side_lead_m beside the vehicle and
+        geometry.max_shift_m beside the leg, and only within geometry.depth_m of the obstacle's first fold
+        (inside, the walls guide the frame). Meanwhile the reference leads by at most centring_max_lead_m:
+        pressed on, the near ring's friction on its wall end would hold the frame against any sideways
+        pull, and pushing a frame that cannot go in from where it stands tips it.
+        """
+        spec, geo = self.spec, self.geometry
+        self._shift_rate_m_s = 0.0
+        self._centring = False
+        from_m = self._obstacle_from_m
+        off = spec.centring_rate_m_s_rad <= 0.0 or dt_s <= 0.0 or self._phase != "leg"
+        if off or not folded or from_m is None or fold_rad is None:
+            return
+        asymmetry = fold_rad[0] - fold_rad[1]  # left minus right: > 0, the vehicle is left of the opening
+        excess = abs(asymmetry) - spec.centring_asymmetry_rad
+        if excess <= 0.0 or vehicle_progress_m - from_m > geo.depth_m:
+            return
+        self._centring = True
+        self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m + spec.centring_max_lead_m))
+        side = 1.0 if asymmetry > 0.0 else -1.0
+        walked = self._shift_m + side * spec.centring_rate_m_s_rad * excess * dt_s
+        # never further beside the vehicle than the side lead (no step back if it already is)
+        beside = cross_track_m + side * geo.side_lead_m
+        if side > 0.0:
+            walked = min(walked, max(self._shift_m, beside))
+        else:
+            walked = max(walked, min(self._shift_m, beside))
+        shift = min(max(walked, -geo.max_shift_m), geo.max_shift_m)
+        self._shift_rate_m_s = (shift - self._shift_m) / dt_s
+        self._shift_m = shift
+        self._release_after_m = max(self._release_after_m, vehicle_progress_m)
+        self._clear_since = None
+
+    def _release_shift(self, now_s: float, dt_s: float, vehicle_progress_m: float, folded: bool) -> None:
+        """Once the vehicle is past the entrance with its arms open for contact_hold_s, the shift fades."""
+        if self._shift_m == 0.0:
+            return
+        if folded or vehicle_progress_m <= self._release_after_m:
+            self._clear_since = None
+            return
+        if self._clear_since is None:
+            self._clear_since = now_s
+        if now_s - self._clear_since >= self.spec.contact_hold_s:
+            self._shift_m *= math.exp(-dt_s / self.spec.centring_release_s)
 
     def _watch_for_release(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
         """The release (release_hold_s): a folded frame held that long that then moves again pops in.
@@ -386,16 +494,24 @@ class MissionReference:
         length, direction, start = self._line_geometry(target)
         d0, d1, d2 = direction
         x0, x1, x2 = _floats3(position_ned_m)
-        vehicle_progress = d0 * (x0 - start[0]) + d1 * (x1 - start[1]) + d2 * (x2 - start[2])
+        o0, o1, o2 = x0 - start[0], x1 - start[1], x2 - start[2]
+        vehicle_progress = d0 * o0 + d1 * o1 + d2 * o2
+        r0, r1, r2 = self._right_ned()
+        cross_track = r0 * o0 + r1 * o1 + r2 * o2
+        step_s = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
         folded = fold_rad is not None and max(fold_rad) > self.spec.contact_fold_rad
         if fold_unknown:
-            folded = self._was_folded
+            folded, fold_rad = self._was_folded, None
         elif self._phase == "leg":
+            self._track_obstacle(vehicle_progress, folded)
             self._watch_for_release(now_s, vehicle_progress, folded)
             if self._was_folded and not folded:
                 self._reanchor_at_exit(vehicle_progress)
         self._was_folded = folded
+        if not fold_unknown:
+            self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
         self._advance(now_s, length, vehicle_progress)
+        self._release_shift(now_s, step_s, vehicle_progress, folded)
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:
             position = np.array((x0, x1, x2))
             close = float(np.linalg.norm(position - target)) <= self.spec.goal_tolerance_m
@@ -411,14 +527,19 @@ class MissionReference:
                 if self._phase == "hover":
                     return self._hold(now_s)
                 return self.update(now_s, position_ned_m)
-            return self._reference(now_s, target, (0.0, 0.0, 0.0))
-        along, speed, accel = self._progress_m, self._speed_m_s, self._accel_m_s2
-        return self._reference(
-            now_s,
-            (start[0] + d0 * along, start[1] + d1 * along, start[2] + d2 * along),
-            (d0 * speed, d1 * speed, d2 * speed),
-            (d0 * accel, d1 * accel, d2 * accel),
-        )
+            pos, vel, acc = _floats3(target), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        else:
+            along, speed, accel = self._progress_m, self._speed_m_s, self._accel_m_s2
+            pos = (start[0] + d0 * along, start[1] + d1 * along, start[2] + d2 * along)
+            vel = (d0 * speed, d1 * speed, d2 * speed)
+            acc = (d0 * accel, d1 * accel, d2 * accel)
+        if self._shift_m != 0.0:
+            # the centring's line beside the leg; its walk is the shift's derivative, fed forward like the
+            # leg's own speed
+            shift, rate = self._shift_m, self._shift_rate_m_s
+            pos = (pos[0] + r0 * shift, pos[1] + r1 * shift, pos[2] + r2 * shift)
+            vel = (vel[0] + r0 * rate, vel[1] + r1 * rate, vel[2] + r2 * rate)
+        return self._reference(now_s, pos, vel, acc)
 
     def _hold(self, now_s: float) -> Reference:
         return self._reference(now_s, self._target(), (0.0, 0.0, 0.0))

@@ -733,6 +733,41 @@ class MissionSpec:
         "verdict requires (false: the fixed hover of the first evaluations, which landed 0.4 m past the "
         "gap's goal in squeeze-firmware mode)",
     )
+    centring_rate_m_s_rad: float = field_spec(
+        0.15,
+        unit="m/s/rad",
+        min=0.0,
+        max=10.0,
+        doc="the fold centring: at an entrance the leg's line walks sideways, away from the arm that folds "
+        "more, at this rate per radian of fold asymmetry beyond centring_asymmetry_deg, at most the "
+        "vehicle's side lead beside it and its guard radius beside the leg (model.entrance_geometry); "
+        "0: off (the paper)",
+    )
+    centring_asymmetry_rad: float = field_spec(
+        math.radians(15.0),
+        unit="rad",
+        degrees=True,
+        min=0.0,
+        max=90.0,
+        doc="the centring's dead band: folds this alike are a centred frame",
+    )
+    centring_max_lead_m: float = field_spec(
+        -0.02,
+        unit="m",
+        min=-1.0,
+        max=5.0,
+        doc="while the centring walks the line the reference leads the vehicle by at most this (negative: "
+        "behind it): pressed on, the near guard's friction on its wall end holds the frame against any "
+        "sideways pull of PX4's position loop",
+    )
+    centring_release_s: float = field_spec(
+        1.0,
+        unit="s",
+        min=0.01,
+        max=60.0,
+        doc="once past the entrance with the arms open for contact_hold_s, the line's shift fades back to "
+        "the leg with this time constant",
+    )
     release_progress_m: float = field_spec(
         0.05, unit="m", min=0.001, max=1.0,
         doc="the release's test of a held frame: less than this gained along the leg in release_hold_s"

@@ -203,7 +203,7 @@ def _replay(mode: str, tmp: Path) -> list[dict[str, Any]]:
         app.on_step = lambda out, sent: steps.append((out, sent))
         rng = np.random.default_rng(SEED)
         start_ned = np.array([0.0, 0.0, -0.8])
-        app.reference = MissionReference(app.mission_spec)
+        app.reference = MissionReference(app.mission_spec, app.config.vehicle)
         app.reference.begin_legs(t0, start_ned)
         app.streaming = True
         app._armed_by_us = True  # the crash detector and the abort criteria run too

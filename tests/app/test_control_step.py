@@ -23,8 +23,13 @@ HALF = math.pi / 2
 HEADING = 0.3  # rad: the leg's heading, not north, so the bound is checked about the heading
 
 
+# The paper's yaw admittance (unbounded, no return) unless a test sets the strategy's bound or return.
+PAPER_YAW = {"max_yaw_deviation_rad": math.pi, "yaw_return_rate_rad_s": 0.0}
+
+
 def _mission(**kw: object) -> MissionSpec:
-    return MissionSpec(segments=(MissionSegment(to_enu_m=(0.0, 3.0, 0.8)),), **kw)  # type: ignore[arg-type]
+    fields = {**PAPER_YAW, **kw}
+    return MissionSpec(segments=(MissionSegment(to_enu_m=(0.0, 3.0, 0.8)),), **fields)  # type: ignore[arg-type]
 
 
 def _ref(t: float, down_m: float = -0.8) -> Reference:

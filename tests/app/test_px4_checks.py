@@ -139,6 +139,10 @@ def _indoor_values(**changes: float) -> dict[str, tuple[float, int]]:
         "COM_RC_IN_MODE": (4.0, int32),
         "EKF2_GPS_CTRL": (0.0, int32),
         "EKF2_NOAID_TOUT": (5_000_000.0, int32),
+        # the shipped config's px4_tuning, already in place
+        "MC_RR_INT_LIM": (0.1, real32),
+        "MC_PR_INT_LIM": (0.1, real32),
+        "MPC_XY_VEL_P_ACC": (3.0, real32),
     }
     for name, value in changes.items():
         values[name] = (value, values[name][1])

@@ -366,7 +366,7 @@ def test_a_stale_arm_imu_while_held_is_unknown_not_no_contact_and_starts_nothing
         if at_wedge and unknown_from is None:
             unknown_from = t + 3.0
         unknown = unknown_from is not None and t >= unknown_from
-        r = ref.update(t, pos, None if unknown else ((1.0, 0.2) if at_wedge else (0.0, 0.0)),
+        r = ref.update(t, pos, None if unknown else ((1.0, 1.0) if at_wedge else (0.0, 0.0)),
                        fold_unknown=unknown)
         pos = np.asarray(r.position_ned_m, dtype=float)
         pos[0] = min(pos[0], 0.8)

@@ -161,10 +161,10 @@ def test_envelope_variants_and_a_partial_sweep(params) -> None:
     paper = [t for t in trials if t.experiment == "envelope_nominal" and t.variant == "paper"]
     env = params.envelope
     assert len(nominal) == env.nominal_flights_full and len(paper) == env.nominal_paper_flights_full
-    # The same draws, with and without the app's improvement.
-    improvement = set(params.flights.improvement)
-    assert improvement and all(improvement <= set(t.job.app_overrides) for t in nominal)
-    assert all(not improvement & set(t.job.app_overrides) for t in paper)
+    # The same draws: the app as shipped, and the paper's set-up on top of the same draw.
+    paper_setup = set(params.flights.paper_setup)
+    assert paper_setup and all(not paper_setup & set(t.job.app_overrides) for t in nominal)
+    assert all(paper_setup <= set(t.job.app_overrides) for t in paper)
     assert [t.point for t in paper] == [t.point for t in nominal[: len(paper)]]
     assert [t.job.sim_overrides for t in paper] == [t.job.sim_overrides for t in nominal[: len(paper)]]
     # The candidate: the improvement plus flights.candidate, on the first draws, never beyond nominal.

@@ -321,9 +321,11 @@ class MissionReference:
         way. The line moves at a rate proportional to the asymmetry beyond a dead band (an integral
         action: it stops once both arms fold alike), at most geometry.side_lead_m beside the vehicle and
         geometry.max_shift_m beside the leg, and only within geometry.depth_m of the obstacle's first fold
-        (inside, the walls guide the frame). Meanwhile the reference leads by at most centring_max_lead_m:
-        pressed on, the near ring's friction on its wall end would hold the frame against any sideways
-        pull, and pushing a frame that cannot go in from where it stands tips it.
+        (inside, the walls guide the frame). While it walks the reference leads by at most
+        centring_max_lead_m: pressed on, the near ring's friction on its wall end would hold the frame
+        against any sideways pull, and pushing a frame that cannot go in from where it stands tips it.
+        Once the line has walked as far as it may, the push presses on (held back there, a frame whose
+        folds stay lopsided never tries again: 9 of 96 tuning draws aborted after 15 s without progress).
         """
         spec, geo = self.spec, self.geometry
         self._shift_rate_m_s = 0.0
@@ -336,8 +338,6 @@ class MissionReference:
         excess = abs(asymmetry) - spec.centring_asymmetry_rad
         if excess <= 0.0 or vehicle_progress_m - from_m > geo.depth_m:
             return
-        self._centring = True
-        self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m + spec.centring_max_lead_m))
         side = 1.0 if asymmetry > 0.0 else -1.0
         walked = self._shift_m + side * spec.centring_rate_m_s_rad * excess * dt_s
         # never further beside the vehicle than the side lead (no step back if it already is)
@@ -347,6 +347,10 @@ class MissionReference:
         else:
             walked = max(walked, min(self._shift_m, beside))
         shift = min(max(walked, -geo.max_shift_m), geo.max_shift_m)
+        if shift == self._shift_m:
+            return  # walked as far as it may: from here the push presses on
+        self._centring = True
+        self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m + spec.centring_max_lead_m))
         self._shift_rate_m_s = (shift - self._shift_m) / dt_s
         self._shift_m = shift
         self._release_after_m = max(self._release_after_m, vehicle_progress_m)

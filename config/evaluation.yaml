@@ -230,8 +230,13 @@ paper_sim:
   module_path: tools/paper_sim.py
   controllers: [adaptive, standard]
   duration_s: 20.0
-  settle_s: 10.0
-  metric: position_error_rms_after_settle_m
+  settle_s: 10.0                     # s; the adaptive controller's tracking bound holds from here on
+  report_times_s: [1.0, 2.0, 5.0, 10.0]   # s; |x - x_d| of each controller at these times (and at its end)
+  # Divergence: a run stops at the first state that is not finite, is farther than this from x_d (m; twice
+  # the 8.1 m start-to-x_d distance, which a tracking loop from hover never exceeds) or tilts farther
+  # than this from down (deg; past 90 the thrust points up). The report gives the time it happened.
+  divergence_position_error_m: 16.0
+  divergence_tilt_deg: 90.0
 
 tolerances:                 # the CI test (tests/evaluation/test_quick_suite.py) holds the quick suite to these
   gap_must_succeed: true
@@ -241,4 +246,5 @@ tolerances:                 # the CI test (tests/evaluation/test_quick_suite.py)
   passageway_height_loss_max_m: 0.25
   interaction_time_max_s: 8.0
   final_position_error_max_m: 0.25
-  adaptive_advantage_min: 1.0
+  paper_sim_adaptive_error_max_m: 0.25   # m; the adaptive controller's largest |x - x_d| after paper_sim.settle_s
+  adaptive_must_beat_standard: true      # adaptive does not diverge; standard diverges or ends farther from x_d

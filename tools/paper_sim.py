@@ -7,6 +7,11 @@ from the folded CG), first-order motors and the motor limits. The adaptive contr
 CAM at beta; the standard controller uses the unfolded J and the unfolded CAM, so both the CG shift and the
 J mismatch show. Both share the P-PID position loop and the allocator.
 
+Like the paper's figure, the result is the error over time: |x - x_d| per control step, until the run
+ends or diverges. A run diverges when its state is not finite, |x - x_d| exceeds
+``Divergence.position_error_m`` or the body z axis tilts past ``Divergence.tilt_deg`` from NED down;
+integration stops there and ``diverged_at_s`` says when (None: it did not).
+
 Usage: tools/paper_sim.py [--duration-s 20] [--out runs/paper_sim] [--json]
 """
 
@@ -16,6 +21,8 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,11 +49,49 @@ CONTROL_DT_S = 0.004  # 250 Hz controller, PX4's rate-loop-to-offboard ratio
 BETA_DEG = 30.0  # the paper's simulation
 TARGET_NED_M = (5.0, 5.0, -4.0)
 B1D = (1.0, 0.0, 0.0)
+REPORT_TIMES_S = (1.0, 2.0, 5.0, 10.0)  # |x - x_d| reported at these times (config: paper_sim.report_times_s)
+TIMELINE_POINTS = 400  # decimated error series for plots and records
+ERROR_FLOOR_M = 1e-4  # log plots clip |x - x_d| here
+# The start is 8.1 m from x_d and a tracking loop from hover never gets farther than that: twice that
+# distance is a fly-away. Past 90 deg of tilt the thrust points up: no recovery in this loop.
+DIVERGENCE_POSITION_ERROR_M = 16.0  # config: paper_sim.divergence_position_error_m
+DIVERGENCE_TILT_DEG = 90.0  # config: paper_sim.divergence_tilt_deg
+
+
+@dataclass(frozen=True, slots=True)
+class Divergence:
+    """When a run has diverged (config/evaluation.yaml ``paper_sim.divergence_*``): a non-finite state,
+    |x - x_d| above ``position_error_m`` [m], or a tilt from NED down above ``tilt_deg`` [deg]."""
+
+    position_error_m: float = DIVERGENCE_POSITION_ERROR_M
+    tilt_deg: float = DIVERGENCE_TILT_DEG
+
+    def reason(self, position_error_ned_m: np.ndarray, R: np.ndarray) -> str | None:
+        """Why the state has diverged, or None; the error is x - x_d (NED, m), R body FRD -> NED."""
+        if not (np.all(np.isfinite(position_error_ned_m)) and np.all(np.isfinite(R))):
+            return "non-finite state"
+        error_m = float(np.linalg.norm(position_error_ned_m))
+        if error_m > self.position_error_m:
+            return f"position error {error_m:.1f} m past {self.position_error_m:g} m"
+        tilt = tilt_deg(R)
+        if tilt > self.tilt_deg:
+            return f"tilt {tilt:.0f} deg past {self.tilt_deg:g} deg"
+        return None
+
+
+def tilt_deg(R: np.ndarray) -> float:
+    """Angle between the body z axis (R e3) and NED down [deg]."""
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(R[2, 2])))))
 
 
 def simulate(kind: str, duration_s: float, vehicle: VehicleParams, control: ControlParams,
-             beta_deg: float = BETA_DEG) -> dict[str, Any]:
-    """Fly one controller ("adaptive" or "standard") with both arms held at beta_deg; return time series."""
+             beta_deg: float = BETA_DEG, divergence: Divergence | None = None) -> dict[str, Any]:
+    """Fly one controller ("adaptive" or "standard") with both arms held at beta_deg; return time series.
+
+    Rows are sampled at each control step; a run stops at the first state that has diverged (its row is
+    the last one, with NaN controller outputs) and ``diverged_at_s`` is its time (None: no divergence).
+    """
+    divergence = divergence or Divergence()
     beta = math.radians(beta_deg)
     true_props = mass_properties(vehicle, beta, beta)
     true_cam = allocation_matrix(vehicle, beta, beta)
@@ -72,47 +117,91 @@ def simulate(kind: str, duration_s: float, vehicle: VehicleParams, control: Cont
     steps_per_control = round(CONTROL_DT_S / PLANT_DT_S)
     n_control = int(duration_s / CONTROL_DT_S)
     zeros = np.zeros(3)
-    rows: dict[str, list[Any]] = {k: [] for k in ("t", "pos", "att_err_deg", "thrust", "motors", "yaw_deg")}
+    rows: dict[str, list[Any]] = {
+        k: [] for k in ("t", "pos", "att_err_deg", "thrust", "motors", "yaw_deg", "tilt_deg")
+    }
+    diverged_at_s: float | None = None
+    reason: str | None = None
     command = hover.copy()
     for _ in range(n_control):
         R = plant.R
+        rows["t"].append(plant.time_s)
+        rows["pos"].append(plant.position_ned_m.copy())
+        rows["yaw_deg"].append(math.degrees(math.atan2(R[1, 0], R[0, 0])))
+        rows["tilt_deg"].append(tilt_deg(R) if np.all(np.isfinite(R)) else math.nan)
+        reason = divergence.reason(plant.position_ned_m - target, R)
+        if reason is not None:
+            diverged_at_s = plant.time_s
+            rows["att_err_deg"].append(math.nan)
+            rows["thrust"].append(math.nan)
+            rows["motors"].append(np.full(4, math.nan))
+            break
         out = pos.update(plant.position_ned_m, plant.velocity_ned_m_s, R, target, b1d, CONTROL_DT_S)
         J = ctrl_props.inertia_kg_m2
         res = att.compute(R, plant.omega_frd_rad_s, out.R_d, zeros, zeros,
                           J if kind == "adaptive" else None, CONTROL_DT_S)
         command = allocate_detailed(ctrl_cam, out.thrust_n, res.torque_nm, limits, inverse).motor_thrust_n
-        rows["t"].append(plant.time_s)
-        rows["pos"].append(plant.position_ned_m.copy())
         rows["att_err_deg"].append(math.degrees(res.error_angle_rad))
         rows["thrust"].append(out.thrust_n)
         rows["motors"].append(command.copy())
-        rows["yaw_deg"].append(math.degrees(math.atan2(R[1, 0], R[0, 0])))
         for _ in range(steps_per_control):
             u = motors.step(command, PLANT_DT_S)
             wrench = true_cam @ u
             plant.step(float(wrench[0]), wrench[1:], true_props.inertia_kg_m2, PLANT_DT_S)
-        if not np.all(np.isfinite(plant.position_ned_m)) or float(np.abs(plant.position_ned_m).max()) > 1e3:
-            break  # diverged: report what we have
-    series = {k: np.array(v) for k, v in rows.items()}
+    series: dict[str, Any] = {k: np.array(v) for k, v in rows.items()}
     series["target"] = target
+    series["diverged_at_s"] = diverged_at_s
+    series["divergence_reason"] = reason
     return series
 
 
-def metrics(series: dict[str, Any], settle_s: float) -> dict[str, float]:
-    t = series["t"]
-    err = np.linalg.norm(series["pos"] - series["target"], axis=1)
-    late = t >= settle_s
-    rms_late = float(np.sqrt(np.mean(err[late] ** 2))) if late.any() else math.nan
+def position_error_m(series: dict[str, Any]) -> np.ndarray:
+    """|x - x_d| [m] per row of ``simulate``'s series."""
+    return np.asarray(np.linalg.norm(series["pos"] - series["target"], axis=1), dtype=np.float64)
+
+
+def error_timeline(series: dict[str, Any], max_points: int = TIMELINE_POINTS) -> dict[str, list[float]]:
+    """|x - x_d| over time, decimated to at most ``max_points`` (+1: the last row, e.g. the divergence)."""
+    t = np.asarray(series["t"], dtype=np.float64)
+    err = position_error_m(series)
+    idx = list(range(0, t.size, max(1, math.ceil(t.size / max(1, max_points)))))
+    if t.size and idx[-1] != t.size - 1:
+        idx.append(t.size - 1)
     return {
-        "position_error_rms_m": float(np.sqrt(np.mean(err**2))),
-        "position_error_max_m": float(err.max()),
-        "position_error_final_m": float(err[-1]),
-        "position_error_rms_after_settle_m": rms_late,
-        "attitude_error_rms_deg": float(np.sqrt(np.mean(series["att_err_deg"] ** 2))),
-        "attitude_error_max_deg": float(series["att_err_deg"].max()),
-        "final_yaw_deg": float(series["yaw_deg"][-1]),
-        "simulated_s": float(t[-1]) if len(t) else 0.0,
+        "time_s": [round(float(t[i]), 4) for i in idx],
+        "position_error_m": [round(float(err[i]), 5) for i in idx],
     }
+
+
+def error_at_name(time_s: float) -> str:
+    """The ``metrics`` key of |x - x_d| at ``time_s``: position_error_at_2s_m, position_error_at_2.5s_m."""
+    return f"position_error_at_{time_s:g}s_m"
+
+
+def metrics(series: dict[str, Any], settle_s: float,
+            report_times_s: Sequence[float] = REPORT_TIMES_S) -> dict[str, float]:
+    """Scalars of one run. Errors at ``report_times_s`` only for the times the run reached (not past its
+    divergence or its end); after-settle values only when the run reached ``settle_s``; ``diverged`` is
+    1.0 or 0.0 and ``diverged_at_s`` is present only when it is 1.0."""
+    t = np.asarray(series["t"], dtype=np.float64)
+    err = position_error_m(series)
+    out: dict[str, float] = {
+        "position_error_end_m": float(err[-1]),
+        "attitude_error_max_deg": float(np.nanmax(series["att_err_deg"])),
+        "attitude_error_rms_deg": float(np.sqrt(np.nanmean(series["att_err_deg"] ** 2))),
+        "simulated_s": float(t[-1]) if t.size else 0.0,
+        "diverged": 0.0 if series["diverged_at_s"] is None else 1.0,
+    }
+    if series["diverged_at_s"] is not None:
+        out["diverged_at_s"] = float(series["diverged_at_s"])
+    for when in report_times_s:
+        if t.size and when <= t[-1]:
+            out[error_at_name(when)] = float(np.interp(when, t, err))
+    late = t >= settle_s
+    if late.any():
+        out["position_error_max_after_settle_m"] = float(err[late].max())
+        out["position_error_rms_after_settle_m"] = float(np.sqrt(np.mean(err[late] ** 2)))
+    return out
 
 
 def plot(results: dict[str, dict[str, Any]], out_dir: Path, beta_deg: float) -> Path:
@@ -131,7 +220,10 @@ def plot(results: dict[str, dict[str, Any]], out_dir: Path, beta_deg: float) -> 
             ax.axhline(s["target"][i], color="k", lw=0.6)
             ax.set_ylabel(labels[i])
         axes[1][1].plot(s["t"], s["att_err_deg"], style, label=kind)
-        axes[2][0].plot(s["t"], np.linalg.norm(s["pos"] - s["target"], axis=1), style, label=kind)
+        line, = axes[2][0].semilogy(s["t"], np.maximum(position_error_m(s), ERROR_FLOOR_M), style, label=kind)
+        if s["diverged_at_s"] is not None:
+            axes[2][0].axvline(s["diverged_at_s"], color=line.get_color(), lw=0.8, ls=":",
+                               label=f"{kind} diverged, t = {s['diverged_at_s']:.2f} s")
         axes[2][1].plot(s["t"], s["yaw_deg"], style, label=kind)
     axes[1][1].set_ylabel("attitude error vs R_d [deg]")
     axes[2][0].set_ylabel("|x - x_d| [m]")
@@ -158,6 +250,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--settle-s", type=float, default=10.0, help="start of the 'after settle' RMS window")
     ap.add_argument("--out", type=Path, default=Path("runs/paper_sim"))
     ap.add_argument("--config", type=Path, default=None, help="squeeze.yaml for vehicle and control sections")
+    ap.add_argument("--divergence-position-error-m", type=float, default=DIVERGENCE_POSITION_ERROR_M,
+                    help="a run whose |x - x_d| exceeds this has diverged [m]")
+    ap.add_argument("--divergence-tilt-deg", type=float, default=DIVERGENCE_TILT_DEG,
+                    help="a run whose body z axis tilts past this from down has diverged [deg]")
     ap.add_argument("--no-plot", action="store_true")
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON")
     args = ap.parse_args(argv)
@@ -168,10 +264,12 @@ def main(argv: list[str] | None = None) -> int:
         data = load_yaml_mapping(args.config)
         vehicle = build_dataclass(VehicleParams, data.get("vehicle"), "vehicle")
         control = build_dataclass(ControlParams, data.get("control"), "control")
-    results = {kind: simulate(kind, args.duration_s, vehicle, control, args.beta_deg)
+    divergence = Divergence(args.divergence_position_error_m, args.divergence_tilt_deg)
+    results = {kind: simulate(kind, args.duration_s, vehicle, control, args.beta_deg, divergence)
                for kind in ("adaptive", "standard")}
     report: dict[str, Any] = {k: metrics(v, args.settle_s) for k, v in results.items()}
     report["beta_deg"] = args.beta_deg
+    report["divergence_reason"] = {k: v["divergence_reason"] for k, v in results.items()}
     if not args.no_plot:
         report["plot"] = str(plot(results, args.out, args.beta_deg))
     if args.json:
@@ -180,6 +278,9 @@ def main(argv: list[str] | None = None) -> int:
         for kind in ("adaptive", "standard"):
             m = report[kind]
             print(f"{kind:9s} " + "  ".join(f"{k}={v:.4g}" for k, v in m.items()))
+            reason = report["divergence_reason"][kind]
+            if reason:
+                print(f"{kind:9s} diverged at t = {m['diverged_at_s']:.2f} s: {reason}")
         if "plot" in report:
             print(f"plot: {report['plot']}")
     return 0

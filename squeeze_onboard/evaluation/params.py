@@ -211,10 +211,21 @@ class PaperSimParams:
         ("adaptive", "standard"), doc="the kinds paper_sim.simulate flies"
     )
     duration_s: float = field_spec(20.0, unit="s", min=0.1, max=600.0, doc="tools/paper_sim.py's default")
-    settle_s: float = field_spec(10.0, unit="s", min=0.0, doc="start of the after-settle RMS window")
-    metric: str = field_spec(
-        "position_error_rms_after_settle_m",
-        doc="compared between the controllers: the paper's point is the persistent drift",
+    settle_s: float = field_spec(
+        10.0, unit="s", min=0.0, doc="start of the after-settle window the adaptive controller is held to"
+    )
+    report_times_s: tuple[float, ...] = field_spec(
+        (1.0, 2.0, 5.0, 10.0), unit="s", doc="|x - x_d| of each controller reported at these times"
+    )
+    divergence_position_error_m: float = field_spec(
+        16.0,
+        unit="m",
+        min=0.0,
+        doc="a run whose |x - x_d| exceeds this has diverged and stops: twice the 8.1 m start-to-x_d "
+        "distance, which a tracking loop from hover never exceeds",
+    )
+    divergence_tilt_deg: float = field_spec(
+        90.0, unit="deg", min=0.0, max=180.0, doc="so has a run whose body z axis tilts this far from down"
     )
 
 
@@ -235,8 +246,16 @@ class Tolerances:
         "5 s; a vehicle stuck in the passage takes far longer",
     )
     final_position_error_max_m: float = field_spec(0.25, unit="m", min=0.0, doc="one goal radius")
-    adaptive_advantage_min: float = field_spec(
-        1.0, min=0.0, doc="standard / adaptive tracking error must stay >= this"
+    paper_sim_adaptive_error_max_m: float = field_spec(
+        0.25,
+        unit="m",
+        min=0.0,
+        doc="the adaptive controller's largest |x - x_d| after paper_sim.settle_s (0.04 m from 10 s on)",
+    )
+    adaptive_must_beat_standard: bool = field_spec(
+        True,
+        doc="in the paper's simulation the adaptive controller does not diverge, and the standard one "
+        "diverges or ends farther from x_d",
     )
 
 

@@ -19,6 +19,7 @@ from squeeze_onboard.evaluation.params import EvaluationParams, repo_root
 from squeeze_onboard.evaluation.runners import (
     APP_EXIT_STATUS_VALUE,
     ENDED_ON_GROUND_VALUE,
+    load_tool_module,
     obstacle_span_of,
 )
 from squeeze_onboard.evaluation.stats import Proportion, wilson_interval
@@ -40,6 +41,7 @@ from squeeze_onboard.sim.world import load_world
 from squeeze_onboard.sim_config import load_vehicle
 
 NOT_RUN = "not run"
+PAPER_SIM_ERROR_FLOOR_M = 1e-4  # paper_sim.png's log axis clips |x - x_d| here
 FIGURES = ("trajectories_3d.png", "yaw.png", "arm_angles.png", "paper_sim.png", "envelope_heatmap.png")
 
 
@@ -262,37 +264,7 @@ def render_markdown(
         "",
     ]
 
-    # the paper's simulation comparison
-    lines += [
-        "## Adaptive vs standard controller under persistent morphing (paper IV-A, Fig. sim_control)",
-        "",
-    ]
-    metric = params.paper_sim.metric
-    ran = [
-        (c, s)
-        for c in params.paper_sim.controllers
-        if (s := find(summaries, "controller_sim", c)) is not None and s.records > s.errors
-    ]
-    if ran:
-        names = sorted({k for _, s in ran for k in s.means})
-        lines += [
-            f"tools/paper_sim.py: arms held folded, {params.paper_sim.duration_s:g} s; after-settle "
-            f"values from {params.paper_sim.settle_s:g} s on.",
-            "",
-        ]
-        lines += _table(
-            ["quantity", *(c for c, _ in ran)],
-            [[k, *(_fmt(s.means.get(k), 4) for _, s in ran)] for k in names],
-        )
-        h = headlines(params, summaries)
-        if "paper_sim_standard_over_adaptive" in h:
-            lines += [
-                f"Standard / adaptive {metric}: **{h['paper_sim_standard_over_adaptive']:.2f}x** "
-                "(the paper: the standard controller drifts when morphing persists).",
-                "",
-            ]
-    else:
-        lines += [f"{NOT_RUN} (needs {params.paper_sim.module_path}).", ""]
+    lines += _paper_sim_section(params, trials, records, summaries)
 
     for exp, title, note in SECTIONS:
         rows = _variant_rows(summaries, exp)
@@ -349,6 +321,101 @@ def render_markdown(
         lines += [f"![{Path(f).stem}](figures/{Path(f).name})" for f in figures]
         lines += [""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _paper_sim_section(
+    params: EvaluationParams,
+    trials: Sequence[Trial],
+    records: Mapping[str, FlightRecord],
+    summaries: Sequence[VariantSummary],
+) -> list[str]:
+    """The paper's simulation as its figure reads: |x - x_d| over time per controller until it diverges,
+    when it diverged and why; no ratio (a run stopped at divergence measures the bound)."""
+    p = params.paper_sim
+    title = "## Adaptive vs standard controller under persistent morphing (paper IV-A, Fig. sim_control)"
+    lines = [title, ""]
+    ran = [
+        (c, s)
+        for c in p.controllers
+        if (s := find(summaries, "controller_sim", c)) is not None
+        and s.records > s.errors
+        and "diverged" in s.means
+    ]
+    if not ran:
+        return [*lines, f"{NOT_RUN} (needs {p.module_path}).", ""]
+    lines += [
+        f"{p.module_path}: arms held folded, up to {p.duration_s:g} s. A run stops when it diverges: "
+        f"|x - x_d| past {p.divergence_position_error_m:g} m, a tilt past {p.divergence_tilt_deg:g} deg or a "
+        "non-finite state. |x - x_d| [m] (figure: paper_sim.png):",
+        "",
+    ]
+
+    error_at_name = load_tool_module(p.module_path).error_at_name  # the tool names its metrics
+
+    def at(s: VariantSummary, when: float) -> str:
+        v = s.means.get(error_at_name(when))
+        if v is not None and not math.isnan(v):
+            return f"{v:.3g}"
+        return "diverged" if s.means["diverged"] > 0.0 and when > s.means["diverged_at_s"] else "not reached"
+
+    def end(s: VariantSummary) -> str:
+        return f"{s.means['simulated_s']:.2f}" + (" (diverged)" if s.means["diverged"] > 0.0 else "")
+
+    rows = [[f"t = {when:g} s", *(at(s, when) for _, s in ran)] for when in p.report_times_s]
+    rows += [
+        ["end of the run [s]", *(end(s) for _, s in ran)],
+        ["at its end", *(f"{s.means['position_error_end_m']:.3g}" for _, s in ran)],
+        [
+            f"largest from {p.settle_s:g} s on",
+            *(_fmt(s.means.get("position_error_max_after_settle_m"), 3) for _, s in ran),
+        ],
+        [
+            "attitude error max [deg] (until its end)",
+            *(f"{s.means['attitude_error_max_deg']:.1f}" for _, s in ran),
+        ],
+    ]
+    lines += _table(["", *(c for c, _ in ran)], rows)
+    for ctrl, s in ran:
+        record = _first_flight(trials, records, "controller_sim", ctrl)
+        lines.append(f"- {_paper_sim_verdict(params, ctrl, s, record)}")
+    h = headlines(params, summaries)
+    if "paper_sim_adaptive_beats_standard" in h:
+        lines.append(
+            "- Regression check: the adaptive controller "
+            + ("beats" if h["paper_sim_adaptive_beats_standard"] > 0.0 else "does NOT beat")
+            + " the standard one (it does not diverge; the standard one diverges or ends farther from x_d)."
+        )
+    return [
+        *lines,
+        "",
+        "The paper: for a short distance the standard controller does not deviate much; when the morphing "
+        "persists it deviates significantly, whereas the adaptive controller tracks accurately.",
+        "",
+    ]
+
+
+def _paper_sim_verdict(
+    params: EvaluationParams, ctrl: str, s: VariantSummary, record: FlightRecord | None
+) -> str:
+    """One sentence per controller: when it diverged and why, or how closely it tracked after settle."""
+    err_end = s.means["position_error_end_m"]
+    if s.means["diverged"] > 0.0:
+        reason = record.notes.removeprefix("diverged: ") if record is not None and record.notes else ""
+        return (
+            f"The {ctrl} controller diverges at t = {s.means['diverged_at_s']:.2f} s: "
+            + (reason or f"|x - x_d| = {err_end:.3g} m")
+            + "."
+        )
+    after = s.means.get("position_error_max_after_settle_m")
+    if after is None or math.isnan(after):
+        return (
+            f"The {ctrl} controller does not diverge in {s.means['simulated_s']:.1f} s; "
+            f"it ends {err_end:.3g} m from x_d."
+        )
+    return (
+        f"The {ctrl} controller does not diverge and tracks within {after:.3g} m after settle "
+        f"(from {params.paper_sim.settle_s:g} s on; {err_end:.3g} m at {s.means['simulated_s']:.1f} s)."
+    )
 
 
 def draws_header(params: EvaluationParams, draws: str) -> str:
@@ -708,6 +775,35 @@ def _first_flight(
     return None
 
 
+def _paper_sim_figure(
+    params: EvaluationParams, sim_records: Sequence[tuple[str, FlightRecord]], out_dir: Path
+) -> Path:
+    """paper_sim.png: |x - x_d| against time per controller (log axis), each divergence marked."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    for ctrl, rec in sim_records:
+        t, err = rec.series["time_s"], rec.series["position_error_m"]
+        (line,) = ax.semilogy(t, [max(e, PAPER_SIM_ERROR_FLOOR_M) for e in err], label=ctrl)
+        diverged_at = dict(rec.values).get("diverged_at_s")
+        if diverged_at is not None and not math.isnan(diverged_at):
+            ax.axvline(diverged_at, color=line.get_color(), lw=0.8, ls=":")
+            ax.plot([t[-1]], [max(err[-1], PAPER_SIM_ERROR_FLOOR_M)], "x", color=line.get_color(), ms=8,
+                    label=f"{ctrl} diverged, t = {diverged_at:.2f} s")
+    ax.axhline(params.paper_sim.divergence_position_error_m, color="k", lw=0.6, ls="--",
+               label="divergence bound")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("|x - x_d| [m]")
+    ax.set_title("paper IV-A simulation: persistent morphing")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(True, lw=0.3)
+    fig.tight_layout()
+    path = out_dir / "paper_sim.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_figures(
     params: EvaluationParams,
     trials: Sequence[Trial],
@@ -790,21 +886,7 @@ def write_figures(
     ]
     sim_records = [(c, r) for c, r in sims if r is not None and "position_error_m" in r.series]
     if sim_records:
-        fig, ax = plt.subplots(figsize=(6.4, 3.2))
-        for ctrl, rec in sim_records:
-            ax.semilogy(
-                rec.series["time_s"], [max(e, 1e-4) for e in rec.series["position_error_m"]], label=ctrl
-            )
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("|x - x_d| [m]")
-        ax.set_title("paper IV-A simulation: persistent morphing")
-        ax.legend(loc="best")
-        ax.grid(True, lw=0.3)
-        fig.tight_layout()
-        path = out_dir / "paper_sim.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(str(path))
+        written.append(str(_paper_sim_figure(params, sim_records, out_dir)))
 
     cells = [s for s in summaries if s.experiment == "envelope_heatmap" and s.success.trials]
     if cells:

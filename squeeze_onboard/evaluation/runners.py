@@ -154,21 +154,25 @@ class JobExecutor:
 
         cfg = self.params.paper_sim
         module = load_tool_module(cfg.module_path)
-        for name in ("simulate", "metrics"):
+        for name in ("simulate", "metrics", "error_timeline", "Divergence"):
             if not callable(getattr(module, name, None)):
-                raise RunnerError(f"{cfg.module_path}: has no function {name!r}")
-        controller = str(job.option("controller"))
-        series = module.simulate(
-            controller, float(job.option("duration_s")), VehicleParams(), ControlParams()
+                raise RunnerError(f"{cfg.module_path}: has no callable {name!r}")
+        divergence = module.Divergence(
+            float(job.option("divergence_position_error_m")), float(job.option("divergence_tilt_deg"))
         )
-        values = _scalars(module.metrics(series, float(job.option("settle_s"))), f"{cfg.module_path}:metrics")
-        t = np.asarray(series["t"], dtype=np.float64)
-        err = np.linalg.norm(np.asarray(series["pos"]) - np.asarray(series["target"]), axis=1)
-        step = max(1, math.ceil(t.size / self.params.flights.series_points))
-        plot = {
-            "time_s": [round(float(x), 4) for x in t[::step]],
-            "position_error_m": [round(float(x), 5) for x in err[::step]],
-        }
+        series = module.simulate(
+            str(job.option("controller")),
+            float(job.option("duration_s")),
+            VehicleParams(),
+            ControlParams(),
+            divergence=divergence,
+        )
+        times = tuple(float(t) for t in str(job.option("report_times_s")).split(",") if t)
+        values = _scalars(
+            module.metrics(series, float(job.option("settle_s")), times), f"{cfg.module_path}:metrics"
+        )
+        plot = module.error_timeline(series, self.params.flights.series_points)
+        reason = series.get("divergence_reason")
         return FlightRecord(
             timestamp_s=time.time(),
             key=job.key,
@@ -177,6 +181,7 @@ class JobExecutor:
             values=values,
             runner=f"{cfg.module_path}:simulate",
             series=plot,
+            notes=f"diverged: {reason}" if reason else "",
         )
 
     def _flight(self, job: FlightJob, work_dir: Path) -> FlightRecord:

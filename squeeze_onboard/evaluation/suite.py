@@ -137,6 +137,19 @@ def _split(dim: Dimension, value: float, app: list[str], sim: list[str]) -> None
     sim += s
 
 
+def paper_sim_options(params: EvaluationParams, controller: str) -> dict[str, OptionValue]:
+    """The options of one ``paper_sim`` job: everything that changes its result is part of its key."""
+    p = params.paper_sim
+    return {
+        "controller": controller,
+        "duration_s": p.duration_s,
+        "settle_s": p.settle_s,
+        "report_times_s": ",".join(f"{t:g}" for t in p.report_times_s),
+        "divergence_position_error_m": p.divergence_position_error_m,
+        "divergence_tilt_deg": p.divergence_tilt_deg,
+    }
+
+
 def build_suite(
     params: EvaluationParams, mode: SuiteMode, only: Iterable[str] | None = None, draws: str = "tuning"
 ) -> list[Trial]:
@@ -173,12 +186,7 @@ def build_suite(
                 add(Trial(exp, "rigid", _flight(params, f.gap_world, s, rigid=True)))
         elif exp == "controller_sim":
             for ctrl in params.paper_sim.controllers:
-                opts: dict[str, OptionValue] = {
-                    "controller": ctrl,
-                    "duration_s": params.paper_sim.duration_s,
-                    "settle_s": params.paper_sim.settle_s,
-                }
-                add(Trial(exp, ctrl, FlightJob.make("paper_sim", options=opts)))
+                add(Trial(exp, ctrl, FlightJob.make("paper_sim", options=paper_sim_options(params, ctrl))))
         elif exp == "controller_flight":
             for s in seeds:
                 add(Trial(exp, "adaptive", _flight(params, f.passageway_world, s, mode=f.controller_mode)))
@@ -681,15 +689,7 @@ def headlines(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> 
     put("gap", find(summaries, "paper_flights", "gap"))
     put("passageway", find(summaries, "paper_flights", "passageway"))
     put("rigid_gap", find(summaries, "rigid", "rigid"))
-    metric = params.paper_sim.metric
-    ad = find(summaries, "controller_sim", "adaptive")
-    st = find(summaries, "controller_sim", "standard")
-    if ad is not None and st is not None and metric in ad.means and metric in st.means:
-        out["paper_sim_adaptive_" + metric] = ad.means[metric]
-        out["paper_sim_standard_" + metric] = st.means[metric]
-        out["paper_sim_standard_over_adaptive"] = (
-            st.means[metric] / ad.means[metric] if ad.means[metric] > 0 else math.inf
-        )
+    out.update(paper_sim_headlines(params, summaries))
     nom = find(summaries, "envelope_nominal", "nominal")
     if nom is not None and nom.success.trials:
         out["envelope_nominal_success_rate"] = nom.success.rate
@@ -701,6 +701,32 @@ def headlines(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> 
             out[f"{exp}_{what}_rate"] = s.success.rate
             out[f"{exp}_{what}_low"] = s.success.low
             out[f"{exp}_flights"] = float(s.success.trials)
+    return out
+
+
+def paper_sim_headlines(params: EvaluationParams, summaries: Sequence[VariantSummary]) -> dict[str, float]:
+    """The paper's simulation as the figure reads: each controller's error at its end (its divergence or
+    the end of the run) and when it diverged; the adaptive controller's largest error after settle; and
+    ``paper_sim_adaptive_beats_standard``: 1.0 when the adaptive controller did not diverge and the
+    standard one diverged or ended farther from x_d (both ran the same time then), else 0.0. Never a
+    ratio: the errors of a run stopped at divergence measure the bound, not the controller."""
+    out: dict[str, float] = {}
+    runs = {c: find(summaries, "controller_sim", c) for c in ("adaptive", "standard")}
+    for ctrl, s in runs.items():
+        if s is None or "diverged" not in s.means:
+            continue
+        out[f"paper_sim_{ctrl}_position_error_end_m"] = s.means["position_error_end_m"]
+        if s.means["diverged"] > 0.0:
+            out[f"paper_sim_{ctrl}_diverged_at_s"] = s.means["diverged_at_s"]
+    ad, st = runs["adaptive"], runs["standard"]
+    if ad is not None and "position_error_max_after_settle_m" in ad.means:
+        after_settle = ad.means["position_error_max_after_settle_m"]
+        out["paper_sim_adaptive_position_error_max_after_settle_m"] = after_settle
+    if ad is not None and st is not None and "diverged" in ad.means and "diverged" in st.means:
+        standard_worse = st.means["diverged"] > 0.0 or (
+            st.means["position_error_end_m"] > ad.means["position_error_end_m"]
+        )
+        out["paper_sim_adaptive_beats_standard"] = float(ad.means["diverged"] == 0.0 and standard_worse)
     return out
 
 
@@ -738,10 +764,11 @@ def check_headlines(params: EvaluationParams, values: Mapping[str, float]) -> li
     at_most("passageway_interaction_time_s", tol.interaction_time_max_s)
     at_most("gap_final_position_error_m", tol.final_position_error_max_m)
     at_most("passageway_final_position_error_m", tol.final_position_error_max_m)
-    ratio = "paper_sim_standard_over_adaptive"
-    if have(ratio) and values[ratio] < tol.adaptive_advantage_min:
+    at_most("paper_sim_adaptive_position_error_max_after_settle_m", tol.paper_sim_adaptive_error_max_m)
+    beats = "paper_sim_adaptive_beats_standard"
+    if tol.adaptive_must_beat_standard and have(beats) and values[beats] < 1.0:
         problems.append(
-            f"{ratio} = {values[ratio]:.3f} below {tol.adaptive_advantage_min:.3f}: "
-            "the adaptive controller no longer beats the standard one"
+            f"{beats} = {values[beats]:.0f}: in the paper's simulation the adaptive controller diverged, or "
+            "the standard one neither diverged nor ended farther from x_d"
         )
     return problems

@@ -8,8 +8,9 @@ import pytest
 
 from squeeze_onboard.evaluation import cli_main
 
-# A 3 s excerpt of the paper's 20 s simulation: long enough for the standard controller to drift.
-SHORT_SIM = ["--only", "controller_sim", "--set", "paper_sim.duration_s=3", "--set", "paper_sim.settle_s=1.5"]
+# A 6 s excerpt of the paper's 20 s simulation: the standard controller diverges at about 2.7 s, the
+# adaptive one has settled by 5 s.
+SHORT_SIM = ["--only", "controller_sim", "--set", "paper_sim.duration_s=6", "--set", "paper_sim.settle_s=5"]
 DASK_STARTUP_TIMEOUT_S = 30.0
 
 
@@ -42,9 +43,11 @@ def test_run_check_resume_and_write_docs(capsys, tmp_path) -> None:
     assert cli_main(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["run"]["ran"] == 2 and out["regressions"] == []
-    assert out["headlines"]["paper_sim_standard_over_adaptive"] > 1.0
+    assert out["headlines"]["paper_sim_adaptive_beats_standard"] == 1.0
+    diverged_at = out["headlines"]["paper_sim_standard_diverged_at_s"]
     results_md = (tmp_path / "docs" / "RESULTS.md").read_text(encoding="utf-8")
-    assert "Standard / adaptive position_error_rms_after_settle_m" in results_md
+    assert f"The standard controller diverges at t = {diverged_at:.2f} s" in results_md
+    assert "Standard / adaptive" not in results_md
     assert cli_main(args) == 0
     assert json.loads(capsys.readouterr().out)["run"]["skipped"] == 2
 
@@ -60,10 +63,11 @@ def test_a_regression_fails_check(capsys, tmp_path) -> None:
         "--json",
         "--check",
         "--set",
-        "tolerances.adaptive_advantage_min=1000000.0",
+        "tolerances.paper_sim_adaptive_error_max_m=0.0",
     ]
     assert cli_main(args) == 1
-    assert "paper_sim_standard_over_adaptive" in json.loads(capsys.readouterr().out)["regressions"][0]
+    regression = json.loads(capsys.readouterr().out)["regressions"][0]
+    assert "paper_sim_adaptive_position_error_max_after_settle_m" in regression
 
 
 def test_dask_scheduler_over_loopback_tcp(capsys, tmp_path) -> None:
@@ -84,7 +88,7 @@ def test_dask_scheduler_over_loopback_tcp(capsys, tmp_path) -> None:
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
     assert out["run"]["ran"] == 2 and out["run"]["errors"] == 0
-    assert out["headlines"]["paper_sim_standard_over_adaptive"] > 1.0
+    assert out["headlines"]["paper_sim_adaptive_beats_standard"] == 1.0
 
 
 def test_unreachable_scheduler_is_a_clear_error(capsys, tmp_path) -> None:

@@ -25,7 +25,8 @@ HEADLINES = (
     "rigid_gap_success_rate",
     "gap_height_loss_m",
     "passageway_height_loss_m",
-    "paper_sim_standard_over_adaptive",
+    "paper_sim_adaptive_position_error_max_after_settle_m",
+    "paper_sim_adaptive_beats_standard",
 )
 
 

@@ -122,7 +122,8 @@ def test_check_headlines_flags_each_regression(params) -> None:
         "rigid_gap_success_rate": 0.0,
         "gap_height_loss_m": 0.3,
         "passageway_height_loss_m": 0.15,
-        "paper_sim_standard_over_adaptive": 10.0,
+        "paper_sim_adaptive_position_error_max_after_settle_m": 0.04,
+        "paper_sim_adaptive_beats_standard": 1.0,
     }
     assert check_headlines(params, good) == []
     for key, bad in [
@@ -130,7 +131,8 @@ def test_check_headlines_flags_each_regression(params) -> None:
         ("rigid_gap_success_rate", 1.0),
         ("gap_height_loss_m", 0.9),
         ("passageway_height_loss_m", 0.5),
-        ("paper_sim_standard_over_adaptive", 0.5),
+        ("paper_sim_adaptive_position_error_max_after_settle_m", 1.0),
+        ("paper_sim_adaptive_beats_standard", 0.0),
     ]:
         problems = check_headlines(params, {**good, key: bad})
         assert len(problems) == 1 and key in problems[0]

@@ -355,26 +355,29 @@ def _paper_sim_section(
     def at(s: VariantSummary, when: float) -> str:
         v = s.means.get(error_at_name(when))
         if v is not None and not math.isnan(v):
-            return f"{v:.3g}"
+            return f"{v:#.3g}"
         return "diverged" if s.means["diverged"] > 0.0 and when > s.means["diverged_at_s"] else "not reached"
 
     def end(s: VariantSummary) -> str:
         return f"{s.means['simulated_s']:.2f}" + (" (diverged)" if s.means["diverged"] > 0.0 else "")
 
+    def after_settle(s: VariantSummary) -> str:
+        v = s.means.get("position_error_max_after_settle_m")
+        if v is not None and not math.isnan(v):
+            return f"{v:#.3g}"
+        return "diverged" if s.means["diverged"] > 0.0 else "not reached"
+
     rows = [[f"t = {when:g} s", *(at(s, when) for _, s in ran)] for when in p.report_times_s]
     rows += [
         ["end of the run [s]", *(end(s) for _, s in ran)],
-        ["at its end", *(f"{s.means['position_error_end_m']:.3g}" for _, s in ran)],
-        [
-            f"largest from {p.settle_s:g} s on",
-            *(_fmt(s.means.get("position_error_max_after_settle_m"), 3) for _, s in ran),
-        ],
+        ["at its end", *(f"{s.means['position_error_end_m']:#.3g}" for _, s in ran)],
+        [f"largest from {p.settle_s:g} s on", *(after_settle(s) for _, s in ran)],
         [
             "attitude error max [deg] (until its end)",
             *(f"{s.means['attitude_error_max_deg']:.1f}" for _, s in ran),
         ],
     ]
-    lines += _table(["", *(c for c, _ in ran)], rows)
+    lines += _table(["time", *(c for c, _ in ran)], rows)
     for ctrl, s in ran:
         record = _first_flight(trials, records, "controller_sim", ctrl)
         lines.append(f"- {_paper_sim_verdict(params, ctrl, s, record)}")

@@ -32,9 +32,9 @@ def tool():
     return load_tool_module(load_evaluation_params().paper_sim.module_path)
 
 
-def _params(duration_s: float = SHORT_S, **paper_sim: float) -> EvaluationParams:
+def _params(duration_s: float = SHORT_S) -> EvaluationParams:
     p = load_evaluation_params()
-    sim = dataclasses.replace(p.paper_sim, duration_s=duration_s, settle_s=SETTLE_S, **paper_sim)
+    sim = dataclasses.replace(p.paper_sim, duration_s=duration_s, settle_s=SETTLE_S)
     return dataclasses.replace(p, paper_sim=sim)
 
 

@@ -50,7 +50,7 @@ flights:
   # frame held 1 s that then moves on is followed 0.1 m ahead at 0.3 m/s until its arms open); and PX4's
   # roll and pitch rate integrals capped at 0.1 of full torque instead of 0.3 (MC_RR_INT_LIM,
   # MC_PR_INT_LIM, set by the app's preflight: what a stalled contact winds up there throws the freed
-  # frame sideways, docs/EVALUATION.md, "PX4's rate integral") and PX4's horizontal velocity gain at 3.0
+  # frame sideways, docs/EVALUATION.md as of 5cb5191 (its trial history, flown before the simulator's friction fix), "PX4's rate integral") and PX4's horizontal velocity gain at 3.0
   # instead of 1.8 (MPC_XY_VEL_P_ACC, the same preflight: a frame backing out of a wedge leaves its wall end
   # at 0.2 to 0.3 m/s sideways, and PX4 at 1.8 lets it cross to the other wall end; docs/EVALUATION.md,
   # "PX4's horizontal velocity gain"); and the geometry pushed to PX4 as one burst per batch at 20 Hz
@@ -89,7 +89,7 @@ flights:
   # stopped), the release brake alone (186/200 with 2 crashes, but 0/10 in the calibrated passageway), the
   # brake with the contact push uncapped (185/200 with 5 crashes, 10/10 calibrated): not adopted alone.
   # Adopted above: those two with the centring to 0.2 m of the first fold (195/200 twice, 10/10
-  # calibrated; docs/EVALUATION.md, "The centring's depth"), and then PX4's horizontal velocity gain at 3.0
+  # calibrated; docs/EVALUATION.md as of 5cb5191 (its trial history, flown before the simulator's friction fix), "The centring's depth"), and then PX4's horizontal velocity gain at 3.0
   # (198/200 on each of two flights as a candidate; "PX4's horizontal velocity gain"), and then the
   # geometry pushed as a burst at 20 Hz (200/200 as a candidate, 198/200 flown again; "Geometry
   # batches"). None under trial now.

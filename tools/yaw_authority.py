@@ -4,7 +4,8 @@
 Folding swings the motors of arms 2 and 4 (which spin the same way, eq. torque) back towards motor 3, so
 holding pitch loads motor 1 and unloads motor 3; the yaw direction that needs motors 1 and 3 to slow runs
 into motor 3's minimum thrust. This prints how lopsided that makes the yaw authority at each fold state
-(docs/MODEL.md, "Yaw authority"; docs/EVALUATION.md, "The force push", for what it does at the entrance).
+(docs/MODEL.md, "Yaw authority"; docs/EVALUATION.md as of 5cb5191, "The force push", its trial history
+flown before the simulator's friction fix, for what it does at the entrance).
 
 Usage: tools/yaw_authority.py [--config config/squeeze.yaml] [--json]
 """

@@ -489,7 +489,8 @@ class MissionReference:
         integral builds against the walls; freed, it leaves at 0.5 to 0.9 m/s while the reference, its lead
         shrinking, runs on at contact_speed_m_s, and PX4 tilts the frame 20 to 27 deg to follow it: with
         the mixer saturated there is nothing left for yaw while the walls turn the yawed frame straight,
-        and it spins through the passage's axis into the jam or over (docs/EVALUATION.md, "The pop-in").
+        and it spins through the passage's axis into the jam or over (docs/EVALUATION.md as of 5cb5191,
+        "The pop-in": its trial history, flown before the simulator's friction fix).
         So the reference comes back to release_lead_m ahead and runs at release_speed_m_s until the arms
         open, and pushes again (the contact push) if the frame is held once more. The trigger is a
         distance, not a speed: a frame creeping through rough walls gains retry_progress_m after each hold

@@ -15,6 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from squeeze_onboard.model import VehicleParams, entrance_geometry
 from squeeze_onboard.runtime.mission import MissionReference, Reference
 from squeeze_onboard.runtime.params import MissionSegment, MissionSpec
 
@@ -373,3 +374,71 @@ def test_a_stale_arm_imu_while_held_is_unknown_not_no_contact_and_starts_nothing
         if unknown:
             leads.append(r.position_ned_m[0] - pos[0])
     assert leads and min(leads) > 0.5  # still the contact's lead, not cut to the exit lead
+
+
+def _held_off_centre(spec: MissionSpec, folds: tuple[float, float], t_end_s: float = 6.0,
+                     moves: bool = False) -> list[tuple[Reference, np.ndarray]]:
+    """The vehicle tracks the reference to an entrance at 0.8 m and stands there with ``folds`` (left,
+    right); with ``moves`` it follows the reference sideways (the walk), never along the leg."""
+    ref = MissionReference(spec, VehicleParams())
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    out = []
+    for k in range(1, round(t_end_s / DT_S) + 1):
+        at = pos[0] >= 0.8
+        r = ref.update(k * DT_S, pos, folds if at else (0.0, 0.0))
+        out.append((r, pos.copy()))
+        target = np.asarray(r.position_ned_m, dtype=float)
+        if not at:
+            pos = target.copy()
+            pos[0] = min(pos[0], 0.8)
+        elif moves:
+            pos[1] = target[1]
+    return out
+
+
+def test_an_off_centre_entrance_walks_the_line_away_from_the_more_folded_arm_without_pressing() -> None:
+    spec = dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), release_hold_s=0.0)
+    geo = entrance_geometry(VehicleParams())
+    run = _held_off_centre(spec, (math.radians(60), math.radians(10)))
+    at = [(r, p) for r, p in run if p[0] >= 0.8]
+    shifts = [r.position_ned_m[1] for r, _ in at]
+    # left arm folded more: the vehicle is left of the opening, the line walks right (+east), at most
+    # the vehicle's side lead beside a vehicle that does not move
+    assert shifts[-1] == pytest.approx(geo.side_lead_m, abs=1e-9)
+    assert all(b >= a - 1e-12 for a, b in itertools.pairwise(shifts))
+    walking = [(r, p) for (r, p), s0, s1 in zip(at[1:], shifts, shifts[1:], strict=False) if s1 > s0]
+    assert walking and all(r.position_ned_m[0] - p[0] <= spec.centring_max_lead_m + 1e-9 for r, p in walking)
+    # walked as far as it may, it presses gently: the release's lead, never the push's
+    last_leads = [r.position_ned_m[0] - p[0] for r, p in at[-60:]]
+    assert max(last_leads) == pytest.approx(spec.release_lead_m, abs=1e-6)
+    # the other way round, the other side; arms folded alike leave the line alone
+    mirrored = _held_off_centre(spec, (math.radians(10), math.radians(60)))
+    assert mirrored[-1][0].position_ned_m[1] == pytest.approx(-geo.side_lead_m, abs=1e-9)
+    alike = _held_off_centre(spec, (math.radians(40), math.radians(35)))
+    assert all(r.position_ned_m[1] == 0.0 for r, _ in alike)
+
+
+def test_the_centring_walks_at_most_a_guard_radius_beside_the_leg_and_only_at_an_entrance() -> None:
+    spec = dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), release_hold_s=0.0)
+    geo = entrance_geometry(VehicleParams())
+    followed = _held_off_centre(spec, (math.radians(60), math.radians(10)), t_end_s=10.0, moves=True)
+    assert max(r.position_ned_m[1] for r, _ in followed) == pytest.approx(geo.max_shift_m, abs=1e-9)
+    # deeper than geometry.depth_m past the first fold the walls guide the frame: no walk starts there
+    ref = MissionReference(spec, VehicleParams())
+    ref.begin_legs(0.0, START_NED_M)
+    ref.update(DT_S, np.array([0.8, 0.0, -0.8]), (math.radians(40), math.radians(40)))  # the first fold
+    deep = np.array([0.8 + geo.depth_m + 0.01, 0.0, -0.8])
+    r = ref.update(2 * DT_S, deep, (math.radians(60), math.radians(10)))
+    assert r.position_ned_m[1] == 0.0
+
+
+def test_the_centrings_lengths_come_from_the_vehicle() -> None:
+    v = VehicleParams()
+    geo = entrance_geometry(v)
+    assert geo.side_lead_m == pytest.approx((v.full_width_m - v.folded_width_m) / 2)
+    assert geo.max_shift_m == pytest.approx(v.guard_radius_m)
+    assert geo.depth_m == pytest.approx(v.arm_length_m * math.cos(v.beta_folded_rad) + v.guard_radius_m)
+    assert geo.clear_m == pytest.approx(v.full_width_m)
+    wider = dataclasses.replace(v, full_width_m=0.45, guard_radius_m=0.1)
+    assert entrance_geometry(wider).side_lead_m == pytest.approx((0.45 - v.folded_width_m) / 2)

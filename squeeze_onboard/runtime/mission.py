@@ -183,8 +183,7 @@ class MissionReference:
         self._open_from_m: float | None = None  # vehicle progress where the arms last opened
         self._shift_m = 0.0  # the centring's cross-track shift of the line (+: right of the heading)
         self._shift_rate_m_s = 0.0  # the centring's cross-track rate this step (fed forward)
-        self._centring = False  # the centring acts this step (its lead cap applies)
-        self._centring_lead_m = 0.0  # the centring's lead cap this step
+        self._centring = False  # the centring walks the line this step (its lead cap applies)
         self._release_after_m = 0.0  # the shift fades only once the vehicle is further along than this
         self._clear_since: float | None = None  # arms open past the entrance since then
         self._release_clock = _StallClock()  # folded without progress (the release's hold)
@@ -232,7 +231,7 @@ class MissionReference:
 
     def _max_lead(self) -> float:
         if self._centring:
-            return self._centring_lead_m
+            return self.spec.centring_max_lead_m
         if self._release_state == "moving":
             return self.spec.release_lead_m
         return self.spec.max_lead_m
@@ -322,12 +321,9 @@ class MissionReference:
         way. The line moves at a rate proportional to the asymmetry beyond a dead band (an integral
         action: it stops once both arms fold alike), at most geometry.side_lead_m beside the vehicle and
         geometry.max_shift_m beside the leg, and only within geometry.depth_m of the obstacle's first fold
-        (inside, the walls guide the frame). While it walks the reference leads by at most
-        centring_max_lead_m: pressed on, the near ring's friction on its wall end would hold the frame
-        against any sideways pull, and pushing a frame that cannot go in from where it stands tips it.
-        Once the line has walked as far as it may, the reference presses gently, at the release's lead
-        (held back there, a frame whose folds stay lopsided never tries again: 9 of 96 tuning draws aborted
-        after 15 s without progress; pressed on at the push's full lead, 2 of 96 tipped over).
+        (inside, the walls guide the frame). Meanwhile the reference leads by at most centring_max_lead_m:
+        pressed on, the near ring's friction on its wall end would hold the frame against any sideways
+        pull, and pushing a frame that cannot go in from where it stands tips it.
         """
         spec, geo = self.spec, self.geometry
         self._shift_rate_m_s = 0.0
@@ -340,6 +336,8 @@ class MissionReference:
         excess = abs(asymmetry) - spec.centring_asymmetry_rad
         if excess <= 0.0 or vehicle_progress_m - from_m > geo.depth_m:
             return
+        self._centring = True
+        self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m + spec.centring_max_lead_m))
         side = 1.0 if asymmetry > 0.0 else -1.0
         walked = self._shift_m + side * spec.centring_rate_m_s_rad * excess * dt_s
         # never further beside the vehicle than the side lead (no step back if it already is)
@@ -349,12 +347,6 @@ class MissionReference:
         else:
             walked = max(walked, min(self._shift_m, beside))
         shift = min(max(walked, -geo.max_shift_m), geo.max_shift_m)
-        self._centring = True
-        # walking, the reference stops pressing; walked as far as it may, it presses gently (the release's
-        # lead): a full push on a frame still lopsided tips it
-        lead_m = spec.centring_max_lead_m if shift != self._shift_m else spec.release_lead_m
-        self._centring_lead_m = lead_m
-        self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m + lead_m))
         self._shift_rate_m_s = (shift - self._shift_m) / dt_s
         self._shift_m = shift
         self._release_after_m = max(self._release_after_m, vehicle_progress_m)

@@ -409,9 +409,10 @@ def test_an_off_centre_entrance_walks_the_line_away_from_the_more_folded_arm_wit
     assert all(b >= a - 1e-12 for a, b in itertools.pairwise(shifts))
     walking = [(r, p) for (r, p), s0, s1 in zip(at[1:], shifts, shifts[1:], strict=False) if s1 > s0]
     assert walking and all(r.position_ned_m[0] - p[0] <= spec.centring_max_lead_m + 1e-9 for r, p in walking)
-    # walked as far as it may, it presses gently: the release's lead, never the push's
+    # walked as far as it may with the folds still lopsided, it still does not press: the frame stands
+    # (and the app's no-progress abort ends it safely), where a push tips a frame that cannot go in
     last_leads = [r.position_ned_m[0] - p[0] for r, p in at[-60:]]
-    assert max(last_leads) == pytest.approx(spec.release_lead_m, abs=1e-6)
+    assert max(last_leads) <= spec.centring_max_lead_m + 1e-9
     # the other way round, the other side; arms folded alike leave the line alone
     mirrored = _held_off_centre(spec, (math.radians(10), math.radians(60)))
     assert mirrored[-1][0].position_ned_m[1] == pytest.approx(-geo.side_lead_m, abs=1e-9)

@@ -36,16 +36,16 @@ flights:
   admittance_off: ['mission:admittance="off"']   # quoted: bare off is YAML for false
   geometry_updates_off: ["geometry_updates.enabled=false"]
   # The contact strategy (docs/APP.md, "The contact strategy") is what config/squeeze.yaml and the missions
-  # ship: the admittance engaged on contact and bounded, the push, the release and the exit re-anchoring,
+  # ship: the admittance engaged on contact and bounded, the push, the centring, the release and the exit,
   # PX4's rate integrals capped and its horizontal velocity gain raised, the geometry pushed at 20 Hz.
-  # It was chosen on the first 48 (then 96) tuning draws of the wide envelope (docs/EVALUATION.md, "How
-  # the strategy was chosen"). flights.improvement: overrides on top of the shipped set-up for every
-  # flight of the app's variants (empty: the app as shipped).
+  # It was chosen on the first 96 tuning draws of the wide envelope (docs/EVALUATION.md, "How the contact
+  # strategy was chosen"). flights.improvement: overrides on top of the shipped set-up for every flight of
+  # the app's variants (empty: the app as shipped).
   improvement: []
   improvement_name: "the contact strategy as shipped"
   # The paper's set-up (section V), flown beside the app as variant "paper": the mission's setup: paper
-  # (runtime/mission.PAPER_SETUP: the admittance always on and unbounded, no push, release or exit
-  # re-anchoring), PX4's own tuning and the geometry at 5 Hz one parameter at a time.
+  # (runtime/mission.PAPER_SETUP: the admittance always on and unbounded, no push, centring, release or
+  # exit re-anchoring), PX4's own tuning and the geometry at 5 Hz one parameter at a time.
   paper_setup:
     - 'mission:setup="paper"'
     - "preflight.px4_tuning=[]"

@@ -972,7 +972,7 @@ class MissionTarget(StructuredTarget):
         while t < self.FLY_S:
             t += self.DT_S
             fold = (0.3, 0.1) if folded and t > 1.0 else (0.0, 0.0)
-            r = ref.update(t, pos, fold, np.zeros(3))
+            r = ref.update(t, pos, fold)
             finite("reference position", tuple(r.position_ned_m))
             finite("reference velocity", tuple(r.velocity_ned_m_s))
             finite("reference acceleration", tuple(r.acceleration_ned_m_s2))

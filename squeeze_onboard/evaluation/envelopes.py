@@ -165,18 +165,8 @@ class WideEnvelope:
     )
 
     def __post_init__(self) -> None:
-        for name in (
-            "length_m",
-            "entrance_distance_m",
-            "axis_yaw_deg",
-            "lateral_offset_m",
-            "approach_yaw_deg",
-            "speed_m_s",
-            "friction",
-            "mocap_noise_m",
-            "mocap_latency_s",
-            "narrow_below_folded_m",
-        ):
+        # every drawn quantity has its [low, high] here, but the width (from the vehicle's widths)
+        for name in (*(q for q in DRAW_QUANTITIES if q != "width_m"), "narrow_below_folded_m"):
             low, high = getattr(self, name)
             if high < low:
                 raise ConfigError(f"wide.{name}: [low, high] with high >= low, got [{low}, {high}]")

@@ -46,6 +46,10 @@ SIM_FIRMWARE = {"px4": "px4", "attitude": "px4", "squeeze-firmware": "squeeze"}
 # Below the ephemeral ranges the OSes hand out to port 0 (Linux 32768-60999, macOS and Windows from 49152)
 # and above the well-known and most registered services: the app's port for a simulated flight.
 APP_PORT_RANGE = (20000, 32000)
+# The app's start lost a port to another process between the reservation's release and its own bind:
+# the flight never began (the app exits 1 naming EADDRINUSE), so it is started once more on new ports.
+PORT_TAKEN_TEXT = "Address already in use"
+FLIGHT_START_ATTEMPTS = 2
 APP_PORT_ATTEMPTS = 50
 DEMO_STATE_DIR = "state"  # the app's abort latch, in the demo's output folder
 # Lockstep: the simulation runs this long [s] after the app's run ended (the vehicle settles), then stops:
@@ -262,42 +266,19 @@ def run_demo(
     AbortLatch(out_dir / DEMO_STATE_DIR).clear()
     config = load_app_config(config_path, overrides)
     mode = mode or config.control.mode
-    with reserved_udp_port() as app_port:
-        sim, info = start_sim(
-            world,
-            mode,
-            out_dir,
-            app_port,
-            sim_extra,
-            autopilot=autopilot,
-            px4_dir=px4_dir,
-            lockstep=lockstep,
-            cpus=cpus,
-        )
     t0 = time.monotonic()
-    app_status: int | None = None
-    try:
-        cmd = app_command(config_path, info, world, mode, out_dir, overrides)
-        with (out_dir / "app.log").open("wb") as app_log:
-            app = subprocess.Popen(
-                cmd,
-                cwd=REPO_ROOT,
-                stdout=app_log,
-                stderr=subprocess.STDOUT,
-                env={**os.environ, "PYTHONUNBUFFERED": "1"},
-                preexec_fn=_pinned(cpus),
-            )
-            try:
-                app_status = app.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                log.error("demo: the app did not finish within %.0f s", timeout_s)
-            finally:
-                _stop(app)
-    finally:
-        if lockstep and app_status is not None:  # the simulator ends its own record after the app's
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                sim.wait(STOP_TIMEOUT_S)
-        _stop(sim)
+    for attempt in range(1, FLIGHT_START_ATTEMPTS + 1):
+        app_status = _fly_once(
+            world, mode, config_path, out_dir, overrides, timeout_s, sim_extra, autopilot, px4_dir, lockstep,
+            cpus,
+        )
+        if app_status != 1 or attempt == FLIGHT_START_ATTEMPTS or not _lost_a_port(out_dir):
+            break
+        log.warning("demo: the app lost its port to another process before the flight began (%s): "
+                    "starting the flight again on new ports", PORT_TAKEN_TEXT)
+        # the app that stopped at its start latched its unclean end; nothing flew, the vehicle is the same
+        # fresh simulated one
+        AbortLatch(out_dir / DEMO_STATE_DIR).clear()
     wall_s = time.monotonic() - t0
     flight_logs = sorted(out_dir.glob("flight-*.csv"))
     summary = summarize(
@@ -331,6 +312,68 @@ def run_demo(
             summary["plots"] = []
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True))
     return summary
+
+
+def _fly_once(
+    world: str,
+    mode: str,
+    config_path: Path,
+    out_dir: Path,
+    overrides: list[str],
+    timeout_s: float,
+    sim_extra: list[str] | None,
+    autopilot: str,
+    px4_dir: Path | None,
+    lockstep: bool,
+    cpus: frozenset[int] | None,
+) -> int | None:
+    """Start the simulator (the app's port reserved meanwhile), then the app; wait for the app, stop
+    both; the app's exit status (None: it did not finish within ``timeout_s``)."""
+    with reserved_udp_port() as app_port:
+        sim, info = start_sim(
+            world,
+            mode,
+            out_dir,
+            app_port,
+            sim_extra,
+            autopilot=autopilot,
+            px4_dir=px4_dir,
+            lockstep=lockstep,
+            cpus=cpus,
+        )
+    app_status: int | None = None
+    try:
+        cmd = app_command(config_path, info, world, mode, out_dir, overrides)
+        with (out_dir / "app.log").open("wb") as app_log:
+            app = subprocess.Popen(
+                cmd,
+                cwd=REPO_ROOT,
+                stdout=app_log,
+                stderr=subprocess.STDOUT,
+                env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                preexec_fn=_pinned(cpus),
+            )
+            try:
+                app_status = app.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                log.error("demo: the app did not finish within %.0f s", timeout_s)
+            finally:
+                _stop(app)
+    finally:
+        if lockstep and app_status is not None:  # the simulator ends its own record after the app's
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                sim.wait(STOP_TIMEOUT_S)
+        _stop(sim)
+    return app_status
+
+
+def _lost_a_port(out_dir: Path) -> bool:
+    """The app stopped at its start on a port another process held (its log names EADDRINUSE) before
+    any flight log: nothing flew, so the flight may start again."""
+    log_path = out_dir / "app.log"
+    if any(out_dir.glob("flight-*.csv")) or not log_path.is_file():
+        return False
+    return PORT_TAKEN_TEXT in log_path.read_text(encoding="utf-8", errors="replace")
 
 
 def _read_csv(path: Path) -> dict[str, list[float]]:

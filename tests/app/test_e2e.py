@@ -118,6 +118,36 @@ def test_two_lockstep_flights_with_one_seed_leave_the_same_ground_truth(tmp_path
     assert truths[0] == truths[1]
 
 
+def test_a_flight_whose_app_lost_its_port_before_it_began_is_started_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Between the port's reservation and the app's bind another process can take the port (one flight
+    in ~200 of the wide envelope: "squeeze-onboard run: Address already in use", no flight): the launcher
+    starts that flight again on new ports instead of reporting a flight that never began."""
+    from squeeze_onboard.demo import launcher
+
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: the app cannot share it
+    taken.bind(("127.0.0.1", 0))
+    reservations: list[int] = []
+
+    @contextlib.contextmanager
+    def first_one_taken() -> Iterator[int]:
+        if not reservations:
+            reservations.append(taken.getsockname()[1])
+            yield reservations[-1]
+            return
+        with reserved_udp_port() as port:
+            reservations.append(port)
+            yield port
+
+    monkeypatch.setattr(launcher, "reserved_udp_port", first_one_taken)
+    with taken:
+        s = run_demo(world="open", mode="px4", config_path=CONFIG, out_dir=tmp_path, overrides=[],
+                     timeout_s=FLIGHT_TIMEOUT_S, plots=False, lockstep=True)
+    assert len(reservations) == 2 and reservations[0] != reservations[1]
+    assert s["app_exit_status"] == 0 and s["success"], (tmp_path / "app.log").read_text()[-3000:]
+
+
 @dataclass
 class Run:
     sim: subprocess.Popen[bytes]

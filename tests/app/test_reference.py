@@ -443,3 +443,58 @@ def test_the_centrings_lengths_come_from_the_vehicle() -> None:
     assert geo.clear_m == pytest.approx(v.full_width_m)
     wider = dataclasses.replace(v, full_width_m=0.45, guard_radius_m=0.1)
     assert entrance_geometry(wider).side_lead_m == pytest.approx((0.45 - v.folded_width_m) / 2)
+
+
+def test_a_lopsided_frame_held_where_its_line_cannot_walk_further_steps_back_once_and_comes_in_again() -> None:
+    spec = dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), release_hold_s=1.0)
+    geo = entrance_geometry(VehicleParams())
+    lopsided = (math.radians(60), math.radians(10))
+    ref = MissionReference(spec, VehicleParams())
+    ref.begin_legs(0.0, START_NED_M)
+    pos = START_NED_M.copy()
+    entrance_n = 0.8
+    log = []  # (time, reference, vehicle, folded)
+    stuck = True  # held by friction at the entrance: the vehicle follows nothing there
+    for k in range(1, round(14.0 / DT_S) + 1):
+        t = k * DT_S
+        at = pos[0] >= entrance_n - 1e-9
+        r = ref.update(t, pos, lopsided if at else (0.0, 0.0))
+        log.append((t, r, pos.copy(), at))
+        target = np.asarray(r.position_ned_m, dtype=float)
+        if at and stuck and target[0] < entrance_n - 0.1:
+            stuck = False  # it broke free backwards
+        if at and stuck:
+            continue
+        pos = target.copy()
+        pos[0] = min(pos[0], entrance_n)
+        if pos[0] < entrance_n - 0.05:
+            stuck = True  # the next time it stands at the entrance it is held again
+    held = [(t, r, p) for t, r, p, at in log if at]
+    first_held_t = held[0][0]
+    backs = [(t, r, p) for t, r, p in held if r.position_ned_m[0] < p[0] - 0.1]
+    assert backs, "the reference never stepped back"
+    t_back, r_back, p_back = backs[0]
+    # walked to the side lead beside the vehicle (the line's bound), then held release_hold_s: it steps
+    # back the depth over which a folded guard reaches past a wall end
+    walk_bound_t = next(t for t, r, p in held if r.position_ned_m[1] >= geo.side_lead_m - 1e-9)
+    assert t_back - walk_bound_t == pytest.approx(spec.release_hold_s, abs=2 * DT_S)
+    assert t_back > first_held_t + spec.release_hold_s
+    assert r_back.position_ned_m[0] == pytest.approx(p_back[0] - geo.depth_m, abs=1e-9)
+    assert r_back.velocity_ned_m_s[0] == 0.0
+    # out of contact the vehicle reaches the walked line; it comes in again on it, the shift kept
+    after = [(t, r, p, at) for t, r, p, at in log if t > t_back]
+    again = next(t for t, r, p, at in after if at and p[1] >= geo.side_lead_m - 1e-9)
+    assert all(r.position_ned_m[1] >= geo.side_lead_m - 1e-9 for t, r, p, at in after if t <= again)
+    # lopsided again there (the line may walk on to a guard radius beside the leg): no second step back,
+    # the frame stands without pressing until the app's no-progress abort
+    later = [(r, p) for t, r, p, at in after if at and t > again + 3.0]
+    assert later and all(r.position_ned_m[0] >= p[0] - 0.1 for r, p in later)
+    assert max(r.position_ned_m[0] - p[0] for r, p in later) <= spec.centring_max_lead_m + 1e-9
+
+
+def test_without_the_step_back_a_lopsided_frame_stands_where_it_is() -> None:
+    spec = dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), release_hold_s=1.0,
+                               centring_step_back=False)
+    run = _held_off_centre(spec, (math.radians(60), math.radians(10)), t_end_s=8.0)
+    leads = [r.position_ned_m[0] - p[0] for r, p in run if p[0] >= 0.8]
+    assert min(leads) >= -0.03  # never further back than the centring's own lead cap and a step's slack

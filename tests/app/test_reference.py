@@ -445,7 +445,7 @@ def test_the_centrings_lengths_come_from_the_vehicle() -> None:
     assert entrance_geometry(wider).side_lead_m == pytest.approx((0.45 - v.folded_width_m) / 2)
 
 
-def test_a_lopsided_frame_held_where_its_line_cannot_walk_further_steps_back_once_and_comes_in_again() -> None:
+def test_a_held_lopsided_frame_steps_back_once_and_comes_in_again_on_the_walked_line() -> None:
     spec = dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), release_hold_s=1.0)
     geo = entrance_geometry(VehicleParams())
     lopsided = (math.radians(60), math.radians(10))

@@ -188,6 +188,7 @@ class MissionReference:
         self._walk_bounded = False  # the centring's walk was cut at its bound this step
         self._walk_held_since: float | None = None  # the centring active since its line met its bound
         self._back_to_m: float | None = None  # the step back: the reference waits here (leg progress)
+        self._back_since: float | None = None  # the vehicle back at the step back's point since
         self._stepped_back = False  # this obstacle's step back is used
         self._clear_since: float | None = None  # arms open past the entrance since then
         self._release_clock = _StallClock()  # folded without progress (the release's hold)
@@ -197,6 +198,16 @@ class MissionReference:
     @property
     def phase(self) -> Phase:
         return self._phase
+
+    @property
+    def step_back_to_m(self) -> float | None:
+        """Where along the leg the centring's step back waits for the vehicle (None: not stepping back)."""
+        return self._back_to_m
+
+    @property
+    def line_shift_m(self) -> float:
+        """The centring's cross-track shift of the leg's line (+: right of the heading)."""
+        return self._shift_m
 
     @property
     def goal_ned_m(self) -> np.ndarray:
@@ -295,6 +306,7 @@ class MissionReference:
         self._clear_since = None
         self._walk_held_since = None
         self._back_to_m = None
+        self._back_since = None
         self._stepped_back = False
 
     def _track_obstacle(self, vehicle_progress_m: float, folded: bool) -> None:
@@ -362,7 +374,7 @@ class MissionReference:
         self._release_after_m = max(self._release_after_m, vehicle_progress_m)
         self._clear_since = None
 
-    def _step_back(self, now_s: float, vehicle_progress_m: float, folded: bool) -> None:
+    def _step_back(self, now_s: float, vehicle_progress_m: float, cross_track_m: float, folded: bool) -> None:
         """The centring's step back (centring_step_back): a line walked as far as it may that the frame
         does not follow.
 
@@ -371,14 +383,24 @@ class MissionReference:
         is only reached out of contact. Once the centring has been active with its line at its bound for
         release_hold_s, the reference steps back geometry.depth_m (l cos(beta_f) + r: no guard of a frame
         that far behind where it stood is past a wall end) and waits there until the vehicle has come
-        back to it with its arms open; the leg then runs on from there along the walked line, whose
+        back to it with its arms open, and is on the walked line within geometry.entry_tolerance_m (or
+        has been back there release_hold_s); the leg then runs on from there along the walked line, whose
         shift is kept (it fades only past the entrance). Once per obstacle: a frame lopsided again after
         it stands until the no-progress abort.
         """
         spec = self.spec
         if self._back_to_m is not None:
-            if not folded and vehicle_progress_m <= self._back_to_m + spec.release_progress_m:
-                self._back_to_m = None  # back, arms open: come in again from here
+            back = not folded and vehicle_progress_m <= self._back_to_m + spec.release_progress_m
+            if not back:
+                self._back_since = None
+                return
+            if self._back_since is None:
+                self._back_since = now_s
+            # on the walked line (PX4's loops, wound up while the frame was held, throw it past it when it
+            # frees), or back there release_hold_s: come in again from here
+            on_line = abs(cross_track_m - self._shift_m) <= self.geometry.entry_tolerance_m
+            if on_line or now_s - self._back_since >= spec.release_hold_s:
+                self._back_to_m = self._back_since = None
             return
         if not self._centring:
             self._walk_held_since = None
@@ -554,7 +576,7 @@ class MissionReference:
         self._was_folded = folded
         if not fold_unknown:
             self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
-            self._step_back(now_s, vehicle_progress, folded)
+            self._step_back(now_s, vehicle_progress, cross_track, folded)
         self._advance(now_s, length, vehicle_progress)
         self._release_shift(now_s, step_s, vehicle_progress, folded)
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:

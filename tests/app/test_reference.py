@@ -498,3 +498,56 @@ def test_without_the_step_back_a_lopsided_frame_stands_where_it_is() -> None:
     run = _held_off_centre(spec, (math.radians(60), math.radians(10)), t_end_s=8.0)
     leads = [r.position_ned_m[0] - p[0] for r, p in run if p[0] >= 0.8]
     assert min(leads) >= -0.03  # never further back than the centring's own lead cap and a step's slack
+
+
+def test_the_step_back_comes_in_again_only_on_the_walked_line_or_after_a_hold_there() -> None:
+    spec = dataclasses.replace(_spec(speed_m_s=0.3, lead_m=1.0), release_hold_s=1.0)
+    geo = entrance_geometry(VehicleParams())
+    v = VehicleParams()
+    assert geo.entry_tolerance_m == pytest.approx(v.folded_width_m / 2 - v.arm_length_m)
+    ref = MissionReference(spec, VehicleParams())
+    ref.begin_legs(0.0, START_NED_M)
+    t, pos = 0.0, START_NED_M.copy()
+    while ref.step_back_to_m is None:  # fly to the entrance at 0.8 m and stand there, lopsided
+        t += DT_S
+        at = pos[0] >= 0.8
+        r = ref.update(t, pos, (math.radians(60), math.radians(10)) if at else (0.0, 0.0))
+        if not at:
+            pos = np.asarray(r.position_ned_m, dtype=float).copy()
+            pos[0] = min(pos[0], 0.8)
+        assert t < 10.0
+    back_to, shift = ref.step_back_to_m, ref.line_shift_m
+    assert back_to == pytest.approx(0.8 - geo.depth_m, abs=1e-9)
+    # back at the point with the arms open but thrown past the walked line (PX4's wound-up loops): it waits
+    beside = np.array([back_to, shift + 3 * geo.entry_tolerance_m, -0.8])
+    for _ in range(round(0.5 / DT_S)):
+        t += DT_S
+        r = ref.update(t, beside, (0.0, 0.0))
+        assert r.position_ned_m[0] == back_to and r.velocity_ned_m_s[0] == 0.0
+    # on the line: it comes in again, the line still walked
+    on_line = np.array([back_to, shift + 0.5 * geo.entry_tolerance_m, -0.8])
+    t += DT_S
+    ref.update(t, on_line, (0.0, 0.0))
+    assert ref.step_back_to_m is None and ref.line_shift_m == shift
+    for _ in range(round(0.5 / DT_S)):
+        t += DT_S
+        r = ref.update(t, on_line, (0.0, 0.0))
+    assert r.position_ned_m[0] > back_to
+    # never on the line: it comes in again after release_hold_s back at the point
+    ref2 = MissionReference(spec, VehicleParams())
+    ref2.begin_legs(0.0, START_NED_M)
+    t, pos = 0.0, START_NED_M.copy()
+    while ref2.step_back_to_m is None:
+        t += DT_S
+        at = pos[0] >= 0.8
+        r = ref2.update(t, pos, (math.radians(60), math.radians(10)) if at else (0.0, 0.0))
+        if not at:
+            pos = np.asarray(r.position_ned_m, dtype=float).copy()
+            pos[0] = min(pos[0], 0.8)
+    waited = 0.0
+    while ref2.step_back_to_m is not None:
+        t += DT_S
+        waited += DT_S
+        ref2.update(t, np.array([ref2.step_back_to_m, 0.2, -0.8]), (0.0, 0.0))
+        assert waited < 2.0
+    assert waited == pytest.approx(spec.release_hold_s, abs=2 * DT_S)

@@ -203,7 +203,6 @@ class EntranceGeometry:
     depth_m: float  # l cos(beta_f) + r: this far past the first fold the folded guards are past the wall ends
     max_shift_m: float  # r = W_u / 2 - l: the line walks at most a guard radius beside the leg
     clear_m: float  # W_u: open this far along the leg, the next fold is another obstacle's
-    entry_tolerance_m: float  # W_f / 2 - l: this near an opening's centre the frame folds into any opening
 
 
 def entrance_geometry(params: VehicleParams) -> EntranceGeometry:
@@ -216,10 +215,7 @@ def entrance_geometry(params: VehicleParams) -> EntranceGeometry:
       where its arms first folded, both guards are past the wall ends and the opening's walls guide it;
     * max_shift: a wall end met farther than a guard radius r beside the line is met by the nose guard's
       side: the line never walks farther than r from the leg;
-    * clear: a frame whose arms have been open for its whole unfolded length W_u is clear of the obstacle;
-    * entry tolerance: an opening of width w is met within w/2 - l of its centre (the centring limit) by
-      a frame within W_f/2 - l of it, whatever w beyond the folded width W_f: the centring's step back
-      comes in again only this close to its walked line.
+    * clear: a frame whose arms have been open for its whole unfolded length W_u is clear of the obstacle.
     """
     r, l = params.guard_radius_m, params.arm_length_m
     return EntranceGeometry(
@@ -227,5 +223,4 @@ def entrance_geometry(params: VehicleParams) -> EntranceGeometry:
         depth_m=l * math.cos(params.beta_folded_rad) + r,
         max_shift_m=r,
         clear_m=params.full_width_m,
-        entry_tolerance_m=params.folded_width_m / 2.0 - l,
     )

@@ -870,20 +870,8 @@ class OnboardApp:
             return self._ref
         if self.reference is None or not self.streaming:
             return self._ref if self._ref is not None and self.streaming else None
-        stepping = self.reference.step_back_to_m is not None
         self._ref = self.reference.update(now, pose.position_ned_m, fold_rad, fold_unknown=fold_unknown)
-        if (self.reference.step_back_to_m is not None) != stepping:
-            self._log_step_back(self._ref)
         return self._ref
-
-    def _log_step_back(self, ref: Reference) -> None:
-        """The centring's step back began or ended (runtime/mission.py): a line the journal can show."""
-        back_to, shift = self.reference.step_back_to_m, self.reference.line_shift_m
-        if back_to is not None:
-            log.info("leg %d: held lopsided at an entrance with the line walked %+.3f m: stepping back to "
-                     "%.2f m along the leg", ref.leg_index, shift, back_to)
-        else:
-            log.info("leg %d: back on the line walked %+.3f m: coming in again", ref.leg_index, shift)
 
     def _send_setpoint(self, sp: Setpoint, now: float) -> bool:
         """Send one setpoint, only if every input it came from is within its age limit right now."""

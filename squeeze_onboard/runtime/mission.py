@@ -185,11 +185,6 @@ class MissionReference:
         self._shift_rate_m_s = 0.0  # the centring's cross-track rate this step (fed forward)
         self._centring = False  # the centring walks the line this step (its lead cap applies)
         self._release_after_m = 0.0  # the shift fades only once the vehicle is further along than this
-        self._walk_bounded = False  # the centring's walk was cut at its bound this step
-        self._walk_held_since: float | None = None  # the centring active since its line met its bound
-        self._back_to_m: float | None = None  # the step back: the reference waits here (leg progress)
-        self._back_since: float | None = None  # the vehicle back at the step back's point since
-        self._stepped_back = False  # this obstacle's step back is used
         self._clear_since: float | None = None  # arms open past the entrance since then
         self._release_clock = _StallClock()  # folded without progress (the release's hold)
         # the release: "held" once the folded frame stood release_hold_s, "moving" once it then moves again
@@ -198,16 +193,6 @@ class MissionReference:
     @property
     def phase(self) -> Phase:
         return self._phase
-
-    @property
-    def step_back_to_m(self) -> float | None:
-        """Where along the leg the centring's step back waits for the vehicle (None: not stepping back)."""
-        return self._back_to_m
-
-    @property
-    def line_shift_m(self) -> float:
-        """The centring's cross-track shift of the leg's line (+: right of the heading)."""
-        return self._shift_m
 
     @property
     def goal_ned_m(self) -> np.ndarray:
@@ -304,10 +289,6 @@ class MissionReference:
         self._centring = False
         self._release_after_m = 0.0
         self._clear_since = None
-        self._walk_held_since = None
-        self._back_to_m = None
-        self._back_since = None
-        self._stepped_back = False
 
     def _track_obstacle(self, vehicle_progress_m: float, folded: bool) -> None:
         """Where the arms first folded at the current obstacle (its entrance) and last opened: a fold after
@@ -321,7 +302,6 @@ class MissionReference:
         next_obstacle = opened_m is not None and vehicle_progress_m - opened_m >= self.geometry.clear_m
         if self._obstacle_from_m is None or next_obstacle:
             self._obstacle_from_m = vehicle_progress_m
-            self._stepped_back = False
         self._open_from_m = None
 
     def _centre_on_folds(
@@ -348,7 +328,6 @@ class MissionReference:
         spec, geo = self.spec, self.geometry
         self._shift_rate_m_s = 0.0
         self._centring = False
-        self._walk_bounded = False
         from_m = self._obstacle_from_m
         off = spec.centring_rate_m_s_rad <= 0.0 or dt_s <= 0.0 or self._phase != "leg"
         if off or not folded or from_m is None or fold_rad is None:
@@ -360,7 +339,7 @@ class MissionReference:
         self._centring = True
         self._progress_m = min(self._progress_m, max(0.0, vehicle_progress_m + spec.centring_max_lead_m))
         side = 1.0 if asymmetry > 0.0 else -1.0
-        walked = free = self._shift_m + side * spec.centring_rate_m_s_rad * excess * dt_s
+        walked = self._shift_m + side * spec.centring_rate_m_s_rad * excess * dt_s
         # never further beside the vehicle than the side lead (no step back if it already is)
         beside = cross_track_m + side * geo.side_lead_m
         if side > 0.0:
@@ -368,52 +347,10 @@ class MissionReference:
         else:
             walked = max(walked, min(self._shift_m, beside))
         shift = min(max(walked, -geo.max_shift_m), geo.max_shift_m)
-        self._walk_bounded = shift != free
         self._shift_rate_m_s = (shift - self._shift_m) / dt_s
         self._shift_m = shift
         self._release_after_m = max(self._release_after_m, vehicle_progress_m)
         self._clear_since = None
-
-    def _step_back(self, now_s: float, vehicle_progress_m: float, cross_track_m: float, folded: bool) -> None:
-        """The centring's step back (centring_step_back): a line walked as far as it may that the frame
-        does not follow.
-
-        Pressed on its wall end, a lopsided frame's guards hold it by friction against the position loop's
-        sideways pull (a few centimetres of error ask PX4 for a few tenths of a m/s^2), so the walked line
-        is only reached out of contact. Once the centring has been active with its line at its bound for
-        release_hold_s, the reference steps back geometry.depth_m (l cos(beta_f) + r: no guard of a frame
-        that far behind where it stood is past a wall end) and waits there until the vehicle has come
-        back to it with its arms open, and is on the walked line within geometry.entry_tolerance_m (or
-        has been back there release_hold_s); the leg then runs on from there along the walked line, whose
-        shift is kept (it fades only past the entrance). Once per obstacle: a frame lopsided again after
-        it stands until the no-progress abort.
-        """
-        spec = self.spec
-        if self._back_to_m is not None:
-            back = not folded and vehicle_progress_m <= self._back_to_m + spec.release_progress_m
-            if not back:
-                self._back_since = None
-                return
-            if self._back_since is None:
-                self._back_since = now_s
-            # on the walked line (PX4's loops, wound up while the frame was held, throw it past it when it
-            # frees), or back there release_hold_s: come in again from here
-            on_line = abs(cross_track_m - self._shift_m) <= self.geometry.entry_tolerance_m
-            if on_line or now_s - self._back_since >= spec.release_hold_s:
-                self._back_to_m = self._back_since = None
-            return
-        if not self._centring:
-            self._walk_held_since = None
-            return
-        if self._walk_held_since is None:
-            if not self._walk_bounded:
-                return
-            self._walk_held_since = now_s  # the line has walked as far as it may
-        held = now_s - self._walk_held_since >= spec.release_hold_s > 0.0
-        if held and spec.centring_step_back and not self._stepped_back:
-            self._stepped_back = True
-            self._walk_held_since = None
-            self._back_to_m = max(0.0, vehicle_progress_m - self.geometry.depth_m)
 
     def _release_shift(self, now_s: float, dt_s: float, vehicle_progress_m: float, folded: bool) -> None:
         """Once the vehicle is past the entrance with its arms open for contact_hold_s, the shift fades."""
@@ -474,9 +411,6 @@ class MissionReference:
         """One step of the gated trapezoid: speed, then position by exactly speed times the step."""
         dt = 0.0 if self._last_s is None else max(0.0, now_s - self._last_s)
         self._last_s = now_s
-        if self._back_to_m is not None:  # the step back: the reference waits at its point, at rest
-            self._progress_m, self._speed_m_s, self._accel_m_s2 = self._back_to_m, 0.0, 0.0
-            return
         if dt <= 0.0:
             return
         accel = self.spec.accel_limit_m_s2
@@ -576,7 +510,6 @@ class MissionReference:
         self._was_folded = folded
         if not fold_unknown:
             self._centre_on_folds(step_s, vehicle_progress, cross_track, fold_rad, folded)
-            self._step_back(now_s, vehicle_progress, cross_track, folded)
         self._advance(now_s, length, vehicle_progress)
         self._release_shift(now_s, step_s, vehicle_progress, folded)
         if length < MIN_LEG_LENGTH_M or self._progress_m >= length:

@@ -760,14 +760,6 @@ class MissionSpec:
         "behind it): pressed on, the near guard's friction on its wall end holds the frame against any "
         "sideways pull of PX4's position loop",
     )
-    centring_step_back: bool = field_spec(
-        True,
-        doc="the centring's step back: a lopsided frame whose line has walked as far as it may for "
-        "release_hold_s is held by its guards' friction on the walls against the sideways pull; the "
-        "reference steps back l cos(beta_f) + r (model.entrance_geometry's depth) along the leg, waits "
-        "there until the arms are open, and comes in again on the walked line, once per obstacle (false: "
-        "the frame stands until the no-progress abort)",
-    )
     centring_release_s: float = field_spec(
         1.0,
         unit="s",

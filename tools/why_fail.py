@@ -58,7 +58,7 @@ import re
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -86,7 +86,7 @@ from squeeze_onboard.sim_config import load_sim_config, load_vehicle  # noqa: E4
 
 DRAWS = "tuning"  # the only set this tool reads or flies (docs/EVALUATION.md, "Tuning and held-out draws")
 MODE = "px4"
-ENTRANCE_DEPTH_M = 0.1  # "at the entrance": within the app's retry_max_depth_m (0.1 m) past the entrance
+ENTRANCE_DEPTH_M = 0.1  # "at the entrance": within 0.1 m of it along the axis (the classes' boundary)
 EXIT_WINDOW_M = 0.3  # the exit's dynamics: the first 0.3 m past the exit (the issue's window)
 FOLDED_RAD = math.radians(8.0)  # a fold this far from 90 deg is contact (the app's contact_fold_rad)
 EXIT_BEFORE_SAMPLES = 125  # the height before the exit: the median over the 0.5 s before (the 4 ms truth)
@@ -126,7 +126,6 @@ CLASSES = (
 )
 ABORT_RE = re.compile(r"ERROR squeeze_onboard\.runtime\.app: abort: (?P<reason>.*?)(; backing out|; landing)")
 CRASH_RE = re.compile(r"CRITICAL squeeze_onboard\.runtime\.app: crashed: (?P<reason>.*?): killing the motors")
-RETRY_RE = re.compile(r"runtime\.app: leg \d+: (?P<why>.*?): backing off .* \(retry (?P<n>\d+) of \d+\)")
 LOG_TIME_RE = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) ")
 
 
@@ -158,7 +157,6 @@ class Flight:
     abort_reason: str = ""
     abort_t_s: float | None = None  # simulation time
     crash_reason: str = ""
-    retries: list[str] = field(default_factory=list)
     max_tilt_deg: float = math.nan
     tilt_over_limit_t_s: float | None = None  # first time past the abort limit (simulation time)
     tilt_over_limit_s_m: float | None = None  # along the axis from the entrance, then
@@ -223,8 +221,8 @@ def tilt_deg(g: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _log_events(app_log: Path) -> dict[str, Any]:
-    """Abort and crash reasons, retries, and the wall-clock times of the abort and of the app's start."""
-    events: dict[str, Any] = {"abort": "", "crash": "", "retries": [], "abort_wall": None}
+    """Abort and crash reasons, and the wall-clock time of the abort."""
+    events: dict[str, Any] = {"abort": "", "crash": "", "abort_wall": None}
     if not app_log.exists():
         return events
     for line in app_log.read_text(encoding="utf-8", errors="replace").splitlines():
@@ -234,10 +232,6 @@ def _log_events(app_log: Path) -> dict[str, Any]:
                 events["abort_wall"] = t[1]
         elif m := CRASH_RE.search(line):
             events["crash"] = events["crash"] or m["reason"]
-        elif m := RETRY_RE.search(line):
-            why = m["why"]
-            cause = "wedge" if "wedged" in why else "hook"
-            events["retries"].append(cause)
     return events
 
 
@@ -324,7 +318,7 @@ def analyse(
     g = read_csv_columns(Path(truth))
     work = Path(truth).parent
     events = _log_events(work / "app.log")
-    f.abort_reason, f.crash_reason, f.retries = events["abort"], events["crash"], events["retries"]
+    f.abort_reason, f.crash_reason = events["abort"], events["crash"]
     fl = read_csv_columns(Path(flight_log)) if flight_log and Path(flight_log).exists() else {}
     if f.abort_reason and fl:
         f.abort_t_s = _abort_time_s(fl, g, 0.5 * (float(g["north_m"][0]) + float(entrance[0])))
@@ -654,7 +648,6 @@ def _brief(f: Flight) -> dict[str, Any]:
         "exit_max_tilt_deg": round(f.exit_max_tilt_deg, 1) if math.isfinite(f.exit_max_tilt_deg) else None,
         "height_loss_m": round(f.height_loss_m, 3) if math.isfinite(f.height_loss_m) else None,
         "final_error_m": round(f.final_error_m, 3) if math.isfinite(f.final_error_m) else None,
-        "retries": f.retries,
         "abort": f.abort_reason,
         "crash": f.crash_reason,
         "wedge_at_s_m": round(f.wedge_s_m, 3) if math.isfinite(f.wedge_s_m) else None,
@@ -711,7 +704,7 @@ def print_table(summary: dict[str, Any], flights: Sequence[Flight]) -> None:
     print()
     print(
         f"{'draw':>4s} {'world':10s} {'class':28s} {'width':>6s} {'off':>7s} {'lim':>6s} {'dyaw':>6s} "
-        f"{'v':>5s} {'stall':>5s} {'tilt':>5s} {'retries':18s} pilot"
+        f"{'v':>5s} {'stall':>5s} {'tilt':>5s} pilot"
     )
     for f in flights:
         lim = f"{f.centring_limit_m:6.3f}" if f.centring_limit_m is not None else "     -"
@@ -730,7 +723,7 @@ def print_table(summary: dict[str, Any], flights: Sequence[Flight]) -> None:
             f"{f.index:4d} {f.world:10s} {f.klass:28s} {f.draw['width_m']:6.3f} "
             f"{f.offset_across_m:+7.3f} {lim} "
             f"{f.relative_yaw_deg:+6.1f} {f.draw['speed_m_s']:5.2f} {f.stall_s:5.1f} {f.max_tilt_deg:5.1f} "
-            f"{','.join(f.retries)[:18]:18s} {pilot}"
+            f"{pilot}"
         )
 
 
@@ -858,7 +851,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     overrides = eval_overrides(args.flights, args.variant) + list(args.settings)
     if args.trace is not None and not args.trace.isdigit():
-        print_trace(Path(args.trace), *args.between, max(1, args.every))
+        print_trace(Path(args.trace), args.between[0], args.between[1], max(1, args.every))
         return 0
     if args.fly:
         argv_eval = ["--mode", "full", "--only", "envelope_wide", "--results", str(args.results)]
@@ -879,7 +872,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if int(args.trace) not in by_index:
             print(f"--trace {args.trace}: not among the first {args.flights} draws", file=sys.stderr)
             return 2
-        print_trace(store.work_dir(by_index[int(args.trace)].job), *args.between, max(1, args.every))
+        work_dir = store.work_dir(by_index[int(args.trace)].job)
+        print_trace(work_dir, args.between[0], args.between[1], max(1, args.every))
         return 0
     flights = []
     for trial in trials:

@@ -10,7 +10,9 @@
 * ``BackOut``: the reference of a safe abort: back along the leg's approach, at ``back_out_speed_m_s``
   and at most ``back_out_lead_m`` ahead of the vehicle,
   to ``clearance_m`` before where the arms first folded on this leg (or to the leg's start), hover
-  ``back_out_hover_s`` there; the app then lands.
+  ``back_out_hover_s`` there; the app then lands. A frame held where it is (an obstacle's walls hold it
+  by friction) is lowered on the same leash to the floor first: PX4's Land would take it for landed in
+  the air (commanded down and not moving) and disarm it.
 
 Limits of 0 in ``AbortParams`` are derived from the vehicle (``AbortLimits.from_params``).
 """
@@ -180,7 +182,16 @@ class BackOut:
     along the line: a frame held where it is (an arm caught on a wall end: the arms fold only one way)
     is not pulled by a reference running on ahead, which once broke it free at 1.67 m/s into the floor
     (tools/why_fail.py, tuning draw 25). Held without progress (``no_progress_m``) for ``back_out_held_s``
-    it gives up: done, ``gave_up`` set, and the app lands where the vehicle is."""
+    it is ``held``: with the floor known (``floor_down_m``, the take-off's NED down) the reference then
+    lowers it where it stands, at most ``back_out_lead_m`` below it and at ``back_out_speed_m_s`` with no
+    vertical feed-forward, until it is within that leash of the floor (done: the app lands it there).
+
+    Why not PX4's Land at once: a frame held in an opening does not move when commanded down, which is
+    PX4's test of ground contact; its land detector declares it landed and PX4 disarms it in the air
+    (tuning draw 134 of the wide envelope: held at 0.7 m, disarmed, dropped). On a leash PX4 is never
+    asked to descend faster than the frame does, and the frame slides down the walls as its thrust is
+    eased. Held also while lowered (``back_out_held_s`` without ``no_progress_m`` down), or without a
+    floor, it gives up: done, ``gave_up`` set, and the app lands where the vehicle is."""
 
     def __init__(
         self,
@@ -190,6 +201,7 @@ class BackOut:
         heading_rad: float,
         leg_index: int,
         limits: AbortLimits,
+        floor_down_m: float | None = None,
     ) -> None:
         self._from = np.asarray(from_ned_m, dtype=float).copy()
         self.hover_point_ned_m = np.asarray(to_ned_m, dtype=float).copy()
@@ -204,22 +216,34 @@ class BackOut:
         self._arrived_s: float | None = None if self._length_m > 0.0 else now_s
         self._best_m = 0.0  # the vehicle's best progress, and since when it has not bettered it
         self._best_since_s = now_s
+        self._floor_down_m = floor_down_m
+        self.held = False  # held where it is: lowered on the leash (or, without a floor, given up)
+        self._down_m: float | None = None  # the lowering reference's NED down
+        self._lowered = False
         self.gave_up = False
 
     def done(self, now_s: float) -> bool:
-        if self.gave_up:
+        if self.gave_up or self._lowered:
             return True
         return self._arrived_s is not None and now_s - self._arrived_s >= self._limits.back_out_hover_s
 
     def update(self, now_s: float, position_ned_m: tuple[float, float, float]) -> Reference:
         lim = self._limits
+        dt = max(0.0, now_s - self._last_s)
+        self._last_s = now_s
+        if self.held:
+            return self._lower(now_s, dt, position_ned_m)
         vehicle_m = float(self._direction @ (np.asarray(position_ned_m, dtype=float) - self._from))
         if vehicle_m > self._best_m + lim.no_progress_m:
             self._best_m, self._best_since_s = vehicle_m, now_s
         elif self._arrived_s is None and now_s - self._best_since_s >= lim.back_out_held_s:
-            self.gave_up = True
-        dt = max(0.0, now_s - self._last_s)
-        self._last_s = now_s
+            self.held = True
+            if self._floor_down_m is None:
+                self.gave_up = True
+            else:
+                self._down_m = position_ned_m[2]
+                self._best_m, self._best_since_s = position_ned_m[2], now_s
+                return self._lower(now_s, 0.0, position_ned_m)
         free_m = min(self._along_m + lim.back_out_speed_m_s * dt, self._length_m)
         self._along_m = max(self._along_m, min(free_m, vehicle_m + lim.back_out_lead_m))
         leashed = self._along_m < free_m  # held back by the vehicle: no feed-forward speed either
@@ -232,6 +256,32 @@ class BackOut:
             now_s,
             (float(pos[0]), float(pos[1]), float(pos[2])),
             (float(vel[0]), float(vel[1]), float(vel[2])),
+            self._heading,
+            "hover",
+            self._leg,
+            False,
+        )
+
+
+    def _lower(self, now_s: float, dt: float, position_ned_m: tuple[float, float, float]) -> Reference:
+        """Held: the reference stays where the back-out's leash left it along the line and goes down at
+        back_out_speed_m_s, never more than back_out_lead_m below the vehicle nor below the floor."""
+        lim, floor, previous = self._limits, self._floor_down_m, self._down_m
+        assert floor is not None and previous is not None
+        vehicle_d = position_ned_m[2]
+        if vehicle_d > self._best_m + lim.no_progress_m:
+            self._best_m, self._best_since_s = vehicle_d, now_s
+        elif not self._lowered and now_s - self._best_since_s >= lim.back_out_held_s:
+            self.gave_up = True  # held on the way down too: PX4's Land where it is, the last resort
+        lowered = min(previous + lim.back_out_speed_m_s * dt, vehicle_d + lim.back_out_lead_m, floor)
+        self._down_m = down = max(lowered, previous)  # the leash never pulls it back up
+        if vehicle_d >= floor - lim.back_out_lead_m:
+            self._lowered = True  # within the leash of the floor: PX4 lands it from there
+        pos = self._from + self._direction * self._along_m
+        return Reference(
+            now_s,
+            (float(pos[0]), float(pos[1]), down),
+            (0.0, 0.0, 0.0),
             self._heading,
             "hover",
             self._leg,

@@ -983,7 +983,9 @@ class OnboardApp:
         clearance = self.abort_limits.clearance_m
         to = back_out_point(start, direction, self._first_fold_progress_m, progress, clearance)
         to[2] = position[2]  # back out at the height flown
-        self.back_out = BackOut(now, position, to, ref.heading_rad, ref.leg_index, self.abort_limits)
+        self.back_out = BackOut(
+            now, position, to, ref.heading_rad, ref.leg_index, self.abort_limits, self._ground_down_m
+        )
         log.error(
             "abort: %s; backing out %.2f m along the approach to hover at (%.2f, %.2f, %.2f) NED, then land",
             reason, float(np.linalg.norm(to - position)), *to,
@@ -992,13 +994,20 @@ class OnboardApp:
 
     async def _land_after_abort(self) -> None:
         """Wait for the back-out (if any) to reach its hover point and hover, then land there."""
+        told = False
         while self.back_out is not None and self.streaming and not self.back_out.done(self.clock()):
+            if self.back_out.held and not told:
+                told = True
+                lim = self.abort_limits
+                log.error("abort: the back-out made no progress for %.0f s (held): lowering the vehicle "
+                          "where it is on a %.2f m leash to the floor, then land",
+                          lim.back_out_held_s, lim.back_out_lead_m)
             await asyncio.sleep(MISSION_POLL_S)
         if not self.streaming:
             return  # another failsafe took over meanwhile
         if self.back_out is not None and self.back_out.gave_up:
-            log.error("abort: the back-out made no progress for %.0f s (held); landing where the vehicle is",
-                      self.abort_limits.back_out_held_s)
+            log.error("abort: the back-out made no progress for %.0f s (held%s); landing where it is",
+                      self.abort_limits.back_out_held_s, ", also while lowered" if told else "")
         self.streaming = False
         try:
             await self._mavsdk_action("land")

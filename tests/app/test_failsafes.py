@@ -515,3 +515,36 @@ def test_an_autopilot_that_disarms_in_flight_is_an_abort_never_re_armed(tmp_path
     assert _latch(tmp_path)["reason"] == f.app.mission_result
     assert len(px4_arms := f.px4.commands(mavlink.MAV_CMD_COMPONENT_ARM_DISARM)) == seen["arms"], px4_arms
     assert len(_mode_commands(f.px4)) == seen["modes"]
+
+
+def test_a_held_back_out_lowers_the_vehicle_on_its_leash_to_the_floor_before_the_landing() -> None:
+    """Tuning draw 134 of the wide envelope: held at an entrance 0.7 m up, PX4's Land took the frame for
+    landed (commanded down, not moving) and disarmed it in the air. Held, the back-out lowers it itself."""
+    lim = _limits(back_out_held_s=1.0)
+    floor = -0.065  # NED down of the take-off pose
+    dt = 0.01
+
+    def fly(sticks: bool) -> tuple[BackOut, list[tuple[float, float, float]]]:
+        back = BackOut(0.0, np.array([0.0, 0.0, -0.8]), np.array([-1.0, 0.0, -0.8]), 0.0, 0, lim, floor)
+        down, rows = -0.8, []
+        for k in range(1, 3000):
+            ref = back.update(k * dt, (0.0, 0.0, down))  # held along the line: never moves north or south
+            rows.append((down, ref.position_ned_m[2], ref.velocity_ned_m_s[2]))
+            if not sticks and back.held:
+                down = min(ref.position_ned_m[2], down + 0.1 * dt)  # slides down the walls, slower
+            if back.done(k * dt):
+                break
+        return back, rows
+
+    back, rows = fly(sticks=False)
+    assert back.held and back.done(0.0) and not back.gave_up
+    lowering = [(d, ref_d, v) for d, ref_d, v in rows if ref_d > -0.8 + 1e-12]
+    assert lowering, "never lowered"
+    # never more than the leash below the vehicle, never below the floor, no descent fed forward to PX4
+    assert all(ref_d - d <= lim.back_out_lead_m + 1e-9 for d, ref_d, _ in lowering)
+    assert all(ref_d <= floor and v == 0.0 for _, ref_d, v in lowering)
+    assert rows[-1][0] >= floor - lim.back_out_lead_m  # done once within a leash of the floor
+    # held by the walls on the way down too: PX4's Land where it is, the last resort
+    stuck, rows = fly(sticks=True)
+    assert stuck.held and stuck.gave_up
+    assert max(ref_d for _, ref_d, _ in rows) <= -0.8 + lim.back_out_lead_m + 1e-9

@@ -216,7 +216,7 @@ abort:  # When the app gives up on a mission in flight and how it gets clear (ru
   back_out_hover_s: 1  # [s] hover at the back-out point before landing there
   # [m] the back-out reference runs at most this far ahead of the vehicle: a frame held by a wall end is not pulled free (it broke free at 1.67 m/s into the floor)
   back_out_lead_m: 0.1
-  # [s] a back-out that moves the vehicle less than no_progress_m in this long is held (wedged in the entrance at a 30-39 deg tilt, in the narrow-passage fault): the vehicle lands where it is
+  # [s] a back-out that moves the vehicle less than no_progress_m in this long is held (wedged in the entrance at a 30-39 deg tilt, in the narrow-passage fault): the vehicle is lowered where it is on the back_out_lead_m leash to the floor, then lands (PX4's Land would take the held frame for landed in the air and disarm it); held that long on the way down too, it lands where it is
   back_out_held_s: 3
   crash_tilt_deg: 0  # [deg] 0: max_tilt's value; tilt of a crashed frame
   # [m] 0: the unfolded frame's half span: a CG this low over the take-off point at crash tilt is on the ground

@@ -484,7 +484,9 @@ class AbortParams:
         min=0.1,
         max=60.0,
         doc="a back-out that moves the vehicle less than no_progress_m in this long is held (wedged in "
-        "the entrance at a 30-39 deg tilt, in the narrow-passage fault): the vehicle lands where it is",
+        "the entrance at a 30-39 deg tilt, in the narrow-passage fault): the vehicle is lowered where it "
+        "is on the back_out_lead_m leash to the floor, then lands (PX4's Land would take the held frame "
+        "for landed in the air and disarm it); held that long on the way down too, it lands where it is",
     )
     crash_tilt_rad: float = field_spec(
         0.0, unit="rad", degrees=True, min=0.0, max=180.0, doc="0: max_tilt's value; tilt of a crashed frame"

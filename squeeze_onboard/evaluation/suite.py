@@ -55,6 +55,10 @@ EXPERIMENTS: tuple[str, ...] = (
 # The randomised experiments: they draw from a named draw set (envelopes.DrawSets); the held-out set
 # flies these only (every other experiment is a fixed set-up or a sweep: tuning tools).
 DRAW_EXPERIMENTS: tuple[str, ...] = ("envelope_nominal", "envelope_wide", "envelope_narrow")
+# Fixed set-ups flown on seeds of a draw set when one other than the tuning set is named: the calibrated
+# simulator's comparison (issue 25: its target is reported on held-out seeds). On the tuning set they keep
+# seeds 0, 1, 2 (and their keys); on another set its seed + 0, 1, 2, the job naming the set.
+SEEDED_EXPERIMENTS: tuple[str, ...] = ("improvement",)
 QUICK_EXPERIMENTS: tuple[str, ...] = (
     "paper_flights",
     "rigid",
@@ -164,11 +168,12 @@ def build_suite(
     unknown = [e for e in selected if e not in EXPERIMENTS]
     if unknown:
         raise SuiteError(f"unknown experiment {unknown[0]!r} (expected one of: {', '.join(EXPERIMENTS)})")
-    fixed = [e for e in selected if e not in DRAW_EXPERIMENTS]
+    fixed = [e for e in selected if e not in DRAW_EXPERIMENTS + SEEDED_EXPERIMENTS]
     if draws != "tuning" and fixed:
+        drawn = ", ".join((*DRAW_EXPERIMENTS, *SEEDED_EXPERIMENTS))
         raise SuiteError(
             f"experiment {fixed[0]!r} is not drawn from a draw set: it flies the tuning seed only, so it "
-            f"cannot fly on the {draws!r} draws (those fly {', '.join(DRAW_EXPERIMENTS)})"
+            f"cannot fly on the {draws!r} draws (those fly {drawn})"
         )
     f = params.flights
     seeds = range(f.seeds_quick if mode == "quick" else f.seeds_full)
@@ -222,15 +227,14 @@ def build_suite(
                 )
         elif exp == "improvement":
             sim_cal = f.improvement_sim
+            base = 0 if draws == "tuning" else draw_seed(params, draws)
+            opts: dict[str, OptionValue] | None = None if draws == "tuning" else {DRAWS_OPTION: draws}
             for name, world in worlds.items():
                 for s in seeds:
-                    paper = _flight(params, world, s, app=f.paper_setup, sim=sim_cal)
+                    paper = _flight(params, world, base + s, app=f.paper_setup, sim=sim_cal, options=opts)
+                    improved = _flight(params, world, base + s, app=f.improvement, sim=sim_cal, options=opts)
                     add(Trial(exp, f"{name}/paper", paper))
-                    add(
-                        Trial(
-                            exp, f"{name}/improved", _flight(params, world, s, app=f.improvement, sim=sim_cal)
-                        )
-                    )
+                    add(Trial(exp, f"{name}/improved", improved))
         elif exp == "envelope_nominal":
             trials += _nominal_trials(params, mode, draws)
         elif exp == "envelope_wide":

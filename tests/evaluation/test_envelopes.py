@@ -268,3 +268,23 @@ def test_a_record_names_its_draw_set_and_seed(params) -> None:
     back = FlightRecord.from_json(text)
     assert job_draw_set(back.job) == "heldout" and back.job.seed == params.draws.heldout.seed
     assert json.loads(text)["job"]["options"] == [["draws", "heldout"], ["envelope", "wide"]]
+
+
+def test_the_calibrated_simulators_comparison_flies_held_out_seeds_when_asked(params) -> None:
+    from squeeze_onboard.evaluation.suite import draw_seed
+
+    tuning = build_suite(params, "full", ["improvement"])
+    heldout = build_suite(params, "full", ["improvement"], "heldout")
+    assert len(tuning) == len(heldout) > 0
+    # on the tuning set the seeds 0, 1, 2 and no option (the stored records keep their keys); on the
+    # held-out set that set's seeds, each job naming it
+    assert {t.job.seed for t in tuning} == set(range(params.flights.seeds_full))
+    assert all(t.job.options == () for t in tuning)
+    base = draw_seed(params, "heldout")
+    assert {t.job.seed for t in heldout} == {base + s for s in range(params.flights.seeds_full)}
+    assert all(job_draw_set(t.job) == "heldout" for t in heldout)
+    assert not {t.job.key for t in tuning} & {t.job.key for t in heldout}
+    # the same worlds, set-ups and calibrated simulator, only the seeds differ
+    strip = lambda t: (t.variant, t.job.world, t.job.app_overrides, t.job.sim_overrides)  # noqa: E731
+    assert sorted(map(strip, tuning)) == sorted(map(strip, heldout))
+    assert all(t.job.sim_overrides == tuple(params.flights.improvement_sim) for t in heldout)

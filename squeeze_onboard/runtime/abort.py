@@ -262,7 +262,6 @@ class BackOut:
             False,
         )
 
-
     def _lower(self, now_s: float, dt: float, position_ned_m: tuple[float, float, float]) -> Reference:
         """Held: the reference stays where the back-out's leash left it along the line and goes down at
         back_out_speed_m_s, never more than back_out_lead_m below the vehicle nor below the floor."""

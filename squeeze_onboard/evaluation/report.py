@@ -421,7 +421,8 @@ def draws_header(params: EvaluationParams, draws: str) -> str:
         return (
             f"**Draw set: held-out (seed {seed}).** These randomised draws are flown once, for this report, "
             "after each change was adopted on the tuning draws; no decision may be taken on them. Only the "
-            "randomised experiments fly on them."
+            "randomised experiments fly on them, and the calibrated simulator's comparison (\"the app's "
+            "improvement\") on the set's seeds."
         )
     return (
         f"Draw set: tuning (seed {seed}): the draws changes are judged on (in-sample); the held-out "

@@ -28,6 +28,9 @@ FloatArray = NDArray[np.float64]
 # PX4 ControlAllocationSequentialDesaturation::MINIMUM_YAW_MARGIN: yaw may use 15 % above full scale.
 MINIMUM_YAW_MARGIN = 0.15
 _SMALL = 1e-3  # PX4 treats |mix| below this as "no authority" when counting rotors for the scale
+# PX4 computeDesaturationGain: an actuator whose entry in the desaturation direction is below this does
+# not set the gain ("weak effectiveness": it would ask for a large one)
+DESATURATION_MIN_EFFECTIVENESS = 0.2
 _EPS = 1.1920929e-07  # FLT_EPSILON, where PX4 compares against it
 # PX4 ControlAllocator: torque_setpoint_achieved while |unallocated torque|^2 is below this (normalised).
 TORQUE_ACHIEVED_NORM_SQ = 1e-6
@@ -147,7 +150,7 @@ def _gain(direction: FloatArray, u: FloatArray, lo: FloatArray, hi: FloatArray) 
     k_max = 0.0
     # on floats: the same arithmetic as on the arrays' elements, without a numpy scalar per operation
     for d, ui, lo_i, hi_i in zip(direction.tolist(), u.tolist(), lo.tolist(), hi.tolist(), strict=True):
-        if abs(d) < _EPS:
+        if abs(d) < DESATURATION_MIN_EFFECTIVENESS:
             continue
         if ui < lo_i:
             k = (lo_i - ui) / d

@@ -105,11 +105,11 @@ class MockAutopilot:
         self._links = MavlinkLinks()
         self._sensors = SimulatedSensors(params, seed, start_time_s)
         self._estimator = Estimator(params, start_time_s)
-        self._allocation = ControlAllocationModule(params, self.params, self._links.statustext)
-        self.params.on_change(self._allocation.on_param_change)
-        self._allocation.apply_geometry(start_time_s)
-        self._pos_control = McPositionControl(self.params)
-        self._rate_control = McRateControl(params, self.params, self._allocation)
+        self._allocation = ControlAllocationModule(
+            params, self.params, self._links.statustext, start_time_s
+        )
+        self._pos_control = McPositionControl(self.params, start_time_s)
+        self._rate_control = McRateControl(params, self.params, self._allocation, start_time_s)
         self._commander = Commander(params, self.params, self._estimator, self, self._links.statustext)
         self._navigator = Navigator(self.params, self._commander.enter_mode)
         self._land = LandDetector(params, self.params)
@@ -244,7 +244,8 @@ class MockAutopilot:
         return self._mavlink.receiver.messages_rejected
 
     def rate_gains(self) -> RateGains:
-        return self._rate_control.rate_gains()
+        """The rate gains mc_rate_control flies with (parameter changes reach it at most once a second)."""
+        return self._rate_control.rate_gains_in_use
 
     def conditions(self, now_s: float) -> VehicleConditions:
         return self._commander.conditions(now_s)

@@ -1,6 +1,12 @@
 """The control-allocator module (PX4's control_allocator shell): the CA_ROTOR* geometry from the
-parameters into allocator.ControlAllocator (re-read on the next cycle after a change, armed or not,
-as PX4 1.16), the torque/thrust allocation with its saturation report, and the motor thrust model."""
+parameters into allocator.ControlAllocator, the torque/thrust allocation with its saturation report,
+and the motor thrust model.
+
+PX4's allocator re-reads its parameters, armed or not (1.16 on), only when its parameter_update
+subscription lets it: at most once a second, with the values of that instant, after a quiet second at
+once and once more right after (parameters.ParameterUpdateSubscription). A geometry streamed faster
+reaches the allocation in steps a second apart; the real-PX4 test tests/px4sitl/test_allocation_px4.py
+replays PX4's own log through this module."""
 
 from __future__ import annotations
 
@@ -11,7 +17,11 @@ from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mav
 
 from squeeze_onboard.mockpx4.allocator import NO_SATURATION, ControlAllocator, RotorGeometry
-from squeeze_onboard.mockpx4.parameters import ParamStore
+from squeeze_onboard.mockpx4.parameters import (
+    PARAMETER_UPDATE_INTERVAL_S,
+    ParameterUpdateSubscription,
+    ParamStore,
+)
 from squeeze_onboard.mockpx4.params import AutopilotParams
 from squeeze_onboard.mockpx4.px4_params import ROTOR_COUNT
 from squeeze_onboard.mockpx4.thrust_model import ThrustModel
@@ -29,24 +39,24 @@ _PLACEHOLDER_ROTORS = tuple(
 
 class ControlAllocationModule:
     def __init__(
-        self, p: AutopilotParams, params: ParamStore, tell: Callable[[int, str, float], None]
+        self,
+        p: AutopilotParams,
+        params: ParamStore,
+        tell: Callable[[int, str, float], None],
+        boot_s: float = 0.0,
+        parameter_update_interval_s: float = PARAMETER_UPDATE_INTERVAL_S,
     ) -> None:
         self.p = p
         self.params = params
         self._tell = tell
         self.allocator = ControlAllocator(_PLACEHOLDER_ROTORS)
         self.geometry_ok = False
-        self._geometry_dirty = True
+        self._parameter_update = ParameterUpdateSubscription(params, boot_s, parameter_update_interval_s)
         # the (positive, negative) saturation per torque axis after the last allocation, read by the
         # next rate loop as PX4's mc_rate_control reads control_allocator_status
         self.saturation: Saturation = NO_SATURATION
         self.thrust_model = self._thrust_model()
-
-    def on_param_change(self, name: str, value: float) -> None:
-        if name.startswith("CA_ROTOR") or name == "CA_AIRFRAME":
-            self._geometry_dirty = True
-        if name == "THR_MDL_FAC":
-            self.thrust_model = self._thrust_model()
+        self._read_geometry(boot_s)  # PX4's constructor reads its parameters once
 
     def _thrust_model(self) -> ThrustModel:
         p = self.p
@@ -71,10 +81,12 @@ class ControlAllocationModule:
         )
 
     def apply_geometry(self, now_s: float) -> None:
-        """Re-read CA_ROTOR* if a parameter changed since the last cycle."""
-        if not self._geometry_dirty:
-            return
-        self._geometry_dirty = False
+        """Re-read the parameters (CA_ROTOR*, THR_MDL_FAC) when the parameter_update subscription lets."""
+        if self._parameter_update.updated(now_s):
+            self.thrust_model = self._thrust_model()
+            self._read_geometry(now_s)
+
+    def _read_geometry(self, now_s: float) -> None:
         if self.params.get_int("CA_ROTOR_COUNT") != ROTOR_COUNT:
             self.geometry_ok = False
             return

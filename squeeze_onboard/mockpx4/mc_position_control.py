@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from squeeze_onboard.mockpx4.ekf import EkfOutput
-from squeeze_onboard.mockpx4.parameters import ParamStore
+from squeeze_onboard.mockpx4.parameters import ParameterUpdateSubscription, ParamStore
 from squeeze_onboard.mockpx4.px4control import (
     PositionControl,
     PositionGains,
@@ -34,12 +34,13 @@ def wants_to_stay_on_ground(sp: PositionSetpoint, z_ned_m: float, landing: bool)
 
 
 class McPositionControl:
-    def __init__(self, params: ParamStore) -> None:
+    def __init__(self, params: ParamStore, boot_s: float = 0.0) -> None:
         self.params = params
         self._pos_ctl = PositionControl()
         self.collective = 0.0  # the last cycle's collective thrust, kept by offboard without thrust
-        self._gains: PositionGains | None = None
-        self._gains_version = -1
+        # re-read when mc_pos_control's parameter_update subscription lets (at most once a second)
+        self._parameter_update = ParameterUpdateSubscription(params, boot_s)
+        self._gains = self._read_gains()
 
     def reset(self) -> None:
         self._pos_ctl.reset()
@@ -48,11 +49,10 @@ class McPositionControl:
         self.collective = 0.0
         self._pos_ctl.reset()
 
-    def gains(self) -> PositionGains:
-        """MPC_*, as of ParamStore.version (15 parameter reads and a dataclass each 4 ms otherwise)."""
-        if self._gains is None or self._gains_version != self.params.version:
+    def gains(self, now_s: float) -> PositionGains:
+        """MPC_*, as the module last read them (parameters.ParameterUpdateSubscription)."""
+        if self._parameter_update.updated(now_s):
             self._gains = self._read_gains()
-            self._gains_version = self.params.version
         return self._gains
 
     def _read_gains(self) -> PositionGains:
@@ -114,7 +114,7 @@ class McPositionControl:
             self._pos_ctl.reset()
             q_sp, _ = thrust_to_attitude(_UP.copy(), yaw_now)
             return AttitudeSetpoint(now_s, q_sp, 0.0, None, 0.0)
-        thr = self._pos_ctl.update(self.gains(), sp, est.position_ned_m, est.velocity_ned_m_s, dt_s)
+        thr = self._pos_ctl.update(self.gains(now_s), sp, est.position_ned_m, est.velocity_ned_m_s, dt_s)
         if failsafe:
             # "Descend" (no horizontal position) or ground contact (PX4 then drops the horizontal
             # thrust so as not to push the frame along the floor): level attitude

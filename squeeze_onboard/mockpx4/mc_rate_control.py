@@ -10,7 +10,7 @@ import numpy as np
 
 from squeeze_onboard.mockpx4.control_allocation import ControlAllocationModule
 from squeeze_onboard.mockpx4.ekf import EkfOutput
-from squeeze_onboard.mockpx4.parameters import ParamStore
+from squeeze_onboard.mockpx4.parameters import ParameterUpdateSubscription, ParamStore
 from squeeze_onboard.mockpx4.params import AutopilotParams
 from squeeze_onboard.mockpx4.px4_params import ROTOR_COUNT
 from squeeze_onboard.mockpx4.px4control import AttitudeControl, AttitudeGains, RateControl, RateGains
@@ -23,16 +23,24 @@ def idle_outputs(now_s: float) -> ActuatorOutputs:
 
 
 class McRateControl:
-    def __init__(self, p: AutopilotParams, params: ParamStore, allocation: ControlAllocationModule) -> None:
+    def __init__(
+        self,
+        p: AutopilotParams,
+        params: ParamStore,
+        allocation: ControlAllocationModule,
+        boot_s: float = 0.0,
+    ) -> None:
         self.params = params
         self.allocation = allocation
         self._att_ctl = AttitudeControl()
         self._rate_ctl = RateControl()
         self.squeeze = self._build_squeeze_loop(p) if p.firmware == "squeeze" else None
-        # The gains as of ParamStore.version: ~40 parameter reads and two dataclasses each 4 ms otherwise.
-        self._gains_version = -1
-        self._attitude_gains: AttitudeGains | None = None
-        self._rate_gains: RateGains | None = None
+        # mc_att_control and mc_rate_control each re-read their gains when their parameter_update
+        # subscription lets them (at most once a second, parameters.ParameterUpdateSubscription)
+        self._attitude_update = ParameterUpdateSubscription(params, boot_s)
+        self._rate_update = ParameterUpdateSubscription(params, boot_s)
+        self._attitude_gains = self._read_attitude_gains()
+        self._rate_gains = self._read_rate_gains()
 
     def _build_squeeze_loop(self, p: AutopilotParams) -> SqueezeAttitudeLoop:
         """The squeeze firmware's nominal layout is the airframe's CA_ROTOR* (PX4 parameters, as data)."""
@@ -45,22 +53,21 @@ class McRateControl:
         self._rate_ctl.reset()
         self.allocation.reset()
 
-    def attitude_gains(self) -> AttitudeGains:
-        self._refresh_gains()
-        assert self._attitude_gains is not None
-        return self._attitude_gains
-
-    def rate_gains(self) -> RateGains:
-        """MC_*RATE_* with K folded in: PX4's K*(P, I, D) form."""
-        self._refresh_gains()
-        assert self._rate_gains is not None
+    @property
+    def rate_gains_in_use(self) -> RateGains:
+        """The rate gains as the module last read them (what the next cycle uses, if no update is due)."""
         return self._rate_gains
 
-    def _refresh_gains(self) -> None:
-        if self._gains_version != self.params.version:
+    def attitude_gains(self, now_s: float) -> AttitudeGains:
+        if self._attitude_update.updated(now_s):
             self._attitude_gains = self._read_attitude_gains()
+        return self._attitude_gains
+
+    def rate_gains(self, now_s: float) -> RateGains:
+        """MC_*RATE_* with K folded in: PX4's K*(P, I, D) form."""
+        if self._rate_update.updated(now_s):
             self._rate_gains = self._read_rate_gains()
-            self._gains_version = self.params.version
+        return self._rate_gains
 
     def _read_attitude_gains(self) -> AttitudeGains:
         g = self.params.get
@@ -113,11 +120,11 @@ class McRateControl:
         rates_sp = sp.body_rates_rad_s
         if rates_sp is None:
             rates_sp = self._att_ctl.update(
-                self.attitude_gains(), est.quat_wxyz, sp.quat_wxyz, sp.yaw_rate_rad_s
+                self.attitude_gains(now_s), est.quat_wxyz, sp.quat_wxyz, sp.yaw_rate_rad_s
             )
         positive, negative = self.allocation.saturation
         torque = self._rate_ctl.update(
-            self.rate_gains(),
+            self.rate_gains(now_s),
             est.omega_frd_rad_s,
             rates_sp,
             dt_s,

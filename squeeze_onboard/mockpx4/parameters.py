@@ -15,6 +15,9 @@ from dataclasses import dataclass
 PARAM_TYPE_INT32 = 6  # MAV_PARAM_TYPE_INT32
 PARAM_TYPE_REAL32 = 9  # MAV_PARAM_TYPE_REAL32
 PARAM_ID_LEN = 16  # PARAM_VALUE.param_id: 16 chars, not NUL-terminated when full
+# PX4's flight modules (control_allocator, mc_rate_control, mc_att_control, mc_pos_control) subscribe to
+# parameter_update as uORB::SubscriptionInterval{ORB_ID(parameter_update), 1_s}.
+PARAMETER_UPDATE_INTERVAL_S = 1.0
 
 
 def int32_to_wire(value: int) -> float:
@@ -139,3 +142,36 @@ class ParamStore:
         d = self._defs[name]
         v = self._values[name]
         return int32_to_wire(int(v)) if d.param_type == PARAM_TYPE_INT32 else v
+
+
+class ParameterUpdateSubscription:
+    """One module's view of parameter changes, as PX4's uORB::SubscriptionInterval on parameter_update.
+
+    ``updated(now_s)`` is true when a parameter changed since the module last took an update and the
+    interval allows it; the module then re-reads its parameters. After each update the next one is
+    allowed an interval after the previous allowed instant, but never more than one interval behind
+    ``now_s`` (PX4: ``_last_update = constrain(_last_update + interval, now - interval, now)``). So after
+    a quiet interval a change is seen at once and one more right after it; a stream of changes is then
+    seen once per interval, with the values of that instant. Times are on the autopilot's clock, which
+    starts at ``boot_s`` (PX4's ``_last_update`` starts at 0: nothing is seen in the first interval).
+    """
+
+    def __init__(
+        self, params: ParamStore, boot_s: float = 0.0, interval_s: float = PARAMETER_UPDATE_INTERVAL_S
+    ) -> None:
+        self._params = params
+        self._boot_s = boot_s
+        self._interval_s = interval_s
+        self._seen_version = params.version
+        self._last_update_s = boot_s
+
+    def updated(self, now_s: float) -> bool:
+        if self._params.version == self._seen_version or now_s - self._last_update_s < self._interval_s:
+            return False
+        self._seen_version = self._params.version
+        if now_s - self._boot_s > self._interval_s:
+            shifted = self._last_update_s + self._interval_s
+            self._last_update_s = min(max(shifted, now_s - self._interval_s), now_s)
+        else:
+            self._last_update_s = now_s
+        return True

@@ -135,18 +135,22 @@ def _param_set(name: str, value: float) -> object:
     return from_client(mav.MAVLink_param_set_message(1, 1, name.encode(), value, PARAM_TYPE_REAL32))
 
 
+def _send_geometry(bench: Bench, rotors: tuple[RotorGeometry, ...]) -> None:
+    for i, rotor in enumerate(rotors):
+        for axis, value in zip("XYZ", rotor.position_frd_m, strict=True):
+            bench.send(_param_set(f"CA_ROTOR{i}_P{axis}", value))
+
+
 def test_ca_rotor_update_while_armed_rebuilds_the_matrix() -> None:
     bench = Bench()
     v = VehicleParams()
-    bench.run(0.5)
+    bench.run(1.5)  # past the first second after boot, in which PX4's modules see no parameter change
     assert bench.ack(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).result == mav.MAV_RESULT_ACCEPTED
-    bench.run(0.1)
+    bench.run(1.1)  # a quiet second
     before = bench.ap.allocator.effectiveness.copy()
     folded = rotors_for(v, math.radians(35), math.radians(35))
-    for i, rotor in enumerate(folded):
-        for axis, value in zip("XYZ", rotor.position_frd_m, strict=True):
-            bench.send(_param_set(f"CA_ROTOR{i}_P{axis}", value))
-    bench.run(0.02)
+    _send_geometry(bench, folded)
+    bench.run(0.008)
     assert bench.ap.armed
     np.testing.assert_allclose(bench.ap.allocator.effectiveness, effectiveness_matrix(folded), atol=1e-6)
     assert not np.allclose(bench.ap.allocator.effectiveness, before)
@@ -154,12 +158,46 @@ def test_ca_rotor_update_while_armed_rebuilds_the_matrix() -> None:
     assert len(echoes) == 12 and all(m.param_type == PARAM_TYPE_REAL32 for m in echoes)
 
 
+def test_a_geometry_streamed_faster_than_once_a_second_reaches_the_allocation_a_second_apart() -> None:
+    """PX4's allocator takes the burst's first two sets, then the values of one instant a second."""
+    bench = Bench()
+    v = VehicleParams()
+    bench.run(2.5)
+    folds_deg = [80, 70, 60, 50, 40]  # one set every 0.1 s
+    for deg in folds_deg:
+        _send_geometry(bench, rotors_for(v, math.radians(deg), math.radians(deg)))
+        bench.run(0.1)
+    def folded(deg: float) -> np.ndarray:
+        return effectiveness_matrix(rotors_for(v, math.radians(deg), math.radians(deg)))
+
+    np.testing.assert_allclose(bench.ap.allocator.effectiveness, folded(70), atol=1e-6)  # the burst's 2nd
+    bench.run(0.55)  # one second after the first set: the latest values (40 deg) are taken
+    np.testing.assert_allclose(bench.ap.allocator.effectiveness, folded(40), atol=1e-6)
+
+
 def test_rate_gain_k_scales_the_rate_loop_while_armed() -> None:
     bench = Bench()
     bench.run(0.3)
     bench.ack(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0))
+    bench.run(1.1)
     p0 = bench.ap.rate_gains().p
     bench.send(_param_set("MC_ROLLRATE_K", 2.0))
+    bench.run(0.008)
     g = bench.ap.rate_gains()
     assert g.p[0] == pytest.approx(2.0 * p0[0]) and g.p[1] == pytest.approx(p0[1])
     assert g.i[0] == pytest.approx(2.0 * bench.ap.params.get("MC_ROLLRATE_I"))
+
+
+def test_a_rotor_with_weak_effectiveness_does_not_set_a_desaturation_gain() -> None:
+    """Real PX4's own log (a landed SQUEEZE, passageway seed 2): at thrust 0.001 with a small roll and
+    pitch demand PX4 put out (0.002, 0.002, 0, 0). Desaturating along roll, rotors 1 and 3 (entries
+    below 0.2) must not set the gain: with them, the gain explodes and one motor is driven to 0.56."""
+    xy_km = (
+        (0.1258, 0.0001, -0.016),
+        (-0.0009, -0.1243, 0.016),
+        (-0.1242, 0.0001, -0.016),
+        (-0.0057, 0.1231, 0.016),
+    )
+    alloc = ControlAllocator(tuple(RotorGeometry((x, y, 0.0), moment_ratio_m=km) for x, y, km in xy_km))
+    u = alloc.allocate(np.array([0.024406308, 0.021873599, -0.0005197338]), 0.001)
+    np.testing.assert_allclose(u, [0.002, 0.002, 0.0, 0.0], atol=2e-4)

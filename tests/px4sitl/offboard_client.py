@@ -14,6 +14,7 @@ import struct
 import threading
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mav
@@ -101,6 +102,10 @@ class OffboardClient:
             self._send(mav.MAVLink_param_set_message(1, 1, name.encode(), as_float, mav.MAV_PARAM_TYPE_INT32))
             self.run_for(0.2, setpoint)
 
+    def send_param(self, name: str, value: float) -> None:
+        """PARAM_SET of a REAL32 parameter, once (its echo is not waited for)."""
+        self._send(mav.MAVLink_param_set_message(1, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32))
+
     def command(self, command: int, *params: float) -> None:
         p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
         self._send(mav.MAVLink_command_long_message(1, 1, command, 0, *p))
@@ -144,13 +149,15 @@ def tilt_rad(s: SimState) -> float:
 @contextlib.contextmanager
 def px4_on_our_physics(
     install: Px4Install,
+    log_dir: Path | None = None,
+    px4_params: dict[str, float | int] | None = None,
 ) -> Iterator[tuple[Px4SimRunner, OffboardClient, list[BaseException]]]:
     """Real PX4 (none_squeeze) on squeeze-sim's open world, the mocap relay as its vision, the physics on
     a thread of its own (PX4's clock runs on its sensor steps), and a client on the onboard link; the
-    list collects what the physics thread raised."""
+    list collects what the physics thread raised. ``log_dir``: PX4's folder (its ULogs) goes there."""
     runner = Px4SimRunner(
         SimConfig(), Px4SitlParams(vision_relay_hz=50.0), VehicleParams(), load_world("open"), install,
-        enable_sensors=False,
+        enable_sensors=False, log_dir=log_dir, px4_params=px4_params,
     )  # fmt: skip
     stop = threading.Event()
     errors: list[BaseException] = []

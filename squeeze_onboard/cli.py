@@ -91,6 +91,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="the app on the simulator's clock (docs/LOCKSTEP.md): faster than real time, repeatable",
     )
     demo.add_argument("--json", action="store_true", help="print the summary as JSON")
+    demo.add_argument("--seed", type=int, default=None, help="the simulator's seed (squeeze-sim --seed)")
+    demo.add_argument(
+        "--px4-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="with --autopilot px4-sitl: a PX4 parameter set at boot (squeeze-sim --px4-param), e.g. "
+        "SDLOG_PROFILE=25 to log the allocator at full rate for tools/px4_allocation_replay.py",
+    )
     _add_set(demo)
     check = sub.add_parser("check-config", help="validate a config file (and its mission)")
     check.add_argument("file", type=Path)
@@ -229,6 +238,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from squeeze_onboard.demo.launcher import run_demo
 
     setup_logging("INFO")
+    if args.px4_param and args.autopilot != "px4-sitl":
+        raise ConfigError(
+            "--px4-param: only with --autopilot px4-sitl (the mock's PX4 parameters are "
+            "autopilot.px4_params in config/sim.yaml)"
+        )
+    sim_extra = [] if args.seed is None else ["--seed", str(args.seed)]
+    for text in args.px4_param:
+        sim_extra += ["--px4-param", text]
     summary = run_demo(
         world=args.world,
         mode=args.mode,
@@ -237,6 +254,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         overrides=list(args.overrides),
         timeout_s=args.timeout,
         plots=not args.no_plots,
+        sim_extra=sim_extra,
         autopilot=args.autopilot,
         px4_dir=args.px4_dir,
         lockstep=args.lockstep,

@@ -1,13 +1,19 @@
-"""What the app pushes to the autopilot when the arms fold (control.mode px4).
+"""What the app pushes to the autopilot when the arms fold (control.mode px4), and when.
 
 Stock PX4 >= 1.16 re-reads ``CA_ROTOR{i}_PX/PY`` while armed (rotor positions from the CG, FRD) and the
 rate-loop gains ``MC_{ROLL,PITCH,YAW}RATE_K`` at any time; scaling those by J_ii(beta) / J_ii(nominal)
-follows the inertia change of eq. (moi) (PX4_FACTS, "Geometry and inertia on stock PX4"). This module
-decides *what* to send: it is pure (time passed in); the app's geometry task does the sending.
+follows the inertia change of eq. (moi) (PX4_FACTS, "Geometry and inertia on stock PX4"). But its flight
+modules take a parameter change at most once a second (their uORB::SubscriptionInterval on
+parameter_update, modelled by Px4ParameterTakes): a geometry streamed while the arms move reaches the
+allocation as the values of two instants at the start and one a second later. So a batch is sent only
+when PX4 takes it at once and only once the fold has held still for ``settle_s`` (a geometry that will
+hold). This module is pure (time passed in); the app's geometry task does the sending (docs/APP.md,
+"Geometry batches").
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,8 +62,33 @@ def geometry_target(
     )
 
 
+class Px4ParameterTakes:
+    """When PX4's flight modules take a parameter change: uORB::SubscriptionInterval on parameter_update.
+
+    A module looks each cycle; it takes a change when ``interval_s`` has passed since its last take
+    instant ``L``, and then ``L`` becomes ``L + interval_s`` but never further behind the take than one
+    interval (PX4: ``_last_update = constrain(_last_update + interval, now - interval, now)``). Hence after
+    a quiet interval two changes are taken at once, and then one an interval. ``takes_now`` is how many
+    batches sent one after the other from ``now_s`` PX4 takes at once (0, 1 or 2).
+    """
+
+    def __init__(self, interval_s: float) -> None:
+        self.interval_s = interval_s
+        self._last_take_s = -math.inf
+
+    def takes_now(self, now_s: float) -> int:
+        since = now_s - self._last_take_s
+        return 2 if since >= 2.0 * self.interval_s else 1 if since >= self.interval_s else 0
+
+    def took(self, now_s: float) -> None:
+        """A change went out at ``now_s`` while ``takes_now`` was at least 1: PX4 took it."""
+        shifted = self._last_take_s + self.interval_s
+        self._last_take_s = min(max(shifted, now_s - self.interval_s), now_s)
+
+
 class GeometryPushPolicy:
-    """Rate limit plus deadband: a new target is due only when it moved enough and enough time passed.
+    """A new target is due when it moved beyond the deadbands from what the autopilot has, the fold
+    has held within them for ``settle_s``, PX4 takes a change now, and ``min_period_s`` has passed.
 
     What the autopilot has is tracked per parameter (the values it echoed): a parameter that has never
     been echoed is due in every batch until it is, whatever the deadband.
@@ -67,24 +98,36 @@ class GeometryPushPolicy:
         self.params = params
         self._confirmed: dict[str, float] = {}
         self._last_time_s = -float("inf")
+        self._takes = Px4ParameterTakes(params.px4_param_interval_s)
+        self._held: dict[str, float] = {}  # the target the fold has held still at ...
+        self._held_since_s = -math.inf  # ... since this time
 
     @property
     def confirmed(self) -> dict[str, float]:
         """The values the autopilot echoed, by parameter name."""
         return dict(self._confirmed)
 
+    def _beyond(self, values: dict[str, float], reference: dict[str, float]) -> dict[str, float]:
+        p = self.params
+        out: dict[str, float] = {}
+        for name, value in values.items():
+            old = reference.get(name)
+            limit = p.gain_deadband if name in RATE_GAIN_PARAMS else p.position_deadband_m
+            if old is None or abs(value - old) > limit:
+                out[name] = value
+        return out
+
     def due(self, target: GeometryTarget, now_s: float) -> dict[str, float]:
         """The parameters to send now (never echoed, or changed beyond the deadband); {} if none."""
         p = self.params
+        values = target.as_params()
+        if self._beyond(values, self._held):
+            self._held, self._held_since_s = values, now_s
         if not p.enabled or now_s - self._last_time_s < p.min_period_s:
             return {}
-        changed: dict[str, float] = {}
-        for name, value in target.as_params().items():
-            old = self._confirmed.get(name)
-            limit = p.gain_deadband if name in RATE_GAIN_PARAMS else p.position_deadband_m
-            if old is None or abs(value - old) > limit:
-                changed[name] = value
-        return changed
+        if now_s - self._held_since_s < p.settle_s or self._takes.takes_now(now_s) == 0:
+            return {}
+        return self._beyond(values, self._confirmed)
 
     def sent(self, target: GeometryTarget, names: set[str], now_s: float) -> None:
         """Record what went out and was echoed (``names``): the next deadband compares against it."""
@@ -92,3 +135,5 @@ class GeometryPushPolicy:
         values = target.as_params()
         for name in names:
             self._confirmed[name] = values[name]
+        if names:
+            self._takes.took(now_s)

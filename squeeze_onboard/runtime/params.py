@@ -543,6 +543,24 @@ class GeometryUpdateParams:
         live=True,
         doc="rate limit: one parameter batch per period (PARAM_SET is slow)",
     )
+    px4_param_interval_s: float = field_spec(
+        1.0,
+        unit="s",
+        min=0.0,
+        max=10.0,
+        live=True,
+        doc="PX4's flight modules take a parameter change at most once per this (their parameter_update "
+        "subscription; 1 s on PX4 main); after a quiet interval, twice at once",
+    )
+    settle_s: float = field_spec(
+        0.1,
+        unit="s",
+        min=0.0,
+        max=2.0,
+        live=True,
+        doc="a fold's geometry is pushed once it has held within the deadbands this long: PX4 takes one "
+        "change a second, so each should be one that holds",
+    )
     burst: bool = field_spec(
         False,
         live=True,

@@ -15,7 +15,12 @@ from squeeze_onboard.model import VehicleParams, mass_properties
 from squeeze_onboard.runtime.app import push_params
 from squeeze_onboard.runtime.config import live_update, load_app_config
 from squeeze_onboard.runtime.control_step import AdmittanceSwitch
-from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, geometry_target
+from squeeze_onboard.runtime.geometry_push import (
+    GeometryPushPolicy,
+    GeometryTarget,
+    Px4ParameterTakes,
+    geometry_target,
+)
 from squeeze_onboard.runtime.mission import MissionReference, load_mission_file
 from squeeze_onboard.runtime.params import (
     PREFLIGHT_OWN_PX4_PARAMS,
@@ -138,13 +143,14 @@ def test_geometry_push_sends_rotor_positions_from_the_moving_cg_and_respects_the
     policy = GeometryPushPolicy(params)
     t0 = geometry_target(nominal, nominal, params)
     assert t0.rate_k == pytest.approx((1.0, 1.0, 1.0))
-    first = policy.due(t0, 0.0)
+    assert policy.due(t0, 0.0) == {}  # not yet held for settle_s
+    first = policy.due(t0, 0.2)
     assert len(first) == 11
-    policy.sent(t0, set(first), 0.0)
+    policy.sent(t0, set(first), 0.2)
     assert policy.due(t0, 1.0) == {}  # nothing changed
     t1 = geometry_target(folded, nominal, params)
-    assert policy.due(t1, 0.1) == {}  # rate limit
-    due = policy.due(t1, 0.3)
+    assert policy.due(t1, 0.3) == {}  # rate limit (and the fold has not held for settle_s)
+    due = policy.due(t1, 0.45)
     # Arms 2 and 4 moved; the CG moved, so every rotor's position relative to it changed too.
     assert due["CA_ROTOR1_PX"] == pytest.approx(folded.rotor_positions_cg_m[1, 0])
     assert "MC_YAWRATE_K" in due
@@ -289,9 +295,58 @@ def test_a_parameter_refused_in_the_first_batch_is_sent_again_until_echoed() -> 
     params = GeometryUpdateParams(min_period_s=0.2)
     policy = GeometryPushPolicy(params)
     target = geometry_target(nominal, nominal, params)
-    first = policy.due(target, 0.0)
-    policy.sent(target, set(first) - {"CA_ROTOR2_PY"}, 0.0)  # one set failed (no echo)
-    assert policy.due(target, 0.3) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}
-    policy.sent(target, {"CA_ROTOR2_PY"}, 0.3)
-    assert policy.due(target, 0.6) == {}
+    policy.due(target, 0.0)
+    first = policy.due(target, 0.2)
+    policy.sent(target, set(first) - {"CA_ROTOR2_PY"}, 0.2)  # one set failed (no echo)
+    assert policy.due(target, 0.5) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}
+    policy.sent(target, {"CA_ROTOR2_PY"}, 0.5)
+    assert policy.due(target, 0.8) == {}
     assert policy.confirmed == first
+
+
+def _fold_target(deg: float) -> GeometryTarget:
+    v = VehicleParams()
+    nominal = mass_properties(v, math.pi / 2, math.pi / 2)
+    folded = mass_properties(v, math.radians(deg), math.radians(deg))
+    return geometry_target(folded, nominal, GeometryUpdateParams())
+
+
+def test_a_fold_in_motion_is_not_pushed_a_fold_that_holds_is_once_px4_takes_it() -> None:
+    params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
+    policy = GeometryPushPolicy(params)
+    start = _fold_target(90.0)
+    policy.due(start, 0.0)
+    policy.sent(start, set(policy.due(start, 0.2)), 0.2)  # the unfolded geometry, confirmed at 0.2 s
+    sent_at: list[float] = []
+    for k in range(40):  # 2 s: the arms fold 90 -> 40 deg in 0.25 s at 5 s, then hold
+        t = 5.0 + 0.05 * k
+        target = _fold_target(max(40.0, 90.0 - 200.0 * (t - 5.0)))
+        due = policy.due(target, t)
+        if due:
+            policy.sent(target, set(due), t)
+            sent_at.append(round(t, 3))
+    assert len(sent_at) == 1 and 5.35 <= sent_at[0] <= 5.4, sent_at  # held still from 5.25 s: once
+
+
+def test_px4_takes_two_changes_after_a_quiet_interval_then_one_an_interval() -> None:
+    takes = Px4ParameterTakes(1.0)
+    assert takes.takes_now(0.0) == 2
+    takes.took(0.0)
+    assert takes.takes_now(0.0) == 1
+    takes.took(0.05)
+    assert takes.takes_now(0.5) == 0 and takes.takes_now(1.0) == 1
+    takes.took(1.0)
+    assert takes.takes_now(1.9) == 0 and takes.takes_now(2.0) == 1 and takes.takes_now(4.0) == 2
+
+
+def test_no_push_while_px4_would_not_take_it() -> None:
+    params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.0, px4_param_interval_s=1.0)
+    policy = GeometryPushPolicy(params)
+    for t, deg in ((0.0, 80.0), (0.05, 70.0)):  # the two that PX4 takes at once
+        target = _fold_target(deg)
+        due = policy.due(target, t)
+        assert due
+        policy.sent(target, set(due), t)
+    assert policy.due(_fold_target(60.0), 0.1) == {}
+    assert policy.due(_fold_target(60.0), 0.99) == {}
+    assert policy.due(_fold_target(60.0), 1.0) != {}

@@ -233,7 +233,7 @@ flight_checks:  # In-flight checks of PX4's estimate, and what makes the mission
 
 geometry_updates:  # Geometry and inertia pushed to the autopilot (control.mode px4 and squeeze-firmware).
   enabled: true  # push CA_ROTOR*_PX/PY and MC_*RATE_K in px4 mode
-  min_period_s: 0.05  # [s] rate limit: one parameter batch per period (20 Hz: the geometry follows a fold within a few control periods of PX4's allocation)
+  min_period_s: 0.05  # [s] how often the push looks: at most one batch per period, and only one PX4 takes at once of a fold that has held for settle_s
   px4_param_interval_s: 1  # [s] PX4's flight modules take a parameter change at most once per this (their parameter_update subscription; 1 s on PX4 main); after a quiet interval, twice at once
   settle_s: 0.1  # [s] a fold's geometry is pushed once it has held within the deadbands this long: PX4 takes one change a second, so each should be one that holds
   burst: true  # send a batch's PARAM_SETs at once, echoes awaited together: PX4 rebuilds its allocation after each CA_ROTOR* set (docs/APP.md, 'Geometry batches')

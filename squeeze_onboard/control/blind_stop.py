@@ -77,16 +77,16 @@ class MotionHistory:
 
     def __init__(self, span_s: float) -> None:
         self.span_s = span_s
-        self._poses: deque[tuple[float, FloatArray, FloatArray]] = deque()  # t, position NED, velocity NE
+        # t, position NED, velocity NE: kept as floats (every frame adds one; only a blind stop reads them)
+        self._poses: deque[tuple[float, tuple[float, float, float], tuple[float, float]]] = deque()
         self._attitude: deque[tuple[float, tuple[float, float, float, float]]] = deque()
         self._accel: deque[tuple[float, FloatArray]] = deque()  # t, measured horizontal acceleration
 
     def add_pose(
         self, t_s: float, position_ned_m: Sequence[float], velocity_ned_m_s: Sequence[float]
     ) -> None:
-        self._poses.append(
-            (t_s, np.array(position_ned_m, dtype=float), np.array(velocity_ned_m_s[0:2], dtype=float))
-        )
+        p, v = position_ned_m, velocity_ned_m_s
+        self._poses.append((t_s, (float(p[0]), float(p[1]), float(p[2])), (float(v[0]), float(v[1]))))
         while self._poses and self._poses[0][0] < t_s - self.span_s:
             self._poses.popleft()
 
@@ -110,10 +110,10 @@ class MotionHistory:
         pose began (or, for a frame that hovered before, somewhere in the hover, which is as good)."""
         if not self._poses:
             return None
-        latest = self._poses[-1][1]
+        latest = np.array(self._poses[-1][1])
         since = self._poses[-1][0]
         for t, p, _v in reversed(self._poses):
-            if float(np.linalg.norm(p - latest)) > radius_m:
+            if float(np.linalg.norm(np.array(p) - latest)) > radius_m:
                 break
             since = t
         return since
@@ -121,7 +121,7 @@ class MotionHistory:
     def velocity_before(self, from_s: float) -> FloatArray | None:
         """The velocity of the last pose before ``from_s`` (None: no pose that old)."""
         before = [v for t, _p, v in self._poses if t < from_s]
-        return before[-1].copy() if before else None
+        return np.array(before[-1]) if before else None
 
     def carried(self, velocity_ne_m_s: FloatArray, from_s: float, now_s: float) -> FloatArray:
         """``velocity_ne_m_s`` at ``from_s`` carried to ``now_s`` through the accelerations in between:

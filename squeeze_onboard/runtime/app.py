@@ -235,6 +235,9 @@ class OnboardApp:
         self._last_watchdog_s = -math.inf
         self._watchdog_period_s = watchdog_period_s()
         self._last_step_s = -math.inf
+        # mocap trigger: the timer backstop's delay [s] while the control loop runs, and its timer
+        self._backstop_s: float | None = None
+        self._backstop: asyncio.TimerHandle | None = None
         self._last_sent_frame = -1
         self._late_steps = 0
         self._late_warned_s = -math.inf
@@ -636,12 +639,17 @@ class OnboardApp:
         period = 1.0 / self.config.offboard.rate_hz
         loop = asyncio.get_running_loop()
         if self.config.offboard.trigger == "mocap":
-            backstop = period * TIMER_BACKSTOP_PERIODS
-            while True:
-                await asyncio.sleep(backstop)
-                now = self.clock()
-                if now - self._last_step_s >= backstop:
-                    self.step(now)
+            # One timer that every step moves on (``_arm_backstop``): it fires only when frames stop. A
+            # wake-up every backstop period to find them still coming cost the loop more than a step.
+            self._backstop_s = period * TIMER_BACKSTOP_PERIODS
+            self._arm_backstop()
+            try:
+                await loop.create_future()  # never done: the timer runs the steps until cancelled
+            finally:
+                self._backstop_s = None
+                if self._backstop is not None:
+                    self._backstop.cancel()
+                    self._backstop = None
         next_tick = loop.time()
         while True:
             next_tick += period
@@ -651,6 +659,20 @@ class OnboardApp:
                 delay = 0.0
             await asyncio.sleep(max(0.0, delay))
             self.step(self.clock())
+
+    def _arm_backstop(self) -> None:
+        """(Re)start the mocap trigger's backstop: a step ``_backstop_s`` after this moment, unless a step
+        runs before then (each one calls this again)."""
+        assert self._backstop_s is not None
+        if self._backstop is not None:
+            self._backstop.cancel()
+        self._backstop = asyncio.get_running_loop().call_later(self._backstop_s, self._backstop_step)
+
+    def _backstop_step(self) -> None:
+        """No step for TIMER_BACKSTOP_PERIODS (no frames): one from the timer, which keeps the failsafes,
+        the log and the watchdog going."""
+        self._backstop = None
+        self.step(self.clock())
 
     def step(self, now: float) -> StepOutput | None:
         """One control step at ``now`` (monotonic s). Public for the bench and the tests."""
@@ -678,6 +700,8 @@ class OnboardApp:
             log.error("control loop stalled for %.2f s: streaming stops, the mission is aborted", late)
             self._abort("aborted: control loop stalled")
         self._last_step_s = now
+        if self._backstop_s is not None:
+            self._arm_backstop()
         t0 = time.perf_counter()
         pose = self.mocap.fresh(now, fs.mocap_timeout_s)
         mocap_ok = pose is not None and pose.tracking_valid and _pose_finite(pose) and not self._mocap_frozen

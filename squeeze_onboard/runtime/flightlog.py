@@ -315,10 +315,17 @@ def _describe(exc: BaseException) -> str:
 
 def _csv_text(rows: Sequence[Sequence[Any]]) -> str:
     buf = io.StringIO()
-    writer = csv.writer(buf)
-    for row in rows:
-        writer.writerow([_cell(v) for v in row])
+    csv.writer(buf).writerows(map(_cells, rows))
     return buf.getvalue()
+
+
+def _cells(row: Sequence[Any]) -> list[Any]:
+    """``[_cell(v) for v in row]``, the row's floats (most of its cells) formatted without the call."""
+    isfinite = math.isfinite
+    return [
+        (f"{v:.6g}" if isfinite(v) else "") if type(v) is float else _cell(v)  # numpy floats: _cell
+        for v in row
+    ]
 
 
 def _cell(value: Any) -> Any:

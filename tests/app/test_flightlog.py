@@ -3,6 +3,7 @@ says what flew, and a full disk that is reported without reaching the control lo
 
 from __future__ import annotations
 
+import csv
 import errno
 import io
 import math
@@ -13,7 +14,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
+import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from squeeze_onboard.runtime import flightlog
 from squeeze_onboard.runtime.config import AppConfig
@@ -163,3 +167,22 @@ def test_a_stuck_writer_drops_batches_instead_of_growing(tmp_path: Path) -> None
     assert log.status().rows_dropped >= 40 and "queue full" in log.status().last_error
     release.set()
     log.close()
+
+
+_CELL_VALUES = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.sampled_from(["leg", "takeoff", "px4", "", "a,b", 'say "x"']),
+    st.floats(allow_nan=True, allow_infinity=True).map(np.float64),
+    st.none(),
+)
+
+
+@given(st.lists(st.lists(_CELL_VALUES, min_size=1, max_size=12), min_size=1, max_size=4))
+def test_csv_text_is_what_one_cell_at_a_time_wrote(rows: list[list[object]]) -> None:
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    for row in rows:
+        writer.writerow([flightlog._cell(v) for v in row])  # the writer before it formatted rows at once
+    assert flightlog._csv_text(rows) == buf.getvalue()

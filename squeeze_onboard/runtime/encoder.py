@@ -49,6 +49,11 @@ _ODOMETRY = mavlink.MAVLink_odometry_message
 _POSITION_TARGET = mavlink.MAVLink_set_position_target_local_ned_message
 _ATTITUDE_TARGET = mavlink.MAVLink_set_attitude_target_message
 _NO_VELOCITY_COVARIANCE = (math.nan,) + (0.0,) * 20  # first element NaN: velocity unknown (MAVLink)
+ODOMETRY_QUALITY_PERCENT = 100
+# ODOMETRY's wire format split after the pose (time_usec, x, y, z, q[4]): the rest is the same every frame
+_ODOMETRY_POSE_FORMAT = "<Qfff4f"
+_ODOMETRY_POSE = struct.Struct(_ODOMETRY_POSE_FORMAT)
+_ODOMETRY_TAIL = struct.Struct("<" + _ODOMETRY.unpacker.format[len(_ODOMETRY_POSE_FORMAT) :])
 
 
 class NonFiniteError(FrameError):
@@ -88,7 +93,8 @@ class Encoder:
         self.target_system = target_system
         self.target_component = target_component
         # ODOMETRY's pose covariance for the last (position std, attitude std): the same every frame
-        self._pose_cov: tuple[tuple[float, float], tuple[float, ...]] | None = None
+        # and the payload's bytes after the pose (velocity unknown, covariances, frames, reset, quality)
+        self._odometry_tail: tuple[tuple[float, float, int], bytes] | None = None
 
     def _pack(self, msg: mavlink.MAVLink_message) -> bytes:
         return bytes(msg.pack(self.mav))
@@ -102,8 +108,11 @@ class Encoder:
         ``seq`` (``pack`` does not advance it), the X.25 CRC over all but the magic byte, then the
         message's CRC extra. A signing ``self.mav`` goes through pymavlink itself.
         """
+        return self._framed(message, message.unpacker.pack(*wire_fields))
+
+    def _framed(self, message: type[mavlink.MAVLink_message], payload: bytes) -> bytes:
+        """``_frame`` from the packed payload (all of its wire fields, in wire order)."""
         mav = self.mav
-        payload = message.unpacker.pack(*wire_fields)
         if mav.signing.sign_outgoing:
             raise RuntimeError("Encoder._frame writes unsigned frames only; the link signs them")
         payload = payload.rstrip(b"\x00") or payload[:1]
@@ -129,25 +138,27 @@ class Encoder:
         """External vision as ODOMETRY (estimator VISION, LOCAL_NED position, FRD body), no velocity."""
         check_finite("vision position_ned_m", position_ned_m)
         q = normalised_quat("vision quat_ned_frd_wxyz", quat_ned_frd_wxyz)
-        cached = self._pose_cov
-        if cached is not None and cached[0] == (position_std_m, attitude_std_rad):
-            pose_cov = cached[1]
-        else:
-            check_finite("vision std", (position_std_m, attitude_std_rad))
-            pos_var = position_std_m**2
-            att_var = attitude_std_rad**2
-            # Upper-triangular 6x6 (21 values): variances on the diagonal (0, 6, 11, 15, 18, 20), 0 elsewhere.
-            pose_cov = (
-                pos_var, 0.0, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0,
-                att_var, 0.0, 0.0, att_var, 0.0, att_var,
-            )
-            self._pose_cov = ((position_std_m, attitude_std_rad), pose_cov)
+        key = (position_std_m, attitude_std_rad, reset_counter)
+        cached = self._odometry_tail
+        if cached is not None and cached[0] == key:
+            tail = cached[1]
+        else:  # the same every frame: packed once (the payload's fields are packed without padding)
+            tail = self._odometry_tail_bytes(position_std_m, attitude_std_rad, reset_counter)
+            self._odometry_tail = (key, tail)
+        return self._framed(_ODOMETRY, _ODOMETRY_POSE.pack(time_usec, *position_ned_m, *q) + tail)
+
+    @staticmethod
+    def _odometry_tail_bytes(position_std_m: float, attitude_std_rad: float, reset_counter: int) -> bytes:
+        check_finite("vision std", (position_std_m, attitude_std_rad))
+        pos_var = position_std_m**2
+        att_var = attitude_std_rad**2
+        # Upper-triangular 6x6 (21 values): variances on the diagonal (0, 6, 11, 15, 18, 20), 0 elsewhere.
+        pose_cov = (
+            pos_var, 0.0, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0, 0.0, pos_var, 0.0, 0.0, 0.0,
+            att_var, 0.0, 0.0, att_var, 0.0, att_var,
+        )
         nan = math.nan
-        return self._frame(
-            _ODOMETRY,
-            time_usec,
-            *position_ned_m,
-            *q,
+        return _ODOMETRY_TAIL.pack(
             nan, nan, nan,  # velocity: unknown
             nan, nan, nan,  # body rates: unknown
             *pose_cov,
@@ -156,7 +167,7 @@ class Encoder:
             ODOMETRY_CHILD_FRAME_BODY_FRD,
             reset_counter,
             ESTIMATOR_TYPE_VISION,
-            100,  # quality [%]
+            ODOMETRY_QUALITY_PERCENT,
         )
 
     def vision_position_estimate(

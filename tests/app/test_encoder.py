@@ -78,3 +78,21 @@ def test_the_pure_python_crc_gives_the_same_frame(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(mavlink, "x25crc", mavlink._x25crc_slow)
     slow = _encoder(7).position_target(1234, (1.0, -2.0, 0.5), (0.1, 0.0, -0.2), 0.3, (0.0, 0.0, 0.05))
     assert slow == fast
+
+
+def test_odometry_repacks_its_fixed_part_when_the_stds_or_the_reset_counter_change() -> None:
+    """The fields after the pose are packed once per (stds, reset counter): each change still gives
+    pymavlink's bytes, and so does going back."""
+    encoder = _encoder(3)
+    nan = math.nan
+    for pos_std, att_std, reset in ((0.01, 0.02, 0), (0.01, 0.02, 0), (0.05, 0.02, 0), (0.05, 0.1, 2),
+                                    (0.01, 0.02, 0)):
+        pv, av = pos_std**2, att_std**2
+        pose_cov = [pv, 0, 0, 0, 0, 0, pv, 0, 0, 0, 0, pv, 0, 0, 0, av, 0, 0, av, 0, av]
+        msg = encoder.mav.odometry_encode(
+            123456, ODOMETRY_FRAME_LOCAL_NED, ODOMETRY_CHILD_FRAME_BODY_FRD, 1.0, -2.0, 0.5,
+            [1.0, 0.0, 0.0, 0.0], nan, nan, nan, nan, nan, nan, pose_cov, [nan] + [0.0] * 20, reset,
+            ESTIMATOR_TYPE_VISION, 100,
+        )
+        got = encoder.odometry(123456, (1.0, -2.0, 0.5), (1.0, 0.0, 0.0, 0.0), pos_std, att_std, reset)
+        assert got == bytes(msg.pack(encoder.mav))

@@ -239,6 +239,9 @@ class OnboardApp:
         self._backstop_s: float | None = None
         self._backstop: asyncio.TimerHandle | None = None
         self._last_sent_frame = -1
+        self._usable_checked: tuple[MocapPose, bool] | None = None  # the last pose _usable judged
+        # the flight log's CG and inertia diagonal of the last mass properties logged, as floats
+        self._logged_props: tuple[MassProperties, tuple[float, ...], tuple[float, ...]] | None = None
         self._late_steps = 0
         self._late_warned_s = -math.inf
         self._arm_sample_s = [math.nan, math.nan]
@@ -556,13 +559,12 @@ class OnboardApp:
     def _on_mocap(self, pose: MocapPose) -> None:
         """Every mocap frame: vision to PX4 (at the mocap rate), wake the control loop."""
         now = self.clock()
+        usable = self._usable(pose)
         repeated = self.frozen_pose.update(pose.timestamp_s, pose.position_ned_m, pose.quat_ned_frd_wxyz)
-        still = self._pose_still(now, pose)
+        still = self._pose_still(now, pose, usable)
         if not self._armed_by_us:
             self.pose_jump.reset()  # a jump is judged from the first frame of the flight on
-        jumped = pose.tracking_valid and _pose_finite(pose) and self.pose_jump.update(
-            pose.timestamp_s, pose.position_ned_m
-        )
+        jumped = usable and self.pose_jump.update(pose.timestamp_s, pose.position_ned_m)
         # On the ground a still body in a noiseless simulator repeats: only while armed. Once seen, a
         # frozen solver is not trusted again this flight (a still pose comes and goes with the frame's
         # motion: each new turn of PX4's IMU would re-arm a loss it had just let go of).
@@ -583,12 +585,7 @@ class OnboardApp:
             if not jumped:  # a jumped frame is never sent; a frozen or still one was
                 self._start_blind_stop(now)
         self._mocap_frozen = frozen
-        if (
-            pose.tracking_valid
-            and not frozen
-            and _pose_finite(pose)
-            and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s
-        ):
+        if usable and not frozen and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s:
             self.velocity_stage.update(pose)
             velocity = self.velocity_stage.velocity(now)
             if velocity is not None:
@@ -704,7 +701,7 @@ class OnboardApp:
             self._arm_backstop()
         t0 = time.perf_counter()
         pose = self.mocap.fresh(now, fs.mocap_timeout_s)
-        mocap_ok = pose is not None and pose.tracking_valid and _pose_finite(pose) and not self._mocap_frozen
+        mocap_ok = pose is not None and self._usable(pose) and not self._mocap_frozen
         angles = self.arm_angles.latest
         arm_valid = (False, False)
         if angles is not None and now - angles.timestamp_s <= fs.arm_imu_timeout_s:
@@ -766,7 +763,17 @@ class OnboardApp:
             self.on_step(out, sent)
         return out
 
-    def _pose_still(self, now: float, pose: MocapPose) -> bool:
+    def _usable(self, pose: MocapPose) -> bool:
+        """Tracked and finite; the answer kept for the frame it was asked of (the frame's callbacks and
+        its step ask it of the same pose, whose fields are immutable)."""
+        checked = self._usable_checked
+        if checked is not None and checked[0] is pose:
+            return checked[1]
+        usable = pose.tracking_valid and _pose_finite(pose)
+        self._usable_checked = (pose, usable)
+        return usable
+
+    def _pose_still(self, now: float, pose: MocapPose, usable: bool) -> bool:
         """The mocap's tilt against PX4's own (ATTITUDE_QUATERNION, from its IMU): a frozen pose with
         noise on it (flight_checks.StillPoseDetector)."""
         attitude = self.link.attitude.latest if self.link is not None else None
@@ -777,7 +784,7 @@ class OnboardApp:
             if imu is not None:
                 q = attitude.value.quat_ned_frd_wxyz
                 self.motion.add_imu(imu.timestamp_s, imu.value.accel_frd_m_s2, q)
-        if not (pose.tracking_valid and _pose_finite(pose)):
+        if not usable:
             return False
         return self.still_pose.update(now, pose.quat_ned_frd_wxyz)
 
@@ -1090,10 +1097,13 @@ class OnboardApp:
         rv = ref.velocity_ned_m_s if ref is not None else (nan, nan, nan)
         if out is not None:
             beta = out.beta_rad
-            cg = out.props.cg_m
-            J = out.props.inertia_kg_m2
-            cgt = (float(cg[0]), float(cg[1]), float(cg[2]))
-            jd = (float(J[0, 0]), float(J[1, 1]), float(J[2, 2]))
+            logged = self._logged_props
+            if logged is None or logged[0] is not out.props:  # a new fold (the step caches per fold)
+                cg, J = out.props.cg_m, out.props.inertia_kg_m2
+                cg_floats = (float(cg[0]), float(cg[1]), float(cg[2]))
+                logged = (out.props, cg_floats, (float(J[0, 0]), float(J[1, 1]), float(J[2, 2])))
+                self._logged_props = logged
+            _, cgt, jd = logged
             yaw, yaw_d, adm = out.yaw_rad, out.yaw_d_rad, out.admittance_on
             sp = out.setpoint
         else:

@@ -179,8 +179,10 @@ class UdpTransport:
         remote = self._remote
         if remote is None:
             return  # udpin before the autopilot spoke: nobody to talk to yet (as PX4's own udp links)
-        with contextlib.suppress(OSError):
+        try:  # noqa: SIM105 (twice a control step: contextlib.suppress costs more than the try)
             self._sock.sendto(data, remote)
+        except OSError:
+            pass
 
     def close(self) -> None:
         self._sock.close()

@@ -88,7 +88,7 @@ class ArmAngleEstimator:
     def update_imu(self, sample: ArmImuSample) -> bool:
         """Integrate one arm IMU sample; False if it was rejected (bad index, non-finite, out of order)."""
         idx = sample.arm_index
-        if idx not in (0, 1) or not all(math.isfinite(v) for v in sample.gyro_arm_rad_s):
+        if idx not in (0, 1) or not all(map(math.isfinite, sample.gyro_arm_rad_s)):
             self.rejected += 1
             return False
         arm = self._arms[idx]
@@ -156,18 +156,19 @@ class ArmAngleEstimator:
 
     def estimate(self, now_s: float) -> ArmAngles:
         """Latest fold angles; an arm is valid when its IMU is fresh at ``now_s`` and was being integrated."""
-        valid = tuple(
-            a.integrating
-            and a.last_timestamp_s is not None
-            and now_s - a.last_timestamp_s <= self._p.imu_timeout_s
-            for a in self._arms
-        )
         a1, a2 = self._arms
         return ArmAngles(
-            timestamp_s=now_s,
-            beta1_rad=a1.beta_rad,
-            beta2_rad=a2.beta_rad,
-            beta1_rate_rad_s=a1.rate_rad_s,
-            beta2_rate_rad_s=a2.rate_rad_s,
-            valid=(valid[0], valid[1]),
+            now_s,  # timestamp_s
+            a1.beta_rad,
+            a2.beta_rad,
+            a1.rate_rad_s,
+            a2.rate_rad_s,
+            (self._valid(a1, now_s), self._valid(a2, now_s)),
+        )
+
+    def _valid(self, arm: _ArmState, now_s: float) -> bool:
+        return (
+            arm.integrating
+            and arm.last_timestamp_s is not None
+            and now_s - arm.last_timestamp_s <= self._p.imu_timeout_s
         )

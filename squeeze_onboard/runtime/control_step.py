@@ -146,11 +146,13 @@ class ControlStep:
         dt = 0.0 if self._last_time_s is None else max(0.0, now_s - self._last_time_s)
         self._last_time_s = now_s
         unfolded = self.vehicle.beta_unfolded_rad
+        held = self._held_beta_rad
         if arms is not None:
-            for i, beta_i in enumerate((arms.beta1_rad, arms.beta2_rad)):
-                if arm_valid[i]:
-                    self._held_beta_rad[i] = beta_i
-        beta = (self._held_beta_rad[0], self._held_beta_rad[1])
+            if arm_valid[0]:
+                held[0] = arms.beta1_rad
+            if arm_valid[1]:
+                held[1] = arms.beta2_rad
+        beta = (held[0], held[1])
         props = self.mass_properties(beta)
         yaw = yaw_of_quat(pose.quat_ned_frd_wxyz)
         if ref is None:
@@ -197,7 +199,7 @@ class ControlStep:
             pose.timestamp_s
             if arms is None
             else min(pose.timestamp_s, arms.timestamp_s)
-            if all(arm_valid)
+            if arm_valid[0] and arm_valid[1]
             else pose.timestamp_s,
             acceleration,
         )

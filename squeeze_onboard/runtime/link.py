@@ -25,6 +25,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import os
 import socket
 import threading
 import time
@@ -139,6 +140,14 @@ class UdpTransport:
             self._sock.bind(("0.0.0.0" if host != "127.0.0.1" else "127.0.0.1", 0))
             self._remote = (host, port)
         self._sock.settimeout(READ_TIMEOUT_S)
+        # The loop's sends go through a non-blocking handle on the same socket (a duplicate descriptor:
+        # the same port, the link's address): a socket with a timeout polls for room before every send,
+        # one more system call and one more release of the GIL per message. A full send buffer falls
+        # back to the timed send, so nothing else changes.
+        self._send_sock = socket.socket(
+            self._sock.family, self._sock.type, self._sock.proto, fileno=os.dup(self._sock.fileno())
+        )
+        self._send_sock.setblocking(False)
         self._mode = mode
         self.last_sender: tuple[str, int] | None = None
         # Datagrams from anyone but the autopilot once it is known; dropped unparsed (PX4's UDP links
@@ -179,12 +188,16 @@ class UdpTransport:
         remote = self._remote
         if remote is None:
             return  # udpin before the autopilot spoke: nobody to talk to yet (as PX4's own udp links)
-        try:  # noqa: SIM105 (twice a control step: contextlib.suppress costs more than the try)
-            self._sock.sendto(data, remote)
+        try:
+            self._send_sock.sendto(data, remote)
+        except BlockingIOError:  # the send buffer is full: wait for room (READ_TIMEOUT_S at most)
+            with contextlib.suppress(OSError):
+                self._sock.sendto(data, remote)
         except OSError:
             pass
 
     def close(self) -> None:
+        self._send_sock.close()
         self._sock.close()
 
 

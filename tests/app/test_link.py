@@ -15,7 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from app.fake_autopilot import FakeAutopilot, free_udp_port
 from squeeze_onboard.errors import CommandError, ConfigError
 from squeeze_onboard.runtime.bridge import ThreadBridge
-from squeeze_onboard.runtime.link import MavlinkLink, parse_link_url
+from squeeze_onboard.runtime.link import MavlinkLink, UdpTransport, parse_link_url
 from squeeze_onboard.runtime.params import LinkParams
 
 DISCOVERY_TIMEOUT_S = 5.0
@@ -215,3 +215,31 @@ def test_serial_link_over_a_pty() -> None:
     finally:
         os.close(master)
         os.close(slave)
+
+
+class _FullSendBuffer:
+    """A send handle whose buffer is full: every non-blocking send would block."""
+
+    def sendto(self, data: bytes, address: tuple[str, int]) -> int:
+        raise BlockingIOError(11, "Resource temporarily unavailable")
+
+    def close(self) -> None:
+        pass
+
+
+def test_udp_sends_go_out_from_the_link_port_and_wait_for_room_when_the_buffer_is_full() -> None:
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    sink.settimeout(CONDITION_TIMEOUT_S)
+    transport = UdpTransport("udpout", "127.0.0.1", sink.getsockname()[1])
+    try:
+        transport.write(b"fast")
+        data, sender = sink.recvfrom(100)
+        assert data == b"fast" and sender[1] == transport.local_port  # the port the reader listens on
+        transport._send_sock.close()
+        transport._send_sock = _FullSendBuffer()  # type: ignore[assignment]
+        transport.write(b"timed")  # through the socket with the timeout, as every send went before
+        assert sink.recvfrom(100) == (b"timed", sender)
+    finally:
+        transport.close()
+        sink.close()

@@ -171,7 +171,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     with asyncio.Runner(loop_factory=loop_factory) as runner:
         loop = runner.get_loop()
         # One code path in both modes: the app's clock is the loop's, readers stamp with the pacer's.
-        pacer: Pacer = WallClockPacer(loop)
+        pacer: Pacer
         if simulator_clock is not None:
             assert isinstance(loop, LockstepLoop)
             pacer = LockstepGate(
@@ -179,6 +179,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                 stall_timeout_s=LOCKSTEP_STALL_TIMEOUT_S, watch_period_s=LOCKSTEP_WATCH_PERIOD_S,
                 foreign_job_grace_s=LOCKSTEP_FOREIGN_JOB_GRACE_S,
             )
+        else:
+            pacer = WallClockPacer(loop)
         app = OnboardApp(
             config,
             config_path=args.config,

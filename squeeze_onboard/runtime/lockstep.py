@@ -33,6 +33,7 @@ import sys
 import threading
 import time
 import traceback
+import weakref
 from collections.abc import Callable
 from concurrent.futures import Executor
 from typing import Any, TypeVar, TypeVarTuple, Unpack
@@ -51,6 +52,7 @@ from squeeze_onboard.protocol.lockstep import (
 log = logging.getLogger(__name__)
 
 NS_PER_S = 1e9
+WAKE_READ_BYTES = 4096  # a wake-up socket's read: every pending wake byte at once (posters send one each)
 _T = TypeVar("_T")
 _Ts = TypeVarTuple("_Ts")
 
@@ -75,24 +77,46 @@ class WallClockPacer:
     a read of the pipe, the GIL taken back), which at the arm IMUs' 2 x 200 Hz and the mocap's rate was
     a good part of the control loop's CPU. They run in the order they were posted, each on its own:
     one that raises goes to the loop's exception handler, as a callback of its own would.
+
+    The wake-up is a socket pair of the pacer's own that the loop watches as one more reader, not
+    ``call_soon_threadsafe``: the loop then reads once per turn, where asyncio drains its self-pipe
+    until a read would block (a second read, its exception and one more release of the GIL, several
+    microseconds of the loop's CPU per wake-up on this project's machines: docs/APP.md). Construct it on
+    the loop's thread (it registers the reader); ``close`` unregisters it.
     """
 
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
         self._pending: collections.deque[tuple[Callable[..., Any], tuple[Any, ...]]] = collections.deque()
-        self._wake_queued = False  # a _drain is on the loop's queue (set by posters, cleared by _drain)
+        self._wake_queued = False  # a wake byte is on its way (set by posters, cleared by _on_wake)
+        self._closed = False
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        # The sockets close with the pacer, or once it is collected (a test's loop closed without it).
+        self._close_sockets = weakref.finalize(self, _close_sockets, self._wake_r, self._wake_w)
+        loop.add_reader(self._wake_r.fileno(), self._on_wake)
 
     def post(self, channel: Channel, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
         self._pending.append((fn, args))
         if self._wake_queued:
-            return  # the queued drain runs it: _drain clears the flag before it pops, so none is lost
+            return  # the wake on its way runs it: _on_wake clears the flag before it pops, so none is lost
         self._wake_queued = True
         try:
-            self._loop.call_soon_threadsafe(self._drain)
-        except RuntimeError:
+            if self._closed or self._loop.is_closed():
+                raise RuntimeError("the loop is closed")
+            self._wake_w.send(b"\0")
+        except (RuntimeError, OSError):
             # The loop is closing during shutdown: a late sample has nowhere to go and is not an error.
             self._pending.clear()
             self._wake_queued = False
+
+    def _on_wake(self) -> None:
+        """The loop saw the wake socket readable: read the wake bytes first, then run what was posted
+        (a post after the read sends a byte of its own, so none is lost)."""
+        with contextlib.suppress(BlockingIOError, InterruptedError):
+            self._wake_r.recv(WAKE_READ_BYTES)
+        self._drain()
 
     def _drain(self) -> None:
         self._wake_queued = False
@@ -119,7 +143,18 @@ class WallClockPacer:
         """Nothing to detach from."""
 
     def close(self) -> None:
-        """Nothing to close."""
+        """Stop watching the wake socket and close it (loop thread); later hand-overs are dropped."""
+        if self._closed:
+            return
+        self._closed = True
+        if not self._loop.is_closed():
+            self._loop.remove_reader(self._wake_r.fileno())
+        self._close_sockets()
+
+
+def _close_sockets(*sockets: socket.socket) -> None:
+    for sock in sockets:
+        sock.close()
 
 
 class LockstepLoop(asyncio.SelectorEventLoop):

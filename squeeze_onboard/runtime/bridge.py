@@ -43,13 +43,19 @@ class Topic(Generic[T]):
 
     def __init__(self, name: str) -> None:
         self.name = name
+        self._count = 0  # publishes so far; the newest value and its time below once it is > 0
+        self._value: T | None = None
+        self._timestamp_s = 0.0
+        # ``latest``, built when first asked for after a publish: most publishes (the arm IMUs' samples
+        # and angles at 2 x 200 Hz) are read through ``fresh`` or their subscribers, or not at all
         self._latest: Stamped[T] | None = None
-        self._count = 0
         self._subscribers: list[Callable[[T], None]] = []
 
     def publish(self, value: T, timestamp_s: float) -> None:
         self._count += 1
-        self._latest = Stamped(timestamp_s, value, self._count)
+        self._value = value
+        self._timestamp_s = timestamp_s
+        self._latest = None
         for callback in self._subscribers:
             callback(value)
 
@@ -58,7 +64,10 @@ class Topic(Generic[T]):
 
     @property
     def latest(self) -> Stamped[T] | None:
-        return self._latest
+        latest = self._latest
+        if latest is None and self._count:
+            latest = self._latest = Stamped(self._timestamp_s, self._value, self._count)  # type: ignore[arg-type]
+        return latest
 
     @property
     def count(self) -> int:
@@ -66,14 +75,13 @@ class Topic(Generic[T]):
 
     def age_s(self, now_s: float) -> float:
         """Age of the newest value [s]; +inf if nothing was published."""
-        return float("inf") if self._latest is None else now_s - self._latest.timestamp_s
+        return float("inf") if not self._count else now_s - self._timestamp_s
 
     def fresh(self, now_s: float, max_age_s: float) -> T | None:
         """The newest value if it is at most ``max_age_s`` old, else None."""
-        latest = self._latest
-        if latest is None or now_s - latest.timestamp_s > max_age_s:
+        if not self._count or now_s - self._timestamp_s > max_age_s:
             return None
-        return latest.value
+        return self._value
 
 
 class ThreadBridge:

@@ -114,8 +114,10 @@ class WallClockPacer:
     def _on_wake(self) -> None:
         """The loop saw the wake socket readable: read the wake bytes first, then run what was posted
         (a post after the read sends a byte of its own, so none is lost)."""
-        with contextlib.suppress(BlockingIOError, InterruptedError):
+        try:  # noqa: SIM105 (a wake-up per hand-over: contextlib.suppress costs more than the try)
             self._wake_r.recv(WAKE_READ_BYTES)
+        except (BlockingIOError, InterruptedError):
+            pass
         self._drain()
 
     def _drain(self) -> None:

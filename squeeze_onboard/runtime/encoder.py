@@ -54,6 +54,8 @@ ODOMETRY_QUALITY_PERCENT = 100
 _ODOMETRY_POSE_FORMAT = "<Qfff4f"
 _ODOMETRY_POSE = struct.Struct(_ODOMETRY_POSE_FORMAT)
 _ODOMETRY_TAIL = struct.Struct("<" + _ODOMETRY.unpacker.format[len(_ODOMETRY_POSE_FORMAT) :])
+if not _ODOMETRY.unpacker.format.startswith(_ODOMETRY_POSE_FORMAT):  # a pymavlink with another order
+    raise ImportError(f"ODOMETRY's wire format {_ODOMETRY.unpacker.format!r} does not start with the pose")
 
 
 class NonFiniteError(FrameError):
@@ -92,8 +94,8 @@ class Encoder:
         self.mav.robust_parsing = True
         self.target_system = target_system
         self.target_component = target_component
-        # ODOMETRY's pose covariance for the last (position std, attitude std): the same every frame
-        # and the payload's bytes after the pose (velocity unknown, covariances, frames, reset, quality)
+        # ODOMETRY's payload after the pose (unknown velocity, covariances, frames, reset, quality) for
+        # the last (position std, attitude std, reset counter): the same every frame
         self._odometry_tail: tuple[tuple[float, float, int], bytes] | None = None
 
     def _pack(self, msg: mavlink.MAVLink_message) -> bytes:

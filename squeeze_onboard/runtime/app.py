@@ -66,6 +66,7 @@ from squeeze_onboard.runtime.control_step import ControlStep, Setpoint, StepOutp
 from squeeze_onboard.runtime.estimators import ArmAngleStage, VelocityStage
 from squeeze_onboard.runtime.flight_checks import (
     DONE,
+    EntranceCrossing,
     EstimateMonitor,
     FlightRecord,
     FrozenPoseDetector,
@@ -231,6 +232,7 @@ class OnboardApp:
         self._geometry_target: GeometryTarget | None = None
         self._geometry_props: MassProperties | None = None  # what _geometry_target was computed from
         self._geometry_policy = GeometryPushPolicy(config.geometry_updates)
+        self._crossings: list[EntranceCrossing] = []  # the mission's entrances, for its verdict
         self._last_sqzgeom_s = -math.inf
         self._last_watchdog_s = -math.inf
         self._watchdog_period_s = watchdog_period_s()
@@ -1346,9 +1348,11 @@ class OnboardApp:
         self.notifier.status(f"mission {self.mission_spec.name}: flying")
         monitor = EstimateMonitor(cfg.flight_checks, cfg.preflight.estimator_flags_required)
         largest_height_error_m = 0.0
+        self._crossings = self._entrance_crossings()
         while self.reference.phase != "done":
             self._yield_if_taken_over(link)
             largest_height_error_m = max(largest_height_error_m, self._height_error_m())
+            self._watch_entrances()
             diverged = self._estimate_diverged(monitor)
             if diverged is not None and self.streaming:
                 await self._abort_on_divergence(diverged)
@@ -1396,6 +1400,24 @@ class OnboardApp:
 
     def _on_arm_accepted(self) -> None:
         self._armed_by_us = True
+
+    def _entrance_crossings(self) -> list[EntranceCrossing]:
+        """One EntranceCrossing per leg that names its obstacle's entrance (NED)."""
+        out = []
+        start = self.mission_spec.start_enu_m
+        for seg in self.mission_spec.segments:
+            if seg.entry_enu_m is not None:
+                points = (start, seg.to_enu_m, seg.entry_enu_m)
+                a, b, e = (enu_position_to_ned(np.asarray(p))[:2].tolist() for p in points)
+                out.append(EntranceCrossing(a, b, e))
+            start = seg.to_enu_m
+        return out
+
+    def _watch_entrances(self) -> None:
+        pose = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
+        if pose is not None:
+            for crossing in self._crossings:
+                crossing.update(pose.position_ned_m[:2])
 
     def _height_error_m(self) -> float:
         """The vehicle's height error now (flight_checks.height_error_m; 0 without mocap or reference)."""
@@ -1451,7 +1473,12 @@ class OnboardApp:
             self.streaming = False
             landed = await self._wait_disarmed(LAND_TIMEOUT_S)
         record = FlightRecord(
-            tuple(self.reference.timed_out_legs), largest_height_error_m, final_error_m, landed
+            tuple(self.reference.timed_out_legs),
+            largest_height_error_m,
+            final_error_m,
+            landed,
+            max((c.largest_m for c in self._crossings), default=0.0),
+            self.config.vehicle.full_width_m / 2.0,
         )
         result = verdict(record, self.config.flight_checks, spec.goal_tolerance_m)
         if result != DONE:

@@ -6,7 +6,10 @@ impossible to miss: ``EstimateMonitor`` compares PX4's local position (what PX4 
 in) with mocap (where the vehicle is) and reports a divergence that lasted
 ``flight_checks.estimate_divergence_s``; ``verdict`` turns the flight's record (legs that timed out,
 the largest height error from the reference, the distance from the goal at the end, the landing)
-into "done" only when every one of them is within its limit.
+into "done" only when every one of them is within its limit. ``EntranceCrossing`` measures where the
+vehicle crossed an obstacle's entrance: beside it by more than half the unfolded frame's width, it went
+around the opening, not through it (the simulator's ground truth calls that "went around"), and the
+flight is failed, not reported done.
 
 Pure: time is passed in.
 """
@@ -252,6 +255,38 @@ class StillPoseDetector:
         self._still_since_s = math.inf
 
 
+class EntranceCrossing:
+    """Where the vehicle crossed a leg's entrance plane (through ``entry_ne_m``, across the leg's line).
+
+    Horizontal NED: the leg runs from ``from_ne_m`` to ``to_ne_m``; each time the vehicle goes from before
+    the entrance to past it, the crossing's distance beside the entrance point is kept; ``largest_m`` is
+    the widest (0 before any crossing). An opening narrower than the unfolded frame (W_u) is crossed
+    through with the frame's centre less than (W_u - W_f) / 2 beside the opening's centre; a centre more
+    than W_u / 2 beside it means the frame was not in the opening at all.
+    """
+
+    def __init__(
+        self, from_ne_m: Sequence[float], to_ne_m: Sequence[float], entry_ne_m: Sequence[float]
+    ) -> None:
+        dn, de = float(to_ne_m[0]) - float(from_ne_m[0]), float(to_ne_m[1]) - float(from_ne_m[1])
+        length = math.hypot(dn, de)
+        self._along = (dn / length, de / length) if length > 0.0 else (1.0, 0.0)
+        self._entry = (float(entry_ne_m[0]), float(entry_ne_m[1]))
+        self._last: tuple[float, float] | None = None  # (along, beside) of the last position
+        self.largest_m = 0.0
+
+    def update(self, position_ne_m: Sequence[float]) -> None:
+        """A position (horizontal NED); a crossing between it and the last is placed on the plane."""
+        un, ue = self._along
+        rn, re = float(position_ne_m[0]) - self._entry[0], float(position_ne_m[1]) - self._entry[1]
+        along, beside = rn * un + re * ue, -rn * ue + re * un
+        if self._last is not None and self._last[0] < 0.0 <= along:
+            a0, b0 = self._last
+            beside_at_plane = b0 + (beside - b0) * (-a0) / (along - a0)
+            self.largest_m = max(self.largest_m, abs(beside_at_plane))
+        self._last = (along, beside)
+
+
 @dataclass(frozen=True, slots=True)
 class FlightRecord:
     """What a flight measured, for its verdict."""
@@ -260,6 +295,8 @@ class FlightRecord:
     largest_height_error_m: float  # |mocap z - reference z| over the flight
     final_goal_error_m: float  # mocap position at the end of the hover to the mission's goal (nan: unknown)
     landed_and_disarmed: bool | None  # None: the mission does not land
+    widest_entrance_crossing_m: float = 0.0  # EntranceCrossing.largest_m over the legs with an entrance
+    around_limit_m: float = math.inf  # beside an entrance by more than this: around it (W_u / 2)
 
 
 def verdict(record: FlightRecord, params: FlightCheckParams, goal_tolerance_m: float) -> str:
@@ -280,4 +317,9 @@ def verdict(record: FlightRecord, params: FlightCheckParams, goal_tolerance_m: f
         )
     if record.landed_and_disarmed is False:
         reasons.append("still armed after landing")
+    if record.widest_entrance_crossing_m > record.around_limit_m:
+        reasons.append(
+            f"went around an obstacle: crossed its entrance {record.widest_entrance_crossing_m:.2f} m beside "
+            f"it (more than half the unfolded frame, {record.around_limit_m:.3f} m)"
+        )
     return DONE if not reasons else "failed: " + "; ".join(reasons)

@@ -24,7 +24,7 @@ from squeeze_onboard.runtime import preflight
 from squeeze_onboard.runtime.app import OnboardApp
 from squeeze_onboard.runtime.bridge import Topic
 from squeeze_onboard.runtime.config import load_app_config
-from squeeze_onboard.runtime.flight_checks import EstimateMonitor, FlightRecord, verdict
+from squeeze_onboard.runtime.flight_checks import EntranceCrossing, EstimateMonitor, FlightRecord, verdict
 from squeeze_onboard.runtime.latch import ExitCode
 from squeeze_onboard.runtime.link import EstimatorStatus, GpsOrigin, LocalPosition
 from squeeze_onboard.runtime.params import FailsafeParams, FlightCheckParams, MissionSegment
@@ -273,6 +273,30 @@ def test_the_verdict_is_done_only_when_every_outcome_is_within_its_limit() -> No
         "(tolerance 0.15 m); still armed after landing"
     )
     assert verdict(replace(ok, final_goal_error_m=math.nan), params, 0.15).startswith("failed: no mocap pose")
+    around = replace(ok, widest_entrance_crossing_m=0.27, around_limit_m=0.205)
+    assert verdict(around, params, 0.15) == (
+        "failed: went around an obstacle: crossed its entrance 0.27 m beside it (more than half the "
+        "unfolded frame, 0.205 m)"
+    )
+    assert verdict(replace(around, widest_entrance_crossing_m=0.2), params, 0.15) == "done"
+
+
+def test_an_entrance_crossed_beside_the_opening_is_measured_where_the_plane_is_crossed() -> None:
+    """Tuning draw 66 (ground truth, NED): the leg runs north from the origin, the entrance is 1.37 m
+    north; the frame slid past the wall end and crossed 0.24-0.31 m east of it; later it came back
+    across the line behind the entrance (that is no crossing)."""
+    crossing = EntranceCrossing((0.0, 0.0), (3.34, 0.0), (1.37, 0.0))
+    for n, e in ((0.0, 0.0), (1.0, 0.05), (1.27, 0.171), (1.417, 0.313), (2.0, 0.34), (2.6, -0.14)):
+        crossing.update((n, e))
+    assert crossing.largest_m == pytest.approx(0.268, abs=1e-3)  # between 1.27 and 1.417 m north
+    through = EntranceCrossing((0.0, 0.0), (3.0, 0.0), (0.8, 0.0))
+    for n, e in ((0.5, 0.02), (0.79, 0.06), (0.82, 0.07), (0.6, 0.05), (0.9, -0.04)):  # in, back, in again
+        through.update((n, e))
+    assert through.largest_m == pytest.approx(0.065, abs=0.01)
+    turned = EntranceCrossing((0.0, 0.0), (0.0, 2.0), (0.0, 1.0))  # a leg flown east: "beside" is north
+    turned.update((0.0, 0.9))
+    turned.update((0.3, 1.1))
+    assert turned.largest_m == pytest.approx(0.15)  # on the plane, halfway between the two positions
 
 
 # ---------------------------------------------------------------------- the app against the fake PX4

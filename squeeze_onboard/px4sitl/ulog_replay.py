@@ -19,13 +19,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from squeeze_onboard.mockpx4.autopilot import boot_params
+from squeeze_onboard.mockpx4.autopilot import S_PER_US, boot_params
 from squeeze_onboard.mockpx4.control_allocation import ControlAllocationModule
 from squeeze_onboard.mockpx4.parameters import PARAMETER_UPDATE_INTERVAL_S
 from squeeze_onboard.mockpx4.params import AutopilotParams
 
 FloatArray = NDArray[np.float64]
-S_PER_US = 1e-6
 HIGH_RATE_LOG_PROFILE = 1 | 8 | 16  # SDLOG_PROFILE: default, system identification, high rate
 GEOMETRY_PREFIX = "CA_ROTOR"
 MOTORS = 4

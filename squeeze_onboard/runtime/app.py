@@ -1351,8 +1351,9 @@ class OnboardApp:
         self._crossings = self._entrance_crossings()
         while self.reference.phase != "done":
             self._yield_if_taken_over(link)
-            largest_height_error_m = max(largest_height_error_m, self._height_error_m())
-            self._watch_entrances()
+            pose = self.mocap.fresh(self.clock(), cfg.failsafe.mocap_timeout_s)
+            largest_height_error_m = max(largest_height_error_m, self._height_error_m(pose))
+            self._watch_entrances(pose)
             diverged = self._estimate_diverged(monitor)
             if diverged is not None and self.streaming:
                 await self._abort_on_divergence(diverged)
@@ -1413,15 +1414,15 @@ class OnboardApp:
             start = seg.to_enu_m
         return out
 
-    def _watch_entrances(self) -> None:
-        pose = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
-        if pose is not None:
+    def _watch_entrances(self, pose: MocapPose | None) -> None:
+        """The mission's entrances from a fresh mocap pose (none, or not usable: nothing to place)."""
+        if pose is not None and self._usable(pose):
             for crossing in self._crossings:
                 crossing.update(pose.position_ned_m[:2])
 
-    def _height_error_m(self) -> float:
-        """The vehicle's height error now (flight_checks.height_error_m; 0 without mocap or reference)."""
-        pose = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
+    def _height_error_m(self, pose: MocapPose | None) -> float:
+        """The height error of a fresh mocap ``pose`` (flight_checks.height_error_m; 0 without mocap or
+        reference)."""
         ref = self._ref
         if pose is None or ref is None:
             return 0.0

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 PARAM_TYPE_INT32 = 6  # MAV_PARAM_TYPE_INT32
@@ -61,7 +61,7 @@ class ParamRejectedError(ValueError):
 
 
 class ParamStore:
-    """Current parameter values, in a fixed order (PARAM_VALUE.param_index), with change listeners."""
+    """Current parameter values, in a fixed order (PARAM_VALUE.param_index), with a change count."""
 
     def __init__(self, definitions: Iterable[ParamDef]) -> None:
         self._defs: dict[str, ParamDef] = {}
@@ -71,7 +71,6 @@ class ParamStore:
             self._defs[d.name] = d
         self._names = list(self._defs)
         self._values: dict[str, float] = {n: self._coerce(d, d.default) for n, d in self._defs.items()}
-        self._listeners: list[Callable[[str, float], None]] = []
         self.version = 0  # counts changes: what is derived from the values holds while this is unchanged
 
     @staticmethod
@@ -103,9 +102,6 @@ class ParamStore:
     def get_int(self, name: str) -> int:
         return int(self._values[name])
 
-    def on_change(self, listener: Callable[[str, float], None]) -> None:
-        self._listeners.append(listener)
-
     def set(self, name: str, value: float) -> float:
         """Set a value after checking it (finite, in range, integral for INT32); returns the stored value."""
         d = self._defs.get(name)
@@ -122,8 +118,6 @@ class ParamStore:
         self._values[name] = stored
         if changed:
             self.version += 1
-            for listener in self._listeners:
-                listener(name, stored)
         return stored
 
     def set_from_wire(self, name: str, wire_value: float, wire_type: int) -> float:

@@ -87,16 +87,15 @@ def test_int_params_are_bytewise_on_the_wire(value: int) -> None:
         assert wire_to_int32(wire) == value
 
 
-def test_param_store_types_ranges_and_listeners() -> None:
+def test_param_store_types_ranges_and_change_count() -> None:
     store = ParamStore(
         [ParamDef("A_INT", PARAM_TYPE_INT32, 3, "", 0, 10), ParamDef("B_F", PARAM_TYPE_REAL32, 0.5)]
     )
-    seen: list[tuple[str, float]] = []
-    store.on_change(lambda n, v: seen.append((n, v)))
+    version = store.version
     assert store.wire_value("A_INT") == int32_to_wire(3)
     assert store.wire_value("A_INT") != 3.0  # bytewise, not a numeric cast
     store.set_from_wire("A_INT", int32_to_wire(7), PARAM_TYPE_INT32)
-    assert store.get("A_INT") == 7 and seen == [("A_INT", 7.0)]
+    assert store.get("A_INT") == 7 and store.version == version + 1
     with pytest.raises(ParamRejectedError, match="is INT32"):
         store.set_from_wire("A_INT", 7.0, PARAM_TYPE_REAL32)
     with pytest.raises(ParamRejectedError, match="outside"):

@@ -235,7 +235,7 @@ geometry_updates:  # Geometry and inertia pushed to the autopilot (control.mode 
   enabled: true  # push CA_ROTOR*_PX/PY and MC_*RATE_K in px4 mode
   min_period_s: 0.05  # [s] how often the push looks: at most one batch per period, and only one PX4 takes at once of a fold that has held for settle_s
   px4_param_interval_s: 1  # [s] PX4's flight modules take a parameter change at most once per this (their parameter_update subscription; 1 s on PX4 main); after a quiet interval, twice at once
-  settle_s: 0.1  # [s] a fold's geometry is pushed once it has held within the deadbands this long: PX4 takes one change a second, so each should be one that holds
+  settle_s: 0.1  # [s] a fold's geometry is pushed once it has held within the deadbands this long (and only with a take left in hand for the opening, which goes at once): PX4 takes one change a second, so each should be one that holds
   burst: true  # send a batch's PARAM_SETs at once, echoes awaited together: PX4 rebuilds its allocation after each CA_ROTOR* set (docs/APP.md, 'Geometry batches')
   position_deadband_m: 0.002  # [m] rotor moves below this are not pushed (2 mm ~ 1 deg fold)
   gain_deadband: 0.01  # MC_*RATE_K changes below this ratio are not pushed

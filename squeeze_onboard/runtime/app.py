@@ -231,7 +231,7 @@ class OnboardApp:
         self.airframe_verified = False
         self._geometry_target: GeometryTarget | None = None
         self._geometry_props: MassProperties | None = None  # what _geometry_target was computed from
-        self._geometry_policy = GeometryPushPolicy(config.geometry_updates)
+        self._geometry_policy = GeometryPushPolicy(config.geometry_updates, self.control.nominal)
         self._crossings: list[EntranceCrossing] = []  # the mission's entrances, for its verdict
         self._last_sqzgeom_s = -math.inf
         self._last_watchdog_s = -math.inf
@@ -1276,7 +1276,7 @@ class OnboardApp:
             if not due:
                 continue
             done = await push_params(link, due, burst=self.config.geometry_updates.burst)
-            self._geometry_policy.sent(target, done, now)
+            self._geometry_policy.sent(due, done, now)
 
     # ------------------------------------------------------------------ mission
     async def _mavsdk_action(self, what: str) -> None:

@@ -5,10 +5,11 @@ rate-loop gains ``MC_{ROLL,PITCH,YAW}RATE_K`` at any time; scaling those by J_ii
 follows the inertia change of eq. (moi) (PX4_FACTS, "Geometry and inertia on stock PX4"). But its flight
 modules take a parameter change at most once a second (their uORB::SubscriptionInterval on
 parameter_update, modelled by Px4ParameterTakes): a geometry streamed while the arms move reaches the
-allocation as the values of two instants at the start and one a second later. So a batch is sent only
-when PX4 takes it at once and only once the fold has held still for ``settle_s`` (a geometry that will
-hold). This module is pure (time passed in); the app's geometry task does the sending (docs/APP.md,
-"Geometry batches").
+allocation as the values of two instants at the start and one a second later. So a fold's batch is sent
+only once it has held still for ``settle_s`` (a geometry that will hold) and only when PX4 takes it at
+once with a take left in hand for the arms' opening, which goes out as soon as it begins
+(GeometryPushPolicy). This module is pure (time passed in); the app's geometry task does the sending
+(docs/APP.md, "Geometry batches").
 """
 
 from __future__ import annotations
@@ -87,15 +88,25 @@ class Px4ParameterTakes:
 
 
 class GeometryPushPolicy:
-    """A new target is due when it moved beyond the deadbands from what the autopilot has, the fold
-    has held within them for ``settle_s``, PX4 takes a change now, and ``min_period_s`` has passed.
+    """When a batch goes out: PX4 takes one change a second, so the policy spends its takes.
+
+    A fold (any target but the opening) is due once it moved beyond the deadbands from what the
+    autopilot has, has held within them for ``settle_s``, ``min_period_s`` has passed, and PX4 would take
+    *two* changes at once: each fold leaves PX4 a take in hand. That take is the opening's. The arms
+    spring open at an exit in a tenth of a second, and PX4 flying a folded geometry on an open frame
+    turns its yaw and thrust demands into pitch torque (the folded side rotors sit behind the CG, the
+    open ones beside it): on real PX4 SITL the frame pitched to 37 deg and flew 2 m back while the open
+    geometry waited a second for its take. So once the arms are nearer the open stop than the fold PX4
+    holds, the open geometry (the stop's: where the springs bring the arms) is due at once, without
+    waiting for the fold to settle, whenever PX4 takes a change.
 
     What the autopilot has is tracked per parameter (the values it echoed): a parameter that has never
     been echoed is due in every batch until it is, whatever the deadband.
     """
 
-    def __init__(self, params: GeometryUpdateParams) -> None:
-        self.params = params
+    def __init__(self, params: GeometryUpdateParams, nominal: MassProperties) -> None:
+        self.params = params  # the app's reload replaces them
+        self._nominal = nominal  # the open frame's mass properties
         self._confirmed: dict[str, float] = {}
         self._last_time_s = -float("inf")
         self._takes = Px4ParameterTakes(params.px4_param_interval_s)
@@ -117,6 +128,23 @@ class GeometryPushPolicy:
                 out[name] = value
         return out
 
+    def _opening(self, values: dict[str, float]) -> bool:
+        """PX4 holds a fold and the arms are nearer the open stop than that fold (rotor positions)."""
+        held, open_ = self._confirmed, self._open_values()
+        names = [n for n in open_ if n not in RATE_GAIN_PARAMS]
+        if any(n not in held for n in names):
+            return False
+
+        def distance(a: dict[str, float], b: dict[str, float]) -> float:
+            return math.sqrt(sum((a[n] - b[n]) ** 2 for n in names))
+
+        if not self._beyond({n: held[n] for n in names}, open_):
+            return False  # PX4 holds the open geometry
+        return distance(values, open_) < distance(values, held)
+
+    def _open_values(self) -> dict[str, float]:
+        return geometry_target(self._nominal, self._nominal, self.params).as_params()
+
     def due(self, target: GeometryTarget, now_s: float) -> dict[str, float]:
         """The parameters to send now (never echoed, or changed beyond the deadband); {} if none."""
         p = self.params
@@ -125,15 +153,18 @@ class GeometryPushPolicy:
             self._held, self._held_since_s = values, now_s
         if not p.enabled or now_s - self._last_time_s < p.min_period_s:
             return {}
-        if now_s - self._held_since_s < p.settle_s or self._takes.takes_now(now_s) == 0:
+        takes = self._takes.takes_now(now_s)
+        if self._opening(values):
+            return self._beyond(self._open_values(), self._confirmed) if takes >= 1 else {}
+        if now_s - self._held_since_s < p.settle_s or takes < 2:
             return {}
         return self._beyond(values, self._confirmed)
 
-    def sent(self, target: GeometryTarget, names: set[str], now_s: float) -> None:
-        """Record what went out and was echoed (``names``): the next deadband compares against it."""
+    def sent(self, batch: dict[str, float], names: set[str], now_s: float) -> None:
+        """Record what went out (``batch``, from ``due``) and was echoed (``names``): the next deadband
+        compares against it."""
         self._last_time_s = now_s
-        values = target.as_params()
         for name in names:
-            self._confirmed[name] = values[name]
+            self._confirmed[name] = batch[name]
         if names:
             self._takes.took(now_s)

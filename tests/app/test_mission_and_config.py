@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from squeeze_onboard.errors import CommandError, ConfigError
-from squeeze_onboard.model import VehicleParams, mass_properties
+from squeeze_onboard.model import MassProperties, VehicleParams, mass_properties
 from squeeze_onboard.runtime.app import push_params
 from squeeze_onboard.runtime.config import live_update, load_app_config
 from squeeze_onboard.runtime.control_step import AdmittanceSwitch
@@ -140,17 +140,18 @@ def test_geometry_push_sends_rotor_positions_from_the_moving_cg_and_respects_the
     nominal = mass_properties(v, math.pi / 2, math.pi / 2)
     folded = mass_properties(v, math.radians(40), math.radians(40))
     params = GeometryUpdateParams(min_period_s=0.2)
-    policy = GeometryPushPolicy(params)
+    policy = GeometryPushPolicy(params, nominal)
     t0 = geometry_target(nominal, nominal, params)
     assert t0.rate_k == pytest.approx((1.0, 1.0, 1.0))
     assert policy.due(t0, 0.0) == {}  # not yet held for settle_s
     first = policy.due(t0, 0.2)
     assert len(first) == 11
-    policy.sent(t0, set(first), 0.2)
+    policy.sent(first, set(first), 0.2)
     assert policy.due(t0, 1.0) == {}  # nothing changed
     t1 = geometry_target(folded, nominal, params)
     assert policy.due(t1, 0.3) == {}  # rate limit (and the fold has not held for settle_s)
-    due = policy.due(t1, 0.45)
+    assert policy.due(t1, 1.15) == {}  # PX4 would take it, but leave no take in hand for the opening
+    due = policy.due(t1, 1.2)
     # Arms 2 and 4 moved; the CG moved, so every rotor's position relative to it changed too.
     assert due["CA_ROTOR1_PX"] == pytest.approx(folded.rotor_positions_cg_m[1, 0])
     assert "MC_YAWRATE_K" in due
@@ -293,37 +294,41 @@ def test_a_parameter_refused_in_the_first_batch_is_sent_again_until_echoed() -> 
     v = VehicleParams()
     nominal = mass_properties(v, math.pi / 2, math.pi / 2)
     params = GeometryUpdateParams(min_period_s=0.2)
-    policy = GeometryPushPolicy(params)
+    policy = GeometryPushPolicy(params, nominal)
     target = geometry_target(nominal, nominal, params)
     policy.due(target, 0.0)
     first = policy.due(target, 0.2)
-    policy.sent(target, set(first) - {"CA_ROTOR2_PY"}, 0.2)  # one set failed (no echo)
-    assert policy.due(target, 0.5) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}
-    policy.sent(target, {"CA_ROTOR2_PY"}, 0.5)
-    assert policy.due(target, 0.8) == {}
+    policy.sent(first, set(first) - {"CA_ROTOR2_PY"}, 0.2)  # one set failed (no echo)
+    assert policy.due(target, 1.2) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}  # a take left in hand
+    policy.sent(first, {"CA_ROTOR2_PY"}, 1.2)
+    assert policy.due(target, 1.5) == {}
     assert policy.confirmed == first
 
 
-def _fold_target(deg: float) -> GeometryTarget:
+def _nominal() -> MassProperties:
+    return mass_properties(VehicleParams(), math.pi / 2, math.pi / 2)
+
+
+def _fold_target(deg: float, deg2: float | None = None) -> GeometryTarget:
     v = VehicleParams()
-    nominal = mass_properties(v, math.pi / 2, math.pi / 2)
-    folded = mass_properties(v, math.radians(deg), math.radians(deg))
-    return geometry_target(folded, nominal, GeometryUpdateParams())
+    folded = mass_properties(v, math.radians(deg), math.radians(deg if deg2 is None else deg2))
+    return geometry_target(folded, _nominal(), GeometryUpdateParams())
 
 
 def test_a_fold_in_motion_is_not_pushed_a_fold_that_holds_is_once_px4_takes_it() -> None:
     params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
-    policy = GeometryPushPolicy(params)
+    policy = GeometryPushPolicy(params, _nominal())
     start = _fold_target(90.0)
     policy.due(start, 0.0)
-    policy.sent(start, set(policy.due(start, 0.2)), 0.2)  # the unfolded geometry, confirmed at 0.2 s
+    first = policy.due(start, 0.2)
+    policy.sent(first, set(first), 0.2)  # the unfolded geometry, confirmed at 0.2 s
     sent_at: list[float] = []
     for k in range(40):  # 2 s: the arms fold 90 -> 40 deg in 0.25 s at 5 s, then hold
         t = 5.0 + 0.05 * k
         target = _fold_target(max(40.0, 90.0 - 200.0 * (t - 5.0)))
         due = policy.due(target, t)
         if due:
-            policy.sent(target, set(due), t)
+            policy.sent(due, set(due), t)
             sent_at.append(round(t, 3))
     assert len(sent_at) == 1 and 5.35 <= sent_at[0] <= 5.4, sent_at  # held still from 5.25 s: once
 
@@ -339,14 +344,59 @@ def test_px4_takes_two_changes_after_a_quiet_interval_then_one_an_interval() -> 
     assert takes.takes_now(1.9) == 0 and takes.takes_now(2.0) == 1 and takes.takes_now(4.0) == 2
 
 
-def test_no_push_while_px4_would_not_take_it() -> None:
+def test_no_fold_is_pushed_while_px4_would_not_take_it_with_a_take_left_in_hand() -> None:
     params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.0, px4_param_interval_s=1.0)
-    policy = GeometryPushPolicy(params)
-    for t, deg in ((0.0, 80.0), (0.05, 70.0)):  # the two that PX4 takes at once
-        target = _fold_target(deg)
-        due = policy.due(target, t)
-        assert due
-        policy.sent(target, set(due), t)
-    assert policy.due(_fold_target(60.0), 0.1) == {}
-    assert policy.due(_fold_target(60.0), 0.99) == {}
-    assert policy.due(_fold_target(60.0), 1.0) != {}
+    policy = GeometryPushPolicy(params, _nominal())
+    due = policy.due(_fold_target(80.0), 0.0)  # after a quiet interval PX4 takes two at once
+    assert due
+    policy.sent(due, set(due), 0.0)
+    assert policy.due(_fold_target(70.0), 0.05) == {}  # PX4 would take it: its last take, the opening's
+    assert policy.due(_fold_target(70.0), 0.99) == {}
+    assert policy.due(_fold_target(70.0), 1.0) != {}  # two in hand again
+
+
+Batches = list[tuple[float, dict[str, float]]]
+
+
+def _push_through(policy: GeometryPushPolicy, folds: list[tuple[float, float, float]]) -> Batches:
+    """Fly the policy over (time, arm 1, arm 2 [deg]) samples; every batch echoed at once."""
+    sent: Batches = []
+    for t, b1, b2 in folds:
+        due = policy.due(_fold_target(b1, b2), t)
+        if due:
+            policy.sent(due, set(due), t)
+            sent.append((round(t, 3), due))
+    return sent
+
+
+def test_the_arms_opening_at_an_exit_get_the_open_geometry_at_once_from_the_take_kept_in_hand() -> None:
+    """Real PX4 SITL's passageway seed 2: folded at 15.4 s, a 2 mm refinement took PX4's take at 16.15 s,
+    the arms sprang open at 16.8-17.0 s and the open geometry waited for settling and a take until 18.2 s;
+    PX4 pitched the open frame to 37 deg with the folded mix. Now the fold goes out once it holds, the
+    refinement waits until PX4 has two takes in hand, and the opening goes out as it begins."""
+    params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
+    policy = GeometryPushPolicy(params, _nominal())
+    samples = [(10.0 + 0.05 * k, 90.0, 90.0) for k in range(20)]  # hover, open: pushed once
+    samples += [(15.2 + 0.05 * k, 90.0 - 300.0 * 0.05 * k, 90.0 - 300.0 * 0.05 * k) for k in range(5)]
+    samples += [(15.45 + 0.05 * k, 32.0 - (3.0 if k > 12 else 0.0), 31.0) for k in range(27)]  # held, drifts
+    samples += [(16.8, 85.0, 35.0), (16.85, 90.0, 60.0), (16.9, 90.0, 87.0), (16.95, 90.0, 90.0)]
+    sent = _push_through(policy, samples)
+    times = [t for t, _ in sent]
+    # open at hover; the fold once held (15.45 + settle_s); the 3 deg drift of 16.1 s only once two takes
+    # are in hand (2 s after the fold's: one is left); then the opening
+    assert len(times) == 4 and times[0] < 11.0 and 15.55 <= times[1] <= 15.6, times
+    assert times[1] + 1.0 <= times[2] <= times[1] + 1.05, times
+    t_open, batch = sent[3]
+    assert 16.8 <= t_open <= 16.85, times  # nearer open than PX4's fold: no settling, PX4 takes it at once
+    open_values = geometry_target(_nominal(), _nominal(), params).as_params()
+    assert batch == {n: open_values[n] for n in batch}  # the stop's geometry, not the half-open one
+    assert policy.confirmed == pytest.approx(open_values)
+
+
+def test_arms_that_open_only_part_of_the_way_keep_the_fold_px4_holds() -> None:
+    params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
+    policy = GeometryPushPolicy(params, _nominal())
+    sent = _push_through(policy, [(0.05 * k, 40.0, 40.0) for k in range(6)])
+    assert len(sent) == 1
+    assert _push_through(policy, [(0.3 + 0.05 * k, 55.0, 55.0) for k in range(10)]) == []  # nearer 40 than 90
+    assert _push_through(policy, [(0.8, 70.0, 70.0)])  # nearer 90: the open geometry, from the reserve

@@ -7,9 +7,9 @@ modules take a parameter change at most once a second (their uORB::SubscriptionI
 parameter_update, modelled by Px4ParameterTakes): a geometry streamed while the arms move reaches the
 allocation as the values of two instants at the start and one a second later. So a fold's batch is sent
 only once it has held still for ``settle_s`` (a geometry that will hold) and only when PX4 takes it at
-once with a take left in hand for the arms' opening, which goes out as soon as it begins
-(GeometryPushPolicy). This module is pure (time passed in); the app's geometry task does the sending
-(docs/APP.md, "Geometry batches").
+once; a correction of a fold only with a take left in hand for the arms' opening, which goes out as soon
+as it begins (GeometryPushPolicy). This module is pure (time passed in); the app's geometry task does the
+sending (docs/APP.md, "Geometry batches").
 """
 
 from __future__ import annotations
@@ -90,9 +90,10 @@ class Px4ParameterTakes:
 class GeometryPushPolicy:
     """When a batch goes out: PX4 takes one change a second, so the policy spends its takes.
 
-    A fold (any target but the opening) is due once it moved beyond the deadbands from what the
-    autopilot has, has held within them for ``settle_s``, ``min_period_s`` has passed, and PX4 would take
-    *two* changes at once: each fold leaves PX4 a take in hand. That take is the opening's. The arms
+    A fold is due once it moved beyond the deadbands from what the autopilot has, has held within them
+    for ``settle_s``, ``min_period_s`` has passed and PX4 takes a change at once; a correction of a fold
+    PX4 already holds only when PX4 would take *two* changes at once, so that it leaves PX4 a take in
+    hand. That take is the opening's. The arms
     spring open at an exit in a tenth of a second, and PX4 flying a folded geometry on an open frame
     turns its yaw and thrust demands into pitch torque (the folded side rotors sit behind the CG, the
     open ones beside it): on real PX4 SITL the frame pitched to 37 deg and flew 2 m back while the open
@@ -128,19 +129,24 @@ class GeometryPushPolicy:
                 out[name] = value
         return out
 
-    def _opening(self, values: dict[str, float]) -> bool:
+    def _held_fold(self, open_: dict[str, float]) -> dict[str, float] | None:
+        """The rotor positions PX4 holds if they are a fold (beyond the deadband from the open ones)."""
+        held = {n: self._confirmed.get(n) for n in open_ if n not in RATE_GAIN_PARAMS}
+        if any(v is None for v in held.values()):
+            return None
+        fold = {n: float(v) for n, v in held.items() if v is not None}
+        return fold if self._beyond(fold, open_) else None
+
+    def _opening(self, values: dict[str, float], open_: dict[str, float]) -> bool:
         """PX4 holds a fold and the arms are nearer the open stop than that fold (rotor positions)."""
-        held, open_ = self._confirmed, self._open_values()
-        names = [n for n in open_ if n not in RATE_GAIN_PARAMS]
-        if any(n not in held for n in names):
+        fold = self._held_fold(open_)
+        if fold is None:
             return False
 
         def distance(a: dict[str, float], b: dict[str, float]) -> float:
-            return math.sqrt(sum((a[n] - b[n]) ** 2 for n in names))
+            return math.sqrt(sum((a[n] - b[n]) ** 2 for n in fold))
 
-        if not self._beyond({n: held[n] for n in names}, open_):
-            return False  # PX4 holds the open geometry
-        return distance(values, open_) < distance(values, held)
+        return distance(values, open_) < distance(values, fold)
 
     def _open_values(self) -> dict[str, float]:
         return geometry_target(self._nominal, self._nominal, self.params).as_params()
@@ -153,11 +159,13 @@ class GeometryPushPolicy:
             self._held, self._held_since_s = values, now_s
         if not p.enabled or now_s - self._last_time_s < p.min_period_s:
             return {}
-        takes = self._takes.takes_now(now_s)
-        if self._opening(values):
-            return self._beyond(self._open_values(), self._confirmed) if takes >= 1 else {}
-        if now_s - self._held_since_s < p.settle_s or takes < 2:
+        takes, open_ = self._takes.takes_now(now_s), self._open_values()
+        if self._opening(values, open_):
+            return self._beyond(open_, self._confirmed) if takes >= 1 else {}
+        if now_s - self._held_since_s < p.settle_s or takes == 0:
             return {}
+        if takes == 1 and self._held_fold(open_) is not None:
+            return {}  # a correction of the fold PX4 holds: the last take is the opening's
         return self._beyond(values, self._confirmed)
 
     def sent(self, batch: dict[str, float], names: set[str], now_s: float) -> None:

@@ -150,8 +150,7 @@ def test_geometry_push_sends_rotor_positions_from_the_moving_cg_and_respects_the
     assert policy.due(t0, 1.0) == {}  # nothing changed
     t1 = geometry_target(folded, nominal, params)
     assert policy.due(t1, 0.3) == {}  # rate limit (and the fold has not held for settle_s)
-    assert policy.due(t1, 1.15) == {}  # PX4 would take it, but leave no take in hand for the opening
-    due = policy.due(t1, 1.2)
+    due = policy.due(t1, 0.45)
     # Arms 2 and 4 moved; the CG moved, so every rotor's position relative to it changed too.
     assert due["CA_ROTOR1_PX"] == pytest.approx(folded.rotor_positions_cg_m[1, 0])
     assert "MC_YAWRATE_K" in due
@@ -299,9 +298,9 @@ def test_a_parameter_refused_in_the_first_batch_is_sent_again_until_echoed() -> 
     policy.due(target, 0.0)
     first = policy.due(target, 0.2)
     policy.sent(first, set(first) - {"CA_ROTOR2_PY"}, 0.2)  # one set failed (no echo)
-    assert policy.due(target, 1.2) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}  # a take left in hand
-    policy.sent(first, {"CA_ROTOR2_PY"}, 1.2)
-    assert policy.due(target, 1.5) == {}
+    assert policy.due(target, 0.5) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}
+    policy.sent(first, {"CA_ROTOR2_PY"}, 0.5)
+    assert policy.due(target, 0.8) == {}
     assert policy.confirmed == first
 
 
@@ -344,15 +343,33 @@ def test_px4_takes_two_changes_after_a_quiet_interval_then_one_an_interval() -> 
     assert takes.takes_now(1.9) == 0 and takes.takes_now(2.0) == 1 and takes.takes_now(4.0) == 2
 
 
-def test_no_fold_is_pushed_while_px4_would_not_take_it_with_a_take_left_in_hand() -> None:
+def test_no_push_while_px4_would_not_take_it_and_a_correction_leaves_a_take_in_hand() -> None:
     params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.0, px4_param_interval_s=1.0)
     policy = GeometryPushPolicy(params, _nominal())
-    due = policy.due(_fold_target(80.0), 0.0)  # after a quiet interval PX4 takes two at once
-    assert due
-    policy.sent(due, set(due), 0.0)
-    assert policy.due(_fold_target(70.0), 0.05) == {}  # PX4 would take it: its last take, the opening's
-    assert policy.due(_fold_target(70.0), 0.99) == {}
-    assert policy.due(_fold_target(70.0), 1.0) != {}  # two in hand again
+    for t in (0.0, 0.05):  # the open geometry, then a fold: after a quiet interval PX4 takes two at once
+        target = _fold_target(90.0 if t == 0.0 else 80.0)
+        due = policy.due(target, t)
+        assert due
+        policy.sent(due, set(due), t)
+    assert policy.due(_fold_target(70.0), 0.1) == {}  # PX4 takes nothing now
+    assert policy.due(_fold_target(70.0), 1.0) == {}  # a correction: PX4's one take is the opening's
+    assert policy.due(_fold_target(70.0), 2.0) != {}  # two in hand
+
+
+def test_a_fold_after_an_opening_goes_out_at_the_next_take() -> None:
+    """Tuning draw 77 (mock): the frame met the entrance, backed off and went in again; a fold that had
+    to wait for two takes in hand reached PX4 2 s late, the frame tipped over. A fold of the open
+    geometry PX4 holds spends any take."""
+    params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
+    policy = GeometryPushPolicy(params, _nominal())
+    sent = _push_through(policy, [(0.05 * k, 90.0, 90.0) for k in range(4)])  # open, at 0.05 s
+    sent += _push_through(policy, [(5.0 + 0.05 * k, 40.0, 40.0) for k in range(6)])  # fold, 5.1 s
+    sent += _push_through(policy, [(5.5, 90.0, 90.0)])  # opening: PX4's second take at once
+    sent += _push_through(policy, [(5.6 + 0.05 * k, 45.0, 45.0) for k in range(20)])  # in again
+    times = [t for t, _ in sent]
+    assert len(times) == 4 and 5.1 <= times[1] <= 5.15 and times[2] == 5.5, times
+    # PX4's next take (the fold's + 1 s), not two in hand (the fold's + 2 s)
+    assert times[1] + 1.0 <= times[3] <= times[1] + 1.05, times
 
 
 Batches = list[tuple[float, dict[str, float]]]

@@ -20,6 +20,8 @@ import sys
 from pathlib import Path
 
 from squeeze_onboard.evaluation.autopilots import (
+    AUTOPILOTS,
+    SETUPS,
     as_json,
     cells,
     mission_jobs,
@@ -40,6 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--workers", type=int, default=1, help="flights at once (each runs PX4, the sim and the app)"
     )
+    p.add_argument("--setups", nargs="+", choices=SETUPS, default=list(SETUPS), help="app set-ups to fly")
+    p.add_argument(
+        "--autopilots", nargs="+", choices=AUTOPILOTS, default=list(AUTOPILOTS), help="autopilots to fly on"
+    )
     p.add_argument("--results", type=Path, default=Path("evaluation-results/px4"))
     p.add_argument("--config", type=Path, default=None, help="evaluation settings (config/evaluation.yaml)")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
@@ -51,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"px4_missions: {exc}", file=sys.stderr)
         return 2
     params = load_evaluation_params(args.config)
-    jobs = mission_jobs(params, args.worlds, args.seeds)
+    jobs = mission_jobs(params, args.worlds, args.seeds, args.setups, args.autopilots)
     store = ResultStore(args.results)
     summary = run_jobs(jobs, store, JobExecutor(params), workers=args.workers, progress=not args.json)
     records = [r for r in (store.get(j) for j in jobs) if r is not None]

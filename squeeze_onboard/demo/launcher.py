@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -267,11 +268,12 @@ def run_demo(
     config = load_app_config(config_path, overrides)
     mode = mode or config.control.mode
     t0 = time.monotonic()
+    launch = _Launch(
+        world, mode, config_path, out_dir, tuple(overrides), timeout_s, tuple(sim_extra or ()), autopilot,
+        px4_dir, lockstep, cpus,
+    )
     for attempt in range(1, FLIGHT_START_ATTEMPTS + 1):
-        app_status = _fly_once(
-            world, mode, config_path, out_dir, overrides, timeout_s, sim_extra, autopilot, px4_dir, lockstep,
-            cpus,
-        )
+        app_status = _fly_once(launch)
         if app_status != 1 or attempt == FLIGHT_START_ATTEMPTS or not _lost_a_port(out_dir):
             break
         log.warning("demo: the app lost its port to another process before the flight began (%s): "
@@ -314,53 +316,58 @@ def run_demo(
     return summary
 
 
-def _fly_once(
-    world: str,
-    mode: str,
-    config_path: Path,
-    out_dir: Path,
-    overrides: list[str],
-    timeout_s: float,
-    sim_extra: list[str] | None,
-    autopilot: str,
-    px4_dir: Path | None,
-    lockstep: bool,
-    cpus: frozenset[int] | None,
-) -> int | None:
+@dataclass(frozen=True)
+class _Launch:
+    """One demo flight's settings, as run_demo was given them."""
+
+    world: str
+    mode: str
+    config_path: Path
+    out_dir: Path
+    overrides: tuple[str, ...]
+    timeout_s: float
+    sim_extra: tuple[str, ...]
+    autopilot: str
+    px4_dir: Path | None
+    lockstep: bool
+    cpus: frozenset[int] | None
+
+
+def _fly_once(f: _Launch) -> int | None:
     """Start the simulator (the app's port reserved meanwhile), then the app; wait for the app, stop
     both; the app's exit status (None: it did not finish within ``timeout_s``)."""
     with reserved_udp_port() as app_port:
         sim, info = start_sim(
-            world,
-            mode,
-            out_dir,
+            f.world,
+            f.mode,
+            f.out_dir,
             app_port,
-            sim_extra,
-            autopilot=autopilot,
-            px4_dir=px4_dir,
-            lockstep=lockstep,
-            cpus=cpus,
+            list(f.sim_extra),
+            autopilot=f.autopilot,
+            px4_dir=f.px4_dir,
+            lockstep=f.lockstep,
+            cpus=f.cpus,
         )
     app_status: int | None = None
     try:
-        cmd = app_command(config_path, info, world, mode, out_dir, overrides)
-        with (out_dir / "app.log").open("wb") as app_log:
+        cmd = app_command(f.config_path, info, f.world, f.mode, f.out_dir, list(f.overrides))
+        with (f.out_dir / "app.log").open("wb") as app_log:
             app = subprocess.Popen(
                 cmd,
                 cwd=REPO_ROOT,
                 stdout=app_log,
                 stderr=subprocess.STDOUT,
                 env={**os.environ, "PYTHONUNBUFFERED": "1"},
-                preexec_fn=_pinned(cpus),
+                preexec_fn=_pinned(f.cpus),
             )
             try:
-                app_status = app.wait(timeout_s)
+                app_status = app.wait(f.timeout_s)
             except subprocess.TimeoutExpired:
-                log.error("demo: the app did not finish within %.0f s", timeout_s)
+                log.error("demo: the app did not finish within %.0f s", f.timeout_s)
             finally:
                 _stop(app)
     finally:
-        if lockstep and app_status is not None:  # the simulator ends its own record after the app's
+        if f.lockstep and app_status is not None:  # the simulator ends its own record after the app's
             with contextlib.suppress(subprocess.TimeoutExpired):
                 sim.wait(STOP_TIMEOUT_S)
         _stop(sim)

@@ -40,20 +40,26 @@ class Cell:
     notes: tuple[str, ...]
 
 
-def mission_jobs(params: EvaluationParams, worlds: Sequence[str], seeds: Sequence[int]) -> list[FlightJob]:
-    """Every (world, set-up, autopilot, seed) job, in a stable order."""
-    setups = {"paper": tuple(params.flights.paper_setup), "improvement": tuple(params.flights.improvement)}
+def mission_jobs(
+    params: EvaluationParams,
+    worlds: Sequence[str],
+    seeds: Sequence[int],
+    setups: Sequence[str] = SETUPS,
+    autopilots: Sequence[str] = AUTOPILOTS,
+) -> list[FlightJob]:
+    """Every (world, set-up, autopilot, seed) job of the given set-ups and autopilots, in a stable order."""
+    overrides = {"paper": tuple(params.flights.paper_setup), "improvement": tuple(params.flights.improvement)}
     jobs = []
     for world in worlds:
-        for setup in SETUPS:
-            for autopilot in AUTOPILOTS:
+        for setup in (s for s in SETUPS if s in setups):
+            for autopilot in (a for a in AUTOPILOTS if a in autopilots):
                 for seed in seeds:
                     jobs.append(
                         FlightJob(
                             world=world,
                             mode=params.flights.baseline_mode,
                             seed=seed,
-                            app_overrides=setups[setup],
+                            app_overrides=overrides[setup],
                             options=((AUTOPILOT_OPTION, autopilot), ("setup", setup)),
                         )
                     )

@@ -168,12 +168,12 @@ def build_suite(
     unknown = [e for e in selected if e not in EXPERIMENTS]
     if unknown:
         raise SuiteError(f"unknown experiment {unknown[0]!r} (expected one of: {', '.join(EXPERIMENTS)})")
-    fixed = [e for e in selected if e not in DRAW_EXPERIMENTS + SEEDED_EXPERIMENTS]
+    drawn = DRAW_EXPERIMENTS + SEEDED_EXPERIMENTS
+    fixed = [e for e in selected if e not in drawn]
     if draws != "tuning" and fixed:
-        drawn = ", ".join((*DRAW_EXPERIMENTS, *SEEDED_EXPERIMENTS))
         raise SuiteError(
             f"experiment {fixed[0]!r} is not drawn from a draw set: it flies the tuning seed only, so it "
-            f"cannot fly on the {draws!r} draws (those fly {drawn})"
+            f"cannot fly on the {draws!r} draws (those fly {', '.join(drawn)})"
         )
     f = params.flights
     seeds = range(f.seeds_quick if mode == "quick" else f.seeds_full)

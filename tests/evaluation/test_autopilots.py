@@ -41,6 +41,12 @@ def test_every_mission_is_flown_on_both_autopilots_with_the_same_seeds() -> None
     px4 = {(j.world, j.seed, j.app_overrides) for j in jobs if job_autopilot(j) == "px4-sitl"}
     assert mock == px4
     assert len({j.key for j in jobs}) == len(jobs)  # the autopilot is part of each record's name
+    some = mission_jobs(params, ["passageway"], [0, 1], setups=["improvement"], autopilots=["px4-sitl"])
+    assert [(j.seed, job_autopilot(j), dict(j.options)["setup"]) for j in some] == [
+        (0, "px4-sitl", "improvement"),
+        (1, "px4-sitl", "improvement"),
+    ]
+    assert {j.key for j in some} <= {j.key for j in jobs}  # the same records as a whole run's
 
 
 def test_an_unknown_autopilot_is_refused_with_its_name() -> None:

@@ -76,7 +76,7 @@ from squeeze_onboard.runtime.flight_checks import (
     verdict,
 )
 from squeeze_onboard.runtime.flightlog import FlightLog
-from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy, GeometryTarget, geometry_target
+from squeeze_onboard.runtime.geometry_push import GeometryPushPolicy
 from squeeze_onboard.runtime.latch import ABORT_EXIT_CODES, AbortLatch, ExitCode, state_directory
 from squeeze_onboard.runtime.link import (
     PX4_AUTO_SUB_LOITER,
@@ -229,9 +229,8 @@ class OnboardApp:
         # Geometry goes to PX4 only once preflight found the SQUEEZE rotor layout there (never to an
         # airframe that is not ours: PX4 accepts any CA_ROTOR* values).
         self.airframe_verified = False
-        self._geometry_target: GeometryTarget | None = None
-        self._geometry_props: MassProperties | None = None  # what _geometry_target was computed from
-        self._geometry_policy = GeometryPushPolicy(config.geometry_updates, self.control.nominal)
+        self._geometry_beta: tuple[float, float] | None = None  # the arms' fold angles of the last step
+        self._geometry_policy = GeometryPushPolicy(config.geometry_updates, config.vehicle)
         self._crossings: list[EntranceCrossing] = []  # the mission's entrances, for its verdict
         self._last_sqzgeom_s = -math.inf
         self._last_watchdog_s = -math.inf
@@ -744,11 +743,7 @@ class OnboardApp:
         self._check_setpoint_gap(now)
         if out is not None:
             self.step_out.publish(out, now)
-            if out.props is not self._geometry_props:  # the same fold: the same (cached) properties
-                self._geometry_props = out.props
-                self._geometry_target = geometry_target(
-                    out.props, self.control.nominal, self.config.geometry_updates
-                )
+            self._geometry_beta = out.beta_rad
             assert pose is not None
             # Mocap trigger: one setpoint per frame; a backstop step on the same frame resends nothing.
             new_input = self.config.offboard.trigger == "timer" or pose.frame_number != self._last_sent_frame
@@ -1261,10 +1256,10 @@ class OnboardApp:
     async def _geometry_task(self) -> None:
         while True:
             await asyncio.sleep(self.config.geometry_updates.min_period_s)
-            target = self._geometry_target
+            beta = self._geometry_beta
             link = self.link
             if (
-                target is None
+                beta is None
                 or link is None
                 or not self.health.link_up
                 or not self.airframe_verified
@@ -1272,7 +1267,7 @@ class OnboardApp:
             ):
                 continue  # a refused run sends the autopilot nothing a pilot's recovery does not need
             now = self.clock()
-            due = self._geometry_policy.due(target, now)
+            due = self._geometry_policy.due(beta, now)
             if not due:
                 continue
             done = await push_params(link, due, burst=self.config.geometry_updates.burst)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from squeeze_onboard.model import MassProperties
+from squeeze_onboard.model import MassProperties, VehicleParams, mass_properties
 from squeeze_onboard.runtime.params import GeometryUpdateParams
 
 FloatArray = NDArray[np.float64]
@@ -93,31 +93,39 @@ class GeometryPushPolicy:
     A fold is due once it moved beyond the deadbands from what the autopilot has, has held within them
     for ``settle_s``, ``min_period_s`` has passed and PX4 takes a change at once; a correction of a fold
     PX4 already holds only when PX4 would take *two* changes at once, so that it leaves PX4 a take in
-    hand. That take is the opening's. The arms
-    spring open at an exit in a tenth of a second, and PX4 flying a folded geometry on an open frame
-    turns its yaw and thrust demands into pitch torque (the folded side rotors sit behind the CG, the
-    open ones beside it): on real PX4 SITL the frame pitched to 37 deg and flew 2 m back while the open
-    geometry waited a second for its take. So once the arms are nearer the open stop than the fold PX4
-    holds, the open geometry (the stop's: where the springs bring the arms) is due at once, without
-    waiting for the fold to settle, whenever PX4 takes a change.
+    hand. That take is the opening's. An arm springs open in a tenth of a second, and PX4 flying a folded
+    geometry on an open frame turns its yaw and thrust demands into pitch torque (the folded side rotors
+    sit behind the CG, the open ones beside it): on real PX4 SITL the frame pitched to 37 deg and flew 2 m
+    back while the open geometry waited a second for its take. So once every arm is nearer its open stop
+    than the angle PX4 holds for it, the open geometry (the stops', where the springs bring the arms)
+    goes out at once, without waiting to settle, whenever PX4 takes a change. One arm open and the other
+    still folded is a fold like any other (a frame yawed in a passage holds it for seconds).
 
     What the autopilot has is tracked per parameter (the values it echoed): a parameter that has never
     been echoed is due in every batch until it is, whatever the deadband.
     """
 
-    def __init__(self, params: GeometryUpdateParams, nominal: MassProperties) -> None:
+    def __init__(self, params: GeometryUpdateParams, vehicle: VehicleParams) -> None:
         self.params = params  # the app's reload replaces them
-        self._nominal = nominal  # the open frame's mass properties
+        self._vehicle = vehicle
+        self._nominal = mass_properties(vehicle, vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad)
         self._confirmed: dict[str, float] = {}
         self._last_time_s = -float("inf")
         self._takes = Px4ParameterTakes(params.px4_param_interval_s)
         self._held: dict[str, float] = {}  # the target the fold has held still at ...
         self._held_since_s = -math.inf  # ... since this time
+        self._px4_beta: tuple[float, float] | None = None  # the fold angles of the geometry PX4 holds
+        self._due_beta: tuple[float, float] | None = None  # ... of the batch ``due`` last gave
 
     @property
     def confirmed(self) -> dict[str, float]:
         """The values the autopilot echoed, by parameter name."""
         return dict(self._confirmed)
+
+    def target(self, beta_rad: tuple[float, float]) -> GeometryTarget:
+        """The parameters for arms at ``beta_rad``."""
+        props = mass_properties(self._vehicle, beta_rad[0], beta_rad[1])
+        return geometry_target(props, self._nominal, self.params)
 
     def _beyond(self, values: dict[str, float], reference: dict[str, float]) -> dict[str, float]:
         p = self.params
@@ -129,50 +137,52 @@ class GeometryPushPolicy:
                 out[name] = value
         return out
 
-    def _held_fold(self, open_: dict[str, float]) -> dict[str, float] | None:
-        """The rotor positions PX4 holds if they are a fold (beyond the deadband from the open ones)."""
-        held = {n: self._confirmed.get(n) for n in open_ if n not in RATE_GAIN_PARAMS}
-        if any(v is None for v in held.values()):
-            return None
-        fold = {n: float(v) for n, v in held.items() if v is not None}
-        return fold if self._beyond(fold, open_) else None
-
-    def _opening(self, values: dict[str, float], open_: dict[str, float]) -> bool:
-        """PX4 holds a fold and the arms are nearer the open stop than that fold (rotor positions)."""
-        fold = self._held_fold(open_)
-        if fold is None:
+    def _opening(self, beta_rad: tuple[float, float]) -> bool:
+        """PX4 holds a fold and every arm is nearer its open stop than the angle PX4 holds for it."""
+        stop, held = self._vehicle.beta_unfolded_rad, self._px4_beta
+        if held is None:
             return False
+        # the rotor deadband as an arm angle: a held arm within it of the stop is open
+        open_within_rad = self.params.position_deadband_m / self._vehicle.arm_length_m
+        folded = [abs(h - stop) > open_within_rad for h in held]
+        if not any(folded):
+            return False
+        return all(
+            abs(b - stop) < abs(b - h) if f else True for b, h, f in zip(beta_rad, held, folded, strict=True)
+        )
 
-        def distance(a: dict[str, float], b: dict[str, float]) -> float:
-            return math.sqrt(sum((a[n] - b[n]) ** 2 for n in fold))
+    def _holds_fold(self) -> bool:
+        """PX4's rotor positions are a fold (beyond the deadband from the open ones)."""
+        open_ = self.target((self._vehicle.beta_unfolded_rad,) * 2).as_params()
+        rotors = {n: v for n, v in open_.items() if n not in RATE_GAIN_PARAMS and n in self._confirmed}
+        return bool(self._beyond(rotors, self._confirmed))  # one never echoed is resent, not a fold
 
-        return distance(values, open_) < distance(values, fold)
-
-    def _open_values(self) -> dict[str, float]:
-        return geometry_target(self._nominal, self._nominal, self.params).as_params()
-
-    def due(self, target: GeometryTarget, now_s: float) -> dict[str, float]:
+    def due(self, beta_rad: tuple[float, float], now_s: float) -> dict[str, float]:
         """The parameters to send now (never echoed, or changed beyond the deadband); {} if none."""
         p = self.params
-        values = target.as_params()
+        opening = self._opening(beta_rad)
+        stop = self._vehicle.beta_unfolded_rad
+        self._due_beta = (stop, stop) if opening else beta_rad
+        values = self.target(self._due_beta).as_params()
         if self._beyond(values, self._held):
             self._held, self._held_since_s = values, now_s
         if not p.enabled or now_s - self._last_time_s < p.min_period_s:
             return {}
-        takes, open_ = self._takes.takes_now(now_s), self._open_values()
-        if self._opening(values, open_):
-            return self._beyond(open_, self._confirmed) if takes >= 1 else {}
+        takes = self._takes.takes_now(now_s)
+        if opening:  # the open geometry at once
+            return self._beyond(values, self._confirmed) if takes >= 1 else {}
         if now_s - self._held_since_s < p.settle_s or takes == 0:
             return {}
-        if takes == 1 and self._held_fold(open_) is not None:
+        if takes == 1 and self._holds_fold():
             return {}  # a correction of the fold PX4 holds: the last take is the opening's
         return self._beyond(values, self._confirmed)
 
     def sent(self, batch: dict[str, float], names: set[str], now_s: float) -> None:
-        """Record what went out (``batch``, from ``due``) and was echoed (``names``): the next deadband
+        """Record what went out (``batch``, the last ``due``) and was echoed (``names``): the next deadband
         compares against it."""
         self._last_time_s = now_s
         for name in names:
             self._confirmed[name] = batch[name]
         if names:
             self._takes.took(now_s)
+            self._px4_beta = self._due_beta

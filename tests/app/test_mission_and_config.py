@@ -11,13 +11,12 @@ import numpy as np
 import pytest
 
 from squeeze_onboard.errors import CommandError, ConfigError
-from squeeze_onboard.model import MassProperties, VehicleParams, mass_properties
+from squeeze_onboard.model import VehicleParams, mass_properties
 from squeeze_onboard.runtime.app import push_params
 from squeeze_onboard.runtime.config import live_update, load_app_config
 from squeeze_onboard.runtime.control_step import AdmittanceSwitch
 from squeeze_onboard.runtime.geometry_push import (
     GeometryPushPolicy,
-    GeometryTarget,
     Px4ParameterTakes,
     geometry_target,
 )
@@ -135,22 +134,24 @@ def test_contact_policy_engages_on_fold_and_holds() -> None:
     assert not sw.engaged(1.3, r, (half, half), half)
 
 
+def _beta(deg: float, deg2: float | None = None) -> tuple[float, float]:
+    return (math.radians(deg), math.radians(deg if deg2 is None else deg2))
+
+
 def test_geometry_push_sends_rotor_positions_from_the_moving_cg_and_respects_the_deadband() -> None:
     v = VehicleParams()
     nominal = mass_properties(v, math.pi / 2, math.pi / 2)
     folded = mass_properties(v, math.radians(40), math.radians(40))
     params = GeometryUpdateParams(min_period_s=0.2)
-    policy = GeometryPushPolicy(params, nominal)
-    t0 = geometry_target(nominal, nominal, params)
-    assert t0.rate_k == pytest.approx((1.0, 1.0, 1.0))
-    assert policy.due(t0, 0.0) == {}  # not yet held for settle_s
-    first = policy.due(t0, 0.2)
+    policy = GeometryPushPolicy(params, v)
+    assert policy.target(_beta(90.0)).rate_k == pytest.approx((1.0, 1.0, 1.0))
+    assert policy.due(_beta(90.0), 0.0) == {}  # not yet held for settle_s
+    first = policy.due(_beta(90.0), 0.2)
     assert len(first) == 11
     policy.sent(first, set(first), 0.2)
-    assert policy.due(t0, 1.0) == {}  # nothing changed
-    t1 = geometry_target(folded, nominal, params)
-    assert policy.due(t1, 0.3) == {}  # rate limit (and the fold has not held for settle_s)
-    due = policy.due(t1, 0.45)
+    assert policy.due(_beta(90.0), 1.0) == {}  # nothing changed
+    assert policy.due(_beta(40.0), 1.1) == {}  # rate limit (and the fold has not held for settle_s)
+    due = policy.due(_beta(40.0), 1.25)
     # Arms 2 and 4 moved; the CG moved, so every rotor's position relative to it changed too.
     assert due["CA_ROTOR1_PX"] == pytest.approx(folded.rotor_positions_cg_m[1, 0])
     assert "MC_YAWRATE_K" in due
@@ -290,46 +291,26 @@ def test_evaluate_hands_every_argument_to_the_evaluation_suite(capsys: pytest.Ca
 
 
 def test_a_parameter_refused_in_the_first_batch_is_sent_again_until_echoed() -> None:
-    v = VehicleParams()
-    nominal = mass_properties(v, math.pi / 2, math.pi / 2)
     params = GeometryUpdateParams(min_period_s=0.2)
-    policy = GeometryPushPolicy(params, nominal)
-    target = geometry_target(nominal, nominal, params)
-    policy.due(target, 0.0)
-    first = policy.due(target, 0.2)
+    policy = GeometryPushPolicy(params, VehicleParams())
+    policy.due(_beta(90.0), 0.0)
+    first = policy.due(_beta(90.0), 0.2)
     policy.sent(first, set(first) - {"CA_ROTOR2_PY"}, 0.2)  # one set failed (no echo)
-    assert policy.due(target, 0.5) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}
+    assert policy.due(_beta(90.0), 0.5) == {"CA_ROTOR2_PY": first["CA_ROTOR2_PY"]}
     policy.sent(first, {"CA_ROTOR2_PY"}, 0.5)
-    assert policy.due(target, 0.8) == {}
+    assert policy.due(_beta(90.0), 0.8) == {}
     assert policy.confirmed == first
-
-
-def _nominal() -> MassProperties:
-    return mass_properties(VehicleParams(), math.pi / 2, math.pi / 2)
-
-
-def _fold_target(deg: float, deg2: float | None = None) -> GeometryTarget:
-    v = VehicleParams()
-    folded = mass_properties(v, math.radians(deg), math.radians(deg if deg2 is None else deg2))
-    return geometry_target(folded, _nominal(), GeometryUpdateParams())
 
 
 def test_a_fold_in_motion_is_not_pushed_a_fold_that_holds_is_once_px4_takes_it() -> None:
     params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
-    policy = GeometryPushPolicy(params, _nominal())
-    start = _fold_target(90.0)
-    policy.due(start, 0.0)
-    first = policy.due(start, 0.2)
-    policy.sent(first, set(first), 0.2)  # the unfolded geometry, confirmed at 0.2 s
-    sent_at: list[float] = []
+    samples = [(0.05 * k, 90.0, 90.0) for k in range(5)]
     for k in range(40):  # 2 s: the arms fold 90 -> 40 deg in 0.25 s at 5 s, then hold
-        t = 5.0 + 0.05 * k
-        target = _fold_target(max(40.0, 90.0 - 200.0 * (t - 5.0)))
-        due = policy.due(target, t)
-        if due:
-            policy.sent(due, set(due), t)
-            sent_at.append(round(t, 3))
-    assert len(sent_at) == 1 and 5.35 <= sent_at[0] <= 5.4, sent_at  # held still from 5.25 s: once
+        deg = max(40.0, 90.0 - 200.0 * 0.05 * k)
+        samples.append((5.0 + 0.05 * k, deg, deg))
+    sent = _push_through(GeometryPushPolicy(params, VehicleParams()), samples)
+    times = [t for t, _ in sent]
+    assert len(times) == 2 and 5.35 <= times[1] <= 5.4, times  # held still from 5.25 s: once
 
 
 def test_px4_takes_two_changes_after_a_quiet_interval_then_one_an_interval() -> None:
@@ -345,31 +326,14 @@ def test_px4_takes_two_changes_after_a_quiet_interval_then_one_an_interval() -> 
 
 def test_no_push_while_px4_would_not_take_it_and_a_correction_leaves_a_take_in_hand() -> None:
     params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.0, px4_param_interval_s=1.0)
-    policy = GeometryPushPolicy(params, _nominal())
-    for t in (0.0, 0.05):  # the open geometry, then a fold: after a quiet interval PX4 takes two at once
-        target = _fold_target(90.0 if t == 0.0 else 80.0)
-        due = policy.due(target, t)
+    policy = GeometryPushPolicy(params, VehicleParams())
+    for t, deg in ((0.0, 90.0), (0.05, 80.0)):  # open, then a fold: after a quiet interval two at once
+        due = policy.due(_beta(deg), t)
         assert due
         policy.sent(due, set(due), t)
-    assert policy.due(_fold_target(70.0), 0.1) == {}  # PX4 takes nothing now
-    assert policy.due(_fold_target(70.0), 1.0) == {}  # a correction: PX4's one take is the opening's
-    assert policy.due(_fold_target(70.0), 2.0) != {}  # two in hand
-
-
-def test_a_fold_after_an_opening_goes_out_at_the_next_take() -> None:
-    """Tuning draw 77 (mock): the frame met the entrance, backed off and went in again; a fold that had
-    to wait for two takes in hand reached PX4 2 s late, the frame tipped over. A fold of the open
-    geometry PX4 holds spends any take."""
-    params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
-    policy = GeometryPushPolicy(params, _nominal())
-    sent = _push_through(policy, [(0.05 * k, 90.0, 90.0) for k in range(4)])  # open, at 0.05 s
-    sent += _push_through(policy, [(5.0 + 0.05 * k, 40.0, 40.0) for k in range(6)])  # fold, 5.1 s
-    sent += _push_through(policy, [(5.5, 90.0, 90.0)])  # opening: PX4's second take at once
-    sent += _push_through(policy, [(5.6 + 0.05 * k, 45.0, 45.0) for k in range(20)])  # in again
-    times = [t for t, _ in sent]
-    assert len(times) == 4 and 5.1 <= times[1] <= 5.15 and times[2] == 5.5, times
-    # PX4's next take (the fold's + 1 s), not two in hand (the fold's + 2 s)
-    assert times[1] + 1.0 <= times[3] <= times[1] + 1.05, times
+    assert policy.due(_beta(70.0), 0.1) == {}  # PX4 takes nothing now
+    assert policy.due(_beta(70.0), 1.0) == {}  # a correction: PX4's one take is the opening's
+    assert policy.due(_beta(70.0), 2.0) != {}  # two in hand
 
 
 Batches = list[tuple[float, dict[str, float]]]
@@ -379,11 +343,27 @@ def _push_through(policy: GeometryPushPolicy, folds: list[tuple[float, float, fl
     """Fly the policy over (time, arm 1, arm 2 [deg]) samples; every batch echoed at once."""
     sent: Batches = []
     for t, b1, b2 in folds:
-        due = policy.due(_fold_target(b1, b2), t)
+        due = policy.due(_beta(b1, b2), t)
         if due:
             policy.sent(due, set(due), t)
             sent.append((round(t, 3), due))
     return sent
+
+
+def test_a_fold_after_an_opening_goes_out_at_the_next_take() -> None:
+    """Tuning draw 77 (mock): the frame met the entrance, backed off and went in again; a fold that had
+    to wait for two takes in hand reached PX4 2 s late, the frame tipped over. A fold of the open
+    geometry PX4 holds spends any take."""
+    params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
+    policy = GeometryPushPolicy(params, VehicleParams())
+    sent = _push_through(policy, [(0.05 * k, 90.0, 90.0) for k in range(4)])  # open
+    sent += _push_through(policy, [(5.0 + 0.05 * k, 40.0, 40.0) for k in range(6)])  # fold, ~5.1 s
+    sent += _push_through(policy, [(5.5, 90.0, 90.0)])  # opening: PX4's second take at once
+    sent += _push_through(policy, [(5.6 + 0.05 * k, 45.0, 45.0) for k in range(20)])  # in again
+    times = [t for t, _ in sent]
+    assert len(times) == 4 and 5.1 <= times[1] <= 5.15 and times[2] == 5.5, times
+    # PX4's next take (the fold's + 1 s), not two in hand (the fold's + 2 s)
+    assert times[1] + 1.0 <= times[3] <= times[1] + 1.05, times
 
 
 def test_the_arms_opening_at_an_exit_get_the_open_geometry_at_once_from_the_take_kept_in_hand() -> None:
@@ -392,7 +372,7 @@ def test_the_arms_opening_at_an_exit_get_the_open_geometry_at_once_from_the_take
     PX4 pitched the open frame to 37 deg with the folded mix. Now the fold goes out once it holds, the
     refinement waits until PX4 has two takes in hand, and the opening goes out as it begins."""
     params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
-    policy = GeometryPushPolicy(params, _nominal())
+    policy = GeometryPushPolicy(params, VehicleParams())
     samples = [(10.0 + 0.05 * k, 90.0, 90.0) for k in range(20)]  # hover, open: pushed once
     samples += [(15.2 + 0.05 * k, 90.0 - 300.0 * 0.05 * k, 90.0 - 300.0 * 0.05 * k) for k in range(5)]
     samples += [(15.45 + 0.05 * k, 32.0 - (3.0 if k > 12 else 0.0), 31.0) for k in range(27)]  # held, drifts
@@ -400,20 +380,27 @@ def test_the_arms_opening_at_an_exit_get_the_open_geometry_at_once_from_the_take
     sent = _push_through(policy, samples)
     times = [t for t, _ in sent]
     # open at hover; the fold once held (15.45 + settle_s); the 3 deg drift of 16.1 s only once two takes
-    # are in hand (2 s after the fold's: one is left); then the opening
+    # are in hand (2 s after the fold's: one is left); then the opening, once both arms are nearer their
+    # stops than PX4's fold (16.9 s: one arm open and one folded at 16.8 s is not an opening)
     assert len(times) == 4 and times[0] < 11.0 and 15.55 <= times[1] <= 15.6, times
     assert times[1] + 1.0 <= times[2] <= times[1] + 1.05, times
     t_open, batch = sent[3]
-    assert 16.8 <= t_open <= 16.85, times  # nearer open than PX4's fold: no settling, PX4 takes it at once
-    open_values = geometry_target(_nominal(), _nominal(), params).as_params()
-    assert batch == {n: open_values[n] for n in batch}  # the stop's geometry, not the half-open one
+    assert t_open == 16.9, times  # no settling: PX4 takes it at once
+    open_values = policy.target(_beta(90.0)).as_params()
+    assert batch == {n: open_values[n] for n in batch}  # the stops' geometry, not the half-open one
     assert policy.confirmed == pytest.approx(open_values)
 
 
-def test_arms_that_open_only_part_of_the_way_keep_the_fold_px4_holds() -> None:
+def test_arms_that_open_part_of_the_way_or_one_arm_only_are_a_fold() -> None:
     params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
-    policy = GeometryPushPolicy(params, _nominal())
+    policy = GeometryPushPolicy(params, VehicleParams())
     sent = _push_through(policy, [(0.05 * k, 40.0, 40.0) for k in range(6)])
     assert len(sent) == 1
     assert _push_through(policy, [(0.3 + 0.05 * k, 55.0, 55.0) for k in range(10)]) == []  # nearer 40 than 90
-    assert _push_through(policy, [(0.8, 70.0, 70.0)])  # nearer 90: the open geometry, from the reserve
+    # tuning draw 6 (mock): one arm open, the other held folded by the wall for 0.5 s; pushed as the open
+    # geometry it rolled the frame over. It is a correction like any other: with two takes in hand.
+    late = _push_through(policy, [(0.8 + 0.05 * k, 41.0, 90.0) for k in range(40)])
+    assert len(late) == 1 and 1.05 <= late[0][0] <= 1.15, late  # settled at 0.9 s, two takes in hand at 1.1 s
+    assert late[0][1] == pytest.approx({n: v for n, v in policy.target(_beta(41.0, 90.0)).as_params().items()
+                                        if n in late[0][1]})
+    assert _push_through(policy, [(3.0, 80.0, 90.0)])  # both nearer their stops: the opening

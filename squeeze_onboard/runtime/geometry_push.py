@@ -138,18 +138,19 @@ class GeometryPushPolicy:
         return out
 
     def _opening(self, beta_rad: tuple[float, float]) -> bool:
-        """PX4 holds a fold and every arm is nearer its open stop than the angle PX4 holds for it."""
+        """PX4 holds a fold and every arm is nearer its open stop than the fold PX4 holds for it (for an
+        arm PX4 holds open: than the other arm's fold, so an arm folding while the other opens is no
+        opening)."""
         stop, held = self._vehicle.beta_unfolded_rad, self._px4_beta
         if held is None:
             return False
         # the rotor deadband as an arm angle: a held arm within it of the stop is open
         open_within_rad = self.params.position_deadband_m / self._vehicle.arm_length_m
-        folded = [abs(h - stop) > open_within_rad for h in held]
-        if not any(folded):
+        deepest = max(held, key=lambda h: abs(h - stop))
+        if abs(deepest - stop) <= open_within_rad:
             return False
-        return all(
-            abs(b - stop) < abs(b - h) if f else True for b, h, f in zip(beta_rad, held, folded, strict=True)
-        )
+        refs = [h if abs(h - stop) > open_within_rad else deepest for h in held]
+        return all(abs(b - stop) < abs(b - r) for b, r in zip(beta_rad, refs, strict=True))
 
     def _holds_fold(self) -> bool:
         """PX4's rotor positions are a fold (beyond the deadband from the open ones)."""

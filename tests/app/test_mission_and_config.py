@@ -404,3 +404,12 @@ def test_arms_that_open_part_of_the_way_or_one_arm_only_are_a_fold() -> None:
     assert late[0][1] == pytest.approx({n: v for n, v in policy.target(_beta(41.0, 90.0)).as_params().items()
                                         if n in late[0][1]})
     assert _push_through(policy, [(3.0, 80.0, 90.0)])  # both nearer their stops: the opening
+
+
+def test_an_arm_folding_while_the_other_opens_is_no_opening() -> None:
+    params = GeometryUpdateParams(min_period_s=0.05, settle_s=0.1, px4_param_interval_s=1.0)
+    policy = GeometryPushPolicy(params, VehicleParams())
+    assert len(_push_through(policy, [(0.05 * k, 90.0, 30.0) for k in range(6)])) == 1  # one arm folded
+    # the folded arm opens while the open one folds (a frame turning in a passage): still a fold
+    assert _push_through(policy, [(0.4, 60.0, 85.0)]) == []
+    assert _push_through(policy, [(0.45, 85.0, 85.0)])  # both near their stops: the opening at once

@@ -8,8 +8,8 @@ RUN_DIR is a real-PX4 flight's folder (``squeeze-onboard demo --autopilot px4-si
 ``tools/px4_missions.py`` job: ``ground_truth.csv`` and PX4's ULog under ``px4/log``). It prints the
 instants PX4's log shows a ``CA_ROTOR*`` change (the geometry PX4 took, with rotor 1's y), each stretch
 in which both arms were open (beyond ``OPEN_DEG``) while PX4 still held a fold, and, every ``--every``
-seconds between ``--between``, the simulator's fold angles beside PX4's attitude, attitude set-point and
-torque set-point. ``--coupling DEG`` prints what PX4's mix for arms at DEG does on an open frame and the
+seconds between ``--between``, the simulator's position (north, east) and fold angles beside PX4's
+attitude, attitude set-point and torque set-point. ``--coupling DEG`` prints what PX4's mix for arms at DEG does on an open frame and the
 other way round: the model's effectiveness of one times the pseudo-inverse of the other's (rows: thrust,
 roll, pitch, yaw; columns: the demanded thrust, roll, pitch, yaw). Needs the ``px4`` extra (pyulog) for
 RUN_DIR.
@@ -92,6 +92,7 @@ def timeline(run: Path, between: tuple[float, float], every_s: float) -> dict[st
             {
                 "t_s": round(float(t), 3),
                 "fold_deg": [round(float(f), 1) for f in folds[g]],
+                "north_east_m": [round(float(gt["north_m"][g]), 2), round(float(gt["east_m"][g]), 2)],
                 "attitude_deg": [
                     round(x, 1) for x in _euler_deg(np.array([att[f"q[{c}]"][a] for c in range(4)]))
                 ],
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         if key == "rows":
             for r in value:
                 print(
-                    f"{r['t_s']:7.2f}  fold {r['fold_deg']}  attitude {r['attitude_deg']}  "
+                    f"{r['t_s']:7.2f}  at {r['north_east_m']}  fold {r['fold_deg']}  attitude {r['attitude_deg']}  "
                     f"set-point {r['setpoint_deg']}  torque {r['torque_setpoint']}"
                 )
         elif isinstance(value, list) and value and isinstance(value[0], list):

@@ -9,10 +9,10 @@ RUN_DIR is a real-PX4 flight's folder (``squeeze-onboard demo --autopilot px4-si
 instants PX4's log shows a ``CA_ROTOR*`` change (the geometry PX4 took, with rotor 1's y), each stretch
 in which both arms were open (beyond ``OPEN_DEG``) while PX4 still held a fold, and, every ``--every``
 seconds between ``--between``, the simulator's position (north, east) and fold angles beside PX4's
-attitude, attitude set-point and torque set-point. ``--coupling DEG`` prints what PX4's mix for arms at DEG does on an open frame and the
-other way round: the model's effectiveness of one times the pseudo-inverse of the other's (rows: thrust,
-roll, pitch, yaw; columns: the demanded thrust, roll, pitch, yaw). Needs the ``px4`` extra (pyulog) for
-RUN_DIR.
+attitude, attitude set-point and torque set-point. ``--coupling DEG`` prints what PX4's mix for arms
+at DEG does on an open frame and the other way round: the model's effectiveness of one times the
+pseudo-inverse of the other's (rows: thrust, roll, pitch, yaw; columns: the demanded thrust, roll,
+pitch, yaw). Needs the ``px4`` extra (pyulog) for RUN_DIR.
 """
 
 from __future__ import annotations
@@ -130,8 +130,8 @@ def main(argv: list[str] | None = None) -> int:
         if key == "rows":
             for r in value:
                 print(
-                    f"{r['t_s']:7.2f}  at {r['north_east_m']}  fold {r['fold_deg']}  attitude {r['attitude_deg']}  "
-                    f"set-point {r['setpoint_deg']}  torque {r['torque_setpoint']}"
+                    f"{r['t_s']:7.2f}  at {r['north_east_m']}  fold {r['fold_deg']}  "
+                    f"attitude {r['attitude_deg']}  set-point {r['setpoint_deg']}  torque {r['torque_setpoint']}"
                 )
         elif isinstance(value, list) and value and isinstance(value[0], list):
             print(f"{key}:")

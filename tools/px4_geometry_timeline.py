@@ -131,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             for r in value:
                 print(
                     f"{r['t_s']:7.2f}  at {r['north_east_m']}  fold {r['fold_deg']}  "
-                    f"attitude {r['attitude_deg']}  set-point {r['setpoint_deg']}  torque {r['torque_setpoint']}"
+                    f"attitude {r['attitude_deg']}  set-point {r['setpoint_deg']}  "
+                    f"torque {r['torque_setpoint']}"
                 )
         elif isinstance(value, list) and value and isinstance(value[0], list):
             print(f"{key}:")

@@ -65,7 +65,11 @@ def timeline(run: Path, between: tuple[float, float], every_s: float) -> dict[st
     py_open = abs(float(ulog.initial_parameters.get("CA_ROTOR1_PY", VehicleParams().arm_length_m)))
     changed = ulog.changed_parameters
     py_changes = sorted((t * S_PER_US, abs(float(v))) for t, n, v in changed if n == "CA_ROTOR1_PY")
-    takes = sorted({round(t * S_PER_US, 3) for t, n, _ in changed if n.startswith("CA_ROTOR")})
+    take_times = sorted({t for t, n, _ in changed if n.startswith("CA_ROTOR")})
+    takes = []  # (time [s], rotor 1's |y| [m] PX4 holds after it)
+    for t in take_times:
+        held = [abs(float(v)) for tt, n, v in changed if n == "CA_ROTOR1_PY" and tt <= t]
+        takes.append([round(t * S_PER_US, 3), round(held[-1] if held else py_open, 4)])
     t_gt = gt["time_s"]
     folds = np.degrees(np.stack([gt["beta1_rad"], gt["beta2_rad"]], axis=1))
     stretches: list[dict[str, float]] = []
@@ -102,7 +106,12 @@ def timeline(run: Path, between: tuple[float, float], every_s: float) -> dict[st
                 "torque_setpoint": [round(float(torque[f"xyz[{c}]"][q]), 2) for c in range(3)],
             }
         )
-    return {"run": str(run), "geometry_takes_s": takes, "open_arms_on_px4_fold": stretches, "rows": rows}
+    return {
+        "run": str(run),
+        "geometry_takes_s_rotor1_y_m": takes,
+        "open_arms_on_px4_fold": stretches,
+        "rows": rows,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -109,6 +109,11 @@ class GeometryPushPolicy:
         self.params = params  # the app's reload replaces them
         self._vehicle = vehicle
         self._nominal = mass_properties(vehicle, vehicle.beta_unfolded_rad, vehicle.beta_unfolded_rad)
+        # the open frame's rotor positions: the vehicle's alone (the reloadable params set only the gains)
+        self._open_rotors = {
+            n: v for n, v in self.target((vehicle.beta_unfolded_rad,) * 2).as_params().items()
+            if n not in RATE_GAIN_PARAMS
+        }
         self._confirmed: dict[str, float] = {}
         self._last_time_s = -float("inf")
         self._takes = Px4ParameterTakes(params.px4_param_interval_s)
@@ -154,8 +159,7 @@ class GeometryPushPolicy:
 
     def _holds_fold(self) -> bool:
         """PX4's rotor positions are a fold (beyond the deadband from the open ones)."""
-        open_ = self.target((self._vehicle.beta_unfolded_rad,) * 2).as_params()
-        rotors = {n: v for n, v in open_.items() if n not in RATE_GAIN_PARAMS and n in self._confirmed}
+        rotors = {n: v for n, v in self._open_rotors.items() if n in self._confirmed}
         return bool(self._beyond(rotors, self._confirmed))  # one never echoed is resent, not a fold
 
     def due(self, beta_rad: tuple[float, float], now_s: float) -> dict[str, float]:

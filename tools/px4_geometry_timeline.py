@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from squeeze_onboard.model import VehicleParams, allocation_matrix
+from squeeze_onboard.model.rotations import quat_to_euler_zyx
 
 OPEN_DEG = 85.0  # both arms beyond this: open
 HELD_FOLD_M = 0.002  # PX4's rotor 1 y this far inside the open one: PX4 holds a fold (the push's deadband)
@@ -34,10 +35,7 @@ S_PER_US = 1e-6
 
 
 def _euler_deg(q: np.ndarray) -> tuple[float, float, float]:
-    w, x, y, z = (float(c) for c in q)
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    roll, pitch, yaw = quat_to_euler_zyx(q.astype(float))
     return math.degrees(roll), math.degrees(pitch), math.degrees(yaw)
 
 

@@ -183,6 +183,11 @@ class _Window:
         k = bisect.bisect_right(self.times, t_s) - 1
         return self.downs[k] if k >= 0 else None
 
+    def time_at(self, t_s: float) -> float | None:
+        """The time of the latest sample at or before ``t_s`` (None if there is none)."""
+        k = bisect.bisect_right(self.times, t_s) - 1
+        return self.times[k] if k >= 0 else None
+
     def turn_rad(self, start_s: float, end_s: float) -> float | None:
         """How far body down turned between the samples at ``start_s`` and ``end_s`` (None: no sample)."""
         a, b = self.at(start_s), self.at(end_s)
@@ -206,7 +211,9 @@ class StillPoseDetector:
     is still and the frame is not. Held for ``hold_s`` it is frozen: a live pose off by the two streams'
     latency difference disagrees for less than that. A frame that turns less than ``min_turn_rad`` in a
     window (a steady hover) says nothing either way: a frozen pose of a still frame is found once the
-    frame moves (any horizontal drift starts with a tilt). ``window_s`` 0: off.
+    frame moves (any horizontal drift starts with a tilt). Both turns are taken between the autopilot's
+    samples at the window's ends; a span longer than two windows (a gap in its stream: the link was
+    lost and came back) says nothing. ``window_s`` 0: off.
     """
 
     def __init__(self, window_s: float, min_turn_rad: float, max_ratio: float, hold_s: float) -> None:
@@ -232,9 +239,17 @@ class StillPoseDetector:
             self._still_since_s = math.inf
             self.turns_rad = None
             return False
+        # Both turns over the autopilot's own samples' span: across a gap in its stream (a link outage)
+        # its sample at the window's start is older than the window; beyond two windows (the mocap's
+        # memory) that span says nothing.
         end_s = times[-1]
-        px4_turn = self._autopilot.turn_rad(end_s - self.window_s, end_s)
-        mocap_turn = self._mocap.turn_rad(end_s - self.window_s, end_s)
+        start_s = self._autopilot.time_at(end_s - self.window_s)
+        if start_s is None or end_s - start_s > 2.0 * self.window_s:
+            self._still_since_s = math.inf
+            self.turns_rad = None
+            return False
+        px4_turn = self._autopilot.turn_rad(start_s, end_s)
+        mocap_turn = self._mocap.turn_rad(start_s, end_s)
         self.turns_rad = None if px4_turn is None or mocap_turn is None else (mocap_turn, px4_turn)
         still = (
             self.turns_rad is not None

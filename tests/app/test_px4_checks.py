@@ -438,10 +438,12 @@ def _still_pose_flags(
     frozen_from_s: float = math.inf,
     mocap_lead_s: float = 0.0,
     noise_deg: float = 0.05,
+    px4_gap_s: tuple[float, float] = (math.inf, math.inf),
 ) -> list[tuple[float, bool]]:
     """(time, still) per mocap frame: the frame rolls by ``tilt_deg(t)``; PX4 reports it at 50 Hz, the
     mocap at 120 Hz ``mocap_lead_s`` earlier (the streams' latency difference) with ``noise_deg`` of
-    attitude noise; from ``frozen_from_s`` on the mocap repeats its last pose plus fresh noise."""
+    attitude noise; from ``frozen_from_s`` on the mocap repeats its last pose plus fresh noise; no PX4
+    attitude arrives within ``px4_gap_s`` (the link lost)."""
     from squeeze_onboard.runtime.flight_checks import StillPoseDetector
 
     fs = FailsafeParams()
@@ -455,7 +457,8 @@ def _still_pose_flags(
     for k in range(round(duration_s * MOCAP_HZ)):
         t = k / MOCAP_HZ
         while next_px4 <= t:
-            detector.update_autopilot(next_px4, _rolled(tilt_deg(next_px4)))
+            if not px4_gap_s[0] <= next_px4 < px4_gap_s[1]:
+                detector.update_autopilot(next_px4, _rolled(tilt_deg(next_px4)))
             next_px4 += 1.0 / PX4_ATTITUDE_HZ
         if t < frozen_from_s:
             held = tilt_deg(t + mocap_lead_s)
@@ -475,6 +478,19 @@ def test_a_live_pose_is_never_still_in_hover_nor_in_fast_swings_whatever_the_lat
 
     for tilt in (hover, strikes):
         assert not any(still for _, still in _still_pose_flags(tilt, 10.0, mocap_lead_s=lead_s))
+
+
+@pytest.mark.parametrize("gap_s", [0.6, 1.5, 5.0])
+def test_a_live_pose_is_not_still_when_px4s_attitude_comes_back_after_a_link_outage(gap_s: float) -> None:
+    """The frame leans over slowly (0.8 deg/s, as a landing drifts) while PX4's attitude is lost for
+    ``gap_s``: the first samples after the gap span the outage, and the live mocap, which turned alike over
+    that span, is not called still (the 5 s link loss of the fault matrix once was)."""
+
+    def drift(t: float) -> float:
+        return 0.8 * t + 0.3 * math.sin(2 * math.pi * 2.0 * t)
+
+    frames = _still_pose_flags(drift, 12.0, px4_gap_s=(3.0, 3.0 + gap_s))
+    assert not any(still for _, still in frames)
 
 
 def test_a_frozen_pose_with_noise_on_it_is_still_once_the_frame_turns() -> None:

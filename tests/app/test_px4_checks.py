@@ -557,8 +557,12 @@ def test_a_still_pose_once_found_stays_mocap_loss_when_the_frame_stops_turning()
             held.append(app._mocap_frozen)
             await asyncio.sleep(0.01)
 
-    f = fly(LONG_MISSION, "preflight.offboard_loss_timeout_s=3.0", "failsafe.mocap_loss_grace_s=1.0",
-            scenario=roll_then_hold)
+    f = fly(
+        LONG_MISSION,
+        "preflight.offboard_loss_timeout_s=3.0",
+        "failsafe.mocap_loss_grace_s=1.0",
+        scenario=roll_then_hold,
+    )
     assert f.app.mission_result == "aborted: mocap lost"
     assert held and all(held)
 

@@ -68,8 +68,10 @@ from squeeze_onboard.runtime.flight_checks import (
     DONE,
     EntranceCrossing,
     EstimateMonitor,
+    EstimateWatch,
     FlightRecord,
     FrozenPoseDetector,
+    LandingWatch,
     PoseJumpDetector,
     StillPoseDetector,
     height_error_m,
@@ -220,6 +222,12 @@ class OnboardApp:
             fs.mocap_jump_m, MOTOR_COUNT * vehicle.motor_thrust_max_n / vehicle.total_mass_kg + GRAVITY_M_S2
         )
         self._mocap_frozen = False  # frozen, still or jumped while armed: no mocap for the flight
+        # PX4's estimate against the mocap on every frame while armed: EKF2 reset to the vision when it
+        # stays beyond the divergence limit (ODOMETRY reset_counter)
+        self.estimate_watch = EstimateWatch(
+            config.flight_checks.estimate_divergence_m, fs.estimate_reset_hold_s
+        )
+        self.vision_resets = 0
         # good velocities and PX4's attitudes, to stop blind from where a bad pose began (blind_stop.py)
         self.motion = MotionHistory(fs.blind_stop_history_s)
         self.blind: BlindStop | None = None
@@ -307,9 +315,11 @@ class OnboardApp:
             self._spawn(self._geometry_task(), "geometry")
         mission_task: asyncio.Task[str] | None = None
         if self.refusal is not None:
-            log.error("not flying: %s. Streaming vision and heartbeats only; never arming, never switching "
-                      "mode. A person checks the vehicle, then runs `squeeze-onboard clear-abort`.",
-                      self.refusal)
+            log.error(
+                "not flying: %s. Streaming vision and heartbeats only; never arming, never switching "
+                "mode. A person checks the vehicle, then runs `squeeze-onboard clear-abort`.",
+                self.refusal,
+            )
             self.mission_result = f"refused: {self.refusal}"
         elif self.config.mission.autostart:
             mission_task = asyncio.create_task(self._guarded_mission(), name="mission")
@@ -333,8 +343,9 @@ class OnboardApp:
             failed.cancel()
             await self._shutdown(mission_task)
         status = self._final_status(status)
-        log.info("mission %s: %s (exit %d, %s)", self.mission_spec.name, self.mission_result, status,
-                 status.name)
+        log.info(
+            "mission %s: %s (exit %d, %s)", self.mission_spec.name, self.mission_result, status, status.name
+        )
         self.latch.mark_clean_end()
         return int(status)
 
@@ -424,8 +435,13 @@ class OnboardApp:
         if self.task_failure is not None:
             if name not in self._also_failed:  # once per task: a step raising on every frame floods no log
                 self._also_failed.add(name)
-                log.error("%s also raised: %s: %s", name, type(exc).__name__, exc,
-                          exc_info=(type(exc), exc, exc.__traceback__))
+                log.error(
+                    "%s also raised: %s: %s",
+                    name,
+                    type(exc).__name__,
+                    exc,
+                    exc_info=(type(exc), exc, exc.__traceback__),
+                )
             return
         self.task_failure = f"task {name} raised {type(exc).__name__}: {exc}"
         log.critical("%s", self.task_failure, exc_info=(type(exc), exc, exc.__traceback__))
@@ -458,8 +474,10 @@ class OnboardApp:
                         log.error("hold not confirmed: %s", exc)
                     await asyncio.sleep(hold_s)
                 else:
-                    log.error("failsafe: PX4 cannot hold without a global position (no GPS_GLOBAL_ORIGIN): "
-                              "landing at once")
+                    log.error(
+                        "failsafe: PX4 cannot hold without a global position (no GPS_GLOBAL_ORIGIN): "
+                        "landing at once"
+                    )
                 try:
                     await self._mavsdk_action("land")
                 except Exception as exc:
@@ -557,6 +575,7 @@ class OnboardApp:
             if health is not None and not health().connected:
                 return False
         return getattr(self._mocap_source, "rigid_body_id", 0) is not None
+
     def _on_mocap(self, pose: MocapPose) -> None:
         """Every mocap frame: vision to PX4 (at the mocap rate), wake the control loop."""
         now = self.clock()
@@ -587,6 +606,7 @@ class OnboardApp:
                 self._start_blind_stop(now)
         self._mocap_frozen = frozen
         if usable and not frozen and now - pose.timestamp_s <= self.config.failsafe.mocap_timeout_s:
+            self._watch_estimate(now, pose)
             self.velocity_stage.update(pose)
             velocity = self.velocity_stage.velocity(now)
             if velocity is not None:
@@ -594,6 +614,23 @@ class OnboardApp:
             self._send_vision(pose)
         if self.config.offboard.trigger == "mocap":
             self.step(now)
+
+    def _watch_estimate(self, now: float, pose: MocapPose) -> None:
+        """While armed, a vision reset when PX4's estimate stayed beyond the divergence limit: EKF2 sets
+        its position to the vision's when ODOMETRY's reset_counter changes (flight_checks.EstimateWatch)."""
+        link = self.link
+        if link is None or not self._armed_by_us or self.config.failsafe.estimate_reset_hold_s <= 0.0:
+            return
+        est = link.local_position.fresh(now, preflight_mod.ESTIMATE_MAX_AGE_S)
+        if est is None or not self.estimate_watch.update(now, est.position_ned_m, pose.position_ned_m):
+            return
+        self.vision_resets += 1
+        log.warning(
+            "PX4's estimate %.2f m from the mocap for %.2f s: EKF2 reset to the vision (reset %d)",
+            self.estimate_watch.error_m,
+            self.config.failsafe.estimate_reset_hold_s,
+            self.vision_resets,
+        )
 
     def _send_vision(self, pose: MocapPose) -> None:
         link = self.link
@@ -609,13 +646,16 @@ class OnboardApp:
                     pose.quat_ned_frd_wxyz,
                     lp.vision_position_std_m,
                     lp.vision_attitude_std_rad,
+                    self.vision_resets % 256,
                 ),
                 "vision odometry",
             )
         else:
             rpy = quat_to_euler_zyx(np.asarray(pose.quat_ned_frd_wxyz))
             ok = link.send_built(
-                lambda: link.encoder.vision_position_estimate(usec, pose.position_ned_m, rpy),
+                lambda: link.encoder.vision_position_estimate(
+                    usec, pose.position_ned_m, rpy, reset_counter=self.vision_resets % 256
+                ),
                 "vision position estimate",
             )
         self.vision_sent += ok
@@ -1016,7 +1056,9 @@ class OnboardApp:
         )
         log.error(
             "abort: %s; backing out %.2f m along the approach to hover at (%.2f, %.2f, %.2f) NED, then land",
-            reason, float(np.linalg.norm(to - position)), *to,
+            reason,
+            float(np.linalg.norm(to - position)),
+            *to,
         )
         self._spawn(self._land_after_abort(), "safe-abort")
 
@@ -1027,15 +1069,21 @@ class OnboardApp:
             if self.back_out.held and not told:
                 told = True
                 lim = self.abort_limits
-                log.error("abort: the back-out made no progress for %.0f s (held): lowering the vehicle "
-                          "where it is on a %.2f m leash to the floor, then land",
-                          lim.back_out_held_s, lim.back_out_lead_m)
+                log.error(
+                    "abort: the back-out made no progress for %.0f s (held): lowering the vehicle "
+                    "where it is on a %.2f m leash to the floor, then land",
+                    lim.back_out_held_s,
+                    lim.back_out_lead_m,
+                )
             await asyncio.sleep(MISSION_POLL_S)
         if not self.streaming:
             return  # another failsafe took over meanwhile
         if self.back_out is not None and self.back_out.gave_up:
-            log.error("abort: the back-out made no progress for %.0f s (held%s); landing where it is",
-                      self.abort_limits.back_out_held_s, ", also while lowered" if told else "")
+            log.error(
+                "abort: the back-out made no progress for %.0f s (held%s); landing where it is",
+                self.abort_limits.back_out_held_s,
+                ", also while lowered" if told else "",
+            )
         self.streaming = False
         try:
             await self._mavsdk_action("land")
@@ -1460,6 +1508,7 @@ class OnboardApp:
             float(np.linalg.norm(np.asarray(pose.position_ned_m) - goal)) if pose is not None else math.nan
         )
         landed: bool | None = None
+        landing = None
         if spec.land:
             self.notifier.status(f"mission {spec.name}: landing")
             try:
@@ -1467,7 +1516,9 @@ class OnboardApp:
             except CommandError as exc:
                 log.error("land refused: %s", exc)
             self.streaming = False
-            landed = await self._wait_disarmed(LAND_TIMEOUT_S)
+            if pose is not None:
+                landing = LandingWatch(pose.position_ned_m)
+            landed = await self._wait_disarmed(LAND_TIMEOUT_S, landing)
         record = FlightRecord(
             tuple(self.reference.timed_out_legs),
             largest_height_error_m,
@@ -1475,6 +1526,8 @@ class OnboardApp:
             landed,
             max((c.largest_m for c in self._crossings), default=0.0),
             self.config.vehicle.full_width_m / 2.0,
+            landing.climb_m if landing is not None else 0.0,
+            landing.drift_m if landing is not None else 0.0,
         )
         result = verdict(record, self.config.flight_checks, spec.goal_tolerance_m)
         if result != DONE:
@@ -1534,11 +1587,15 @@ class OnboardApp:
                 return result
             await asyncio.sleep(SUPERVISOR_PERIOD_S)
 
-    async def _wait_disarmed(self, timeout_s: float) -> bool:
+    async def _wait_disarmed(self, timeout_s: float, landing: LandingWatch | None = None) -> bool:
+        """True once PX4 reports disarmed within ``timeout_s``; ``landing`` sees each fresh pose till then."""
         link = self.link
         assert link is not None
         deadline = self.clock() + timeout_s
         while self.clock() < deadline:
+            pose = self.mocap.fresh(self.clock(), self.config.failsafe.mocap_timeout_s)
+            if landing is not None and pose is not None and self._usable(pose):
+                landing.update(pose.position_ned_m)
             status = link.status.latest
             if status is not None and not status.value.armed:
                 return True

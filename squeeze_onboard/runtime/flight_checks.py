@@ -270,6 +270,36 @@ class StillPoseDetector:
         self._still_since_s = math.inf
 
 
+class EstimateWatch:
+    """PX4's position estimate against the mocap (pure, time passed in): True when a vision reset is due.
+
+    PX4's EKF2 fuses vision only within its innovation gate; pushed beyond it (an IMU that saw a hard
+    touchdown or a wall strike as motion, on real PX4) it rejects every vision sample and dead-reckons
+    away, and its controllers fly that estimate: on real PX4 SITL a landing that touched down hard
+    climbed 2 m and crashed while the estimate sank below the floor. A change of ODOMETRY's
+    ``reset_counter`` makes EKF2 set its position to the vision's (ev_pos_control / ev_height_control).
+    Farther than ``gate_m`` for ``hold_s``: a reset is due, then none for another ``hold_s``.
+    """
+
+    def __init__(self, gate_m: float, hold_s: float) -> None:
+        self.gate_m = gate_m
+        self.hold_s = hold_s
+        self._beyond_since_s = math.inf
+        self.error_m = 0.0  # the last distance seen [m]
+
+    def update(self, now_s: float, estimate_ned_m: Sequence[float], mocap_ned_m: Sequence[float]) -> bool:
+        """True when the estimate has been beyond the gate for ``hold_s`` (never when ``gate_m`` is 0)."""
+        self.error_m = math.dist(estimate_ned_m, mocap_ned_m)
+        if self.gate_m <= 0.0 or not self.error_m > self.gate_m:
+            self._beyond_since_s = math.inf
+            return False
+        self._beyond_since_s = min(self._beyond_since_s, now_s)
+        if now_s - self._beyond_since_s < self.hold_s:
+            return False
+        self._beyond_since_s = now_s  # the next reset only after another hold
+        return True
+
+
 class EntranceCrossing:
     """Where the vehicle crossed a leg's entrance plane (through ``entry_ne_m``, across the leg's line).
 
@@ -302,6 +332,26 @@ class EntranceCrossing:
         self._last = (along, beside)
 
 
+class LandingWatch:
+    """The landing as the mocap saw it, from the land command to the disarm (NED, pure).
+
+    A landing only descends, where it began: ``climb_m`` is how far the vehicle rose above the height it
+    had when the landing began, ``drift_m`` how far beside that point (horizontal) its last pose is. On
+    real PX4 SITL a hard touchdown sent EKF2 off the vision; its landing climbed 1.3 m, crashed and came
+    to rest 1.4 m away, and only then disarmed.
+    """
+
+    def __init__(self, start_ned_m: Sequence[float]) -> None:
+        self._start = (float(start_ned_m[0]), float(start_ned_m[1]), float(start_ned_m[2]))
+        self.climb_m = 0.0
+        self.drift_m = 0.0
+
+    def update(self, position_ned_m: Sequence[float]) -> None:
+        n, e, d = (float(position_ned_m[0]), float(position_ned_m[1]), float(position_ned_m[2]))
+        self.climb_m = max(self.climb_m, self._start[2] - d)
+        self.drift_m = math.hypot(n - self._start[0], e - self._start[1])
+
+
 @dataclass(frozen=True, slots=True)
 class FlightRecord:
     """What a flight measured, for its verdict."""
@@ -312,6 +362,8 @@ class FlightRecord:
     landed_and_disarmed: bool | None  # None: the mission does not land
     widest_entrance_crossing_m: float = 0.0  # EntranceCrossing.largest_m over the legs with an entrance
     around_limit_m: float = math.inf  # beside an entrance by more than this: around it (W_u / 2)
+    landing_climb_m: float = 0.0  # LandingWatch.climb_m (0: the mission does not land)
+    landing_drift_m: float = 0.0  # LandingWatch.drift_m (0: the mission does not land)
 
 
 def verdict(record: FlightRecord, params: FlightCheckParams, goal_tolerance_m: float) -> str:
@@ -332,6 +384,15 @@ def verdict(record: FlightRecord, params: FlightCheckParams, goal_tolerance_m: f
         )
     if record.landed_and_disarmed is False:
         reasons.append("still armed after landing")
+    if record.landing_climb_m > goal_tolerance_m:
+        reasons.append(
+            f"the landing climbed {record.landing_climb_m:.2f} m (tolerance {goal_tolerance_m:.2f} m)"
+        )
+    if record.landing_drift_m > goal_tolerance_m:
+        reasons.append(
+            f"came to rest {record.landing_drift_m:.2f} m from where the landing began "
+            f"(tolerance {goal_tolerance_m:.2f} m)"
+        )
     if record.widest_entrance_crossing_m > record.around_limit_m:
         reasons.append(
             f"went around an obstacle: crossed its entrance {record.widest_entrance_crossing_m:.2f} m beside "

@@ -399,6 +399,16 @@ class FailsafeParams:
         "fused from the bad pose this long after the last vision, and the app holds level until then, "
         "so PX4's landing is a level descent, not a hold of a wrong point",
     )
+    estimate_reset_hold_s: float = field_spec(
+        0.1,
+        unit="s",
+        min=0.0,
+        max=5.0,
+        doc="PX4's position estimate beyond flight_checks.estimate_divergence_m from the mocap this long: "
+        "the app resets EKF2 to the vision (ODOMETRY reset_counter), again after as long if it stays; the "
+        "abort follows only if it stays for estimate_divergence_s. EKF2 rejects vision beyond its "
+        "innovation gate and dead-reckons on, as after a hard touchdown on real PX4; 0 = no reset",
+    )
     loop_overrun_warn_s: float = field_spec(
         0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"
     )

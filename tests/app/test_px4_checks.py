@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -281,6 +282,39 @@ def test_the_verdict_is_done_only_when_every_outcome_is_within_its_limit() -> No
     assert verdict(replace(around, widest_entrance_crossing_m=0.2), params, 0.15) == "done"
 
 
+def test_a_landing_that_climbs_or_drifts_away_is_a_failure() -> None:
+    """Real PX4 SITL's passageway seed 1 (s9-px4B), the mocap from the land command to the disarm: down
+    from 0.8 m, touched down, climbed to 2.05 m, fell, came to rest 1.4 m away. The app had called it
+    done."""
+    from squeeze_onboard.runtime.flight_checks import LandingWatch
+
+    landing = LandingWatch((3.04, 0.06, -0.79))
+    for n, e, d in (
+        (3.05, 0.06, -0.48),
+        (3.07, 0.09, -0.13),
+        (3.27, 0.31, -0.61),
+        (2.97, -0.15, -2.05),
+        (3.29, 0.17, -0.2),
+        (3.70, 1.32, -0.07),
+    ):
+        landing.update((n, e, d))
+    assert landing.climb_m == pytest.approx(1.26) and landing.drift_m == pytest.approx(1.42, abs=0.01)
+    params = FlightCheckParams(max_height_error_m=0.5)
+    record = FlightRecord(
+        (), 0.15, 0.07, True, landing_climb_m=landing.climb_m, landing_drift_m=landing.drift_m
+    )
+    assert verdict(record, params, 0.15) == (
+        "failed: the landing climbed 1.26 m (tolerance 0.15 m); came to rest 1.42 m from where the landing "
+        "began (tolerance 0.15 m)"
+    )
+    gentle = LandingWatch((3.02, 0.01, -0.80))  # straight down, a 2 cm bounce at the touchdown
+    for d in (-0.6, -0.3, -0.07, -0.09, -0.07):
+        gentle.update((3.03, 0.02, d))
+    assert gentle.climb_m == 0.0 and gentle.drift_m == pytest.approx(0.014, abs=1e-3)
+    record = FlightRecord((), 0.1, 0.03, True, landing_climb_m=gentle.climb_m, landing_drift_m=gentle.drift_m)
+    assert verdict(record, params, 0.15) == "done"
+
+
 def test_an_entrance_crossed_beside_the_opening_is_measured_where_the_plane_is_crossed() -> None:
     """Tuning draw 66 (ground truth, NED): the leg runs north from the origin, the entrance is 1.37 m
     north; the frame slid past the wall end and crossed 0.24-0.31 m east of it; later it came back
@@ -394,6 +428,42 @@ def test_a_jump_of_px4s_local_z_mid_flight_stops_the_setpoints_and_lands() -> No
         "aborted: PX4's estimate diverged from mocap: PX4's local position is 489.00 m from mocap"
     )
     assert f.px4.commands(mavlink.MAV_CMD_NAV_LAND)
+    # before the abort the app told EKF2 to reset to the vision (ODOMETRY reset_counter), which this
+    # autopilot ignored
+    assert max(r.msg.reset_counter for r in f.px4.messages("ODOMETRY")) >= 1
+
+
+def _reset_counters(px4: FakeAutopilot) -> list[int]:
+    return [r.msg.reset_counter for r in px4.messages("ODOMETRY")]
+
+
+@pytest.mark.integration
+def test_an_estimate_beyond_the_divergence_limit_gets_a_vision_reset_and_the_flight_goes_on(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """Real PX4 SITL's EKF2, after a hard touchdown, rejected every vision sample (beyond its innovation
+    gate) and flew its own sinking estimate up 2 m into a crash. PX4's estimate 0.6 m off the mocap: the
+    app changes ODOMETRY's reset_counter within estimate_reset_hold_s; an EKF2 that resets to the vision
+    then (as PX4's does) agrees again, and the flight is not aborted."""
+    offset_at: list[float] = []
+
+    async def diverge_then_reset(app: OnboardApp, px4: FakeAutopilot, _m: object, _a: object) -> None:
+        await until(lambda: px4.armed and app.setpoints_sent > 30, CONDITION_TIMEOUT_S, "flying")
+        good = px4.local_position_ned_m
+        px4.local_position_ned_m = (good[0], good[1], good[2] + 0.6)
+        offset_at.append(time.monotonic())
+        await until(lambda: any(_reset_counters(px4)), CONDITION_TIMEOUT_S, "a vision reset")
+        px4.local_position_ned_m = good  # EKF2 set its position to the vision's
+
+    with caplog.at_level(logging.WARNING, logger="squeeze_onboard"):
+        f = fly(replace(SHORT_MISSION, hover_s=3.0), scenario=diverge_then_reset)
+    assert f.status == 0 and f.app.mission_result == "done"
+    resets = [r.getMessage() for r in caplog.records if "EKF2 reset to the vision" in r.getMessage()]
+    assert len(resets) == 1 and resets[0].startswith("PX4's estimate 0.60 m from the mocap"), resets
+    first = next(r for r in f.px4.messages("ODOMETRY") if r.msg.reset_counter == 1)
+    hold_s = f.app.config.failsafe.estimate_reset_hold_s
+    assert first.time_s - offset_at[0] < hold_s + 0.1  # both time.monotonic()
+    assert set(_reset_counters(f.px4)) == {0, 1}
 
 
 def test_a_vehicle_lagging_its_climb_is_not_off_its_reference_but_one_above_it_is() -> None:

@@ -194,8 +194,9 @@ failsafe:  # Input age limits and what the app does when one is exceeded.
   blind_stop_history_s: 2
   # [s] EKF2_NOAID_TOUT set when the blind stop begins (PX4's minimum): PX4 gives up the position it fused from the bad pose this long after the last vision, and the app holds level until then, so PX4's landing is a level descent, not a hold of a wrong point
   blind_noaid_timeout_s: 0.5
-  # [s] PX4's position estimate beyond flight_checks.estimate_divergence_m from the mocap this long: the app resets EKF2 to the vision (ODOMETRY reset_counter), again after as long if it stays; the abort follows only if it stays for estimate_divergence_s. EKF2 rejects vision beyond its innovation gate and dead-reckons on, as after a hard touchdown on real PX4; 0 = no reset
-  estimate_reset_hold_s: 0.1
+  # [m] PX4's position estimate farther than this from the mocap for estimate_reset_hold_s: EKF2 is reset to the vision (ODOMETRY reset_counter). EKF2's own innovation gate (EKF2_EVP_GATE 5 x EKF2_EVP_NOISE 0.1 m, its floor on the vision's variance): nearer, EKF2 still fuses the vision and pulls itself back; beyond, it rejects every sample and dead-reckons, as after a hard touchdown on real PX4; 0 = off
+  estimate_reset_m: 0.5
+  estimate_reset_hold_s: 0.1  # [s] how long the estimate must stay beyond estimate_reset_m before a reset, and between resets
   loop_overrun_warn_s: 0.02  # [s] warn when a control step starts this late
   # where the abort latch lives (runtime/latch.py); empty: systemd's $STATE_DIRECTORY (StateDirectory=), else ./state
   state_directory: ""

@@ -223,10 +223,8 @@ class OnboardApp:
         )
         self._mocap_frozen = False  # frozen, still or jumped while armed: no mocap for the flight
         # PX4's estimate against the mocap on every frame while armed: EKF2 reset to the vision when it
-        # stays beyond the divergence limit (ODOMETRY reset_counter)
-        self.estimate_watch = EstimateWatch(
-            config.flight_checks.estimate_divergence_m, fs.estimate_reset_hold_s
-        )
+        # stays beyond EKF2's own innovation gate (ODOMETRY reset_counter)
+        self.estimate_watch = EstimateWatch(fs.estimate_reset_m, fs.estimate_reset_hold_s)
         self.vision_resets = 0
         # good velocities and PX4's attitudes, to stop blind from where a bad pose began (blind_stop.py)
         self.motion = MotionHistory(fs.blind_stop_history_s)
@@ -616,10 +614,10 @@ class OnboardApp:
             self.step(now)
 
     def _watch_estimate(self, now: float, pose: MocapPose) -> None:
-        """While armed, a vision reset when PX4's estimate stayed beyond the divergence limit: EKF2 sets
+        """While armed, a vision reset when PX4's estimate stayed beyond EKF2's innovation gate: EKF2 sets
         its position to the vision's when ODOMETRY's reset_counter changes (flight_checks.EstimateWatch)."""
         link = self.link
-        if link is None or not self._armed_by_us or self.config.failsafe.estimate_reset_hold_s <= 0.0:
+        if link is None or not self._armed_by_us:
             return
         est = link.local_position.fresh(now, preflight_mod.ESTIMATE_MAX_AGE_S)
         if est is None or not self.estimate_watch.update(now, est.position_ned_m, pose.position_ned_m):

@@ -399,15 +399,23 @@ class FailsafeParams:
         "fused from the bad pose this long after the last vision, and the app holds level until then, "
         "so PX4's landing is a level descent, not a hold of a wrong point",
     )
+    estimate_reset_m: float = field_spec(
+        0.5,
+        unit="m",
+        min=0.0,
+        max=5.0,
+        doc="PX4's position estimate farther than this from the mocap for estimate_reset_hold_s: EKF2 is "
+        "reset to the vision (ODOMETRY reset_counter). EKF2's own innovation gate (EKF2_EVP_GATE 5 x "
+        "EKF2_EVP_NOISE 0.1 m, its floor on the vision's variance): nearer, EKF2 still fuses the vision "
+        "and pulls itself back; beyond, it rejects every sample and dead-reckons, as after a hard "
+        "touchdown on real PX4; 0 = off",
+    )
     estimate_reset_hold_s: float = field_spec(
         0.1,
         unit="s",
         min=0.0,
         max=5.0,
-        doc="PX4's position estimate beyond flight_checks.estimate_divergence_m from the mocap this long: "
-        "the app resets EKF2 to the vision (ODOMETRY reset_counter), again after as long if it stays; the "
-        "abort follows only if it stays for estimate_divergence_s. EKF2 rejects vision beyond its "
-        "innovation gate and dead-reckons on, as after a hard touchdown on real PX4; 0 = no reset",
+        doc="how long the estimate must stay beyond estimate_reset_m before a reset, and between resets",
     )
     loop_overrun_warn_s: float = field_spec(
         0.02, unit="s", min=0.001, max=1.0, doc="warn when a control step starts this late"
@@ -799,8 +807,11 @@ class MissionSpec:
         "the leg with this time constant",
     )
     release_progress_m: float = field_spec(
-        0.05, unit="m", min=0.001, max=1.0,
-        doc="the release's test of a held frame: less than this gained along the leg in release_hold_s"
+        0.05,
+        unit="m",
+        min=0.001,
+        max=1.0,
+        doc="the release's test of a held frame: less than this gained along the leg in release_hold_s",
     )
     land: bool = field_spec(True, doc="land (MAVSDK action) at the end")
 

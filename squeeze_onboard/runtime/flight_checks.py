@@ -178,14 +178,18 @@ class _Window:
             self.times.popleft()
             self.downs.popleft()
 
+    def _latest(self, t_s: float) -> int:
+        """The index of the latest sample at or before ``t_s`` (-1 if there is none)."""
+        return bisect.bisect_right(self.times, t_s) - 1
+
     def at(self, t_s: float) -> tuple[float, float, float] | None:
         """The latest sample at or before ``t_s`` (None if there is none)."""
-        k = bisect.bisect_right(self.times, t_s) - 1
+        k = self._latest(t_s)
         return self.downs[k] if k >= 0 else None
 
     def time_at(self, t_s: float) -> float | None:
         """The time of the latest sample at or before ``t_s`` (None if there is none)."""
-        k = bisect.bisect_right(self.times, t_s) - 1
+        k = self._latest(t_s)
         return self.times[k] if k >= 0 else None
 
     def turn_rad(self, start_s: float, end_s: float) -> float | None:
@@ -235,16 +239,17 @@ class StillPoseDetector:
         """A mocap frame's attitude; True while the pose is still and the frame turns (for ``hold_s``)."""
         self._mocap.add(now_s, _body_down(quat_wxyz))
         times = self._autopilot.times
-        if self.window_s <= 0.0 or not times or times[-1] - times[0] < self.window_s:
-            self._still_since_s = math.inf
-            self.turns_rad = None
-            return False
         # Both turns over the autopilot's own samples' span: across a gap in its stream (a link outage)
         # its sample at the window's start is older than the window; beyond two windows (the mocap's
         # memory) that span says nothing.
-        end_s = times[-1]
-        start_s = self._autopilot.time_at(end_s - self.window_s)
-        if start_s is None or end_s - start_s > 2.0 * self.window_s:
+        end_s = times[-1] if times else math.nan
+        start_s = self._autopilot.time_at(end_s - self.window_s) if times else None
+        if (
+            self.window_s <= 0.0
+            or start_s is None
+            or end_s - times[0] < self.window_s
+            or end_s - start_s > 2.0 * self.window_s
+        ):
             self._still_since_s = math.inf
             self.turns_rad = None
             return False
